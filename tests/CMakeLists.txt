@@ -1,0 +1,26 @@
+# One test binary per layer; each *_test.cc sits beside the name of what it tests.
+# Tests that read the real SBU data find it through MIXMATCH_SBU_DIR (default ../shared/data/sbu
+# next to the checkout); they skip with a message when it is absent.
+get_filename_component(MIXMATCH_DEFAULT_SBU "${PROJECT_SOURCE_DIR}/../shared/data/sbu" ABSOLUTE)
+set(MIXMATCH_SBU_DIR "${MIXMATCH_DEFAULT_SBU}" CACHE PATH "SBU Kinect Interaction data set")
+
+function(mixmatch_test_binary name)
+  file(GLOB srcs CONFIGURE_DEPENDS ${ARGN})
+  if(NOT srcs)
+    return()
+  endif()
+  add_executable(${name} ${srcs})
+  target_link_libraries(${name} PRIVATE mixmatch_tools GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}"
+    MIXMATCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    MIXMATCH_TRAIN_BIN="$<TARGET_FILE:mixmatch-train>")
+  add_dependencies(${name} mixmatch-train)
+  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+    PROPERTIES ENVIRONMENT "MIXMATCH_SBU_DIR=${MIXMATCH_SBU_DIR}")
+endfunction()
+
+mixmatch_test_binary(data_tests ${CMAKE_CURRENT_SOURCE_DIR}/data/*_test.cc)
+mixmatch_test_binary(nn_tests ${CMAKE_CURRENT_SOURCE_DIR}/nn/*_test.cc)
+mixmatch_test_binary(gan_tests ${CMAKE_CURRENT_SOURCE_DIR}/gan/*_test.cc)
+mixmatch_test_binary(tools_tests ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cc)

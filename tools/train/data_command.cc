@@ -1,0 +1,106 @@
+#include "tools/train/data_command.h"
+
+#include <chrono>
+
+#include "absl/strings/str_cat.h"
+#include "model/data/motion_io.h"
+#include "model/data/normalize.h"
+#include "model/data/sbu_reader.h"
+#include "model/data/stats.h"
+#include "model/util/file.h"
+#include "tools/train/args.h"
+
+namespace mixmatch::tools {
+namespace {
+
+constexpr char kUsage[] =
+    "usage:\n"
+    "  mixmatch-train data stats --sbu DIR [--json] [--leader-overrides FILE] [--role-swap]\n"
+    "  mixmatch-train data export --sbu DIR --id sXXsYY/CC/NNN [--format csv|json]\n"
+    "                             [--units metres|raw] [--normalized] [--out FILE]\n";
+
+absl::StatusOr<SbuDataset> Load(const Args& args) {
+  SbuOptions options;
+  options.leader_overrides = args.Get("leader-overrides");
+  options.add_role_swapped = args.Has("role-swap");
+  if (args.Get("units", "metres") == "raw") options.units = Units::kSbuRaw;
+  return ReadSbuDataset(args.Get("sbu"), options);
+}
+
+int Stats(const Args& args, std::ostream& out, std::ostream& err) {
+  const auto start = std::chrono::steady_clock::now();
+  absl::StatusOr<SbuDataset> data = Load(args);
+  if (!data.ok()) {
+    err << "error: " << data.status().message() << "\n";
+    return 1;
+  }
+  const double load_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  Json stats =
+      DatasetStats(data->sequences, data->leader_report, SbuClassNames(), SbuPaperClasses());
+  stats.set("load_seconds", load_s);
+  if (args.Has("json")) {
+    out << stats.Dump(2) << "\n";
+  } else {
+    out << FormatDatasetStats(stats) << absl::StrCat("loaded in ", load_s, " s\n");
+  }
+  return 0;
+}
+
+int Export(const Args& args, std::ostream& out, std::ostream& err) {
+  const std::string id = args.Get("id"), format = args.Get("format", "csv");
+  if (id.empty() || (format != "csv" && format != "json")) {
+    err << kUsage;
+    return 2;
+  }
+  absl::StatusOr<SbuDataset> data = Load(args);
+  if (!data.ok()) {
+    err << "error: " << data.status().message() << "\n";
+    return 1;
+  }
+  for (const MotionSequence& s : data->sequences) {
+    if (s.id != id) continue;
+    MotionSequence seq = s;
+    if (args.Has("normalized")) seq = Normalize(s, NormalizationSpec{}).motion;
+    const std::string text = format == "csv" ? MotionToCsv(seq) : MotionToJson(seq).Dump() + "\n";
+    const std::string path = args.Get("out", "-");
+    if (path == "-") {
+      out << text;
+      return 0;
+    }
+    if (absl::Status st = WriteFileAtomic(path, text); !st.ok()) {
+      err << "error: " << st.message() << "\n";
+      return 1;
+    }
+    return 0;
+  }
+  err << "error: no sequence " << id << " in " << args.Get("sbu") << "\n";
+  return 1;
+}
+
+}  // namespace
+
+int RunDataCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
+  if (argv.empty() || argv[0] == "--help" || argv[0] == "help") {
+    (argv.empty() ? err : out) << kUsage;
+    return argv.empty() ? 2 : 0;
+  }
+  const std::vector<std::string> rest(argv.begin() + 1, argv.end());
+  absl::StatusOr<Args> args =
+      Args::Parse(rest, {"sbu", "leader-overrides", "id", "format", "units", "out"},
+                  {"json", "role-swap", "normalized"});
+  if (!args.ok()) {
+    err << "error: " << args.status().message() << "\n" << kUsage;
+    return 2;
+  }
+  if (!args->Has("sbu")) {
+    err << "error: --sbu DIR is required\n" << kUsage;
+    return 2;
+  }
+  if (argv[0] == "stats") return Stats(*args, out, err);
+  if (argv[0] == "export") return Export(*args, out, err);
+  err << "error: unknown data command '" << argv[0] << "'\n" << kUsage;
+  return 2;
+}
+
+}  // namespace mixmatch::tools

@@ -1,0 +1,33 @@
+// mixmatch-train: offline tools (data inspection; training and evaluation as they land).
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "tools/train/data_command.h"
+
+namespace {
+
+constexpr char kUsage[] =
+    "usage: mixmatch-train COMMAND ...\n"
+    "commands:\n"
+    "  data stats|export   inspect and export the SBU data set (mixmatch-train data --help)\n"
+    "exit codes: 0 ok, 1 failure, 2 usage error\n";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> args(argv + 1, argv + argc);
+  if (args.empty()) {
+    std::cerr << kUsage;
+    return 2;
+  }
+  const std::string cmd = args[0];
+  args.erase(args.begin());
+  if (cmd == "data") return mixmatch::tools::RunDataCommand(args, std::cout, std::cerr);
+  if (cmd == "--help" || cmd == "help") {
+    std::cout << kUsage;
+    return 0;
+  }
+  std::cerr << "error: unknown command '" << cmd << "'\n" << kUsage;
+  return 2;
+}
