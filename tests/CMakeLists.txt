@@ -20,7 +20,8 @@ function(mixmatch_test_binary name)
     PROPERTIES ENVIRONMENT "MIXMATCH_SBU_DIR=${MIXMATCH_SBU_DIR}")
 endfunction()
 
-mixmatch_test_binary(data_tests ${CMAKE_CURRENT_SOURCE_DIR}/data/*_test.cc)
+mixmatch_test_binary(data_tests ${CMAKE_CURRENT_SOURCE_DIR}/data/*_test.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/util/*_test.cc)
 mixmatch_test_binary(nn_tests ${CMAKE_CURRENT_SOURCE_DIR}/nn/*_test.cc)
 mixmatch_test_binary(gan_tests ${CMAKE_CURRENT_SOURCE_DIR}/gan/*_test.cc)
 mixmatch_test_binary(tools_tests ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cc)

@@ -157,7 +157,7 @@ absl::StatusOr<MotionSequence> ParseSbuSequence(absl::string_view text, absl::st
     }
   }
   const int frames = static_cast<int>(seq.frame_indices.size());
-  if (frames == 0) return ParseError(file, line_no, "no frames");
+  if (frames == 0) return ParseError(file, LastLineNumber(text), "no frames");
   for (int p = 0; p < 2; ++p) {
     seq.persons[p].resize(frames, kCoords);
     for (int t = 0; t < frames; ++t) {
@@ -230,6 +230,10 @@ absl::StatusOr<SbuDataset> ReadSbuDataset(const std::string& root, const SbuOpti
       overrides.erase(it);
     }
     ++(seq->leader == 0 ? counts.person_a : counts.person_b);
+    if (const int cue = SbuCueLeader(*seq); cue >= 0 && seq->units == Units::kMetres) {
+      ++counts.cue_checked;
+      counts.cue_agrees += cue == seq->leader;
+    }
     out.sequences.push_back(std::move(*seq));
   }
   if (!overrides.empty()) {

@@ -98,16 +98,15 @@ std::string Skeleton::ToText() const {
 }
 
 absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_view source) {
-  std::string name = "custom";
-  std::vector<std::string> names;
-  std::vector<int> parents;
-  std::vector<BodyPart> parts;
-  auto find = [&](absl::string_view n) {
-    for (size_t j = 0; j < names.size(); ++j) {
-      if (names[j] == n) return static_cast<int>(j);
-    }
-    return -1;
+  // Pass 1 collects declarations with their lines; pass 2 resolves names, so joints may be listed
+  // in any order (the SBU files list HEAD before its parent NECK).
+  struct Decl {
+    std::string name, other;  // joint: parent ("-" for the root); part: unused
+    std::vector<std::string> joints;
+    int line;
   };
+  std::string name = "custom";
+  std::vector<Decl> joints, parts;
   int line_no = 0;
   for (absl::string_view line : absl::StrSplit(text, '\n')) {
     ++line_no;
@@ -120,36 +119,67 @@ absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_
       name = std::string(tok[1]);
     } else if (tok[0] == "joint") {
       if (tok.size() != 3) return ParseError(source, line_no, "expected: joint NAME PARENT");
-      if (find(tok[1]) >= 0)
-        return ParseError(source, line_no, absl::StrCat("duplicate joint ", tok[1]));
-      int parent = -1;
-      if (tok[2] != "-") {
-        parent = find(tok[2]);
-        if (parent < 0) {
-          return ParseError(source, line_no,
-                            absl::StrCat("parent ", tok[2], " is not declared before ", tok[1]));
+      for (const Decl& d : joints) {
+        if (d.name == tok[1]) {
+          return ParseError(source, line_no, absl::StrCat("duplicate joint ", tok[1]));
         }
-      } else if (!names.empty()) {
-        return ParseError(source, line_no, "only the first joint may be the root");
       }
-      names.emplace_back(tok[1]);
-      parents.push_back(parent);
+      joints.push_back({std::string(tok[1]), std::string(tok[2]), {}, line_no});
     } else if (tok[0] == "part") {
       if (tok.size() < 3) return ParseError(source, line_no, "expected: part NAME JOINT...");
-      BodyPart part{std::string(tok[1]), {}};
-      for (size_t i = 2; i < tok.size(); ++i) {
-        const int j = find(tok[i]);
-        if (j < 0) return ParseError(source, line_no, absl::StrCat("unknown joint ", tok[i]));
-        part.joints.push_back(j);
-      }
-      parts.push_back(std::move(part));
+      Decl d{std::string(tok[1]), "", {}, line_no};
+      for (size_t i = 2; i < tok.size(); ++i) d.joints.emplace_back(tok[i]);
+      parts.push_back(std::move(d));
     } else {
       return ParseError(source, line_no, absl::StrCat("unknown keyword '", tok[0], "'"));
     }
   }
-  if (names.empty()) return ParseError(source, line_no, "no joints declared");
+  if (joints.empty()) return ParseError(source, LastLineNumber(text), "no joints declared");
+  auto find = [&](absl::string_view n) {
+    for (size_t j = 0; j < joints.size(); ++j) {
+      if (joints[j].name == n) return static_cast<int>(j);
+    }
+    return -1;
+  };
+  std::vector<std::string> names;
+  std::vector<int> parents;
+  int root_line = 0;
+  for (const Decl& d : joints) {
+    int parent = -1;
+    if (d.other == "-") {
+      if (root_line > 0) {
+        return ParseError(
+            source, d.line,
+            absl::StrCat("second root ", d.name, " (first root on line ", root_line, ")"));
+      }
+      root_line = d.line;
+    } else if ((parent = find(d.other)) < 0) {
+      return ParseError(source, d.line, absl::StrCat("unknown parent ", d.other, " of ", d.name));
+    }
+    names.push_back(d.name);
+    parents.push_back(parent);
+  }
+  for (size_t j = 0; j < joints.size(); ++j) {
+    int p = static_cast<int>(j), steps = 0;
+    while (p != -1 && steps <= static_cast<int>(joints.size())) p = parents[p], ++steps;
+    if (p != -1) {
+      return ParseError(source, joints[j].line,
+                        absl::StrCat("parent cycle through ", joints[j].name));
+    }
+  }
+  std::vector<BodyPart> body_parts;
+  for (const Decl& d : parts) {
+    BodyPart part{d.name, {}};
+    for (const std::string& jn : d.joints) {
+      const int j = find(jn);
+      if (j < 0)
+        return ParseError(source, d.line, absl::StrCat("unknown joint ", jn, " in part ", d.name));
+      part.joints.push_back(j);
+    }
+    body_parts.push_back(std::move(part));
+  }
   absl::StatusOr<Skeleton> s =
-      Skeleton::Create(name, std::move(names), std::move(parents), std::move(parts));
+      Skeleton::Create(name, std::move(names), std::move(parents), std::move(body_parts));
   if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat(source, ": ", s.status().message()));
   return s;
 }

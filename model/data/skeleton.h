@@ -13,7 +13,7 @@
 //   joint TORSO -
 //   part trunk HEAD NECK TORSO   # part NAME JOINT...
 //
-// Joints must be declared after their parents. Every part names known joints.
+// Joints may come in any order; exactly one has the parent "-". Every part names known joints.
 #ifndef MIXMATCH_MODEL_DATA_SKELETON_H_
 #define MIXMATCH_MODEL_DATA_SKELETON_H_
 

@@ -81,6 +81,10 @@ Json DatasetStats(const std::vector<MotionSequence>& seqs, const LeaderReport& l
     l.set("person_a", c.person_a);
     l.set("person_b", c.person_b);
     l.set("overridden", c.overridden);
+    if (c.cue_checked > 0) {
+      l.set("cue_checked", c.cue_checked);
+      l.set("cue_agrees", c.cue_agrees);
+    }
     lead.set(ClassName(class_names, id), std::move(l));
   }
   out.set("leader_choice", std::move(lead));
@@ -98,19 +102,23 @@ std::string FormatDatasetStats(const Json& stats) {
       static_cast<int>(num(stats, "min_frames")), static_cast<int>(num(stats, "max_frames")),
       num(stats, "mean_frames"));
   const Json* leaders = stats.find("leader_choice");
-  absl::StrAppend(&out, absl::StrFormat("\n%-15s %9s %7s %8s %9s %9s %6s\n", "class", "sequences",
-                                        "frames", "min-max", "leader A", "leader B", "fixed"));
+  absl::StrAppend(
+      &out, absl::StrFormat("\n%-15s %9s %7s %8s %9s %9s %6s %10s\n", "class", "sequences",
+                            "frames", "min-max", "leader A", "leader B", "fixed", "cue agrees"));
   if (const Json* classes = stats.find("per_class")) {
     for (const auto& [name, c] : classes->members()) {
       const Json* l = leaders ? leaders->find(name) : nullptr;
-      absl::StrAppend(&out, absl::StrFormat("%-15s %9d %7d %4d-%-3d %9d %9d %6d\n", name,
+      const int checked = l ? static_cast<int>(num(*l, "cue_checked")) : 0;
+      const std::string cue =
+          checked > 0 ? absl::StrCat(static_cast<int>(num(*l, "cue_agrees")), "/", checked) : "-";
+      absl::StrAppend(&out, absl::StrFormat("%-15s %9d %7d %4d-%-3d %9d %9d %6d %10s\n", name,
                                             static_cast<int>(num(c, "sequences")),
                                             static_cast<int>(num(c, "frames")),
                                             static_cast<int>(num(c, "min_frames")),
                                             static_cast<int>(num(c, "max_frames")),
                                             l ? static_cast<int>(num(*l, "person_a")) : 0,
                                             l ? static_cast<int>(num(*l, "person_b")) : 0,
-                                            l ? static_cast<int>(num(*l, "overridden")) : 0));
+                                            l ? static_cast<int>(num(*l, "overridden")) : 0, cue));
     }
   }
   absl::StrAppend(&out, absl::StrFormat("\n%-15s %9s %7s\n", "subject", "sequences", "frames"));

@@ -91,8 +91,9 @@ std::vector<MotionSequence> GenerateSyntheticInteractions(const SyntheticOptions
       const float reach = 1.2f + 0.3f * uni(rng);        // radians of arm raise
       const float reach_start = 1.0f + 2.0f * uni(rng);  // frames
       const float reach_dur = 0.35f * frames;
-      const float delay = 2.0f + 2.0f * uni(rng);   // reaction delay, frames
-      const float step = 0.25f + 0.15f * uni(rng);  // metres
+      const float delay = 2.0f + 2.0f * uni(rng);    // reaction delay, frames
+      const float step = 0.25f + 0.15f * uni(rng);   // metres
+      const float lunge = 0.10f + 0.10f * uni(rng);  // leader's step forward, metres
       const float yaw_jitter = 0.15f * (uni(rng) - 0.5f);
       // Leader at x = +0.6 facing -x (yaw -pi/2 turns +z into -x); follower at x = -0.6 facing +x.
       const float leader_yaw = -static_cast<float>(M_PI) / 2 + yaw_jitter;
@@ -111,7 +112,8 @@ std::vector<MotionSequence> GenerateSyntheticInteractions(const SyntheticOptions
         } else {
           RaiseRightArm(&follow, reach * r);
         }
-        PlacePerson(lead, leader_yaw, Vec3(0.6f, 0.0f, 0.0f), seq.persons[0].row(t).data());
+        PlacePerson(lead, leader_yaw, Vec3(0.6f - lunge * a, 0.0f, 0.0f),
+                    seq.persons[0].row(t).data());
         PlacePerson(follow, follower_yaw, follower_at, seq.persons[1].row(t).data());
       }
       for (Frames& p : seq.persons) {

@@ -1,7 +1,7 @@
 // A seeded generator of simple two-person interactions on the SBU skeleton, for fast tests.
 //
 // Two people stand 1.2 m apart facing each other (metres, Y up). In every class the leader
-// raises the right arm towards the follower (the reach) over the first part of the sequence.
+// steps towards the follower and raises the right arm (the reach) early in the sequence.
 // The follower reacts a few frames later:
 //   class 1 "step_back":  the follower steps back, away from the leader;
 //   class 2 "reach_back": the follower raises its right arm to meet the leader's hand.

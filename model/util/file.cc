@@ -1,5 +1,6 @@
 #include "model/util/file.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -41,6 +42,12 @@ absl::Status WriteFileAtomic(const std::string& path, absl::string_view contents
 
 absl::Status ParseError(absl::string_view file, int line, absl::string_view message) {
   return absl::InvalidArgumentError(absl::StrCat(file, ":", line, ": ", message));
+}
+
+int LastLineNumber(absl::string_view text) {
+  int lines = 0;
+  for (char c : text) lines += c == '\n';
+  return text.empty() || text.back() == '\n' ? std::max(lines, 1) : lines + 1;
 }
 
 }  // namespace mixmatch

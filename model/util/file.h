@@ -16,6 +16,9 @@ absl::Status WriteFileAtomic(const std::string& path, absl::string_view contents
 
 // "file:line: message" as every parser reports it.
 absl::Status ParseError(absl::string_view file, int line, absl::string_view message);
+// Number of the last line of `text` (a final newline does not start a new line); for errors
+// found at the end of a file.
+int LastLineNumber(absl::string_view text);
 
 }  // namespace mixmatch
 

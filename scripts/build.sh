@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Configures and builds one flavour of mixmatch.
+#   scripts/build.sh release   -> build/release   (optimised)
+#   scripts/build.sh asan      -> build/asan      (AddressSanitizer + UndefinedBehaviorSanitizer)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+flavour=${1:-release}
+case "$flavour" in
+  release) args=(-DCMAKE_BUILD_TYPE=Release) ;;
+  asan) args=(-DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIXMATCH_SANITIZE=ON -DMIXMATCH_BUILD_BENCH=OFF) ;;
+  *) echo "usage: $0 release|asan" >&2; exit 2 ;;
+esac
+dir=build/$flavour
+cmake -S . -B "$dir" -G Ninja "${args[@]}" ${MIXMATCH_CMAKE_ARGS:-} >/dev/null
+ninja -C "$dir" -j"$(nproc)"

@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Sets everything up on a fresh Debian bookworm machine and runs the main job.
+# Installs packages (needs root or sudo), builds the optimised flavour, then runs the main job.
+# Today the main job is the data layer: it loads the SBU data set and prints its statistics.
+# SBU is read from $MIXMATCH_SBU_DIR (default ../shared/data/sbu beside the checkout).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh
+bash scripts/build.sh release
+sbu=${MIXMATCH_SBU_DIR:-$(cd .. && pwd)/shared/data/sbu}
+if [ ! -d "$sbu" ]; then
+  echo "SBU data set not found at $sbu: get it from its authors (see README) and set MIXMATCH_SBU_DIR" >&2
+  exit 1
+fi
+./build/release/tools/mixmatch-train data stats --sbu "$sbu"

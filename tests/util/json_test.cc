@@ -1,0 +1,49 @@
+#include "model/util/json.h"
+
+#include <string>
+
+#include "gtest/gtest.h"
+
+namespace mixmatch {
+namespace {
+
+TEST(Json, RoundTrip) {
+  Json j = Json::Object();
+  j.set("name", "mix \"match\"\n");
+  j.set("n", 42);
+  j.set("x", 0.125);
+  j.set("ok", true);
+  j.set("none", Json());
+  Json arr = Json::Array();
+  arr.push_back(1);
+  arr.push_back("two");
+  j.set("list", std::move(arr));
+  for (int indent : {-1, 2}) {
+    absl::StatusOr<Json> back = Json::Parse(j.Dump(indent));
+    ASSERT_TRUE(back.ok()) << back.status();
+    EXPECT_EQ(back->Dump(), j.Dump());
+  }
+  EXPECT_EQ(j.find("n")->as_number(), 42);
+  EXPECT_EQ(j.find("missing"), nullptr);
+  EXPECT_EQ(Json::Parse("\"\\u00e9\"")->as_string(), "\xc3\xa9");
+}
+
+TEST(Json, MalformedInputIsAnError) {
+  for (const char* bad :
+       {"", "{", "[1,", "{\"a\" 1}", "{\"a\":1,}", "tru", "\"abc", "1 2", "[1]]",
+        "{\"a\":1,\"a\":2}", "\"\\x\"", "\"\\u12\"", "-", "01x", "{1:2}", "\"a\nb\""}) {
+    absl::StatusOr<Json> j = Json::Parse(bad);
+    EXPECT_FALSE(j.ok()) << "accepted: " << bad;
+    if (!j.ok()) EXPECT_NE(std::string(j.status().message()).find("at byte"), std::string::npos);
+  }
+}
+
+TEST(Json, DepthIsBounded) {
+  const std::string deep = std::string(100000, '[') + std::string(100000, ']');
+  EXPECT_FALSE(Json::Parse(deep).ok());
+  EXPECT_TRUE(Json::Parse("[[[[1]]]]", 8).ok());
+  EXPECT_FALSE(Json::Parse("[[[[1]]]]", 2).ok());
+}
+
+}  // namespace
+}  // namespace mixmatch
