@@ -1,0 +1,125 @@
+// Internal: reads the fields of a JSON config object into a struct. A missing field keeps the
+// struct's default; a field of the wrong type or an unknown field is an error (Finish).
+#ifndef MIXMATCH_MODEL_GAN_JSON_FIELDS_H_
+#define MIXMATCH_MODEL_GAN_JSON_FIELDS_H_
+
+#include <cmath>
+#include <cstdint>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/strings/str_cat.h"
+#include "model/util/json.h"
+
+namespace mixmatch::gan {
+
+class JsonFields {
+ public:
+  JsonFields(const Json& j, std::string what) : j_(j), what_(std::move(what)) {
+    if (!j.is_object()) Fail("", "must be a JSON object");
+  }
+
+  void Int(const char* key, int* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_number() || f->as_number() != std::floor(f->as_number())) {
+      return Fail(key, "must be an integer");
+    }
+    *v = static_cast<int>(f->as_number());
+  }
+  void Uint64(const char* key, uint64_t* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_number() || f->as_number() < 0 || f->as_number() != std::floor(f->as_number())) {
+      return Fail(key, "must be a non-negative integer");
+    }
+    *v = static_cast<uint64_t>(f->as_number());
+  }
+  template <typename F>
+  void Number(const char* key, F* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_number()) return Fail(key, "must be a number");
+    *v = static_cast<F>(f->as_number());
+  }
+  void Bool(const char* key, bool* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_bool()) return Fail(key, "must be true or false");
+    *v = f->as_bool();
+  }
+  void String(const char* key, std::string* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_string()) return Fail(key, "must be a string");
+    *v = f->as_string();
+  }
+  void Ints(const char* key, std::vector<int>* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!ReadInts(*f, v)) Fail(key, "must be an array of integers");
+  }
+  void IntLists(const char* key, std::vector<std::vector<int>>* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_array()) return Fail(key, "must be an array of arrays of integers");
+    v->clear();
+    for (const Json& item : f->items()) {
+      v->emplace_back();
+      if (!ReadInts(item, &v->back())) return Fail(key, "must be an array of arrays of integers");
+    }
+  }
+  // A nested object (nullptr when absent).
+  const Json* Object(const char* key) {
+    const Json* f = Get(key);
+    if (f != nullptr && !f->is_object()) {
+      Fail(key, "must be an object");
+      return nullptr;
+    }
+    return f;
+  }
+
+  // The first error, or InvalidArgument for the first unknown field, or OK.
+  absl::Status Finish() {
+    if (!status_.ok()) return status_;
+    if (j_.is_object()) {
+      for (const auto& [k, v] : j_.members()) {
+        if (!seen_.count(k)) {
+          return absl::InvalidArgumentError(absl::StrCat(what_, ": unknown field '", k, "'"));
+        }
+      }
+    }
+    return absl::OkStatus();
+  }
+
+ private:
+  const Json* Get(const char* key) {
+    seen_.insert(key);
+    return j_.find(key);
+  }
+  static bool ReadInts(const Json& f, std::vector<int>* v) {
+    if (!f.is_array()) return false;
+    v->clear();
+    for (const Json& x : f.items()) {
+      if (!x.is_number() || x.as_number() != std::floor(x.as_number())) return false;
+      v->push_back(static_cast<int>(x.as_number()));
+    }
+    return true;
+  }
+  void Fail(const std::string& key, const std::string& msg) {
+    if (status_.ok()) {
+      status_ =
+          absl::InvalidArgumentError(absl::StrCat(what_, key.empty() ? "" : ".", key, " ", msg));
+    }
+  }
+  const Json& j_;
+  std::string what_;
+  std::set<std::string> seen_;
+  absl::Status status_;
+};
+
+}  // namespace mixmatch::gan
+
+#endif  // MIXMATCH_MODEL_GAN_JSON_FIELDS_H_
