@@ -83,7 +83,9 @@ TEST(AttentionDecoderTest, WeightsStayInsideTheWindowAndSumToOne) {
         double sum = 0;
         for (int j = 0; j < kT; ++j) {
           const double a = cache.alpha(t * kB + b, j);
-          if (j < lo || j > hi) EXPECT_EQ(a, 0.0);
+          if (j < lo || j > hi) {
+            EXPECT_EQ(a, 0.0);
+          }
           sum += a;
         }
         // Softmax normalisation in double: 1e-12.
