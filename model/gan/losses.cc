@@ -1,0 +1,143 @@
+// GCC 12 reports false -W(maybe-)uninitialized inside its own AVX-512 intrinsics when Eigen's
+// kernels are inlined (GCC bug 105593); silenced before any header is read (as model/nn).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include "model/gan/losses.h"
+
+#include <string>
+#include <vector>
+
+#include "model/gan/json_fields.h"
+
+namespace mixmatch::gan {
+
+absl::Status LossConfig::Validate() const {
+  if (lambda_adv < 0 || lambda_b < 0 || lambda_c < 0 || lambda_1 < 0) {
+    return absl::InvalidArgumentError("loss: weights must be >= 0");
+  }
+  return absl::OkStatus();
+}
+
+Json LossConfig::ToJson() const {
+  Json j = Json::Object();
+  j.set("lambda_adv", lambda_adv);
+  j.set("lambda_b", lambda_b);
+  j.set("lambda_c", lambda_c);
+  j.set("lambda_1", lambda_1);
+  j.set("use_discriminator", use_discriminator);
+  j.set("use_bone", use_bone);
+  j.set("use_continuity", use_continuity);
+  j.set("continuity", continuity == nn::ContinuityMode::kVelocityMagnitude ? "velocity_magnitude"
+                                                                           : "velocity_difference");
+  return j;
+}
+
+absl::StatusOr<LossConfig> LossConfig::FromJson(const Json& j) {
+  LossConfig c;
+  JsonFields f(j, "loss");
+  f.Number("lambda_adv", &c.lambda_adv);
+  f.Number("lambda_b", &c.lambda_b);
+  f.Number("lambda_c", &c.lambda_c);
+  f.Number("lambda_1", &c.lambda_1);
+  f.Bool("use_discriminator", &c.use_discriminator);
+  f.Bool("use_bone", &c.use_bone);
+  f.Bool("use_continuity", &c.use_continuity);
+  std::string mode = "velocity_magnitude";
+  f.String("continuity", &mode);
+  if (auto s = f.Finish(); !s.ok()) return s;
+  if (mode == "velocity_magnitude") {
+    c.continuity = nn::ContinuityMode::kVelocityMagnitude;
+  } else if (mode == "velocity_difference") {
+    c.continuity = nn::ContinuityMode::kVelocityDifference;
+  } else {
+    return absl::InvalidArgumentError(
+        "loss.continuity must be velocity_magnitude or velocity_difference");
+  }
+  if (auto s = c.Validate(); !s.ok()) return s;
+  return c;
+}
+
+template <typename S>
+LossTerms ReconstructionLoss(const LossConfig& c, const MatT<S>& pred, const MatT<S>& target,
+                             const MatT<S>& mask, absl::Span<const std::pair<int, int>> bones,
+                             nn::NoDeduce<MatT<S>>* grad) {
+  LossTerms terms;
+  MatT<S> g;
+  MatT<S>* gp = grad != nullptr ? &g : nullptr;
+  if (grad != nullptr) grad->setZero(pred.rows(), pred.cols());
+  terms.l1 = nn::L1Loss(pred, target, mask, nn::Reduction::kSumPerSequence, gp);
+  terms.total += c.lambda_1 * terms.l1;
+  if (grad != nullptr) *grad += S(c.lambda_1) * g;
+  if (c.use_bone) {
+    terms.bone = nn::BoneLengthLoss(pred, target, mask, bones, gp);
+    terms.total += c.lambda_b * terms.bone;
+    if (grad != nullptr) *grad += S(c.lambda_b) * g;
+  }
+  if (c.use_continuity) {
+    terms.continuity = nn::ContinuityLoss(pred, target, mask, c.continuity, gp);
+    terms.total += c.lambda_c * terms.continuity;
+    if (grad != nullptr) *grad += S(c.lambda_c) * g;
+  }
+  return terms;
+}
+
+template <typename S>
+absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
+                                                const DiscriminatorParams<S>& dp,
+                                                const MatT<S>& fake, absl::Span<const int> lengths,
+                                                absl::Span<const int> classes, S scale,
+                                                nn::NoDeduce<MatT<S>>* d_fake) {
+  MatT<S> logits, d_logits;
+  DiscriminatorCache<S> cache;
+  if (auto s = DiscriminatorForward(dc, dp, fake, lengths, &logits, &cache); !s.ok()) return s;
+  const MatT<S> targets = RealTargets<S>(dc, classes);
+  const std::vector<S> w = ClassWeights<S>(dc, classes);
+  const S loss = nn::SoftmaxCrossEntropy<S>(logits, targets, w, d_fake ? &d_logits : nullptr);
+  if (d_fake != nullptr) {
+    d_logits *= scale;
+    DiscriminatorBackward<S>(dc, dp, cache, d_logits, nullptr, d_fake);
+  }
+  return static_cast<double>(loss);
+}
+
+template <typename S>
+absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConfig& dc,
+                                                         const DiscriminatorParams<S>& dp,
+                                                         const MatT<S>& real, const MatT<S>& fake,
+                                                         absl::Span<const int> lengths,
+                                                         absl::Span<const int> classes,
+                                                         DiscriminatorParams<S>* grads) {
+  DiscriminatorLossTerms terms;
+  const std::vector<S> w = ClassWeights<S>(dc, classes);
+  const int B = static_cast<int>(lengths.size());
+  for (int pass = 0; pass < 2; ++pass) {
+    MatT<S> logits, d_logits;
+    DiscriminatorCache<S> cache;
+    if (auto s = DiscriminatorForward(dc, dp, pass == 0 ? real : fake, lengths, &logits, &cache);
+        !s.ok()) {
+      return s;
+    }
+    const MatT<S> targets = pass == 0 ? RealTargets<S>(dc, classes) : FakeTargets<S>(dc, B);
+    const S loss = nn::SoftmaxCrossEntropy<S>(logits, targets, w, grads ? &d_logits : nullptr);
+    (pass == 0 ? terms.real : terms.fake) = static_cast<double>(loss);
+    if (grads != nullptr) DiscriminatorBackward<S>(dc, dp, cache, d_logits, grads, nullptr);
+  }
+  terms.total = terms.real + terms.fake;
+  return terms;
+}
+
+#define MIXMATCH_INSTANTIATE(S)                                                                   \
+  template LossTerms ReconstructionLoss<S>(const LossConfig&, const MatT<S>&, const MatT<S>&,     \
+                                           const MatT<S>&, absl::Span<const std::pair<int, int>>, \
+                                           MatT<S>*);                                             \
+  template absl::StatusOr<double> GeneratorAdversarialLoss<S>(                                    \
+      const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
+      absl::Span<const int>, absl::Span<const int>, S, MatT<S>*);                                 \
+  template absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss<S>(                           \
+      const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&, const MatT<S>&,  \
+      absl::Span<const int>, absl::Span<const int>, DiscriminatorParams<S>*);
+MIXMATCH_INSTANTIATE(float)
+MIXMATCH_INSTANTIATE(double)
+#undef MIXMATCH_INSTANTIATE
+
+}  // namespace mixmatch::gan

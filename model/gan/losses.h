@@ -1,0 +1,83 @@
+// The GAN's objectives (paper eq. 4 and 5, NOTES.md "Losses") and the ablation switches.
+//
+// Dimensions: T = frames, B = batch, J = joints (C = 3J), N = classes.
+// Sequences are (T*B, C) time-major with a (T, B) 0/1 mask (model/nn/tensor.h).
+//
+// Generator:      L_G = lambda_adv * CE(D(G(x)), onehot(class))
+//                       + lambda_b * L_bone + lambda_c * L_cont + lambda_1 * L_1
+// Discriminator:  L_D = CE(D(real), onehot(class)) + CE(D(G(x)), fake targets)
+// CE is the engine's weighted softmax cross-entropy with the discriminator's class weights
+// (discriminator.h); the generator's adversarial term uses the same weights (B / count for the
+// real classes).
+#ifndef MIXMATCH_MODEL_GAN_LOSSES_H_
+#define MIXMATCH_MODEL_GAN_LOSSES_H_
+
+#include <utility>
+
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "model/gan/discriminator.h"
+#include "model/nn/loss.h"
+#include "model/nn/tensor.h"
+#include "model/util/json.h"
+
+namespace mixmatch::gan {
+
+struct LossConfig {
+  double lambda_adv = 1.0;  // default 1: weight of the adversarial term
+  double lambda_b = 0.01;   // default 0.01: bone loss
+  double lambda_c = 1.0;    // default 1: continuity loss (the paper's choice over 0.01)
+  double lambda_1 = 1.0;    // default 1: L1 loss
+  // Ablations (paper section 5): each switch removes one term.
+  bool use_discriminator = true;  // default on; off = "without D" (no adversarial term)
+  bool use_bone = true;           // default on; off = "without bone loss"
+  bool use_continuity = true;     // default on; off = "without continuity loss"
+  // Default: the reference's velocity-magnitude penalty (NOTES.md).
+  nn::ContinuityMode continuity = nn::ContinuityMode::kVelocityMagnitude;
+
+  absl::Status Validate() const;
+  Json ToJson() const;
+  static absl::StatusOr<LossConfig> FromJson(const Json& j);
+};
+
+// Values of the unweighted terms and the weighted total of what was computed.
+struct LossTerms {
+  double adv = 0, bone = 0, continuity = 0, l1 = 0;
+  double total = 0;
+};
+
+// The reconstruction part of L_G (bone, continuity, L1; adv stays 0) of pred vs target.
+// *grad (when non-null) = d total / d pred, OVERWRITTEN, (T*B, 3J), zero on padded frames.
+template <typename S>
+LossTerms ReconstructionLoss(const LossConfig& config, const MatT<S>& pred, const MatT<S>& target,
+                             const MatT<S>& mask, absl::Span<const std::pair<int, int>> bones,
+                             nn::NoDeduce<MatT<S>>* grad);
+
+// The generator's adversarial term for generated followers `fake` (T*B, 3J) of the given class
+// indices: CE(D(fake), onehot). Returns the unweighted value; *d_fake (when non-null) =
+// scale * d CE / d fake. D's parameters are not touched.
+template <typename S>
+absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
+                                                const DiscriminatorParams<S>& dp,
+                                                const MatT<S>& fake, absl::Span<const int> lengths,
+                                                absl::Span<const int> classes, S scale,
+                                                nn::NoDeduce<MatT<S>>* d_fake);
+
+struct DiscriminatorLossTerms {
+  double real = 0, fake = 0;
+  double total = 0;
+};
+
+// L_D on one batch of real and generated followers (both (T*B, 3J) with the same lengths).
+// grads (when non-null) += d L_D / d params.
+template <typename S>
+absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConfig& dc,
+                                                         const DiscriminatorParams<S>& dp,
+                                                         const MatT<S>& real, const MatT<S>& fake,
+                                                         absl::Span<const int> lengths,
+                                                         absl::Span<const int> classes,
+                                                         DiscriminatorParams<S>* grads);
+
+}  // namespace mixmatch::gan
+
+#endif  // MIXMATCH_MODEL_GAN_LOSSES_H_

@@ -1,0 +1,81 @@
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include "model/gan/losses.h"
+
+#include <utility>
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "tests/nn/grad_check.h"
+
+namespace mixmatch::gan {
+namespace {
+
+using nn::MatD;
+using nn::Rng;
+using nn::testing::ExpectGradMatches;
+using nn::testing::RandomMat;
+
+constexpr int kT = 4, kB = 2, kJ = 3;
+const std::vector<int> kLengths = {4, 3};
+const std::vector<std::pair<int, int>> kBones = {{1, 0}, {2, 1}};
+
+TEST(LossesTest, DefaultWeightsAreThePapers) {
+  LossConfig c;
+  EXPECT_EQ(c.lambda_b, 0.01);
+  EXPECT_EQ(c.lambda_c, 1.0);
+  EXPECT_EQ(c.lambda_1, 1.0);
+  auto back = LossConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->ToJson().Dump(), c.ToJson().Dump());
+}
+
+TEST(LossesTest, ReconstructionGradientAndSwitches) {
+  Rng rng(8);
+  MatD pred = RandomMat(kT * kB, 3 * kJ, &rng);
+  const MatD target = RandomMat(kT * kB, 3 * kJ, &rng);
+  const MatD mask = nn::MaskFromLengths<double>(kLengths, kT);
+  LossConfig c;
+  c.lambda_b = 0.3;  // larger than the default so the bone term matters in the check
+  c.continuity = nn::ContinuityMode::kVelocityDifference;
+  MatD grad;
+  const LossTerms all = ReconstructionLoss(c, pred, target, mask, kBones, &grad);
+  EXPECT_NEAR(all.total, all.l1 + 0.3 * all.bone + all.continuity, 1e-12);
+  EXPECT_GT(all.bone, 0);
+  EXPECT_GT(all.continuity, 0);
+  // L1 has kinks only at pred == target, far from these random values.
+  ExpectGradMatches("recon", &pred, grad, [&] {
+    return ReconstructionLoss<double>(c, pred, target, mask, kBones, nullptr).total;
+  });
+  LossConfig ablated = c;
+  ablated.use_bone = false;
+  ablated.use_continuity = false;
+  const LossTerms l1 = ReconstructionLoss<double>(ablated, pred, target, mask, kBones, nullptr);
+  EXPECT_EQ(l1.bone, 0);
+  EXPECT_EQ(l1.continuity, 0);
+  EXPECT_NEAR(l1.total, all.l1, 1e-12);
+}
+
+TEST(LossesTest, AdversarialGradientReachesTheGeneratedMotion) {
+  DiscriminatorConfig dc;
+  dc.num_joints = kJ;
+  dc.num_classes = 2;
+  dc.hidden = 2;
+  dc.max_frames = 4;
+  Rng rng(9);
+  const DiscriminatorParams<double> dp = DiscriminatorParams<double>::Init(dc, &rng);
+  MatD fake = RandomMat(kT * kB, 3 * kJ, &rng);
+  for (int b = 0; b < kB; ++b) {
+    for (int t = kLengths[b]; t < kT; ++t) fake.row(t * kB + b).setZero();
+  }
+  const std::vector<int> classes = {1, 0};
+  MatD d_fake;
+  auto l = GeneratorAdversarialLoss<double>(dc, dp, fake, kLengths, classes, 1.0, &d_fake);
+  ASSERT_TRUE(l.ok()) << l.status();
+  ExpectGradMatches("adv", &fake, d_fake, [&] {
+    return *GeneratorAdversarialLoss<double>(dc, dp, fake, kLengths, classes, 1.0, nullptr);
+  });
+}
+
+}  // namespace
+}  // namespace mixmatch::gan
