@@ -1,0 +1,418 @@
+// GCC 12 reports false -W(maybe-)uninitialized inside its own AVX-512 intrinsics when Eigen's
+// kernels are inlined (GCC bug 105593); silenced before any header is read (as model/nn).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include "model/gan/trainer.h"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <utility>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "model/data/batch.h"
+#include "model/gan/json_fields.h"
+
+namespace mixmatch::gan {
+
+int TrainConfig::LabelIndex(int class_id) const {
+  for (size_t k = 0; k < class_ids.size(); ++k) {
+    if (class_ids[k] == class_id) return static_cast<int>(k);
+  }
+  return -1;
+}
+
+absl::Status TrainConfig::Validate() const {
+  if (auto s = generator.Validate(); !s.ok()) return s;
+  if (auto s = discriminator.Validate(); !s.ok()) return s;
+  if (auto s = loss.Validate(); !s.ok()) return s;
+  auto bad = [](const std::string& m) { return absl::InvalidArgumentError("train: " + m); };
+  const int n = static_cast<int>(class_ids.size());
+  if (n == 0) return bad("class_ids must not be empty");
+  if ((generator.label != LabelPlacement::kNone && generator.num_classes != n) ||
+      discriminator.num_classes != n) {
+    return bad(absl::StrCat("generator.num_classes and discriminator.num_classes must equal the ",
+                            n, " class_ids"));
+  }
+  if (generator.num_joints != discriminator.num_joints) {
+    return bad("generator and discriminator num_joints differ");
+  }
+  if (batch_size <= 0) return bad("batch_size must be positive");
+  if (epochs < 0) return bad("epochs must be >= 0");
+  if (optimizer != "rmsprop" && optimizer != "adam")
+    return bad("optimizer must be rmsprop or adam");
+  if (!(learning_rate > 0)) return bad("learning_rate must be positive");
+  if (clip_norm < 0) return bad("clip_norm must be >= 0");
+  if (pad_to < 0 || validate_every < 0 || checkpoint_every < 0) {
+    return bad("pad_to, validate_every and checkpoint_every must be >= 0");
+  }
+  return absl::OkStatus();
+}
+
+Json TrainConfig::ToJson() const {
+  Json j = Json::Object();
+  j.set("version", kTrainConfigVersion);
+  j.set("generator", generator.ToJson());
+  j.set("discriminator", discriminator.ToJson());
+  j.set("loss", loss.ToJson());
+  Json ids = Json::Array();
+  for (int c : class_ids) ids.push_back(c);
+  j.set("class_ids", std::move(ids));
+  j.set("batch_size", batch_size);
+  j.set("epochs", epochs);
+  j.set("seed", static_cast<int64_t>(seed));
+  j.set("optimizer", optimizer);
+  j.set("learning_rate", static_cast<double>(learning_rate));
+  j.set("clip_norm", clip_norm);
+  j.set("pad_to", pad_to);
+  j.set("validate_every", validate_every);
+  j.set("checkpoint_every", checkpoint_every);
+  return j;
+}
+
+absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
+  TrainConfig c;
+  JsonFields f(j, "train");
+  int version = kTrainConfigVersion;
+  f.Int("version", &version);
+  if (const Json* g = f.Object("generator")) {
+    auto v = GeneratorConfig::FromJson(*g);
+    if (!v.ok()) return v.status();
+    c.generator = *v;
+  }
+  if (const Json* d = f.Object("discriminator")) {
+    auto v = DiscriminatorConfig::FromJson(*d);
+    if (!v.ok()) return v.status();
+    c.discriminator = *v;
+  }
+  if (const Json* l = f.Object("loss")) {
+    auto v = LossConfig::FromJson(*l);
+    if (!v.ok()) return v.status();
+    c.loss = *v;
+  }
+  f.Ints("class_ids", &c.class_ids);
+  f.Int("batch_size", &c.batch_size);
+  f.Int("epochs", &c.epochs);
+  f.Uint64("seed", &c.seed);
+  f.String("optimizer", &c.optimizer);
+  f.Number("learning_rate", &c.learning_rate);
+  f.Number("clip_norm", &c.clip_norm);
+  f.Int("pad_to", &c.pad_to);
+  f.Int("validate_every", &c.validate_every);
+  f.Int("checkpoint_every", &c.checkpoint_every);
+  if (auto s = f.Finish(); !s.ok()) return s;
+  if (version > kTrainConfigVersion) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("train config version ", version, " is newer than ", kTrainConfigVersion));
+  }
+  if (auto s = c.Validate(); !s.ok()) return s;
+  return c;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+struct PreparedBatch {
+  Batch batch;
+  Mat mask;                  // (T, B)
+  Mat labels;                // (B, N) one-hot
+  std::vector<int> classes;  // (B) label indices
+};
+
+absl::StatusOr<PreparedBatch> Prepare(const TrainConfig& c, const std::vector<MotionSequence>& seqs,
+                                      const std::vector<int>& idx) {
+  PreparedBatch p;
+  p.batch = MakeBatch(seqs, idx, c.pad_to);
+  p.mask = p.batch.mask;
+  const int n = static_cast<int>(c.class_ids.size());
+  p.labels = Mat::Zero(p.batch.batch_size, n);
+  for (int b = 0; b < p.batch.batch_size; ++b) {
+    const int k = c.LabelIndex(p.batch.class_ids[b]);
+    if (k < 0) {
+      return absl::InvalidArgumentError(absl::StrCat("sequence ", seqs[idx[b]].id, " has class ",
+                                                     p.batch.class_ids[b],
+                                                     " which is not in class_ids"));
+    }
+    p.labels(b, k) = 1;
+    p.classes.push_back(k);
+  }
+  return p;
+}
+
+std::vector<std::vector<int>> EvalBatches(const std::vector<MotionSequence>& seqs,
+                                          const std::vector<int>& indices, int batch_size) {
+  return BucketByLength(seqs, indices, batch_size, /*seed=*/0);
+}
+
+std::string OptPrefix(const char* which) { return absl::StrCat(which, "."); }
+
+// Moves an optimiser's exported state into ckpt with its metadata keys prefixed.
+void ExportOptimizer(const nn::Optimizer& opt, const char* which, nn::Checkpoint* ckpt) {
+  nn::Checkpoint tmp;
+  opt.ExportState(&tmp);
+  for (auto& [k, v] : tmp.metadata) ckpt->metadata[OptPrefix(which) + k] = v;
+  for (auto& [name, m] : tmp.tensors) ckpt->Add(name, std::move(m));
+}
+
+absl::Status ImportOptimizer(const nn::Checkpoint& ckpt, const char* which,
+                             const nn::ParamRegistry& reg, nn::Optimizer* opt) {
+  nn::Checkpoint tmp;
+  const std::string prefix = OptPrefix(which);
+  for (const auto& [k, v] : ckpt.metadata) {
+    if (k.rfind(prefix, 0) == 0) tmp.metadata[k.substr(prefix.size())] = v;
+  }
+  // Only this registry's slots: "optimizer/<param>/<slot>" of its parameters.
+  for (const auto& [name, m] : ckpt.tensors) {
+    for (const auto& e : reg.entries()) {
+      if (name.rfind("optimizer/" + e.name + "/", 0) == 0) {
+        tmp.Add(name, m);
+        break;
+      }
+    }
+  }
+  return opt->ImportState(tmp, reg);
+}
+
+std::unique_ptr<nn::Optimizer> MakeOptimizer(const TrainConfig& c) {
+  if (c.optimizer == "adam") {
+    nn::AdamOptions o;
+    o.learning_rate = c.learning_rate;
+    return std::make_unique<nn::Adam>(o);
+  }
+  nn::RmsPropOptions o;
+  o.learning_rate = c.learning_rate;
+  return std::make_unique<nn::RmsProp>(o);
+}
+
+template <typename P>
+absl::Status Register(nn::ParamRegistry* reg, std::vector<nn::NamedTensor<float>> values,
+                      std::vector<nn::NamedTensor<float>> grads) {
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (auto s = reg->Add(values[i].name, values[i].tensor, grads[i].tensor); !s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
+                                                      const GeneratorParams<float>& g,
+                                                      const std::vector<MotionSequence>& seqs,
+                                                      const std::vector<int>& indices) {
+  std::vector<Frames> out(indices.size());
+  std::map<int, size_t> where;
+  for (size_t i = 0; i < indices.size(); ++i) where[indices[i]] = i;
+  for (const auto& idx : EvalBatches(seqs, indices, c.batch_size)) {
+    auto p = Prepare(c, seqs, idx);
+    if (!p.ok()) return p.status();
+    Mat y;
+    GeneratorCache<float> cache;
+    if (auto s = GeneratorForward(c.generator, g, p->batch.leader, p->labels, p->batch.lengths, &y,
+                                  &cache);
+        !s.ok()) {
+      return s;
+    }
+    const int B = p->batch.batch_size;
+    for (int b = 0; b < B; ++b) {
+      Frames f(p->batch.lengths[b], y.cols());
+      for (int t = 0; t < p->batch.lengths[b]; ++t) f.row(t) = y.row(t * B + b);
+      out[where[idx[b]]] = std::move(f);
+    }
+  }
+  return out;
+}
+
+absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& c, const GeneratorParams<float>& g,
+                                       const std::vector<MotionSequence>& seqs,
+                                       const std::vector<int>& indices) {
+  auto gen = GenerateFollowers(c, g, seqs, indices);
+  if (!gen.ok()) return gen.status();
+  const int n = static_cast<int>(c.class_ids.size());
+  Evaluation e;
+  e.afd.assign(n, 0.0);
+  e.count.assign(n, 0);
+  double total = 0;
+  for (size_t i = 0; i < indices.size(); ++i) {
+    const MotionSequence& s = seqs[indices[i]];
+    const Frames& truth = s.follower_frames();
+    const Frames& pred = (*gen)[i];
+    double sum = 0;
+    for (int t = 0; t < pred.rows(); ++t) {
+      sum += (pred.row(t) - truth.row(t)).cast<double>().squaredNorm();
+    }
+    const double afd = pred.rows() > 0 ? sum / pred.rows() : 0.0;
+    const int k = c.LabelIndex(s.class_id);
+    e.afd[k] += afd;
+    e.count[k] += 1;
+    total += afd;
+  }
+  for (int k = 0; k < n; ++k) {
+    e.afd[k] = e.count[k] > 0 ? e.afd[k] / e.count[k] : std::numeric_limits<double>::quiet_NaN();
+  }
+  e.mean_afd = indices.empty() ? 0.0 : total / indices.size();
+  return e;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+Trainer::Trainer(const TrainConfig& config) : config_(config) {}
+
+absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainConfig& config) {
+  if (auto s = config.Validate(); !s.ok()) return s;
+  std::unique_ptr<Trainer> t(new Trainer(config));
+  if (auto s = t->Setup(); !s.ok()) return s;
+  return t;
+}
+
+absl::Status Trainer::Setup() {
+  nn::Rng rng(config_.seed);
+  g_ = GeneratorParams<float>::Init(config_.generator, &rng);
+  g_grad_ = GeneratorParams<float>::Zeros(config_.generator);
+  d_ = DiscriminatorParams<float>::Init(config_.discriminator, &rng);
+  d_grad_ = DiscriminatorParams<float>::Zeros(config_.discriminator);
+  if (auto s = Register<GeneratorParams<float>>(&g_reg_, g_.Tensors(config_.generator),
+                                                g_grad_.Tensors(config_.generator));
+      !s.ok()) {
+    return s;
+  }
+  if (auto s = Register<DiscriminatorParams<float>>(&d_reg_, d_.Tensors(), d_grad_.Tensors());
+      !s.ok()) {
+    return s;
+  }
+  g_opt_ = MakeOptimizer(config_);
+  d_opt_ = MakeOptimizer(config_);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>& seqs,
+                                               const std::vector<int>& indices) {
+  const auto start = std::chrono::steady_clock::now();
+  EpochStats st;
+  if (indices.empty()) return absl::InvalidArgumentError("TrainEpoch: no training sequences");
+  const auto& bones = seqs[indices[0]].skeleton->bones();
+  const bool use_d = config_.loss.use_discriminator;
+  const auto batches =
+      BucketByLength(seqs, indices, config_.batch_size, config_.seed + 1000003ULL * epoch_);
+  for (const auto& idx : batches) {
+    auto p = Prepare(config_, seqs, idx);
+    if (!p.ok()) return p.status();
+    const Batch& b = p->batch;
+    Mat fake;
+    GeneratorCache<float> gcache;
+    if (auto s =
+            GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths, &fake, &gcache);
+        !s.ok()) {
+      return s;
+    }
+    // Discriminator step.
+    if (use_d) {
+      d_reg_.ZeroGrad();
+      auto dl = DiscriminatorLoss<float>(config_.discriminator, d_, b.follower, fake, b.lengths,
+                                         p->classes, &d_grad_);
+      if (!dl.ok()) return dl.status();
+      if (config_.clip_norm > 0) d_reg_.ClipGradNorm(config_.clip_norm);
+      if (auto s = d_opt_->Step(d_reg_); !s.ok()) return s;
+      st.d_loss += dl->total;
+    }
+    // Generator step.
+    g_reg_.ZeroGrad();
+    Mat d_fake;
+    LossTerms terms =
+        ReconstructionLoss<float>(config_.loss, fake, b.follower, p->mask, bones, &d_fake);
+    if (use_d) {
+      Mat d_adv;
+      auto adv =
+          GeneratorAdversarialLoss<float>(config_.discriminator, d_, fake, b.lengths, p->classes,
+                                          static_cast<float>(config_.loss.lambda_adv), &d_adv);
+      if (!adv.ok()) return adv.status();
+      terms.adv = *adv;
+      terms.total += config_.loss.lambda_adv * *adv;
+      d_fake += d_adv;
+    }
+    GeneratorBackward(config_.generator, g_, gcache, d_fake, &g_grad_);
+    if (config_.clip_norm > 0) g_reg_.ClipGradNorm(config_.clip_norm);
+    if (auto s = g_opt_->Step(g_reg_); !s.ok()) return s;
+    st.g_loss += terms.total;
+    st.g_terms.adv += terms.adv;
+    st.g_terms.bone += terms.bone;
+    st.g_terms.continuity += terms.continuity;
+    st.g_terms.l1 += terms.l1;
+    st.sequences += b.batch_size;
+  }
+  const double nb = static_cast<double>(batches.size());
+  st.d_loss /= nb;
+  st.g_loss /= nb;
+  st.g_terms.adv /= nb;
+  st.g_terms.bone /= nb;
+  st.g_terms.continuity /= nb;
+  st.g_terms.l1 /= nb;
+  st.g_terms.total = st.g_loss;
+  ++epoch_;
+  st.epoch = epoch_;
+  st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return st;
+}
+
+nn::Checkpoint Trainer::ToCheckpoint() const {
+  nn::Checkpoint ckpt = g_reg_.ToCheckpoint();
+  nn::Checkpoint d = d_reg_.ToCheckpoint();
+  for (auto& [name, m] : d.tensors) ckpt.Add(name, m);
+  ExportOptimizer(*g_opt_, "g", &ckpt);
+  ExportOptimizer(*d_opt_, "d", &ckpt);
+  ckpt.metadata["config"] = config_.ToJson().Dump();
+  ckpt.metadata["epoch"] = absl::StrCat(epoch_);
+  return ckpt;
+}
+
+absl::Status Trainer::Restore(const nn::Checkpoint& ckpt) {
+  auto cfg = ConfigFromCheckpoint(ckpt);
+  if (!cfg.ok()) return cfg.status();
+  if (cfg->generator.ToJson().Dump() != config_.generator.ToJson().Dump() ||
+      cfg->discriminator.ToJson().Dump() != config_.discriminator.ToJson().Dump()) {
+    return absl::InvalidArgumentError("Restore: the checkpoint's architecture differs");
+  }
+  auto it = ckpt.metadata.find("epoch");
+  int epoch = 0;
+  if (it == ckpt.metadata.end() || !absl::SimpleAtoi(it->second, &epoch) || epoch < 0) {
+    return absl::InvalidArgumentError("Restore: checkpoint has no valid epoch");
+  }
+  if (auto s = g_reg_.LoadFrom(ckpt); !s.ok()) return s;
+  if (auto s = d_reg_.LoadFrom(ckpt); !s.ok()) return s;
+  if (auto s = ImportOptimizer(ckpt, "g", g_reg_, g_opt_.get()); !s.ok()) return s;
+  if (auto s = ImportOptimizer(ckpt, "d", d_reg_, d_opt_.get()); !s.ok()) return s;
+  epoch_ = epoch;
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt) {
+  auto it = ckpt.metadata.find("config");
+  if (it == ckpt.metadata.end()) {
+    return absl::InvalidArgumentError("checkpoint has no \"config\" metadata");
+  }
+  auto j = Json::Parse(it->second);
+  if (!j.ok()) return j.status();
+  return TrainConfig::FromJson(*j);
+}
+
+absl::Status LoadGenerator(const nn::Checkpoint& ckpt, TrainConfig* config,
+                           GeneratorParams<float>* g) {
+  auto cfg = ConfigFromCheckpoint(ckpt);
+  if (!cfg.ok()) return cfg.status();
+  GeneratorParams<float> params = GeneratorParams<float>::Zeros(cfg->generator);
+  GeneratorParams<float> grads = GeneratorParams<float>::Zeros(cfg->generator);
+  nn::ParamRegistry reg;
+  if (auto s = Register<GeneratorParams<float>>(&reg, params.Tensors(cfg->generator),
+                                                grads.Tensors(cfg->generator));
+      !s.ok()) {
+    return s;
+  }
+  if (auto s = reg.LoadFrom(ckpt); !s.ok()) return s;
+  *config = *cfg;
+  *g = std::move(params);
+  return absl::OkStatus();
+}
+
+}  // namespace mixmatch::gan

@@ -1,0 +1,134 @@
+// Training of the conditional hierarchical GAN: alternating discriminator and generator
+// updates over length-bucketed batches, AFD evaluation, and checkpoints that resume exactly.
+//
+// Dimensions: T = frames, B = batch, J = joints, N = classes.
+//
+// One training step on a batch (real leader A, real follower B, one-hot label of A's class):
+//   fake = G(A, label)
+//   D step (unless loss.use_discriminator is off): L_D = CE(D(B), onehot) + CE(D(fake), fake
+//          targets); one optimiser update of D
+//   G step: L_G = lambda_adv CE(D'(fake), onehot) + lambda_b bone + lambda_c cont + lambda_1 L1
+//          with D' the updated discriminator; one optimiser update of G
+// Batches of an epoch: BucketByLength with seed (seed + epoch), so a run that resumes at an
+// epoch boundary replays the same batches; the engine is single-threaded and deterministic,
+// hence a resumed run is bit-identical to an uninterrupted one.
+//
+// Thread safety: none; a Trainer belongs to one thread.
+#ifndef MIXMATCH_MODEL_GAN_TRAINER_H_
+#define MIXMATCH_MODEL_GAN_TRAINER_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "model/data/motion.h"
+#include "model/gan/discriminator.h"
+#include "model/gan/generator.h"
+#include "model/gan/losses.h"
+#include "model/nn/checkpoint.h"
+#include "model/nn/params.h"
+#include "model/util/json.h"
+
+namespace mixmatch::gan {
+
+inline constexpr int kTrainConfigVersion = 1;
+
+struct TrainConfig {
+  GeneratorConfig generator;          // default GeneratorConfig::Offline() (reference SBU sizes)
+  DiscriminatorConfig discriminator;  // default reference sizes
+  LossConfig loss;                    // default eq. 5 weights
+  // Data-set class ids in label order (label index k = class_ids[k]). Default: the paper's six
+  // SBU classes 3..8. Its size must equal generator.num_classes and discriminator.num_classes.
+  std::vector<int> class_ids = {3, 4, 5, 6, 7, 8};
+  int batch_size = 16;                // default 16 (the reference)
+  int epochs = 1600;                  // default 1600 (the paper trains 1600-2000)
+  uint64_t seed = 1;                  // default 1: parameter init and batch order
+  std::string optimizer = "rmsprop";  // default "rmsprop" (the reference); or "adam"
+  float learning_rate = 1e-3f;        // default 1e-3 (the reference code; the paper says 1e-2)
+  double clip_norm = 0;               // default 0 = no gradient clipping
+  int pad_to = 0;                     // default 0: pad each batch to its longest sequence
+  int validate_every = 10;            // default 10 epochs between validation AFDs (0 = never)
+  int checkpoint_every = 100;  // default 100 epochs between checkpoints (0 = only at the end)
+
+  // The label index of a data-set class id, or -1.
+  int LabelIndex(int class_id) const;
+  absl::Status Validate() const;
+  Json ToJson() const;
+  // Missing fields keep their defaults; unknown fields are an error.
+  static absl::StatusOr<TrainConfig> FromJson(const Json& j);
+};
+
+struct EpochStats {
+  int epoch = 0;  // 1-based number of the epoch just finished
+  int sequences = 0;
+  double d_loss = 0;  // mean per batch
+  double g_loss = 0;  // mean per batch (weighted total)
+  LossTerms g_terms;  // mean per batch (unweighted terms)
+  double seconds = 0;
+};
+
+struct Evaluation {
+  // AFD per label index (NOTES.md: squared distance of the whole pose vector, summed over valid
+  // frames, divided by frames, averaged over the sequences of the class); NaN without sequences.
+  std::vector<double> afd;
+  std::vector<int> count;  // sequences per label index
+  double mean_afd = 0;     // mean over the sequences
+};
+
+// Generates followers for sequences with one-hot labels of their classes (batched by length).
+// REQUIRES: the sequences' classes are in config.class_ids.
+absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& config,
+                                                      const GeneratorParams<float>& g,
+                                                      const std::vector<MotionSequence>& seqs,
+                                                      const std::vector<int>& indices);
+
+// AFD of the generator on seqs[indices] against their true followers.
+absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& config, const GeneratorParams<float>& g,
+                                       const std::vector<MotionSequence>& seqs,
+                                       const std::vector<int>& indices);
+
+class Trainer {
+ public:
+  // InvalidArgument for an invalid config.
+  static absl::StatusOr<std::unique_ptr<Trainer>> Create(const TrainConfig& config);
+
+  // Trains one epoch on seqs[indices] (normalised sequences of the config's classes; the bone
+  // loss uses the first sequence's skeleton).
+  absl::StatusOr<EpochStats> TrainEpoch(const std::vector<MotionSequence>& seqs,
+                                        const std::vector<int>& indices);
+
+  const TrainConfig& config() const { return config_; }
+  int epoch() const { return epoch_; }  // epochs finished
+  const GeneratorParams<float>& generator() const { return g_; }
+  const DiscriminatorParams<float>& discriminator() const { return d_; }
+
+  // Everything needed to resume: parameters of G and D, both optimisers' state, the epoch
+  // and the config (metadata "config", JSON), format version kTrainConfigVersion.
+  nn::Checkpoint ToCheckpoint() const;
+  // Restores a checkpoint written by ToCheckpoint with the same architecture.
+  absl::Status Restore(const nn::Checkpoint& ckpt);
+
+ private:
+  explicit Trainer(const TrainConfig& config);
+  absl::Status Setup();
+
+  TrainConfig config_;
+  int epoch_ = 0;
+  GeneratorParams<float> g_, g_grad_;
+  DiscriminatorParams<float> d_, d_grad_;
+  nn::ParamRegistry g_reg_, d_reg_;
+  std::unique_ptr<nn::Optimizer> g_opt_, d_opt_;
+};
+
+// The config stored in a checkpoint's metadata.
+absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt);
+// The generator of a checkpoint (training checkpoint or shipped model).
+absl::Status LoadGenerator(const nn::Checkpoint& ckpt, TrainConfig* config,
+                           GeneratorParams<float>* g);
+
+}  // namespace mixmatch::gan
+
+#endif  // MIXMATCH_MODEL_GAN_TRAINER_H_

@@ -1,0 +1,148 @@
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include "model/gan/trainer.h"
+
+#include <cmath>
+#include <numeric>
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "model/data/normalize.h"
+#include "model/data/synthetic.h"
+
+namespace mixmatch::gan {
+namespace {
+
+std::vector<MotionSequence> SyntheticData(int per_class) {
+  SyntheticOptions o;
+  o.sequences_per_class = per_class;
+  o.seed = 3;
+  std::vector<MotionSequence> seqs;
+  for (const MotionSequence& s : GenerateSyntheticInteractions(o)) {
+    auto spec = SpecForSkeleton(*s.skeleton);
+    EXPECT_TRUE(spec.ok());
+    seqs.push_back(Normalize(s, *spec).motion);
+  }
+  return seqs;
+}
+
+// A model small enough to train a few epochs in well under a second.
+TrainConfig TinyTrainConfig() {
+  TrainConfig c;
+  c.class_ids = {1, 2};
+  c.generator.num_classes = 2;
+  c.generator.stream_hidden = 4;
+  c.generator.stream_dense_extra = 4;
+  c.generator.attention_units = 8;
+  c.discriminator.num_classes = 2;
+  c.discriminator.hidden = 6;
+  c.discriminator.max_frames = 24;
+  c.batch_size = 8;
+  c.learning_rate = 3e-3f;
+  c.seed = 5;
+  return c;
+}
+
+std::vector<int> All(const std::vector<MotionSequence>& seqs) {
+  std::vector<int> idx(seqs.size());
+  std::iota(idx.begin(), idx.end(), 0);
+  return idx;
+}
+
+TEST(TrainerTest, ConfigJsonRoundTripAndValidation) {
+  TrainConfig c = TinyTrainConfig();
+  c.optimizer = "adam";
+  c.loss.use_bone = false;
+  auto back = TrainConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->ToJson().Dump(), c.ToJson().Dump());
+  EXPECT_TRUE(TrainConfig().Validate().ok());
+  TrainConfig bad = c;
+  bad.class_ids = {1, 2, 3};
+  EXPECT_FALSE(bad.Validate().ok());
+  auto partial = TrainConfig::FromJson(*Json::Parse(R"({"epochs": 7})"));
+  ASSERT_TRUE(partial.ok());
+  EXPECT_EQ(partial->epochs, 7);
+  EXPECT_EQ(partial->batch_size, 16);
+  EXPECT_FALSE(TrainConfig::FromJson(*Json::Parse(R"({"epoch": 7})")).ok());
+}
+
+TEST(TrainerTest, SeededTinyRunLowersTheLoss) {
+  const auto seqs = SyntheticData(6);
+  const TrainConfig c = TinyTrainConfig();
+  auto trainer = Trainer::Create(c);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  const auto idx = All(seqs);
+  auto before = EvaluateAfd(c, (*trainer)->generator(), seqs, idx);
+  ASSERT_TRUE(before.ok()) << before.status();
+  EpochStats first, last;
+  for (int e = 0; e < 12; ++e) {
+    auto st = (*trainer)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(st.ok()) << st.status();
+    if (e == 0) first = *st;
+    last = *st;
+    EXPECT_TRUE(std::isfinite(st->g_loss) && std::isfinite(st->d_loss));
+  }
+  EXPECT_EQ(last.epoch, 12);
+  EXPECT_EQ(last.sequences, static_cast<int>(seqs.size()));
+  auto after = EvaluateAfd(c, (*trainer)->generator(), seqs, idx);
+  ASSERT_TRUE(after.ok());
+  // The reconstruction terms dominate early training; 12 epochs at lr 3e-3 cut them clearly
+  // (observed: L1 475 -> 58, AFD 24.5 -> 0.52), so a factor 0.5 leaves a wide margin for
+  // platform differences in rounding.
+  EXPECT_LT(last.g_terms.l1, 0.5 * first.g_terms.l1);
+  EXPECT_LT(after->mean_afd, 0.5 * before->mean_afd);
+  EXPECT_GT(last.d_loss, 0);
+}
+
+TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
+  const auto seqs = SyntheticData(4);
+  TrainConfig c = TinyTrainConfig();
+  c.loss.use_discriminator = false;
+  c.generator.stream_dense = false;
+  c.generator.label = LabelPlacement::kWholeBody;
+  c.optimizer = "adam";
+  auto trainer = Trainer::Create(c);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  auto st = (*trainer)->TrainEpoch(seqs, All(seqs));
+  ASSERT_TRUE(st.ok()) << st.status();
+  EXPECT_EQ(st->d_loss, 0);
+  EXPECT_EQ(st->g_terms.adv, 0);
+}
+
+TEST(TrainerTest, ResumeIsBitIdentical) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  const TrainConfig c = TinyTrainConfig();
+  auto a = Trainer::Create(c);
+  ASSERT_TRUE(a.ok());
+  for (int e = 0; e < 2; ++e) ASSERT_TRUE((*a)->TrainEpoch(seqs, idx).ok());
+  // Through the file format (F32), as the tool does.
+  auto bytes = nn::EncodeSafetensors((*a)->ToCheckpoint(), nn::DType::kF32);
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  auto ckpt = nn::DecodeSafetensors(*bytes);
+  ASSERT_TRUE(ckpt.ok()) << ckpt.status();
+  auto b = Trainer::Create(c);
+  ASSERT_TRUE(b.ok());
+  ASSERT_TRUE((*b)->Restore(*ckpt).ok()) << (*b)->Restore(*ckpt);
+  EXPECT_EQ((*b)->epoch(), 2);
+  auto sa = (*a)->TrainEpoch(seqs, idx);
+  auto sb = (*b)->TrainEpoch(seqs, idx);
+  ASSERT_TRUE(sa.ok() && sb.ok());
+  EXPECT_EQ(sa->g_loss, sb->g_loss);
+  EXPECT_EQ(sa->d_loss, sb->d_loss);
+  const nn::Checkpoint ca = (*a)->ToCheckpoint(), cb = (*b)->ToCheckpoint();
+  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
+  for (size_t i = 0; i < ca.tensors.size(); ++i) {
+    EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
+    EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
+  }
+  // The generator alone loads from the same checkpoint.
+  TrainConfig loaded;
+  GeneratorParams<float> g;
+  ASSERT_TRUE(LoadGenerator(ca, &loaded, &g).ok());
+  EXPECT_TRUE(g.out.w == (*a)->generator().out.w);
+}
+
+}  // namespace
+}  // namespace mixmatch::gan
