@@ -4,6 +4,8 @@
 #include <vector>
 
 #include "tools/train/data_command.h"
+#include "tools/train/generate_command.h"
+#include "tools/train/train_command.h"
 
 namespace {
 
@@ -11,6 +13,8 @@ constexpr char kUsage[] =
     "usage: mixmatch-train COMMAND ...\n"
     "commands:\n"
     "  data stats|export   inspect and export the SBU data set (mixmatch-train data --help)\n"
+    "  train               train the GAN on one SBU fold (mixmatch-train train --help)\n"
+    "  generate            a follower's reaction from a checkpoint (generate --help)\n"
     "exit codes: 0 ok, 1 failure, 2 usage error\n";
 
 }  // namespace
@@ -24,6 +28,8 @@ int main(int argc, char** argv) {
   const std::string cmd = args[0];
   args.erase(args.begin());
   if (cmd == "data") return mixmatch::tools::RunDataCommand(args, std::cout, std::cerr);
+  if (cmd == "train") return mixmatch::tools::RunTrainCommand(args, std::cout, std::cerr);
+  if (cmd == "generate") return mixmatch::tools::RunGenerateCommand(args, std::cout, std::cerr);
   if (cmd == "--help" || cmd == "help") {
     std::cout << kUsage;
     return 0;

@@ -1,0 +1,238 @@
+#include "tools/train/train_command.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "model/data/normalize.h"
+#include "model/data/sbu_reader.h"
+#include "model/data/splits.h"
+#include "model/data/synthetic.h"
+#include "model/gan/trainer.h"
+#include "model/util/file.h"
+#include "tools/train/args.h"
+
+namespace mixmatch::tools {
+namespace {
+
+constexpr char kUsage[] =
+    "usage: mixmatch-train train --sbu DIR --fold K --out DIR [--config FILE] [--epochs N]\n"
+    "                            [--resume CHECKPOINT] [--synthetic] [--quiet]\n";
+
+struct Data {
+  std::vector<MotionSequence> seqs;
+  Split split;
+  std::vector<std::string> class_names;  // per label index
+  std::string units;
+};
+
+absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, int fold) {
+  Data d;
+  std::vector<MotionSequence> raw;
+  if (args.Has("synthetic")) {
+    SyntheticOptions o;
+    o.sequences_per_class = 12;
+    raw = GenerateSyntheticInteractions(o);
+    d.units = "metres";
+    for (int id : config.class_ids) {
+      d.class_names.push_back(id >= 1 && id <= 2 ? SyntheticClassNames()[id - 1]
+                                                 : absl::StrCat(id));
+    }
+  } else {
+    SbuOptions o;
+    o.units = Units::kSbuRaw;  // the paper's AFD units
+    o.classes = config.class_ids;
+    auto ds = ReadSbuDataset(args.Get("sbu"), o);
+    if (!ds.ok()) return ds.status();
+    raw = std::move(ds->sequences);
+    d.units = "sbu_raw";
+    for (int id : config.class_ids) {
+      d.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
+    }
+  }
+  if (raw.empty()) return absl::NotFoundError("no sequences");
+  auto spec = SpecForSkeleton(*raw[0].skeleton);
+  if (!spec.ok()) return spec.status();
+  for (const MotionSequence& s : raw) d.seqs.push_back(Normalize(s, *spec).motion);
+  if (args.Has("synthetic")) {
+    // Synthetic data has one subject pair: a fixed 70/15/15 interleaved split.
+    d.split.name = "synthetic";
+    for (int i = 0; i < static_cast<int>(d.seqs.size()); ++i) {
+      (i % 7 == 5 ? d.split.validation : i % 7 == 6 ? d.split.test : d.split.train).push_back(i);
+    }
+  } else {
+    auto split = LeaveOneSubjectOut(d.seqs, fold);
+    if (!split.ok()) return split.status();
+    d.split = *split;
+  }
+  return d;
+}
+
+Json AfdJson(const gan::Evaluation& e, const std::vector<std::string>& names) {
+  Json j = Json::Object();
+  for (size_t k = 0; k < e.afd.size(); ++k) {
+    j.set(names[k], std::isnan(e.afd[k]) ? Json() : Json(e.afd[k]));
+  }
+  j.set("mean", e.mean_afd);
+  return j;
+}
+
+std::string AfdLine(const gan::Evaluation& e, const std::vector<std::string>& names) {
+  std::string s;
+  for (size_t k = 0; k < e.afd.size(); ++k) {
+    absl::StrAppendFormat(&s, "%s %.3f  ", names[k], e.afd[k]);
+  }
+  absl::StrAppendFormat(&s, "mean %.3f", e.mean_afd);
+  return s;
+}
+
+std::string Duration(double s) {
+  const int64_t t = static_cast<int64_t>(s + 0.5);
+  if (t >= 3600) return absl::StrFormat("%dh%02dm", t / 3600, (t / 60) % 60);
+  return absl::StrFormat("%dm%02ds", t / 60, t % 60);
+}
+
+absl::Status Save(const gan::Trainer& t, const std::string& path, const std::string& units) {
+  nn::Checkpoint ckpt = t.ToCheckpoint();
+  ckpt.metadata["units"] = units;
+  return nn::WriteCheckpoint(path, ckpt, nn::DType::kF32);
+}
+
+int Fail(std::ostream& err, const absl::Status& s) {
+  err << "error: " << s.message() << "\n";
+  return 1;
+}
+
+}  // namespace
+
+int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
+  auto args = Args::Parse(argv, {"sbu", "fold", "out", "config", "epochs", "resume"},
+                          {"synthetic", "quiet", "help"});
+  if (!args.ok()) {
+    err << "error: " << args.status().message() << "\n" << kUsage;
+    return 2;
+  }
+  if (args->Has("help")) {
+    out << kUsage;
+    return 0;
+  }
+  const bool synthetic = args->Has("synthetic");
+  if (args->Get("out").empty() || (!synthetic && args->Get("sbu").empty())) {
+    err << kUsage;
+    return 2;
+  }
+  auto fold = args->GetInt("fold", synthetic ? 1 : 0);
+  if (!fold.ok() || (!synthetic && (*fold < 1 || *fold > kSbuSubjects))) {
+    err << "error: --fold must be 1.." << kSbuSubjects << "\n" << kUsage;
+    return 2;
+  }
+  // The config: from the checkpoint when resuming, else the file (or the defaults).
+  gan::TrainConfig config;
+  nn::Checkpoint resume;
+  if (args->Has("resume")) {
+    auto ckpt = nn::ReadCheckpoint(args->Get("resume"));
+    if (!ckpt.ok()) return Fail(err, ckpt.status());
+    auto c = gan::ConfigFromCheckpoint(*ckpt);
+    if (!c.ok()) return Fail(err, c.status());
+    config = *c;
+    resume = *std::move(ckpt);
+  } else if (args->Has("config")) {
+    auto text = ReadFileToString(args->Get("config"));
+    if (!text.ok()) return Fail(err, text.status());
+    auto j = Json::Parse(*text);
+    if (!j.ok()) return Fail(err, j.status());
+    auto c = gan::TrainConfig::FromJson(*j);
+    if (!c.ok()) return Fail(err, c.status());
+    config = *c;
+  } else if (synthetic) {
+    config.class_ids = {1, 2};
+    config.generator.num_classes = 2;
+    config.discriminator.num_classes = 2;
+    config.discriminator.max_frames = 24;
+  }
+  auto epochs = args->GetInt("epochs", config.epochs);
+  if (!epochs.ok() || *epochs < 0) {
+    err << "error: --epochs must be a non-negative integer\n";
+    return 2;
+  }
+  config.epochs = *epochs;
+  if (auto s = config.Validate(); !s.ok()) return Fail(err, s);
+  out << "config: " << config.ToJson().Dump(2) << "\n";
+
+  auto data = LoadData(*args, config, *fold);
+  if (!data.ok()) return Fail(err, data.status());
+  out << absl::StrFormat("data: %s, %d train / %d validation / %d test sequences (%s)\n",
+                         data->split.name, data->split.train.size(), data->split.validation.size(),
+                         data->split.test.size(), data->units);
+  auto trainer = gan::Trainer::Create(config);
+  if (!trainer.ok()) return Fail(err, trainer.status());
+  gan::Trainer& t = **trainer;
+  if (args->Has("resume")) {
+    if (auto s = t.Restore(resume); !s.ok()) return Fail(err, s);
+    out << "resumed at epoch " << t.epoch() << "\n";
+  }
+  const std::string dir = args->Get("out");
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Fail(err, absl::InternalError("cannot create " + dir + ": " + ec.message()));
+  std::ofstream log(dir + "/log.jsonl", std::ios::app);
+  if (!log) return Fail(err, absl::InternalError("cannot open " + dir + "/log.jsonl"));
+
+  const bool quiet = args->Has("quiet");
+  double elapsed = 0;
+  int trained = 0;
+  while (t.epoch() < config.epochs) {
+    auto st = t.TrainEpoch(data->seqs, data->split.train);
+    if (!st.ok()) return Fail(err, st.status());
+    elapsed += st->seconds;
+    ++trained;
+    const double sps = st->seconds > 0 ? st->sequences / st->seconds : 0;
+    const double eta = elapsed / trained * (config.epochs - t.epoch());
+    Json rec = Json::Object();
+    rec.set("epoch", st->epoch);
+    rec.set("d_loss", st->d_loss);
+    rec.set("g_loss", st->g_loss);
+    rec.set("adv", st->g_terms.adv);
+    rec.set("l1", st->g_terms.l1);
+    rec.set("bone", st->g_terms.bone);
+    rec.set("continuity", st->g_terms.continuity);
+    rec.set("sequences_per_second", sps);
+    rec.set("seconds", st->seconds);
+    std::string line = absl::StrFormat(
+        "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s  ETA %s",
+        st->epoch, config.epochs, st->d_loss, st->g_loss, st->g_terms.adv, st->g_terms.l1,
+        st->g_terms.bone, st->g_terms.continuity, sps, Duration(eta));
+    const bool validate = config.validate_every > 0 && !data->split.validation.empty() &&
+                          (st->epoch % config.validate_every == 0 || st->epoch == config.epochs);
+    if (validate) {
+      auto ev = gan::EvaluateAfd(config, t.generator(), data->seqs, data->split.validation);
+      if (!ev.ok()) return Fail(err, ev.status());
+      rec.set("validation_afd", AfdJson(*ev, data->class_names));
+      line += "\n  validation AFD: " + AfdLine(*ev, data->class_names);
+    }
+    log << rec.Dump() << "\n" << std::flush;
+    if (!quiet || validate || st->epoch == config.epochs) out << line << "\n" << std::flush;
+    if (config.checkpoint_every > 0 && st->epoch % config.checkpoint_every == 0) {
+      const std::string path = absl::StrFormat("%s/ckpt-%06d.safetensors", dir, st->epoch);
+      if (auto s = Save(t, path, data->units); !s.ok()) return Fail(err, s);
+    }
+  }
+  if (auto s = Save(t, dir + "/last.safetensors", data->units); !s.ok()) return Fail(err, s);
+  // The honest protocol: the final checkpoint, chosen without looking at the test fold.
+  auto test = gan::EvaluateAfd(config, t.generator(), data->seqs, data->split.test);
+  if (!test.ok()) return Fail(err, test.status());
+  Json rec = Json::Object();
+  rec.set("epoch", t.epoch());
+  rec.set("test_afd", AfdJson(*test, data->class_names));
+  log << rec.Dump() << "\n";
+  out << "test AFD (last checkpoint, " << data->split.name
+      << "): " << AfdLine(*test, data->class_names) << "\n"
+      << "wrote " << dir << "/last.safetensors\n";
+  return 0;
+}
+
+}  // namespace mixmatch::tools
