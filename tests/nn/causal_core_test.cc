@@ -2,6 +2,7 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include "model/nn/causal_core.h"
 
+#include <thread>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -122,6 +123,32 @@ TEST(CausalCoreStepperTest, BatchedStepsEqualSequenceForward) {
     ASSERT_TRUE(stepper->StepBatch(one, a, &scratch, &out1).ok());
     EXPECT_LT((out1.row(0) - out.row(0)).cwiseAbs().maxCoeff(), 1e-6f);  // GEMV vs GEMM
   }
+}
+
+TEST(CausalCoreStepperTest, ConstStepperIsSharedByThreads) {
+  CausalCoreConfig c = Tiny();
+  Rng rng(72);
+  const CausalCoreParams<float> p = CausalCoreParams<float>::Init(c, &rng);
+  absl::StatusOr<CausalCoreStepper> made = CausalCoreStepper::Create(p, c);
+  ASSERT_TRUE(made.ok());
+  const CausalCoreStepper& stepper = *made;
+  const int kThreads = 4, kFrames = 20;
+  std::vector<Mat> frames = {Mat::Constant(1, 2, 0.3f), Mat::Constant(1, 3, -0.2f)};
+  // Each thread owns its state and scratch; all must produce the same outputs as one thread.
+  auto run = [&](Mat* last) {
+    CausalCoreState st = stepper.InitialState();
+    CausalCoreState* one[1] = {&st};
+    CausalCoreScratch scratch;
+    for (int t = 0; t < kFrames; ++t)
+      EXPECT_TRUE(stepper.StepBatch(frames, one, &scratch, last).ok());
+  };
+  Mat expected;
+  run(&expected);
+  std::vector<Mat> got(kThreads);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kThreads; ++i) threads.emplace_back(run, &got[i]);
+  for (auto& t : threads) t.join();
+  for (const Mat& g : got) EXPECT_EQ(g, expected);  // deterministic: bit-identical
 }
 
 }  // namespace
