@@ -225,11 +225,8 @@ absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
   return out;
 }
 
-absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& c, const GeneratorParams<float>& g,
-                                       const std::vector<MotionSequence>& seqs,
-                                       const std::vector<int>& indices) {
-  auto gen = GenerateFollowers(c, g, seqs, indices);
-  if (!gen.ok()) return gen.status();
+Evaluation AfdOfFollowers(const TrainConfig& c, const std::vector<MotionSequence>& seqs,
+                          const std::vector<int>& indices, const std::vector<Frames>& followers) {
   const int n = static_cast<int>(c.class_ids.size());
   Evaluation e;
   e.afd.assign(n, 0.0);
@@ -238,15 +235,17 @@ absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& c, const GeneratorPara
   for (size_t i = 0; i < indices.size(); ++i) {
     const MotionSequence& s = seqs[indices[i]];
     const Frames& truth = s.follower_frames();
-    const Frames& pred = (*gen)[i];
+    const Frames& pred = followers[i];
     double sum = 0;
     for (int t = 0; t < pred.rows(); ++t) {
       sum += (pred.row(t) - truth.row(t)).cast<double>().squaredNorm();
     }
     const double afd = pred.rows() > 0 ? sum / pred.rows() : 0.0;
     const int k = c.LabelIndex(s.class_id);
-    e.afd[k] += afd;
-    e.count[k] += 1;
+    if (k >= 0) {
+      e.afd[k] += afd;
+      e.count[k] += 1;
+    }
     total += afd;
   }
   for (int k = 0; k < n; ++k) {
@@ -254,6 +253,14 @@ absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& c, const GeneratorPara
   }
   e.mean_afd = indices.empty() ? 0.0 : total / indices.size();
   return e;
+}
+
+absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& c, const GeneratorParams<float>& g,
+                                       const std::vector<MotionSequence>& seqs,
+                                       const std::vector<int>& indices) {
+  auto gen = GenerateFollowers(c, g, seqs, indices);
+  if (!gen.ok()) return gen.status();
+  return AfdOfFollowers(c, seqs, indices, *gen);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -85,6 +85,11 @@ absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& config,
                                                       const std::vector<MotionSequence>& seqs,
                                                       const std::vector<int>& indices);
 
+// AFD of followers[i] (frames of seqs[indices[i]]) against the true followers.
+// REQUIRES: followers.size() == indices.size(), each with the sequence's frames.
+Evaluation AfdOfFollowers(const TrainConfig& config, const std::vector<MotionSequence>& seqs,
+                          const std::vector<int>& indices, const std::vector<Frames>& followers);
+
 // AFD of the generator on seqs[indices] against their true followers.
 absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& config, const GeneratorParams<float>& g,
                                        const std::vector<MotionSequence>& seqs,

@@ -12,6 +12,7 @@
 #include "model/data/sbu_reader.h"
 #include "model/data/splits.h"
 #include "model/data/synthetic.h"
+#include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
@@ -228,9 +229,21 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   Json rec = Json::Object();
   rec.set("epoch", t.epoch());
   rec.set("test_afd", AfdJson(*test, data->class_names));
+  // The paper's nearest-neighbour baseline on the same test sequences.
+  const std::vector<int> nn_idx =
+      gan::NearestLeaders(data->seqs, data->split.train, data->split.test, /*same_class=*/false);
+  std::vector<Frames> nn_followers;
+  for (size_t i = 0; i < nn_idx.size(); ++i) {
+    nn_followers.push_back(gan::NeighbourFollower(data->seqs[nn_idx[i]],
+                                                  data->seqs[data->split.test[i]].num_frames()));
+  }
+  const gan::Evaluation nn_eval =
+      gan::AfdOfFollowers(config, data->seqs, data->split.test, nn_followers);
+  rec.set("nearest_neighbour_test_afd", AfdJson(nn_eval, data->class_names));
   log << rec.Dump() << "\n";
   out << "test AFD (last checkpoint, " << data->split.name
       << "): " << AfdLine(*test, data->class_names) << "\n"
+      << "test AFD (nearest-neighbour baseline): " << AfdLine(nn_eval, data->class_names) << "\n"
       << "wrote " << dir << "/last.safetensors\n";
   return 0;
 }
