@@ -110,6 +110,50 @@ TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
   EXPECT_EQ(st->g_terms.adv, 0);
 }
 
+TEST(TrainerTest, OnlineVariantTrainsAndStreams) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig c = TinyTrainConfig();
+  c.generator.causal = true;
+  c.generator.stream_hidden = 8;
+  c.generator.window = 4;
+  c.generator.lookahead = 1;
+  c.generator.init_decoder_from_encoder = false;
+  auto trainer = Trainer::Create(c);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  double first = 0, last = 0;
+  for (int e = 0; e < 6; ++e) {
+    auto st = (*trainer)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(st.ok()) << st.status();
+    (e == 0 ? first : last) = st->g_terms.l1;
+  }
+  EXPECT_LT(last, first);
+  // The trained model streams frame by frame to the same output as the batched generator.
+  auto stepper = GeneratorStepper::Create(c.generator, (*trainer)->generator());
+  ASSERT_TRUE(stepper.ok()) << stepper.status();
+  auto batched = GenerateFollowers(c, (*trainer)->generator(), seqs, {0});
+  ASSERT_TRUE(batched.ok());
+  Mat label = Mat::Zero(1, 2);
+  label(0, c.LabelIndex(seqs[0].class_id)) = 1;
+  GeneratorState state = stepper->InitialState(label);
+  GeneratorScratch scratch;
+  const Frames& leader = seqs[0].leader_frames();
+  std::vector<Mat> frames;
+  Mat f;
+  for (int t = 0; t < leader.rows(); ++t) {
+    auto ready = stepper->Push(absl::MakeConstSpan(leader.row(t).data(), leader.cols()), &state,
+                               &scratch, &f);
+    ASSERT_TRUE(ready.ok());
+    if (*ready) frames.push_back(f);
+  }
+  while (*stepper->Flush(&state, &scratch, &f)) frames.push_back(f);
+  ASSERT_EQ(static_cast<int>(frames.size()), leader.rows());
+  for (int t = 0; t < leader.rows(); ++t) {
+    // Float rounding of different GEMM shapes over O(1) poses, far below 1e-4.
+    EXPECT_LT((frames[t] - (*batched)[0].row(t)).cwiseAbs().maxCoeff(), 1e-4) << t;
+  }
+}
+
 TEST(TrainerTest, ResumeIsBitIdentical) {
   const auto seqs = SyntheticData(4);
   const auto idx = All(seqs);
