@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <limits>
 #include <map>
 #include <utility>
@@ -297,6 +298,7 @@ absl::Status Trainer::Setup() {
 absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>& seqs,
                                                const std::vector<int>& indices) {
   const auto start = std::chrono::steady_clock::now();
+  const std::clock_t cpu_start = std::clock();
   EpochStats st;
   if (indices.empty()) return absl::InvalidArgumentError("TrainEpoch: no training sequences");
   const auto& bones = seqs[indices[0]].skeleton->bones();
@@ -360,6 +362,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   ++epoch_;
   st.epoch = epoch_;
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  st.cpu_seconds = static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
   return st;
 }
 

@@ -64,10 +64,11 @@ struct TrainConfig {
 struct EpochStats {
   int epoch = 0;  // 1-based number of the epoch just finished
   int sequences = 0;
-  double d_loss = 0;  // mean per batch
-  double g_loss = 0;  // mean per batch (weighted total)
-  LossTerms g_terms;  // mean per batch (unweighted terms)
-  double seconds = 0;
+  double d_loss = 0;       // mean per batch
+  double g_loss = 0;       // mean per batch (weighted total)
+  LossTerms g_terms;       // mean per batch (unweighted terms)
+  double seconds = 0;      // wall time of the epoch
+  double cpu_seconds = 0;  // process CPU time of the epoch (robust to a busy machine)
 };
 
 struct Evaluation {

@@ -192,6 +192,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     elapsed += st->seconds;
     ++trained;
     const double sps = st->seconds > 0 ? st->sequences / st->seconds : 0;
+    const double cpu_sps = st->cpu_seconds > 0 ? st->sequences / st->cpu_seconds : 0;
     const double eta = elapsed / trained * (config.epochs - t.epoch());
     Json rec = Json::Object();
     rec.set("epoch", st->epoch);
@@ -203,10 +204,12 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     rec.set("continuity", st->g_terms.continuity);
     rec.set("sequences_per_second", sps);
     rec.set("seconds", st->seconds);
+    rec.set("cpu_seconds", st->cpu_seconds);
     std::string line = absl::StrFormat(
-        "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s  ETA %s",
+        "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s (%.1f per "
+        "CPU s)  ETA %s",
         st->epoch, config.epochs, st->d_loss, st->g_loss, st->g_terms.adv, st->g_terms.l1,
-        st->g_terms.bone, st->g_terms.continuity, sps, Duration(eta));
+        st->g_terms.bone, st->g_terms.continuity, sps, cpu_sps, Duration(eta));
     const bool validate = config.validate_every > 0 && !data->split.validation.empty() &&
                           (st->epoch % config.validate_every == 0 || st->epoch == config.epochs);
     if (validate) {
