@@ -439,45 +439,95 @@ absl::Status GeneratorStepper::StepDecoder(GeneratorState* state, GeneratorScrat
   return nn::DenseForward(out_, scratch->dec, follower);
 }
 
-absl::StatusOr<bool> GeneratorStepper::Push(absl::Span<const float> leader_frame,
-                                            GeneratorState* state, GeneratorScratch* scratch,
-                                            Mat* follower) const {
+absl::Status GeneratorStepper::PushBatch(const Mat& leader_frames,
+                                         absl::Span<GeneratorState* const> states,
+                                         GeneratorScratch* scratch, Mat* followers,
+                                         std::vector<uint8_t>* ready) const {
   const GeneratorConfig& c = config_;
-  if (static_cast<int>(leader_frame.size()) != 3 * c.num_joints) {
-    return absl::InvalidArgumentError(absl::StrCat("GeneratorStepper::Push: frame has ",
-                                                   leader_frame.size(), " values, want ",
-                                                   3 * c.num_joints));
+  const int N = static_cast<int>(states.size());
+  if (auto s = nn::CheckShape("GeneratorStepper::PushBatch frames", leader_frames.rows(),
+                              leader_frames.cols(), N, 3 * c.num_joints);
+      !s.ok()) {
+    return s;
   }
-  if (c.label != LabelPlacement::kNone &&
-      (state->label.rows() != 1 || state->label.cols() != c.num_classes)) {
-    return absl::InvalidArgumentError("GeneratorStepper::Push: label must be (1, N)");
+  const bool with_label = c.label != LabelPlacement::kNone;
+  for (const GeneratorState* st : states) {
+    if (with_label && (st->label.rows() != 1 || st->label.cols() != c.num_classes)) {
+      return absl::InvalidArgumentError("GeneratorStepper: a state's label is not (1, N)");
+    }
+    if (st->pushed - st->produced > c.lookahead) {
+      return absl::FailedPreconditionError("GeneratorStepper: stream is ahead of its decoder");
+    }
   }
   const int H = c.stream_hidden;
-  scratch->enc.resize(1, c.encoder_dim());
+  scratch->enc.resize(N, c.encoder_dim());
+  scratch->lstm_ptrs.resize(N);
   for (int k = 0; k < c.num_streams(); ++k) {
-    scratch->x.resize(1, c.stream_input_dim(k));
-    StreamFrame<float>(c, k, leader_frame.data(),
-                       c.label == LabelPlacement::kNone ? nullptr : state->label.data(),
-                       scratch->x.data());
+    scratch->x.resize(N, c.stream_input_dim(k));
+    for (int n = 0; n < N; ++n) {
+      StreamFrame<float>(c, k, leader_frames.row(n).data(),
+                         with_label ? states[n]->label.data() : nullptr, scratch->x.row(n).data());
+      scratch->lstm_ptrs[n] = &states[n]->lstm[k];
+    }
     const Mat* in = &scratch->x;
     if (c.stream_dense) {
       if (auto s = nn::DenseForward(dense_[k], scratch->x, &scratch->u); !s.ok()) return s;
       in = &scratch->u;
     }
-    if (auto s = lstm_[k].Step(*in, &state->lstm[k], &scratch->lstm, &scratch->e); !s.ok()) {
+    if (auto s = lstm_[k].StepBatch(*in, scratch->lstm_ptrs, &scratch->lstm, &scratch->e);
+        !s.ok()) {
       return s;
     }
     scratch->enc.middleCols(k * H, H) = scratch->e;
   }
-  nn::DecoderState* ds[1] = {&state->decoder};
-  if (auto s = decoder_[0].PushBatch(scratch->enc, absl::MakeConstSpan(ds, 1), &scratch->decoder);
+  scratch->dec_ptrs.resize(N);
+  for (int n = 0; n < N; ++n) scratch->dec_ptrs[n] = &states[n]->decoder;
+  if (auto s = decoder_[0].PushBatch(scratch->enc, scratch->dec_ptrs, &scratch->decoder); !s.ok()) {
+    return s;
+  }
+  // Decode the streams whose lookahead is filled, as one batch.
+  scratch->rows.clear();
+  scratch->dec_ptrs.clear();
+  ready->assign(N, 0);
+  for (int n = 0; n < N; ++n) {
+    ++states[n]->pushed;
+    if (states[n]->pushed - states[n]->produced > c.lookahead) {
+      scratch->rows.push_back(n);
+      scratch->dec_ptrs.push_back(&states[n]->decoder);
+      (*ready)[n] = 1;
+    }
+  }
+  followers->setZero(N, 3 * c.num_joints);
+  if (scratch->rows.empty()) return absl::OkStatus();
+  if (auto s = decoder_[0].StepBatch(scratch->dec_ptrs, &scratch->decoder, &scratch->dec);
       !s.ok()) {
     return s;
   }
-  ++state->pushed;
-  if (state->pushed - state->produced <= c.lookahead) return false;
-  if (auto s = StepDecoder(state, scratch, follower); !s.ok()) return s;
-  return true;
+  if (auto s = nn::DenseForward(out_, scratch->dec, &scratch->out); !s.ok()) return s;
+  for (size_t i = 0; i < scratch->rows.size(); ++i) {
+    const int n = scratch->rows[i];
+    ++states[n]->produced;
+    followers->row(n) = scratch->out.row(i);
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<bool> GeneratorStepper::Push(absl::Span<const float> leader_frame,
+                                            GeneratorState* state, GeneratorScratch* scratch,
+                                            Mat* follower) const {
+  if (static_cast<int>(leader_frame.size()) != 3 * config_.num_joints) {
+    return absl::InvalidArgumentError(absl::StrCat("GeneratorStepper::Push: frame has ",
+                                                   leader_frame.size(), " values, want ",
+                                                   3 * config_.num_joints));
+  }
+  const Mat frame = Eigen::Map<const Mat>(leader_frame.data(), 1, leader_frame.size());
+  GeneratorState* states[1] = {state};
+  std::vector<uint8_t> ready;
+  if (auto s = PushBatch(frame, absl::MakeConstSpan(states, 1), scratch, follower, &ready);
+      !s.ok()) {
+    return s;
+  }
+  return ready[0] != 0;
 }
 
 absl::StatusOr<bool> GeneratorStepper::Flush(GeneratorState* state, GeneratorScratch* scratch,

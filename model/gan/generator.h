@@ -153,9 +153,13 @@ struct GeneratorState {
 };
 
 struct GeneratorScratch {
-  Mat x, u, e;  // per stream (1, C)
-  Mat enc;      // (1, E)
-  Mat dec;      // (1, D)
+  Mat x, u, e;  // one encoder stream at a time (N, C)
+  Mat enc;      // (N, E)
+  Mat dec;      // (N, D)
+  Mat out;      // (N, 3J)
+  std::vector<nn::LstmState*> lstm_ptrs;
+  std::vector<nn::DecoderState*> dec_ptrs;
+  std::vector<int> rows;
   nn::LstmScratch lstm;
   nn::DecoderScratch decoder;
 };
@@ -180,6 +184,13 @@ class GeneratorStepper {
   // At the end of the leader's motion: produces the next pending frame (true) or returns false
   // when every pushed frame has its follower frame.
   absl::StatusOr<bool> Flush(GeneratorState* state, GeneratorScratch* scratch, Mat* follower) const;
+
+  // N streams at once (one GEMM per layer over the streams): leader_frames (N, 3J), row n for
+  // *states[n]. Row n of *followers (N, 3J) holds stream n's new follower frame where
+  // (*ready)[n] is 1 (rows of streams still filling their lookahead are zero).
+  absl::Status PushBatch(const Mat& leader_frames, absl::Span<GeneratorState* const> states,
+                         GeneratorScratch* scratch, Mat* followers,
+                         std::vector<uint8_t>* ready) const;
 
  private:
   GeneratorStepper() = default;

@@ -236,6 +236,60 @@ TEST(GeneratorStepperTest, MatchesSequenceWithoutLabel) {
   CheckStepperMatchesSequence(4, 1, LabelPlacement::kNone);
 }
 
+TEST(GeneratorStepperTest, BatchOfStreamsMatchesSequence) {
+  GeneratorConfig c = TinyConfig();
+  c.causal = true;
+  c.stream_hidden = 4;
+  c.window = 3;
+  c.lookahead = 1;
+  c.init_decoder_from_encoder = false;
+  Rng rng(12);
+  const GeneratorParams<float> p = GeneratorParams<float>::Init(c, &rng);
+  const int T = 8;
+  const std::vector<int> lengths = {8, 5};
+  const Mat leader = RandomMat(T * 2, 12, &rng).cast<float>();
+  Mat labels(2, 2);
+  labels << 0, 1, 1, 1;
+  Mat y;
+  GeneratorCache<float> cache;
+  ASSERT_TRUE(GeneratorForward(c, p, leader, labels, lengths, &y, &cache).ok());
+  auto stepper = GeneratorStepper::Create(c, p);
+  ASSERT_TRUE(stepper.ok());
+  std::vector<GeneratorState> states = {stepper->InitialState(labels.row(0)),
+                                        stepper->InitialState(labels.row(1))};
+  GeneratorScratch scratch;
+  std::vector<std::vector<Mat>> frames(2);
+  Mat f;
+  std::vector<uint8_t> ready;
+  for (int t = 0; t < T; ++t) {
+    // Both streams while both have frames, then stream 0 alone (stream 1 flushes).
+    std::vector<GeneratorState*> active;
+    Mat in(0, 12);
+    for (int b = 0; b < 2; ++b) {
+      if (t >= lengths[b]) continue;
+      active.push_back(&states[b]);
+      in.conservativeResize(in.rows() + 1, 12);
+      in.bottomRows(1) = leader.row(t * 2 + b);
+    }
+    ASSERT_TRUE(stepper->PushBatch(in, active, &scratch, &f, &ready).ok());
+    for (size_t i = 0; i < active.size(); ++i) {
+      if (ready[i]) frames[active[i] == &states[0] ? 0 : 1].push_back(f.row(i));
+    }
+    if (t == lengths[1]) {
+      Mat g;
+      while (*stepper->Flush(&states[1], &scratch, &g)) frames[1].push_back(g);
+    }
+  }
+  while (*stepper->Flush(&states[0], &scratch, &f)) frames[0].push_back(f);
+  for (int b = 0; b < 2; ++b) {
+    ASSERT_EQ(static_cast<int>(frames[b].size()), lengths[b]) << b;
+    for (int t = 0; t < lengths[b]; ++t) {
+      // As above: float rounding only.
+      EXPECT_LT((frames[b][t] - y.row(t * 2 + b)).cwiseAbs().maxCoeff(), 1e-5) << b << " " << t;
+    }
+  }
+}
+
 TEST(GeneratorStepperTest, RejectsOfflineConfig) {
   GeneratorConfig c = TinyConfig();
   Rng rng(1);
