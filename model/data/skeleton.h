@@ -35,8 +35,9 @@ struct BodyPart {
 // Immutable after construction; safe to share between threads.
 class Skeleton {
  public:
-  // REQUIRES: names.size() == parents.size(); parents[j] < j or -1; parts name valid joints.
-  // Returns InvalidArgument otherwise.
+  // REQUIRES: names.size() == parents.size(); parents[j] in [-1, J), acyclic (parents may come
+  // after their children, as in SBU's joint order); parts name valid joints. Returns
+  // InvalidArgument otherwise.
   static absl::StatusOr<Skeleton> Create(std::string name, std::vector<std::string> joint_names,
                                          std::vector<int> parents, std::vector<BodyPart> parts);
 

@@ -34,7 +34,9 @@ TEST(Json, MalformedInputIsAnError) {
         "{\"a\":1,\"a\":2}", "\"\\x\"", "\"\\u12\"", "-", "01x", "{1:2}", "\"a\nb\""}) {
     absl::StatusOr<Json> j = Json::Parse(bad);
     EXPECT_FALSE(j.ok()) << "accepted: " << bad;
-    if (!j.ok()) EXPECT_NE(std::string(j.status().message()).find("at byte"), std::string::npos);
+    if (!j.ok()) {
+      EXPECT_NE(std::string(j.status().message()).find("at byte"), std::string::npos);
+    }
   }
 }
 
