@@ -25,3 +25,8 @@ mixmatch_test_binary(data_tests ${CMAKE_CURRENT_SOURCE_DIR}/data/*_test.cc
 mixmatch_test_binary(nn_tests ${CMAKE_CURRENT_SOURCE_DIR}/nn/*_test.cc)
 mixmatch_test_binary(gan_tests ${CMAKE_CURRENT_SOURCE_DIR}/gan/*_test.cc)
 mixmatch_test_binary(tools_tests ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cc)
+
+# Service tests (gRPC) live with their own CMake file, built only with the service.
+if(MIXMATCH_BUILD_SERVICE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt)
+  add_subdirectory(server)
+endif()
