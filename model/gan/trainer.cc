@@ -188,7 +188,6 @@ std::unique_ptr<nn::Optimizer> MakeOptimizer(const TrainConfig& c) {
   return std::make_unique<nn::RmsProp>(o);
 }
 
-template <typename P>
 absl::Status Register(nn::ParamRegistry* reg, std::vector<nn::NamedTensor<float>> values,
                       std::vector<nn::NamedTensor<float>> grads) {
   for (size_t i = 0; i < values.size(); ++i) {
@@ -281,13 +280,11 @@ absl::Status Trainer::Setup() {
   g_grad_ = GeneratorParams<float>::Zeros(config_.generator);
   d_ = DiscriminatorParams<float>::Init(config_.discriminator, &rng);
   d_grad_ = DiscriminatorParams<float>::Zeros(config_.discriminator);
-  if (auto s = Register<GeneratorParams<float>>(&g_reg_, g_.Tensors(config_.generator),
-                                                g_grad_.Tensors(config_.generator));
+  if (auto s = Register(&g_reg_, g_.Tensors(config_.generator), g_grad_.Tensors(config_.generator));
       !s.ok()) {
     return s;
   }
-  if (auto s = Register<DiscriminatorParams<float>>(&d_reg_, d_.Tensors(), d_grad_.Tensors());
-      !s.ok()) {
+  if (auto s = Register(&d_reg_, d_.Tensors(), d_grad_.Tensors()); !s.ok()) {
     return s;
   }
   g_opt_ = MakeOptimizer(config_);
@@ -414,8 +411,7 @@ absl::Status LoadGenerator(const nn::Checkpoint& ckpt, TrainConfig* config,
   GeneratorParams<float> params = GeneratorParams<float>::Zeros(cfg->generator);
   GeneratorParams<float> grads = GeneratorParams<float>::Zeros(cfg->generator);
   nn::ParamRegistry reg;
-  if (auto s = Register<GeneratorParams<float>>(&reg, params.Tensors(cfg->generator),
-                                                grads.Tensors(cfg->generator));
+  if (auto s = Register(&reg, params.Tensors(cfg->generator), grads.Tensors(cfg->generator));
       !s.ok()) {
     return s;
   }
