@@ -1,0 +1,23 @@
+# mixmatch_server: registry, sessions, batcher, services; mixmatch-server: flags and wiring.
+find_package(gRPC CONFIG REQUIRED)
+find_package(prometheus-cpp CONFIG REQUIRED)
+find_package(spdlog REQUIRED)
+
+add_library(mixmatch_server STATIC
+  coordinates.cc
+  flags.cc
+  metrics.cc
+  model_registry.cc
+  server.cc
+  session.cc
+  step_batcher.cc)
+target_include_directories(mixmatch_server PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(mixmatch_server PUBLIC
+  mixmatch_model mixmatch_proto
+  gRPC::grpc++ gRPC::grpc++_reflection
+  prometheus-cpp::core prometheus-cpp::pull
+  spdlog::spdlog
+  absl::synchronization absl::time)
+
+add_executable(mixmatch-server main.cc)
+target_link_libraries(mixmatch-server PRIVATE mixmatch_server)

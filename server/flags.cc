@@ -1,0 +1,159 @@
+#include "server/flags.h"
+
+#include <functional>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/time/time.h"
+
+namespace mixmatch::server {
+namespace {
+
+struct Flag {
+  const char* name;
+  const char* help;
+  std::function<std::string(const ServerFlags&)> get;         // the value as text
+  std::function<bool(const std::string&, ServerFlags*)> set;  // false: malformed
+};
+
+bool SetInt(const std::string& v, int* out, int lo) {
+  int x;
+  if (!absl::SimpleAtoi(v, &x) || x < lo) return false;
+  *out = x;
+  return true;
+}
+
+bool SetDuration(const std::string& v, absl::Duration* out) {
+  absl::Duration d;
+  if (!absl::ParseDuration(v, &d) || d < absl::ZeroDuration()) return false;
+  *out = d;
+  return true;
+}
+
+#define MM_INT(flag, field, lo, text)                                                         \
+  Flag {                                                                                      \
+    flag, text, [](const ServerFlags& f) { return absl::StrCat(f.options.field); },           \
+        [](const std::string& v, ServerFlags* f) { return SetInt(v, &f->options.field, lo); } \
+  }
+#define MM_DUR(flag, field, text)                                                              \
+  Flag {                                                                                       \
+    flag, text, [](const ServerFlags& f) { return absl::FormatDuration(f.options.field); },    \
+        [](const std::string& v, ServerFlags* f) { return SetDuration(v, &f->options.field); } \
+  }
+#define MM_STR(flag, field, text)                                     \
+  Flag {                                                              \
+    flag, text, [](const ServerFlags& f) { return f.options.field; }, \
+        [](const std::string& v, ServerFlags* f) {                    \
+          f->options.field = v;                                       \
+          return !v.empty();                                          \
+        }                                                             \
+  }
+
+const std::vector<Flag>& Flags() {
+  static const std::vector<Flag> kFlags = {
+      MM_STR("host", host, "address to listen on"),
+      MM_INT("port", port, 0, "gRPC port; 0 picks a free port (logged)"),
+      MM_STR("models", models_dir, "models directory, laid out <name>/<version>/"),
+      MM_INT("metrics-port", metrics_port, -1,
+             "Prometheus /metrics port; 0 picks a free port, -1 disables"),
+      MM_STR("metrics-host", metrics_host, "address of the metrics endpoint"),
+      MM_INT("step-threads", step_threads, 1, "worker threads of the step batcher"),
+      MM_INT("max-batch", max_batch, 1, "most sessions in one batched model step"),
+      MM_DUR("max-batch-wait", max_batch_wait,
+             "longest wait for a batch to fill after its first session (e.g. 200us)"),
+      MM_INT("work-threads", work_threads, 1, "threads for Generate and model reloads"),
+      MM_INT("max-sessions", max_sessions, 1, "concurrent streams (RESOURCE_EXHAUSTED beyond)"),
+      MM_INT("max-message-bytes", max_message_bytes, 1024,
+             "largest request or response message (RESOURCE_EXHAUSTED beyond)"),
+      MM_INT("max-generate-frames", max_generate_frames, 1, "most frames in one Generate"),
+      MM_INT("stream-queue", stream_queue, 1,
+             "answers queued per stream for a slow reader; then the oldest is dropped"),
+      MM_INT("max-pending-ticks", max_pending_ticks, 1,
+             "model steps queued per stream before the server stops reading it"),
+      MM_DUR("idle-timeout", idle_timeout,
+             "a stream without frames for this long ends with DEADLINE_EXCEEDED"),
+      MM_INT("label-blend-frames", label_blend_frames, 0,
+             "model frames over which a label change is blended"),
+      Flag{"max-coordinate", "largest |coordinate| accepted, in client units",
+           [](const ServerFlags& f) { return absl::StrCat(f.options.max_coordinate); },
+           [](const std::string& v, ServerFlags* f) {
+             float x;
+             if (!absl::SimpleAtof(v, &x) || !(x > 0)) return false;
+             f->options.max_coordinate = x;
+             return true;
+           }},
+      MM_DUR("drain-timeout", drain_timeout,
+             "on SIGTERM, how long running streams may finish before shutdown"),
+      Flag{"log-level", "trace, debug, info, warn, error or off",
+           [](const ServerFlags& f) { return f.log_level; },
+           [](const std::string& v, ServerFlags* f) {
+             for (const char* l : {"trace", "debug", "info", "warn", "error", "off"}) {
+               if (v == l) {
+                 f->log_level = v;
+                 return true;
+               }
+             }
+             return false;
+           }},
+  };
+  return kFlags;
+}
+
+#undef MM_INT
+#undef MM_DUR
+#undef MM_STR
+
+}  // namespace
+
+absl::StatusOr<ServerFlags> ParseServerFlags(const std::vector<std::string>& args) {
+  ServerFlags f;
+  for (size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "--help" || a == "-h") {
+      f.help = true;
+      continue;
+    }
+    if (a.rfind("--", 0) != 0) {
+      return absl::InvalidArgumentError(absl::StrCat("unexpected argument \"", a, "\""));
+    }
+    std::string name = a.substr(2), value;
+    bool has_value = false;
+    if (const size_t eq = name.find('='); eq != std::string::npos) {
+      value = name.substr(eq + 1);
+      name = name.substr(0, eq);
+      has_value = true;
+    }
+    const Flag* flag = nullptr;
+    for (const Flag& fl : Flags()) {
+      if (name == fl.name) flag = &fl;
+    }
+    if (flag == nullptr) return absl::InvalidArgumentError(absl::StrCat("unknown flag --", name));
+    if (!has_value) {
+      if (i + 1 >= args.size()) {
+        return absl::InvalidArgumentError(absl::StrCat("--", name, " needs a value"));
+      }
+      value = args[++i];
+    }
+    if (!flag->set(value, &f)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--", name, ": bad value \"", value, "\" (", flag->help, ")"));
+    }
+  }
+  return f;
+}
+
+std::string ServerFlagsHelp() {
+  std::string s =
+      "usage: mixmatch-server [--flag=value ...]\n"
+      "Serves mixmatch reaction models over gRPC (mixmatch.v1.Reaction, mixmatch.v1.Admin,\n"
+      "grpc.health.v1.Health, reflection). SIGHUP reloads the models; SIGTERM drains.\n\n"
+      "flags:\n";
+  const ServerFlags defaults;
+  for (const Flag& f : Flags()) {
+    absl::StrAppendFormat(&s, "  --%-20s %s (default: %s)\n", f.name, f.help, f.get(defaults));
+  }
+  return s;
+}
+
+}  // namespace mixmatch::server

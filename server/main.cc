@@ -1,0 +1,58 @@
+// mixmatch-server: parses flags, wires the server, handles signals (SIGHUP reloads the models,
+// SIGTERM / SIGINT drain and stop).
+#include <csignal>
+#include <iostream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "server/flags.h"
+#include "server/server.h"
+#include "spdlog/spdlog.h"
+
+int main(int argc, char** argv) {
+  using mixmatch::server::ParseServerFlags;
+  auto flags = ParseServerFlags(std::vector<std::string>(argv + 1, argv + argc));
+  if (!flags.ok()) {
+    std::cerr << "error: " << flags.status().message() << "\n(see --help)\n";
+    return 2;
+  }
+  if (flags->help) {
+    std::cout << mixmatch::server::ServerFlagsHelp();
+    return 0;
+  }
+  spdlog::set_level(spdlog::level::from_str(flags->log_level));
+  // Signals go to one thread that waits for them; block them before any thread starts.
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGHUP);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+
+  auto server = mixmatch::server::ReactionServer::Start(flags->options);
+  if (!server.ok()) {
+    spdlog::critical("{}", server.status().ToString());
+    return 1;
+  }
+  mixmatch::server::ReactionServer* s = server->get();
+  const absl::Duration drain = flags->options.drain_timeout;
+  std::thread signals([s, set, drain] {
+    for (;;) {
+      int sig = 0;
+      if (sigwait(&set, &sig) != 0) continue;
+      if (sig == SIGHUP) {
+        spdlog::info("SIGHUP: reloading models");
+        (void)s->Reload();
+        continue;
+      }
+      spdlog::info("{}: draining", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      s->Drain(drain);
+      s->Shutdown();
+      return;
+    }
+  });
+  s->Wait();
+  signals.join();
+  return 0;
+}

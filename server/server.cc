@@ -1,0 +1,842 @@
+#include "server/server.h"
+
+#include <atomic>
+#include <chrono>
+#include <deque>
+#include <map>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/notification.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "mixmatch/v1/reaction.grpc.pb.h"
+#include "prometheus/exposer.h"
+#include "server/coordinates.h"
+#include "server/metrics.h"
+#include "server/session.h"
+#include "server/step_batcher.h"
+#include "server/work_queue.h"
+#include "spdlog/spdlog.h"
+
+namespace mixmatch::server {
+namespace {
+
+namespace pb = ::mixmatch::v1;
+
+constexpr char kReactionService[] = "mixmatch.v1.Reaction";
+constexpr char kAdminService[] = "mixmatch.v1.Admin";
+
+int64_t NowNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+// absl and gRPC status codes share the google.rpc.Code numbering.
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+std::string CodeName(grpc::StatusCode code) {
+  return absl::StatusCodeToString(static_cast<absl::StatusCode>(code));
+}
+
+absl::StatusOr<ClientConvention> ConventionFromProto(const pb::Convention& c,
+                                                     absl::string_view field) {
+  ClientConvention out;
+  switch (c.units()) {
+    case pb::LENGTH_UNIT_METRES:
+      out.metres_per_unit = 1;
+      break;
+    case pb::LENGTH_UNIT_CENTIMETRES:
+      out.metres_per_unit = 0.01;
+      break;
+    case pb::LENGTH_UNIT_MILLIMETRES:
+      out.metres_per_unit = 0.001;
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(field, ".units: unknown value ", c.units()));
+  }
+  switch (c.up()) {
+    case pb::UP_AXIS_Y:
+      out.z_up = false;
+      break;
+    case pb::UP_AXIS_Z:
+      out.z_up = true;
+      break;
+    default:
+      return absl::InvalidArgumentError(absl::StrCat(field, ".up: unknown value ", c.up()));
+  }
+  return out;
+}
+
+absl::StatusOr<nn::Mat> LabelFromProto(const pb::Label& label, const LoadedModel& model,
+                                       absl::string_view field) {
+  std::vector<std::string> names(label.class_names().begin(), label.class_names().end());
+  return ResolveLabel(absl::MakeConstSpan(label.values().data(), label.values().size()), names,
+                      model.class_names, field);
+}
+
+void FillDescription(const LoadedModel& m, const VersionMap& versions, pb::ModelDescription* d) {
+  d->set_name(m.name);
+  d->set_version(m.version);
+  for (const auto& [v, unused] : versions) d->add_versions(v);
+  d->set_is_default(!versions.empty() && versions.rbegin()->first == m.version);
+  d->set_variant(m.online() ? pb::VARIANT_ONLINE : pb::VARIANT_OFFLINE);
+  pb::Skeleton* sk = d->mutable_skeleton();
+  sk->set_name(m.skeleton->name());
+  for (const std::string& n : m.skeleton->joint_names()) sk->add_joint_names(n);
+  for (int p : m.skeleton->parents()) sk->add_parents(p);
+  const auto& parts = m.config.generator.parts;
+  for (size_t k = 0; k < parts.size(); ++k) {
+    pb::BodyPart* part = sk->add_parts();
+    part->set_name(k < m.skeleton->parts().size() ? m.skeleton->parts()[k].name
+                                                  : absl::StrCat("part", k));
+    for (int j : parts[k]) part->add_joints(j);
+  }
+  for (const std::string& c : m.class_names) d->add_class_names(c);
+  d->set_native_fps(m.native_fps);
+  d->set_window(m.config.generator.window);
+  d->set_lookahead(m.config.generator.lookahead);
+  d->set_units(m.units == Units::kSbuRaw ? "sbu_raw" : "metres");
+  d->set_card(m.card);
+  d->set_checkpoint(m.checkpoint);
+  d->set_loaded_unix_ms(m.loaded_unix_ms);
+  d->set_streamable(m.streamable());
+}
+
+// Whole-sequence inference: the same normalisation as streaming, GeneratorForward.
+absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
+                         const ServerOptions& options, pb::GenerateResponse* resp) {
+  auto label = LabelFromProto(req.label(), m, "label");
+  if (!label.ok()) return label.status();
+  auto conv = ConventionFromProto(req.convention(), "convention");
+  if (!conv.ok()) return conv.status();
+  const int T = req.leader_size();
+  const int J = m.num_joints();
+  if (T == 0) return absl::InvalidArgumentError("leader: needs at least one frame");
+  if (T > options.max_generate_frames) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat("leader: ", T, " frames, the limit is ", options.max_generate_frames));
+  }
+  const CoordinateMap map(*conv, m.units, J);
+  StreamNormalizer norm(m.spec);
+  std::vector<FrameTransform> tfs(T);
+  nn::Mat x(T, 3 * J);
+  std::vector<float> model_frame(3 * J);
+  for (int t = 0; t < T; ++t) {
+    const auto& pos = req.leader(t).positions();
+    if (auto s = ValidatePose(absl::MakeConstSpan(pos.data(), pos.size()), J,
+                              options.max_coordinate, absl::StrCat("leader[", t, "].positions"));
+        !s.ok()) {
+      return s;
+    }
+    map.ToModel(pos.data(), model_frame.data());
+    tfs[t] = norm.Next(model_frame.data());
+    NormalizeFrame(tfs[t], model_frame.data(), x.row(t).data(), J);
+  }
+  nn::Mat y;
+  gan::GeneratorCache<float> cache;
+  const std::vector<int> lengths = {T};
+  if (auto s = gan::GeneratorForward(m.config.generator, m.params, x, *label, lengths, &y, &cache);
+      !s.ok()) {
+    return absl::InternalError(absl::StrCat("model: ", s.message()));
+  }
+  resp->set_model_version(m.version);
+  for (int t = 0; t < T; ++t) {
+    DenormalizeFrame(tfs[t], y.row(t).data(), model_frame.data(), J);
+    auto* pose = resp->add_follower()->mutable_positions();
+    pose->Resize(3 * J, 0.f);
+    map.ToClient(model_frame.data(), pose->mutable_data());
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+class StreamReactor;
+
+// ---------------------------------------------------------------------------------------------
+
+class ReactionServer::Impl {
+ public:
+  explicit Impl(const ServerOptions& o) : options(o), registry(o.models_dir) {}
+
+  absl::StatusOr<std::vector<LoadResult>> Reload();
+  void SetHealth(bool serving);
+  void ReapIdle();
+
+  // Session tracking (cap, idle timeout, drain).
+  bool AddSession(uint64_t id, const std::shared_ptr<StreamReactor>& r) ABSL_LOCKS_EXCLUDED(mu);
+  void RemoveSession(uint64_t id) ABSL_LOCKS_EXCLUDED(mu);
+  int NumSessions() const ABSL_LOCKS_EXCLUDED(mu);
+
+  const ServerOptions options;
+  Metrics metrics;
+  ModelRegistry registry;
+  std::unique_ptr<WorkQueue> work;
+  std::unique_ptr<StepBatcher> batcher;
+  std::unique_ptr<grpc::Server> grpc_server;
+  std::unique_ptr<prometheus::Exposer> exposer;
+  std::unique_ptr<grpc::Service> reaction_service, admin_service;
+  int port = 0, metrics_port = -1;
+  std::atomic<bool> draining{false};
+  std::atomic<uint64_t> next_session{1};
+  absl::Notification first_load_done, shutdown_done;
+  std::thread loader, reaper;
+
+  mutable absl::Mutex mu;
+  std::map<uint64_t, std::weak_ptr<StreamReactor>> sessions ABSL_GUARDED_BY(mu);
+  bool stop_reaper ABSL_GUARDED_BY(mu) = false;
+  bool shutdown_started ABSL_GUARDED_BY(mu) = false;
+};
+
+// ---------------------------------------------------------------------------------------------
+// One StreamReaction call. Owned by a shared_ptr: gRPC's reference (self_, dropped in OnDone)
+// and the batcher's while the stream is queued or stepping. Everything mutable is guarded by
+// mu_; gRPC operations are started under mu_ (reactions never run inline in gRPC's callback
+// API, as in its route_guide example) and never after Finish.
+
+class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb::StreamResponse>,
+                            public StepClient,
+                            public std::enable_shared_from_this<StreamReactor> {
+ public:
+  StreamReactor(ReactionServer::Impl* impl, grpc::CallbackServerContext* ctx)
+      : impl_(impl), ctx_(ctx), id_(impl->next_session++), start_ns_(NowNs()) {
+    last_activity_ns_ = start_ns_;
+  }
+
+  void Begin() {
+    self_ = shared_from_this();
+    absl::MutexLock lock(&mu_);
+    if (impl_->draining) {
+      return FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is draining"));
+    }
+    if (!impl_->registry.loaded()) {
+      return FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading"));
+    }
+    if (!impl_->AddSession(id_, self_)) {
+      return FinishLocked(
+          grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                       absl::StrCat("sessions: the server's limit of ", impl_->options.max_sessions,
+                                    " concurrent streams is reached (--max-sessions)")));
+    }
+    registered_ = true;
+    impl_->metrics.active_sessions().Increment();
+    read_in_flight_ = true;
+    StartRead(&req_);
+  }
+
+  // Finishes the stream when it has been idle longer than the timeout.
+  void Expire(int64_t now_ns) {
+    const int64_t idle = absl::ToInt64Nanoseconds(impl_->options.idle_timeout);
+    absl::MutexLock lock(&mu_);
+    if (finished_ || now_ns - last_activity_ns_ <= idle) return;
+    FinishLocked(grpc::Status(
+        grpc::StatusCode::DEADLINE_EXCEEDED,
+        absl::StrCat("session idle for more than ",
+                     absl::FormatDuration(impl_->options.idle_timeout), " (--idle-timeout)")));
+  }
+
+  // gRPC reactions ------------------------------------------------------------------------
+
+  void OnReadDone(bool ok) override {
+    absl::MutexLock lock(&mu_);
+    read_in_flight_ = false;
+    if (finished_) return;
+    last_activity_ns_ = NowNs();
+    if (!ok) {  // the client closed its side (or went away)
+      client_done_ = true;
+      if (ctx_->IsCancelled()) {
+        return FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled"));
+      }
+      if (session_ == nullptr) return FinishLocked(grpc::Status::OK);
+      flush_requested_ = true;
+      SubmitLocked();
+      return;
+    }
+    absl::Status s;
+    std::vector<Tick> ticks;
+    std::vector<Answer> answers;
+    switch (req_.kind_case()) {
+      case pb::StreamRequest::kConfig:
+        s = ConfigureLocked(req_.config());
+        break;
+      case pb::StreamRequest::kFrame: {
+        impl_->metrics.frames_in().Increment();
+        if (session_ == nullptr) {
+          s = absl::FailedPreconditionError(
+              "frame: received before the session config (send StreamRequest.config first)");
+          break;
+        }
+        const pb::LeaderFrame& f = req_.frame();
+        nn::Mat label;
+        if (f.has_label()) {
+          auto l = LabelFromProto(f.label(), session_->model(), "frame.label");
+          if (!l.ok()) {
+            s = l.status();
+            break;
+          }
+          label = *std::move(l);
+        }
+        const auto& pos = f.pose().positions();
+        s = session_->AddFrame(f.seq(), f.timestamp(), absl::MakeConstSpan(pos.data(), pos.size()),
+                               f.has_label() ? &label : nullptr, last_activity_ns_, &ticks,
+                               &answers);
+        break;
+      }
+      default:
+        s = absl::InvalidArgumentError("StreamRequest: set one of config or frame");
+    }
+    if (!s.ok()) return FinishLocked(ToGrpc(s));
+    for (Tick& t : ticks) ticks_.push_back(std::move(t));
+    if (!ticks_.empty()) SubmitLocked();
+    for (Answer& a : answers) EnqueueAnswerLocked(std::move(a));
+    MaybeReadLocked();
+    MaybeWriteLocked();
+  }
+
+  void OnWriteDone(bool ok) override {
+    absl::MutexLock lock(&mu_);
+    write_in_flight_ = false;
+    if (finished_) return;
+    if (!ok) return FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
+    last_activity_ns_ = NowNs();
+    if (writing_.has_frame()) {
+      impl_->metrics.frames_out().Increment();
+      ++frames_out_;
+    }
+    MaybeWriteLocked();
+    MaybeEndLocked();
+  }
+
+  void OnCancel() override {
+    absl::MutexLock lock(&mu_);
+    if (!finished_) FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+  }
+
+  // Runs once, after Finish; frees the call. May run before the batcher lets go of us.
+  void OnDone() override {
+    const double seconds = (NowNs() - start_ns_) * 1e-9;
+    impl_->metrics.RpcDone("StreamReaction", CodeName(final_code_), seconds);
+    if (registered_) {
+      impl_->metrics.active_sessions().Decrement();
+      impl_->RemoveSession(id_);
+      spdlog::info(
+          "session end id=s{} model={}/{} frames_in={} frames_out={} dropped={} status={} "
+          "seconds={:.3f}",
+          id_, model_name_, model_version_, frames_in_, frames_out_, dropped_,
+          CodeName(final_code_), seconds);
+    }
+    std::shared_ptr<StreamReactor> keep = std::move(self_);
+  }
+
+  // StepClient (batcher worker threads) ---------------------------------------------------
+
+  const gan::GeneratorStepper& stepper() const override { return *stepper_; }
+
+  bool TakeStep(float* frame, gan::GeneratorState** state, bool* flush) override {
+    absl::MutexLock lock(&mu_);
+    if (finished_) {
+      in_batcher_ = false;
+      ticks_.clear();
+      return false;
+    }
+    if (!ticks_.empty()) {
+      Tick& t = ticks_.front();
+      std::copy(t.frame.begin(), t.frame.end(), frame);
+      session_->state()->label = std::move(t.label);
+      ticks_.pop_front();
+      *state = session_->state();
+      *flush = false;
+      return true;
+    }
+    if (flush_requested_ && !flush_taken_) {
+      flush_taken_ = true;
+      *state = session_->state();
+      *flush = true;
+      return true;
+    }
+    in_batcher_ = false;
+    return false;
+  }
+
+  bool StepDone(const absl::Status& status, const std::vector<const float*>& followers,
+                bool flush) override {
+    absl::MutexLock lock(&mu_);
+    if (finished_) {
+      in_batcher_ = false;
+      return false;
+    }
+    if (!status.ok()) {
+      spdlog::error("session id=s{}: model step failed: {}", id_, status.ToString());
+      in_batcher_ = false;
+      FinishLocked(grpc::Status(grpc::StatusCode::INTERNAL,
+                                absl::StrCat("model step failed: ", status.message())));
+      return false;
+    }
+    std::vector<Answer> answers;
+    for (const float* f : followers) session_->OnFollower(f, &answers);
+    if (flush) {
+      session_->Finish(NowNs(), &answers);
+      end_after_drain_ = true;
+    }
+    for (Answer& a : answers) EnqueueAnswerLocked(std::move(a));
+    MaybeReadLocked();
+    MaybeWriteLocked();
+    MaybeEndLocked();
+    const bool more = !finished_ && (!ticks_.empty() || (flush_requested_ && !flush_taken_));
+    if (!more) in_batcher_ = false;
+    return more;
+  }
+
+ private:
+  absl::Status ConfigureLocked(const pb::SessionConfig& c) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (session_ != nullptr) {
+      return absl::FailedPreconditionError("config: sent twice (only the first message)");
+    }
+    if (c.model().name().empty()) return absl::InvalidArgumentError("config.model.name: empty");
+    auto model = impl_->registry.Find(c.model().name(), c.model().version());
+    if (!model.ok()) {
+      return absl::Status(model.status().code(), absl::StrCat("config.", model.status().message()));
+    }
+    auto label = LabelFromProto(c.label(), **model, "config.label");
+    if (!label.ok()) return label.status();
+    auto conv = ConventionFromProto(c.convention(), "config.convention");
+    if (!conv.ok()) return conv.status();
+    if (c.resample() != pb::RESAMPLE_INTERPOLATE && c.resample() != pb::RESAMPLE_EXTRAPOLATE) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("config.resample: unknown value ", c.resample()));
+    }
+    SessionOptions so;
+    so.client_fps = c.fps();
+    so.label_blend_frames =
+        c.label_blend_frames() == 0 ? impl_->options.label_blend_frames : c.label_blend_frames();
+    so.extrapolate = c.resample() == pb::RESAMPLE_EXTRAPOLATE;
+    so.convention = *conv;
+    so.max_abs_coordinate = impl_->options.max_coordinate;
+    auto session = ReactionSession::Create(*model, *label, so);
+    if (!session.ok()) return session.status();
+    session_ = *std::move(session);
+    stepper_ = session_->model().stepper.get();
+    model_name_ = session_->model().name;
+    model_version_ = session_->model().version;
+    pb::StreamResponse r;
+    pb::SessionStarted* st = r.mutable_started();
+    st->set_session_id(absl::StrCat("s", id_));
+    st->set_model_name(model_name_);
+    st->set_model_version(model_version_);
+    st->set_native_fps(session_->model().native_fps);
+    st->set_lookahead(session_->model().config.generator.lookahead);
+    for (const std::string& n : session_->model().class_names) st->add_class_names(n);
+    st->set_resampling(!session_->direct());
+    outq_.push_back(std::move(r));
+    spdlog::info("session start id=s{} client=\"{}\" peer={} model={}/{} fps={} resampling={}", id_,
+                 c.client_id(), ctx_->peer(), model_name_, model_version_, c.fps(),
+                 !session_->direct());
+    return absl::OkStatus();
+  }
+
+  void SubmitLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (in_batcher_) return;
+    in_batcher_ = true;
+    impl_->batcher->Submit(shared_from_this());
+  }
+
+  void EnqueueAnswerLocked(Answer a) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    // Policy: at most stream_queue answers wait; when full, the oldest answer is dropped
+    // (a late pose is worth less than a fresh one), counted and reported in later frames.
+    while (static_cast<int>(outq_.size()) >= std::max(1, impl_->options.stream_queue)) {
+      auto it = std::find_if(outq_.begin(), outq_.end(),
+                             [](const pb::StreamResponse& r) { return r.has_frame(); });
+      if (it == outq_.end()) break;
+      outq_.erase(it);
+      ++dropped_;
+      impl_->metrics.frames_dropped().Increment();
+    }
+    pb::StreamResponse r;
+    pb::FollowerFrame* f = r.mutable_frame();
+    f->set_seq(a.seq);
+    f->set_timestamp(a.timestamp);
+    f->mutable_pose()->mutable_positions()->Add(a.pose.begin(), a.pose.end());
+    f->set_server_latency_seconds((NowNs() - a.arrival_ns) * 1e-9);
+    f->set_dropped_total(dropped_);
+    f->set_extrapolated(a.extrapolated);
+    outq_.push_back(std::move(r));
+  }
+
+  void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || read_in_flight_ || client_done_) return;
+    // Backpressure: stop reading while too many ticks wait for the model; HTTP/2 flow control
+    // then slows the client down.
+    if (static_cast<int>(ticks_.size()) >= std::max(1, impl_->options.max_pending_ticks)) return;
+    read_in_flight_ = true;
+    StartRead(&req_);
+  }
+
+  void MaybeWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || write_in_flight_ || outq_.empty()) return;
+    writing_ = std::move(outq_.front());
+    outq_.pop_front();
+    write_in_flight_ = true;
+    StartWrite(&writing_);
+  }
+
+  void MaybeEndLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (!finished_ && end_after_drain_ && outq_.empty() && !write_in_flight_) {
+      FinishLocked(grpc::Status::OK);
+    }
+  }
+
+  void FinishLocked(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_) return;
+    finished_ = true;
+    final_code_ = status.error_code();
+    ticks_.clear();
+    outq_.clear();
+    frames_in_ = session_ != nullptr ? session_->frames_in() : 0;
+    if (!status.ok() && status.error_code() != grpc::StatusCode::CANCELLED) {
+      spdlog::warn("session id=s{} ends: {} {}", id_, CodeName(status.error_code()),
+                   status.error_message());
+    }
+    Finish(status);
+  }
+
+  ReactionServer::Impl* const impl_;
+  grpc::CallbackServerContext* const ctx_;
+  const uint64_t id_;
+  const int64_t start_ns_;
+  std::shared_ptr<StreamReactor> self_;  // gRPC's reference, dropped in OnDone
+  bool registered_ = false;              // set in Begin before any reaction can run
+
+  // Written before Finish, read in OnDone (which gRPC runs after Finish).
+  grpc::StatusCode final_code_ = grpc::StatusCode::OK;
+  std::string model_name_, model_version_;
+  int64_t frames_in_ = 0;
+  std::atomic<int64_t> frames_out_{0};
+  std::atomic<uint64_t> dropped_{0};
+  const gan::GeneratorStepper* stepper_ = nullptr;  // set with session_, before any Submit
+
+  absl::Mutex mu_;
+  pb::StreamRequest req_;       // the read buffer (one read in flight)
+  pb::StreamResponse writing_;  // the write buffer (one write in flight)
+  std::unique_ptr<ReactionSession> session_ ABSL_GUARDED_BY(mu_);
+  std::deque<Tick> ticks_ ABSL_GUARDED_BY(mu_);
+  std::deque<pb::StreamResponse> outq_ ABSL_GUARDED_BY(mu_);
+  int64_t last_activity_ns_ ABSL_GUARDED_BY(mu_) = 0;
+  bool in_batcher_ ABSL_GUARDED_BY(mu_) = false;
+  bool read_in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
+  bool client_done_ ABSL_GUARDED_BY(mu_) = false;
+  bool flush_requested_ ABSL_GUARDED_BY(mu_) = false;
+  bool flush_taken_ ABSL_GUARDED_BY(mu_) = false;
+  bool end_after_drain_ ABSL_GUARDED_BY(mu_) = false;
+  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+};
+
+// ---------------------------------------------------------------------------------------------
+
+class ReactionServiceImpl final : public pb::Reaction::CallbackService {
+ public:
+  explicit ReactionServiceImpl(ReactionServer::Impl* impl) : impl_(impl) {}
+
+  grpc::ServerUnaryReactor* ListModels(grpc::CallbackServerContext* ctx,
+                                       const pb::ListModelsRequest* /*req*/,
+                                       pb::ListModelsResponse* resp) override {
+    const int64_t start = NowNs();
+    grpc::Status status;
+    if (!impl_->registry.loaded()) {
+      status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading");
+    } else {
+      const auto set = impl_->registry.Snapshot();
+      for (const auto& [name, versions] : *set) {
+        for (const auto& [v, m] : versions) FillDescription(*m, versions, resp->add_models());
+      }
+    }
+    return Done(ctx, "ListModels", start, status);
+  }
+
+  grpc::ServerUnaryReactor* DescribeModel(grpc::CallbackServerContext* ctx,
+                                          const pb::DescribeModelRequest* req,
+                                          pb::ModelDescription* resp) override {
+    const int64_t start = NowNs();
+    grpc::Status status;
+    if (!impl_->registry.loaded()) {
+      status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading");
+    } else if (req->model().name().empty()) {
+      status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "model.name: empty");
+    } else {
+      auto m = impl_->registry.Find(req->model().name(), req->model().version());
+      if (!m.ok()) {
+        status = ToGrpc(m.status());
+      } else {
+        const auto set = impl_->registry.Snapshot();
+        auto it = set->find((*m)->name);
+        FillDescription(**m, it == set->end() ? VersionMap() : it->second, resp);
+      }
+    }
+    return Done(ctx, "DescribeModel", start, status);
+  }
+
+  grpc::ServerUnaryReactor* Generate(grpc::CallbackServerContext* ctx,
+                                     const pb::GenerateRequest* req,
+                                     pb::GenerateResponse* resp) override {
+    const int64_t start = NowNs();
+    if (!impl_->registry.loaded()) {
+      return Done(ctx, "Generate", start,
+                  grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading"));
+    }
+    if (req->model().name().empty()) {
+      return Done(ctx, "Generate", start,
+                  grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "model.name: empty"));
+    }
+    auto m = impl_->registry.Find(req->model().name(), req->model().version());
+    if (!m.ok()) return Done(ctx, "Generate", start, ToGrpc(m.status()));
+    grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+    // Inference runs on the work queue, never in the reaction.
+    impl_->work->Submit([this, reactor, req, resp, start, model = *std::move(m)] {
+      const absl::Status s = RunGenerate(*model, *req, impl_->options, resp);
+      resp->set_server_seconds((NowNs() - start) * 1e-9);
+      const grpc::Status gs = ToGrpc(s);
+      impl_->metrics.RpcDone("Generate", CodeName(gs.error_code()), (NowNs() - start) * 1e-9);
+      reactor->Finish(gs);
+    });
+    return reactor;
+  }
+
+  grpc::ServerBidiReactor<pb::StreamRequest, pb::StreamResponse>* StreamReaction(
+      grpc::CallbackServerContext* ctx) override {
+    auto r = std::make_shared<StreamReactor>(impl_, ctx);
+    r->Begin();
+    return r.get();
+  }
+
+ private:
+  grpc::ServerUnaryReactor* Done(grpc::CallbackServerContext* ctx, const char* method,
+                                 int64_t start, const grpc::Status& status) {
+    impl_->metrics.RpcDone(method, CodeName(status.error_code()), (NowNs() - start) * 1e-9);
+    grpc::ServerUnaryReactor* r = ctx->DefaultReactor();
+    r->Finish(status);
+    return r;
+  }
+
+  ReactionServer::Impl* const impl_;
+};
+
+class AdminServiceImpl final : public pb::Admin::CallbackService {
+ public:
+  explicit AdminServiceImpl(ReactionServer::Impl* impl) : impl_(impl) {}
+
+  grpc::ServerUnaryReactor* ReloadModels(grpc::CallbackServerContext* ctx,
+                                         const pb::ReloadModelsRequest* /*req*/,
+                                         pb::ReloadModelsResponse* resp) override {
+    const int64_t start = NowNs();
+    grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+    impl_->work->Submit([this, reactor, resp, start] {  // file I/O: off the reaction
+      auto results = impl_->Reload();
+      grpc::Status status;
+      if (!results.ok()) {
+        status = ToGrpc(results.status());
+      } else {
+        for (const LoadResult& r : *results) {
+          pb::ModelLoadResult* out = resp->add_results();
+          out->set_name(r.name);
+          out->set_version(r.version);
+          out->set_ok(r.status.ok());
+          out->set_error(std::string(r.status.message()));
+          out->set_kept_previous(r.kept_previous);
+        }
+        resp->set_loaded(impl_->registry.num_loaded());
+      }
+      impl_->metrics.RpcDone("ReloadModels", CodeName(status.error_code()),
+                             (NowNs() - start) * 1e-9);
+      reactor->Finish(status);
+    });
+    return reactor;
+  }
+
+ private:
+  ReactionServer::Impl* const impl_;
+};
+
+// ---------------------------------------------------------------------------------------------
+
+absl::StatusOr<std::vector<LoadResult>> ReactionServer::Impl::Reload() {
+  auto results = registry.Reload();
+  if (!results.ok()) {
+    spdlog::error("model reload failed: {}", results.status().ToString());
+    return results;
+  }
+  for (const LoadResult& r : *results) {
+    metrics.load_seconds().Observe(r.seconds);
+    if (r.status.ok()) {
+      spdlog::info("model load name={} version={} ok seconds={:.3f}", r.name, r.version, r.seconds);
+    } else {
+      metrics.load_failures().Increment();
+      spdlog::error("model load name={} version={} failed{}: {}", r.name, r.version,
+                    r.kept_previous ? " (previous copy kept)" : "", r.status.ToString());
+    }
+  }
+  const int n = registry.num_loaded();
+  metrics.models_loaded().Set(n);
+  spdlog::info("models serving: {}", n);
+  if (!draining) SetHealth(n > 0);
+  return results;
+}
+
+void ReactionServer::Impl::SetHealth(bool serving) {
+  grpc::HealthCheckServiceInterface* h = grpc_server->GetHealthCheckService();
+  if (h == nullptr) return;
+  h->SetServingStatus("", serving);
+  h->SetServingStatus(kReactionService, serving);
+  h->SetServingStatus(kAdminService, serving);
+}
+
+bool ReactionServer::Impl::AddSession(uint64_t id, const std::shared_ptr<StreamReactor>& r) {
+  absl::MutexLock lock(&mu);
+  if (static_cast<int>(sessions.size()) >= options.max_sessions) return false;
+  sessions[id] = r;
+  return true;
+}
+
+void ReactionServer::Impl::RemoveSession(uint64_t id) {
+  absl::MutexLock lock(&mu);
+  sessions.erase(id);
+}
+
+int ReactionServer::Impl::NumSessions() const {
+  absl::MutexLock lock(&mu);
+  return static_cast<int>(sessions.size());
+}
+
+void ReactionServer::Impl::ReapIdle() {
+  const absl::Duration every =
+      std::min(absl::Seconds(1), std::max(absl::Milliseconds(5), options.idle_timeout / 4));
+  for (;;) {
+    std::vector<std::shared_ptr<StreamReactor>> live;
+    {
+      absl::MutexLock lock(&mu);
+      auto stop = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu) { return stop_reaper; };
+      mu.AwaitWithTimeout(absl::Condition(&stop), every);
+      if (stop_reaper) return;
+      for (auto& [id, w] : sessions) {
+        if (auto s = w.lock()) live.push_back(std::move(s));
+      }
+    }
+    const int64_t now = NowNs();
+    for (auto& s : live) s->Expire(now);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+ReactionServer::ReactionServer(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+ReactionServer::~ReactionServer() { Shutdown(); }
+
+absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
+    const ServerOptions& options) {
+  auto impl = std::make_unique<Impl>(options);
+  Impl* p = impl.get();
+  p->work = std::make_unique<WorkQueue>(options.work_threads);
+  BatcherOptions bo;
+  bo.threads = options.step_threads;
+  bo.max_batch = options.max_batch;
+  bo.max_wait = options.max_batch_wait;
+  p->batcher = std::make_unique<StepBatcher>(bo, &p->metrics);
+  p->reaction_service = std::make_unique<ReactionServiceImpl>(p);
+  p->admin_service = std::make_unique<AdminServiceImpl>(p);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(absl::StrCat(options.host, ":", options.port),
+                           grpc::InsecureServerCredentials(), &p->port);
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.RegisterService(p->reaction_service.get());
+  builder.RegisterService(p->admin_service.get());
+  p->grpc_server = builder.BuildAndStart();
+  if (p->grpc_server == nullptr || p->port == 0) {
+    return absl::UnavailableError(
+        absl::StrCat("cannot listen on ", options.host, ":", options.port));
+  }
+  p->SetHealth(false);  // not ready until the models are loaded
+  spdlog::info("listening on {}:{}", options.host, p->port);
+
+  if (options.metrics_port >= 0) {
+    try {
+      p->exposer = std::make_unique<prometheus::Exposer>(
+          absl::StrCat(options.metrics_host, ":", options.metrics_port));
+      p->exposer->RegisterCollectable(p->metrics.registry());
+      const std::vector<int> ports = p->exposer->GetListeningPorts();
+      p->metrics_port = ports.empty() ? options.metrics_port : ports[0];
+      spdlog::info("metrics on http://{}:{}/metrics", options.metrics_host, p->metrics_port);
+    } catch (const std::exception& e) {
+      p->grpc_server->Shutdown();
+      return absl::UnavailableError(absl::StrCat("cannot serve metrics on ", options.metrics_host,
+                                                 ":", options.metrics_port, ": ", e.what()));
+    }
+  }
+  p->reaper = std::thread([p] { p->ReapIdle(); });
+  p->loader = std::thread([p] {
+    if (p->options.before_first_load) p->options.before_first_load();
+    (void)p->Reload();
+    p->first_load_done.Notify();
+  });
+  return std::unique_ptr<ReactionServer>(new ReactionServer(std::move(impl)));
+}
+
+int ReactionServer::port() const { return impl_->port; }
+int ReactionServer::metrics_port() const { return impl_->metrics_port; }
+
+bool ReactionServer::WaitUntilLoaded(absl::Duration timeout) {
+  return impl_->first_load_done.WaitForNotificationWithTimeout(timeout) && impl_->registry.loaded();
+}
+
+absl::StatusOr<std::vector<LoadResult>> ReactionServer::Reload() { return impl_->Reload(); }
+
+void ReactionServer::Drain(absl::Duration timeout) {
+  impl_->draining = true;
+  impl_->SetHealth(false);
+  spdlog::info("draining: {} running streams, up to {}", impl_->NumSessions(),
+               absl::FormatDuration(timeout));
+  const absl::Time deadline = absl::Now() + timeout;
+  while (impl_->NumSessions() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(5));
+}
+
+void ReactionServer::Shutdown() {
+  Impl* p = impl_.get();
+  {
+    absl::MutexLock lock(&p->mu);
+    if (p->shutdown_started) return;
+    p->shutdown_started = true;
+  }
+  p->draining = true;
+  if (p->loader.joinable()) p->loader.join();
+  p->SetHealth(false);
+  // Cancels calls still running, waits for every reactor to finish.
+  p->grpc_server->Shutdown(std::chrono::system_clock::now());
+  p->grpc_server->Wait();
+  {
+    absl::MutexLock lock(&p->mu);
+    p->stop_reaper = true;
+  }
+  if (p->reaper.joinable()) p->reaper.join();
+  p->exposer.reset();
+  p->batcher.reset();
+  p->work.reset();
+  spdlog::info("server stopped");
+  p->shutdown_done.Notify();
+}
+
+void ReactionServer::Wait() { impl_->shutdown_done.WaitForNotification(); }
+
+int ReactionServer::active_sessions() const { return impl_->NumSessions(); }
+const ModelRegistry& ReactionServer::registry() const { return impl_->registry; }
+std::string ReactionServer::MetricsText() const { return impl_->metrics.Serialize(); }
+
+}  // namespace mixmatch::server

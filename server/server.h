@@ -1,0 +1,82 @@
+// The mixmatch reaction server: the gRPC services (mixmatch.v1.Reaction, mixmatch.v1.Admin,
+// grpc.health.v1.Health, reflection), the model registry, the step batcher and the metrics
+// endpoint, wired together. main.cc only parses flags into ServerOptions.
+//
+// Life cycle: Start() binds the port and serves at once, with health NOT_SERVING and the
+// model RPCs answering UNAVAILABLE until the first load completes (in the background); then
+// health is SERVING. Reload() swaps models atomically. Drain() turns health NOT_SERVING,
+// refuses new streams with UNAVAILABLE and waits (up to a deadline) for running streams to
+// end; Shutdown() then stops everything (streams still running are cancelled).
+//
+// Thread safety: all public methods are thread-safe.
+#ifndef MIXMATCH_SERVER_SERVER_H_
+#define MIXMATCH_SERVER_SERVER_H_
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "server/model_registry.h"
+
+namespace mixmatch::server {
+
+struct ServerOptions {
+  std::string host = "0.0.0.0";          // default all interfaces
+  int port = 50051;                      // default 50051; 0 picks a free port (see port())
+  std::string models_dir = "models";     // default "models": <name>/<version>/ folders
+  int metrics_port = 9464;               // default 9464; 0 picks a free port; -1 disables
+  std::string metrics_host = "0.0.0.0";  // default all interfaces
+  int step_threads = 1;                  // default 1 batcher worker
+  int max_batch = 64;                    // default 64 sessions per batched step
+  absl::Duration max_batch_wait = absl::Microseconds(200);  // default 200 us
+  int work_threads = 1;             // default 1 thread for Generate and reloads
+  int max_sessions = 1024;          // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
+  int max_message_bytes = 4 << 20;  // default 4 MiB per message (RESOURCE_EXHAUSTED)
+  int max_generate_frames = 10000;  // default 10000 frames per Generate (RESOURCE_EXHAUSTED)
+  int stream_queue = 64;            // default 64 answers queued per stream (then drop oldest)
+  int max_pending_ticks = 8;        // default 8 unstepped ticks per stream (then stop reading)
+  absl::Duration idle_timeout = absl::Seconds(30);   // default 30 s without a frame
+  int label_blend_frames = 4;                        // default 4 model frames
+  float max_coordinate = 100;                        // default 100 client units per coordinate
+  absl::Duration drain_timeout = absl::Seconds(10);  // default 10 s for Drain
+  // Test seam: runs on the loading thread before the first load (e.g. to hold it).
+  std::function<void()> before_first_load;
+};
+
+class ReactionServer {
+ public:
+  // Starts serving (binding the port) and begins loading models in the background.
+  // Unavailable when the port cannot be bound.
+  static absl::StatusOr<std::unique_ptr<ReactionServer>> Start(const ServerOptions& options);
+  ~ReactionServer();  // Shutdown()
+
+  int port() const;          // the bound port
+  int metrics_port() const;  // the bound metrics port, -1 when disabled
+  // Blocks until the first model load has finished (or the timeout passed). True if loaded.
+  bool WaitUntilLoaded(absl::Duration timeout);
+  // Reloads the models directory (blocking; file I/O). Per-version results.
+  absl::StatusOr<std::vector<LoadResult>> Reload();
+  void Drain(absl::Duration timeout);
+  void Shutdown();
+  // Blocks until Shutdown() has been called and completed.
+  void Wait();
+
+  int active_sessions() const;
+  const ModelRegistry& registry() const;
+  std::string MetricsText() const;
+
+  class Impl;
+
+ private:
+  explicit ReactionServer(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace mixmatch::server
+
+#endif  // MIXMATCH_SERVER_SERVER_H_

@@ -1,0 +1,202 @@
+#include "server/session.h"
+
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+
+namespace mixmatch::server {
+namespace {
+
+// Times closer than this (seconds) are the same instant: client clocks in float seconds.
+constexpr double kTimeEps = 1e-7;
+
+void Lerp(const std::vector<float>& a, const std::vector<float>& b, double alpha,
+          std::vector<float>* out) {
+  out->resize(a.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    (*out)[i] = static_cast<float>(a[i] + (static_cast<double>(b[i]) - a[i]) * alpha);
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
+    std::shared_ptr<const LoadedModel> model, const nn::Mat& label, const SessionOptions& options) {
+  if (model == nullptr || !model->streamable()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "config.model: \"", model == nullptr ? "" : model->name,
+        "\" is an offline model and cannot stream (use Generate, or an online model)"));
+  }
+  if (label.rows() != 1 || label.cols() != model->num_classes()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("config.label: needs ", model->num_classes(), " values"));
+  }
+  if (!(options.client_fps >= 0) || options.client_fps > 1000) {
+    return absl::InvalidArgumentError("config.fps: must be 0 (timestamps) or in (0, 1000]");
+  }
+  std::unique_ptr<ReactionSession> s(new ReactionSession());
+  s->model_ = std::move(model);
+  s->options_ = options;
+  s->J_ = s->model_->num_joints();
+  s->map_ = std::make_unique<CoordinateMap>(options.convention, s->model_->units, s->J_);
+  s->normalizer_ = std::make_unique<StreamNormalizer>(s->model_->spec);
+  s->state_ = s->model_->stepper->InitialState(label);
+  s->period_ = 1.0 / s->model_->native_fps;
+  s->direct_ = options.client_fps > 0 && std::fabs(options.client_fps - s->model_->native_fps) <=
+                                             1e-6 * s->model_->native_fps;
+  s->label_from_ = label;
+  s->label_to_ = label;
+  s->blend_len_ = std::max(1, options.label_blend_frames);
+  s->blend_step_ = s->blend_len_;
+  return s;
+}
+
+absl::Status ReactionSession::AddFrame(uint64_t seq, double timestamp, absl::Span<const float> pose,
+                                       const nn::Mat* new_label, int64_t arrival_ns,
+                                       std::vector<Tick>* ticks, std::vector<Answer>* answers) {
+  if (auto s = ValidatePose(pose, J_, options_.max_abs_coordinate, "frame.pose.positions");
+      !s.ok()) {
+    return s;
+  }
+  if (frames_in_ > 0 && seq <= last_seq_) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("frame.seq: ", seq, " after ", last_seq_, " (must increase)"));
+  }
+  double t;
+  if (options_.client_fps > 0) {
+    t = static_cast<double>(frames_in_) / options_.client_fps;
+  } else {
+    if (!std::isfinite(timestamp)) {
+      return absl::InvalidArgumentError("frame.timestamp: must be finite");
+    }
+    if (frames_in_ > 0 && timestamp <= last_timestamp_ + kTimeEps) {
+      return absl::InvalidArgumentError(absl::StrCat("frame.timestamp: ", timestamp, " after ",
+                                                     last_timestamp_,
+                                                     " (must increase when config.fps is 0)"));
+    }
+    t = timestamp;
+  }
+  if (new_label != nullptr && (new_label->rows() != 1 || new_label->cols() != label_to_.cols())) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("frame.label: needs ", label_to_.cols(), " values"));
+  }
+  // Accepted: from here on nothing fails.
+  if (new_label != nullptr) {
+    const double a = static_cast<double>(blend_step_) / blend_len_;
+    label_from_ = label_from_ + (label_to_ - label_from_) * static_cast<float>(a);
+    label_to_ = *new_label;
+    blend_step_ = 0;
+  }
+  std::vector<float> cur(3 * J_);
+  map_->ToModel(pose.data(), cur.data());
+  if (direct_) {
+    MakeTick(cur.data(), ticks);
+  } else {
+    if (frames_in_ == 0) t0_ = t;
+    while (t0_ + ticks_made_ * period_ <= t + kTimeEps) {
+      const double tau = t0_ + ticks_made_ * period_;
+      if (frames_in_ == 0 || t - last_t_ <= kTimeEps) {
+        MakeTick(cur.data(), ticks);
+      } else {
+        Lerp(last_model_frame_, cur, (tau - last_t_) / (t - last_t_), &scratch_);
+        MakeTick(scratch_.data(), ticks);
+      }
+    }
+  }
+  pending_.push_back({seq, timestamp, t, ticks_made_, arrival_ns});
+  last_seq_ = seq;
+  last_timestamp_ = timestamp;
+  last_t_ = t;
+  last_model_frame_ = std::move(cur);
+  ++frames_in_;
+  if (!direct_) DrainPending(answers);
+  return absl::OkStatus();
+}
+
+void ReactionSession::MakeTick(const float* model_frame, std::vector<Tick>* ticks) {
+  Tick tick;
+  tick.frame.resize(3 * J_);
+  const FrameTransform tf = normalizer_->Next(model_frame);
+  NormalizeFrame(tf, model_frame, tick.frame.data(), J_);
+  transforms_.push_back(tf);
+  if (blend_step_ < blend_len_) {
+    ++blend_step_;
+    const float a = static_cast<float>(blend_step_) / blend_len_;
+    tick.label = label_from_ + (label_to_ - label_from_) * a;
+  } else {
+    tick.label = label_to_;
+  }
+  ticks->push_back(std::move(tick));
+  ++ticks_made_;
+}
+
+void ReactionSession::Emit(const Pending& p, const float* model_pose, bool extrapolated,
+                           std::vector<Answer>* answers) {
+  Answer a;
+  a.seq = p.seq;
+  a.timestamp = p.timestamp;
+  a.pose.resize(3 * J_);
+  map_->ToClient(model_pose, a.pose.data());
+  a.extrapolated = extrapolated;
+  a.arrival_ns = p.arrival_ns;
+  answers->push_back(std::move(a));
+}
+
+void ReactionSession::OnFollower(const float* follower, std::vector<Answer>* answers) {
+  if (transforms_.empty()) return;  // REQUIRES violated; ignore rather than crash
+  const FrameTransform tf = transforms_.front();
+  transforms_.pop_front();
+  f_prev_.swap(f_last_);
+  f_last_.resize(3 * J_);
+  DenormalizeFrame(tf, follower, f_last_.data(), J_);
+  ++followers_;
+  if (direct_) {
+    if (!pending_.empty()) {
+      Emit(pending_.front(), f_last_.data(), false, answers);
+      pending_.pop_front();
+    }
+    return;
+  }
+  DrainPending(answers);
+}
+
+void ReactionSession::DrainPending(std::vector<Answer>* answers) {
+  if (followers_ == 0) return;
+  const double tau = t0_ + (followers_ - 1) * period_;  // time of f_last_
+  const int L = model_->config.generator.lookahead;
+  while (!pending_.empty()) {
+    const Pending& p = pending_.front();
+    if (!options_.extrapolate) {
+      if (p.t > tau + kTimeEps) break;
+      if (followers_ == 1 || p.t >= tau - kTimeEps) {
+        Emit(p, f_last_.data(), false, answers);
+      } else {
+        Lerp(f_prev_, f_last_, (p.t - (tau - period_)) / period_, &out_);
+        Emit(p, out_.data(), false, answers);
+      }
+    } else {
+      if (followers_ < std::max<int64_t>(1, p.ticks_made - L)) break;
+      if (followers_ == 1) {
+        Emit(p, f_last_.data(), p.t > tau + kTimeEps, answers);
+      } else {
+        Lerp(f_prev_, f_last_, 1.0 + (p.t - tau) / period_, &out_);
+        Emit(p, out_.data(), p.t > tau + kTimeEps, answers);
+      }
+    }
+    pending_.pop_front();
+  }
+}
+
+void ReactionSession::Finish(int64_t now_ns, std::vector<Answer>* answers) {
+  while (!pending_.empty()) {
+    if (f_last_.empty()) break;  // no follower at all (cannot happen after a flush)
+    Pending p = pending_.front();
+    p.arrival_ns = now_ns;
+    Emit(p, f_last_.data(), false, answers);
+    pending_.pop_front();
+  }
+  pending_.clear();
+}
+
+}  // namespace mixmatch::server

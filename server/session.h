@@ -1,0 +1,141 @@
+// One streaming session's logic, free of gRPC and threads: leader frames in (client
+// coordinates and clock), model ticks out (normalised frames at the model's native rate),
+// follower ticks back in, answers out (client coordinates, one per leader frame, in order).
+//
+// Pipeline per leader frame:
+//   client pose -> CoordinateMap::ToModel -> [resample to model ticks] -> StreamNormalizer ->
+//   tick (normalised leader frame + blended label)        ... the stepper runs the tick ...
+//   follower tick -> DenormalizeFrame (that tick's transform) -> [resample to client times]
+//   -> CoordinateMap::ToClient -> answer tagged with the leader frame's seq.
+//
+// Rates. With the client's fps equal to the model's native fps ("direct"), leader frame i is
+// model tick i and answer i is follower tick i: exactly offline inference on the same frames.
+// Otherwise the model ticks at t0 + k / native_fps (t0 = the first frame's time):
+//   in:  tick k is the linear interpolation of the two leader frames around its time, made
+//        as soon as the first leader frame at or after it arrives (no delay).
+//   out: kInterpolate answers a leader frame at time t from the follower ticks around t, so
+//        it waits for the first tick at or after t: up to one model frame of extra delay.
+//        kExtrapolate answers it as soon as the ticks its frame made are stepped, linearly
+//        extrapolating the last two follower ticks to t: no extra delay.
+// In both, a model with lookahead L answers L model frames late; the last ones come after the
+// stream ends (Flush).
+//
+// Labels: a new label takes effect from the next tick and is blended linearly over
+// `label_blend_frames` ticks (label_t = old + (new - old) * min(1, (i + 1) / blend)).
+//
+// Thread safety: none. The owner serialises calls; state() is touched only by the stepper
+// between TakeTick and OnFollower of that tick.
+#ifndef MIXMATCH_SERVER_SESSION_H_
+#define MIXMATCH_SERVER_SESSION_H_
+
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/types/span.h"
+#include "model/data/normalize.h"
+#include "model/gan/generator.h"
+#include "server/coordinates.h"
+#include "server/model_registry.h"
+
+namespace mixmatch::server {
+
+struct SessionOptions {
+  double client_fps = 0;           // 0: every frame carries its timestamp
+  int label_blend_frames = 4;      // default 4 model frames; <= 1 switches at once
+  bool extrapolate = false;        // default interpolate (see above)
+  ClientConvention convention;     // default metres, Y up
+  float max_abs_coordinate = 100;  // default 100: |coordinate| limit, in client units
+};
+
+struct Tick {
+  std::vector<float> frame;  // (3J) normalised leader frame
+  nn::Mat label;             // (1, N) the label for this tick
+};
+
+struct Answer {
+  uint64_t seq = 0;
+  double timestamp = 0;
+  std::vector<float> pose;  // (3J) client coordinates
+  bool extrapolated = false;
+  int64_t arrival_ns = 0;  // when the leader frame that completed this answer arrived
+};
+
+class ReactionSession {
+ public:
+  // InvalidArgument for a label of the wrong width or fps outside (0, 1000]; FailedPrecondition
+  // for a model that cannot stream.
+  static absl::StatusOr<std::unique_ptr<ReactionSession>> Create(
+      std::shared_ptr<const LoadedModel> model, const nn::Mat& label,
+      const SessionOptions& options);
+
+  const LoadedModel& model() const { return *model_; }
+  const std::shared_ptr<const LoadedModel>& model_ptr() const { return model_; }
+  bool direct() const { return direct_; }
+  gan::GeneratorState* state() { return &state_; }
+
+  // Validates one leader frame (fields named "frame.seq", "frame.timestamp",
+  // "frame.pose.positions", "frame.label") and appends the ticks it makes due, and the
+  // answers it completes at once (kExtrapolate only). On error nothing changes. `new_label`
+  // may be null.
+  absl::Status AddFrame(uint64_t seq, double timestamp, absl::Span<const float> pose,
+                        const nn::Mat* new_label, int64_t arrival_ns, std::vector<Tick>* ticks,
+                        std::vector<Answer>* answers);
+  // The stepper's follower (3J, normalised) for the oldest stepped tick; appends the answers
+  // it completes.
+  void OnFollower(const float* follower, std::vector<Answer>* answers);
+  // Call after the stream's end, once every tick's follower has been passed to OnFollower
+  // (Flush included): answers every leader frame still waiting (holding the last follower).
+  void Finish(int64_t now_ns, std::vector<Answer>* answers);
+
+  int64_t frames_in() const { return frames_in_; }
+  int64_t ticks_out() const { return ticks_made_; }
+
+ private:
+  ReactionSession() = default;
+  struct Pending {
+    uint64_t seq;
+    double timestamp;
+    double t;            // time on the resampling clock
+    int64_t ticks_made;  // ticks made up to and including this frame
+    int64_t arrival_ns;
+  };
+  void DrainPending(std::vector<Answer>* answers);
+  void MakeTick(const float* model_frame, std::vector<Tick>* ticks);
+  void Emit(const Pending& p, const float* model_pose, bool extrapolated,
+            std::vector<Answer>* answers);
+
+  std::shared_ptr<const LoadedModel> model_;
+  SessionOptions options_;
+  std::unique_ptr<CoordinateMap> map_;
+  std::unique_ptr<StreamNormalizer> normalizer_;
+  gan::GeneratorState state_;
+  bool direct_ = true;
+  double period_ = 0;  // 1 / native fps
+  int J_ = 0;
+
+  // Input side.
+  bool have_frame_ = false;
+  uint64_t last_seq_ = 0;
+  double last_timestamp_ = 0;
+  double t0_ = 0, last_t_ = 0;
+  std::vector<float> last_model_frame_;  // (3J) model units
+  int64_t frames_in_ = 0;
+  int64_t ticks_made_ = 0;
+  nn::Mat label_from_, label_to_;  // (1, N) blending
+  int blend_step_ = 0, blend_len_ = 1;
+
+  // Output side.
+  std::deque<FrameTransform> transforms_;  // of ticks made, not yet answered by the stepper
+  std::deque<Pending> pending_;            // leader frames not yet answered
+  int64_t followers_ = 0;                  // follower ticks received
+  std::vector<float> f_prev_, f_last_;     // the last two follower ticks (model units)
+  std::vector<float> scratch_, out_;
+};
+
+}  // namespace mixmatch::server
+
+#endif  // MIXMATCH_SERVER_SESSION_H_

@@ -1,0 +1,76 @@
+// Cross-stream micro-batching of model steps (like Triton's sequence batcher): sessions whose
+// next tick is due are queued; a worker takes up to max_batch of them, waiting at most
+// max_wait after the first for more to arrive, and runs one GeneratorStepper::PushBatch per
+// model over all of them (one GEMM per layer). Flush work (end of a stream) runs per session.
+//
+// Each client is in the queue at most once (the client keeps that invariant: Submit again only
+// after StepDone returned false and new work arrived), so a session's ticks run in order.
+//
+// Thread safety: Submit is thread-safe and never blocks on model work. StepClient methods are
+// called from worker threads, one at a time per client.
+#ifndef MIXMATCH_SERVER_STEP_BATCHER_H_
+#define MIXMATCH_SERVER_STEP_BATCHER_H_
+
+#include <cstdint>
+#include <deque>
+#include <memory>
+#include <thread>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "model/gan/generator.h"
+#include "server/metrics.h"
+
+namespace mixmatch::server {
+
+class StepClient {
+ public:
+  virtual ~StepClient() = default;
+  // The model stepper (fixed for the client's life).
+  virtual const gan::GeneratorStepper& stepper() const = 0;
+  // Takes the next work item: either a tick (frame (3J) into `frame`, label already set in
+  // *state) or a flush (*flush = true). False when there is nothing to do (cancelled).
+  virtual bool TakeStep(float* frame, gan::GeneratorState** state, bool* flush) = 0;
+  // The step's followers (3J each, normalised): 0 or 1 for a tick, the lookahead's for a
+  // flush; or an error. Returns true when more work is queued (the batcher queues it again).
+  virtual bool StepDone(const absl::Status& status, const std::vector<const float*>& followers,
+                        bool flush) = 0;
+};
+
+struct BatcherOptions {
+  int threads = 1;                                    // default 1 worker
+  int max_batch = 64;                                 // default 64 sessions per step
+  absl::Duration max_wait = absl::Microseconds(200);  // default 200 us after the first
+};
+
+class StepBatcher {
+ public:
+  StepBatcher(const BatcherOptions& options, Metrics* metrics);  // metrics may be null
+  ~StepBatcher();  // stops the workers; queued clients are released without a step
+  StepBatcher(const StepBatcher&) = delete;
+  StepBatcher& operator=(const StepBatcher&) = delete;
+
+  void Submit(std::shared_ptr<StepClient> client) ABSL_LOCKS_EXCLUDED(mu_);
+  // Steps run so far and sessions stepped (for tests and the benchmark).
+  int64_t steps() const ABSL_LOCKS_EXCLUDED(mu_);
+  int64_t max_batch_seen() const ABSL_LOCKS_EXCLUDED(mu_);
+
+ private:
+  void Work();
+  void Run(std::vector<std::shared_ptr<StepClient>>* batch, gan::GeneratorScratch* scratch);
+
+  const BatcherOptions options_;
+  Metrics* const metrics_;
+  mutable absl::Mutex mu_;
+  std::deque<std::shared_ptr<StepClient>> ready_ ABSL_GUARDED_BY(mu_);
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t steps_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t max_batch_seen_ ABSL_GUARDED_BY(mu_) = 0;
+  std::vector<std::thread> workers_;
+};
+
+}  // namespace mixmatch::server
+
+#endif  // MIXMATCH_SERVER_STEP_BATCHER_H_

@@ -1,0 +1,15 @@
+# server_tests: the gRPC server, started in-process on a free loopback port, talked to with the
+# generated stubs; plus the session logic, registry and client library without a server.
+file(GLOB MIXMATCH_SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+add_executable(server_tests ${MIXMATCH_SERVER_TEST_SOURCES})
+target_link_libraries(server_tests PRIVATE mixmatch_server GTest::gtest GTest::gtest_main)
+if(TARGET mixmatch_client)
+  target_link_libraries(server_tests PRIVATE mixmatch_client)
+  target_compile_definitions(server_tests PRIVATE MIXMATCH_HAVE_CLIENT=1)
+endif()
+target_compile_definitions(server_tests PRIVATE
+  MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}"
+  MIXMATCH_SERVER_BIN="$<TARGET_FILE:mixmatch-server>")
+add_dependencies(server_tests mixmatch-server)
+gtest_discover_tests(server_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+  PROPERTIES ENVIRONMENT "MIXMATCH_SBU_DIR=${MIXMATCH_SBU_DIR}")

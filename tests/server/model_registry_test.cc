@@ -1,0 +1,96 @@
+#include "server/model_registry.h"
+
+#include <filesystem>
+
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+
+namespace mixmatch::server {
+namespace {
+
+using ::mixmatch::testing::TempDir;
+using ::mixmatch::testing::WriteTinyModel;
+
+TEST(VersionLess, NumericBeforeTextNumbersAsNumbers) {
+  VersionLess less;
+  EXPECT_TRUE(less("2", "10"));
+  EXPECT_FALSE(less("10", "2"));
+  EXPECT_TRUE(less("10", "beta"));
+  EXPECT_TRUE(less("alpha", "beta"));
+}
+
+TEST(ModelRegistry, LoadsVersionsAndFindsTheDefault) {
+  const std::string root = TempDir("registry_versions");
+  WriteTinyModel(root, "tiny", "1", 1);
+  WriteTinyModel(root, "tiny", "10", 2);
+  WriteTinyModel(root, "offline", "1", 3, /*online=*/false);
+  ModelRegistry reg(root);
+  EXPECT_FALSE(reg.loaded());
+  auto results = reg.Reload();
+  ASSERT_TRUE(results.ok()) << results.status();
+  EXPECT_EQ(results->size(), 3u);
+  for (const LoadResult& r : *results) EXPECT_TRUE(r.status.ok()) << r.status;
+  EXPECT_TRUE(reg.loaded());
+  EXPECT_EQ(reg.num_loaded(), 3);
+  auto def = reg.Find("tiny", "");
+  ASSERT_TRUE(def.ok());
+  EXPECT_EQ((*def)->version, "10");
+  EXPECT_TRUE((*def)->streamable());
+  EXPECT_EQ((*def)->class_names[0], "kicking");
+  EXPECT_NE((*def)->card.find("tiny 10"), std::string::npos);
+  auto off = reg.Find("offline", "1");
+  ASSERT_TRUE(off.ok());
+  EXPECT_FALSE((*off)->streamable());
+  auto missing = reg.Find("nope", "");
+  EXPECT_EQ(missing.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(missing.status().message().find("model.name"), std::string::npos);
+  auto missing_v = reg.Find("tiny", "3");
+  EXPECT_EQ(missing_v.status().code(), absl::StatusCode::kNotFound);
+  EXPECT_NE(missing_v.status().message().find("model.version"), std::string::npos);
+  std::filesystem::remove_all(root);
+}
+
+TEST(ModelRegistry, FailedReloadKeepsThePreviousCopy) {
+  const std::string root = TempDir("registry_keep");
+  const std::string path = WriteTinyModel(root, "tiny", "1", 1);
+  ModelRegistry reg(root);
+  ASSERT_TRUE(reg.Reload().ok());
+  auto before = reg.Find("tiny", "1");
+  ASSERT_TRUE(before.ok());
+  ASSERT_TRUE(WriteFileAtomic(path, "garbage").ok());
+  WriteTinyModel(root, "tiny", "2", 2);
+  ASSERT_TRUE(WriteFileAtomic(root + "/tiny/2/model.safetensors", "bad").ok());
+  auto results = reg.Reload();
+  ASSERT_TRUE(results.ok());
+  ASSERT_EQ(results->size(), 2u);
+  EXPECT_FALSE((*results)[0].status.ok());
+  EXPECT_TRUE((*results)[0].kept_previous);
+  EXPECT_FALSE((*results)[1].status.ok());
+  EXPECT_FALSE((*results)[1].kept_previous);  // new and broken: not served
+  auto after = reg.Find("tiny", "");
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->get(), before->get());  // the very same object
+  EXPECT_EQ(reg.num_loaded(), 1);
+  std::filesystem::remove_all(root);
+}
+
+TEST(ModelRegistry, MissingRootIsNotFoundAndNotLoaded) {
+  ModelRegistry reg("/nonexistent/mixmatch/models");
+  EXPECT_EQ(reg.Reload().status().code(), absl::StatusCode::kNotFound);
+  EXPECT_FALSE(reg.loaded());
+}
+
+TEST(ModelRegistry, VersionWithoutCheckpointIsReported) {
+  const std::string root = TempDir("registry_empty");
+  std::filesystem::create_directories(root + "/tiny/1");
+  ModelRegistry reg(root);
+  auto results = reg.Reload();
+  ASSERT_TRUE(results.ok());
+  ASSERT_EQ(results->size(), 1u);
+  EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ(reg.num_loaded(), 0);
+  std::filesystem::remove_all(root);
+}
+
+}  // namespace
+}  // namespace mixmatch::server

@@ -1,0 +1,577 @@
+#include "server/server.h"
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <regex>
+#include <thread>
+
+#include "absl/synchronization/notification.h"
+#include "grpc/health/v1/health.grpc.pb.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+
+namespace mixmatch::testing {
+namespace {
+
+using HealthStatus = grpc::health::v1::HealthCheckResponse;
+
+HealthStatus::ServingStatus Health(grpc::Channel* ch, const std::string& service) {
+  auto stub = grpc::health::v1::Health::NewStub(
+      std::shared_ptr<grpc::Channel>(std::shared_ptr<grpc::Channel>{}, ch));
+  grpc::ClientContext ctx;
+  grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
+  HealthStatus resp;
+  const grpc::Status s = stub->Check(&ctx, req, &resp);
+  return s.ok() ? resp.status() : HealthStatus::UNKNOWN;
+}
+
+// A stream opened by hand, for tests that interleave.
+struct OpenStream {
+  grpc::ClientContext ctx;
+  std::unique_ptr<grpc::ClientReaderWriter<pb::StreamRequest, pb::StreamResponse>> rw;
+  void Open(pb::Reaction::Stub* stub) {
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(20));
+    rw = stub->StreamReaction(&ctx);
+  }
+  bool SendConfig(const pb::SessionConfig& c) {
+    pb::StreamRequest r;
+    *r.mutable_config() = c;
+    return rw->Write(r);
+  }
+  bool SendFrame(uint64_t seq, const pb::Pose& pose) {
+    pb::StreamRequest r;
+    r.mutable_frame()->set_seq(seq);
+    *r.mutable_frame()->mutable_pose() = pose;
+    return rw->Write(r);
+  }
+};
+
+// Sends one request after a valid config and returns the stream's final status.
+grpc::Status StreamWith(pb::Reaction::Stub* stub, const pb::SessionConfig* config,
+                        const std::vector<pb::StreamRequest>& requests) {
+  OpenStream s;
+  s.Open(stub);
+  if (config != nullptr) s.SendConfig(*config);
+  for (const auto& r : requests) s.rw->Write(r);
+  s.rw->WritesDone();
+  pb::StreamResponse resp;
+  while (s.rw->Read(&resp)) {
+  }
+  return s.rw->Finish();
+}
+
+TEST_F(ServerFixture, HealthIsNotServingUntilModelsAreLoaded) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  absl::Notification release;
+  options_.before_first_load = [&release] { release.WaitForNotification(); };
+  StartServer(/*wait=*/false);
+  EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::NOT_SERVING);
+  EXPECT_EQ(Health(channel_.get(), "mixmatch.v1.Reaction"), HealthStatus::NOT_SERVING);
+  {
+    grpc::ClientContext ctx;
+    pb::ListModelsResponse resp;
+    EXPECT_EQ(stub_->ListModels(&ctx, {}, &resp).error_code(), grpc::StatusCode::UNAVAILABLE);
+  }
+  release.Notify();
+  ASSERT_TRUE(server_->WaitUntilLoaded(absl::Seconds(10)));
+  EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::SERVING);
+  EXPECT_EQ(Health(channel_.get(), "mixmatch.v1.Reaction"), HealthStatus::SERVING);
+}
+
+TEST_F(ServerFixture, ListAndDescribeModels) {
+  WriteTinyModel(root_, "tiny", "1", 1, true, 2);
+  WriteTinyModel(root_, "tiny", "2", 2, true, 2);
+  WriteTinyModel(root_, "offline", "1", 3, false);
+  StartServer();
+  grpc::ClientContext ctx;
+  pb::ListModelsResponse list;
+  ASSERT_TRUE(stub_->ListModels(&ctx, {}, &list).ok());
+  ASSERT_EQ(list.models_size(), 3);
+  EXPECT_EQ(list.models(0).name(), "offline");
+  EXPECT_EQ(list.models(0).variant(), pb::VARIANT_OFFLINE);
+  EXPECT_FALSE(list.models(0).streamable());
+  EXPECT_EQ(list.models(2).version(), "2");
+  EXPECT_TRUE(list.models(2).is_default());
+  EXPECT_FALSE(list.models(1).is_default());
+
+  grpc::ClientContext ctx2;
+  pb::DescribeModelRequest req;
+  req.mutable_model()->set_name("tiny");
+  pb::ModelDescription d;
+  ASSERT_TRUE(stub_->DescribeModel(&ctx2, req, &d).ok());
+  EXPECT_EQ(d.version(), "2");
+  EXPECT_EQ(d.versions_size(), 2);
+  EXPECT_EQ(d.skeleton().joint_names_size(), 15);
+  EXPECT_EQ(d.skeleton().joint_names(2), "TORSO");
+  EXPECT_EQ(d.skeleton().parents_size(), 15);
+  EXPECT_EQ(d.skeleton().parts_size(), 5);
+  EXPECT_EQ(d.class_names_size(), 6);
+  EXPECT_EQ(d.class_names(1), "pushing");
+  EXPECT_DOUBLE_EQ(d.native_fps(), 15);
+  EXPECT_EQ(d.window(), 4);
+  EXPECT_EQ(d.lookahead(), 2);
+  EXPECT_EQ(d.variant(), pb::VARIANT_ONLINE);
+  EXPECT_NE(d.card().find("tiny 2"), std::string::npos);
+
+  grpc::ClientContext ctx3;
+  req.mutable_model()->set_version("7");
+  EXPECT_EQ(stub_->DescribeModel(&ctx3, req, &d).error_code(), grpc::StatusCode::NOT_FOUND);
+  grpc::ClientContext ctx4;
+  req.mutable_model()->set_name("nope");
+  const grpc::Status s = stub_->DescribeModel(&ctx4, req, &d);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_NE(s.error_message().find("model.name"), std::string::npos);
+}
+
+TEST_F(ServerFixture, GenerateRoundTripEqualsOfflineInference) {
+  const std::string online = WriteTinyModel(root_, "tiny", "1", 1, true, 1);
+  const std::string offline = WriteTinyModel(root_, "offline", "1", 2, false);
+  StartServer();
+  Frames leader = SbuLeader();
+  if (leader.rows() == 0) leader = SyntheticLeader(25);
+  for (const auto& [name, ckpt] : {std::pair{"tiny", online}, std::pair{"offline", offline}}) {
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name(name);
+    req.mutable_label()->add_class_names("pushing");
+    for (int t = 0; t < leader.rows(); ++t) *req.add_leader() = ToPose(leader, t);
+    grpc::ClientContext ctx;
+    pb::GenerateResponse resp;
+    const grpc::Status s = stub_->Generate(&ctx, req, &resp);
+    ASSERT_TRUE(s.ok()) << s.error_message();
+    EXPECT_EQ(resp.model_version(), "1");
+    ASSERT_EQ(resp.follower_size(), leader.rows());
+    const Frames want = OfflineFollower(ckpt, leader, OneHot(6, 1));
+    for (int t = 0; t < leader.rows(); ++t) {
+      ASSERT_EQ(resp.follower(t).positions_size(), 45);
+      for (int i = 0; i < 45; ++i) {
+        // Same forward pass; only the per-frame unit maps round differently (~1e-7 m).
+        ASSERT_NEAR(resp.follower(t).positions(i), want(t, i), 1e-4) << name << " " << t;
+      }
+    }
+  }
+}
+
+TEST_F(ServerFixture, SbuSequenceStreamedFrameByFrameEqualsOfflineInference) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string ckpt = WriteTinyModel(root_, "tiny", "1", 5, true, /*lookahead=*/2);
+  StartServer();
+  const Frames leader = SbuLeader();
+  ASSERT_GT(leader.rows(), 10);
+  const StreamResult r = StreamAll(stub_.get(), Config("tiny", OneHot(6, 1)), leader);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  EXPECT_EQ(r.started.model_version(), "1");
+  EXPECT_EQ(r.started.lookahead(), 2);
+  EXPECT_FALSE(r.started.resampling());
+  ASSERT_EQ(static_cast<int>(r.frames.size()), leader.rows());
+  const Frames want = OfflineFollower(ckpt, leader, OneHot(6, 1));
+  for (int t = 0; t < leader.rows(); ++t) {
+    EXPECT_EQ(r.frames[t].seq(), static_cast<uint64_t>(100 + t));  // in order
+    EXPECT_GE(r.frames[t].server_latency_seconds(), 0);
+    EXPECT_EQ(r.frames[t].dropped_total(), 0u);
+    ASSERT_EQ(r.frames[t].pose().positions_size(), 45);
+    for (int i = 0; i < 45; ++i) {
+      // Stepping equals the sequence forward to float rounding (engine tests: 1e-5 in
+      // normalised units); unit maps add ~1e-7 m.
+      ASSERT_NEAR(r.frames[t].pose().positions(i), want(t, i), 1e-4) << "frame " << t;
+    }
+  }
+  EXPECT_EQ(ActiveSessionsSettled(), 0);
+}
+
+TEST_F(ServerFixture, LabelChangeMidStreamChangesOnlyLaterFrames) {
+  WriteTinyModel(root_, "tiny", "1", 5);
+  StartServer();
+  const Frames leader = SyntheticLeader(20);
+  const StreamResult base = StreamAll(stub_.get(), Config("tiny", OneHot(6, 0)), leader);
+  pb::Label hug;
+  hug.add_class_names("hugging");
+  const StreamResult changed =
+      StreamAll(stub_.get(), Config("tiny", OneHot(6, 0)), leader, {{10, hug}});
+  ASSERT_TRUE(base.status.ok());
+  ASSERT_TRUE(changed.status.ok()) << changed.status.error_message();
+  ASSERT_EQ(base.frames.size(), 20u);
+  ASSERT_EQ(changed.frames.size(), 20u);
+  for (int t = 0; t < 20; ++t) {
+    double diff = 0;
+    for (int i = 0; i < 45; ++i) {
+      diff = std::max<double>(diff, std::fabs(base.frames[t].pose().positions(i) -
+                                              changed.frames[t].pose().positions(i)));
+    }
+    if (t < 10) {
+      EXPECT_EQ(diff, 0) << "frame " << t;  // same computation, bit for bit
+    } else {
+      EXPECT_GT(diff, 0) << "frame " << t;
+    }
+  }
+}
+
+TEST_F(ServerFixture, StreamAtTwiceTheModelRateResamples) {
+  WriteTinyModel(root_, "tiny", "1", 5);
+  StartServer();
+  const Frames leader = SyntheticLeader(30);
+  const StreamResult r = StreamAll(stub_.get(), Config("tiny", OneHot(6, 0), 30), leader);
+  ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+  EXPECT_TRUE(r.started.resampling());
+  ASSERT_EQ(r.frames.size(), 30u);
+  for (int t = 0; t < 30; ++t) EXPECT_EQ(r.frames[t].seq(), static_cast<uint64_t>(100 + t));
+}
+
+TEST_F(ServerFixture, BadInputsGiveTheirCodesAndNameTheField) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  WriteTinyModel(root_, "offline", "1", 2, false);
+  StartServer();
+  const pb::SessionConfig good = Config("tiny", OneHot(6, 0));
+  const pb::Pose pose = ToPose(SyntheticLeader(1), 0);
+  auto frame = [&](const pb::Pose& p, uint64_t seq = 1) {
+    pb::StreamRequest r;
+    r.mutable_frame()->set_seq(seq);
+    *r.mutable_frame()->mutable_pose() = p;
+    return r;
+  };
+  struct Case {
+    std::string what;
+    grpc::Status status;
+    grpc::StatusCode code;
+    std::string field;
+  };
+  std::vector<Case> cases;
+  {
+    pb::Pose short_pose = pose;
+    short_pose.mutable_positions()->RemoveLast();
+    cases.push_back({"wrong joint count", StreamWith(stub_.get(), &good, {frame(short_pose)}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "frame.pose.positions"});
+  }
+  {
+    pb::Pose nan = pose;
+    nan.set_positions(4, std::nanf(""));
+    cases.push_back({"NaN", StreamWith(stub_.get(), &good, {frame(nan)}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "frame.pose.positions[4]"});
+    pb::Pose inf = pose;
+    inf.set_positions(5, INFINITY);
+    cases.push_back({"infinity", StreamWith(stub_.get(), &good, {frame(inf)}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "frame.pose.positions[5]"});
+    pb::Pose huge = pose;
+    huge.set_positions(6, 1e7f);
+    cases.push_back({"absurd magnitude", StreamWith(stub_.get(), &good, {frame(huge)}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "frame.pose.positions[6]"});
+  }
+  {
+    pb::SessionConfig c = Config("tiny", {1, 0, 0});
+    cases.push_back({"label length", StreamWith(stub_.get(), &c, {}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "config.label.values"});
+    pb::SessionConfig n = Config("tiny", {});
+    n.mutable_label()->add_class_names("dancing");
+    cases.push_back({"unknown class", StreamWith(stub_.get(), &n, {}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "config.label.class_names[0]"});
+    pb::StreamRequest bad_label = frame(pose);
+    bad_label.mutable_frame()->mutable_label()->add_values(1);
+    cases.push_back({"frame label length", StreamWith(stub_.get(), &good, {bad_label}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "frame.label.values"});
+  }
+  cases.push_back({"frame before config", StreamWith(stub_.get(), nullptr, {frame(pose)}),
+                   grpc::StatusCode::FAILED_PRECONDITION, "frame"});
+  {
+    pb::StreamRequest again;
+    *again.mutable_config() = good;
+    cases.push_back({"config twice", StreamWith(stub_.get(), &good, {again}),
+                     grpc::StatusCode::FAILED_PRECONDITION, "config"});
+    pb::SessionConfig off = Config("offline", OneHot(6, 0));
+    cases.push_back({"offline model stream", StreamWith(stub_.get(), &off, {}),
+                     grpc::StatusCode::FAILED_PRECONDITION, "config.model"});
+    pb::SessionConfig unknown = Config("nope", OneHot(6, 0));
+    cases.push_back({"unknown model", StreamWith(stub_.get(), &unknown, {}),
+                     grpc::StatusCode::NOT_FOUND, "config.model.name"});
+    pb::SessionConfig version = Config("tiny", OneHot(6, 0));
+    version.mutable_model()->set_version("9");
+    cases.push_back({"unknown version", StreamWith(stub_.get(), &version, {}),
+                     grpc::StatusCode::NOT_FOUND, "config.model.version"});
+    pb::SessionConfig fps = Config("tiny", OneHot(6, 0), -3);
+    cases.push_back({"negative fps", StreamWith(stub_.get(), &fps, {}),
+                     grpc::StatusCode::INVALID_ARGUMENT, "config.fps"});
+  }
+  cases.push_back({"seq not increasing",
+                   StreamWith(stub_.get(), &good, {frame(pose, 5), frame(pose, 5)}),
+                   grpc::StatusCode::INVALID_ARGUMENT, "frame.seq"});
+  {
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name("tiny");
+    req.mutable_label()->add_values(1);
+    *req.add_leader() = pose;
+    grpc::ClientContext ctx;
+    pb::GenerateResponse resp;
+    cases.push_back({"generate label", stub_->Generate(&ctx, req, &resp),
+                     grpc::StatusCode::INVALID_ARGUMENT, "label.values"});
+    pb::GenerateRequest empty;
+    empty.mutable_model()->set_name("tiny");
+    empty.mutable_label()->add_class_names("kicking");
+    grpc::ClientContext ctx2;
+    cases.push_back({"generate no frames", stub_->Generate(&ctx2, empty, &resp),
+                     grpc::StatusCode::INVALID_ARGUMENT, "leader"});
+    pb::GenerateRequest nan = empty;
+    *nan.add_leader() = pose;
+    *nan.add_leader() = pose;
+    nan.mutable_leader(1)->set_positions(0, NAN);
+    grpc::ClientContext ctx3;
+    cases.push_back({"generate NaN", stub_->Generate(&ctx3, nan, &resp),
+                     grpc::StatusCode::INVALID_ARGUMENT, "leader[1].positions[0]"});
+  }
+  for (const Case& c : cases) {
+    EXPECT_EQ(c.status.error_code(), c.code) << c.what << ": " << c.status.error_message();
+    EXPECT_NE(c.status.error_message().find(c.field), std::string::npos)
+        << c.what << ": \"" << c.status.error_message() << "\" should name " << c.field;
+  }
+  // The server survived all of it and still streams.
+  const StreamResult ok = StreamAll(stub_.get(), good, SyntheticLeader(5));
+  EXPECT_TRUE(ok.status.ok());
+  EXPECT_EQ(ok.frames.size(), 5u);
+}
+
+TEST_F(ServerFixture, ConcurrentStreamsAreBatchedAndIndependent) {
+  const std::string ckpt = WriteTinyModel(root_, "tiny", "1", 9);
+  options_.max_batch_wait = absl::Milliseconds(2);
+  options_.max_batch = 16;
+  StartServer();
+  const Frames leader = SyntheticLeader(30);
+  const Frames want = OfflineFollower(ckpt, leader, OneHot(6, 3));
+  constexpr int kStreams = 8;
+  std::vector<StreamResult> results(kStreams);
+  std::vector<std::thread> threads;
+  for (int i = 0; i < kStreams; ++i) {
+    threads.emplace_back(
+        [&, i] { results[i] = StreamAll(stub_.get(), Config("tiny", OneHot(6, 3)), leader); });
+  }
+  for (auto& t : threads) t.join();
+  for (const StreamResult& r : results) {
+    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+    ASSERT_EQ(r.frames.size(), 30u);
+    for (int t = 0; t < 30; ++t) {
+      for (int i = 0; i < 45; ++i) {
+        ASSERT_NEAR(r.frames[t].pose().positions(i), want(t, i), 1e-4);  // as above
+      }
+    }
+  }
+  // Several sessions shared a step (the histogram's sum exceeds its count).
+  const std::string m = server_->MetricsText();
+  std::smatch sum, count;
+  ASSERT_TRUE(std::regex_search(m, sum, std::regex("mixmatch_step_batch_size_sum ([0-9.e+]+)")));
+  ASSERT_TRUE(
+      std::regex_search(m, count, std::regex("mixmatch_step_batch_size_count ([0-9.e+]+)")));
+  EXPECT_GT(std::stod(sum[1]), std::stod(count[1]));
+}
+
+TEST_F(ServerFixture, DisconnectAndIdleTimeoutFreeTheSession) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  options_.idle_timeout = absl::Milliseconds(200);
+  StartServer();
+  const pb::Pose pose = ToPose(SyntheticLeader(1), 0);
+  {
+    OpenStream s;
+    s.Open(stub_.get());
+    ASSERT_TRUE(s.SendConfig(Config("tiny", OneHot(6, 0))));
+    ASSERT_TRUE(s.SendFrame(1, pose));
+    pb::StreamResponse resp;
+    ASSERT_TRUE(s.rw->Read(&resp));  // started
+    ASSERT_TRUE(s.rw->Read(&resp));  // the frame's answer
+    EXPECT_EQ(server_->active_sessions(), 1);
+    s.ctx.TryCancel();  // the client goes away
+    s.rw->Finish();
+  }
+  EXPECT_EQ(ActiveSessionsSettled(), 0);
+  {
+    OpenStream s;
+    s.Open(stub_.get());
+    ASSERT_TRUE(s.SendConfig(Config("tiny", OneHot(6, 0))));
+    pb::StreamResponse resp;
+    while (s.rw->Read(&resp)) {
+    }
+    const grpc::Status st = s.rw->Finish();  // nothing sent: the server times the stream out
+    EXPECT_EQ(st.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED) << st.error_message();
+    EXPECT_NE(st.error_message().find("idle"), std::string::npos);
+  }
+  EXPECT_EQ(ActiveSessionsSettled(), 0);
+}
+
+TEST_F(ServerFixture, LimitsGiveResourceExhausted) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  options_.max_sessions = 1;
+  options_.max_message_bytes = 2048;
+  StartServer();
+  OpenStream first;
+  first.Open(stub_.get());
+  ASSERT_TRUE(first.SendConfig(Config("tiny", OneHot(6, 0))));
+  pb::StreamResponse resp;
+  ASSERT_TRUE(first.rw->Read(&resp));
+  const pb::SessionConfig c = Config("tiny", OneHot(6, 0));
+  const grpc::Status second = StreamWith(stub_.get(), &c, {});
+  EXPECT_EQ(second.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(second.error_message().find("sessions"), std::string::npos);
+  pb::Pose big;
+  for (int i = 0; i < 1000; ++i) big.add_positions(0.f);
+  first.SendFrame(1, big);  // 4 KB > 2 KB
+  first.rw->WritesDone();
+  while (first.rw->Read(&resp)) {
+  }
+  EXPECT_EQ(first.rw->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+}
+
+TEST_F(ServerFixture, SlowReaderDropsOldestAndCountsThem) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  options_.stream_queue = 4;
+  StartServer();
+  const Frames leader = SyntheticLeader(1);
+  OpenStream s;
+  s.Open(stub_.get());
+  ASSERT_TRUE(s.SendConfig(Config("tiny", OneHot(6, 0))));
+  constexpr int kFrames = 3000;  // ~0.7 MB of answers: more than the transport buffers
+  for (int t = 0; t < kFrames; ++t) ASSERT_TRUE(s.SendFrame(t + 1, ToPose(leader, 0)));
+  s.rw->WritesDone();
+  absl::SleepFor(absl::Milliseconds(300));  // read nothing for a while
+  pb::StreamResponse resp;
+  int frames = 0;
+  uint64_t dropped = 0, last_seq = 0;
+  while (s.rw->Read(&resp)) {
+    if (!resp.has_frame()) continue;
+    ++frames;
+    EXPECT_GT(resp.frame().seq(), last_seq);  // still in order
+    last_seq = resp.frame().seq();
+    dropped = resp.frame().dropped_total();
+  }
+  ASSERT_TRUE(s.rw->Finish().ok());
+  EXPECT_GT(dropped, 0u);
+  // Every answer was either delivered or counted (the last frames sent carry the final count,
+  // unless the final drops came after them: hence <=).
+  EXPECT_LE(frames + static_cast<int>(dropped), kFrames);
+  EXPECT_GT(frames, 0);
+}
+
+TEST_F(ServerFixture, ReloadUnderRunningStreams) {
+  const std::string v1 = WriteTinyModel(root_, "tiny", "1", 1);
+  StartServer();
+  const Frames leader = SyntheticLeader(12);
+  OpenStream old_stream;
+  old_stream.Open(stub_.get());
+  ASSERT_TRUE(old_stream.SendConfig(Config("tiny", OneHot(6, 2))));
+  for (int t = 0; t < 6; ++t) ASSERT_TRUE(old_stream.SendFrame(t + 1, ToPose(leader, t)));
+
+  const std::string v2 = WriteTinyModel(root_, "tiny", "2", 2);
+  WriteTinyModel(root_, "tiny", "3", 3);
+  ASSERT_TRUE(WriteFileAtomic(root_ + "/tiny/3/model.safetensors", "broken").ok());
+  grpc::ClientContext ctx;
+  pb::ReloadModelsResponse reload;
+  ASSERT_TRUE(admin_->ReloadModels(&ctx, {}, &reload).ok());
+  ASSERT_EQ(reload.results_size(), 3);
+  EXPECT_TRUE(reload.results(1).ok());
+  EXPECT_FALSE(reload.results(2).ok());  // the broken new version is not served
+  EXPECT_FALSE(reload.results(2).error().empty());
+  EXPECT_EQ(reload.loaded(), 2);
+
+  const StreamResult fresh = StreamAll(stub_.get(), Config("tiny", OneHot(6, 2)), leader);
+  ASSERT_TRUE(fresh.status.ok());
+  EXPECT_EQ(fresh.started.model_version(), "2");
+  const Frames want2 = OfflineFollower(v2, leader, OneHot(6, 2));
+  EXPECT_NEAR(fresh.frames[11].pose().positions(0), want2(11, 0), 1e-4);
+
+  for (int t = 6; t < 12; ++t) ASSERT_TRUE(old_stream.SendFrame(t + 1, ToPose(leader, t)));
+  old_stream.rw->WritesDone();
+  pb::StreamResponse resp;
+  std::vector<pb::FollowerFrame> frames;
+  std::string version;
+  while (old_stream.rw->Read(&resp)) {
+    if (resp.has_started()) version = resp.started().model_version();
+    if (resp.has_frame()) frames.push_back(resp.frame());
+  }
+  ASSERT_TRUE(old_stream.rw->Finish().ok());
+  EXPECT_EQ(version, "1");
+  ASSERT_EQ(frames.size(), 12u);
+  const Frames want1 = OfflineFollower(v1, leader, OneHot(6, 2));
+  for (int t = 0; t < 12; ++t) {
+    for (int i = 0; i < 45; ++i) ASSERT_NEAR(frames[t].pose().positions(i), want1(t, i), 1e-4);
+  }
+}
+
+TEST_F(ServerFixture, DrainRefusesNewStreamsAndLetsRunningOnesFinish) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  StartServer();
+  OpenStream running;
+  running.Open(stub_.get());
+  ASSERT_TRUE(running.SendConfig(Config("tiny", OneHot(6, 0))));
+  pb::StreamResponse resp;
+  ASSERT_TRUE(running.rw->Read(&resp));
+  std::thread drain([this] { server_->Drain(absl::Seconds(10)); });
+  for (int i = 0; i < 200 && Health(channel_.get(), "") == HealthStatus::SERVING; ++i) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::NOT_SERVING);
+  const pb::SessionConfig c = Config("tiny", OneHot(6, 0));
+  EXPECT_EQ(StreamWith(stub_.get(), &c, {}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  // The running stream still works and ends normally.
+  ASSERT_TRUE(running.SendFrame(1, ToPose(SyntheticLeader(1), 0)));
+  running.rw->WritesDone();
+  int frames = 0;
+  while (running.rw->Read(&resp)) frames += resp.has_frame();
+  EXPECT_TRUE(running.rw->Finish().ok());
+  EXPECT_EQ(frames, 1);
+  drain.join();
+  EXPECT_EQ(ActiveSessionsSettled(), 0);
+  server_->Shutdown();
+}
+
+std::string HttpGet(int port, const std::string& path) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+    close(fd);
+    return "";
+  }
+  const std::string req = "GET " + path + " HTTP/1.0\r\nHost: localhost\r\n\r\n";
+  if (write(fd, req.data(), req.size()) < 0) return "";
+  std::string out;
+  char buf[4096];
+  for (ssize_t n; (n = read(fd, buf, sizeof(buf))) > 0;) out.append(buf, n);
+  close(fd);
+  return out;
+}
+
+TEST_F(ServerFixture, MetricsEndpointServesValidExposition) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  options_.metrics_port = 0;
+  options_.metrics_host = "127.0.0.1";
+  StartServer();
+  ASSERT_GT(server_->metrics_port(), 0);
+  StreamAll(stub_.get(), Config("tiny", OneHot(6, 0)), SyntheticLeader(5));
+  const std::string resp = HttpGet(server_->metrics_port(), "/metrics");
+  ASSERT_NE(resp.find("200 OK"), std::string::npos) << resp.substr(0, 200);
+  const std::string body = resp.substr(resp.find("\r\n\r\n") + 4);
+  for (const char* name :
+       {"mixmatch_rpcs_total", "mixmatch_rpc_duration_seconds", "mixmatch_step_duration_seconds",
+        "mixmatch_step_batch_size", "mixmatch_active_sessions", "mixmatch_frames_in_total",
+        "mixmatch_frames_out_total", "mixmatch_frames_dropped_total", "mixmatch_models_loaded",
+        "mixmatch_model_load_duration_seconds", "mixmatch_build_info"}) {
+    EXPECT_NE(body.find(std::string("# TYPE ") + name), std::string::npos) << name;
+  }
+  EXPECT_NE(body.find("mixmatch_frames_in_total 5"), std::string::npos);
+  EXPECT_NE(body.find("mixmatch_models_loaded 1"), std::string::npos);
+  // Text exposition format: comments, or `name{labels} value`.
+  // Values: floats, or Inf / NaN, which Prometheus parses case-insensitively (Go's ParseFloat).
+  const std::regex sample(
+      R"(^[a-zA-Z_:][a-zA-Z0-9_:]*(\{([a-zA-Z_][a-zA-Z0-9_]*="[^"]*",?)*\})? ([-+0-9.eE]+|[-+]?[Ii]nf|[Nn]a[Nn])$)");
+  const std::regex comment(R"(^# (HELP|TYPE) [a-zA-Z_:][a-zA-Z0-9_:]* .*$)");
+  std::istringstream lines(body);
+  int n = 0;
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty()) continue;
+    ++n;
+    EXPECT_TRUE(std::regex_match(line, comment) || std::regex_match(line, sample)) << line;
+  }
+  EXPECT_GT(n, 20);
+}
+
+}  // namespace
+}  // namespace mixmatch::testing

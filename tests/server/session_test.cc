@@ -1,0 +1,251 @@
+#include "server/session.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include "gtest/gtest.h"
+#include "server/coordinates.h"
+#include "tests/server/server_test_util.h"
+
+namespace mixmatch::server {
+namespace {
+
+using ::mixmatch::testing::OfflineFollower;
+using ::mixmatch::testing::SyntheticLeader;
+using ::mixmatch::testing::TempDir;
+using ::mixmatch::testing::WriteTinyModel;
+
+class SessionTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    root_ = TempDir("session");
+    ckpt_ = WriteTinyModel(root_, "tiny", "1", 7, /*online=*/true, /*lookahead=*/1);
+    auto m = LoadModelVersion(root_ + "/tiny/1", "tiny", "1");
+    ASSERT_TRUE(m.ok()) << m.status();
+    model_ = *m;
+  }
+  void TearDown() override { std::filesystem::remove_all(root_); }
+
+  nn::Mat Label(int k) const {
+    nn::Mat l = nn::Mat::Zero(1, model_->num_classes());
+    l(0, k) = 1;
+    return l;
+  }
+
+  // Streams every frame through the session, stepping the model inline; returns the answers.
+  std::vector<Answer> Run(ReactionSession* s, const Frames& leader, double fps,
+                          std::vector<Tick>* all_ticks = nullptr, int change_at = -1,
+                          const nn::Mat* change = nullptr) {
+    std::vector<Answer> answers;
+    gan::GeneratorScratch scratch;
+    nn::Mat f;
+    for (int t = 0; t < leader.rows(); ++t) {
+      std::vector<Tick> ticks;
+      const absl::Status st =
+          s->AddFrame(t, t / fps, absl::MakeConstSpan(leader.row(t).data(), leader.cols()),
+                      t == change_at ? change : nullptr, 0, &ticks, &answers);
+      EXPECT_TRUE(st.ok()) << st;
+      for (Tick& tick : ticks) {
+        s->state()->label = tick.label;
+        auto ready = model_->stepper->Push(tick.frame, s->state(), &scratch, &f);
+        EXPECT_TRUE(ready.ok());
+        if (*ready) s->OnFollower(f.data(), &answers);
+        if (all_ticks != nullptr) all_ticks->push_back(std::move(tick));
+      }
+    }
+    for (;;) {
+      auto more = model_->stepper->Flush(s->state(), &scratch, &f);
+      EXPECT_TRUE(more.ok());
+      if (!*more) break;
+      s->OnFollower(f.data(), &answers);
+    }
+    s->Finish(0, &answers);
+    return answers;
+  }
+
+  std::string root_, ckpt_;
+  std::shared_ptr<const LoadedModel> model_;
+};
+
+TEST_F(SessionTest, DirectRateEqualsOfflineInference) {
+  const Frames leader = SyntheticLeader(20);
+  SessionOptions o;
+  o.client_fps = 15;
+  auto s = ReactionSession::Create(model_, Label(2), o);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_TRUE((*s)->direct());
+  const std::vector<Answer> answers = Run(s->get(), leader, 15);
+  const Frames want = OfflineFollower(ckpt_, leader, {0, 0, 1, 0, 0, 0});
+  ASSERT_EQ(answers.size(), 20u);
+  for (int t = 0; t < 20; ++t) {
+    EXPECT_EQ(answers[t].seq, static_cast<uint64_t>(t));
+    for (int i = 0; i < 45; ++i) {
+      // Stepping equals the sequence forward to float rounding (engine tests: 1e-5); the
+      // per-frame unit maps round differently from SbuMetresToRaw by ~1e-7 m.
+      ASSERT_NEAR(answers[t].pose[i], want(t, i), 1e-4) << "frame " << t << " value " << i;
+    }
+  }
+}
+
+TEST_F(SessionTest, DoubleRateInterpolatesBetweenModelFrames) {
+  const Frames base = SyntheticLeader(12);
+  // 30 fps: even frames are the 15 fps frames, odd frames their midpoints.
+  Frames fast(23, 45);
+  for (int t = 0; t < 23; ++t) {
+    fast.row(t) = t % 2 == 0 ? Frames(base.row(t / 2))
+                             : Frames(0.5f * (base.row(t / 2) + base.row(t / 2 + 1)));
+  }
+  SessionOptions direct_o;
+  direct_o.client_fps = 15;
+  auto d = ReactionSession::Create(model_, Label(0), direct_o);
+  ASSERT_TRUE(d.ok());
+  const std::vector<Answer> slow = Run(d->get(), base, 15);
+
+  SessionOptions o;
+  o.client_fps = 30;
+  auto s = ReactionSession::Create(model_, Label(0), o);
+  ASSERT_TRUE(s.ok());
+  EXPECT_FALSE((*s)->direct());
+  std::vector<Tick> ticks;
+  const std::vector<Answer> answers = Run(s->get(), fast, 30, &ticks);
+  EXPECT_EQ(ticks.size(), 12u);  // one model tick per 15 fps frame
+  ASSERT_EQ(answers.size(), 23u);
+  for (int t = 0; t < 23; ++t) {
+    EXPECT_EQ(answers[t].seq, static_cast<uint64_t>(t));
+    for (int i = 0; i < 45; ++i) {
+      const float want =
+          t % 2 == 0 ? slow[t / 2].pose[i] : 0.5f * (slow[t / 2].pose[i] + slow[t / 2 + 1].pose[i]);
+      ASSERT_NEAR(answers[t].pose[i], want, 1e-4) << "frame " << t;  // float rounding
+    }
+  }
+}
+
+TEST_F(SessionTest, ExtrapolationAnswersWithoutWaiting) {
+  const Frames leader = SyntheticLeader(24);
+  SessionOptions o;
+  o.client_fps = 30;
+  o.extrapolate = true;
+  auto s = ReactionSession::Create(model_, Label(1), o);
+  ASSERT_TRUE(s.ok());
+  const std::vector<Answer> answers = Run(s->get(), leader, 30);
+  ASSERT_EQ(answers.size(), 24u);
+  int extrapolated = 0;
+  for (size_t t = 0; t < answers.size(); ++t) {
+    EXPECT_EQ(answers[t].seq, t);
+    extrapolated += answers[t].extrapolated;
+    for (float v : answers[t].pose) ASSERT_TRUE(std::isfinite(v));
+  }
+  EXPECT_GT(extrapolated, 0);
+}
+
+TEST_F(SessionTest, TimestampsDriveResamplingWhenFpsIsZero) {
+  const Frames leader = SyntheticLeader(10);
+  SessionOptions o;  // fps 0: timestamps
+  auto s = ReactionSession::Create(model_, Label(1), o);
+  ASSERT_TRUE(s.ok());
+  std::vector<Tick> ticks;
+  std::vector<Answer> answers;
+  // 10 frames at 1/15 s: the same instants as the model's ticks.
+  answers = Run(s->get(), leader, 15, &ticks);
+  EXPECT_EQ(ticks.size(), 10u);
+  EXPECT_EQ(answers.size(), 10u);
+}
+
+TEST_F(SessionTest, LabelChangeBlendsOverFrames) {
+  const Frames leader = SyntheticLeader(12);
+  SessionOptions o;
+  o.client_fps = 15;
+  o.label_blend_frames = 4;
+  auto s = ReactionSession::Create(model_, Label(0), o);
+  ASSERT_TRUE(s.ok());
+  const nn::Mat to = Label(3);
+  std::vector<Tick> ticks;
+  Run(s->get(), leader, 15, &ticks, /*change_at=*/5, &to);
+  ASSERT_EQ(ticks.size(), 12u);
+  for (int t = 0; t < 12; ++t) {
+    const float a = t < 5 ? 0.f : std::min(1.f, (t - 4) / 4.f);
+    EXPECT_FLOAT_EQ(ticks[t].label(0, 0), 1 - a) << t;
+    EXPECT_FLOAT_EQ(ticks[t].label(0, 3), a) << t;
+  }
+}
+
+TEST_F(SessionTest, BadFramesNameTheirField) {
+  SessionOptions o;
+  o.client_fps = 15;
+  auto s = ReactionSession::Create(model_, Label(0), o);
+  ASSERT_TRUE(s.ok());
+  std::vector<Tick> ticks;
+  std::vector<Answer> answers;
+  std::vector<float> pose(45, 0.5f);
+  auto add = [&](uint64_t seq, const std::vector<float>& p) {
+    return (*s)->AddFrame(seq, 0, p, nullptr, 0, &ticks, &answers);
+  };
+  auto short_pose = std::vector<float>(44, 0.f);
+  absl::Status st = add(1, short_pose);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("frame.pose.positions"), std::string::npos) << st;
+  pose[7] = std::nanf("");
+  st = add(1, pose);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("frame.pose.positions[7]"), std::string::npos) << st;
+  pose[7] = 1e6f;
+  EXPECT_EQ(add(1, pose).code(), absl::StatusCode::kInvalidArgument);
+  pose[7] = 0.5f;
+  EXPECT_TRUE(add(5, pose).ok());
+  st = add(5, pose);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("frame.seq"), std::string::npos);
+  EXPECT_EQ(ticks.size(), 1u);  // the failed frames changed nothing
+}
+
+TEST_F(SessionTest, OfflineModelCannotStream) {
+  WriteTinyModel(root_, "off", "1", 3, /*online=*/false);
+  auto m = LoadModelVersion(root_ + "/off/1", "off", "1");
+  ASSERT_TRUE(m.ok());
+  auto s = ReactionSession::Create(*m, Label(0), SessionOptions());
+  EXPECT_EQ(s.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(s.status().message().find("config.model"), std::string::npos);
+}
+
+TEST(CoordinateMap, SbuRawMatchesTheReaderAndConventionsRoundTrip) {
+  const Frames leader = ::mixmatch::testing::SyntheticLeader(3);
+  Frames raw = leader;
+  SbuMetresToRaw(&raw);
+  const CoordinateMap map(ClientConvention(), Units::kSbuRaw, 15);
+  std::vector<float> out(45), back(45);
+  map.ToModel(leader.row(1).data(), out.data());
+  for (int i = 0; i < 45; ++i) EXPECT_NEAR(out[i], raw(1, i), 1e-5);  // float vs double maps
+  ClientConvention cm_zup;
+  cm_zup.metres_per_unit = 0.01;
+  cm_zup.z_up = true;
+  const CoordinateMap m2(cm_zup, Units::kSbuRaw, 15);
+  std::vector<float> cm(45);
+  for (int j = 0; j < 15; ++j) {  // metres Y up -> centimetres Z up: (x, -z, y) * 100
+    cm[3 * j] = leader(1, 3 * j) * 100;
+    cm[3 * j + 1] = -leader(1, 3 * j + 2) * 100;
+    cm[3 * j + 2] = leader(1, 3 * j + 1) * 100;
+  }
+  m2.ToModel(cm.data(), out.data());
+  for (int i = 0; i < 45; ++i) EXPECT_NEAR(out[i], raw(1, i), 1e-5);
+  m2.ToClient(out.data(), back.data());
+  for (int i = 0; i < 45; ++i) EXPECT_NEAR(back[i], cm[i], 1e-3);  // 1e-5 m in centimetres
+}
+
+TEST(ResolveLabel, ValuesNamesAndErrors) {
+  const std::vector<std::string> classes = {"kicking", "pushing", "hugging"};
+  auto l = ResolveLabel({}, std::vector<std::string>{"Hugging", "pushing=-1"}, classes, "label");
+  ASSERT_TRUE(l.ok()) << l.status();
+  EXPECT_EQ((*l)(0, 0), 0);
+  EXPECT_EQ((*l)(0, 1), -1);
+  EXPECT_EQ((*l)(0, 2), 1);
+  auto wrong = ResolveLabel(std::vector<float>{1, 0}, {}, classes, "config.label");
+  EXPECT_EQ(wrong.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(wrong.status().message().find("config.label.values"), std::string::npos);
+  auto unknown = ResolveLabel({}, std::vector<std::string>{"dancing"}, classes, "label");
+  EXPECT_NE(unknown.status().message().find("label.class_names[0]"), std::string::npos);
+  EXPECT_EQ(ResolveLabel({}, {}, classes, "label").status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace mixmatch::server
