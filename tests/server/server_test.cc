@@ -546,6 +546,7 @@ TEST_F(ServerFixture, MetricsEndpointServesValidExposition) {
   StartServer();
   ASSERT_GT(server_->metrics_port(), 0);
   StreamAll(stub_.get(), Config("tiny", OneHot(6, 0)), SyntheticLeader(5));
+  ASSERT_EQ(ActiveSessionsSettled(), 0);  // the stream's RPC metrics are recorded in OnDone
   const std::string resp = HttpGet(server_->metrics_port(), "/metrics");
   ASSERT_NE(resp.find("200 OK"), std::string::npos) << resp.substr(0, 200);
   const std::string body = resp.substr(resp.find("\r\n\r\n") + 4);
