@@ -251,6 +251,7 @@ void BM_DecoderStep(benchmark::State& state, bool fused) {
 // Collects the results to print a "layer vs GEMM" table after the console output.
 class Reporter : public benchmark::ConsoleReporter {
  public:
+  Reporter() : ConsoleReporter(OO_Tabular) {}  // no colour codes (output goes to logs)
   void ReportRuns(const std::vector<Run>& runs) override {
     ConsoleReporter::ReportRuns(runs);
     for (const Run& r : runs) {
