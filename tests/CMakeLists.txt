@@ -24,6 +24,7 @@ mixmatch_test_binary(data_tests ${CMAKE_CURRENT_SOURCE_DIR}/data/*_test.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/util/*_test.cc)
 mixmatch_test_binary(nn_tests ${CMAKE_CURRENT_SOURCE_DIR}/nn/*_test.cc)
 mixmatch_test_binary(gan_tests ${CMAKE_CURRENT_SOURCE_DIR}/gan/*_test.cc)
+mixmatch_test_binary(eval_tests ${CMAKE_CURRENT_SOURCE_DIR}/eval/*_test.cc)
 mixmatch_test_binary(tools_tests ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cc)
 
 # Service tests (gRPC) live with their own CMake file, built only with the service.
