@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
 
@@ -89,9 +90,11 @@ void Newline(std::string* out, int indent, int level) {
   out->append(static_cast<size_t>(indent * level), ' ');
 }
 
-class Parser {
+}  // namespace
+
+class JsonParser {
  public:
-  Parser(absl::string_view text, int max_depth) : s_(text), max_depth_(max_depth) {}
+  JsonParser(absl::string_view text, int max_depth) : s_(text), max_depth_(max_depth) {}
 
   absl::StatusOr<Json> ParseDocument() {
     absl::StatusOr<Json> v = ParseValue(0);
@@ -257,6 +260,7 @@ class Parser {
   absl::StatusOr<Json> ParseObject(int depth) {
     ++pos_;
     Json obj = Json::Object();
+    absl::flat_hash_set<std::string> keys;
     SkipSpace();
     if (pos_ < s_.size() && s_[pos_] == '}') {
       ++pos_;
@@ -272,8 +276,8 @@ class Parser {
       ++pos_;
       absl::StatusOr<Json> v = ParseValue(depth + 1);
       if (!v.ok()) return v;
-      if (obj.find(*key) != nullptr) return Error(absl::StrCat("duplicate key \"", *key, "\""));
-      obj.set(*key, std::move(*v));
+      if (!keys.insert(*key).second) return Error(absl::StrCat("duplicate key \"", *key, "\""));
+      obj.members_.emplace_back(std::move(*key), std::move(*v));
       SkipSpace();
       if (pos_ >= s_.size()) return Error("unterminated object");
       if (s_[pos_] == ',') {
@@ -292,8 +296,6 @@ class Parser {
   size_t pos_ = 0;
   int max_depth_;
 };
-
-}  // namespace
 
 void Json::DumpTo(std::string* out, int indent, int level) const {
   switch (type_) {
@@ -343,7 +345,7 @@ std::string Json::Dump(int indent) const {
 }
 
 absl::StatusOr<Json> Json::Parse(absl::string_view text, int max_depth) {
-  return Parser(text, max_depth).ParseDocument();
+  return JsonParser(text, max_depth).ParseDocument();
 }
 
 }  // namespace mixmatch

@@ -61,9 +61,11 @@ class Json {
 
   // indent < 0: compact one line; otherwise pretty-printed with that many spaces.
   std::string Dump(int indent = -1) const;
+  // Linear in the input size (duplicate keys are found through a hash set).
   static absl::StatusOr<Json> Parse(absl::string_view text, int max_depth = 64);
 
  private:
+  friend class JsonParser;
   void DumpTo(std::string* out, int indent, int level) const;
   Type type_ = Type::kNull;
   bool bool_ = false;

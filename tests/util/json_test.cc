@@ -47,5 +47,16 @@ TEST(Json, DepthIsBounded) {
   EXPECT_FALSE(Json::Parse("[[[[1]]]]", 2).ok());
 }
 
+TEST(Json, ManyKeysParseInLinearTime) {
+  // 50k distinct keys: a quadratic duplicate check would take minutes; this takes milliseconds.
+  std::string text = "{";
+  for (int i = 0; i < 50000; ++i) text += (i ? ",\"k" : "\"k") + std::to_string(i) + "\":0";
+  text += "}";
+  absl::StatusOr<Json> j = Json::Parse(text);
+  ASSERT_TRUE(j.ok()) << j.status();
+  EXPECT_EQ(j->members().size(), 50000u);
+  EXPECT_FALSE(Json::Parse(text.substr(0, text.size() - 1) + ",\"k7\":1}").ok());
+}
+
 }  // namespace
 }  // namespace mixmatch
