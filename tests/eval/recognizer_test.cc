@@ -1,0 +1,143 @@
+#include "model/eval/recognizer.h"
+
+#include <vector>
+
+#include "gtest/gtest.h"
+#include "model/data/normalize.h"
+#include "model/data/synthetic.h"
+#include "model/eval/fid.h"
+
+namespace mixmatch::eval {
+namespace {
+
+std::vector<MotionSequence> Synthetic(int per_class, uint64_t seed) {
+  SyntheticOptions o;
+  o.sequences_per_class = per_class;
+  o.seed = seed;
+  std::vector<MotionSequence> seqs;
+  for (const MotionSequence& s : GenerateSyntheticInteractions(o)) {
+    seqs.push_back(Normalize(s, NormalizationSpec{}).motion);
+  }
+  return seqs;
+}
+
+// Small enough to train in well under a second in Release.
+RecognizerConfig TinyConfig() {
+  RecognizerConfig c;
+  c.class_ids = {1, 2};
+  c.hidden = 8;
+  c.feature_dim = 4;
+  c.epochs = 30;
+  c.batch_size = 8;
+  c.learning_rate = 1e-2f;
+  return c;
+}
+
+std::vector<int> All(const std::vector<MotionSequence>& s) {
+  std::vector<int> idx(s.size());
+  for (size_t i = 0; i < s.size(); ++i) idx[i] = static_cast<int>(i);
+  return idx;
+}
+
+void Followers(const std::vector<MotionSequence>& seqs, std::vector<Frames>* motions,
+               std::vector<int>* classes) {
+  for (const MotionSequence& s : seqs) {
+    motions->push_back(s.follower_frames());
+    classes->push_back(s.class_id);
+  }
+}
+
+TEST(RecognizerTest, LearnsTheSyntheticClassesAndGeneralises) {
+  const std::vector<MotionSequence> train = Synthetic(12, 1);
+  RecognizerTrainStats stats;
+  auto r = Recognizer::Train(TinyConfig(), train, All(train), &stats);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(stats.epoch_loss.size(), 30u);
+  EXPECT_LT(stats.epoch_loss.back(), 0.5 * stats.epoch_loss.front());
+  EXPECT_GE(stats.train_accuracy, 0.95);
+  // Held-out sequences from another seed. The classes differ in the follower's gross motion
+  // (stepping back vs raising an arm), so a trained recognizer separates them nearly always.
+  const std::vector<MotionSequence> test = Synthetic(10, 99);
+  std::vector<Frames> motions;
+  std::vector<int> classes;
+  Followers(test, &motions, &classes);
+  auto acc = RecognitionAccuracy(*r, motions, classes);
+  ASSERT_TRUE(acc.ok());
+  EXPECT_GE(acc->mean_all, 0.9);
+  // Its features separate the classes: FID between the classes far above FID between two
+  // halves of one class.
+  auto out = r->Run(motions);
+  ASSERT_TRUE(out.ok());
+  EXPECT_EQ(out->features.rows(), 20);
+  EXPECT_EQ(out->features.cols(), 4);
+  for (int i = 0; i < 20; ++i) EXPECT_NEAR(out->probs.row(i).sum(), 1.0, 1e-5);
+  std::vector<int> c1, c2;
+  for (int i = 0; i < 20; ++i) (classes[i] == 1 ? c1 : c2).push_back(i);
+  nn::MatD f1(c1.size(), 4), f2(c2.size(), 4), h1(5, 4), h2(5, 4);
+  for (size_t i = 0; i < c1.size(); ++i) f1.row(i) = out->features.row(c1[i]);
+  for (size_t i = 0; i < c2.size(); ++i) f2.row(i) = out->features.row(c2[i]);
+  h1 = f1.topRows(5);
+  h2 = f1.bottomRows(5);
+  auto between = Fid(f1, f2);
+  auto within = Fid(h1, h2);
+  ASSERT_TRUE(between.ok() && within.ok());
+  EXPECT_GT(*between, 5 * *within);
+}
+
+TEST(RecognizerTest, DeterministicAndCheckpointRoundTrip) {
+  const std::vector<MotionSequence> train = Synthetic(6, 2);
+  RecognizerConfig c = TinyConfig();
+  c.epochs = 3;
+  auto a = Recognizer::Train(c, train, All(train));
+  auto b = Recognizer::Train(c, train, All(train));
+  ASSERT_TRUE(a.ok() && b.ok());
+  std::vector<Frames> motions;
+  std::vector<int> classes;
+  Followers(train, &motions, &classes);
+  auto fa = a->Run(motions);
+  auto fb = b->Run(motions);
+  ASSERT_TRUE(fa.ok() && fb.ok());
+  EXPECT_EQ(fa->features, fb->features);  // bit-identical
+
+  auto bytes = nn::EncodeSafetensors(a->ToCheckpoint(), nn::DType::kF32);
+  ASSERT_TRUE(bytes.ok());
+  auto ckpt = nn::DecodeSafetensors(*bytes);
+  ASSERT_TRUE(ckpt.ok());
+  EXPECT_EQ(ckpt->metadata.at("kind"), "recognizer");
+  auto loaded = Recognizer::FromCheckpoint(*ckpt);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->config().ToJson().Dump(), c.ToJson().Dump());
+  auto fl = loaded->Run(motions);
+  ASSERT_TRUE(fl.ok());
+  EXPECT_EQ(fl->features, fa->features);  // F32 storage is exact
+  EXPECT_EQ(fl->predicted, fa->predicted);
+
+  // Not a recognizer, or a tensor missing.
+  nn::Checkpoint other = *ckpt;
+  other.metadata["kind"] = "generator";
+  EXPECT_FALSE(Recognizer::FromCheckpoint(other).ok());
+  nn::Checkpoint missing = *ckpt;
+  missing.tensors.pop_back();
+  EXPECT_FALSE(Recognizer::FromCheckpoint(missing).ok());
+}
+
+TEST(RecognizerTest, Errors) {
+  const std::vector<MotionSequence> train = Synthetic(2, 3);
+  RecognizerConfig c = TinyConfig();
+  c.epochs = 1;
+  c.class_ids = {7, 8};  // no such sequences
+  EXPECT_FALSE(Recognizer::Train(c, train, All(train)).ok());
+  c.class_ids = {1};
+  EXPECT_FALSE(Recognizer::Train(c, train, All(train)).ok());
+  c = TinyConfig();
+  c.epochs = 1;
+  auto r = Recognizer::Train(c, train, All(train));
+  ASSERT_TRUE(r.ok());
+  EXPECT_FALSE(r->Run({Frames::Zero(3, 6)}).ok());
+  EXPECT_FALSE(r->Run({Frames::Zero(0, 45)}).ok());
+  auto j = RecognizerConfig::FromJson(*Json::Parse(R"({"hidden": 3, "bogus": 1})"));
+  EXPECT_FALSE(j.ok());
+}
+
+}  // namespace
+}  // namespace mixmatch::eval
