@@ -10,6 +10,9 @@ case "$flavour" in
   asan) args=(-DCMAKE_BUILD_TYPE=RelWithDebInfo -DMIXMATCH_SANITIZE=ON -DMIXMATCH_BUILD_BENCH=OFF) ;;
   *) echo "usage: $0 release|asan" >&2; exit 2 ;;
 esac
+# ccache: hash paths relative to the checkout, so another clone (CI's) reuses the cache.
+export CCACHE_BASEDIR=${CCACHE_BASEDIR:-$(pwd)}
+export CCACHE_NOHASHDIR=${CCACHE_NOHASHDIR:-1}
 dir=build/$flavour
 cmake -S . -B "$dir" -G Ninja "${args[@]}" ${MIXMATCH_CMAKE_ARGS:-} >/dev/null
 ninja -C "$dir" -j"$(nproc)"
