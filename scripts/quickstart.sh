@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Sets everything up on a fresh Debian bookworm machine and runs the main job.
-# Installs packages (needs root or sudo), builds the optimised flavour, then runs the main job.
-# Today the main job is the data layer: it loads the SBU data set and prints its statistics.
+# Installs packages (needs root or sudo), builds the optimised flavour, prints the data set's
+# statistics, then runs the main job (scripts/run-main-job.sh): mixmatch-server with the bundled
+# default model on a free loopback port and the mixmatch client streaming an SBU leader sequence
+# to it in real time, with the latency summary.
 # SBU is read from $MIXMATCH_SBU_DIR (default ../shared/data/sbu beside the checkout).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,3 +15,4 @@ if [ ! -d "$sbu" ]; then
   exit 1
 fi
 ./build/release/tools/mixmatch-train data stats --sbu "$sbu"
+MIXMATCH_SBU_DIR=$sbu MIXMATCH_BUILD_DIR=build/release bash scripts/run-main-job.sh
