@@ -20,6 +20,7 @@ absl::Status DiscriminatorConfig::Validate() const {
   if (max_frames <= 0) return bad("max_frames must be positive");
   if (!(fake_target >= 0 && fake_target <= 1)) return bad("fake_target must lie in [0, 1]");
   if (!(fake_weight > 0)) return bad("fake_weight must be positive");
+  if (!(binary_weight >= 0)) return bad("binary_weight must be >= 0");
   return absl::OkStatus();
 }
 
@@ -32,6 +33,8 @@ Json DiscriminatorConfig::ToJson() const {
   j.set("max_frames", max_frames);
   j.set("fake_target", static_cast<double>(fake_target));
   j.set("fake_weight", static_cast<double>(fake_weight));
+  j.set("binary_head", binary_head);
+  j.set("binary_weight", static_cast<double>(binary_weight));
   return j;
 }
 
@@ -45,6 +48,8 @@ absl::StatusOr<DiscriminatorConfig> DiscriminatorConfig::FromJson(const Json& j)
   f.Int("max_frames", &c.max_frames);
   f.Number("fake_target", &c.fake_target);
   f.Number("fake_weight", &c.fake_weight);
+  f.Bool("binary_head", &c.binary_head);
+  f.Number("binary_weight", &c.binary_weight);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (auto s = c.Validate(); !s.ok()) return s;
   return c;
@@ -58,6 +63,7 @@ DiscriminatorParams<S> DiscriminatorParams<S>::Zeros(const DiscriminatorConfig& 
         nn::BiLstmParams<S>::Zeros(l == 0 ? 3 * c.num_joints : 2 * c.hidden, c.hidden));
   }
   p.head = nn::DenseParams<S>::Zeros(c.max_frames * 2 * c.hidden, c.num_classes + 1);
+  if (c.binary_head) p.binary = nn::DenseParams<S>::Zeros(c.max_frames * 2 * c.hidden, 1);
   return p;
 }
 
@@ -69,6 +75,7 @@ DiscriminatorParams<S> DiscriminatorParams<S>::Init(const DiscriminatorConfig& c
         nn::BiLstmParams<S>::Init(l == 0 ? 3 * c.num_joints : 2 * c.hidden, c.hidden, rng));
   }
   p.head = nn::DenseParams<S>::Init(c.max_frames * 2 * c.hidden, c.num_classes + 1, rng);
+  if (c.binary_head) p.binary = nn::DenseParams<S>::Init(c.max_frames * 2 * c.hidden, 1, rng);
   return p;
 }
 
@@ -81,6 +88,9 @@ std::vector<nn::NamedTensor<S>> DiscriminatorParams<S>::Tensors() {
     }
   }
   for (auto& t : head.Tensors()) all.push_back({"d/head/" + t.name, t.tensor});
+  if (binary.w.size() > 0) {
+    for (auto& t : binary.Tensors()) all.push_back({"d/binary/" + t.name, t.tensor});
+  }
   return all;
 }
 
@@ -123,6 +133,16 @@ absl::Status DiscriminatorForward(const DiscriminatorConfig& c, const Discrimina
     logits->noalias() +=
         cache->top.middleRows(static_cast<int64_t>(t) * B, B) * p.head.w.middleRows(t * F, F);
   }
+  if (c.binary_head) {
+    MatT<S> r(B, 1);
+    r.setConstant(p.binary.b(0, 0));
+    for (int t = 0; t < T; ++t) {
+      r.noalias() +=
+          cache->top.middleRows(static_cast<int64_t>(t) * B, B) * p.binary.w.middleRows(t * F, F);
+    }
+    logits->conservativeResize(B, c.num_classes + 2);
+    logits->col(c.num_classes + 1) = r.col(0);
+  }
   return absl::OkStatus();
 }
 
@@ -132,12 +152,24 @@ void DiscriminatorBackward(const DiscriminatorConfig& c, const DiscriminatorPara
                            DiscriminatorParams<S>* grads, nn::NoDeduce<MatT<S>>* dx) {
   const int T = cache.T, B = cache.B, F = 2 * c.hidden;
   const int L = static_cast<int>(p.layers.size());
+  const int K = c.num_classes + 1;
+  const auto d_cls = d_logits.leftCols(K);
   MatT<S> dy(static_cast<int64_t>(T) * B, F);
   for (int t = 0; t < T; ++t) {
     const auto yt = cache.top.middleRows(static_cast<int64_t>(t) * B, B);
-    if (grads != nullptr) grads->head.w.middleRows(t * F, F).noalias() += yt.transpose() * d_logits;
+    if (grads != nullptr) grads->head.w.middleRows(t * F, F).noalias() += yt.transpose() * d_cls;
     dy.middleRows(static_cast<int64_t>(t) * B, B).noalias() =
-        d_logits * p.head.w.middleRows(t * F, F).transpose();
+        d_cls * p.head.w.middleRows(t * F, F).transpose();
+  }
+  if (c.binary_head) {
+    const auto d_r = d_logits.col(K);  // (B)
+    for (int t = 0; t < T; ++t) {
+      const auto yt = cache.top.middleRows(static_cast<int64_t>(t) * B, B);
+      if (grads != nullptr) grads->binary.w.middleRows(t * F, F).noalias() += yt.transpose() * d_r;
+      dy.middleRows(static_cast<int64_t>(t) * B, B).noalias() +=
+          d_r * p.binary.w.middleRows(t * F, F).transpose();
+    }
+    if (grads != nullptr) grads->binary.b(0, 0) += d_r.sum();
   }
   // Padded frames' outputs are constant zeros: no gradient reaches them.
   for (int t = 0; t < T; ++t) {
@@ -145,7 +177,7 @@ void DiscriminatorBackward(const DiscriminatorConfig& c, const DiscriminatorPara
       if (t >= cache.lengths[b]) dy.row(static_cast<int64_t>(t) * B + b).setZero();
     }
   }
-  if (grads != nullptr) grads->head.b += d_logits.colwise().sum();
+  if (grads != nullptr) grads->head.b += d_cls.colwise().sum();
   // BiLstmBackward needs a gradient struct; a scratch one absorbs them when grads is null.
   MatT<S> dx_l;
   for (int l = L - 1; l >= 0; --l) {

@@ -9,6 +9,9 @@
 //   f   (B, T_max * 2H)  flatten over time: frame t occupies columns [t*2H, (t+1)*2H); frames
 //                        beyond T (and padded frames, whose BiLSTM rows are zero) contribute 0
 //   z   (B, N + 1)       Dense(N + 1) logits; softmax is applied by the loss
+//   r   (B, 1)           with binary_head only (the Men et al. 2022 baseline): a second head,
+//                        Dense(1) over the same flattened features, the real/fake logit
+//                        (sigmoid applied by the loss); the forward returns [z | r] (B, N + 2)
 // The flatten + Dense is computed blockwise, z = sum_t y_L(t) W_t + b, without building f.
 //
 // Targets (Targets*): a real follower gets its one-hot class; a generated one 0.9 on "fake"
@@ -41,6 +44,12 @@ struct DiscriminatorConfig {
   int max_frames = 46;  // T_max; default 46 (the longest SBU sequence, the reference's padding)
   float fake_target = 0.9f;  // default 0.9 on "fake" for generated motion
   float fake_weight = 2.0f;  // default 2: class weight of "fake"
+  // Men et al. 2022 baseline: an extra binary real/fake head (sigmoid cross-entropy, weight
+  // binary_weight, averaged over the batch) beside the (N + 1)-way one. Default off.
+  bool binary_head = false;
+  float binary_weight = 1.0f;  // default 1
+
+  int num_logits() const { return num_classes + 1 + (binary_head ? 1 : 0); }
 
   absl::Status Validate() const;
   Json ToJson() const;
@@ -51,10 +60,11 @@ template <typename S>
 struct DiscriminatorParams {
   std::vector<nn::BiLstmParams<S>> layers;  // (L): 3J -> 2H, then 2H -> 2H
   nn::DenseParams<S> head;                  // (T_max * 2H, N + 1)
+  nn::DenseParams<S> binary;                // (T_max * 2H, 1); empty without binary_head
 
   static DiscriminatorParams Zeros(const DiscriminatorConfig& config);
   static DiscriminatorParams Init(const DiscriminatorConfig& config, nn::Rng* rng);
-  // "d/bilstm<l>/fw/wx", ..., "d/head/w", "d/head/b".
+  // "d/bilstm<l>/fw/wx", ..., "d/head/w", "d/head/b" (and "d/binary/w", "d/binary/b").
   std::vector<nn::NamedTensor<S>> Tensors();
 };
 
@@ -67,14 +77,15 @@ struct DiscriminatorCache {
   MatT<S> top;                         // (T*B, 2H) y_L
 };
 
-// x (T*B, 3J), lengths (B) -> logits (B, N + 1). InvalidArgument on bad shapes or T > T_max.
+// x (T*B, 3J), lengths (B) -> logits (B, num_logits()): N + 1 class logits, then the binary
+// logit with binary_head. InvalidArgument on bad shapes or T > T_max.
 template <typename S>
 absl::Status DiscriminatorForward(const DiscriminatorConfig& config,
                                   const DiscriminatorParams<S>& p, const MatT<S>& x,
                                   absl::Span<const int> lengths, MatT<S>* logits,
                                   DiscriminatorCache<S>* cache);
 
-// d_logits (B, N + 1) -> grads += parameter gradients (when non-null), *dx = (T*B, 3J)
+// d_logits (B, num_logits()) -> grads += parameter gradients (when non-null), *dx = (T*B, 3J)
 // (when non-null). REQUIRES: cache from the matching forward call.
 template <typename S>
 void DiscriminatorBackward(const DiscriminatorConfig& config, const DiscriminatorParams<S>& p,

@@ -4,6 +4,8 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include "model/gan/losses.h"
 
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -81,6 +83,35 @@ LossTerms ReconstructionLoss(const LossConfig& c, const MatT<S>& pred, const Mat
   return terms;
 }
 
+namespace {
+
+// The loss of D's logits (B, num_logits) against class targets (B, N + 1) and, with the binary
+// head, the real/fake target; *d_logits (when non-null) = its gradient.
+template <typename S>
+S HeadLoss(const DiscriminatorConfig& dc, const MatT<S>& logits, const MatT<S>& targets,
+           const std::vector<S>& w, bool is_real, MatT<S>* d_logits) {
+  if (!dc.binary_head) return nn::SoftmaxCrossEntropy<S>(logits, targets, w, d_logits);
+  const int K = dc.num_classes + 1;
+  const int B = static_cast<int>(logits.rows());
+  const MatT<S> cls = logits.leftCols(K);
+  MatT<S> d_cls;
+  S loss = nn::SoftmaxCrossEntropy<S>(cls, targets, w, d_logits ? &d_cls : nullptr);
+  // BCE with logit z and target y: softplus(z) - y z, stable as max(z, 0) + log1p(exp(-|z|)).
+  const S y = is_real ? S(1) : S(0);
+  const S scale = S(dc.binary_weight) / B;
+  if (d_logits != nullptr) d_logits->resize(B, K + 1);
+  S bce = 0;
+  for (int b = 0; b < B; ++b) {
+    const S z = logits(b, K);
+    bce += std::max(z, S(0)) + std::log1p(std::exp(-std::abs(z))) - y * z;
+    if (d_logits != nullptr) (*d_logits)(b, K) = scale * (S(1) / (S(1) + std::exp(-z)) - y);
+  }
+  if (d_logits != nullptr) d_logits->leftCols(K) = d_cls;
+  return loss + scale * bce;
+}
+
+}  // namespace
+
 template <typename S>
 absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
                                                 const DiscriminatorParams<S>& dp,
@@ -92,11 +123,26 @@ absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
   if (auto s = DiscriminatorForward(dc, dp, fake, lengths, &logits, &cache); !s.ok()) return s;
   const MatT<S> targets = RealTargets<S>(dc, classes);
   const std::vector<S> w = ClassWeights<S>(dc, classes);
-  const S loss = nn::SoftmaxCrossEntropy<S>(logits, targets, w, d_fake ? &d_logits : nullptr);
+  const S loss =
+      HeadLoss<S>(dc, logits, targets, w, /*is_real=*/true, d_fake ? &d_logits : nullptr);
   if (d_fake != nullptr) {
     d_logits *= scale;
     DiscriminatorBackward<S>(dc, dp, cache, d_logits, nullptr, d_fake);
   }
+  return static_cast<double>(loss);
+}
+
+template <typename S>
+absl::StatusOr<double> DiscriminatorPass(const DiscriminatorConfig& dc,
+                                         const DiscriminatorParams<S>& dp, const MatT<S>& x,
+                                         absl::Span<const int> lengths, const MatT<S>& targets,
+                                         const std::vector<S>& w, bool is_real,
+                                         DiscriminatorParams<S>* grads) {
+  MatT<S> logits, d_logits;
+  DiscriminatorCache<S> cache;
+  if (auto s = DiscriminatorForward(dc, dp, x, lengths, &logits, &cache); !s.ok()) return s;
+  const S loss = HeadLoss<S>(dc, logits, targets, w, is_real, grads ? &d_logits : nullptr);
+  if (grads != nullptr) DiscriminatorBackward<S>(dc, dp, cache, d_logits, grads, nullptr);
   return static_cast<double>(loss);
 }
 
@@ -110,18 +156,12 @@ absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConf
   DiscriminatorLossTerms terms;
   const std::vector<S> w = ClassWeights<S>(dc, classes);
   const int B = static_cast<int>(lengths.size());
-  for (int pass = 0; pass < 2; ++pass) {
-    MatT<S> logits, d_logits;
-    DiscriminatorCache<S> cache;
-    if (auto s = DiscriminatorForward(dc, dp, pass == 0 ? real : fake, lengths, &logits, &cache);
-        !s.ok()) {
-      return s;
-    }
-    const MatT<S> targets = pass == 0 ? RealTargets<S>(dc, classes) : FakeTargets<S>(dc, B);
-    const S loss = nn::SoftmaxCrossEntropy<S>(logits, targets, w, grads ? &d_logits : nullptr);
-    (pass == 0 ? terms.real : terms.fake) = static_cast<double>(loss);
-    if (grads != nullptr) DiscriminatorBackward<S>(dc, dp, cache, d_logits, grads, nullptr);
-  }
+  auto r = DiscriminatorPass<S>(dc, dp, real, lengths, RealTargets<S>(dc, classes), w, true, grads);
+  if (!r.ok()) return r.status();
+  auto f = DiscriminatorPass<S>(dc, dp, fake, lengths, FakeTargets<S>(dc, B), w, false, grads);
+  if (!f.ok()) return f.status();
+  terms.real = *r;
+  terms.fake = *f;
   terms.total = terms.real + terms.fake;
   return terms;
 }
@@ -133,6 +173,10 @@ absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConf
   template absl::StatusOr<double> GeneratorAdversarialLoss<S>(                                    \
       const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
       absl::Span<const int>, absl::Span<const int>, S, MatT<S>*);                                 \
+  template absl::StatusOr<double> DiscriminatorPass<S>(                                           \
+      const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
+      absl::Span<const int>, const MatT<S>&, const std::vector<S>&, bool,                         \
+      DiscriminatorParams<S>*);                                                                   \
   template absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss<S>(                           \
       const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&, const MatT<S>&,  \
       absl::Span<const int>, absl::Span<const int>, DiscriminatorParams<S>*);

@@ -54,8 +54,9 @@ LossTerms ReconstructionLoss(const LossConfig& config, const MatT<S>& pred, cons
                              nn::NoDeduce<MatT<S>>* grad);
 
 // The generator's adversarial term for generated followers `fake` (T*B, 3J) of the given class
-// indices: CE(D(fake), onehot). Returns the unweighted value; *d_fake (when non-null) =
-// scale * d CE / d fake. D's parameters are not touched.
+// indices: CE(D(fake), onehot) (plus binary_weight * BCE(sigmoid(r), real) with binary_head).
+// Returns the unweighted value; *d_fake (when non-null) = scale * d CE / d fake. D's parameters are
+// not touched.
 template <typename S>
 absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
                                                 const DiscriminatorParams<S>& dp,
@@ -63,12 +64,25 @@ absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
                                                 absl::Span<const int> classes, S scale,
                                                 nn::NoDeduce<MatT<S>>* d_fake);
 
+// One term of L_D: CE(D(x), targets) (B, N + 1) with class weights w (ClassWeights), plus,
+// with dc.binary_head, binary_weight * BCE(sigmoid(r), is_real) averaged over the batch.
+// Returns the value; grads (when non-null) += its gradient. The building block of
+// DiscriminatorLoss, public so that the trainer can run the real and the fake pass on two
+// threads.
+template <typename S>
+absl::StatusOr<double> DiscriminatorPass(const DiscriminatorConfig& dc,
+                                         const DiscriminatorParams<S>& dp, const MatT<S>& x,
+                                         absl::Span<const int> lengths, const MatT<S>& targets,
+                                         const std::vector<S>& w, bool is_real,
+                                         DiscriminatorParams<S>* grads);
+
 struct DiscriminatorLossTerms {
   double real = 0, fake = 0;
   double total = 0;
 };
 
-// L_D on one batch of real and generated followers (both (T*B, 3J) with the same lengths).
+// L_D on one batch of real and generated followers (with binary_head each pass adds its binary
+// term) (both (T*B, 3J) with the same lengths).
 // grads (when non-null) += d L_D / d params.
 template <typename S>
 absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConfig& dc,

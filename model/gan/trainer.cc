@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <future>
 #include <limits>
 #include <map>
 #include <utility>
@@ -49,6 +50,7 @@ absl::Status TrainConfig::Validate() const {
   if (pad_to < 0 || validate_every < 0 || checkpoint_every < 0) {
     return bad("pad_to, validate_every and checkpoint_every must be >= 0");
   }
+  if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
   return absl::OkStatus();
 }
 
@@ -70,6 +72,7 @@ Json TrainConfig::ToJson() const {
   j.set("pad_to", pad_to);
   j.set("validate_every", validate_every);
   j.set("checkpoint_every", checkpoint_every);
+  j.set("threads", threads);
   return j;
 }
 
@@ -103,6 +106,7 @@ absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
   f.Int("pad_to", &c.pad_to);
   f.Int("validate_every", &c.validate_every);
   f.Int("checkpoint_every", &c.checkpoint_every);
+  f.Int("threads", &c.threads);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (version > kTrainConfigVersion) {
     return absl::FailedPreconditionError(
@@ -280,6 +284,7 @@ absl::Status Trainer::Setup() {
   g_grad_ = GeneratorParams<float>::Zeros(config_.generator);
   d_ = DiscriminatorParams<float>::Init(config_.discriminator, &rng);
   d_grad_ = DiscriminatorParams<float>::Zeros(config_.discriminator);
+  if (config_.threads > 1) d_grad_real_ = DiscriminatorParams<float>::Zeros(config_.discriminator);
   if (auto s = Register(&g_reg_, g_.Tensors(config_.generator), g_grad_.Tensors(config_.generator));
       !s.ok()) {
     return s;
@@ -306,23 +311,64 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     auto p = Prepare(config_, seqs, idx);
     if (!p.ok()) return p.status();
     const Batch& b = p->batch;
+    using Clock = std::chrono::steady_clock;
+    auto seconds_since = [](Clock::time_point t) {
+      return std::chrono::duration<double>(Clock::now() - t).count();
+    };
+    auto t0 = Clock::now();
     Mat fake;
     GeneratorCache<float> gcache;
-    if (auto s =
-            GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths, &fake, &gcache);
-        !s.ok()) {
-      return s;
-    }
-    // Discriminator step.
-    if (use_d) {
+    if (use_d && config_.threads > 1) {
+      // The real pass on a second thread, G(A) and the fake pass here; sum fake + real.
+      const DiscriminatorConfig& dc = config_.discriminator;
+      const std::vector<float> w = ClassWeights<float>(dc, p->classes);
+      for (auto& nt : d_grad_real_.Tensors()) nt.tensor->setZero();
       d_reg_.ZeroGrad();
-      auto dl = DiscriminatorLoss<float>(config_.discriminator, d_, b.follower, fake, b.lengths,
-                                         p->classes, &d_grad_);
-      if (!dl.ok()) return dl.status();
+      const Mat real_targets = RealTargets<float>(dc, p->classes);
+      auto real = std::async(std::launch::async, [&] {
+        return DiscriminatorPass<float>(dc, d_, b.follower, b.lengths, real_targets, w,
+                                        /*is_real=*/true, &d_grad_real_);
+      });
+      absl::Status gs =
+          GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths, &fake, &gcache);
+      absl::StatusOr<double> fl = absl::InternalError("G forward failed");
+      if (gs.ok()) {
+        fl = DiscriminatorPass<float>(dc, d_, fake, b.lengths, FakeTargets<float>(dc, b.batch_size),
+                                      w, /*is_real=*/false, &d_grad_);
+      }
+      absl::StatusOr<double> rl = real.get();
+      st.g_forward_seconds += seconds_since(t0);
+      t0 = Clock::now();
+      if (!gs.ok()) return gs;
+      if (!fl.ok()) return fl.status();
+      if (!rl.ok()) return rl.status();
+      auto dst = d_grad_.Tensors();
+      auto src = d_grad_real_.Tensors();
+      for (size_t i = 0; i < dst.size(); ++i) *dst[i].tensor += *src[i].tensor;
       if (config_.clip_norm > 0) d_reg_.ClipGradNorm(config_.clip_norm);
       if (auto s = d_opt_->Step(d_reg_); !s.ok()) return s;
-      st.d_loss += dl->total;
+      st.d_loss += *rl + *fl;
+    } else {
+      if (auto s = GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths, &fake,
+                                    &gcache);
+          !s.ok()) {
+        return s;
+      }
+      st.g_forward_seconds += seconds_since(t0);
+      t0 = Clock::now();
+      // Discriminator step.
+      if (use_d) {
+        d_reg_.ZeroGrad();
+        auto dl = DiscriminatorLoss<float>(config_.discriminator, d_, b.follower, fake, b.lengths,
+                                           p->classes, &d_grad_);
+        if (!dl.ok()) return dl.status();
+        if (config_.clip_norm > 0) d_reg_.ClipGradNorm(config_.clip_norm);
+        if (auto s = d_opt_->Step(d_reg_); !s.ok()) return s;
+        st.d_loss += dl->total;
+      }
     }
+    st.d_step_seconds += seconds_since(t0);
+    t0 = Clock::now();
     // Generator step.
     g_reg_.ZeroGrad();
     Mat d_fake;
@@ -338,9 +384,12 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
       terms.total += config_.loss.lambda_adv * *adv;
       d_fake += d_adv;
     }
+    st.g_adv_seconds += seconds_since(t0);
+    t0 = Clock::now();
     GeneratorBackward(config_.generator, g_, gcache, d_fake, &g_grad_);
     if (config_.clip_norm > 0) g_reg_.ClipGradNorm(config_.clip_norm);
     if (auto s = g_opt_->Step(g_reg_); !s.ok()) return s;
+    st.g_backward_seconds += seconds_since(t0);
     st.g_loss += terms.total;
     st.g_terms.adv += terms.adv;
     st.g_terms.bone += terms.bone;

@@ -10,8 +10,13 @@
 //   G step: L_G = lambda_adv CE(D'(fake), onehot) + lambda_b bone + lambda_c cont + lambda_1 L1
 //          with D' the updated discriminator; one optimiser update of G
 // Batches of an epoch: BucketByLength with seed (seed + epoch), so a run that resumes at an
-// epoch boundary replays the same batches; the engine is single-threaded and deterministic,
-// hence a resumed run is bit-identical to an uninterrupted one.
+// epoch boundary replays the same batches; the engine is deterministic, hence a resumed run is
+// bit-identical to an uninterrupted one for the same seed and threads.
+//
+// threads = 2 runs the D step's real pass (forward + backward into a gradient buffer of its
+// own) on a second thread while the first computes G(A) and then the fake pass; the two
+// gradients are summed in a fixed order (fake + real), so results depend on the thread count
+// (1 accumulates real then fake in one buffer) but never on scheduling.
 //
 // Thread safety: none; a Trainer belongs to one thread.
 #ifndef MIXMATCH_MODEL_GAN_TRAINER_H_
@@ -52,6 +57,7 @@ struct TrainConfig {
   int pad_to = 0;                     // default 0: pad each batch to its longest sequence
   int validate_every = 10;            // default 10 epochs between validation AFDs (0 = never)
   int checkpoint_every = 100;  // default 100 epochs between checkpoints (0 = only at the end)
+  int threads = 1;             // default 1; 2 overlaps the D step's real pass (see above)
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;
@@ -69,6 +75,11 @@ struct EpochStats {
   LossTerms g_terms;       // mean per batch (unweighted terms)
   double seconds = 0;      // wall time of the epoch
   double cpu_seconds = 0;  // process CPU time of the epoch (robust to a busy machine)
+  // Wall time of the phases of the epoch's steps (a profile; they sum to about `seconds`).
+  double g_forward_seconds = 0;   // G(A) (with threads = 2 also the fake pass of the D step)
+  double d_step_seconds = 0;      // the rest of the D step (passes, sum, optimiser)
+  double g_adv_seconds = 0;       // reconstruction loss and D(fake) forward + backward to fake
+  double g_backward_seconds = 0;  // G backward and optimiser
 };
 
 struct Evaluation {
@@ -125,6 +136,7 @@ class Trainer {
   int epoch_ = 0;
   GeneratorParams<float> g_, g_grad_;
   DiscriminatorParams<float> d_, d_grad_;
+  DiscriminatorParams<float> d_grad_real_;  // threads = 2: the real pass's gradients
   nn::ParamRegistry g_reg_, d_reg_;
   std::unique_ptr<nn::Optimizer> g_opt_, d_opt_;
 };

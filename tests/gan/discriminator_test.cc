@@ -115,6 +115,54 @@ TEST(DiscriminatorTest, DiscriminatorLossGradients) {
   }
 }
 
+// The Men et al. 2022 baseline: the binary real/fake head's logit and the losses through it.
+TEST(DiscriminatorTest, BinaryHeadGradients) {
+  DiscriminatorConfig c = TinyConfig();
+  c.binary_head = true;
+  c.binary_weight = 0.7f;
+  ASSERT_TRUE(c.Validate().ok());
+  auto back = DiscriminatorConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok() && back->binary_head) << back.status();
+  EXPECT_EQ(c.num_logits(), 4);
+  Rng rng(9);
+  DiscriminatorParams<double> p = RandomParams(c, &rng);
+  UniformInit(&p.binary.w, -1, 1, &rng);
+  ASSERT_EQ(p.Tensors().size(),
+            DiscriminatorParams<double>::Zeros(TinyConfig()).Tensors().size() + 2);
+  const MatD real = PaddedMotion(6, &rng), fake = PaddedMotion(6, &rng);
+  // L_D: every parameter, the binary head's included.
+  auto f = [&] {
+    auto l = DiscriminatorLoss<double>(c, p, real, fake, kLengths, kClasses, nullptr);
+    EXPECT_TRUE(l.ok());
+    return l->total;
+  };
+  DiscriminatorParams<double> g = DiscriminatorParams<double>::Zeros(c);
+  auto l = DiscriminatorLoss<double>(c, p, real, fake, kLengths, kClasses, &g);
+  ASSERT_TRUE(l.ok()) << l.status();
+  auto ps = p.Tensors();
+  auto gs = g.Tensors();
+  for (size_t i = 0; i < ps.size(); ++i) {
+    ExpectGradMatches(ps[i].name, ps[i].tensor, *gs[i].tensor, f);
+  }
+  // The binary term changes the loss (it is not silently dropped).
+  DiscriminatorConfig off = c;
+  off.binary_weight = 0;
+  auto l0 = DiscriminatorLoss<double>(off, p, real, fake, kLengths, kClasses, nullptr);
+  ASSERT_TRUE(l0.ok());
+  EXPECT_GT(std::abs(l->total - l0->total), 1e-6);
+  // G's adversarial term reaches the generated motion through both heads.
+  MatD x = fake;
+  auto fa = [&] {
+    auto a = GeneratorAdversarialLoss<double>(c, p, x, kLengths, kClasses, 1.0, nullptr);
+    EXPECT_TRUE(a.ok());
+    return *a;
+  };
+  MatD dx;
+  auto a = GeneratorAdversarialLoss<double>(c, p, x, kLengths, kClasses, 1.0, &dx);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ExpectGradMatches("dx", &x, dx, fa);
+}
+
 TEST(DiscriminatorTest, TargetsAndClassWeightsFollowTheReference) {
   DiscriminatorConfig c;  // N = 6
   const std::vector<int> classes = {0, 0, 3, 5};

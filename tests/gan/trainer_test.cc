@@ -110,6 +110,37 @@ TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
   EXPECT_EQ(st->g_terms.adv, 0);
 }
 
+// Men et al. 2022 as the paper compares it: no label input, D with the binary real/fake head.
+TEST(TrainerTest, MenEtAlBaselineTrains) {
+  const auto seqs = SyntheticData(4);
+  TrainConfig c = TinyTrainConfig();
+  c.generator.label = LabelPlacement::kNone;
+  c.discriminator.binary_head = true;
+  auto back = TrainConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(back->discriminator.binary_head);
+  auto trainer = Trainer::Create(c);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  for (int threads : {1, 2}) {
+    c.threads = threads;
+    auto t = Trainer::Create(c);
+    ASSERT_TRUE(t.ok());
+    double first = 0, last = 0;
+    for (int e = 0; e < 4; ++e) {
+      auto st = (*t)->TrainEpoch(seqs, All(seqs));
+      ASSERT_TRUE(st.ok()) << st.status();
+      EXPECT_GT(st->d_loss, 0);
+      (e == 0 ? first : last) = st->g_terms.l1;
+    }
+    EXPECT_LT(last, first) << "threads " << threads;
+  }
+  // Its checkpoint carries the binary head.
+  const nn::Checkpoint ckpt = (*trainer)->ToCheckpoint();
+  bool found = false;
+  for (const auto& [name, m] : ckpt.tensors) found |= name == "d/binary/w";
+  EXPECT_TRUE(found);
+}
+
 TEST(TrainerTest, OnlineVariantTrainsAndStreams) {
   const auto seqs = SyntheticData(4);
   const auto idx = All(seqs);
@@ -186,6 +217,37 @@ TEST(TrainerTest, ResumeIsBitIdentical) {
   GeneratorParams<float> g;
   ASSERT_TRUE(LoadGenerator(ca, &loaded, &g).ok());
   EXPECT_TRUE(g.out.w == (*a)->generator().out.w);
+}
+
+TEST(TrainerTest, TwoThreadsAreDeterministicAndMatchOneThread) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig c1 = TinyTrainConfig();
+  TrainConfig c2 = c1;
+  c2.threads = 2;
+  auto one = Trainer::Create(c1);
+  auto a = Trainer::Create(c2);
+  auto b = Trainer::Create(c2);
+  ASSERT_TRUE(one.ok() && a.ok() && b.ok());
+  for (int e = 0; e < 3; ++e) {
+    auto s1 = (*one)->TrainEpoch(seqs, idx);
+    auto sa = (*a)->TrainEpoch(seqs, idx);
+    auto sb = (*b)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(s1.ok() && sa.ok() && sb.ok());
+    // Same seed and thread count: bit-identical, whatever the scheduling.
+    EXPECT_EQ(sa->g_loss, sb->g_loss);
+    EXPECT_EQ(sa->d_loss, sb->d_loss);
+    // One thread sums the D gradients in another order: the same training up to float
+    // rounding, which three epochs of RMSprop amplify to far below 1e-3 relative.
+    EXPECT_NEAR(sa->g_loss, s1->g_loss, 1e-3 * std::abs(s1->g_loss));
+    EXPECT_NEAR(sa->d_loss, s1->d_loss, 1e-3 * std::abs(s1->d_loss));
+    EXPECT_GT(
+        sa->g_forward_seconds + sa->d_step_seconds + sa->g_adv_seconds + sa->g_backward_seconds, 0);
+  }
+  EXPECT_TRUE((*a)->generator().out.w == (*b)->generator().out.w);
+  TrainConfig bad = c1;
+  bad.threads = 3;
+  EXPECT_FALSE(bad.Validate().ok());
 }
 
 }  // namespace

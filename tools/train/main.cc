@@ -3,6 +3,7 @@
 #include <string>
 #include <vector>
 
+#include "tools/train/bench_command.h"
 #include "tools/train/data_command.h"
 #include "tools/train/evaluate_command.h"
 #include "tools/train/generate_command.h"
@@ -17,6 +18,7 @@ constexpr char kUsage[] =
     "  data stats|export   inspect and export the SBU data set (mixmatch-train data --help)\n"
     "  train               train the GAN on one SBU fold (mixmatch-train train --help)\n"
     "  generate            a follower's reaction from a checkpoint (generate --help)\n"
+    "  bench               training throughput and phase profile (bench --help)\n"
     "  evaluate            metrics of a generator on a fold (evaluate --help)\n"
     "  recognizer          train the FID feature network (recognizer --help)\n"
     "exit codes: 0 ok, 1 failure, 2 usage error\n";
@@ -33,6 +35,7 @@ int main(int argc, char** argv) {
   args.erase(args.begin());
   if (cmd == "data") return mixmatch::tools::RunDataCommand(args, std::cout, std::cerr);
   if (cmd == "train") return mixmatch::tools::RunTrainCommand(args, std::cout, std::cerr);
+  if (cmd == "bench") return mixmatch::tools::RunBenchCommand(args, std::cout, std::cerr);
   if (cmd == "generate") return mixmatch::tools::RunGenerateCommand(args, std::cout, std::cerr);
   if (cmd == "evaluate") return mixmatch::tools::RunEvaluateCommand(args, std::cout, std::cerr);
   if (cmd == "recognizer") return mixmatch::tools::RunRecognizerCommand(args, std::cout, std::cerr);

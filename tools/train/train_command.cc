@@ -22,7 +22,9 @@ namespace {
 
 constexpr char kUsage[] =
     "usage: mixmatch-train train --sbu DIR --fold K --out DIR [--config FILE] [--epochs N]\n"
-    "                            [--resume CHECKPOINT] [--synthetic] [--quiet]\n";
+    "                            [--resume CHECKPOINT] [--synthetic] [--quiet]\n"
+    "       mixmatch-train train --sbu DIR --holdout K --out DIR ...  (train on every sequence\n"
+    "                            without subject K, validate on those with K; no test fold)\n";
 
 struct Data {
   std::vector<MotionSequence> seqs;
@@ -65,6 +67,13 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     for (int i = 0; i < static_cast<int>(d.seqs.size()); ++i) {
       (i % 7 == 5 ? d.split.validation : i % 7 == 6 ? d.split.test : d.split.train).push_back(i);
     }
+  } else if (args.Has("holdout")) {
+    // The shipped model's split: subject K's sequences are the validation set, the rest train.
+    auto split = LeaveOneSubjectOut(d.seqs, fold, /*validation_subject=*/-1);
+    if (!split.ok()) return split.status();
+    d.split.name = absl::StrCat("holdout-", fold);
+    d.split.train = split->train;
+    d.split.validation = split->test;
   } else {
     auto split = LeaveOneSubjectOut(d.seqs, fold);
     if (!split.ok()) return split.status();
@@ -111,7 +120,7 @@ int Fail(std::ostream& err, const absl::Status& s) {
 }  // namespace
 
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"sbu", "fold", "out", "config", "epochs", "resume"},
+  auto args = Args::Parse(argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "resume"},
                           {"synthetic", "quiet", "help"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
@@ -126,7 +135,8 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     err << kUsage;
     return 2;
   }
-  auto fold = args->GetInt("fold", synthetic ? 1 : 0);
+  auto fold =
+      args->Has("holdout") ? args->GetInt("holdout", 0) : args->GetInt("fold", synthetic ? 1 : 0);
   if (!fold.ok() || (!synthetic && (*fold < 1 || *fold > kSbuSubjects))) {
     err << "error: --fold must be 1.." << kSbuSubjects << "\n" << kUsage;
     return 2;
@@ -226,6 +236,10 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     }
   }
   if (auto s = Save(t, dir + "/last.safetensors", data->units); !s.ok()) return Fail(err, s);
+  if (data->split.test.empty()) {
+    out << "wrote " << dir << "/last.safetensors\n";
+    return 0;
+  }
   // The honest protocol: the final checkpoint, chosen without looking at the test fold.
   auto test = gan::EvaluateAfd(config, t.generator(), data->seqs, data->split.test);
   if (!test.ok()) return Fail(err, test.status());
