@@ -6,6 +6,7 @@
 #include "tools/train/bench_command.h"
 #include "tools/train/data_command.h"
 #include "tools/train/evaluate_command.h"
+#include "tools/train/export_command.h"
 #include "tools/train/generate_command.h"
 #include "tools/train/recognizer_command.h"
 #include "tools/train/train_command.h"
@@ -19,6 +20,7 @@ constexpr char kUsage[] =
     "  train               train the GAN on one SBU fold (mixmatch-train train --help)\n"
     "  generate            a follower's reaction from a checkpoint (generate --help)\n"
     "  bench               training throughput and phase profile (bench --help)\n"
+    "  export              a training checkpoint to a shipped model folder (export --help)\n"
     "  evaluate            metrics of a generator on a fold (evaluate --help)\n"
     "  recognizer          train the FID feature network (recognizer --help)\n"
     "exit codes: 0 ok, 1 failure, 2 usage error\n";
@@ -35,6 +37,7 @@ int main(int argc, char** argv) {
   args.erase(args.begin());
   if (cmd == "data") return mixmatch::tools::RunDataCommand(args, std::cout, std::cerr);
   if (cmd == "train") return mixmatch::tools::RunTrainCommand(args, std::cout, std::cerr);
+  if (cmd == "export") return mixmatch::tools::RunExportCommand(args, std::cout, std::cerr);
   if (cmd == "bench") return mixmatch::tools::RunBenchCommand(args, std::cout, std::cerr);
   if (cmd == "generate") return mixmatch::tools::RunGenerateCommand(args, std::cout, std::cerr);
   if (cmd == "evaluate") return mixmatch::tools::RunEvaluateCommand(args, std::cout, std::cerr);

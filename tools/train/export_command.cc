@@ -1,0 +1,296 @@
+#include "tools/train/export_command.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "model/data/normalize.h"
+#include "model/data/sbu_reader.h"
+#include "model/data/splits.h"
+#include "model/gan/nearest_neighbour.h"
+#include "model/gan/trainer.h"
+#include "model/nn/checkpoint.h"
+#include "tools/train/args.h"
+
+namespace mixmatch::tools {
+namespace {
+
+constexpr char kUsage[] =
+    "usage: mixmatch-train export --checkpoint TRAIN.safetensors --sbu DIR --holdout K --out DIR\n"
+    "                             [--name NAME] [--version V] [--recreate \"COMMAND\"]\n";
+using nn::Mat;
+constexpr int kTorso = 2;  // SBU joint TORSO (0-based); the leader's is the origin after Normalize
+
+int Fail(std::ostream& err, const absl::Status& s) {
+  err << "error: " << s.message() << "\n";
+  return 1;
+}
+
+// The follower for one leader (T, 3J) and label (N values).
+absl::StatusOr<Frames> Generate(const gan::TrainConfig& c, const gan::GeneratorParams<float>& g,
+                                const Frames& leader, const std::vector<float>& label) {
+  Mat x = leader;  // (T*1, 3J): batch 1 is frame-major already
+  Mat l(1, static_cast<int>(label.size()));
+  for (size_t k = 0; k < label.size(); ++k) l(0, static_cast<int>(k)) = label[k];
+  const std::vector<int> lengths = {static_cast<int>(leader.rows())};
+  Mat y;
+  gan::GeneratorCache<float> cache;
+  if (auto s = gan::GeneratorForward(c.generator, g, x, l, lengths, &y, &cache); !s.ok()) return s;
+  return Frames(y);
+}
+
+// AFD-style distance of two followers: squared pose distance summed over frames / frames.
+double Distance(const Frames& a, const Frames& b) {
+  double sum = 0;
+  for (int t = 0; t < a.rows(); ++t) sum += (a.row(t) - b.row(t)).cast<double>().squaredNorm();
+  return a.rows() > 0 ? sum / a.rows() : 0;
+}
+
+// Mean over frames of the follower's torso distance from the leader's torso (the origin).
+double TorsoDistance(const Frames& f) {
+  double sum = 0;
+  for (int t = 0; t < f.rows(); ++t) sum += f.row(t).segment<3>(3 * kTorso).cast<double>().norm();
+  return f.rows() > 0 ? sum / f.rows() : 0;
+}
+
+Json AfdJson(const gan::Evaluation& e, const std::vector<std::string>& names) {
+  Json j = Json::Object();
+  for (size_t k = 0; k < e.afd.size(); ++k) {
+    j.set(names[k], std::isnan(e.afd[k]) ? Json() : Json(e.afd[k]));
+  }
+  j.set("mean", e.mean_afd);
+  return j;
+}
+
+std::string LabelText(const std::vector<float>& label) {
+  std::string s;
+  for (size_t k = 0; k < label.size(); ++k) absl::StrAppend(&s, k ? "," : "", label[k]);
+  return s;
+}
+
+}  // namespace
+
+int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
+  auto args = Args::Parse(
+      argv, {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate"}, {"help"});
+  if (!args.ok()) {
+    err << "error: " << args.status().message() << "\n" << kUsage;
+    return 2;
+  }
+  if (args->Has("help")) {
+    out << kUsage;
+    return 0;
+  }
+  auto holdout = args->GetInt("holdout", 0);
+  if (args->Get("checkpoint").empty() || args->Get("sbu").empty() || args->Get("out").empty() ||
+      !holdout.ok() || *holdout < 1 || *holdout > kSbuSubjects) {
+    err << kUsage;
+    return 2;
+  }
+  const std::string name = args->Get("name", "sbu-online");
+  const std::string version = args->Get("version", "1");
+  auto train_ckpt = nn::ReadCheckpoint(args->Get("checkpoint"));
+  if (!train_ckpt.ok()) return Fail(err, train_ckpt.status());
+  gan::TrainConfig config;
+  gan::GeneratorParams<float> g;
+  if (auto s = gan::LoadGenerator(*train_ckpt, &config, &g); !s.ok()) return Fail(err, s);
+
+  // The generator alone, float16.
+  nn::Checkpoint model;
+  model.metadata["config"] = config.ToJson().Dump();
+  for (const char* key : {"units", "epoch"}) {
+    auto it = train_ckpt->metadata.find(key);
+    if (it != train_ckpt->metadata.end()) model.metadata[key] = it->second;
+  }
+  int64_t num_params = 0;
+  for (auto& t : g.Tensors(config.generator)) {
+    model.Add(t.name, *t.tensor);
+    num_params += t.tensor->size();
+  }
+  const std::string dir = args->Get("out");
+  std::error_code ec;
+  std::filesystem::create_directories(dir, ec);
+  if (ec) return Fail(err, absl::InternalError("cannot create " + dir + ": " + ec.message()));
+  const std::string path = dir + "/model.safetensors";
+  if (auto s = nn::WriteCheckpoint(path, model, nn::DType::kF16); !s.ok()) return Fail(err, s);
+  // Everything below measures the model as shipped: the float16 weights read back.
+  auto shipped = nn::ReadCheckpoint(path);
+  if (!shipped.ok()) return Fail(err, shipped.status());
+  if (auto s = gan::LoadGenerator(*shipped, &config, &g); !s.ok()) return Fail(err, s);
+
+  SbuOptions o;
+  o.units = Units::kSbuRaw;
+  o.classes = config.class_ids;
+  auto ds = ReadSbuDataset(args->Get("sbu"), o);
+  if (!ds.ok()) return Fail(err, ds.status());
+  if (ds->sequences.empty()) return Fail(err, absl::NotFoundError("no sequences"));
+  auto spec = SpecForSkeleton(*ds->sequences[0].skeleton);
+  if (!spec.ok()) return Fail(err, spec.status());
+  std::vector<MotionSequence> seqs;
+  for (const MotionSequence& s : ds->sequences) seqs.push_back(Normalize(s, *spec).motion);
+  auto split = LeaveOneSubjectOut(seqs, *holdout, /*validation_subject=*/-1);
+  if (!split.ok()) return Fail(err, split.status());
+  const std::vector<int>& train = split->train;
+  const std::vector<int>& val = split->test;
+  std::vector<std::string> names;
+  for (int id : config.class_ids) {
+    names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
+  }
+  auto ev = gan::EvaluateAfd(config, g, seqs, val);
+  if (!ev.ok()) return Fail(err, ev.status());
+  const std::vector<int> nn_idx = gan::NearestLeaders(seqs, train, val, /*same_class=*/false);
+  std::vector<Frames> nn_followers;
+  for (size_t i = 0; i < nn_idx.size(); ++i) {
+    nn_followers.push_back(gan::NeighbourFollower(seqs[nn_idx[i]], seqs[val[i]].num_frames()));
+  }
+  const gan::Evaluation nn_eval = gan::AfdOfFollowers(config, seqs, val, nn_followers);
+
+  // Examples on the first validation sequence of shaking hands (5): one-hot shake and hug, the
+  // mix shake + hug, and shake with hug negated.
+  const int shake = config.LabelIndex(5), hug = config.LabelIndex(6);
+  Json examples = Json::Object();
+  std::string examples_md;
+  int ex = -1;
+  for (int i : val) {
+    if (seqs[i].class_id == 5) {
+      ex = i;
+      break;
+    }
+  }
+  if (ex >= 0 && shake >= 0 && hug >= 0) {
+    const int n = static_cast<int>(config.class_ids.size());
+    auto label = [&](float s, float h) {
+      std::vector<float> l(n, 0.f);
+      l[shake] = s;
+      l[hug] = h;
+      return l;
+    };
+    const Frames& leader = seqs[ex].leader_frames();
+    const Frames& truth = seqs[ex].follower_frames();
+    auto f_shake = Generate(config, g, leader, label(1, 0));
+    auto f_hug = Generate(config, g, leader, label(0, 1));
+    if (!f_shake.ok() || !f_hug.ok()) return Fail(err, f_shake.status());
+    examples.set("sequence", seqs[ex].id);
+    examples.set("summary_units",
+                 "distance: squared pose distance per frame (AFD units, sbu_raw); torso: mean "
+                 "distance of the follower's torso from the leader's (sbu_raw)");
+    absl::StrAppendFormat(&examples_md,
+                          "Leader of validation sequence `%s` (shaking hands), follower generated "
+                          "with each label. Distances are AFD-style (squared pose distance per "
+                          "frame, sbu_raw units); torso = mean leader-follower torso distance.\n\n"
+                          "| example | label (%s) | distance to one-hot shake | distance to "
+                          "one-hot hug | distance to the true follower | torso |\n"
+                          "|---|---|---|---|---|---|\n",
+                          seqs[ex].id, absl::StrJoin(names, ","));
+    struct Case {
+      const char* key;
+      std::vector<float> l;
+    };
+    for (const Case& c : {Case{"one_hot_shake", label(1, 0)}, Case{"one_hot_hug", label(0, 1)},
+                          Case{"mix", label(1, 1)}, Case{"negative", label(1, -1)}}) {
+      auto f = Generate(config, g, leader, c.l);
+      if (!f.ok()) return Fail(err, f.status());
+      Json e = Json::Object();
+      e.set("label", LabelText(c.l));
+      e.set("distance_to_one_hot_shake", Distance(*f, *f_shake));
+      e.set("distance_to_one_hot_hug", Distance(*f, *f_hug));
+      e.set("distance_to_true_follower", Distance(*f, truth));
+      e.set("torso_distance", TorsoDistance(*f));
+      examples.set(c.key, std::move(e));
+      absl::StrAppendFormat(&examples_md, "| %s | %s | %.4f | %.4f | %.4f | %.4f |\n", c.key,
+                            LabelText(c.l), Distance(*f, *f_shake), Distance(*f, *f_hug),
+                            Distance(*f, truth), TorsoDistance(*f));
+    }
+    absl::StrAppendFormat(&examples_md, "| true follower | | | | 0 | %.4f |\n",
+                          TorsoDistance(truth));
+  }
+
+  const std::string epoch =
+      model.metadata.count("epoch") ? model.metadata.at("epoch") : std::string("?");
+  Json card = Json::Object();
+  card.set("name", name);
+  card.set("version", version);
+  Json cn = Json::Array();
+  for (const auto& s : names) cn.push_back(s);
+  card.set("class_names", std::move(cn));
+  card.set("fps", 15);
+  card.set("variant", config.generator.causal ? "online" : "offline");
+  card.set("epochs_trained", epoch);
+  card.set("parameters", static_cast<int64_t>(num_params));
+  card.set("weights", "float16 (model.safetensors)");
+  card.set("config", config.ToJson());
+  Json data = Json::Object();
+  data.set("dataset", "SBU Kinect Interaction (clean skeletons), classes 3..8");
+  data.set("units", "sbu_raw, normalised as in the reference (leader torso origin, hip line +x)");
+  data.set("split", absl::StrCat("holdout-", *holdout));
+  data.set("validation_subject", *holdout);
+  data.set("train_sequences", static_cast<int>(train.size()));
+  Json ids = Json::Array();
+  for (int i : val) ids.push_back(seqs[i].id);
+  data.set("validation_sequences", std::move(ids));
+  card.set("data", std::move(data));
+  card.set("validation_afd", AfdJson(*ev, names));
+  card.set("nearest_neighbour_validation_afd", AfdJson(nn_eval, names));
+  card.set("examples", std::move(examples));
+  card.set("command", args->Get("recreate"));
+  {
+    std::ofstream f(dir + "/card.json");
+    f << card.Dump(2) << "\n";
+    if (!f) return Fail(err, absl::InternalError("cannot write card.json"));
+  }
+
+  std::string md = absl::StrFormat(
+      "# %s / %s: online interaction-reaction generator (SBU)\n\n"
+      "The online (streaming) variant of the conditional hierarchical GAN of \"Interaction Mix "
+      "and Match\" (Goel, Men, Ho 2022): causal LSTM(%d) encoders for the five body parts and the "
+      "label (%s), local attention over the last %d encoder steps, lookahead %d frames, decoder "
+      "%d units. %lld parameters, stored as float16 in `model.safetensors` (the training config "
+      "is in its metadata and in `card.json`).\n\n"
+      "**Training is shorter than the paper's**: %s epochs (the paper trains 1600-2000), chosen "
+      "to fit a 40-minute budget on a shared 2-core machine. The checkpoint is the last epoch, "
+      "not selected on validation data.\n\n"
+      "## Data\n\nSBU Kinect Interaction, six classes (%s), %d training sequences: every "
+      "sequence without subject %d. Validation: the %d sequences with subject %d (listed in "
+      "`card.json` under data.validation_sequences). Units: raw SBU coordinates after the "
+      "reference normalisation.\n\n"
+      "## Validation AFD (float16 weights, last checkpoint)\n\n| | %s | mean |\n|---|",
+      name, version, config.generator.stream_hidden,
+      gan::LabelPlacementName(config.generator.label), config.generator.window,
+      config.generator.lookahead, config.generator.decoder_dim(),
+      static_cast<long long>(num_params), epoch, absl::StrJoin(names, ", "),
+      static_cast<int>(train.size()), *holdout, static_cast<int>(val.size()), *holdout,
+      absl::StrJoin(names, " | "));
+  for (size_t k = 0; k <= names.size(); ++k) md += "---|";
+  md += "\n| this model |";
+  for (double a : ev->afd) absl::StrAppendFormat(&md, " %.3f |", a);
+  absl::StrAppendFormat(&md, " %.3f |\n| nearest neighbour |", ev->mean_afd);
+  for (double a : nn_eval.afd) absl::StrAppendFormat(&md, " %.3f |", a);
+  absl::StrAppendFormat(&md, " %.3f |\n\n", nn_eval.mean_afd);
+  md +=
+      "AFD as the reference computes it (squared distance of the 45-dim pose, summed over "
+      "frames / frames, averaged per class). Not comparable to the paper's table directly: "
+      "the paper reports the offline model, 1600+ epochs, on leave-one-subject-out test folds "
+      "(with per-class best-epoch selection on the test fold).\n\n## Mix and negative labels\n\n";
+  md += examples_md;
+  absl::StrAppendFormat(&md,
+                        "\n## Recreate\n\n```\n%s\n```\n\nthen\n\n```\nmixmatch-train export "
+                        "--checkpoint OUT/last.safetensors --sbu DIR --holdout %d --out "
+                        "models/%s/%s --recreate \"...\"\n```\n\nThe test "
+                        "`tests/gan/shipped_model_test.cc` reproduces the validation AFD above.\n",
+                        args->Get("recreate"), *holdout, name, version);
+  {
+    std::ofstream f(dir + "/README.md");
+    f << md;
+    if (!f) return Fail(err, absl::InternalError("cannot write README.md"));
+  }
+  out << "wrote " << path << " (" << std::filesystem::file_size(path) << " bytes), " << dir
+      << "/card.json, " << dir << "/README.md\nvalidation AFD: " << AfdJson(*ev, names).Dump()
+      << "\n";
+  return 0;
+}
+
+}  // namespace mixmatch::tools
