@@ -18,7 +18,8 @@ constexpr char kUsage[] =
     "  stream --in FILE --model M [--version V] --label L --out FILE [--fps F] [--realtime]\n"
     "                            replay a leader motion (JSON with \"leader\", as written by\n"
     "                            `mixmatch-train data export --format json --units metres`)\n"
-    "flags: --server (default localhost:50051), --timeout (default 10 s for unary calls)\n"
+    "flags: --server (default localhost:50051), --timeout (default 10 s for unary calls),\n"
+    "       --token T (bearer token), --tls-ca FILE (TLS, trusting this CA)\n"
     "--label: class names (pushing | shaking_hands=1,hugging=1) or N numbers (0,1,0,0,0,0)\n"
     "exit codes: 0 ok, 1 failure, 2 usage, 3 not serving\n";
 
@@ -87,10 +88,11 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     return 2;
   }
   static const std::map<std::string, std::set<std::string>> kFlags = {
-      {"health", {"server", "timeout", "service"}},
-      {"models", {"server", "timeout"}},
+      {"health", {"server", "timeout", "token", "tls-ca", "service"}},
+      {"models", {"server", "timeout", "token", "tls-ca"}},
       {"stream",
-       {"server", "timeout", "in", "model", "version", "label", "out", "fps", "realtime"}},
+       {"server", "timeout", "token", "tls-ca", "in", "model", "version", "label", "out", "fps",
+        "realtime"}},
   };
   const std::string& cmd = p.words[0];
   const auto known = kFlags.find(cmd);
@@ -114,7 +116,12 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     return 2;
   }
   const absl::Duration timeout = absl::Seconds(timeout_s);
-  auto client = Client::Connect(get("server", "localhost:50051"));
+  ConnectOptions co;
+  co.token = get("token");
+  co.tls_ca_file = get("tls-ca");
+  auto connected = Client::Connect(get("server", "localhost:50051"), co);
+  if (!connected.ok()) return Fail(err, connected.status());
+  const std::unique_ptr<Client>& client = *connected;
 
   if (cmd == "health") {
     auto s = client->Health(get("service"), timeout);

@@ -8,6 +8,7 @@
 //                                 follower and prints frames, drops and latency percentiles
 //
 // --label: class names ("pushing", "shaking_hands=1,hugging=1") or N numbers ("0,1,0,0,0,0").
+// Common flags: --token T (bearer token), --tls-ca FILE (TLS trusting this CA).
 // Exit codes: 0 ok, 1 failure (RPC, file), 2 usage, 3 not serving (health).
 #ifndef MIXMATCH_CLIENT_CLI_H_
 #define MIXMATCH_CLIENT_CLI_H_

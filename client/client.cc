@@ -105,25 +105,34 @@ absl::StatusOr<LeaderMotion> ReadLeaderJson(const std::string& path) {
   return m;
 }
 
-std::unique_ptr<Client> Client::Connect(const std::string& target) {
-  return std::make_unique<Client>(grpc::CreateChannel(target, grpc::InsecureChannelCredentials()));
+absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const std::string& target,
+                                                        const ConnectOptions& options) {
+  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
+  if (!options.tls_ca_file.empty()) {
+    auto ca = ReadFileToString(options.tls_ca_file);
+    if (!ca.ok()) return ca.status();
+    grpc::SslCredentialsOptions ssl;
+    ssl.pem_root_certs = *ca;
+    creds = grpc::SslCredentials(ssl);
+  }
+  return std::make_unique<Client>(grpc::CreateChannel(target, creds), options.token);
 }
 
-Client::Client(std::shared_ptr<grpc::Channel> channel)
+Client::Client(std::shared_ptr<grpc::Channel> channel, std::string token)
     : channel_(std::move(channel)),
+      token_(std::move(token)),
       reaction_(pb::Reaction::NewStub(channel_)),
       health_(grpc::health::v1::Health::NewStub(channel_)) {}
 
-namespace {
-void SetDeadline(grpc::ClientContext* ctx, absl::Duration timeout) {
+void Client::Prepare(grpc::ClientContext* ctx, absl::Duration timeout) const {
   ctx->set_deadline(std::chrono::system_clock::now() +
                     std::chrono::microseconds(absl::ToInt64Microseconds(timeout)));
+  if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
 }
-}  // namespace
 
 absl::StatusOr<HealthStatus> Client::Health(const std::string& service, absl::Duration timeout) {
   grpc::ClientContext ctx;
-  SetDeadline(&ctx, timeout);
+  Prepare(&ctx, timeout);
   grpc::health::v1::HealthCheckRequest req;
   req.set_service(service);
   grpc::health::v1::HealthCheckResponse resp;
@@ -133,7 +142,7 @@ absl::StatusOr<HealthStatus> Client::Health(const std::string& service, absl::Du
 
 absl::StatusOr<pb::ListModelsResponse> Client::ListModels(absl::Duration timeout) {
   grpc::ClientContext ctx;
-  SetDeadline(&ctx, timeout);
+  Prepare(&ctx, timeout);
   pb::ListModelsResponse resp;
   if (auto s = FromGrpc(reaction_->ListModels(&ctx, {}, &resp)); !s.ok()) return s;
   return resp;
@@ -143,7 +152,7 @@ absl::StatusOr<pb::ModelDescription> Client::Describe(const std::string& name,
                                                       const std::string& version,
                                                       absl::Duration timeout) {
   grpc::ClientContext ctx;
-  SetDeadline(&ctx, timeout);
+  Prepare(&ctx, timeout);
   pb::DescribeModelRequest req;
   req.mutable_model()->set_name(name);
   req.mutable_model()->set_version(version);
@@ -155,7 +164,7 @@ absl::StatusOr<pb::ModelDescription> Client::Describe(const std::string& name,
 absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const Frames& leader) {
   using Clock = std::chrono::steady_clock;
   grpc::ClientContext ctx;
-  SetDeadline(&ctx, options.deadline);
+  Prepare(&ctx, options.deadline);
   auto rw = reaction_->StreamReaction(&ctx);
   pb::StreamRequest first;
   pb::SessionConfig* c = first.mutable_config();

@@ -69,11 +69,17 @@ struct StreamResult {
   int sent = 0;
 };
 
+struct ConnectOptions {
+  std::string token;        // default empty: no "authorization: Bearer" metadata
+  std::string tls_ca_file;  // default empty: plaintext; else TLS trusting this CA (PEM)
+};
+
 class Client {
  public:
-  // Plain-text channel to target ("host:port").
-  static std::unique_ptr<Client> Connect(const std::string& target);
-  explicit Client(std::shared_ptr<grpc::Channel> channel);
+  // A channel to target ("host:port"). InvalidArgument / NotFound for an unreadable CA file.
+  static absl::StatusOr<std::unique_ptr<Client>> Connect(const std::string& target,
+                                                         const ConnectOptions& options = {});
+  explicit Client(std::shared_ptr<grpc::Channel> channel, std::string token = "");
 
   absl::StatusOr<HealthStatus> Health(const std::string& service, absl::Duration timeout);
   absl::StatusOr<pb::ListModelsResponse> ListModels(absl::Duration timeout);
@@ -84,7 +90,9 @@ class Client {
   absl::StatusOr<StreamResult> Stream(const StreamOptions& options, const Frames& leader);
 
  private:
+  void Prepare(grpc::ClientContext* ctx, absl::Duration timeout) const;
   std::shared_ptr<grpc::Channel> channel_;
+  std::string token_;
   std::unique_ptr<pb::Reaction::Stub> reaction_;
   std::unique_ptr<grpc::health::v1::Health::Stub> health_;
 };

@@ -85,6 +85,24 @@ const std::vector<Flag>& Flags() {
            }},
       MM_DUR("drain-timeout", drain_timeout,
              "on SIGTERM, how long running streams may finish before shutdown"),
+      Flag{"tls-cert", "TLS certificate chain (PEM); with --tls-key enables TLS",
+           [](const ServerFlags& f) { return f.options.tls_cert_file; },
+           [](const std::string& v, ServerFlags* f) {
+             f->options.tls_cert_file = v;
+             return true;
+           }},
+      Flag{"tls-key", "TLS private key (PEM)",
+           [](const ServerFlags& f) { return f.options.tls_key_file; },
+           [](const std::string& v, ServerFlags* f) {
+             f->options.tls_key_file = v;
+             return true;
+           }},
+      Flag{"tokens", "bearer tokens file (\"TOKEN [admin]\" per line); empty: no auth",
+           [](const ServerFlags& f) { return f.options.tokens_file; },
+           [](const std::string& v, ServerFlags* f) {
+             f->options.tokens_file = v;
+             return true;
+           }},
       Flag{"log-level", "trace, debug, info, warn, error or off",
            [](const ServerFlags& f) { return f.log_level; },
            [](const std::string& v, ServerFlags* f) {
@@ -151,7 +169,9 @@ std::string ServerFlagsHelp() {
       "flags:\n";
   const ServerFlags defaults;
   for (const Flag& f : Flags()) {
-    absl::StrAppendFormat(&s, "  --%-20s %s (default: %s)\n", f.name, f.help, f.get(defaults));
+    const std::string def = f.get(defaults);
+    absl::StrAppendFormat(&s, "  --%-20s %s (default: %s)\n", f.name, f.help,
+                          def.empty() ? "\"\"" : def);
   }
   return s;
 }

@@ -6,12 +6,16 @@
 #include <map>
 #include <utility>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "absl/synchronization/notification.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
+#include "model/util/file.h"
 #include "prometheus/exposer.h"
 #include "server/coordinates.h"
 #include "server/metrics.h"
@@ -167,6 +171,9 @@ class ReactionServer::Impl {
 
   absl::StatusOr<std::vector<LoadResult>> Reload();
   void SetHealth(bool serving);
+  // OK without tokens; else the call's "authorization: Bearer TOKEN" must name a known token
+  // (an admin one when `admin`).
+  absl::Status Authorize(const grpc::CallbackServerContext* ctx, bool admin) const;
   void ReapIdle();
 
   // Session tracking (cap, idle timeout, drain).
@@ -182,6 +189,7 @@ class ReactionServer::Impl {
   std::unique_ptr<grpc::Server> grpc_server;
   std::unique_ptr<prometheus::Exposer> exposer;
   std::unique_ptr<grpc::Service> reaction_service, admin_service;
+  std::map<std::string, bool> tokens;  // token -> admin; immutable after Start
   int port = 0, metrics_port = -1;
   std::atomic<bool> draining{false};
   std::atomic<uint64_t> next_session{1};
@@ -215,6 +223,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     if (impl_->draining) {
       return FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is draining"));
     }
+    if (auto s = impl_->Authorize(ctx_, false); !s.ok()) return FinishLocked(ToGrpc(s));
     if (!impl_->registry.loaded()) {
       return FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading"));
     }
@@ -547,8 +556,9 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
                                        const pb::ListModelsRequest* /*req*/,
                                        pb::ListModelsResponse* resp) override {
     const int64_t start = NowNs();
-    grpc::Status status;
-    if (!impl_->registry.loaded()) {
+    grpc::Status status = ToGrpc(impl_->Authorize(ctx, false));
+    if (!status.ok()) {
+    } else if (!impl_->registry.loaded()) {
       status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading");
     } else {
       const auto set = impl_->registry.Snapshot();
@@ -563,8 +573,9 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
                                           const pb::DescribeModelRequest* req,
                                           pb::ModelDescription* resp) override {
     const int64_t start = NowNs();
-    grpc::Status status;
-    if (!impl_->registry.loaded()) {
+    grpc::Status status = ToGrpc(impl_->Authorize(ctx, false));
+    if (!status.ok()) {
+    } else if (!impl_->registry.loaded()) {
       status = grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading");
     } else if (req->model().name().empty()) {
       status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "model.name: empty");
@@ -585,6 +596,9 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
                                      const pb::GenerateRequest* req,
                                      pb::GenerateResponse* resp) override {
     const int64_t start = NowNs();
+    if (auto s = impl_->Authorize(ctx, false); !s.ok()) {
+      return Done(ctx, "Generate", start, ToGrpc(s));
+    }
     if (!impl_->registry.loaded()) {
       return Done(ctx, "Generate", start,
                   grpc::Status(grpc::StatusCode::UNAVAILABLE, "models are loading"));
@@ -635,6 +649,11 @@ class AdminServiceImpl final : public pb::Admin::CallbackService {
                                          pb::ReloadModelsResponse* resp) override {
     const int64_t start = NowNs();
     grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
+    if (auto s = impl_->Authorize(ctx, /*admin=*/true); !s.ok()) {
+      impl_->metrics.RpcDone("ReloadModels", CodeName(ToGrpc(s).error_code()), 0);
+      reactor->Finish(ToGrpc(s));
+      return reactor;
+    }
     impl_->work->Submit([this, reactor, resp, start] {  // file I/O: off the reaction
       auto results = impl_->Reload();
       grpc::Status status;
@@ -695,6 +714,64 @@ void ReactionServer::Impl::SetHealth(bool serving) {
   h->SetServingStatus(kAdminService, serving);
 }
 
+absl::Status ReactionServer::Impl::Authorize(const grpc::CallbackServerContext* ctx,
+                                             bool admin) const {
+  if (tokens.empty()) return absl::OkStatus();
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find("authorization");
+  if (it == md.end()) {
+    return absl::UnauthenticatedError(
+        "authorization: missing (send the metadata \"authorization: Bearer TOKEN\")");
+  }
+  const absl::string_view value(it->second.data(), it->second.size());
+  if (!absl::StartsWith(value, "Bearer ")) {
+    return absl::UnauthenticatedError("authorization: not a bearer token");
+  }
+  const auto tok = tokens.find(std::string(value.substr(7)));
+  if (tok == tokens.end()) return absl::UnauthenticatedError("authorization: unknown token");
+  if (admin && !tok->second) {
+    return absl::PermissionDeniedError("authorization: this RPC needs an admin token");
+  }
+  return absl::OkStatus();
+}
+
+static absl::StatusOr<std::map<std::string, bool>> ReadTokens(const std::string& path) {
+  std::map<std::string, bool> tokens;
+  auto text = ReadFileToString(path);
+  if (!text.ok()) return text.status();
+  int line_no = 0;
+  for (absl::string_view line : absl::StrSplit(*text, '\n')) {
+    ++line_no;
+    line = absl::StripAsciiWhitespace(line.substr(0, line.find('#')));
+    if (line.empty()) continue;
+    std::vector<std::string> words = absl::StrSplit(line, ' ', absl::SkipWhitespace());
+    if (words.size() > 2 || (words.size() == 2 && words[1] != "admin")) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ":", line_no, ": expected \"TOKEN\" or \"TOKEN admin\""));
+    }
+    tokens[words[0]] = words.size() == 2;
+  }
+  if (tokens.empty()) return absl::InvalidArgumentError(path + ": no tokens");
+  return tokens;
+}
+
+static absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeCredentials(
+    const ServerOptions& o) {
+  if (o.tls_cert_file.empty() && o.tls_key_file.empty()) {
+    return grpc::InsecureServerCredentials();
+  }
+  if (o.tls_cert_file.empty() || o.tls_key_file.empty()) {
+    return absl::InvalidArgumentError("TLS needs both --tls-cert and --tls-key");
+  }
+  auto cert = ReadFileToString(o.tls_cert_file);
+  if (!cert.ok()) return cert.status();
+  auto key = ReadFileToString(o.tls_key_file);
+  if (!key.ok()) return key.status();
+  grpc::SslServerCredentialsOptions ssl;
+  ssl.pem_key_cert_pairs.push_back({*key, *cert});
+  return grpc::SslServerCredentials(ssl);
+}
+
 bool ReactionServer::Impl::AddSession(uint64_t id, const std::shared_ptr<StreamReactor>& r) {
   absl::MutexLock lock(&mu);
   if (static_cast<int>(sessions.size()) >= options.max_sessions) return false;
@@ -741,6 +818,13 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
     const ServerOptions& options) {
   auto impl = std::make_unique<Impl>(options);
   Impl* p = impl.get();
+  if (!options.tokens_file.empty()) {
+    auto tokens = ReadTokens(options.tokens_file);
+    if (!tokens.ok()) return tokens.status();
+    p->tokens = *std::move(tokens);
+  }
+  auto creds = MakeCredentials(options);
+  if (!creds.ok()) return creds.status();
   p->work = std::make_unique<WorkQueue>(options.work_threads);
   BatcherOptions bo;
   bo.threads = options.step_threads;
@@ -753,8 +837,7 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(absl::StrCat(options.host, ":", options.port),
-                           grpc::InsecureServerCredentials(), &p->port);
+  builder.AddListeningPort(absl::StrCat(options.host, ":", options.port), *creds, &p->port);
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(p->reaction_service.get());
@@ -765,7 +848,9 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
         absl::StrCat("cannot listen on ", options.host, ":", options.port));
   }
   p->SetHealth(false);  // not ready until the models are loaded
-  spdlog::info("listening on {}:{}", options.host, p->port);
+  spdlog::info("listening on {}:{}{}{}", options.host, p->port,
+               options.tls_cert_file.empty() ? "" : " (TLS)",
+               p->tokens.empty() ? "" : " (bearer tokens)");
 
   if (options.metrics_port >= 0) {
     try {

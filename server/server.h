@@ -44,6 +44,15 @@ struct ServerOptions {
   int label_blend_frames = 4;                        // default 4 model frames
   float max_coordinate = 100;                        // default 100 client units per coordinate
   absl::Duration drain_timeout = absl::Seconds(10);  // default 10 s for Drain
+  // TLS: both files set = TLS with this certificate chain and private key (PEM); default
+  // empty = plaintext.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  // Bearer tokens, one per line ("TOKEN" or "TOKEN admin"; # comments). Default empty = no
+  // authentication. With tokens, every Reaction and Admin RPC needs "authorization: Bearer
+  // TOKEN" (UNAUTHENTICATED otherwise) and ReloadModels an admin token (PERMISSION_DENIED).
+  // Health is always open; reflection (schema only) too.
+  std::string tokens_file;
   // Test seam: runs on the loading thread before the first load (e.g. to hold it).
   std::function<void()> before_first_load;
 };
