@@ -12,6 +12,9 @@
 #include "model/nn/checkpoint.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
+#include "tests/data/test_paths.h"
+#include "tools/train/bench_command.h"
+#include "tools/train/export_command.h"
 #include "tools/train/generate_command.h"
 
 namespace mixmatch::tools {
@@ -100,6 +103,65 @@ TEST(TrainCommandTest, TrainsResumesBitIdenticallyAndGenerates) {
                      "--label", "1"},
                     &log),
             2);
+}
+
+// The shipped model's path: train --holdout K on SBU, export to a model folder with its card.
+TEST(TrainCommandTest, HoldoutTrainingExportsAModelFolder) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string dir = TempDir("holdout");
+  ASSERT_TRUE(WriteFileAtomic(dir + "/config.json", R"({
+    "epochs": 1, "validate_every": 1, "threads": 2,
+    "generator": {"causal": true, "window": 4, "init_decoder_from_encoder": false,
+                  "stream_hidden": 3, "stream_dense_extra": 2, "attention_units": 4},
+    "discriminator": {"hidden": 4}
+  })")
+                  .ok());
+  std::string log;
+  ASSERT_EQ(RunTool(RunTrainCommand,
+                    {"--sbu", ::mixmatch::testing::SbuDir(), "--holdout", "2", "--config",
+                     dir + "/config.json", "--out", dir + "/run", "--quiet"},
+                    &log),
+            0)
+      << log;
+  EXPECT_NE(log.find("holdout-2"), std::string::npos) << log;
+  EXPECT_NE(log.find("validation AFD"), std::string::npos) << log;
+  ASSERT_EQ(RunTool(RunExportCommand,
+                    {"--checkpoint", dir + "/run/last.safetensors", "--sbu",
+                     ::mixmatch::testing::SbuDir(), "--holdout", "2", "--out", dir + "/model",
+                     "--recreate", "mixmatch-train train ..."},
+                    &log),
+            0)
+      << log;
+  auto card = ReadFileToString(dir + "/model/card.json");
+  ASSERT_TRUE(card.ok());
+  auto j = Json::Parse(*card);
+  ASSERT_TRUE(j.ok());
+  const Json* ids = j->find("data")->find("validation_sequences");
+  ASSERT_NE(ids, nullptr);
+  EXPECT_FALSE(ids->items().empty());
+  for (const Json& id : ids->items()) {
+    EXPECT_NE(id.as_string().substr(0, 6).find("s02"), std::string::npos) << id.as_string();
+  }
+  EXPECT_NE(j->find("examples")->find("mix"), nullptr);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/model/README.md"));
+  auto model = nn::ReadCheckpoint(dir + "/model/model.safetensors");
+  ASSERT_TRUE(model.ok()) << model.status();
+  for (const auto& [name, m] : model->tensors) EXPECT_EQ(name.substr(0, 2), "g/") << name;
+}
+
+TEST(TrainCommandTest, BenchPrintsThroughputAndProfile) {
+  const std::string dir = TempDir("bench");
+  ASSERT_TRUE(WriteFileAtomic(dir + "/config.json", kTinyConfig).ok());
+  std::string log;
+  ASSERT_EQ(
+      RunTool(RunBenchCommand,
+              {"--synthetic", "--config", dir + "/config.json", "--epochs", "2", "--threads", "2"},
+              &log),
+      0)
+      << log;
+  EXPECT_NE(log.find("seq/s"), std::string::npos) << log;
+  EXPECT_NE(log.find("D step"), std::string::npos) << log;
+  EXPECT_EQ(RunTool(RunBenchCommand, {"--synthetic", "--epochs", "1"}, &log), 2);
 }
 
 }  // namespace

@@ -1,0 +1,174 @@
+// The shipped default model (models/sbu-online/1): it loads as the server loads it, reproduces
+// the validation AFD of its card, streams, and answers mix and negative labels differently from
+// one-hot ones.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_format.h"
+#include "gtest/gtest.h"
+#include "model/data/normalize.h"
+#include "model/data/sbu_reader.h"
+#include "model/gan/generator.h"
+#include "model/gan/trainer.h"
+#include "model/nn/checkpoint.h"
+#include "model/util/file.h"
+#include "model/util/json.h"
+#include "tests/data/test_paths.h"
+
+namespace mixmatch::gan {
+namespace {
+
+const std::string kDir = std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/1";
+
+// The card's AFD was measured by `mixmatch-train export` with the same float16 weights and the
+// same code path, so on the machine that wrote it the figures agree to float rounding. Another
+// CPU (other SIMD width, other FMA contraction in Eigen's kernels) changes float sums at the
+// 1e-6 relative level; 1e-3 relative leaves room for that and still catches any real change
+// (another checkpoint, split or normalisation moves AFD by far more than 0.1%).
+constexpr double kRelTol = 1e-3;
+
+struct Shipped {
+  TrainConfig config;
+  GeneratorParams<float> g;
+  Json card;
+};
+
+Shipped Load() {
+  Shipped s;
+  auto ckpt = nn::ReadCheckpoint(kDir + "/model.safetensors");
+  EXPECT_TRUE(ckpt.ok()) << ckpt.status();
+  if (!ckpt.ok()) return s;
+  EXPECT_TRUE(LoadGenerator(*ckpt, &s.config, &s.g).ok());
+  auto text = ReadFileToString(kDir + "/card.json");
+  EXPECT_TRUE(text.ok()) << text.status();
+  auto j = Json::Parse(text.ok() ? *text : "{}");
+  EXPECT_TRUE(j.ok());
+  if (j.ok()) s.card = *j;
+  return s;
+}
+
+std::vector<MotionSequence> SbuSequences(const TrainConfig& config) {
+  SbuOptions o;
+  o.units = Units::kSbuRaw;
+  o.classes = config.class_ids;
+  auto ds = ReadSbuDataset(::mixmatch::testing::SbuDir(), o);
+  EXPECT_TRUE(ds.ok()) << ds.status();
+  std::vector<MotionSequence> seqs;
+  if (!ds.ok() || ds->sequences.empty()) return seqs;
+  auto spec = SpecForSkeleton(*ds->sequences[0].skeleton);
+  EXPECT_TRUE(spec.ok());
+  for (const MotionSequence& s : ds->sequences) seqs.push_back(Normalize(s, *spec).motion);
+  return seqs;
+}
+
+double Num(const Json& j, const std::string& key) {
+  const Json* v = j.find(key);
+  return v != nullptr && v->is_number() ? v->as_number() : std::nan("");
+}
+
+TEST(ShippedModelTest, IsSmallFloat16AndOnline) {
+  const std::string path = kDir + "/model.safetensors";
+  ASSERT_TRUE(std::filesystem::exists(path));
+  EXPECT_LT(std::filesystem::file_size(path), 8u << 20);  // float16: about 5 MB
+  auto bytes = ReadFileToString(path);
+  ASSERT_TRUE(bytes.ok());
+  EXPECT_NE(bytes->substr(0, 4096).find("\"F16\""), std::string::npos);
+  EXPECT_EQ(bytes->substr(0, 4096).find("\"F32\""), std::string::npos);
+  Shipped s = Load();
+  EXPECT_TRUE(s.config.generator.causal);
+  EXPECT_GT(s.config.generator.window, 0);
+  EXPECT_EQ(s.config.class_ids, (std::vector<int>{3, 4, 5, 6, 7, 8}));
+  // The server streams it through the stepper.
+  EXPECT_TRUE(GeneratorStepper::Create(s.config.generator, s.g).ok());
+}
+
+TEST(ShippedModelTest, ReproducesTheCardsValidationAfd) {
+  MIXMATCH_REQUIRE_SBU();
+  Shipped s = Load();
+  const std::vector<MotionSequence> seqs = SbuSequences(s.config);
+  std::map<std::string, int> by_id;
+  for (size_t i = 0; i < seqs.size(); ++i) by_id[seqs[i].id] = static_cast<int>(i);
+  const Json* data = s.card.find("data");
+  ASSERT_NE(data, nullptr);
+  const Json* ids = data->find("validation_sequences");
+  ASSERT_NE(ids, nullptr);
+  std::vector<int> val;
+  for (const Json& id : ids->items()) {
+    ASSERT_TRUE(by_id.count(id.as_string())) << id.as_string();
+    val.push_back(by_id[id.as_string()]);
+  }
+  ASSERT_FALSE(val.empty());
+  // Validation is held out: no validation sequence shares its subject with training, so every
+  // validation id names the held-out subject.
+  const int subject = static_cast<int>(Num(*data, "validation_subject"));
+  for (int i : val) {
+    const std::string& id = seqs[i].id;
+    const std::string sub = absl::StrFormat("s%02d", subject);
+    EXPECT_TRUE(id.substr(0, 3) == sub || id.substr(3, 3) == sub) << id;
+  }
+  auto ev = EvaluateAfd(s.config, s.g, seqs, val);
+  ASSERT_TRUE(ev.ok()) << ev.status();
+  const Json* afd = s.card.find("validation_afd");
+  ASSERT_NE(afd, nullptr);
+  const Json* names = s.card.find("class_names");
+  ASSERT_NE(names, nullptr);
+  ASSERT_EQ(names->items().size(), ev->afd.size());
+  for (size_t k = 0; k < ev->afd.size(); ++k) {
+    const double want = Num(*afd, names->items()[k].as_string());
+    EXPECT_NEAR(ev->afd[k], want, kRelTol * want) << names->items()[k].as_string();
+  }
+  EXPECT_NEAR(ev->mean_afd, Num(*afd, "mean"), kRelTol * Num(*afd, "mean"));
+}
+
+TEST(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
+  MIXMATCH_REQUIRE_SBU();
+  Shipped s = Load();
+  const std::vector<MotionSequence> seqs = SbuSequences(s.config);
+  const Json* ex = s.card.find("examples");
+  ASSERT_NE(ex, nullptr);
+  const Json* seq = ex->find("sequence");
+  ASSERT_NE(seq, nullptr);
+  const MotionSequence* m = nullptr;
+  for (const MotionSequence& q : seqs) {
+    if (q.id == seq->as_string()) m = &q;
+  }
+  ASSERT_NE(m, nullptr);
+  const int shake = s.config.LabelIndex(5), hug = s.config.LabelIndex(6);
+  auto run = [&](float a, float b) {
+    Mat l = Mat::Zero(1, static_cast<int>(s.config.class_ids.size()));
+    l(0, shake) = a;
+    l(0, hug) = b;
+    Mat x = m->leader_frames(), y;
+    GeneratorCache<float> cache;
+    const std::vector<int> lengths = {static_cast<int>(x.rows())};
+    EXPECT_TRUE(GeneratorForward(s.config.generator, s.g, x, l, lengths, &y, &cache).ok());
+    return y;
+  };
+  auto dist = [](const Mat& a, const Mat& b) {
+    return (a - b).cast<double>().squaredNorm() / static_cast<double>(a.rows());
+  };
+  const Mat shake1 = run(1, 0), hug1 = run(0, 1), mix = run(1, 1), neg = run(1, -1);
+  // Differences in AFD units; the card shows them at 0.06..1.6, real label effects. A
+  // label that were ignored would give exactly 0 here.
+  EXPECT_GT(dist(mix, shake1), 0.01);
+  EXPECT_GT(dist(mix, hug1), 0.01);
+  EXPECT_GT(dist(neg, shake1), 0.01);
+  // The negated hug moves the reaction further from the hug than the plain shake is.
+  EXPECT_GT(dist(neg, hug1), dist(shake1, hug1));
+  // And the card's summary is what this model produces.
+  const Json* mj = ex->find("mix");
+  const Json* nj = ex->find("negative");
+  ASSERT_TRUE(mj != nullptr && nj != nullptr);
+  const double want_mix = Num(*mj, "distance_to_one_hot_shake");
+  const double want_neg = Num(*nj, "distance_to_one_hot_hug");
+  EXPECT_NEAR(dist(mix, shake1), want_mix, kRelTol * want_mix + 1e-6);
+  EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
+}
+
+}  // namespace
+}  // namespace mixmatch::gan
