@@ -75,7 +75,7 @@ const std::vector<Flag>& Flags() {
              "a stream without frames for this long ends with DEADLINE_EXCEEDED"),
       MM_INT("label-blend-frames", label_blend_frames, 0,
              "model frames over which a label change is blended"),
-      Flag{"max-coordinate", "largest |coordinate| accepted, in client units",
+      Flag{"max-coordinate", "largest |coordinate| accepted, in metres",
            [](const ServerFlags& f) { return absl::StrCat(f.options.max_coordinate); },
            [](const std::string& v, ServerFlags* f) {
              float x;

@@ -134,7 +134,8 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
   for (int t = 0; t < T; ++t) {
     const auto& pos = req.leader(t).positions();
     if (auto s = ValidatePose(absl::MakeConstSpan(pos.data(), pos.size()), J,
-                              options.max_coordinate, absl::StrCat("leader[", t, "].positions"));
+                              static_cast<float>(options.max_coordinate / conv->metres_per_unit),
+                              absl::StrCat("leader[", t, "].positions"));
         !s.ok()) {
       return s;
     }

@@ -42,7 +42,7 @@ struct ServerOptions {
   int max_pending_ticks = 8;        // default 8 unstepped ticks per stream (then stop reading)
   absl::Duration idle_timeout = absl::Seconds(30);   // default 30 s without a frame
   int label_blend_frames = 4;                        // default 4 model frames
-  float max_coordinate = 100;                        // default 100 client units per coordinate
+  float max_coordinate = 100;                        // default 100 metres: the largest |coordinate|
   absl::Duration drain_timeout = absl::Seconds(10);  // default 10 s for Drain
   // TLS: both files set = TLS with this certificate chain and private key (PEM); default
   // empty = plaintext.

@@ -55,8 +55,9 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
 absl::Status ReactionSession::AddFrame(uint64_t seq, double timestamp, absl::Span<const float> pose,
                                        const nn::Mat* new_label, int64_t arrival_ns,
                                        std::vector<Tick>* ticks, std::vector<Answer>* answers) {
-  if (auto s = ValidatePose(pose, J_, options_.max_abs_coordinate, "frame.pose.positions");
-      !s.ok()) {
+  const float limit =
+      static_cast<float>(options_.max_abs_coordinate / options_.convention.metres_per_unit);
+  if (auto s = ValidatePose(pose, J_, limit, "frame.pose.positions"); !s.ok()) {
     return s;
   }
   if (frames_in_ > 0 && seq <= last_seq_) {

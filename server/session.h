@@ -48,7 +48,7 @@ struct SessionOptions {
   int label_blend_frames = 4;      // default 4 model frames; <= 1 switches at once
   bool extrapolate = false;        // default interpolate (see above)
   ClientConvention convention;     // default metres, Y up
-  float max_abs_coordinate = 100;  // default 100: |coordinate| limit, in client units
+  float max_abs_coordinate = 100;  // default 100: |coordinate| limit in metres
 };
 
 struct Tick {

@@ -155,6 +155,48 @@ TEST_F(ServerFixture, GenerateRoundTripEqualsOfflineInference) {
   }
 }
 
+TEST_F(ServerFixture, ConventionsMapTheFollowerBackIntoTheClientsFrame) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  StartServer();
+  const Frames leader = SyntheticLeader(10);
+  auto generate = [&](pb::LengthUnit units, pb::UpAxis up, double scale) {
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name("tiny");
+    req.mutable_label()->add_class_names("kicking");
+    req.mutable_convention()->set_units(units);
+    req.mutable_convention()->set_up(up);
+    for (int t = 0; t < leader.rows(); ++t) {
+      pb::Pose* p = req.add_leader();
+      for (int j = 0; j < 15; ++j) {
+        const float x = leader(t, 3 * j), y = leader(t, 3 * j + 1), z = leader(t, 3 * j + 2);
+        const bool zup = up == pb::UP_AXIS_Z;  // Y up -> Z up: (x, -z, y)
+        p->add_positions(static_cast<float>(x * scale));
+        p->add_positions(static_cast<float>((zup ? -z : y) * scale));
+        p->add_positions(static_cast<float>((zup ? y : z) * scale));
+      }
+    }
+    grpc::ClientContext ctx;
+    pb::GenerateResponse resp;
+    const grpc::Status s = stub_->Generate(&ctx, req, &resp);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return resp;
+  };
+  const pb::GenerateResponse m = generate(pb::LENGTH_UNIT_METRES, pb::UP_AXIS_Y, 1);
+  const pb::GenerateResponse mm = generate(pb::LENGTH_UNIT_MILLIMETRES, pb::UP_AXIS_Z, 1000);
+  ASSERT_EQ(m.follower_size(), 10);
+  ASSERT_EQ(mm.follower_size(), 10);
+  for (int t = 0; t < 10; ++t) {
+    for (int j = 0; j < 15; ++j) {
+      const auto& a = m.follower(t).positions();
+      const auto& b = mm.follower(t).positions();
+      // Same model input up to float rounding of the unit maps: 1e-4 m = 0.1 mm.
+      EXPECT_NEAR(b[3 * j] / 1000, a[3 * j], 1e-4);
+      EXPECT_NEAR(b[3 * j + 1] / 1000, -a[3 * j + 2], 1e-4);
+      EXPECT_NEAR(b[3 * j + 2] / 1000, a[3 * j + 1], 1e-4);
+    }
+  }
+}
+
 TEST_F(ServerFixture, SbuSequenceStreamedFrameByFrameEqualsOfflineInference) {
   MIXMATCH_REQUIRE_SBU();
   const std::string ckpt = WriteTinyModel(root_, "tiny", "1", 5, true, /*lookahead=*/2);
