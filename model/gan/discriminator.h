@@ -45,7 +45,8 @@ struct DiscriminatorConfig {
   float fake_target = 0.9f;  // default 0.9 on "fake" for generated motion
   float fake_weight = 2.0f;  // default 2: class weight of "fake"
   // Men et al. 2022 baseline: an extra binary real/fake head (sigmoid cross-entropy, weight
-  // binary_weight, averaged over the batch) beside the (N + 1)-way one. Default off.
+  // binary_weight, averaged over the batch) beside the (N + 1)-way one. Default off. The
+  // baseline as the paper compares it: this on and generator.label = "none" (no label input).
   bool binary_head = false;
   float binary_weight = 1.0f;  // default 1
 
