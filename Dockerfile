@@ -1,4 +1,4 @@
-# mixmatch on Debian bookworm: build and run the tools (the server joins when it lands).
+# mixmatch on Debian bookworm: the reaction server with the bundled default model.
 FROM debian:bookworm
 WORKDIR /src/mixmatch
 COPY scripts/install-deps.sh scripts/install-deps.sh
@@ -6,7 +6,8 @@ RUN bash scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
 COPY . .
 # A portable build: no -march=native inside an image that may run elsewhere.
 RUN MIXMATCH_CMAKE_ARGS="-DMIXMATCH_NATIVE=OFF" bash scripts/build.sh release
-# Mount the SBU data set at /data/sbu.
+# The tools (mixmatch-train, mixmatch) are in build/release too; mount SBU at /data/sbu for them.
 ENV MIXMATCH_SBU_DIR=/data/sbu
-ENTRYPOINT ["/src/mixmatch/build/release/tools/mixmatch-train"]
-CMD ["data", "stats", "--sbu", "/data/sbu"]
+EXPOSE 50051 9464
+ENTRYPOINT ["/src/mixmatch/build/release/server/mixmatch-server"]
+CMD ["--models", "/src/mixmatch/models", "--port", "50051", "--metrics-port", "9464"]
