@@ -8,6 +8,7 @@
 #include "model/gan/trainer.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
+#include "tools/train/train_command.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -48,21 +49,9 @@ int RunBenchCommand(const std::vector<std::string>& argv, std::ostream& out, std
     err << kUsage;
     return 2;
   }
-  gan::TrainConfig config;
-  if (args->Has("config")) {
-    auto text = ReadFileToString(args->Get("config"));
-    if (!text.ok()) return Fail(err, text.status());
-    auto j = Json::Parse(*text);
-    if (!j.ok()) return Fail(err, j.status());
-    auto c = gan::TrainConfig::FromJson(*j);
-    if (!c.ok()) return Fail(err, c.status());
-    config = *c;
-  } else if (synthetic) {
-    config.class_ids = {1, 2};
-    config.generator.num_classes = 2;
-    config.discriminator.num_classes = 2;
-    config.discriminator.max_frames = 24;
-  }
+  auto loaded = TrainConfigFromArgs(*args, synthetic);
+  if (!loaded.ok()) return Fail(err, loaded.status());
+  gan::TrainConfig config = *std::move(loaded);
   auto epochs = args->GetInt("epochs", 3);
   auto threads = args->GetInt("threads", config.threads);
   auto fold = args->GetInt("fold", 1);

@@ -119,6 +119,24 @@ int Fail(std::ostream& err, const absl::Status& s) {
 
 }  // namespace
 
+absl::StatusOr<gan::TrainConfig> TrainConfigFromArgs(const Args& args, bool synthetic) {
+  gan::TrainConfig config;
+  if (args.Has("config")) {
+    absl::StatusOr<std::string> text = ReadFileToString(args.Get("config"));
+    if (!text.ok()) return text.status();
+    absl::StatusOr<Json> j = Json::Parse(*text);
+    if (!j.ok()) return j.status();
+    return gan::TrainConfig::FromJson(*j);
+  }
+  if (synthetic) {
+    config.class_ids = {1, 2};
+    config.generator.num_classes = 2;
+    config.discriminator.num_classes = 2;
+    config.discriminator.max_frames = 24;
+  }
+  return config;
+}
+
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
   auto args = Args::Parse(argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "resume"},
                           {"synthetic", "quiet", "help"});
@@ -151,19 +169,10 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     if (!c.ok()) return Fail(err, c.status());
     config = *c;
     resume = *std::move(ckpt);
-  } else if (args->Has("config")) {
-    auto text = ReadFileToString(args->Get("config"));
-    if (!text.ok()) return Fail(err, text.status());
-    auto j = Json::Parse(*text);
-    if (!j.ok()) return Fail(err, j.status());
-    auto c = gan::TrainConfig::FromJson(*j);
+  } else {
+    auto c = TrainConfigFromArgs(*args, synthetic);
     if (!c.ok()) return Fail(err, c.status());
-    config = *c;
-  } else if (synthetic) {
-    config.class_ids = {1, 2};
-    config.generator.num_classes = 2;
-    config.discriminator.num_classes = 2;
-    config.discriminator.max_frames = 24;
+    config = *std::move(c);
   }
   auto epochs = args->GetInt("epochs", config.epochs);
   if (!epochs.ok() || *epochs < 0) {

@@ -20,7 +20,15 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/statusor.h"
+#include "model/gan/trainer.h"
+#include "tools/train/args.h"
+
 namespace mixmatch::tools {
+
+// The training config of a command: the JSON file of --config (missing fields keep their
+// defaults), else the defaults, adapted to the two synthetic classes when `synthetic`.
+absl::StatusOr<gan::TrainConfig> TrainConfigFromArgs(const Args& args, bool synthetic);
 
 // argv excludes "train". Returns the exit code (0 ok, 1 failure, 2 usage).
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err);
