@@ -97,7 +97,8 @@ const std::vector<Flag>& Flags() {
              f->options.tls_key_file = v;
              return true;
            }},
-      Flag{"tokens", "bearer tokens file (\"TOKEN [admin]\" per line); empty: no auth",
+      Flag{"tokens",
+           "bearer tokens file (\"TOKEN [admin]\" per line, re-read on reload); empty: no auth",
            [](const ServerFlags& f) { return f.options.tokens_file; },
            [](const std::string& v, ServerFlags* f) {
              f->options.tokens_file = v;

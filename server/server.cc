@@ -1,5 +1,6 @@
 #include "server/server.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <deque>
@@ -31,6 +32,14 @@ namespace pb = ::mixmatch::v1;
 
 constexpr char kReactionService[] = "mixmatch.v1.Reaction";
 constexpr char kAdminService[] = "mixmatch.v1.Admin";
+
+// Equality in time that depends on the lengths only (not on the first differing byte).
+bool ConstantTimeEquals(absl::string_view a, absl::string_view b) {
+  unsigned diff = a.size() == b.size() ? 0u : 1u;
+  const size_t n = std::min(a.size(), b.size());
+  for (size_t i = 0; i < n; ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  return diff == 0;
+}
 
 int64_t NowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -190,7 +199,13 @@ class ReactionServer::Impl {
   std::unique_ptr<grpc::Server> grpc_server;
   std::unique_ptr<prometheus::Exposer> exposer;
   std::unique_ptr<grpc::Service> reaction_service, admin_service;
-  std::map<std::string, bool> tokens;  // token -> admin; immutable after Start
+  // Bearer tokens (token, admin); re-read from options.tokens_file on every Reload (a file
+  // that fails to parse keeps the previous tokens). Empty = no authentication.
+  using Tokens = std::vector<std::pair<std::string, bool>>;
+  std::shared_ptr<const Tokens> TokensSnapshot() const ABSL_LOCKS_EXCLUDED(tokens_mu);
+  void ReloadTokens() ABSL_LOCKS_EXCLUDED(tokens_mu);
+  mutable absl::Mutex tokens_mu;
+  std::shared_ptr<const Tokens> tokens ABSL_GUARDED_BY(tokens_mu);
   int port = 0, metrics_port = -1;
   std::atomic<bool> draining{false};
   std::atomic<uint64_t> next_session{1};
@@ -432,6 +447,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     if (!session.ok()) return session.status();
     session_ = *std::move(session);
     stepper_ = session_->model().stepper.get();
+    impl_->batcher->Attach();  // the batcher waits for attached sessions only
+    attached_ = true;
     model_name_ = session_->model().name;
     model_version_ = session_->model().version;
     pb::StreamResponse r;
@@ -504,6 +521,10 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   void FinishLocked(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (finished_) return;
     finished_ = true;
+    if (attached_) {
+      attached_ = false;
+      impl_->batcher->Detach();
+    }
     final_code_ = status.error_code();
     ticks_.clear();
     outq_.clear();
@@ -538,6 +559,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   std::deque<pb::StreamResponse> outq_ ABSL_GUARDED_BY(mu_);
   int64_t last_activity_ns_ ABSL_GUARDED_BY(mu_) = 0;
   bool in_batcher_ ABSL_GUARDED_BY(mu_) = false;
+  bool attached_ ABSL_GUARDED_BY(mu_) = false;  // counted by the batcher (Attach)
   bool read_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool client_done_ ABSL_GUARDED_BY(mu_) = false;
@@ -599,6 +621,10 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
     const int64_t start = NowNs();
     if (auto s = impl_->Authorize(ctx, false); !s.ok()) {
       return Done(ctx, "Generate", start, ToGrpc(s));
+    }
+    if (impl_->draining) {
+      return Done(ctx, "Generate", start,
+                  grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is draining"));
     }
     if (!impl_->registry.loaded()) {
       return Done(ctx, "Generate", start,
@@ -685,6 +711,7 @@ class AdminServiceImpl final : public pb::Admin::CallbackService {
 // ---------------------------------------------------------------------------------------------
 
 absl::StatusOr<std::vector<LoadResult>> ReactionServer::Impl::Reload() {
+  ReloadTokens();
   auto results = registry.Reload();
   if (!results.ok()) {
     spdlog::error("model reload failed: {}", results.status().ToString());
@@ -717,7 +744,7 @@ void ReactionServer::Impl::SetHealth(bool serving) {
 
 absl::Status ReactionServer::Impl::Authorize(const grpc::CallbackServerContext* ctx,
                                              bool admin) const {
-  if (tokens.empty()) return absl::OkStatus();
+  if (options.tokens_file.empty()) return absl::OkStatus();
   const auto& md = ctx->client_metadata();
   const auto it = md.find("authorization");
   if (it == md.end()) {
@@ -728,15 +755,29 @@ absl::Status ReactionServer::Impl::Authorize(const grpc::CallbackServerContext* 
   if (!absl::StartsWith(value, "Bearer ")) {
     return absl::UnauthenticatedError("authorization: not a bearer token");
   }
-  const auto tok = tokens.find(std::string(value.substr(7)));
-  if (tok == tokens.end()) return absl::UnauthenticatedError("authorization: unknown token");
-  if (admin && !tok->second) {
+  const absl::string_view presented = value.substr(7);
+  // Every token is compared, each in time that depends on the lengths only, so the answer's
+  // timing does not tell how much of a guess was right.
+  bool found = false, is_admin = false;
+  const std::shared_ptr<const Tokens> known = TokensSnapshot();
+  for (const auto& [token, token_admin] : *known) {
+    const bool equal = ConstantTimeEquals(presented, token);
+    found |= equal;
+    is_admin |= equal && token_admin;
+  }
+  if (!found) return absl::UnauthenticatedError("authorization: unknown token");
+  if (admin && !is_admin) {
     return absl::PermissionDeniedError("authorization: this RPC needs an admin token");
   }
   return absl::OkStatus();
 }
 
-static absl::StatusOr<std::map<std::string, bool>> ReadTokens(const std::string& path) {
+std::shared_ptr<const ReactionServer::Impl::Tokens> ReactionServer::Impl::TokensSnapshot() const {
+  absl::MutexLock lock(&tokens_mu);
+  return tokens;
+}
+
+static absl::StatusOr<ReactionServer::Impl::Tokens> ReadTokens(const std::string& path) {
   std::map<std::string, bool> tokens;
   auto text = ReadFileToString(path);
   if (!text.ok()) return text.status();
@@ -750,10 +791,23 @@ static absl::StatusOr<std::map<std::string, bool>> ReadTokens(const std::string&
       return absl::InvalidArgumentError(
           absl::StrCat(path, ":", line_no, ": expected \"TOKEN\" or \"TOKEN admin\""));
     }
-    tokens[words[0]] = words.size() == 2;
+    tokens[words[0]] |= words.size() == 2;
   }
   if (tokens.empty()) return absl::InvalidArgumentError(path + ": no tokens");
-  return tokens;
+  return ReactionServer::Impl::Tokens(tokens.begin(), tokens.end());
+}
+
+void ReactionServer::Impl::ReloadTokens() {
+  if (options.tokens_file.empty()) return;
+  auto read = ReadTokens(options.tokens_file);
+  if (!read.ok()) {
+    spdlog::error("tokens reload failed (previous tokens kept): {}", read.status().ToString());
+    return;
+  }
+  spdlog::info("tokens loaded: {} from {}", read->size(), options.tokens_file);
+  auto fresh = std::make_shared<const Tokens>(*std::move(read));
+  absl::MutexLock lock(&tokens_mu);
+  tokens = std::move(fresh);
 }
 
 static absl::StatusOr<std::shared_ptr<grpc::ServerCredentials>> MakeCredentials(
@@ -822,7 +876,8 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   if (!options.tokens_file.empty()) {
     auto tokens = ReadTokens(options.tokens_file);
     if (!tokens.ok()) return tokens.status();
-    p->tokens = *std::move(tokens);
+    absl::MutexLock lock(&p->tokens_mu);
+    p->tokens = std::make_shared<const Impl::Tokens>(*std::move(tokens));
   }
   auto creds = MakeCredentials(options);
   if (!creds.ok()) return creds.status();
@@ -851,7 +906,7 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   p->SetHealth(false);  // not ready until the models are loaded
   spdlog::info("listening on {}:{}{}{}", options.host, p->port,
                options.tls_cert_file.empty() ? "" : " (TLS)",
-               p->tokens.empty() ? "" : " (bearer tokens)");
+               options.tokens_file.empty() ? "" : " (bearer tokens)");
 
   if (options.metrics_port >= 0) {
     try {

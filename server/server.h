@@ -4,9 +4,10 @@
 //
 // Life cycle: Start() binds the port and serves at once, with health NOT_SERVING and the
 // model RPCs answering UNAVAILABLE until the first load completes (in the background); then
-// health is SERVING. Reload() swaps models atomically. Drain() turns health NOT_SERVING,
-// refuses new streams with UNAVAILABLE and waits (up to a deadline) for running streams to
-// end; Shutdown() then stops everything (streams still running are cancelled).
+// health is SERVING. Reload() swaps models atomically (and re-reads the tokens file).
+// Drain() turns health NOT_SERVING, refuses new streams and Generate calls with UNAVAILABLE
+// and waits (up to a deadline) for running streams to end; Shutdown() then stops everything
+// (streams still running are cancelled).
 //
 // Thread safety: all public methods are thread-safe.
 #ifndef MIXMATCH_SERVER_SERVER_H_
@@ -51,7 +52,8 @@ struct ServerOptions {
   // Bearer tokens, one per line ("TOKEN" or "TOKEN admin"; # comments). Default empty = no
   // authentication. With tokens, every Reaction and Admin RPC needs "authorization: Bearer
   // TOKEN" (UNAUTHENTICATED otherwise) and ReloadModels an admin token (PERMISSION_DENIED).
-  // Health is always open; reflection (schema only) too.
+  // Health is always open; reflection (schema only) too. The file is re-read on every reload
+  // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens.
   std::string tokens_file;
   // Test seam: runs on the loading thread before the first load (e.g. to hold it).
   std::function<void()> before_first_load;

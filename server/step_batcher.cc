@@ -26,6 +26,16 @@ void StepBatcher::Submit(std::shared_ptr<StepClient> client) {
   ready_.push_back(std::move(client));
 }
 
+void StepBatcher::Attach() {
+  absl::MutexLock lock(&mu_);
+  ++attached_;
+}
+
+void StepBatcher::Detach() {
+  absl::MutexLock lock(&mu_);
+  --attached_;
+}
+
 int64_t StepBatcher::steps() const {
   absl::MutexLock lock(&mu_);
   return steps_;
@@ -48,9 +58,10 @@ void StepBatcher::Work() {
       };
       mu_.Await(absl::Condition(&ready_or_stop));
       if (stop_) return;
-      // Bounded wait for the batch to fill.
+      // Bounded wait for the batch to fill, while some attached client could still arrive.
       auto full_or_stop = [this, max_batch]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-        return stop_ || ready_.size() >= max_batch;
+        const auto queued = static_cast<int64_t>(ready_.size());
+        return stop_ || ready_.size() >= max_batch || queued + stepping_ >= attached_;
       };
       if (options_.max_wait > absl::ZeroDuration()) {
         mu_.AwaitWithTimeout(absl::Condition(&full_or_stop), options_.max_wait);
@@ -60,8 +71,13 @@ void StepBatcher::Work() {
         batch.push_back(std::move(ready_.front()));
         ready_.pop_front();
       }
+      stepping_ += static_cast<int64_t>(batch.size());
     }
     Run(&batch, &scratch);
+    {
+      absl::MutexLock lock(&mu_);
+      stepping_ -= static_cast<int64_t>(batch.size());
+    }
     batch.clear();
   }
 }

@@ -3,6 +3,11 @@
 // max_wait after the first for more to arrive, and runs one GeneratorStepper::PushBatch per
 // model over all of them (one GEMM per layer). Flush work (end of a stream) runs per session.
 //
+// The wait is skipped when nobody else can arrive: clients announce themselves with Attach()
+// (and Detach() at their end), and a worker stops waiting as soon as every attached client is
+// queued or being stepped. A lone stream is stepped at once; clients that never Attach() are
+// stepped without waiting.
+//
 // Each client is in the queue at most once (the client keeps that invariant: Submit again only
 // after StepDone returned false and new work arrived), so a session's ticks run in order.
 //
@@ -53,6 +58,9 @@ class StepBatcher {
   StepBatcher& operator=(const StepBatcher&) = delete;
 
   void Submit(std::shared_ptr<StepClient> client) ABSL_LOCKS_EXCLUDED(mu_);
+  // A client that will Submit from now on (counts towards the wait), and its end.
+  void Attach() ABSL_LOCKS_EXCLUDED(mu_);
+  void Detach() ABSL_LOCKS_EXCLUDED(mu_);
   // Steps run so far and sessions stepped (for tests and the benchmark).
   int64_t steps() const ABSL_LOCKS_EXCLUDED(mu_);
   int64_t max_batch_seen() const ABSL_LOCKS_EXCLUDED(mu_);
@@ -66,6 +74,8 @@ class StepBatcher {
   mutable absl::Mutex mu_;
   std::deque<std::shared_ptr<StepClient>> ready_ ABSL_GUARDED_BY(mu_);
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  int64_t attached_ ABSL_GUARDED_BY(mu_) = 0;  // clients that may Submit
+  int64_t stepping_ ABSL_GUARDED_BY(mu_) = 0;  // clients in batches being run
   int64_t steps_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t max_batch_seen_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<std::thread> workers_;

@@ -56,6 +56,30 @@ TEST_F(ServerFixture, BearerTokensGuardEveryRpcButHealth) {
   EXPECT_EQ(resp.status(), grpc::health::v1::HealthCheckResponse::SERVING);
 }
 
+TEST_F(ServerFixture, TokensFileIsReReadOnReloadAndABadFileKeepsTheOldTokens) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  const std::string tokens = root_ + "/tokens.txt";
+  ASSERT_TRUE(WriteFileAtomic(tokens, "old-token\n").ok());
+  options_.tokens_file = tokens;
+  StartServer();
+  EXPECT_TRUE(ListWithToken(stub_.get(), "old-token").ok());
+  // Rotate: the new token works after a reload, the old one no longer does.
+  ASSERT_TRUE(WriteFileAtomic(tokens, "new-token\n").ok());
+  EXPECT_TRUE(ListWithToken(stub_.get(), "old-token").ok());  // not before the reload
+  ASSERT_TRUE(server_->Reload().ok());
+  EXPECT_TRUE(ListWithToken(stub_.get(), "new-token").ok());
+  EXPECT_EQ(ListWithToken(stub_.get(), "old-token").error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+  // A file that fails to parse keeps the tokens in force.
+  ASSERT_TRUE(WriteFileAtomic(tokens, "a b c\n").ok());
+  ASSERT_TRUE(server_->Reload().ok());
+  EXPECT_TRUE(ListWithToken(stub_.get(), "new-token").ok());
+  // A token that is a prefix or an extension of a known one is unknown.
+  EXPECT_EQ(ListWithToken(stub_.get(), "new-toke").error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  EXPECT_EQ(ListWithToken(stub_.get(), "new-token2").error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
+}
+
 TEST(ServerSecurity, BadTokensFileOrHalfTlsConfigFailsToStart) {
   const std::string root = TempDir("security_bad");
   server::ServerOptions o;

@@ -550,6 +550,17 @@ TEST_F(ServerFixture, DrainRefusesNewStreamsAndLetsRunningOnesFinish) {
   EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::NOT_SERVING);
   const pb::SessionConfig c = Config("tiny", OneHot(6, 0));
   EXPECT_EQ(StreamWith(stub_.get(), &c, {}).error_code(), grpc::StatusCode::UNAVAILABLE);
+  {  // Generate too.
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name("tiny");
+    req.mutable_label()->add_class_names("pushing");
+    *req.add_leader() = ToPose(SyntheticLeader(1), 0);
+    grpc::ClientContext ctx;
+    pb::GenerateResponse resp;
+    const grpc::Status s = stub_->Generate(&ctx, req, &resp);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
+    EXPECT_NE(s.error_message().find("draining"), std::string::npos);
+  }
   // The running stream still works and ends normally.
   ASSERT_TRUE(running.SendFrame(1, ToPose(SyntheticLeader(1), 0)));
   running.rw->WritesDone();

@@ -1,0 +1,123 @@
+// The step batcher's wait: a lone attached client is stepped at once; with several attached,
+// the worker waits (up to max_wait) until all of them are queued, then steps them together.
+#include "server/step_batcher.h"
+
+#include <atomic>
+#include <memory>
+
+#include "absl/synchronization/notification.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+
+namespace mixmatch::testing {
+namespace {
+
+using server::BatcherOptions;
+using server::StepBatcher;
+using server::StepClient;
+
+// One tick per Submit; Done() tells when its step ran.
+class FakeClient final : public StepClient {
+ public:
+  explicit FakeClient(const gan::GeneratorStepper* stepper)
+      : stepper_(stepper), state_(stepper->InitialState(nn::Mat::Zero(1, 6))) {}
+  const gan::GeneratorStepper& stepper() const override { return *stepper_; }
+  bool TakeStep(float* frame, gan::GeneratorState** state, bool* flush) override {
+    std::fill(frame, frame + 3 * stepper_->config().num_joints, 0.1f);
+    *state = &state_;
+    *flush = false;
+    return true;
+  }
+  bool StepDone(const absl::Status& status, const std::vector<const float*>& /*followers*/,
+                bool /*flush*/) override {
+    EXPECT_TRUE(status.ok()) << status;
+    done_.Notify();
+    return false;
+  }
+  bool WaitDone(absl::Duration timeout) { return done_.WaitForNotificationWithTimeout(timeout); }
+  bool HasRun() const { return done_.HasBeenNotified(); }
+
+ private:
+  const gan::GeneratorStepper* stepper_;
+  gan::GeneratorState state_;
+  absl::Notification done_;
+};
+
+class StepBatcherTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    auto trainer = gan::Trainer::Create(TinyConfig(/*online=*/true, 0, 3));
+    ASSERT_TRUE(trainer.ok()) << trainer.status();
+    auto stepper =
+        gan::GeneratorStepper::Create((*trainer)->config().generator, (*trainer)->generator());
+    ASSERT_TRUE(stepper.ok()) << stepper.status();
+    stepper_ = std::make_unique<gan::GeneratorStepper>(*std::move(stepper));
+  }
+  std::unique_ptr<gan::GeneratorStepper> stepper_;
+};
+
+// max_wait is an hour: a test that hangs or times out here means the batcher waited for
+// a client that could not come.
+constexpr absl::Duration kHour = absl::Hours(1);
+
+// The batcher counts a step after its clients' StepDone: wait for the count to settle.
+int64_t SettledSteps(const StepBatcher& batcher, int64_t want) {
+  for (int i = 0; i < 6000 && batcher.steps() < want; ++i) absl::SleepFor(absl::Milliseconds(10));
+  return batcher.steps();
+}
+
+TEST_F(StepBatcherTest, LoneAttachedClientIsSteppedWithoutWaiting) {
+  BatcherOptions o;
+  o.max_wait = kHour;
+  StepBatcher batcher(o, nullptr);
+  batcher.Attach();
+  auto c = std::make_shared<FakeClient>(stepper_.get());
+  batcher.Submit(c);
+  EXPECT_TRUE(c->WaitDone(absl::Seconds(60)));
+  EXPECT_EQ(SettledSteps(batcher, 1), 1);
+  batcher.Detach();
+}
+
+TEST_F(StepBatcherTest, WaitsForEveryAttachedClientThenStepsThemTogether) {
+  BatcherOptions o;
+  o.max_wait = kHour;
+  StepBatcher batcher(o, nullptr);
+  batcher.Attach();
+  batcher.Attach();
+  auto a = std::make_shared<FakeClient>(stepper_.get());
+  auto b = std::make_shared<FakeClient>(stepper_.get());
+  batcher.Submit(a);
+  absl::SleepFor(absl::Milliseconds(50));
+  EXPECT_FALSE(a->HasRun());  // waiting for b
+  batcher.Submit(b);
+  EXPECT_TRUE(a->WaitDone(absl::Seconds(60)));
+  EXPECT_TRUE(b->WaitDone(absl::Seconds(60)));
+  EXPECT_EQ(SettledSteps(batcher, 1), 1);
+  EXPECT_EQ(batcher.max_batch_seen(), 2);
+}
+
+TEST_F(StepBatcherTest, DetachedClientIsNotWaitedFor) {
+  BatcherOptions o;
+  o.max_wait = kHour;
+  StepBatcher batcher(o, nullptr);
+  batcher.Attach();
+  batcher.Attach();
+  batcher.Detach();  // the second stream ended
+  auto a = std::make_shared<FakeClient>(stepper_.get());
+  batcher.Submit(a);
+  EXPECT_TRUE(a->WaitDone(absl::Seconds(60)));
+}
+
+TEST_F(StepBatcherTest, WaitIsBoundedByMaxWait) {
+  BatcherOptions o;
+  o.max_wait = absl::Milliseconds(20);
+  StepBatcher batcher(o, nullptr);
+  batcher.Attach();
+  batcher.Attach();  // never submits
+  auto a = std::make_shared<FakeClient>(stepper_.get());
+  batcher.Submit(a);
+  EXPECT_TRUE(a->WaitDone(absl::Seconds(60)));
+}
+
+}  // namespace
+}  // namespace mixmatch::testing
