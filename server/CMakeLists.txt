@@ -2,6 +2,7 @@
 find_package(gRPC CONFIG REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
 find_package(spdlog REQUIRED)
+find_package(SQLite3 REQUIRED)
 
 add_library(mixmatch_server STATIC
   coordinates.cc
@@ -10,13 +11,18 @@ add_library(mixmatch_server STATIC
   model_registry.cc
   server.cc
   session.cc
-  step_batcher.cc)
+  step_batcher.cc
+  jobs/augment_service.cc
+  jobs/job_runner.cc
+  jobs/job_spec.cc
+  jobs/job_store.cc)
 target_include_directories(mixmatch_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mixmatch_server PUBLIC
   mixmatch_model mixmatch_proto
   gRPC::grpc++ gRPC::grpc++_reflection
   prometheus-cpp::core prometheus-cpp::pull
   spdlog::spdlog
+  SQLite::SQLite3
   absl::synchronization absl::time)
 
 add_executable(mixmatch-server main.cc)
