@@ -178,17 +178,10 @@ void DiscriminatorBackward(const DiscriminatorConfig& c, const DiscriminatorPara
     }
   }
   if (grads != nullptr) grads->head.b += d_cls.colwise().sum();
-  // BiLstmBackward needs a gradient struct; a scratch one absorbs them when grads is null.
+  // Without grads (the generator's adversarial pass) only input gradients are computed.
   MatT<S> dx_l;
   for (int l = L - 1; l >= 0; --l) {
-    nn::BiLstmParams<S> scratch;
-    nn::BiLstmParams<S>* g = nullptr;
-    if (grads != nullptr) {
-      g = &grads->layers[l];
-    } else {
-      scratch = nn::BiLstmParams<S>::Zeros(p.layers[l].in_dim(), p.layers[l].hidden());
-      g = &scratch;
-    }
+    nn::BiLstmParams<S>* g = grads != nullptr ? &grads->layers[l] : nullptr;
     const bool need_dx = l > 0 || dx != nullptr;
     nn::BiLstmBackward<S>(p.layers[l], cache.inputs[l], cache.bi[l], dy, nullptr, nullptr, nullptr,
                           nullptr, g, need_dx ? &dx_l : nullptr);

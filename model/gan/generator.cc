@@ -8,6 +8,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "model/gan/json_fields.h"
+#include "model/nn/parallel.h"
 
 namespace mixmatch::gan {
 
@@ -348,8 +349,11 @@ void GeneratorBackward(const GeneratorConfig& c, const GeneratorParams<S>& p,
   nn::DenseBackward(p.out, cache.dec_y, d_pre, &grads->out, &d_dec);
   nn::AttentionDecoderBackward(p.decoder, cache.enc, cache.dec, d_dec, &grads->decoder, &d_enc,
                                init ? &ds0 : nullptr, init ? &dc0 : nullptr);
-  MatT<S> dy, du, dh_a, dc_a, dh_b, dc_b;
-  for (int k = 0; k < K; ++k) {
+  // The streams are independent: inside an nn::ParallelScope the two halves of them run on two
+  // threads (each stream's gradients are written by one thread only; bit-identical).
+  auto stream_backward = [&](int k) {
+    const nn::ParallelScope serial(false);  // no nested threads under the stream split
+    MatT<S> dy, du, dh_a, dc_a, dh_b, dc_b;
     const int off = k * W;
     dy = d_enc.middleCols(off, W);
     const MatT<S>& in = c.stream_dense ? cache.u[k] : cache.x[k];
@@ -375,7 +379,15 @@ void GeneratorBackward(const GeneratorConfig& c, const GeneratorParams<S>& p,
     if (c.stream_dense) {
       nn::DenseBackward<S>(p.streams[k].dense, cache.x[k], du, &grads->streams[k].dense, nullptr);
     }
-  }
+  };
+  const int half = (K + 1) / 2;
+  nn::RunPair(
+      [&] {
+        for (int k = 0; k < half; ++k) stream_backward(k);
+      },
+      [&] {
+        for (int k = half; k < K; ++k) stream_backward(k);
+      });
 }
 
 template struct GeneratorParams<float>;

@@ -14,8 +14,10 @@
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "model/data/batch.h"
 #include "model/gan/json_fields.h"
+#include "model/nn/parallel.h"
 
 namespace mixmatch::gan {
 
@@ -51,6 +53,8 @@ absl::Status TrainConfig::Validate() const {
     return bad("pad_to, validate_every and checkpoint_every must be >= 0");
   }
   if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
+  if (patience < 0) return bad("patience must be >= 0");
+  if (patience > 0 && validate_every == 0) return bad("patience needs validate_every > 0");
   return absl::OkStatus();
 }
 
@@ -73,6 +77,7 @@ Json TrainConfig::ToJson() const {
   j.set("validate_every", validate_every);
   j.set("checkpoint_every", checkpoint_every);
   j.set("threads", threads);
+  j.set("patience", patience);
   return j;
 }
 
@@ -107,6 +112,7 @@ absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
   f.Int("validate_every", &c.validate_every);
   f.Int("checkpoint_every", &c.checkpoint_every);
   f.Int("threads", &c.threads);
+  f.Int("patience", &c.patience);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (version > kTrainConfigVersion) {
     return absl::FailedPreconditionError(
@@ -269,6 +275,44 @@ absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& c, const GeneratorPara
 
 // ---------------------------------------------------------------------------------------------
 
+bool EarlyStopping::Update(int epoch, double mean_afd) {
+  if (mean_afd < best_afd) {
+    best_afd = mean_afd;
+    best_epoch = epoch;
+    stale = 0;
+    return true;
+  }
+  ++stale;
+  return false;
+}
+
+void EarlyStopping::ToMetadata(std::map<std::string, std::string>* metadata) const {
+  (*metadata)["early_stopping.best_epoch"] = absl::StrCat(best_epoch);
+  (*metadata)["early_stopping.best_afd"] = absl::StrFormat("%.17g", best_afd);
+  (*metadata)["early_stopping.stale"] = absl::StrCat(stale);
+}
+
+absl::StatusOr<EarlyStopping> EarlyStopping::FromMetadata(
+    const std::map<std::string, std::string>& metadata) {
+  EarlyStopping e;
+  auto get = [&](const char* key) -> const std::string* {
+    auto it = metadata.find(std::string("early_stopping.") + key);
+    return it == metadata.end() ? nullptr : &it->second;
+  };
+  const std::string* be = get("best_epoch");
+  const std::string* ba = get("best_afd");
+  const std::string* st = get("stale");
+  if (be == nullptr && ba == nullptr && st == nullptr) return e;
+  if (be == nullptr || ba == nullptr || st == nullptr || !absl::SimpleAtoi(*be, &e.best_epoch) ||
+      !absl::SimpleAtod(*ba, &e.best_afd) || !absl::SimpleAtoi(*st, &e.stale) || e.best_epoch < 0 ||
+      e.stale < 0) {
+    return absl::InvalidArgumentError("checkpoint metadata early_stopping.* is incomplete or bad");
+  }
+  return e;
+}
+
+// ---------------------------------------------------------------------------------------------
+
 Trainer::Trainer(const TrainConfig& config) : config_(config) {}
 
 absl::StatusOr<std::unique_ptr<Trainer>> Trainer::Create(const TrainConfig& config) {
@@ -369,7 +413,9 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     }
     st.d_step_seconds += seconds_since(t0);
     t0 = Clock::now();
-    // Generator step.
+    // Generator step. threads = 2: D's two directions (adversarial pass) and G's stream
+    // backward halves run on two threads (nn::ParallelScope; bit-identical to one thread).
+    const nn::ParallelScope parallel(config_.threads > 1);
     g_reg_.ZeroGrad();
     Mat d_fake;
     LossTerms terms =

@@ -16,13 +16,17 @@
 // threads = 2 runs the D step's real pass (forward + backward into a gradient buffer of its
 // own) on a second thread while the first computes G(A) and then the fake pass; the two
 // gradients are summed in a fixed order (fake + real), so results depend on the thread count
-// (1 accumulates real then fake in one buffer) but never on scheduling.
+// (1 accumulates real then fake in one buffer) but never on scheduling. The generator step then
+// runs inside an nn::ParallelScope: D's two LSTM directions of the adversarial pass and two
+// halves of G's encoder streams in backward run on two threads (bit-identical to serial).
 //
 // Thread safety: none; a Trainer belongs to one thread.
 #ifndef MIXMATCH_MODEL_GAN_TRAINER_H_
 #define MIXMATCH_MODEL_GAN_TRAINER_H_
 
 #include <cstdint>
+#include <limits>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -58,6 +62,12 @@ struct TrainConfig {
   int validate_every = 10;            // default 10 epochs between validation AFDs (0 = never)
   int checkpoint_every = 100;  // default 100 epochs between checkpoints (0 = only at the end)
   int threads = 1;             // default 1; 2 overlaps the D step's real pass (see above)
+  // Convergence (early stopping on the validation set, held-out TRAINING subjects, never the
+  // test fold): default 0 = off, train all `epochs`. P > 0: stop once P validations in a row
+  // (P * validate_every epochs) have not lowered the best mean validation AFD; `epochs` is then
+  // the upper bound. The train command keeps the best-validation checkpoint (best.safetensors).
+  // Requires validate_every > 0.
+  int patience = 0;
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;
@@ -106,6 +116,25 @@ Evaluation AfdOfFollowers(const TrainConfig& config, const std::vector<MotionSeq
 absl::StatusOr<Evaluation> EvaluateAfd(const TrainConfig& config, const GeneratorParams<float>& g,
                                        const std::vector<MotionSequence>& seqs,
                                        const std::vector<int>& indices);
+
+// Early-stopping bookkeeping (TrainConfig::patience): the best mean validation AFD so far, its
+// epoch, and the validations since. Stored in checkpoints so that --resume continues it exactly.
+struct EarlyStopping {
+  int best_epoch = 0;  // 0 = no validation yet
+  double best_afd = std::numeric_limits<double>::infinity();
+  int stale = 0;  // validations since the best one
+
+  // Records the mean validation AFD of `epoch`; true when it is a new best (strictly lower).
+  bool Update(int epoch, double mean_afd);
+  // True when `patience` > 0 validations in a row brought no new best.
+  bool Converged(int patience) const { return patience > 0 && stale >= patience; }
+  // Metadata keys "early_stopping.best_epoch", ".best_afd" (exact, %.17g), ".stale".
+  void ToMetadata(std::map<std::string, std::string>* metadata) const;
+  // Absent keys (checkpoints without early stopping) give the initial state; bad values
+  // InvalidArgument.
+  static absl::StatusOr<EarlyStopping> FromMetadata(
+      const std::map<std::string, std::string>& metadata);
+};
 
 class Trainer {
  public:

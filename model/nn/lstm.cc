@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_format.h"
 #include "model/nn/lstm_cell.h"
+#include "model/nn/parallel.h"
 
 namespace mixmatch::nn {
 
@@ -108,10 +109,12 @@ void LstmBackward(const LstmParams<S>& p, const MatT<S>& x, const LstmCache<S>& 
     internal::CellBackward<S>(cache.gates.middleRows(r, B), cache.tanh_c.middleRows(r, B),
                               cache.c.middleRows(r, B), m, dy.middleRows(r, B), H, &dh, &dc, dz);
     dh.noalias() += dz * p.wh.transpose();
-    grads->wh.noalias() += cache.h.middleRows(r, B).transpose() * dz;
+    if (grads != nullptr) grads->wh.noalias() += cache.h.middleRows(r, B).transpose() * dz;
   }
-  grads->wx.noalias() += x.transpose() * dz_all;
-  grads->b += dz_all.colwise().sum();
+  if (grads != nullptr) {
+    grads->wx.noalias() += x.transpose() * dz_all;
+    grads->b += dz_all.colwise().sum();
+  }
   if (dx != nullptr) {
     dx->resize(x.rows(), x.cols());
     dx->noalias() = dz_all * p.wx.transpose();
@@ -145,14 +148,14 @@ template <typename S>
 absl::Status BiLstmForward(const BiLstmParams<S>& p, const MatT<S>& x,
                            absl::Span<const int> lengths, MatT<S>* y, BiLstmCache<S>* cache) {
   MatT<S> y_fw, y_bw, y_bw_aligned;
-  if (auto s = LstmForward(p.fw, x, lengths, nullptr, nullptr, &y_fw, &cache->fw); !s.ok()) {
-    return s;
-  }
-  ReverseWithinLengths(x, lengths, &cache->x_rev);
-  if (auto s = LstmForward(p.bw, cache->x_rev, lengths, nullptr, nullptr, &y_bw, &cache->bw);
-      !s.ok()) {
-    return s;
-  }
+  absl::Status s_fw, s_bw;
+  RunPair([&] { s_fw = LstmForward(p.fw, x, lengths, nullptr, nullptr, &y_fw, &cache->fw); },
+          [&] {
+            ReverseWithinLengths(x, lengths, &cache->x_rev);
+            s_bw = LstmForward(p.bw, cache->x_rev, lengths, nullptr, nullptr, &y_bw, &cache->bw);
+          });
+  if (!s_fw.ok()) return s_fw;
+  if (!s_bw.ok()) return s_bw;
   ReverseWithinLengths(y_bw, lengths, &y_bw_aligned);
   const int H = p.hidden();
   y->resize(x.rows(), 2 * H);
@@ -174,9 +177,15 @@ void BiLstmBackward(const BiLstmParams<S>& p, const MatT<S>& x, const BiLstmCach
   MatT<S> dx_fw, dx_rev;
   MatT<S>* want_fw = dx != nullptr ? &dx_fw : nullptr;
   MatT<S>* want_bw = dx != nullptr ? &dx_rev : nullptr;
-  LstmBackward(p.fw, x, cache.fw, dy_fw, dh_fw, dc_fw, &grads->fw, want_fw, nullptr, nullptr);
-  LstmBackward(p.bw, cache.x_rev, cache.bw, dy_bw, dh_bw, dc_bw, &grads->bw, want_bw, nullptr,
-               nullptr);
+  RunPair(
+      [&] {
+        LstmBackward(p.fw, x, cache.fw, dy_fw, dh_fw, dc_fw, grads ? &grads->fw : nullptr, want_fw,
+                     nullptr, nullptr);
+      },
+      [&] {
+        LstmBackward(p.bw, cache.x_rev, cache.bw, dy_bw, dh_bw, dc_bw, grads ? &grads->bw : nullptr,
+                     want_bw, nullptr, nullptr);
+      });
   if (dx != nullptr) {
     ReverseWithinLengths(dx_rev, lengths, dx);
     *dx += dx_fw;

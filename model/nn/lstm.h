@@ -63,7 +63,8 @@ absl::Status LstmForward(const LstmParams<S>& p, const MatT<S>& x, absl::Span<co
 
 // dy (T*B, H); optional dh_final, dc_final (B, H): gradients w.r.t. the final states.
 // grads += parameter gradients; *dx = (T*B, C); *dh0, *dc0 = (B, H) gradients w.r.t. the
-// initial state. Any output pointer may be null.
+// initial state. Any output pointer may be null (a null grads skips the parameter gradients'
+// GEMMs, for input gradients only).
 // REQUIRES: x and cache from the matching LstmForward.
 template <typename S>
 void LstmBackward(const LstmParams<S>& p, const MatT<S>& x, const LstmCache<S>& cache,
@@ -96,6 +97,8 @@ template <typename S>
 absl::Status BiLstmForward(const BiLstmParams<S>& p, const MatT<S>& x,
                            absl::Span<const int> lengths, MatT<S>* y, BiLstmCache<S>* cache);
 // dy (T*B, 2H); optional gradients w.r.t. the final states of each direction (B, H).
+// grads may be null (input gradients only). Forward and backward run the two directions on two
+// threads inside a ParallelScope (model/nn/parallel.h), with bit-identical results.
 template <typename S>
 void BiLstmBackward(const BiLstmParams<S>& p, const MatT<S>& x, const BiLstmCache<S>& cache,
                     const MatT<S>& dy, const NoDeduce<MatT<S>>* dh_fw,

@@ -9,6 +9,7 @@
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
 #include "model/data/synthetic.h"
+#include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
@@ -59,6 +60,10 @@ TEST(TrainCommandTest, TrainsResumesBitIdenticallyAndGenerates) {
   ASSERT_TRUE(jsonl.ok());
   EXPECT_NE(jsonl->find("\"validation_afd\""), std::string::npos);
   EXPECT_NE(jsonl->find("\"test_afd\""), std::string::npos);
+  // The best-validation checkpoint is kept and evaluated on the test fold too.
+  EXPECT_TRUE(std::filesystem::exists(dir + "/a/best.safetensors"));
+  EXPECT_NE(jsonl->find("\"best_test_afd\""), std::string::npos);
+  EXPECT_NE(log.find("validation AFD (best checkpoint"), std::string::npos) << log;
   // Resume the epoch-1 checkpoint into another directory: the final weights are identical.
   ASSERT_EQ(RunTool(RunTrainCommand,
                     {"--synthetic", "--resume", dir + "/a/ckpt-000001.safetensors", "--out",
@@ -101,6 +106,47 @@ TEST(TrainCommandTest, TrainsResumesBitIdenticallyAndGenerates) {
   EXPECT_EQ(RunTool(RunGenerateCommand,
                     {"--checkpoint", dir + "/a/last.safetensors", "--in", dir + "/leader.json",
                      "--label", "1"},
+                    &log),
+            2);
+}
+
+// Early stopping: patience 1 stops at the first validation without a new best, the state
+// survives --resume, and the run ends before the epoch limit.
+TEST(TrainCommandTest, PatienceStopsAtConvergenceAndResumes) {
+  const std::string dir = TempDir("patience");
+  ASSERT_TRUE(WriteFileAtomic(dir + "/config.json", kTinyConfig).ok());
+  std::string log;
+  ASSERT_EQ(RunTool(RunTrainCommand,
+                    {"--synthetic", "--config", dir + "/config.json", "--out", dir + "/a",
+                     "--epochs", "60", "--patience", "1", "--quiet"},
+                    &log),
+            0)
+      << log;
+  auto last = nn::ReadCheckpoint(dir + "/a/last.safetensors");
+  ASSERT_TRUE(last.ok());
+  auto es = gan::EarlyStopping::FromMetadata(last->metadata);
+  ASSERT_TRUE(es.ok());
+  const int stopped = std::stoi(last->metadata.at("epoch"));
+  if (stopped < 60) {
+    EXPECT_NE(log.find("converged"), std::string::npos) << log;
+    EXPECT_EQ(es->stale, 1);
+    EXPECT_EQ(es->best_epoch, stopped - 1);
+  }
+  EXPECT_GE(es->best_epoch, 1);
+  // Resuming a converged run trains no further epoch.
+  ASSERT_EQ(RunTool(RunTrainCommand,
+                    {"--synthetic", "--resume", dir + "/a/last.safetensors", "--out", dir + "/b",
+                     "--quiet"},
+                    &log),
+            0)
+      << log;
+  auto b = nn::ReadCheckpoint(dir + "/b/last.safetensors");
+  ASSERT_TRUE(b.ok());
+  EXPECT_EQ(b->metadata.at("epoch"), last->metadata.at("epoch"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/b/best.safetensors"));
+  EXPECT_EQ(RunTool(RunTrainCommand,
+                    {"--synthetic", "--config", dir + "/config.json", "--out", dir + "/c",
+                     "--patience", "-1"},
                     &log),
             2);
 }

@@ -3,7 +3,9 @@
 #include "model/gan/trainer.h"
 
 #include <cmath>
+#include <map>
 #include <numeric>
+#include <string>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -217,6 +219,49 @@ TEST(TrainerTest, ResumeIsBitIdentical) {
   GeneratorParams<float> g;
   ASSERT_TRUE(LoadGenerator(ca, &loaded, &g).ok());
   EXPECT_TRUE(g.out.w == (*a)->generator().out.w);
+}
+
+TEST(TrainerTest, EarlyStoppingTracksTheBestValidationAndRoundTrips) {
+  EarlyStopping e;
+  EXPECT_FALSE(e.Converged(2));
+  EXPECT_TRUE(e.Update(5, 1.0));
+  EXPECT_TRUE(e.Update(10, 0.9));
+  EXPECT_FALSE(e.Update(15, 0.95));
+  EXPECT_FALSE(e.Update(20, 0.9));  // equal is no improvement
+  EXPECT_EQ(e.best_epoch, 10);
+  EXPECT_EQ(e.best_afd, 0.9);
+  EXPECT_EQ(e.stale, 2);
+  EXPECT_TRUE(e.Converged(2));
+  EXPECT_FALSE(e.Converged(3));
+  EXPECT_FALSE(e.Converged(0));  // 0 = off
+  std::map<std::string, std::string> meta;
+  e.ToMetadata(&meta);
+  auto back = EarlyStopping::FromMetadata(meta);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->best_epoch, 10);
+  EXPECT_EQ(back->best_afd, 0.9);
+  EXPECT_EQ(back->stale, 2);
+  // The initial state (infinite best) round-trips; no keys = initial state; bad keys fail.
+  meta.clear();
+  EarlyStopping().ToMetadata(&meta);
+  back = EarlyStopping::FromMetadata(meta);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_TRUE(std::isinf(back->best_afd));
+  EXPECT_TRUE(EarlyStopping::FromMetadata({}).ok());
+  meta["early_stopping.stale"] = "x";
+  EXPECT_FALSE(EarlyStopping::FromMetadata(meta).ok());
+  meta.erase("early_stopping.stale");
+  EXPECT_FALSE(EarlyStopping::FromMetadata(meta).ok());
+  // patience needs validation.
+  TrainConfig c = TinyTrainConfig();
+  c.patience = 3;
+  c.validate_every = 0;
+  EXPECT_FALSE(c.Validate().ok());
+  c.validate_every = 2;
+  EXPECT_TRUE(c.Validate().ok());
+  auto j = TrainConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(j.ok());
+  EXPECT_EQ(j->patience, 3);
 }
 
 TEST(TrainerTest, TwoThreadsAreDeterministicAndMatchOneThread) {

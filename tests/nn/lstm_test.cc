@@ -6,6 +6,7 @@
 
 #include "gtest/gtest.h"
 #include "model/nn/dense.h"
+#include "model/nn/parallel.h"
 #include "tests/nn/grad_check.h"
 
 namespace mixmatch::nn {
@@ -213,6 +214,35 @@ TEST(BiLstmTest, GradientsMatchFiniteDifferencesWithPadding) {
   ExpectGradMatches("bw/dwx", &p.bw.wx, g.bw.wx, f);
   ExpectGradMatches("bw/dwh", &p.bw.wh, g.bw.wh, f);
   ExpectGradMatches("bw/db", &p.bw.b, g.bw.b, f);
+}
+
+// Two threads (ParallelScope) and input-only gradients (null grads) change nothing.
+TEST(BiLstmTest, ParallelScopeAndInputOnlyBackwardAreBitIdentical) {
+  Rng rng(15);
+  BiLstmParams<double> p;
+  p.fw = RandomLstm(kC, kH, &rng);
+  p.bw = RandomLstm(kC, kH, &rng);
+  const MatD x = RandomMat(kT * kB, kC, &rng), dy = RandomMat(kT * kB, 2 * kH, &rng);
+  auto run = [&](bool parallel, bool with_grads, MatD* y, MatD* dx, BiLstmParams<double>* g) {
+    const ParallelScope scope(parallel);
+    EXPECT_EQ(ParallelEnabled(), parallel);
+    BiLstmCache<double> cache;
+    ASSERT_TRUE(BiLstmForward(p, x, kLengths, y, &cache).ok());
+    *g = BiLstmParams<double>::Zeros(kC, kH);
+    BiLstmBackward(p, x, cache, dy, nullptr, nullptr, nullptr, nullptr, with_grads ? g : nullptr,
+                   dx);
+  };
+  MatD y1, dx1, y2, dx2, y3, dx3;
+  BiLstmParams<double> g1, g2, g3;
+  run(false, true, &y1, &dx1, &g1);
+  run(true, true, &y2, &dx2, &g2);
+  run(true, false, &y3, &dx3, &g3);
+  EXPECT_FALSE(ParallelEnabled());
+  EXPECT_TRUE(y1 == y2 && y1 == y3);
+  EXPECT_TRUE(dx1 == dx2 && dx1 == dx3);
+  EXPECT_TRUE(g1.fw.wx == g2.fw.wx && g1.fw.wh == g2.fw.wh && g1.bw.wx == g2.bw.wx &&
+              g1.bw.b == g2.bw.b);
+  EXPECT_TRUE(g3.fw.wx.isZero() && g3.bw.wh.isZero());  // untouched without grads
 }
 
 TEST(BiLstmTest, BackwardDirectionReadsValidFramesReversed) {

@@ -1,5 +1,6 @@
 #include "tools/train/train_command.h"
 
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -22,7 +23,7 @@ namespace {
 
 constexpr char kUsage[] =
     "usage: mixmatch-train train --sbu DIR --fold K --out DIR [--config FILE] [--epochs N]\n"
-    "                            [--resume CHECKPOINT] [--synthetic] [--quiet]\n"
+    "                            [--patience P] [--resume CHECKPOINT] [--synthetic] [--quiet]\n"
     "       mixmatch-train train --sbu DIR --holdout K --out DIR ...  (train on every sequence\n"
     "                            without subject K, validate on those with K; no test fold)\n";
 
@@ -106,10 +107,18 @@ std::string Duration(double s) {
   return absl::StrFormat("%dm%02ds", t / 60, t % 60);
 }
 
-absl::Status Save(const gan::Trainer& t, const std::string& path, const std::string& units) {
+absl::Status Save(const gan::Trainer& t, const gan::EarlyStopping& es, const std::string& path,
+                  const std::string& units) {
   nn::Checkpoint ckpt = t.ToCheckpoint();
   ckpt.metadata["units"] = units;
+  es.ToMetadata(&ckpt.metadata);
   return nn::WriteCheckpoint(path, ckpt, nn::DType::kF32);
+}
+
+// Test AFD of a generator and its log record / printed line.
+absl::StatusOr<gan::Evaluation> TestAfd(const gan::TrainConfig& config,
+                                        const gan::GeneratorParams<float>& g, const Data& d) {
+  return gan::EvaluateAfd(config, g, d.seqs, d.split.test);
 }
 
 int Fail(std::ostream& err, const absl::Status& s) {
@@ -138,8 +147,9 @@ absl::StatusOr<gan::TrainConfig> TrainConfigFromArgs(const Args& args, bool synt
 }
 
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "resume"},
-                          {"synthetic", "quiet", "help"});
+  auto args =
+      Args::Parse(argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "patience", "resume"},
+                  {"synthetic", "quiet", "help"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
     return 2;
@@ -180,6 +190,12 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     return 2;
   }
   config.epochs = *epochs;
+  auto patience = args->GetInt("patience", config.patience);
+  if (!patience.ok() || *patience < 0) {
+    err << "error: --patience must be a non-negative integer\n";
+    return 2;
+  }
+  config.patience = *patience;
   if (auto s = config.Validate(); !s.ok()) return Fail(err, s);
   out << "config: " << config.ToJson().Dump(2) << "\n";
 
@@ -191,24 +207,39 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   auto trainer = gan::Trainer::Create(config);
   if (!trainer.ok()) return Fail(err, trainer.status());
   gan::Trainer& t = **trainer;
-  if (args->Has("resume")) {
-    if (auto s = t.Restore(resume); !s.ok()) return Fail(err, s);
-    out << "resumed at epoch " << t.epoch() << "\n";
-  }
+  gan::EarlyStopping es;
   const std::string dir = args->Get("out");
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return Fail(err, absl::InternalError("cannot create " + dir + ": " + ec.message()));
+  const std::string best_path = dir + "/best.safetensors";
+  if (args->Has("resume")) {
+    if (auto s = t.Restore(resume); !s.ok()) return Fail(err, s);
+    auto e = gan::EarlyStopping::FromMetadata(resume.metadata);
+    if (!e.ok()) return Fail(err, e.status());
+    es = *e;
+    out << "resumed at epoch " << t.epoch() << "\n";
+    // The best-validation checkpoint so far lives beside the resumed one.
+    const std::filesystem::path from =
+        std::filesystem::path(args->Get("resume")).parent_path() / "best.safetensors";
+    if (es.best_epoch > 0 && std::filesystem::exists(from) && !std::filesystem::exists(best_path)) {
+      std::filesystem::copy_file(from, best_path, ec);
+      if (ec)
+        return Fail(err, absl::InternalError("cannot copy " + from.string() + ": " + ec.message()));
+    }
+  }
   std::ofstream log(dir + "/log.jsonl", std::ios::app);
   if (!log) return Fail(err, absl::InternalError("cannot open " + dir + "/log.jsonl"));
 
   const bool quiet = args->Has("quiet");
-  double elapsed = 0;
+  double elapsed = 0, cpu_elapsed = 0;
   int trained = 0;
-  while (t.epoch() < config.epochs) {
+  const auto wall_start = std::chrono::steady_clock::now();
+  while (t.epoch() < config.epochs && !es.Converged(config.patience)) {
     auto st = t.TrainEpoch(data->seqs, data->split.train);
     if (!st.ok()) return Fail(err, st.status());
     elapsed += st->seconds;
+    cpu_elapsed += st->cpu_seconds;
     ++trained;
     const double sps = st->seconds > 0 ? st->sequences / st->seconds : 0;
     const double cpu_sps = st->cpu_seconds > 0 ? st->sequences / st->cpu_seconds : 0;
@@ -236,25 +267,72 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
       if (!ev.ok()) return Fail(err, ev.status());
       rec.set("validation_afd", AfdJson(*ev, data->class_names));
       line += "\n  validation AFD: " + AfdLine(*ev, data->class_names);
+      if (es.Update(st->epoch, ev->mean_afd)) {
+        if (auto s = Save(t, es, best_path, data->units); !s.ok()) return Fail(err, s);
+        line += "  (best)";
+      } else {
+        line += absl::StrFormat("  (best %.3f at epoch %d, %d without improvement)", es.best_afd,
+                                es.best_epoch, es.stale);
+      }
+      if (es.Converged(config.patience)) {
+        line += absl::StrFormat("\nconverged: %d validations (%d epochs) without improvement",
+                                es.stale, es.stale * config.validate_every);
+      }
     }
     log << rec.Dump() << "\n" << std::flush;
     if (!quiet || validate || st->epoch == config.epochs) out << line << "\n" << std::flush;
     if (config.checkpoint_every > 0 && st->epoch % config.checkpoint_every == 0) {
       const std::string path = absl::StrFormat("%s/ckpt-%06d.safetensors", dir, st->epoch);
-      if (auto s = Save(t, path, data->units); !s.ok()) return Fail(err, s);
+      if (auto s = Save(t, es, path, data->units); !s.ok()) return Fail(err, s);
     }
   }
-  if (auto s = Save(t, dir + "/last.safetensors", data->units); !s.ok()) return Fail(err, s);
-  if (data->split.test.empty()) {
-    out << "wrote " << dir << "/last.safetensors\n";
-    return 0;
-  }
-  // The honest protocol: the final checkpoint, chosen without looking at the test fold.
-  auto test = gan::EvaluateAfd(config, t.generator(), data->seqs, data->split.test);
-  if (!test.ok()) return Fail(err, test.status());
+  if (auto s = Save(t, es, dir + "/last.safetensors", data->units); !s.ok()) return Fail(err, s);
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
+  out << absl::StrFormat(
+      "trained %d epochs (to epoch %d, %s) in %.0f s wall, %.0f s CPU in the epochs\n", trained,
+      t.epoch(),
+      es.Converged(config.patience) ? "converged" : (config.patience > 0 ? "epoch limit" : "fixed"),
+      wall, cpu_elapsed);
   Json rec = Json::Object();
   rec.set("epoch", t.epoch());
+  rec.set("converged", es.Converged(config.patience));
+  rec.set("wall_seconds", wall);
+  rec.set("cpu_seconds_in_epochs", cpu_elapsed);
+  // The best-validation checkpoint (selected on held-out training subjects only).
+  gan::TrainConfig best_config;
+  gan::GeneratorParams<float> best_g;
+  bool have_best = false;
+  if (es.best_epoch > 0 && std::filesystem::exists(best_path)) {
+    auto ckpt = nn::ReadCheckpoint(best_path);
+    if (!ckpt.ok()) return Fail(err, ckpt.status());
+    if (auto s = gan::LoadGenerator(*ckpt, &best_config, &best_g); !s.ok()) return Fail(err, s);
+    have_best = true;
+    auto ev = gan::EvaluateAfd(config, best_g, data->seqs, data->split.validation);
+    if (!ev.ok()) return Fail(err, ev.status());
+    rec.set("best_epoch", es.best_epoch);
+    rec.set("best_validation_afd", AfdJson(*ev, data->class_names));
+    out << "validation AFD (best checkpoint, epoch " << es.best_epoch
+        << "): " << AfdLine(*ev, data->class_names) << "\n";
+  }
+  if (data->split.test.empty()) {
+    log << rec.Dump() << "\n";
+    out << "wrote " << dir << "/last.safetensors" << (have_best ? " and best.safetensors" : "")
+        << "\n";
+    return 0;
+  }
+  // The honest protocol: checkpoints chosen without looking at the test fold (the last one, and
+  // the best on validation).
+  auto test = TestAfd(config, t.generator(), *data);
+  if (!test.ok()) return Fail(err, test.status());
   rec.set("test_afd", AfdJson(*test, data->class_names));
+  if (have_best) {
+    auto best_test = TestAfd(config, best_g, *data);
+    if (!best_test.ok()) return Fail(err, best_test.status());
+    rec.set("best_test_afd", AfdJson(*best_test, data->class_names));
+    out << "test AFD (best-validation checkpoint, epoch " << es.best_epoch << ", "
+        << data->split.name << "): " << AfdLine(*best_test, data->class_names) << "\n";
+  }
   // The paper's nearest-neighbour baseline on the same test sequences.
   const std::vector<int> nn_idx =
       gan::NearestLeaders(data->seqs, data->split.train, data->split.test, /*same_class=*/false);
