@@ -2,3 +2,7 @@
 find_package(benchmark REQUIRED)
 add_executable(nn_bench nn_bench.cc)
 target_link_libraries(nn_bench PRIVATE mixmatch_model benchmark::benchmark)
+
+# One augmentation job's throughput on a running server. Run: build/bench/jobs_bench --help
+add_executable(jobs_bench jobs_bench.cc)
+target_link_libraries(jobs_bench PRIVATE mixmatch_proto absl::strings)

@@ -242,6 +242,7 @@ absl::StatusOr<std::unique_ptr<JobSystem>> JobSystem::Create(const JobsOptions& 
   ro.poll = options.poll;
   ro.purge_every = options.purge_every;
   ro.after_batch = options.after_batch;
+  ro.batch_delay = options.batch_delay;
   JobSystem* p = js.get();
   js->runner_ = std::make_unique<JobRunner>(ro, js->store_.get(), registry, js->limits_, &js->sbu_,
                                             js->metrics_.get(),

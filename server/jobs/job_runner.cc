@@ -199,6 +199,11 @@ void JobRunner::Run(const ClaimedJob& claimed) {
     metrics_->sequences().Increment(static_cast<double>(count));
     on_change_(id);
     if (options_.after_batch) options_.after_batch(first, count);
+    if (options_.batch_delay > absl::ZeroDuration()) {
+      absl::MutexLock lock(&mu_);
+      auto stop = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return stop_; };
+      mu_.AwaitWithTimeout(absl::Condition(&stop), options_.batch_delay);
+    }
     if (*cancel) {
       if (store_->FinishCancelled(id, owner_).ok()) {
         metrics_->Finished(pb::JOB_STATE_CANCELLED, 0);

@@ -65,6 +65,7 @@ struct RunnerOptions {
   int nice = 10;                                  // default +10 niceness of the worker threads
   absl::Duration poll = absl::Milliseconds(500);  // default: look for jobs every 0.5 s anyway
   absl::Duration purge_every = absl::Minutes(1);  // default: retention sweep each minute
+  absl::Duration batch_delay = absl::ZeroDuration();  // default no pause after a batch
   // The lease owner id; default empty = "<hostname>:<pid>:<random>".
   std::string owner;
   // Test seam: runs on the worker after each stored batch (first index, count).

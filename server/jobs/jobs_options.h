@@ -26,6 +26,9 @@ struct JobsOptions {
   std::string sbu_dir;
   absl::Duration purge_every = absl::Minutes(1);  // default: retention sweep each minute
   absl::Duration poll = absl::Milliseconds(500);  // default: workers look for jobs each 0.5 s
+  // A pause after each stored batch: throttles batch work (and lets tests kill a server in
+  // the middle of a job). Default 0.
+  absl::Duration batch_delay = absl::ZeroDuration();
   // Test seams: the wall clock (Unix ms) of the store; a hook after each stored batch.
   std::function<int64_t()> now_ms;
   std::function<void(int64_t first, int64_t count)> after_batch;
