@@ -16,6 +16,7 @@
 
 #include "Eigen/Core"
 #include "benchmark/benchmark.h"
+#include "model/gan/generator.h"
 #include "model/nn/attention_decoder.h"
 #include "model/nn/causal_core.h"
 #include "model/nn/lstm.h"
@@ -248,6 +249,33 @@ void BM_DecoderStep(benchmark::State& state, bool fused) {
   SetFlops(state, 2.0 * kE * kA + 2.0 * kD * (kA + 4 * kD) + 2.0 * kE * 4 * kD);
 }
 
+// The whole online generator (gan::GeneratorStepper, the shipped model's sizes: 6 causal
+// LSTM(80) streams, decoder 480) stepped one frame for one stream at window W and lookahead L:
+// the per-frame compute of a streaming session (its latency adds L frames of delay).
+void BM_GeneratorStep(benchmark::State& state, int window, int lookahead) {
+  gan::GeneratorConfig c = gan::GeneratorConfig::Online(window, lookahead);
+  Rng rng(6);
+  const gan::GeneratorParams<float> p = gan::GeneratorParams<float>::Init(c, &rng);
+  absl::StatusOr<gan::GeneratorStepper> stepper = gan::GeneratorStepper::Create(c, p);
+  if (!stepper.ok()) {
+    state.SkipWithError(std::string(stepper.status().message()).c_str());
+    return;
+  }
+  Mat label = Mat::Zero(1, c.num_classes);
+  label(0, 1) = 1;
+  gan::GeneratorState st = stepper->InitialState(label);
+  gan::GeneratorScratch scratch;
+  const Mat frame = Random(1, 3 * c.num_joints, &rng);
+  Mat y;
+  for (int i = 0; i < 64; ++i) {  // past the window: the steady state of a long stream
+    (void)stepper->Push(absl::MakeConstSpan(frame.data(), frame.size()), &st, &scratch, &y);
+  }
+  for (auto _ : state) {
+    (void)stepper->Push(absl::MakeConstSpan(frame.data(), frame.size()), &st, &scratch, &y);
+    benchmark::DoNotOptimize(y.data());
+  }
+}
+
 // Collects the results to print a "layer vs GEMM" table after the console output.
 class Reporter : public benchmark::ConsoleReporter {
  public:
@@ -295,6 +323,14 @@ void Register() {
         ->Args(shape)
         ->ArgNames({"m", "k", "n"})
         ->Unit(benchmark::kMicrosecond);
+  }
+  for (int w : {4, 8, 16, 32}) {
+    for (int l : {0, 2, 4}) {
+      benchmark::RegisterBenchmark(
+          ("generator_online_step/W" + std::to_string(w) + "/L" + std::to_string(l)).c_str(),
+          BM_GeneratorStep, w, l)
+          ->Unit(benchmark::kMicrosecond);
+    }
   }
   const std::vector<LstmShape> encoder = {{59, 40, 12}};              // 6 streams x 2 directions
   const std::vector<LstmShape> disc = {{45, 200, 2}, {400, 200, 2}};  // 2 stacked BiLSTM(200)
