@@ -1,55 +1,103 @@
 #include "client/cli.h"
 
-#include <map>
+#include <cmath>
 #include <set>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
-#include "client/client.h"
+#include "client/bench.h"
+#include "client/cli_internal.h"
+#include "google/protobuf/util/json_util.h"
+#include "model/data/motion_io.h"
+#include "model/data/synthetic.h"
 
 namespace mixmatch::client {
+namespace cli {
 namespace {
 
 constexpr char kUsage[] =
-    "usage: mixmatch [--server HOST:PORT] [--timeout SECONDS] COMMAND [flags]\n"
-    "  health [--service NAME]   serving status (exit 0 SERVING, 3 otherwise)\n"
-    "  models                    the server's model versions\n"
-    "  stream --in FILE --model M [--version V] --label L --out FILE [--fps F] [--realtime]\n"
-    "                            replay a leader motion (JSON with \"leader\", as written by\n"
-    "                            `mixmatch-train data export --format json --units metres`)\n"
-    "flags: --server (default localhost:50051), --timeout (default 10 s for unary calls),\n"
-    "       --token T (bearer token), --tls-ca FILE (TLS, trusting this CA)\n"
-    "--label: class names (pushing | shaking_hands=1,hugging=1) or N numbers (0,1,0,0,0,0)\n"
-    "exit codes: 0 ok, 1 failure, 2 usage, 3 not serving\n";
+    "usage: mixmatch [global flags] COMMAND [flags]\n"
+    "\n"
+    "commands:\n"
+    "  health [--service NAME]        the serving status; exit 0 only when SERVING\n"
+    "  models                         every model version the server hosts\n"
+    "  model NAME [--version V]       one model: skeleton, classes, rates, card\n"
+    "  generate --model M [--version V] (--label L | --label-vector V) --in FILE --out FILE\n"
+    "                                 the follower of a whole leader motion (unary Generate);\n"
+    "                                 the leader is resampled to the model's rate and the\n"
+    "                                 follower back to the file's\n"
+    "  stream --model M [--version V] (--label L | --label-vector V) --in FILE [--out FILE]\n"
+    "         [--fps F] [--realtime] [--resample interpolate|extrapolate] [--deadline D]\n"
+    "                                 replays the leader through StreamReaction at F frames/s\n"
+    "                                 (default: the file's rate; the file is resampled to F),\n"
+    "                                 paced in real time with --realtime; prints frames,\n"
+    "                                 dropped frames and latency p50/p95/p99/max\n"
+    "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
+    "        [--in FILE] [--connections C] [--resample extrapolate|interpolate]\n"
+    "                                 N concurrent streams paced in real time: end-to-end\n"
+    "                                 latency, frames sent/received/dropped, achieved rate\n"
+    "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"
+    "\n"
+    "global flags (before or after the command):\n"
+    "  --server HOST:PORT   default localhost:50051\n"
+    "  --timeout D          deadline of each unary call attempt (default 10s; seconds or 1m30s)\n"
+    "  --retries K          attempts of a unary call while the server is UNAVAILABLE, with\n"
+    "                       exponential backoff from 100 ms (default 5; 1 = no retry)\n"
+    "  --token T            bearer token (authorization metadata)\n"
+    "  --tls-ca FILE        TLS, trusting this CA (PEM); default plaintext\n"
+    "  --json               machine-readable output on stdout (one JSON object)\n"
+    "\n"
+    "labels: --label takes class names of the model, case-insensitive, a unique prefix is\n"
+    "  enough (kick, push, hug, shake=1,hug=1, punch=1,push=-1); --label-vector N numbers in\n"
+    "  the model's class order (0,0,1,1,0,0). Unknown names list the valid ones.\n"
+    "motion files (by extension): .txt SBU text (one or two persons, raw SBU units), .csv\n"
+    "  (frame,joint,x,y,z or frame,person,joint,x,y,z; metres), .json (\"leader\" [and\n"
+    "  \"follower\"] frames, metres), .bvh (input only; --bvh-scale S, e.g. 0.01 for cm).\n"
+    "  Two-person SBU input: --sbu-leader A|B|auto (default auto: the leader rule).\n"
+    "\n"
+    "exit codes:\n"
+    "  0 ok                     1 other failure            2 usage (flags, label names)\n"
+    "  3 health: not SERVING    4 input/output file error  5 server unavailable or deadline\n"
+    "  6 request rejected by the server (INVALID_ARGUMENT, NOT_FOUND, FAILED_PRECONDITION,\n"
+    "    RESOURCE_EXHAUSTED, ALREADY_EXISTS)               7 unauthenticated / permission denied\n"
+    "  8 augment: the job failed or was cancelled          9 stream/bench: frames dropped or\n"
+    "    unanswered, or streams failed\n";
 
-// --name value / --name=value / --switch; positional words in order.
-struct Parsed {
-  std::map<std::string, std::string> flags;
-  std::vector<std::string> words;
-};
+const std::set<std::string>& GlobalFlags() {
+  static const std::set<std::string> k = {"server", "timeout", "retries", "token",
+                                          "tls-ca", "json",    "help"};
+  return k;
+}
 
-bool Parse(const std::vector<std::string>& args, const std::set<std::string>& switches, Parsed* p,
-           std::string* error) {
-  for (size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a.rfind("--", 0) != 0) {
-      p->words.push_back(a);
-      continue;
-    }
-    std::string name = a.substr(2);
-    if (const size_t eq = name.find('='); eq != std::string::npos) {
-      p->flags[name.substr(0, eq)] = name.substr(eq + 1);
-    } else if (switches.count(name) > 0) {
-      p->flags[name] = "1";
-    } else if (i + 1 < args.size()) {
-      p->flags[name] = args[++i];
-    } else {
-      *error = "--" + name + " needs a value";
-      return false;
-    }
-  }
-  return true;
+const std::map<std::string, std::set<std::string>>& CommandFlags() {
+  static const std::map<std::string, std::set<std::string>> k = {
+      {"health", {"service"}},
+      {"models", {}},
+      {"model", {"version"}},
+      {"generate",
+       {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
+        "in-fps"}},
+      {"stream",
+       {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
+        "deadline", "bvh-scale", "sbu-leader", "in-fps"}},
+      {"bench",
+       {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
+        "connections", "resample", "bvh-scale", "sbu-leader", "in-fps"}},
+      {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
+                   "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
+                   "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
+                   "noise",    "watch",     "out",        "offset",       "limit",     "state",
+                   "deadline", "bvh-scale", "sbu-leader", "in-fps"}},
+  };
+  return k;
+}
+
+const std::set<std::string>& Switches() {
+  static const std::set<std::string> k = {"realtime", "help", "json", "any-class", "watch"};
+  return k;
 }
 
 const char* StatusName(HealthStatus s) {
@@ -65,128 +113,535 @@ const char* StatusName(HealthStatus s) {
   }
 }
 
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << absl::StatusCodeToString(s.code()) << ": " << s.message() << "\n";
-  return 1;
+std::string ProtoJson(const google::protobuf::Message& m) {
+  google::protobuf::util::JsonPrintOptions o;
+  o.preserve_proto_field_names = true;
+  o.always_print_primitive_fields = true;
+  std::string s;
+  (void)google::protobuf::util::MessageToJsonString(m, &s, o);
+  return s;
+}
+
+// A file error keeps its message, classed as exit 4.
+int FailFile(const Invocation& inv, const absl::Status& s) {
+  *inv.err << "error: " << s.message() << "\n";
+  return kExitFile;
+}
+
+std::vector<std::string> Names(const google::protobuf::RepeatedPtrField<std::string>& r) {
+  return std::vector<std::string>(r.begin(), r.end());
+}
+
+// --label or --label-vector against the model's classes. On failure writes the error and sets
+// *code.
+bool LabelFor(const Invocation& inv, const pb::ModelDescription& m, pb::Label* label, int* code) {
+  const bool names = inv.has("label"), vector = inv.has("label-vector");
+  if (names == vector) {
+    *code =
+        Usage(inv, absl::StrCat(inv.command, " needs exactly one of --label and --label-vector"));
+    return false;
+  }
+  auto l = names ? ResolveLabel(inv.get("label"), Names(m.class_names()))
+                 : LabelFromVector(inv.get("label-vector"), m.class_names_size());
+  if (!l.ok()) {
+    *code = Usage(inv, std::string(l.status().message()));
+    return false;
+  }
+  *label = *std::move(l);
+  return true;
+}
+
+// Reads a motion file with the input flags. On failure writes the error and sets *code.
+bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code) {
+  MotionReadOptions ro;
+  if (inv.has("bvh-scale") &&
+      (!absl::SimpleAtod(inv.get("bvh-scale"), &ro.bvh_scale) || !(ro.bvh_scale > 0))) {
+    *code = Usage(inv, "--bvh-scale must be a positive number");
+    return false;
+  }
+  const std::string who = absl::AsciiStrToLower(inv.get("sbu-leader", "auto"));
+  if (who == "a") {
+    ro.sbu_leader = 0;
+  } else if (who == "b") {
+    ro.sbu_leader = 1;
+  } else if (who != "auto") {
+    *code = Usage(inv, "--sbu-leader must be A, B or auto");
+    return false;
+  }
+  auto c = ReadMotionFile(path, ro);
+  if (!c.ok()) {
+    *code = FailFile(inv, c.status());
+    return false;
+  }
+  if (inv.has("in-fps")) {
+    if (!absl::SimpleAtod(inv.get("in-fps"), &c->fps) || !(c->fps > 0)) {
+      *code = Usage(inv, "--in-fps must be a positive number");
+      return false;
+    }
+  }
+  *clip = *std::move(c);
+  return true;
+}
+
+bool ParseResample(const Invocation& inv, pb::ResampleMode def, pb::ResampleMode* mode, int* code) {
+  const std::string r = inv.get("resample");
+  if (r.empty()) {
+    *mode = def;
+  } else if (r == "interpolate") {
+    *mode = pb::RESAMPLE_INTERPOLATE;
+  } else if (r == "extrapolate") {
+    *mode = pb::RESAMPLE_EXTRAPOLATE;
+  } else {
+    *code = Usage(inv, "--resample must be interpolate or extrapolate");
+    return false;
+  }
+  return true;
+}
+
+Json LatencyJson(const LatencySummary& s) {
+  Json j = Json::Object();
+  j.set("count", s.count);
+  j.set("p50", s.p50 * 1e3);
+  j.set("p95", s.p95 * 1e3);
+  j.set("p99", s.p99 * 1e3);
+  j.set("max", s.max * 1e3);
+  j.set("mean", s.mean * 1e3);
+  return j;
+}
+
+// Pads or trims to T rows (holding the last row).
+Frames ToRows(const Frames& f, Eigen::Index T) {
+  Frames out(T, f.cols());
+  for (Eigen::Index t = 0; t < T; ++t) out.row(t) = f.row(std::min(t, f.rows() - 1));
+  return out;
+}
+
+int Health(Invocation& inv) {
+  auto s = inv.client->Health(inv.get("service"));
+  if (!s.ok()) return Fail(inv, s.status());
+  if (inv.json) {
+    Json j = Json::Object();
+    j.set("status", StatusName(*s));
+    *inv.out << j.Dump() << "\n";
+  } else {
+    *inv.out << StatusName(*s) << "\n";
+  }
+  return *s == grpc::health::v1::HealthCheckResponse::SERVING ? kExitOk : kExitNotServing;
+}
+
+int Models(Invocation& inv) {
+  auto list = inv.client->ListModels();
+  if (!list.ok()) return Fail(inv, list.status());
+  if (inv.json) {
+    *inv.out << ProtoJson(*list) << "\n";
+    return kExitOk;
+  }
+  for (const pb::ModelDescription& m : list->models()) {
+    *inv.out << absl::StrFormat("%s/%s%s  %s  %g fps  window %d  lookahead %d  classes %s\n",
+                                m.name(), m.version(), m.is_default() ? " (default)" : "",
+                                m.variant() == pb::VARIANT_ONLINE ? "online" : "offline",
+                                m.native_fps(), m.window(), m.lookahead(),
+                                absl::StrJoin(m.class_names(), ","));
+  }
+  return kExitOk;
+}
+
+int Model(Invocation& inv) {
+  if (inv.words.size() != 1) return Usage(inv, "model needs one NAME");
+  auto m = inv.client->Describe(inv.words[0], inv.get("version"));
+  if (!m.ok()) return Fail(inv, m.status());
+  if (inv.json) {
+    *inv.out << ProtoJson(*m) << "\n";
+    return kExitOk;
+  }
+  std::ostream& o = *inv.out;
+  o << absl::StrFormat("%s/%s%s  (versions %s)\n", m->name(), m->version(),
+                       m->is_default() ? " (default)" : "", absl::StrJoin(m->versions(), ", "));
+  o << absl::StrFormat("variant %s%s, %g fps, window %d, lookahead %d, units %s\n",
+                       m->variant() == pb::VARIANT_ONLINE ? "online" : "offline",
+                       m->streamable() ? " (streams)" : "", m->native_fps(), m->window(),
+                       m->lookahead(), m->units());
+  o << "classes: " << absl::StrJoin(m->class_names(), ", ") << "\n";
+  o << absl::StrFormat("skeleton %s, %d joints: %s\n", m->skeleton().name(),
+                       m->skeleton().joint_names_size(),
+                       absl::StrJoin(m->skeleton().joint_names(), ", "));
+  std::vector<std::string> parts;
+  for (const pb::BodyPart& p : m->skeleton().parts()) parts.push_back(p.name());
+  if (!parts.empty()) o << "body parts: " << absl::StrJoin(parts, ", ") << "\n";
+  o << "checkpoint: " << m->checkpoint() << "\n";
+  if (!m->card().empty()) o << "\n" << m->card() << (m->card().back() == '\n' ? "" : "\n");
+  return kExitOk;
+}
+
+int Generate(Invocation& inv) {
+  for (const char* f : {"model", "in", "out"}) {
+    if (inv.get(f).empty()) return Usage(inv, absl::StrCat("generate needs --", f));
+  }
+  if (auto f = MotionFormatForPath(inv.get("out")); !f.ok() || *f == MotionFormat::kBvh) {
+    return Usage(inv, "--out must end in .txt, .csv or .json");
+  }
+  int code = 0;
+  MotionClip clip;
+  if (!ReadInput(inv, inv.get("in"), &clip, &code)) return code;
+  auto m = inv.client->Describe(inv.get("model"), inv.get("version"));
+  if (!m.ok()) return Fail(inv, m.status());
+  pb::Label label;
+  if (!LabelFor(inv, *m, &label, &code)) return code;
+  auto leader =
+      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"));
+  if (!leader.ok()) return FailFile(inv, leader.status());
+  const double native = m->native_fps() > 0 ? m->native_fps() : 15;
+  const double in_fps = clip.fps > 0 ? clip.fps : native;
+  const Frames at_native = ResampleFrames(*leader, in_fps, native);
+  pb::ModelRef ref;
+  ref.set_name(m->name());
+  ref.set_version(inv.get("version"));
+  auto g = inv.client->Generate(ref, label, at_native);
+  if (!g.ok()) return Fail(inv, g.status());
+  MotionClip result;
+  result.joint_names = Names(m->skeleton().joint_names());
+  result.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
+  result.fps = in_fps;
+  result.leader = *leader;
+  result.follower = ToRows(ResampleFrames(g->follower, native, in_fps), leader->rows());
+  if (auto s = WriteMotionFile(inv.get("out"), result); !s.ok()) return FailFile(inv, s);
+  if (inv.json) {
+    Json j = Json::Object();
+    j.set("model", m->name());
+    j.set("version", g->model_version);
+    j.set("frames", static_cast<int64_t>(result.leader.rows()));
+    j.set("model_frames", static_cast<int64_t>(at_native.rows()));
+    j.set("fps", in_fps);
+    j.set("server_seconds", g->server_seconds);
+    j.set("out", inv.get("out"));
+    *inv.out << j.Dump() << "\n";
+  } else {
+    *inv.out << absl::StrFormat(
+        "model %s/%s: %d frames at %g fps (%d model frames at %g fps) in %.3f s server time; "
+        "wrote %s\n",
+        m->name(), g->model_version, result.leader.rows(), in_fps, at_native.rows(), native,
+        g->server_seconds, inv.get("out"));
+  }
+  return kExitOk;
+}
+
+int Stream(Invocation& inv) {
+  for (const char* f : {"model", "in"}) {
+    if (inv.get(f).empty()) return Usage(inv, absl::StrCat("stream needs --", f));
+  }
+  if (inv.has("out")) {
+    if (auto f = MotionFormatForPath(inv.get("out")); !f.ok() || *f == MotionFormat::kBvh) {
+      return Usage(inv, "--out must end in .txt, .csv or .json");
+    }
+  }
+  int code = 0;
+  StreamOptions o;
+  if (!ParseResample(inv, pb::RESAMPLE_INTERPOLATE, &o.resample, &code)) return code;
+  if (inv.has("deadline") && !ParseSeconds(inv.get("deadline"), &o.deadline)) {
+    return Usage(inv, "--deadline must be a duration (seconds or e.g. 2m)");
+  }
+  double fps = 0;
+  if (inv.has("fps") && (!absl::SimpleAtod(inv.get("fps"), &fps) || !(fps > 0) || fps > 10000)) {
+    return Usage(inv, "--fps must be a positive number");
+  }
+  MotionClip clip;
+  if (!ReadInput(inv, inv.get("in"), &clip, &code)) return code;
+  auto m = inv.client->Describe(inv.get("model"), inv.get("version"));
+  if (!m.ok()) return Fail(inv, m.status());
+  if (!LabelFor(inv, *m, &o.label, &code)) return code;
+  auto leader =
+      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"));
+  if (!leader.ok()) return FailFile(inv, leader.status());
+  const double in_fps = clip.fps > 0 ? clip.fps : (m->native_fps() > 0 ? m->native_fps() : 15);
+  o.fps = fps > 0 ? fps : in_fps;
+  const Frames frames = ResampleFrames(*leader, in_fps, o.fps);
+  o.model = m->name();
+  o.version = inv.get("version");
+  o.realtime = inv.has("realtime");
+  o.client_id = "mixmatch-cli";
+  auto result = inv.client->Stream(o, frames);
+  if (!result.ok()) return Fail(inv, result.status());
+  // The follower aligned with the leader frames by seq; an unanswered frame holds the last pose.
+  const Eigen::Index T = frames.rows();
+  Frames follower = Frames::Zero(T, frames.cols());
+  std::vector<bool> answered(T, false);
+  for (const pb::FollowerFrame& f : result->frames) {
+    if (f.seq() < static_cast<uint64_t>(T) && f.pose().positions_size() == frames.cols()) {
+      std::copy(f.pose().positions().begin(), f.pose().positions().end(),
+                follower.row(static_cast<Eigen::Index>(f.seq())).data());
+      answered[f.seq()] = true;
+    }
+  }
+  int64_t missing = 0;
+  for (Eigen::Index t = 0; t < T; ++t) {
+    if (answered[t]) continue;
+    ++missing;
+    if (t > 0) follower.row(t) = follower.row(t - 1);
+  }
+  if (inv.has("out")) {
+    MotionClip out;
+    out.joint_names = Names(m->skeleton().joint_names());
+    out.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
+    out.fps = o.fps;
+    out.leader = frames;
+    out.follower = follower;
+    if (auto s = WriteMotionFile(inv.get("out"), out); !s.ok()) return FailFile(inv, s);
+  }
+  const LatencySummary e2e = Summarize(result->end_to_end_seconds);
+  const LatencySummary srv = Summarize(result->server_seconds);
+  const int64_t unanswered = std::max<int64_t>(0, missing - static_cast<int64_t>(result->dropped));
+  if (inv.json) {
+    Json j = Json::Object();
+    j.set("model", result->started.model_name());
+    j.set("version", result->started.model_version());
+    j.set("fps", o.fps);
+    j.set("realtime", o.realtime);
+    j.set("frames_sent", result->sent);
+    j.set("frames_received", static_cast<int64_t>(result->frames.size()));
+    j.set("frames_dropped", static_cast<int64_t>(result->dropped));
+    j.set("frames_unanswered", unanswered);
+    j.set("latency_ms", LatencyJson(e2e));
+    j.set("server_latency_ms", LatencyJson(srv));
+    if (inv.has("out")) j.set("out", inv.get("out"));
+    *inv.out << j.Dump() << "\n";
+  } else {
+    std::ostream& out = *inv.out;
+    out << absl::StrFormat(
+        "model %s/%s (native %g fps, lookahead %d); streamed %d frames at %g fps%s\n",
+        result->started.model_name(), result->started.model_version(), result->started.native_fps(),
+        result->started.lookahead(), result->sent, o.fps, o.realtime ? " (real time)" : "");
+    out << absl::StrFormat("received %d follower frames, dropped %d, unanswered %d%s\n",
+                           result->frames.size(), result->dropped, unanswered,
+                           inv.has("out") ? "; wrote " + inv.get("out") : "");
+    out << "latency end-to-end: " << FormatLatency(e2e) << "\n";
+    out << "latency in server:  " << FormatLatency(srv) << "\n";
+  }
+  return missing > 0 ? kExitQuality : kExitOk;
+}
+
+int Bench(Invocation& inv) {
+  BenchOptions o;
+  o.target = inv.target;
+  o.connect = inv.connect;
+  int code = 0;
+  if (!ParseResample(inv, pb::RESAMPLE_EXTRAPOLATE, &o.resample, &code)) return code;
+  if (!absl::SimpleAtoi(inv.get("streams", "1"), &o.streams) || o.streams < 1 ||
+      o.streams > 100000) {
+    return Usage(inv, "--streams must be a positive integer");
+  }
+  if (!absl::SimpleAtod(inv.get("fps", "90"), &o.fps) || !(o.fps > 0) || o.fps > 10000) {
+    return Usage(inv, "--fps must be a positive number");
+  }
+  if (!ParseSeconds(inv.get("duration", "10"), &o.duration) || o.duration <= absl::ZeroDuration()) {
+    return Usage(inv, "--duration must be a positive duration (seconds or e.g. 1m)");
+  }
+  if (!ParseSeconds(inv.get("warmup", "1"), &o.warmup)) {
+    return Usage(inv, "--warmup must be a duration");
+  }
+  if (inv.has("connections") &&
+      (!absl::SimpleAtoi(inv.get("connections"), &o.connections) || o.connections < 1)) {
+    return Usage(inv, "--connections must be a positive integer");
+  }
+  MotionClip clip;
+  if (inv.has("in") && !ReadInput(inv, inv.get("in"), &clip, &code)) return code;
+  // The model: --model, else the first streamable one.
+  pb::ModelDescription model;
+  if (inv.has("model")) {
+    auto m = inv.client->Describe(inv.get("model"), inv.get("version"));
+    if (!m.ok()) return Fail(inv, m.status());
+    model = *std::move(m);
+  } else {
+    auto list = inv.client->ListModels();
+    if (!list.ok()) return Fail(inv, list.status());
+    bool found = false;
+    for (const pb::ModelDescription& m : list->models()) {
+      if (m.streamable() && m.is_default()) {
+        model = m;
+        found = true;
+        break;
+      }
+    }
+    if (!found)
+      return Fail(inv, absl::FailedPreconditionError("the server has no streamable model"));
+  }
+  o.model = model.name();
+  o.version = inv.get("version");
+  if (inv.has("label") || inv.has("label-vector")) {
+    if (!LabelFor(inv, model, &o.label, &code)) return code;
+  } else {
+    for (int k = 0; k < model.class_names_size(); ++k) o.label.add_values(k == 0 ? 1.f : 0.f);
+  }
+  const std::vector<std::string> joints = Names(model.skeleton().joint_names());
+  if (inv.has("in")) {
+    auto leader = MatchJoints(clip.leader, clip.joint_names, joints, inv.get("in"));
+    if (!leader.ok()) return FailFile(inv, leader.status());
+    const double in_fps = clip.fps > 0 ? clip.fps : model.native_fps();
+    o.leader = ResampleFrames(*leader, in_fps, o.fps);
+  } else {
+    // A synthetic SBU interaction (the leader steps forward and reaches), looped.
+    if (static_cast<int>(joints.size()) != Skeleton::Sbu15().num_joints()) {
+      return Usage(inv, "bench needs --in FILE for a model whose skeleton is not SBU's 15 joints");
+    }
+    SyntheticOptions so;
+    so.sequences_per_class = 1;
+    so.num_classes = 1;
+    so.min_frames = so.max_frames = 30;
+    const MotionSequence seq = GenerateSyntheticInteractions(so)[0];
+    o.leader = ResampleFrames(seq.leader_frames(), seq.fps, o.fps);
+  }
+  if (!inv.json) {
+    *inv.err << absl::StrFormat("bench: %d streams of %s at %g fps for %s (+%s warm-up)...\n",
+                                o.streams, o.model, o.fps, absl::FormatDuration(o.duration),
+                                absl::FormatDuration(o.warmup));
+  }
+  auto r = RunBench(o);
+  if (!r.ok()) return Fail(inv, r.status());
+  if (inv.json) {
+    Json j = BenchResultToJson(*r);
+    j.set("model", o.model);
+    *inv.out << j.Dump() << "\n";
+  } else {
+    *inv.out << FormatBenchResult(*r);
+  }
+  return r->dropped + r->unanswered > 0 || r->streams_failed > 0 ? kExitQuality : kExitOk;
 }
 
 }  // namespace
 
-int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  Parsed p;
-  std::string error;
-  if (!Parse(args, {"realtime", "help"}, &p, &error)) {
-    err << "error: " << error << "\n" << kUsage;
-    return 2;
+int ExitCodeFor(const absl::Status& s) {
+  switch (s.code()) {
+    case absl::StatusCode::kOk:
+      return kExitOk;
+    case absl::StatusCode::kUnavailable:
+    case absl::StatusCode::kDeadlineExceeded:
+      return kExitUnavailable;
+    case absl::StatusCode::kInvalidArgument:
+    case absl::StatusCode::kNotFound:
+    case absl::StatusCode::kFailedPrecondition:
+    case absl::StatusCode::kResourceExhausted:
+    case absl::StatusCode::kAlreadyExists:
+    case absl::StatusCode::kOutOfRange:
+    case absl::StatusCode::kUnimplemented:
+      return kExitRejected;
+    case absl::StatusCode::kUnauthenticated:
+    case absl::StatusCode::kPermissionDenied:
+      return kExitAuth;
+    default:
+      return kExitFailure;
   }
-  if (p.flags.count("help") > 0) {
-    out << kUsage;
-    return 0;
-  }
-  if (p.words.size() != 1) {
-    err << kUsage;
-    return 2;
-  }
-  static const std::map<std::string, std::set<std::string>> kFlags = {
-      {"health", {"server", "timeout", "token", "tls-ca", "service"}},
-      {"models", {"server", "timeout", "token", "tls-ca"}},
-      {"stream",
-       {"server", "timeout", "token", "tls-ca", "in", "model", "version", "label", "out", "fps",
-        "realtime"}},
-  };
-  const std::string& cmd = p.words[0];
-  const auto known = kFlags.find(cmd);
-  if (known == kFlags.end()) {
-    err << "error: unknown command \"" << cmd << "\"\n" << kUsage;
-    return 2;
-  }
-  for (const auto& [name, value] : p.flags) {
-    if (known->second.count(name) == 0) {
-      err << "error: unknown flag --" << name << " for " << cmd << "\n" << kUsage;
-      return 2;
-    }
-  }
-  auto get = [&](const std::string& name, const std::string& def = "") {
-    auto it = p.flags.find(name);
-    return it == p.flags.end() ? def : it->second;
-  };
-  double timeout_s = 10;
-  if (!absl::SimpleAtod(get("timeout", "10"), &timeout_s) || !(timeout_s > 0)) {
-    err << "error: --timeout must be a positive number of seconds\n";
-    return 2;
-  }
-  const absl::Duration timeout = absl::Seconds(timeout_s);
-  ConnectOptions co;
-  co.token = get("token");
-  co.tls_ca_file = get("tls-ca");
-  auto connected = Client::Connect(get("server", "localhost:50051"), co);
-  if (!connected.ok()) return Fail(err, connected.status());
-  const std::unique_ptr<Client>& client = *connected;
+}
 
-  if (cmd == "health") {
-    auto s = client->Health(get("service"), timeout);
-    if (!s.ok()) return Fail(err, s.status());
-    out << StatusName(*s) << "\n";
-    return *s == grpc::health::v1::HealthCheckResponse::SERVING ? 0 : 3;
+int Fail(const Invocation& inv, const absl::Status& s) {
+  *inv.err << "error: " << absl::StatusCodeToString(s.code()) << ": " << s.message() << "\n";
+  return ExitCodeFor(s);
+}
+
+int Usage(const Invocation& inv, const std::string& message) {
+  *inv.err << "error: " << message << "\n(mixmatch --help for usage)\n";
+  return kExitUsage;
+}
+
+bool ParseSeconds(const std::string& text, absl::Duration* out) {
+  double s;
+  if (absl::SimpleAtod(text, &s)) {
+    if (!(s >= 0) || !std::isfinite(s)) return false;
+    *out = absl::Seconds(s);
+    return true;
   }
-  if (cmd == "models") {
-    auto list = client->ListModels(timeout);
-    if (!list.ok()) return Fail(err, list.status());
-    for (const pb::ModelDescription& m : list->models()) {
-      out << absl::StrFormat("%s/%s%s  %s  %g fps  window %d  lookahead %d  classes %s\n", m.name(),
-                             m.version(), m.is_default() ? " (default)" : "",
-                             m.variant() == pb::VARIANT_ONLINE ? "online" : "offline",
-                             m.native_fps(), m.window(), m.lookahead(),
-                             absl::StrJoin(m.class_names(), ","));
+  absl::Duration d;
+  if (!absl::ParseDuration(text, &d) || d < absl::ZeroDuration()) return false;
+  *out = d;
+  return true;
+}
+
+std::string ProgressBar(int64_t done, int64_t total, const std::string& note) {
+  constexpr int kWidth = 30;
+  const double f = total > 0 ? std::clamp(static_cast<double>(done) / total, 0.0, 1.0) : 0.0;
+  const int filled = static_cast<int>(f * kWidth);
+  return absl::StrFormat("[%s%s] %d/%d %3d%%  %s", std::string(filled, '#'),
+                         std::string(kWidth - filled, '.'), done, total, static_cast<int>(f * 100),
+                         note);
+}
+
+}  // namespace cli
+
+int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  using namespace cli;  // NOLINT: the exit codes and helpers
+  Invocation inv;
+  inv.out = &out;
+  inv.err = &err;
+  std::vector<std::string> words;
+  for (size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a == "-h") {
+      inv.flags["help"] = "1";
+      continue;
     }
-    return 0;
-  }
-  // stream
-  for (const char* required : {"in", "model", "label", "out"}) {
-    if (get(required).empty()) {
-      err << "error: stream needs --" << required << "\n" << kUsage;
-      return 2;
+    if (a.rfind("--", 0) != 0 || a == "--") {
+      words.push_back(a);
+      continue;
+    }
+    std::string name = a.substr(2);
+    if (const size_t eq = name.find('='); eq != std::string::npos) {
+      inv.flags[name.substr(0, eq)] = name.substr(eq + 1);
+    } else if (Switches().count(name) > 0) {
+      inv.flags[name] = "1";
+    } else if (i + 1 < args.size()) {
+      inv.flags[name] = args[++i];
+    } else {
+      return Usage(inv, "--" + name + " needs a value");
     }
   }
-  auto label = ParseLabel(get("label"));
-  if (!label.ok()) {
-    err << "error: " << label.status().message() << "\n";
-    return 2;
+  if (inv.has("help")) {
+    if (!words.empty() && words[0] == "augment") {
+      out << kAugmentUsage;
+    } else {
+      out << kUsage;
+    }
+    return kExitOk;
   }
-  auto motion = ReadLeaderJson(get("in"));
-  if (!motion.ok()) return Fail(err, motion.status());
-  if (motion->units != "metres") {
-    err << "error: " << get("in") << " is in units \"" << motion->units
-        << "\"; the server expects metres (export with --units metres)\n";
-    return 1;
+  if (words.empty()) {
+    err << kUsage;
+    return kExitUsage;
   }
-  auto model = client->Describe(get("model"), get("version"), timeout);
-  if (!model.ok()) return Fail(err, model.status());
-  StreamOptions o;
-  o.model = get("model");
-  o.version = get("version");
-  o.label = *label;
-  o.fps = motion->fps;
-  if (p.flags.count("fps") > 0 && (!absl::SimpleAtod(get("fps"), &o.fps) || !(o.fps > 0))) {
-    err << "error: --fps must be a positive number\n";
-    return 2;
+  inv.command = words[0];
+  inv.words.assign(words.begin() + 1, words.end());
+  const auto known = CommandFlags().find(inv.command);
+  if (known == CommandFlags().end()) {
+    return Usage(inv, "unknown command \"" + inv.command + "\"");
   }
-  o.realtime = p.flags.count("realtime") > 0;
-  o.client_id = "mixmatch-cli";
-  auto result = client->Stream(o, motion->leader);
-  if (!result.ok()) return Fail(err, result.status());
-  if (auto s = WriteReactionJson(get("out"), *model, *motion, *result); !s.ok()) {
-    return Fail(err, s);
+  for (const auto& [name, value] : inv.flags) {
+    if (GlobalFlags().count(name) == 0 && known->second.count(name) == 0) {
+      return Usage(inv, "unknown flag --" + name + " for " + inv.command);
+    }
   }
-  out << absl::StrFormat(
-      "model %s/%s (native %g fps, lookahead %d); streamed %d frames at %g fps%s\n",
-      result->started.model_name(), result->started.model_version(), result->started.native_fps(),
-      result->started.lookahead(), result->sent, o.fps, o.realtime ? " (real time)" : "");
-  out << absl::StrFormat("received %d follower frames, dropped %d; wrote %s\n",
-                         result->frames.size(), result->dropped, get("out"));
-  out << "latency end-to-end: " << FormatLatency(Summarize(result->end_to_end_seconds)) << "\n";
-  out << "latency in server:  " << FormatLatency(Summarize(result->server_seconds)) << "\n";
-  return 0;
+  if (inv.command != "model" && inv.command != "augment" && !inv.words.empty()) {
+    return Usage(inv, "unexpected argument \"" + inv.words[0] + "\" for " + inv.command);
+  }
+  inv.json = inv.has("json");
+  if (!ParseSeconds(inv.get("timeout", "10"), &inv.connect.timeout) ||
+      inv.connect.timeout <= absl::ZeroDuration()) {
+    return Usage(inv, "--timeout must be a positive duration (seconds or e.g. 1m30s)");
+  }
+  if (!absl::SimpleAtoi(inv.get("retries", "5"), &inv.connect.retry.max_attempts) ||
+      inv.connect.retry.max_attempts < 1) {
+    return Usage(inv, "--retries must be a positive integer");
+  }
+  inv.connect.token = inv.get("token");
+  inv.connect.tls_ca_file = inv.get("tls-ca");
+  inv.target = inv.get("server", "localhost:50051");
+  if (inv.target.empty()) return Usage(inv, "--server must be HOST:PORT");
+  auto client = Client::Connect(inv.target, inv.connect);
+  if (!client.ok()) return FailFile(inv, client.status());
+  inv.client = *std::move(client);
+
+  if (inv.command == "health") return Health(inv);
+  if (inv.command == "models") return Models(inv);
+  if (inv.command == "model") return Model(inv);
+  if (inv.command == "generate") return Generate(inv);
+  if (inv.command == "stream") return Stream(inv);
+  if (inv.command == "bench") return Bench(inv);
+  return RunAugment(inv);
 }
 
 }  // namespace mixmatch::client

@@ -3,17 +3,30 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <random>
 #include <thread>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
 #include "absl/synchronization/mutex.h"
 #include "model/util/file.h"
-#include "model/util/json.h"
 
 namespace mixmatch::client {
+namespace {
+
+thread_local int g_last_attempts = 0;
+
+std::chrono::system_clock::time_point DeadlineAfter(absl::Duration d) {
+  return std::chrono::system_clock::now() + std::chrono::microseconds(absl::ToInt64Microseconds(d));
+}
+
+}  // namespace
 
 absl::Status FromGrpc(const grpc::Status& s) {
   if (s.ok()) return absl::OkStatus();
@@ -24,13 +37,13 @@ LatencySummary Summarize(std::vector<double> seconds) {
   LatencySummary s;
   if (seconds.empty()) return s;
   std::sort(seconds.begin(), seconds.end());
-  s.count = static_cast<int>(seconds.size());
+  s.count = static_cast<int64_t>(seconds.size());
   double sum = 0;
   for (double v : seconds) sum += v;
-  s.mean = sum / s.count;
+  s.mean = sum / static_cast<double>(s.count);
   auto rank = [&](double p) {
-    const int i = static_cast<int>(std::ceil(p * s.count)) - 1;
-    return seconds[std::clamp(i, 0, s.count - 1)];
+    const int64_t i = static_cast<int64_t>(std::ceil(p * static_cast<double>(s.count))) - 1;
+    return seconds[std::clamp<int64_t>(i, 0, s.count - 1)];
   };
   s.p50 = rank(0.50);
   s.p95 = rank(0.95);
@@ -44,121 +57,200 @@ std::string FormatLatency(const LatencySummary& s) {
                          s.p95 * 1e3, s.p99 * 1e3, s.max * 1e3, s.count);
 }
 
-absl::StatusOr<pb::Label> ParseLabel(const std::string& text) {
+absl::StatusOr<pb::Label> ResolveLabel(const std::string& text,
+                                       const std::vector<std::string>& class_names) {
+  const std::string valid = absl::StrCat("valid names: ", absl::StrJoin(class_names, ", "));
+  std::vector<std::string> entries = absl::StrSplit(text, ',', absl::SkipWhitespace());
+  if (entries.empty()) return absl::InvalidArgumentError("--label: empty; " + valid);
+  std::vector<float> values(class_names.size(), 0.f);
+  std::vector<bool> used(class_names.size(), false);
+  for (std::string entry : entries) {
+    entry = std::string(absl::StripAsciiWhitespace(entry));
+    float weight = 1.f;
+    if (const size_t eq = entry.find('='); eq != std::string::npos) {
+      const std::string w(absl::StripAsciiWhitespace(entry.substr(eq + 1)));
+      if (!absl::SimpleAtof(w, &weight) || !std::isfinite(weight)) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("--label: weight \"", w, "\" of \"", entry, "\" is not a number"));
+      }
+      entry = std::string(absl::StripAsciiWhitespace(entry.substr(0, eq)));
+    }
+    const std::string name = absl::AsciiStrToLower(entry);
+    if (name.empty()) return absl::InvalidArgumentError("--label: empty class name; " + valid);
+    auto find = [&](const std::string& key, bool prefix) {
+      std::vector<int> hits;
+      for (size_t k = 0; k < class_names.size(); ++k) {
+        const std::string c = absl::AsciiStrToLower(class_names[k]);
+        if (prefix ? absl::StartsWith(c, key) : c == key) hits.push_back(static_cast<int>(k));
+      }
+      return hits;
+    };
+    std::vector<int> hits = find(name, false);
+    if (hits.empty()) hits = find(name, true);
+    if (hits.empty() && name.size() > 2 && name.back() == 'e') {
+      hits = find(name.substr(0, name.size() - 1), true);
+    }
+    if (hits.size() > 1) {
+      std::vector<std::string> names;
+      for (int k : hits) names.push_back(class_names[k]);
+      return absl::InvalidArgumentError(absl::StrCat("--label: \"", entry, "\" is ambiguous (",
+                                                     absl::StrJoin(names, ", "), "); ", valid));
+    }
+    if (hits.empty()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--label: unknown class \"", entry, "\"; ", valid));
+    }
+    if (used[hits[0]]) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--label: class ", class_names[hits[0]], " given twice"));
+    }
+    used[hits[0]] = true;
+    values[hits[0]] = weight;
+  }
   pb::Label label;
-  std::vector<std::string> parts = absl::StrSplit(text, ',', absl::SkipWhitespace());
-  if (parts.empty()) return absl::InvalidArgumentError("--label: empty");
-  bool numeric = true;
-  std::vector<float> values;
+  for (float v : values) label.add_values(v);
+  return label;
+}
+
+absl::StatusOr<pb::Label> LabelFromVector(const std::string& text, int n) {
+  std::vector<std::string> parts = absl::StrSplit(text, ',');
+  pb::Label label;
   for (const std::string& p : parts) {
     float v;
-    if (!absl::SimpleAtof(p, &v)) {
-      numeric = false;
-      break;
+    if (!absl::SimpleAtof(absl::StripAsciiWhitespace(p), &v) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--label-vector: \"", p, "\" is not a number"));
     }
-    values.push_back(v);
+    label.add_values(v);
   }
-  if (numeric) {
-    for (float v : values) label.add_values(v);
-  } else {
-    for (const std::string& p : parts) label.add_class_names(p);
+  if (label.values_size() != n) {
+    return absl::InvalidArgumentError(absl::StrCat("--label-vector: ", label.values_size(),
+                                                   " values, the model has ", n, " classes"));
   }
   return label;
 }
 
-absl::StatusOr<LeaderMotion> ReadLeaderJson(const std::string& path) {
-  auto text = ReadFileToString(path);
-  if (!text.ok()) return text.status();
-  auto j = Json::Parse(*text);
-  if (!j.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", j.status().message()));
-  const Json* leader = j->find("leader");
-  if (leader == nullptr || !leader->is_array() || leader->items().empty()) {
-    return absl::InvalidArgumentError(path + ": needs a non-empty \"leader\" array");
-  }
-  LeaderMotion m;
-  const size_t cols =
-      leader->items()[0].is_array() ? leader->items()[0].items().size() : static_cast<size_t>(0);
-  if (cols == 0 || cols % 3 != 0) {
-    return absl::InvalidArgumentError(path + ": leader frames must hold 3J numbers");
-  }
-  m.leader.resize(static_cast<int>(leader->items().size()), static_cast<int>(cols));
-  for (size_t t = 0; t < leader->items().size(); ++t) {
-    const Json& row = leader->items()[t];
-    if (!row.is_array() || row.items().size() != cols) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ": leader frame ", t, " must have ", cols, " numbers"));
-    }
-    for (size_t i = 0; i < cols; ++i) {
-      if (!row.items()[i].is_number()) {
-        return absl::InvalidArgumentError(
-            absl::StrCat(path, ": leader frame ", t, " value ", i, " is not a number"));
-      }
-      m.leader(static_cast<int>(t), static_cast<int>(i)) =
-          static_cast<float>(row.items()[i].as_number());
-    }
-  }
-  if (const Json* fps = j->find("fps");
-      fps != nullptr && fps->is_number() && fps->as_number() > 0) {
-    m.fps = fps->as_number();
-  }
-  if (const Json* u = j->find("units"); u != nullptr && u->is_string()) m.units = u->as_string();
-  return m;
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeCredentials(
+    const ConnectOptions& options) {
+  if (options.tls_ca_file.empty()) return grpc::InsecureChannelCredentials();
+  auto ca = ReadFileToString(options.tls_ca_file);
+  if (!ca.ok()) return ca.status();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = *ca;
+  return grpc::SslCredentials(ssl);
 }
 
 absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const std::string& target,
                                                         const ConnectOptions& options) {
-  std::shared_ptr<grpc::ChannelCredentials> creds = grpc::InsecureChannelCredentials();
-  if (!options.tls_ca_file.empty()) {
-    auto ca = ReadFileToString(options.tls_ca_file);
-    if (!ca.ok()) return ca.status();
-    grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = *ca;
-    creds = grpc::SslCredentials(ssl);
-  }
-  return std::make_unique<Client>(grpc::CreateChannel(target, creds), options.token);
+  auto creds = MakeCredentials(options);
+  if (!creds.ok()) return creds.status();
+  return std::make_unique<Client>(grpc::CreateChannel(target, *creds), options);
 }
 
-Client::Client(std::shared_ptr<grpc::Channel> channel, std::string token)
+Client::Client(std::shared_ptr<grpc::Channel> channel, ConnectOptions options)
     : channel_(std::move(channel)),
-      token_(std::move(token)),
+      options_(std::move(options)),
       reaction_(pb::Reaction::NewStub(channel_)),
+      augment_(pb::Augmentation::NewStub(channel_)),
       health_(grpc::health::v1::Health::NewStub(channel_)) {}
 
+int Client::last_attempts() { return g_last_attempts; }
+
 void Client::Prepare(grpc::ClientContext* ctx, absl::Duration timeout) const {
-  ctx->set_deadline(std::chrono::system_clock::now() +
-                    std::chrono::microseconds(absl::ToInt64Microseconds(timeout)));
-  if (!token_.empty()) ctx->AddMetadata("authorization", "Bearer " + token_);
+  ctx->set_deadline(DeadlineAfter(timeout));
+  if (!options_.token.empty()) ctx->AddMetadata("authorization", "Bearer " + options_.token);
 }
 
-absl::StatusOr<HealthStatus> Client::Health(const std::string& service, absl::Duration timeout) {
-  grpc::ClientContext ctx;
-  Prepare(&ctx, timeout);
+void Client::Backoff(int attempt) const {
+  const RetryPolicy& r = options_.retry;
+  double ms = absl::ToDoubleMilliseconds(r.initial_backoff) * std::pow(r.multiplier, attempt - 1);
+  ms = std::min(ms, absl::ToDoubleMilliseconds(r.max_backoff));
+  // Full jitter in [ms/2, ms], so many clients do not retry in lockstep.
+  thread_local std::mt19937 rng(std::random_device{}());
+  ms *= std::uniform_real_distribution<double>(0.5, 1.0)(rng);
+  absl::SleepFor(absl::Milliseconds(ms));
+}
+
+absl::Status Client::Unary(const std::function<grpc::Status(grpc::ClientContext*)>& call) const {
+  for (int attempt = 1;; ++attempt) {
+    g_last_attempts = attempt;
+    grpc::ClientContext ctx;
+    Prepare(&ctx, options_.timeout);
+    const grpc::Status s = call(&ctx);
+    if (s.ok() || s.error_code() != grpc::StatusCode::UNAVAILABLE ||
+        attempt >= options_.retry.max_attempts) {
+      return FromGrpc(s);
+    }
+    Backoff(attempt);
+  }
+}
+
+absl::StatusOr<HealthStatus> Client::Health(const std::string& service) {
   grpc::health::v1::HealthCheckRequest req;
   req.set_service(service);
   grpc::health::v1::HealthCheckResponse resp;
-  if (auto s = FromGrpc(health_->Check(&ctx, req, &resp)); !s.ok()) return s;
+  // NOT_SERVING is an answer, not a reason to retry.
+  if (auto s = Unary([&](grpc::ClientContext* c) { return health_->Check(c, req, &resp); });
+      !s.ok()) {
+    return s;
+  }
   return resp.status();
 }
 
-absl::StatusOr<pb::ListModelsResponse> Client::ListModels(absl::Duration timeout) {
-  grpc::ClientContext ctx;
-  Prepare(&ctx, timeout);
+absl::StatusOr<pb::ListModelsResponse> Client::ListModels() {
   pb::ListModelsResponse resp;
-  if (auto s = FromGrpc(reaction_->ListModels(&ctx, {}, &resp)); !s.ok()) return s;
+  if (auto s = Unary([&](grpc::ClientContext* c) { return reaction_->ListModels(c, {}, &resp); });
+      !s.ok()) {
+    return s;
+  }
   return resp;
 }
 
 absl::StatusOr<pb::ModelDescription> Client::Describe(const std::string& name,
-                                                      const std::string& version,
-                                                      absl::Duration timeout) {
-  grpc::ClientContext ctx;
-  Prepare(&ctx, timeout);
+                                                      const std::string& version) {
   pb::DescribeModelRequest req;
   req.mutable_model()->set_name(name);
   req.mutable_model()->set_version(version);
   pb::ModelDescription resp;
-  if (auto s = FromGrpc(reaction_->DescribeModel(&ctx, req, &resp)); !s.ok()) return s;
+  if (auto s =
+          Unary([&](grpc::ClientContext* c) { return reaction_->DescribeModel(c, req, &resp); });
+      !s.ok()) {
+    return s;
+  }
   return resp;
+}
+
+absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const pb::Label& label,
+                                                const Frames& leader) {
+  pb::GenerateRequest req;
+  *req.mutable_model() = model;
+  *req.mutable_label() = label;
+  for (Eigen::Index t = 0; t < leader.rows(); ++t) {
+    req.add_leader()->mutable_positions()->Add(leader.row(t).data(),
+                                               leader.row(t).data() + leader.cols());
+  }
+  pb::GenerateResponse resp;
+  if (auto s = Unary([&](grpc::ClientContext* c) { return reaction_->Generate(c, req, &resp); });
+      !s.ok()) {
+    return s;
+  }
+  GenerateResult r;
+  r.model_version = resp.model_version();
+  r.server_seconds = resp.server_seconds();
+  if (resp.follower_size() != leader.rows()) {
+    return absl::InternalError(
+        absl::StrCat("Generate answered ", resp.follower_size(), " frames for ", leader.rows()));
+  }
+  r.follower.resize(leader.rows(), leader.cols());
+  for (int t = 0; t < resp.follower_size(); ++t) {
+    if (resp.follower(t).positions_size() != leader.cols()) {
+      return absl::InternalError(absl::StrCat("Generate answered frame ", t, " with ",
+                                              resp.follower(t).positions_size(), " values"));
+    }
+    std::copy(resp.follower(t).positions().begin(), resp.follower(t).positions().end(),
+              r.follower.row(t).data());
+  }
+  return r;
 }
 
 absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const Frames& leader) {
@@ -172,6 +264,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   c->mutable_model()->set_version(options.version);
   *c->mutable_label() = options.label;
   c->set_fps(options.fps);
+  c->set_resample(options.resample);
   c->set_client_id(options.client_id);
   StreamResult result;
   const int T = static_cast<int>(leader.rows());
@@ -181,17 +274,18 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   std::thread sender([&] {
     if (!rw->Write(first)) return;
     const Clock::time_point start = Clock::now();
+    pb::StreamRequest r;
+    pb::LeaderFrame* f = r.mutable_frame();
+    f->mutable_pose()->mutable_positions()->Resize(static_cast<int>(leader.cols()), 0.f);
     for (int t = 0; t < T; ++t) {
       if (options.realtime) {
         std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
                                                   1e6 * t / std::max(1e-3, options.fps))));
       }
-      pb::StreamRequest r;
-      pb::LeaderFrame* f = r.mutable_frame();
       f->set_seq(t);
       f->set_timestamp(t / options.fps);
-      f->mutable_pose()->mutable_positions()->Add(leader.row(t).data(),
-                                                  leader.row(t).data() + leader.cols());
+      std::copy(leader.row(t).data(), leader.row(t).data() + leader.cols(),
+                f->mutable_pose()->mutable_positions()->mutable_data());
       {
         absl::MutexLock lock(&mu);
         sent_at[t] = Clock::now();
@@ -225,36 +319,178 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   return result;
 }
 
-absl::Status WriteReactionJson(const std::string& path, const pb::ModelDescription& model,
-                               const LeaderMotion& leader, const StreamResult& result) {
-  Json j = Json::Object();
-  j.set("model", model.name());
-  j.set("version", result.started.model_version());
-  j.set("fps", leader.fps);
-  j.set("units", "metres");
-  Json names = Json::Array(), parents = Json::Array(), seqs = Json::Array();
-  for (const std::string& n : model.skeleton().joint_names()) names.push_back(n);
-  for (int p : model.skeleton().parents()) parents.push_back(p);
-  j.set("joints", std::move(names));
-  j.set("parents", std::move(parents));
-  Json lead = Json::Array(), follow = Json::Array();
-  for (Eigen::Index t = 0; t < leader.leader.rows(); ++t) {
-    Json row = Json::Array();
-    for (Eigen::Index c = 0; c < leader.leader.cols(); ++c) {
-      row.push_back(static_cast<double>(leader.leader(t, c)));
+absl::StatusOr<pb::GenerateAugmentedSetResponse> Client::Submit(
+    const pb::GenerateAugmentedSetRequest& request) {
+  pb::GenerateAugmentedSetResponse resp;
+  if (auto s = Unary([&](grpc::ClientContext* c) {
+        return augment_->GenerateAugmentedSet(c, request, &resp);
+      });
+      !s.ok()) {
+    return s;
+  }
+  return resp;
+}
+
+absl::StatusOr<pb::Job> Client::GetJob(const std::string& id) {
+  pb::GetJobRequest req;
+  req.set_id(id);
+  pb::Job job;
+  if (auto s = Unary([&](grpc::ClientContext* c) { return augment_->GetJob(c, req, &job); });
+      !s.ok()) {
+    return s;
+  }
+  return job;
+}
+
+absl::StatusOr<pb::ListJobsResponse> Client::ListJobs(const pb::ListJobsRequest& request) {
+  pb::ListJobsResponse resp;
+  if (auto s = Unary([&](grpc::ClientContext* c) { return augment_->ListJobs(c, request, &resp); });
+      !s.ok()) {
+    return s;
+  }
+  return resp;
+}
+
+absl::StatusOr<pb::Job> Client::CancelJob(const std::string& id) {
+  pb::CancelJobRequest req;
+  req.set_id(id);
+  pb::Job job;
+  if (auto s = Unary([&](grpc::ClientContext* c) { return augment_->CancelJob(c, req, &job); });
+      !s.ok()) {
+    return s;
+  }
+  return job;
+}
+
+namespace {
+bool Finished(pb::JobState s) {
+  return s == pb::JOB_STATE_SUCCEEDED || s == pb::JOB_STATE_FAILED || s == pb::JOB_STATE_CANCELLED;
+}
+}  // namespace
+
+absl::StatusOr<pb::Job> Client::WatchJob(const std::string& id,
+                                         const std::function<void(const pb::Job&)>& on_update,
+                                         absl::Duration deadline) {
+  const absl::Time end = absl::Now() + deadline;
+  pb::WatchJobRequest req;
+  req.set_id(id);
+  pb::Job last;
+  bool have = false;
+  for (int attempt = 1;; ++attempt) {
+    g_last_attempts = attempt;
+    grpc::ClientContext ctx;
+    Prepare(&ctx, std::max(end - absl::Now(), absl::Milliseconds(1)));
+    auto reader = augment_->WatchJob(&ctx, req);
+    pb::Job job;
+    bool progressed = false;
+    while (reader->Read(&job)) {
+      last = job;
+      have = true;
+      progressed = true;
+      on_update(job);
     }
-    lead.push_back(std::move(row));
+    const grpc::Status s = reader->Finish();
+    if (s.ok()) {
+      if (!have) return absl::InternalError("WatchJob ended without a job");
+      if (!Finished(last.state())) {
+        return absl::InternalError("WatchJob ended before the job finished");
+      }
+      return last;
+    }
+    if (s.error_code() != grpc::StatusCode::UNAVAILABLE || absl::Now() >= end ||
+        (!progressed && attempt >= options_.retry.max_attempts)) {
+      return FromGrpc(s);
+    }
+    if (progressed) attempt = 0;  // the stream worked for a while: a fresh retry budget
+    Backoff(std::max(attempt, 1));
   }
-  for (const pb::FollowerFrame& f : result.frames) {
-    seqs.push_back(static_cast<int64_t>(f.seq()));
-    Json row = Json::Array();
-    for (float v : f.pose().positions()) row.push_back(static_cast<double>(v));
-    follow.push_back(std::move(row));
+}
+
+absl::Status Client::ReadResults(
+    const std::string& id, int64_t offset,
+    const std::function<absl::Status(const pb::AugmentedSample&)>& on_sample,
+    absl::Duration deadline) {
+  const absl::Time end = absl::Now() + deadline;
+  int64_t next = offset;
+  for (int attempt = 1;; ++attempt) {
+    g_last_attempts = attempt;
+    grpc::ClientContext ctx;
+    Prepare(&ctx, std::max(end - absl::Now(), absl::Milliseconds(1)));
+    pb::ReadResultsRequest req;
+    req.set_id(id);
+    req.set_offset(next);
+    auto reader = augment_->ReadResults(&ctx, req);
+    pb::AugmentedSample sample;
+    bool progressed = false;
+    while (reader->Read(&sample)) {
+      if (sample.index() != next) {
+        ctx.TryCancel();
+        reader->Finish();
+        return absl::InternalError(
+            absl::StrCat("ReadResults: sample ", sample.index(), " where ", next, " was due"));
+      }
+      if (absl::Status s = on_sample(sample); !s.ok()) {
+        ctx.TryCancel();
+        reader->Finish();
+        return s;
+      }
+      ++next;
+      progressed = true;
+    }
+    const grpc::Status s = reader->Finish();
+    if (s.ok()) return absl::OkStatus();
+    if (s.error_code() != grpc::StatusCode::UNAVAILABLE || absl::Now() >= end ||
+        (!progressed && attempt >= options_.retry.max_attempts)) {
+      return FromGrpc(s);
+    }
+    if (progressed) attempt = 0;
+    Backoff(std::max(attempt, 1));
   }
-  j.set("seq", std::move(seqs));
-  j.set("leader", std::move(lead));
-  j.set("follower", std::move(follow));
-  return WriteFileAtomic(path, j.Dump() + "\n");
+}
+
+Frames ResampleFrames(const Frames& frames, double from_fps, double to_fps) {
+  const Eigen::Index T = frames.rows();
+  if (T <= 1 || std::abs(from_fps - to_fps) < 1e-9 * to_fps) return frames;
+  const double span = static_cast<double>(T - 1) / from_fps;
+  const Eigen::Index K = static_cast<Eigen::Index>(std::floor(span * to_fps + 1e-9)) + 1;
+  Frames out(K, frames.cols());
+  for (Eigen::Index k = 0; k < K; ++k) {
+    const double x = static_cast<double>(k) / to_fps * from_fps;
+    const Eigen::Index i = std::min<Eigen::Index>(static_cast<Eigen::Index>(x), T - 1);
+    const Eigen::Index j = std::min<Eigen::Index>(i + 1, T - 1);
+    const float a = static_cast<float>(x - static_cast<double>(i));
+    out.row(k) = (1.f - a) * frames.row(i) + a * frames.row(j);
+  }
+  return out;
+}
+
+absl::StatusOr<Frames> MatchJoints(const Frames& frames,
+                                   const std::vector<std::string>& file_joints,
+                                   const std::vector<std::string>& model_joints,
+                                   const std::string& file) {
+  const int J = static_cast<int>(model_joints.size());
+  const int Jf = static_cast<int>(frames.cols() / 3);
+  if (file_joints.empty() || file_joints == model_joints) {
+    if (Jf == J) return frames;
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": ", Jf, " joints, the model's skeleton has ", J));
+  }
+  std::vector<int> pick(J, -1);
+  std::vector<std::string> missing;
+  for (int j = 0; j < J; ++j) {
+    for (int k = 0; k < static_cast<int>(file_joints.size()); ++k) {
+      if (absl::EqualsIgnoreCase(file_joints[k], model_joints[j])) pick[j] = k;
+    }
+    if (pick[j] < 0) missing.push_back(model_joints[j]);
+  }
+  if (!missing.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        file, ": joints do not match the model's skeleton; missing ", absl::StrJoin(missing, ", "),
+        " (the model's joints: ", absl::StrJoin(model_joints, ", "), ")"));
+  }
+  Frames out(frames.rows(), 3 * J);
+  for (int j = 0; j < J; ++j) out.middleCols(3 * j, 3) = frames.middleCols(3 * pick[j], 3);
+  return out;
 }
 
 }  // namespace mixmatch::client

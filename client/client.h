@@ -1,15 +1,22 @@
-// mixmatch_client: a small library over the generated stubs, used by the `mixmatch` CLI (and
-// by tests). It grows with the full client (issue 8); keep each piece independent.
+// mixmatch_client: a library over the generated stubs, used by the `mixmatch` CLI and by tests.
 //
-//   Client::Connect("host:port") -> Health / ListModels / Describe / Stream
-//   ParseLabel("kicking" | "shaking_hands=1,hugging=1" | "0,0,1,0,0,0")
-//   ReadLeaderJson / WriteReactionJson: the motion JSON of `mixmatch-train data export`
+//   Client::Connect("host:port", options) -> Health / ListModels / Describe / Generate / Stream
+//                                            and the Augmentation job calls
+//   ResolveLabel("kick" | "shake=1,hug=1,push=-1", class_names), LabelFromVector("0,0,1,1,0,0", N)
 //   Summarize: latency percentiles
 //
-// Thread safety: a Client may be used from several threads (gRPC stubs are thread-safe).
+// Unary calls run with a per-attempt deadline (ConnectOptions::timeout) and are retried with
+// exponential backoff while the server answers UNAVAILABLE (it is loading models, draining or
+// not reachable yet); streams are not retried (Stream) or resume where they stopped
+// (ReadResults).
+//
+// Thread safety: a Client may be used from several threads (gRPC stubs are thread-safe; the
+// Client holds no mutable state).
 #ifndef MIXMATCH_CLIENT_CLIENT_H_
 #define MIXMATCH_CLIENT_CLIENT_H_
 
+#include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -19,6 +26,7 @@
 #include "absl/time/time.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
+#include "mixmatch/v1/augment.grpc.pb.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
 #include "model/data/motion.h"
 
@@ -31,24 +39,40 @@ using HealthStatus = grpc::health::v1::HealthCheckResponse::ServingStatus;
 absl::Status FromGrpc(const grpc::Status& s);
 
 struct LatencySummary {
-  int count = 0;
+  int64_t count = 0;
   double mean = 0, p50 = 0, p95 = 0, p99 = 0, max = 0;  // seconds
 };
 // Nearest-rank percentiles of `seconds` (all zero when empty).
 LatencySummary Summarize(std::vector<double> seconds);
 std::string FormatLatency(const LatencySummary& s);  // "p50 1.23 ms  p95 ...  max ..."
 
-// "name" or "name=w" entries (class names) or all-numeric values; InvalidArgument when empty.
-absl::StatusOr<pb::Label> ParseLabel(const std::string& text);
+// A label from class names: comma-separated entries "name" (weight 1) or "name=w". A name
+// matches a class of `class_names` case-insensitively: exactly, or as the unique class it is a
+// prefix of ("kick" -> kicking), also after dropping a final 'e' ("shake" -> shaking_hands).
+// InvalidArgument listing the valid names for an unknown or ambiguous name, a repeated class,
+// a bad weight or an empty text. Returns N values in class_names order.
+absl::StatusOr<pb::Label> ResolveLabel(const std::string& text,
+                                       const std::vector<std::string>& class_names);
+// N comma-separated numbers ("0,0,1,1,0,0"). InvalidArgument unless exactly n finite numbers.
+absl::StatusOr<pb::Label> LabelFromVector(const std::string& text, int n);
 
-struct LeaderMotion {
-  Frames leader;    // (T, 3J)
-  double fps = 15;  // the file's "fps" (default 15)
-  std::string units = "metres";
+struct RetryPolicy {
+  int max_attempts = 5;  // 1 = no retries
+  absl::Duration initial_backoff = absl::Milliseconds(100);
+  double multiplier = 2;  // backoff growth per attempt
+  absl::Duration max_backoff = absl::Seconds(2);
 };
-// A JSON object with "leader": [[3J numbers] per frame] and optional "fps", "units" (as written
-// by `mixmatch-train data export --format json --units metres`). Errors name the file.
-absl::StatusOr<LeaderMotion> ReadLeaderJson(const std::string& path);
+
+struct ConnectOptions {
+  std::string token;        // default empty: no "authorization: Bearer" metadata
+  std::string tls_ca_file;  // default empty: plaintext; else TLS trusting this CA (PEM)
+  absl::Duration timeout = absl::Seconds(10);  // deadline of each unary attempt
+  RetryPolicy retry;                           // unary calls on UNAVAILABLE
+};
+
+// Channel credentials for `options` (NotFound / Internal for an unreadable CA file).
+absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeCredentials(
+    const ConnectOptions& options);
 
 struct StreamOptions {
   std::string model;      // required
@@ -56,8 +80,9 @@ struct StreamOptions {
   pb::Label label;        // required
   double fps = 15;        // the rate frames are labelled with (and paced at when realtime)
   bool realtime = false;  // default false: send as fast as the server accepts
-  absl::Duration deadline = absl::Seconds(120);  // for the whole stream
-  std::string client_id;                         // echoed in the server's logs
+  pb::ResampleMode resample = pb::RESAMPLE_INTERPOLATE;  // used when fps != the model's rate
+  absl::Duration deadline = absl::Seconds(120);          // for the whole stream
+  std::string client_id;                                 // echoed in the server's logs
 };
 
 struct StreamResult {
@@ -69,38 +94,76 @@ struct StreamResult {
   int sent = 0;
 };
 
-struct ConnectOptions {
-  std::string token;        // default empty: no "authorization: Bearer" metadata
-  std::string tls_ca_file;  // default empty: plaintext; else TLS trusting this CA (PEM)
+struct GenerateResult {
+  std::string model_version;
+  Frames follower;  // (T, 3J)
+  double server_seconds = 0;
 };
 
 class Client {
  public:
-  // A channel to target ("host:port"). InvalidArgument / NotFound for an unreadable CA file.
+  // A channel to target ("host:port"). NotFound / Internal for an unreadable CA file.
   static absl::StatusOr<std::unique_ptr<Client>> Connect(const std::string& target,
                                                          const ConnectOptions& options = {});
-  explicit Client(std::shared_ptr<grpc::Channel> channel, std::string token = "");
+  Client(std::shared_ptr<grpc::Channel> channel, ConnectOptions options);
 
-  absl::StatusOr<HealthStatus> Health(const std::string& service, absl::Duration timeout);
-  absl::StatusOr<pb::ListModelsResponse> ListModels(absl::Duration timeout);
-  absl::StatusOr<pb::ModelDescription> Describe(const std::string& name, const std::string& version,
-                                                absl::Duration timeout);
+  absl::StatusOr<HealthStatus> Health(const std::string& service);
+  absl::StatusOr<pb::ListModelsResponse> ListModels();
+  absl::StatusOr<pb::ModelDescription> Describe(const std::string& name,
+                                                const std::string& version);
+  // Unary Generate of the whole leader (T, 3J), at the model's native rate.
+  absl::StatusOr<GenerateResult> Generate(const pb::ModelRef& model, const pb::Label& label,
+                                          const Frames& leader);
   // Streams every frame of `leader` (seq = frame index, timestamp = index / fps) through
   // StreamReaction, reading answers concurrently. The stream's final status on failure.
   absl::StatusOr<StreamResult> Stream(const StreamOptions& options, const Frames& leader);
 
+  // Augmentation jobs (augment.proto).
+  absl::StatusOr<pb::GenerateAugmentedSetResponse> Submit(
+      const pb::GenerateAugmentedSetRequest& request);
+  absl::StatusOr<pb::Job> GetJob(const std::string& id);
+  absl::StatusOr<pb::ListJobsResponse> ListJobs(const pb::ListJobsRequest& request);
+  absl::StatusOr<pb::Job> CancelJob(const std::string& id);
+  // WatchJob until the job finishes; on_update sees every Job message. A stream broken with
+  // UNAVAILABLE is reopened (with the retry policy's backoff). Returns the last Job.
+  absl::StatusOr<pb::Job> WatchJob(const std::string& id,
+                                   const std::function<void(const pb::Job&)>& on_update,
+                                   absl::Duration deadline);
+  // The samples of a succeeded job from `offset`, each passed to on_sample (which may fail the
+  // read by returning an error). A stream broken with UNAVAILABLE resumes at the next index.
+  absl::Status ReadResults(const std::string& id, int64_t offset,
+                           const std::function<absl::Status(const pb::AugmentedSample&)>& on_sample,
+                           absl::Duration deadline);
+
+  // Unary attempts made by the last call from this thread (tests of the retry policy).
+  static int last_attempts();
+
  private:
   void Prepare(grpc::ClientContext* ctx, absl::Duration timeout) const;
+  // Runs call(ctx) with the retry policy; each attempt gets a fresh context.
+  absl::Status Unary(const std::function<grpc::Status(grpc::ClientContext*)>& call) const;
+  void Backoff(int attempt) const;
+
   std::shared_ptr<grpc::Channel> channel_;
-  std::string token_;
+  ConnectOptions options_;
   std::unique_ptr<pb::Reaction::Stub> reaction_;
+  std::unique_ptr<pb::Augmentation::Stub> augment_;
   std::unique_ptr<grpc::health::v1::Health::Stub> health_;
 };
 
-// Writes {"model", "version", "fps", "units", "joints", "parents", "seq", "leader",
-// "follower"}: motion JSON (model/data/motion_io.h) plus the answered seqs.
-absl::Status WriteReactionJson(const std::string& path, const pb::ModelDescription& model,
-                               const LeaderMotion& leader, const StreamResult& result);
+// Linear resampling of (T, C) frames from `from_fps` to `to_fps`: frame k of the result is at
+// time k / to_fps, for every such time within the input's span [0, (T - 1) / from_fps].
+// REQUIRES: from_fps > 0, to_fps > 0, frames.rows() >= 1.
+Frames ResampleFrames(const Frames& frames, double from_fps, double to_fps);
+
+// The columns of `frames` (J' joints named `file_joints`, may be empty) in the order of
+// `model_joints` (J): unchanged when the names are equal or the file has no names and J' = J;
+// selected by name (case-insensitive) when the file has every model joint. InvalidArgument
+// naming `file` and the missing joints otherwise.
+absl::StatusOr<Frames> MatchJoints(const Frames& frames,
+                                   const std::vector<std::string>& file_joints,
+                                   const std::vector<std::string>& model_joints,
+                                   const std::string& file);
 
 }  // namespace mixmatch::client
 

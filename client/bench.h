@@ -1,0 +1,96 @@
+// The load generator behind `mixmatch bench`: N concurrent StreamReaction sessions, each
+// sending leader frames paced in real time at F frames per second, like a fleet of VR clients.
+//
+// Cost per stream is kept small so the generator can load a server on the same machine: every
+// stream is a gRPC callback reactor (no thread per stream); one pacing thread starts the writes
+// of all streams, spread evenly over the frame period (stream i's frame k is due at
+// t0 + (k + i / N) / F); each stream reuses one request and one response message (no per-frame
+// allocation); latencies go to fixed log-linear histograms (1 us steps below 1 ms, then 64
+// steps per doubling: about 1.5% resolution) rather than growing vectors.
+//
+// End-to-end latency is measured from the moment a frame was DUE (not when it was written) to
+// the moment its answer was read, so a client or server that falls behind shows it (no
+// coordinated omission). At most one write is in flight per stream; a frame that comes due
+// while the previous write is still in flight is sent right after it.
+//
+// Thread safety: RunBench blocks the calling thread until the run ends; it may run from any
+// thread.
+#ifndef MIXMATCH_CLIENT_BENCH_H_
+#define MIXMATCH_CLIENT_BENCH_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "client/client.h"
+#include "model/data/motion.h"
+#include "model/util/json.h"
+
+namespace mixmatch::client {
+
+// A latency histogram (seconds in, log-linear buckets); exact max and mean.
+class LatencyHistogram {
+ public:
+  LatencyHistogram();
+  void Add(double seconds);
+  void Merge(const LatencyHistogram& other);
+  LatencySummary Summary() const;  // nearest-rank percentiles at bucket midpoints
+  int64_t count() const { return count_; }
+
+ private:
+  std::vector<uint32_t> buckets_;
+  int64_t count_ = 0;
+  double sum_ = 0, max_ = 0;
+};
+
+struct BenchOptions {
+  std::string target;                           // host:port, required
+  ConnectOptions connect;                       // token, TLS (timeout and retry: unused)
+  std::string model;                            // required: an online model
+  std::string version;                          // default "": the model's default version
+  pb::Label label;                              // required
+  int streams = 1;                              // concurrent sessions, >= 1
+  double fps = 90;                              // frames per second per stream, > 0
+  absl::Duration duration = absl::Seconds(10);  // the measured part of the run
+  absl::Duration warmup = absl::Seconds(1);     // paced but not measured, before `duration`
+  // HTTP/2 connections the streams are spread over (round robin). 0 (default): one per 16
+  // streams, at least 1.
+  int connections = 0;
+  // Default RESAMPLE_EXTRAPOLATE: with fps != the model's native rate, RESAMPLE_INTERPOLATE
+  // holds each answer until the next model tick (up to 1 / native_fps, 67 ms at 15 fps).
+  pb::ResampleMode resample = pb::RESAMPLE_EXTRAPOLATE;
+  Frames leader;                                     // (T, 3J) in metres, looped; required
+  absl::Duration setup_timeout = absl::Seconds(20);  // for every stream's SessionStarted
+};
+
+struct BenchResult {
+  int streams = 0;          // requested
+  int streams_started = 0;  // got SessionStarted
+  int streams_failed = 0;   // ended with a non-OK status
+  std::string first_error;  // the first failure, "CODE: message"
+  int connections = 0;
+  double fps = 0;
+  double seconds = 0;         // the measured window
+  int64_t sent = 0;           // leader frames written (whole run)
+  int64_t received = 0;       // follower frames read (whole run)
+  int64_t dropped = 0;        // answers the server dropped (sum of the last dropped_total)
+  int64_t unanswered = 0;     // sent - received - dropped when the streams ended
+  int64_t measured = 0;       // answers in the measured window
+  double achieved_fps = 0;    // measured answers per second per stream
+  int64_t late_sends = 0;     // frames written more than one period after they were due
+  LatencySummary end_to_end;  // measured window: frame due -> answer read
+  LatencySummary server;      // measured window: FollowerFrame.server_latency_seconds
+};
+
+// Runs the benchmark. InvalidArgument for bad options; the RPC status when no stream could be
+// started at all. Streams that fail later are counted in the result.
+absl::StatusOr<BenchResult> RunBench(const BenchOptions& options);
+
+Json BenchResultToJson(const BenchResult& r);
+std::string FormatBenchResult(const BenchResult& r);  // a few human-readable lines
+
+}  // namespace mixmatch::client
+
+#endif  // MIXMATCH_CLIENT_BENCH_H_

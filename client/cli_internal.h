@@ -1,0 +1,63 @@
+// Internals of the `mixmatch` command line shared by cli.cc and cli_augment.cc.
+#ifndef MIXMATCH_CLIENT_CLI_INTERNAL_H_
+#define MIXMATCH_CLIENT_CLI_INTERNAL_H_
+
+#include <map>
+#include <memory>
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/time/time.h"
+#include "client/client.h"
+
+namespace mixmatch::client::cli {
+
+// Exit codes (documented in --help).
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitFailure = 1;     // anything else (INTERNAL, UNKNOWN, ...)
+inline constexpr int kExitUsage = 2;       // bad command line, unknown label name
+inline constexpr int kExitNotServing = 3;  // health: not SERVING
+inline constexpr int kExitFile = 4;  // an input file unreadable or malformed; output unwritable
+inline constexpr int kExitUnavailable = 5;  // server unreachable, UNAVAILABLE or deadline exceeded
+inline constexpr int kExitRejected = 6;  // the server rejected the request (INVALID_ARGUMENT, ...)
+inline constexpr int kExitAuth = 7;      // UNAUTHENTICATED or PERMISSION_DENIED
+inline constexpr int kExitJob = 8;       // augment: the job FAILED or was CANCELLED
+inline constexpr int kExitQuality = 9;   // stream / bench: frames dropped or unanswered
+
+// One parsed command line.
+struct Invocation {
+  std::string command;             // e.g. "generate", "augment"
+  std::vector<std::string> words;  // positional words after the command
+  std::map<std::string, std::string> flags;
+  bool json = false;
+  std::ostream* out = nullptr;
+  std::ostream* err = nullptr;
+  std::string target;
+  ConnectOptions connect;
+  std::unique_ptr<Client> client;
+
+  bool has(const std::string& name) const { return flags.count(name) > 0; }
+  std::string get(const std::string& name, const std::string& def = "") const {
+    auto it = flags.find(name);
+    return it == flags.end() ? def : it->second;
+  }
+};
+
+// "error: CODE: message" on err; returns the exit code of the status' class.
+int Fail(const Invocation& inv, const absl::Status& s);
+// A usage error (exit 2) with the message and a pointer to --help.
+int Usage(const Invocation& inv, const std::string& message);
+int ExitCodeFor(const absl::Status& s);
+// Seconds ("2.5") or an absl duration ("1m30s"); false when malformed or negative.
+bool ParseSeconds(const std::string& text, absl::Duration* out);
+// "[#########...........]  37/300  12%  running" (width 30).
+std::string ProgressBar(int64_t done, int64_t total, const std::string& note);
+
+int RunAugment(Invocation& inv);
+extern const char kAugmentUsage[];
+
+}  // namespace mixmatch::client::cli
+
+#endif  // MIXMATCH_CLIENT_CLI_INTERNAL_H_

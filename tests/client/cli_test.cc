@@ -1,0 +1,697 @@
+// The mixmatch CLI (client/cli.h) and client library against servers started by the tests on
+// free loopback ports: the real server with tiny models for health, models, model, generate,
+// stream and bench; a fake Augmentation service (with a fake DescribeModel) for the augment
+// commands, retries and resumption. Plus usage errors, exit codes and the helpers.
+#include "client/cli.h"
+
+#include <filesystem>
+#include <sstream>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_split.h"
+#include "absl/synchronization/mutex.h"
+#include "client/bench.h"
+#include "client/client.h"
+#include "gtest/gtest.h"
+#include "model/data/motion_io.h"
+#include "model/util/json.h"
+#include "tests/server/server_test_util.h"
+
+namespace mixmatch::testing {
+namespace {
+
+struct CliRun {
+  int code = -1;
+  std::string out, err;
+};
+
+CliRun Cli(const std::vector<std::string>& args) {
+  std::ostringstream o, e;
+  CliRun r;
+  r.code = client::RunCli(args, o, e);
+  r.out = o.str();
+  r.err = e.str();
+  return r;
+}
+
+::testing::AssertionResult Has(const std::string& text, const std::string& want) {
+  if (absl::StrContains(text, want)) return ::testing::AssertionSuccess();
+  return ::testing::AssertionFailure() << "\"" << want << "\" not in:\n" << text;
+}
+
+Json ParseJson(const std::string& text) {
+  auto j = Json::Parse(text);
+  EXPECT_TRUE(j.ok()) << j.status() << "\n" << text;
+  return j.ok() ? *j : Json();
+}
+
+// A leader motion file in `format`, T frames at `fps`.
+std::string WriteLeader(const std::string& dir, const std::string& name, int T, double fps) {
+  MotionClip c;
+  c.joint_names = Skeleton::Sbu15().joint_names();
+  c.parents = Skeleton::Sbu15().parents();
+  c.fps = fps;
+  c.leader = SyntheticLeader(T);
+  const std::string path = dir + "/" + name;
+  EXPECT_TRUE(WriteMotionFile(path, c).ok()) << path;
+  return path;
+}
+
+class CliServer : public ServerFixture {
+ protected:
+  void SetUp() override {
+    ServerFixture::SetUp();
+    WriteTinyModel(root_, "tiny", "1", 4, true, 0);
+    StartServer();
+    server_flag_ = "--server=127.0.0.1:" + std::to_string(server_->port());
+  }
+  std::string server_flag_;
+};
+
+TEST_F(CliServer, HealthModelsModel) {
+  CliRun r = Cli({server_flag_, "health"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.out, "SERVING\n");
+  r = Cli({"health", server_flag_, "--json"});  // global flags after the command too
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(ParseJson(r.out).find("status")->as_string(), "SERVING");
+  r = Cli({server_flag_, "models"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "tiny/1 (default)  online  15 fps"));
+  r = Cli({server_flag_, "--json", "models"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  const Json models = ParseJson(r.out);
+  ASSERT_NE(models.find("models"), nullptr);
+  EXPECT_EQ(models.find("models")->items()[0].find("name")->as_string(), "tiny");
+  r = Cli({server_flag_, "model", "tiny"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "classes: kicking, pushing"));
+  EXPECT_TRUE(Has(r.out, "15 joints: HEAD"));
+  r = Cli({server_flag_, "model", "nope"});
+  EXPECT_EQ(r.code, 6);
+  EXPECT_TRUE(Has(r.err, "NOT_FOUND"));
+}
+
+TEST_F(CliServer, GenerateEveryFormatAndLabelForms) {
+  const std::string in_json = WriteLeader(root_, "leader.json", 10, 15);
+  const std::string in_csv = WriteLeader(root_, "leader.csv", 10, 15);
+  const std::string in_txt = WriteLeader(root_, "leader.txt", 10, 15);
+  const std::string in_fast = WriteLeader(root_, "leader90.json", 55, 90);  // resampled
+  struct Case {
+    std::string in, out;
+    std::vector<std::string> label;
+  };
+  const std::vector<Case> cases = {
+      {in_json, root_ + "/f1.json", {"--label", "push"}},
+      {in_csv, root_ + "/f2.csv", {"--label", "SHAKE=1,hug=1,push=-1"}},
+      {in_txt, root_ + "/f3.txt", {"--label-vector", "0,0,1,1,0,0"}},
+      {in_fast, root_ + "/f4.json", {"--label", "kicking"}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.in + " -> " + c.out);
+    std::vector<std::string> args = {server_flag_, "generate", "--model", "tiny",
+                                     "--in",       c.in,       "--out",   c.out};
+    args.insert(args.end(), c.label.begin(), c.label.end());
+    CliRun r = Cli(args);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_TRUE(Has(r.out, "model tiny/1"));
+    MotionReadOptions ro;
+    ro.sbu_leader = 0;
+    auto in = ReadMotionFile(c.in);
+    auto out = ReadMotionFile(c.out, ro);
+    ASSERT_TRUE(in.ok() && out.ok()) << out.status();
+    EXPECT_EQ(out->num_frames(), in->num_frames());
+    ASSERT_TRUE(out->has_follower());
+    EXPECT_TRUE(out->follower.allFinite());
+    EXPECT_LT((out->leader - in->leader).cwiseAbs().maxCoeff(), 1e-4f);
+  }
+  // The 90 fps input (0.6 s) became 10 model frames at 15 fps.
+  CliRun r = Cli({server_flag_, "--json", "generate", "--model", "tiny", "--label", "push", "--in",
+                  in_fast, "--out", root_ + "/f5.json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Json j = ParseJson(r.out);
+  EXPECT_EQ(j.find("frames")->as_number(), 55);
+  EXPECT_EQ(j.find("model_frames")->as_number(), 10);
+  EXPECT_EQ(j.find("version")->as_string(), "1");
+}
+
+TEST_F(CliServer, GenerateErrorsAndExitCodes) {
+  const std::string in = WriteLeader(root_, "leader.json", 6, 15);
+  const std::string out = root_ + "/f.json";
+  auto gen = [&](std::vector<std::string> extra) {
+    std::vector<std::string> a = {server_flag_, "generate", "--model", "tiny"};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return Cli(a);
+  };
+  // Unknown and ambiguous names: usage (2) with the valid names.
+  CliRun r = gen({"--label", "dance", "--in", in, "--out", out});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "unknown class \"dance\""));
+  EXPECT_TRUE(
+      Has(r.err, "valid names: kicking, pushing, shaking_hands, hugging, exchanging, punching"));
+  r = gen({"--label", "pu", "--in", in, "--out", out});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "ambiguous (pushing, punching)"));
+  r = gen({"--label-vector", "1,0", "--in", in, "--out", out});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "2 values, the model has 6 classes"));
+  r = gen({"--label", "push", "--label-vector", "1,0,0,0,0,0", "--in", in, "--out", out});
+  EXPECT_EQ(r.code, 2);
+  r = gen({"--label", "push", "--out", out});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "generate needs --in"));
+  r = gen({"--label", "push", "--in", in, "--out", root_ + "/f.bvh"});
+  EXPECT_EQ(r.code, 2);
+  // Input file errors (4) name the file and line.
+  const std::string bad = root_ + "/bad.csv";
+  ASSERT_TRUE(WriteFileAtomic(bad, "frame,joint,x,y,z\n0,HEAD,1,2,zz\n").ok());
+  r = gen({"--label", "push", "--in", bad, "--out", out});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, bad + ":2: z \"zz\""));
+  r = gen({"--label", "push", "--in", root_ + "/missing.json", "--out", out});
+  EXPECT_EQ(r.code, 4);
+  const std::string wrong = root_ + "/wrong.csv";
+  ASSERT_TRUE(WriteFileAtomic(wrong, "frame,joint,x,y,z\n0,HEAD,1,2,3\n0,HIP,1,2,3\n").ok());
+  r = gen({"--label", "push", "--in", wrong, "--out", out});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "missing NECK, TORSO"));
+  // Rejected by the server (6): unknown model.
+  r = Cli(
+      {server_flag_, "generate", "--model", "nope", "--label", "push", "--in", in, "--out", out});
+  EXPECT_EQ(r.code, 6);
+  EXPECT_TRUE(Has(r.err, "NOT_FOUND"));
+  // Output not writable (4).
+  r = gen({"--label", "push", "--in", in, "--out", root_ + "/no/such/dir/f.json"});
+  EXPECT_EQ(r.code, 4);
+}
+
+TEST_F(CliServer, StreamResamplesAndReportsLatency) {
+  const std::string in = WriteLeader(root_, "leader.json", 12, 15);
+  const std::string out = root_ + "/follower.csv";
+  CliRun r = Cli(
+      {server_flag_, "stream", "--in", in, "--model", "tiny", "--label", "pushing", "--out", out});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "streamed 12 frames at 15 fps"));
+  EXPECT_TRUE(Has(r.out, "received 12 follower frames, dropped 0, unanswered 0"));
+  EXPECT_TRUE(Has(r.out, "latency end-to-end: p50"));
+  auto clip = ReadMotionFile(out);
+  ASSERT_TRUE(clip.ok()) << clip.status();
+  EXPECT_EQ(clip->num_frames(), 12);
+  EXPECT_TRUE(clip->has_follower());
+  // 90 fps from a 15 fps file: 11 intervals x 6 + 1 frames, extrapolated answers, JSON out.
+  r = Cli({server_flag_, "--json", "stream", "--in", in, "--model", "tiny", "--label", "push",
+           "--fps", "90", "--resample", "extrapolate"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Json j = ParseJson(r.out);
+  EXPECT_EQ(j.find("frames_sent")->as_number(), 67);
+  EXPECT_EQ(j.find("frames_received")->as_number(), 67);
+  EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
+  for (const char* k : {"p50", "p95", "p99", "max"}) {
+    EXPECT_NE(j.find("latency_ms")->find(k), nullptr) << k;
+  }
+  // The real-time pacing path (a short clip: 6 frames at 90 fps).
+  const std::string shortclip = WriteLeader(root_, "short.json", 6, 90);
+  r = Cli({server_flag_, "stream", "--in", shortclip, "--model", "tiny", "--label", "push",
+           "--realtime"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "(real time)"));
+  // Usage.
+  EXPECT_EQ(Cli({server_flag_, "stream", "--in", in}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "stream", "--in", in, "--model", "tiny", "--label", "push",
+                 "--resample", "sideways"})
+                .code,
+            2);
+}
+
+TEST_F(CliServer, BenchJson) {
+  CliRun r = Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60", "--duration",
+                  "0.3", "--warmup", "0.1", "--connections", "2", "--label", "hug"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Json j = ParseJson(r.out);
+  EXPECT_EQ(j.find("streams")->as_number(), 4);
+  EXPECT_EQ(j.find("streams_started")->as_number(), 4);
+  EXPECT_EQ(j.find("streams_failed")->as_number(), 0);
+  EXPECT_EQ(j.find("connections")->as_number(), 2);
+  // Each stream sends ceil(0.1 * 60) + 0.3 * 60 = 24 frames; all are answered.
+  EXPECT_EQ(j.find("frames_sent")->as_number(), 96);
+  EXPECT_EQ(j.find("frames_received")->as_number(), 96);
+  EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
+  EXPECT_EQ(j.find("frames_measured")->as_number(), 72);
+  EXPECT_GT(j.find("latency_ms")->find("max")->as_number(), 0);
+  EXPECT_EQ(j.find("model")->as_string(), "tiny");
+  // Human output and usage errors.
+  r = Cli({server_flag_, "bench", "--streams", "2", "--fps", "30", "--duration", "0.2"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "latency end-to-end: p50"));
+  EXPECT_EQ(Cli({server_flag_, "bench", "--streams", "0"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--duration", "soon"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
+}
+
+TEST(CliUsage, ExitCodesAndHelp) {
+  CliRun r = Cli({"--help"});
+  EXPECT_EQ(r.code, 0);
+  EXPECT_TRUE(Has(r.out, "exit codes:"));
+  EXPECT_TRUE(Has(r.out, "5 server unavailable"));
+  r = Cli({"augment", "--help"});
+  EXPECT_EQ(r.code, 0);
+  EXPECT_TRUE(Has(r.out, "augment COMMAND"));
+  EXPECT_EQ(Cli({}).code, 2);
+  EXPECT_EQ(Cli({"bogus"}).code, 2);
+  r = Cli({"health", "--bogus", "1"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "unknown flag --bogus for health"));
+  EXPECT_EQ(Cli({"health", "--service"}).code, 2);  // needs a value
+  EXPECT_EQ(Cli({"--timeout", "-1", "health"}).code, 2);
+  EXPECT_EQ(Cli({"--retries", "0", "health"}).code, 2);
+  EXPECT_EQ(Cli({"models", "extra"}).code, 2);
+  EXPECT_EQ(Cli({"model"}).code, 2);
+  EXPECT_EQ(Cli({"augment"}).code, 2);
+  EXPECT_EQ(Cli({"augment", "explode"}).code, 2);
+  EXPECT_EQ(Cli({"augment", "watch"}).code, 2);
+  r = Cli({"--tls-ca", "/nonexistent/ca.pem", "health"});
+  EXPECT_EQ(r.code, 4);
+}
+
+TEST(CliUsage, UnreachableServerIsUnavailableAfterRetries) {
+  // Port 1 on loopback: nothing listens (connection refused -> UNAVAILABLE).
+  CliRun r = Cli({"--server", "127.0.0.1:1", "--retries", "2", "--timeout", "2", "health"});
+  EXPECT_EQ(r.code, 5);
+  EXPECT_TRUE(Has(r.err, "UNAVAILABLE"));
+  client::ConnectOptions o;
+  o.retry.max_attempts = 3;
+  o.retry.initial_backoff = absl::Milliseconds(1);
+  auto c = client::Client::Connect("127.0.0.1:1", o);
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ((*c)->ListModels().status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ(client::Client::last_attempts(), 3);
+}
+
+// ---- The augment commands against a fake Augmentation service. ----
+
+class FakeReaction final : public pb::Reaction::CallbackService {
+ public:
+  grpc::ServerUnaryReactor* DescribeModel(grpc::CallbackServerContext* ctx,
+                                          const pb::DescribeModelRequest* req,
+                                          pb::ModelDescription* resp) override {
+    auto* r = ctx->DefaultReactor();
+    if (req->model().name() != "tiny") {
+      r->Finish(grpc::Status(grpc::StatusCode::NOT_FOUND, "model.name: unknown"));
+      return r;
+    }
+    resp->set_name("tiny");
+    resp->set_version("1");
+    resp->set_native_fps(15);
+    for (const std::string& n : SbuClassNames()) {
+      if (n != "approaching" && n != "departing") resp->add_class_names(n);
+    }
+    for (const std::string& n : Skeleton::Sbu15().joint_names()) {
+      resp->mutable_skeleton()->add_joint_names(n);
+    }
+    r->Finish(grpc::Status::OK);
+    return r;
+  }
+};
+
+class FakeAugmentation final : public pb::Augmentation::CallbackService {
+ public:
+  absl::Mutex mu;
+  std::vector<pb::GenerateAugmentedSetRequest> submitted ABSL_GUARDED_BY(mu);
+  int get_unavailable ABSL_GUARDED_BY(mu) = 0;  // GetJob answers UNAVAILABLE this many times
+  int get_calls ABSL_GUARDED_BY(mu) = 0;
+  int read_break_after ABSL_GUARDED_BY(mu) = -1;  // first ReadResults: UNAVAILABLE after k
+  std::vector<int64_t> read_offsets ABSL_GUARDED_BY(mu);
+  std::string unsafe_name ABSL_GUARDED_BY(mu);  // if set, sample 1 gets this file name
+
+  static pb::Job MakeJob(const std::string& id, pb::JobState state, int64_t done) {
+    pb::Job j;
+    j.set_id(id);
+    j.set_state(state);
+    j.set_total_sequences(4);
+    j.set_done_sequences(done);
+    j.set_attempts(1);
+    j.mutable_spec()->mutable_model()->set_name("tiny");
+    j.set_model_version("1");
+    if (state == pb::JOB_STATE_FAILED) j.set_error("out of leaders");
+    return j;
+  }
+
+  grpc::ServerUnaryReactor* GenerateAugmentedSet(grpc::CallbackServerContext* ctx,
+                                                 const pb::GenerateAugmentedSetRequest* req,
+                                                 pb::GenerateAugmentedSetResponse* resp) override {
+    {
+      absl::MutexLock lock(&mu);
+      submitted.push_back(*req);
+    }
+    *resp->mutable_job() = MakeJob("job-0000000000000001", pb::JOB_STATE_QUEUED, 0);
+    resp->set_created(true);
+    auto* r = ctx->DefaultReactor();
+    r->Finish(grpc::Status::OK);
+    return r;
+  }
+
+  grpc::ServerUnaryReactor* GetJob(grpc::CallbackServerContext* ctx, const pb::GetJobRequest* req,
+                                   pb::Job* resp) override {
+    auto* r = ctx->DefaultReactor();
+    absl::MutexLock lock(&mu);
+    ++get_calls;
+    if (get_unavailable > 0) {
+      --get_unavailable;
+      r->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "loading"));
+      return r;
+    }
+    if (req->id() == "job-missing") {
+      r->Finish(grpc::Status(grpc::StatusCode::NOT_FOUND, "id: unknown job"));
+      return r;
+    }
+    *resp = MakeJob(
+        req->id(), req->id() == "job-running" ? pb::JOB_STATE_RUNNING : pb::JOB_STATE_SUCCEEDED, 4);
+    r->Finish(grpc::Status::OK);
+    return r;
+  }
+
+  grpc::ServerUnaryReactor* ListJobs(grpc::CallbackServerContext* ctx,
+                                     const pb::ListJobsRequest* req,
+                                     pb::ListJobsResponse* resp) override {
+    *resp->add_jobs() = MakeJob("job-b", pb::JOB_STATE_RUNNING, 2);
+    if (req->state() != pb::JOB_STATE_RUNNING) {
+      *resp->add_jobs() = MakeJob("job-a", pb::JOB_STATE_SUCCEEDED, 4);
+    }
+    auto* r = ctx->DefaultReactor();
+    r->Finish(grpc::Status::OK);
+    return r;
+  }
+
+  grpc::ServerUnaryReactor* CancelJob(grpc::CallbackServerContext* ctx,
+                                      const pb::CancelJobRequest* req, pb::Job* resp) override {
+    *resp = MakeJob(req->id(), pb::JOB_STATE_CANCELLED, 1);
+    auto* r = ctx->DefaultReactor();
+    r->Finish(grpc::Status::OK);
+    return r;
+  }
+
+  // Writes `items` in order, then finishes with `end`.
+  template <typename T>
+  class Writer final : public grpc::ServerWriteReactor<T> {
+   public:
+    Writer(std::vector<T> items, grpc::Status end) : items_(std::move(items)), end_(end) { Next(); }
+    void OnWriteDone(bool ok) override {
+      if (!ok) {
+        this->Finish(grpc::Status(grpc::StatusCode::CANCELLED, "client went away"));
+        return;
+      }
+      Next();
+    }
+    void OnDone() override { delete this; }
+
+   private:
+    void Next() {
+      if (i_ < items_.size()) {
+        this->StartWrite(&items_[i_++]);
+      } else {
+        this->Finish(end_);
+      }
+    }
+    std::vector<T> items_;
+    size_t i_ = 0;
+    grpc::Status end_;
+  };
+
+  grpc::ServerWriteReactor<pb::Job>* WatchJob(grpc::CallbackServerContext*,
+                                              const pb::WatchJobRequest* req) override {
+    const pb::JobState last =
+        req->id() == "job-fails" ? pb::JOB_STATE_FAILED : pb::JOB_STATE_SUCCEEDED;
+    std::vector<pb::Job> jobs = {MakeJob(req->id(), pb::JOB_STATE_QUEUED, 0),
+                                 MakeJob(req->id(), pb::JOB_STATE_RUNNING, 2),
+                                 MakeJob(req->id(), last, last == pb::JOB_STATE_FAILED ? 2 : 4)};
+    return new Writer<pb::Job>(std::move(jobs), grpc::Status::OK);
+  }
+
+  grpc::ServerWriteReactor<pb::AugmentedSample>* ReadResults(
+      grpc::CallbackServerContext*, const pb::ReadResultsRequest* req) override {
+    absl::MutexLock lock(&mu);
+    read_offsets.push_back(req->offset());
+    std::vector<pb::AugmentedSample> samples;
+    grpc::Status end = grpc::Status::OK;
+    for (int64_t i = req->offset(); i < 4; ++i) {
+      if (read_break_after >= 0 && static_cast<int64_t>(samples.size()) == read_break_after) {
+        end = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server restarting");
+        break;
+      }
+      pb::AugmentedSample s;
+      s.set_index(i);
+      s.set_source("s01s02/04/001");
+      s.set_class_index(1);
+      s.set_class_name("pushing");
+      s.set_frames(3);
+      s.set_file_name(i == 1 && !unsafe_name.empty()
+                          ? unsafe_name
+                          : "00000" + std::to_string(i) + "_pushing.txt");
+      s.set_data("1,2,3\n" + std::to_string(i) + "\n");
+      samples.push_back(std::move(s));
+    }
+    read_break_after = -1;
+    return new Writer<pb::AugmentedSample>(std::move(samples), end);
+  }
+};
+
+class CliAugment : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = TempDir(std::string("aug_") +
+                   ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    grpc::ServerBuilder b;
+    int port = 0;
+    b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+    b.RegisterService(&fake_);
+    b.RegisterService(&reaction_);
+    server_ = b.BuildAndStart();
+    ASSERT_NE(server_, nullptr);
+    server_flag_ = "--server=127.0.0.1:" + std::to_string(port);
+  }
+  void TearDown() override {
+    server_->Shutdown();
+    std::filesystem::remove_all(dir_);
+  }
+  CliRun Aug(std::vector<std::string> args) {
+    args.insert(args.begin(), {server_flag_, "augment"});
+    return Cli(args);
+  }
+  std::string dir_, server_flag_;
+  FakeAugmentation fake_;
+  FakeReaction reaction_;
+  std::unique_ptr<grpc::Server> server_;
+};
+
+TEST_F(CliAugment, SubmitBuildsTheSpec) {
+  CliRun r = Aug({"submit", "--model", "tiny", "--per-class", "50", "--part", "train", "--fold",
+                  "3", "--split", "loso", "--mirror", "0.5", "--time-warp", "0.1", "--seed", "7",
+                  "--format", "json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "job-0000000000000001 queued"));
+  r = Aug({"submit", "--model", "tiny", "--label", "shake=1,hug=1", "--count", "3", "--request-id",
+           "mine-1", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "\"created\":true"));
+  const std::string leader = WriteLeader(dir_, "up.csv", 6, 30);
+  r = Aug({"submit", "--model", "tiny", "--label-vector", "1,0,0,0,0,0", "--upload", leader});
+  ASSERT_EQ(r.code, 0) << r.err;
+  absl::MutexLock lock(&fake_.mu);
+  ASSERT_EQ(fake_.submitted.size(), 3u);
+  const pb::AugmentationSpec& a = fake_.submitted[0].spec();
+  EXPECT_EQ(a.sequences_per_class(), 50);
+  EXPECT_EQ(a.sbu().part(), pb::SPLIT_PART_TRAIN);
+  EXPECT_EQ(a.sbu().fold(), 3);
+  EXPECT_FLOAT_EQ(a.perturbations().mirror_probability(), 0.5f);
+  EXPECT_EQ(a.seed(), 7u);
+  EXPECT_EQ(a.format(), pb::OUTPUT_FORMAT_JSON);
+  EXPECT_FALSE(fake_.submitted[0].request_id().empty());  // generated: retries are idempotent
+  const pb::AugmentationSpec& b = fake_.submitted[1].spec();
+  ASSERT_EQ(b.labels_size(), 1);
+  EXPECT_EQ(b.labels(0).count(), 3);
+  EXPECT_EQ(b.labels(0).label().values_size(), 6);
+  EXPECT_EQ(b.labels(0).label().values(2), 1.f);  // shaking_hands
+  EXPECT_EQ(b.labels(0).label().values(3), 1.f);  // hugging
+  EXPECT_EQ(fake_.submitted[1].request_id(), "mine-1");
+  const pb::AugmentationSpec& c = fake_.submitted[2].spec();
+  ASSERT_EQ(c.uploaded().motions_size(), 1);
+  EXPECT_EQ(c.uploaded().motions(0).frames_size(), 3);  // 6 frames at 30 fps -> 15 fps
+  EXPECT_EQ(c.uploaded().motions(0).frames(0).positions_size(), 45);
+}
+
+TEST_F(CliAugment, SubmitUsageErrors) {
+  EXPECT_EQ(Aug({"submit"}).code, 2);
+  EXPECT_EQ(Aug({"submit", "--model", "tiny"}).code, 2);
+  EXPECT_EQ(Aug({"submit", "--model", "tiny", "--per-class", "2", "--label", "kick"}).code, 2);
+  EXPECT_EQ(Aug({"submit", "--model", "tiny", "--label", "dance"}).code, 2);
+  EXPECT_EQ(Aug({"submit", "--model", "tiny", "--per-class", "2", "--mirror", "2"}).code, 2);
+  EXPECT_EQ(Aug({"submit", "--model", "tiny", "--per-class", "2", "--part", "some"}).code, 2);
+  EXPECT_EQ(Aug({"submit", "--model", "nope", "--per-class", "2"}).code, 6);
+  EXPECT_EQ(
+      Aug({"submit", "--model", "tiny", "--per-class", "2", "--upload", dir_ + "/x.csv"}).code, 4);
+}
+
+TEST_F(CliAugment, StatusRetriesWhileUnavailable) {
+  {
+    absl::MutexLock lock(&fake_.mu);
+    fake_.get_unavailable = 2;
+  }
+  CliRun r = Aug({"status", "job-x"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "job-x  succeeded  4/4 sequences"));
+  {
+    absl::MutexLock lock(&fake_.mu);
+    EXPECT_EQ(fake_.get_calls, 3);
+    fake_.get_unavailable = 10;
+  }
+  r = Cli({server_flag_, "--retries", "2", "augment", "status", "job-x"});
+  EXPECT_EQ(r.code, 5);
+  {
+    absl::MutexLock lock(&fake_.mu);
+    fake_.get_unavailable = 0;
+  }
+  r = Aug({"status", "job-missing"});
+  EXPECT_EQ(r.code, 6);
+  r = Aug({"status"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "job-b  running  2/4"));
+  EXPECT_TRUE(Has(r.out, "job-a  succeeded"));
+  r = Aug({"status", "--state", "running", "--json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(ParseJson(r.out).find("jobs")->items().size(), 1u);
+  EXPECT_EQ(Aug({"status", "--state", "sleeping"}).code, 2);
+}
+
+TEST_F(CliAugment, WatchShowsProgressAndExitCodes) {
+  CliRun r = Aug({"watch", "job-ok"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.err, "[###############...............] 2/4  50%  running"));
+  EXPECT_TRUE(Has(r.err, "4/4 100%  succeeded"));
+  EXPECT_TRUE(Has(r.out, "job-ok  succeeded"));
+  r = Aug({"watch", "job-fails"});
+  EXPECT_EQ(r.code, 8);
+  EXPECT_TRUE(Has(r.out, "error: out of leaders"));
+  r = Aug({"submit", "--model", "tiny", "--per-class", "1", "--watch"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "succeeded"));
+  r = Aug({"cancel", "job-c", "--json"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(ParseJson(r.out).find("state")->as_string(), "JOB_STATE_CANCELLED");
+}
+
+TEST_F(CliAugment, FetchWritesSamplesAndResumes) {
+  {
+    absl::MutexLock lock(&fake_.mu);
+    fake_.read_break_after = 2;  // the first stream breaks after two samples
+  }
+  const std::string out = dir_ + "/set";
+  CliRun r = Aug({"fetch", "job-x", "--out", out});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "wrote 4 samples"));
+  EXPECT_TRUE(Has(r.err, "4/4 100%"));
+  {
+    absl::MutexLock lock(&fake_.mu);
+    EXPECT_EQ(fake_.read_offsets, (std::vector<int64_t>{0, 2}));
+  }
+  for (int i = 0; i < 4; ++i) {
+    auto data = ReadFileToString(out + "/00000" + std::to_string(i) + "_pushing.txt");
+    ASSERT_TRUE(data.ok()) << i;
+    EXPECT_EQ(*data, "1,2,3\n" + std::to_string(i) + "\n");
+  }
+  auto manifest = ReadFileToString(out + "/manifest.jsonl");
+  ASSERT_TRUE(manifest.ok());
+  std::vector<std::string> lines = absl::StrSplit(*manifest, '\n', absl::SkipEmpty());
+  ASSERT_EQ(lines.size(), 4u);
+  EXPECT_EQ(ParseJson(lines[3]).find("class_name")->as_string(), "pushing");
+  // Not finished yet: rejected (6); a server-chosen path outside --out: a file error (4).
+  EXPECT_EQ(Aug({"fetch", "job-running", "--out", out}).code, 6);
+  EXPECT_EQ(Aug({"fetch", "job-x"}).code, 2);
+  {
+    absl::MutexLock lock(&fake_.mu);
+    fake_.unsafe_name = "../escape.txt";
+  }
+  r = Aug({"fetch", "job-x", "--out", dir_ + "/set2"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "unsafe file name"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/escape.txt"));
+}
+
+// ---- Helpers. ----
+
+TEST(Summarize, NearestRankPercentiles) {
+  std::vector<double> v;
+  for (int i = 1; i <= 100; ++i) v.push_back(i);
+  const client::LatencySummary s = client::Summarize(v);
+  EXPECT_EQ(s.count, 100);
+  EXPECT_EQ(s.p50, 50);
+  EXPECT_EQ(s.p95, 95);
+  EXPECT_EQ(s.p99, 99);
+  EXPECT_EQ(s.max, 100);
+  EXPECT_EQ(client::Summarize({}).count, 0);
+}
+
+TEST(LatencyHistogram, MatchesExactPercentiles) {
+  client::LatencyHistogram h;
+  std::vector<double> v;
+  for (int i = 1; i <= 10000; ++i) {
+    const double s = 1e-6 * std::pow(1.001, i);  // 1 us .. 22 ms
+    v.push_back(s);
+    h.Add(s);
+  }
+  const client::LatencySummary a = h.Summary(), b = client::Summarize(v);
+  EXPECT_EQ(a.count, b.count);
+  EXPECT_DOUBLE_EQ(a.max, b.max);
+  // Buckets are 1 us wide below 1 ms and 1/64 of a doubling above: within 1.6% (+0.5 us).
+  for (auto [x, y] : {std::pair{a.p50, b.p50}, {a.p95, b.p95}, {a.p99, b.p99}}) {
+    EXPECT_NEAR(x, y, 0.016 * y + 0.5e-6);
+  }
+  client::LatencyHistogram g;
+  g.Merge(h);
+  EXPECT_EQ(g.Summary().p99, a.p99);
+}
+
+TEST(ResolveLabel, NamesPrefixesWeightsAndErrors) {
+  const std::vector<std::string> classes = {"kicking", "pushing",    "shaking_hands",
+                                            "hugging", "exchanging", "punching"};
+  auto l = client::ResolveLabel("kick", classes);
+  ASSERT_TRUE(l.ok()) << l.status();
+  EXPECT_EQ(std::vector<float>(l->values().begin(), l->values().end()),
+            (std::vector<float>{1, 0, 0, 0, 0, 0}));
+  l = client::ResolveLabel("Shake=1, HUG=1 ,push=-1", classes);
+  ASSERT_TRUE(l.ok()) << l.status();
+  EXPECT_EQ(std::vector<float>(l->values().begin(), l->values().end()),
+            (std::vector<float>{0, -1, 1, 1, 0, 0}));
+  l = client::ResolveLabel("exchange=0.5", classes);
+  ASSERT_TRUE(l.ok()) << l.status();
+  EXPECT_EQ(l->values(4), 0.5f);
+  for (const char* bad : {"", "dance", "pu", "kick,kicking", "kick=x"}) {
+    auto r = client::ResolveLabel(bad, classes);
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << bad;
+  }
+  EXPECT_TRUE(Has(std::string(client::ResolveLabel("dance", classes).status().message()),
+                  "valid names: kicking, pushing"));
+  EXPECT_TRUE(client::LabelFromVector("0,0,1,1,0,0", 6).ok());
+  EXPECT_FALSE(client::LabelFromVector("0,0,1", 6).ok());
+  EXPECT_FALSE(client::LabelFromVector("0,a,1,1,0,0", 6).ok());
+}
+
+TEST(ClientHelpers, ResampleAndMatchJoints) {
+  Frames f(3, 3);
+  f << 0, 0, 0, 1, 2, 3, 2, 4, 6;
+  const Frames up = client::ResampleFrames(f, 15, 30);  // 2 intervals x 2 + 1
+  ASSERT_EQ(up.rows(), 5);
+  EXPECT_FLOAT_EQ(up(1, 1), 1.f);
+  EXPECT_FLOAT_EQ(up(4, 2), 6.f);
+  EXPECT_EQ(client::ResampleFrames(f, 15, 15), f);
+  Frames two(1, 6);
+  two << 1, 2, 3, 4, 5, 6;
+  auto m = client::MatchJoints(two, {"a", "B"}, {"b"}, "x.csv");
+  ASSERT_TRUE(m.ok()) << m.status();
+  EXPECT_EQ((*m)(0, 0), 4.f);
+  auto bad = client::MatchJoints(two, {"a", "b"}, {"c"}, "x.csv");
+  EXPECT_TRUE(Has(std::string(bad.status().message()), "x.csv: joints do not match"));
+  EXPECT_FALSE(client::MatchJoints(two, {}, {"a"}, "x.csv").ok());
+}
+
+}  // namespace
+}  // namespace mixmatch::testing
