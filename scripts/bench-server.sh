@@ -1,0 +1,155 @@
+#!/usr/bin/env bash
+# Server load benchmark: mixmatch-server with the models of models/ (the shipped
+# models/sbu-online/1) on a free loopback port, then `mixmatch bench` at a sweep of concurrent
+# stream counts, each stream pacing leader frames in real time (like a fleet of VR clients).
+# Prints one row per stream count: end-to-end latency p50/p95/p99/max (frame due -> answer
+# read), frames sent/received/dropped (dropped = dropped by the server + never answered),
+# the achieved rate, and the server's own batched-step latency and batch size over that run,
+# from the deltas of its /metrics histograms (mixmatch_step_duration_seconds,
+# mixmatch_step_batch_size; percentiles interpolated within the histogram buckets).
+# A row passes when p99 < MIXMATCH_BENCH_P99_MS (default 11 ms), nothing was dropped and no
+# stream failed; the last line names the largest passing stream count.
+#
+# Client and server share the machine: the numbers are for that setup, not for a dedicated
+# server. Only curl, awk and sed besides the two binaries.
+#
+# Environment: MIXMATCH_BUILD_DIR (default build/release), MIXMATCH_BENCH_STREAMS (default
+# "32 64 128 256 384 512"), MIXMATCH_BENCH_FPS (90), MIXMATCH_BENCH_DURATION (10, seconds
+# measured per row), MIXMATCH_BENCH_WARMUP (2), MIXMATCH_BENCH_P99_MS (11),
+# MIXMATCH_BENCH_MODELS (models), MIXMATCH_SERVER_ARGS (extra mixmatch-server flags, e.g.
+# "--step-threads 2"), MIXMATCH_BENCH_ARGS (extra `mixmatch bench` flags, e.g.
+# "--connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+build=${MIXMATCH_BUILD_DIR:-build/release}
+counts=${MIXMATCH_BENCH_STREAMS:-32 64 128 256 384 512}
+fps=${MIXMATCH_BENCH_FPS:-90}
+duration=${MIXMATCH_BENCH_DURATION:-10}
+warmup=${MIXMATCH_BENCH_WARMUP:-2}
+budget_ms=${MIXMATCH_BENCH_P99_MS:-11}
+models=${MIXMATCH_BENCH_MODELS:-models}
+server_bin=$build/server/mixmatch-server
+client_bin=$build/client/mixmatch
+for b in "$server_bin" "$client_bin"; do
+  if [ ! -x "$b" ]; then
+    echo "$b not found: build it (ninja -C $build mixmatch-server mixmatch)" >&2
+    exit 1
+  fi
+done
+
+work=$(mktemp -d "${TMPDIR:-/tmp}/mixmatch-bench.XXXXXX")
+server_pid=""
+cleanup() {
+  if [ -n "$server_pid" ] && kill -0 "$server_pid" 2>/dev/null; then
+    kill -TERM "$server_pid" 2>/dev/null || true
+    wait "$server_pid" 2>/dev/null || true
+  fi
+  rm -rf "$work"
+}
+trap cleanup EXIT
+
+# shellcheck disable=SC2086
+"$server_bin" --host 127.0.0.1 --port 0 --metrics-host 127.0.0.1 --metrics-port 0 \
+  --models "$models" ${MIXMATCH_SERVER_ARGS:-} >"$work/server.log" 2>&1 &
+server_pid=$!
+port="" metrics=""
+for _ in $(seq 1 300); do
+  if ! kill -0 "$server_pid" 2>/dev/null; then
+    echo "mixmatch-server exited early:" >&2
+    cat "$work/server.log" >&2
+    exit 1
+  fi
+  port=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$work/server.log" | head -1)
+  metrics=$(sed -n 's|.*metrics on \(http://[^ ]*\).*|\1|p' "$work/server.log" | head -1)
+  if [ -n "$port" ] && [ -n "$metrics" ] &&
+    "$client_bin" --server "127.0.0.1:$port" --retries 1 --timeout 1 health >/dev/null 2>&1; then
+    break
+  fi
+  port=""
+  sleep 0.1
+done
+if [ -z "$port" ]; then
+  echo "mixmatch-server did not become ready:" >&2
+  cat "$work/server.log" >&2
+  exit 1
+fi
+
+# A number from compact JSON: json_num JSON KEY (top-level keys are unique in the bench output).
+json_num() { sed -n "s/.*[{,]\"$2\":\([-0-9.eE+]*\).*/\1/p" <<<"$1"; }
+# A latency sub-object: json_obj JSON KEY.
+json_obj() { sed -n "s/.*[{,]\"$2\":{\([^}]*\)}.*/{\1}/p" <<<"$1"; }
+
+# Histogram delta between two /metrics scrapes: "count mean p50 p99" of family $3.
+hist_delta() {
+  awk -v fam="$3" '
+    function le_of(line,   s) { s = line; sub(/.*le="/, "", s); sub(/".*/, "", s); return s }
+    FNR == 1 { file++ }
+    $1 ~ "^" fam "_bucket" { v = $NF; le = le_of($1); if (file == 1) b0[le] = v; else { b1[le] = v; order[++n] = le } }
+    $1 ~ "^" fam "_sum" { if (file == 1) s0 = $NF; else s1 = $NF }
+    $1 ~ "^" fam "_count" { if (file == 1) c0 = $NF; else c1 = $NF }
+    END {
+      c = c1 - c0
+      if (c <= 0) { print "0 0 0 0"; exit }
+      mean = (s1 - s0) / c
+      split("0.5 0.99", qs, " ")
+      out = ""
+      for (qi = 1; qi <= 2; qi++) {
+        target = qs[qi] * c; prev_le = 0; prev_cum = 0; val = ""
+        for (i = 1; i <= n; i++) {
+          le = order[i]; cum = b1[le] - b0[le]
+          if (cum >= target) {
+            if (le == "+Inf") { val = prev_le } else if (cum == prev_cum) { val = le + 0 }
+            else { val = prev_le + (le - prev_le) * (target - prev_cum) / (cum - prev_cum) }
+            break
+          }
+          if (le != "+Inf") { prev_le = le + 0 }; prev_cum = cum
+        }
+        out = out " " val
+      }
+      printf "%d %.6g%s\n", c, mean, out
+    }' "$1" "$2"
+}
+
+echo "== mixmatch-server on 127.0.0.1:$port (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
+echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"
+echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
+printf "%7s %7s %7s %7s %8s %9s %9s %7s %9s %9s %9s %9s %6s %s\n" streams p50 p95 p99 max sent \
+  received dropped fps/strm step_mean step_p50 step_p99 batch pass
+best=0
+for n in $counts; do
+  curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
+  set +e
+  # shellcheck disable=SC2086
+  json=$("$client_bin" --server "127.0.0.1:$port" --json bench --streams "$n" --fps "$fps" \
+    --duration "$duration" --warmup "$warmup" ${MIXMATCH_BENCH_ARGS:-} 2>"$work/bench.err")
+  rc=$?
+  set -e
+  curl -sf "$metrics" >"$work/m1" || { echo "cannot read $metrics" >&2; exit 1; }
+  if [ -z "$json" ]; then
+    echo "bench with $n streams failed (exit $rc):" >&2
+    cat "$work/bench.err" >&2
+    continue
+  fi
+  [ -n "${MIXMATCH_BENCH_OUT:-}" ] && echo "$json" >>"$MIXMATCH_BENCH_OUT"
+  lat=$(json_obj "$json" latency_ms)
+  p50=$(json_num "$lat" p50) p95=$(json_num "$lat" p95) p99=$(json_num "$lat" p99)
+  max=$(json_num "$lat" max)
+  sent=$(json_num "$json" frames_sent) recv=$(json_num "$json" frames_received)
+  dropped=$(($(json_num "$json" frames_dropped) + $(json_num "$json" frames_unanswered)))
+  failed=$(json_num "$json" streams_failed)
+  rate=$(json_num "$json" achieved_fps_per_stream)
+  read -r _ step_mean step_p50 step_p99 < <(hist_delta "$work/m0" "$work/m1" mixmatch_step_duration_seconds)
+  read -r _ batch_mean _ _ < <(hist_delta "$work/m0" "$work/m1" mixmatch_step_batch_size)
+  pass=$(awk -v p="$p99" -v b="$budget_ms" -v d="$dropped" -v f="$failed" \
+    'BEGIN { print (p < b && d == 0 && f == 0) ? "yes" : "no" }')
+  [ "$pass" = yes ] && [ "$n" -gt "$best" ] && best=$n
+  printf "%7d %7.2f %7.2f %7.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %s\n" "$n" \
+    "$p50" "$p95" "$p99" "$max" "$sent" "$recv" "$dropped" "$rate" \
+    "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
+    "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$pass"
+  if [ "$failed" -gt 0 ]; then
+    echo "        ($failed streams failed: $(sed -n 's/.*"first_error":"\([^"]*\)".*/\1/p' <<<"$json"))"
+  fi
+done
+echo "== largest passing stream count: $best (p99 < ${budget_ms} ms, no dropped frames)"
