@@ -9,6 +9,7 @@
 #include "model/data/synthetic.h"
 #include "model/eval/diversity.h"
 #include "model/eval/fid.h"
+#include "model/eval/paper_tables.h"
 #include "model/eval/physical.h"
 #include "model/eval/pose_metrics.h"
 #include "model/eval/recognizer.h"
@@ -23,10 +24,16 @@ constexpr char kUsage[] =
     "usage: mixmatch-train evaluate --checkpoint FILE (--sbu DIR --fold K | --synthetic)\n"
     "                               [--split validation|test] [--recognizer FILE] [--json]\n";
 
-// The paper's AFD (Table 1, "ours") for SBU classes 3..8.
+// The paper's AFD (Table 1, "OURS") for SBU classes 3..8.
 const std::map<int, double>& PaperAfd() {
-  static const auto* m =
-      new std::map<int, double>{{3, 0.50}, {4, 0.43}, {5, 0.40}, {6, 0.42}, {7, 0.40}, {8, 0.32}};
+  static const auto* m = [] {
+    auto* afd = new std::map<int, double>;
+    const eval::paper::Row* ours = eval::paper::FindRow(eval::paper::Table1Afd(), "OURS");
+    for (size_t k = 0; k < eval::paper::kSbuClassIds.size(); ++k) {
+      (*afd)[eval::paper::kSbuClassIds[k]] = ours->values[k];
+    }
+    return afd;
+  }();
   return *m;
 }
 

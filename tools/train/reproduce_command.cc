@@ -1,0 +1,971 @@
+#include "tools/train/reproduce_command.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "model/data/sbu_reader.h"
+#include "model/eval/paper_tables.h"
+#include "model/eval/svg_chart.h"
+#include "model/gan/nearest_neighbour.h"
+#include "model/util/file.h"
+#include "model/util/json.h"
+#include "tools/train/args.h"
+#include "tools/train/evaluate_command.h"
+#include "tools/train/train_command.h"
+
+namespace mixmatch::tools {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr char kUsage[] =
+    "usage: mixmatch-train reproduce --sbu DIR --out DIR [--folds 1,2,...] [--variants a,b,...]\n"
+    "         [--epochs N] [--validate-every E] [--patience P] [--sizes reference|tiny]\n"
+    "         [--config FILE] [--window W] [--lookahead L] [--threads T] [--commit TEXT]\n"
+    "         [--no-report]\n"
+    "variants: full online no_d no_bone no_cont no_fc no_multihot men2022 nn untrained\n"
+    "defaults: folds 1-7, every variant, 300 epochs, validation every 10, patience 0 (all\n"
+    "          epochs), reference sizes, window 8, lookahead 0, threads 1\n";
+
+constexpr int kNumClasses = 6;
+
+struct VariantInfo {
+  const char* name;
+  const char* label;      // in the report
+  const char* paper_row;  // Table 4 row, or nullptr
+  bool trains;
+};
+
+const std::vector<VariantInfo>& Infos() {
+  static const auto* v = new std::vector<VariantInfo>{
+      {"full", "OURS (offline)", "OURS", true},
+      {"online", "online (server)", nullptr, true},
+      {"no_d", "OURS w/o D", "OURS w/o D", true},
+      {"no_bone", "OURS w/o L_b", "OURS w/o L_b", true},
+      {"no_cont", "OURS w/o L_c", "OURS w/o L_c", true},
+      {"no_fc", "OURS w/o FC", "OURS w/o FC", true},
+      {"no_multihot", "OURS w/o Multi-Hot Embed", "OURS w/o Multi-Hot Embed", true},
+      {"men2022", "[MSHL22] baseline", nullptr, true},
+      {"nn", "NN baseline", nullptr, false},
+      {"untrained", "untrained (sanity)", nullptr, false},
+  };
+  return *v;
+}
+
+const VariantInfo* FindInfo(const std::string& name) {
+  for (const VariantInfo& i : Infos()) {
+    if (name == i.name) return &i;
+  }
+  return nullptr;
+}
+
+int Fail(std::ostream& err, const absl::Status& s) {
+  err << "error: " << s.message() << "\n";
+  return 1;
+}
+
+std::string Duration(double s) {
+  const int64_t t = static_cast<int64_t>(s + 0.5);
+  if (t >= 3600) return absl::StrFormat("%dh%02dm", t / 3600, (t / 60) % 60);
+  return absl::StrFormat("%dm%02ds", t / 60, t % 60);
+}
+
+Json Num(double v) { return std::isfinite(v) ? Json(v) : Json(); }
+double NumOr(const Json* j, double def) {
+  return j != nullptr && j->is_number() ? j->as_number() : def;
+}
+
+Json Vec(const std::vector<double>& v) {
+  Json a = Json::Array();
+  for (double x : v) a.push_back(Num(x));
+  return a;
+}
+
+std::vector<double> VecFrom(const Json* j) {
+  std::vector<double> v;
+  if (j == nullptr || !j->is_array()) return v;
+  for (const Json& x : j->items()) {
+    v.push_back(x.is_number() ? x.as_number() : std::numeric_limits<double>::quiet_NaN());
+  }
+  return v;
+}
+
+// ------------------------------------------------------------------------------------------
+// Progress: one status line (runs, epochs, ETA) redrawn as the train command reports epochs.
+
+class Progress {
+ public:
+  // tty: redraw one status line; otherwise (a log file) print the status at run ends only.
+  Progress(std::ostream* out, int64_t total_epochs, bool tty)
+      : out_(out), total_(total_epochs), tty_(tty) {}
+  void StartRun(const std::string& name, int epochs) {
+    name_ = name;
+    run_epochs_ = epochs;
+    run_done_ = 0;
+  }
+  // The train command finished epoch `e` of the current run (or resumed at it).
+  void Epoch(int e, bool resumed) {
+    const int64_t delta = std::max(0, e - run_done_);
+    run_done_ = std::max(run_done_, e);
+    if (resumed) {
+      skipped_ += delta;
+    } else {
+      done_ += delta;
+    }
+    Draw();
+  }
+  // The run ended early (converged) or was already done: its remaining epochs are not due.
+  void EndRun() {
+    skipped_ += std::max(0, run_epochs_ - run_done_);
+    run_done_ = run_epochs_;
+    Draw();
+  }
+  void Line(const std::string& s) {
+    if (!tty_) {
+      *out_ << s << "  [" << Status() << "]\n" << std::flush;
+      return;
+    }
+    *out_ << "\r\033[K" << s << "\n" << std::flush;
+  }
+
+ private:
+  std::string Status() const {
+    const int64_t due = std::max<int64_t>(1, total_ - skipped_);
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    return absl::StrFormat("%.0f%% of the epochs, elapsed %s, ETA %s",
+                           100.0 * std::min<int64_t>(done_, due) / due, Duration(secs),
+                           done_ > 0 ? Duration(secs / done_ * (due - done_)) : "?");
+  }
+  void Draw() {
+    if (!tty_) return;
+    const int64_t due = std::max<int64_t>(1, total_ - skipped_);
+    const double frac = std::min(1.0, static_cast<double>(done_) / due);
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    const std::string eta = done_ > 0 ? Duration(secs / done_ * (due - done_)) : "?";
+    const int width = 30, fill = static_cast<int>(frac * width);
+    *out_ << "\r\033[K[" << std::string(fill, '#') << std::string(width - fill, '.') << "] "
+          << absl::StrFormat("%3.0f%%  %s epoch %d/%d  elapsed %s  ETA %s", 100 * frac, name_,
+                             run_done_, run_epochs_, Duration(secs), eta)
+          << std::flush;
+  }
+  std::ostream* out_;
+  const int64_t total_;
+  const bool tty_;
+  int64_t done_ = 0, skipped_ = 0;
+  std::string name_;
+  int run_epochs_ = 0, run_done_ = 0;
+  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+};
+
+// The train command's output: to the run's train.out, and "epoch N/M" lines to the progress.
+class TeeBuf : public std::streambuf {
+ public:
+  TeeBuf(std::ostream* file, Progress* progress, bool resumed)
+      : file_(file), progress_(progress), resumed_(resumed) {}
+
+ protected:
+  int overflow(int c) override {
+    if (c == EOF) return 0;
+    file_->put(static_cast<char>(c));
+    if (c == '\n') {
+      int e = 0;
+      if (line_.rfind("epoch ", 0) == 0 &&
+          absl::SimpleAtoi(line_.substr(6, line_.find('/') - 6), &e)) {
+        progress_->Epoch(e, false);
+      } else if (line_.rfind("resumed at epoch ", 0) == 0 &&
+                 absl::SimpleAtoi(line_.substr(17), &e) && resumed_) {
+        progress_->Epoch(e, true);
+      }
+      line_.clear();
+    } else {
+      line_ += static_cast<char>(c);
+    }
+    return c;
+  }
+
+ private:
+  std::ostream* file_;
+  Progress* progress_;
+  const bool resumed_;
+  std::string line_;
+};
+
+// ------------------------------------------------------------------------------------------
+// One run's evaluation (result.json).
+
+struct RunResult {
+  std::string variant;
+  int fold = 0;
+  int epochs = 0;  // trained
+  bool converged = false;
+  double wall_seconds = 0;  // of the training (all sessions)
+  std::string honest_checkpoint;
+  int honest_epoch = 0;
+  std::vector<double> honest_afd;  // per class (NaN without test sequences)
+  std::vector<int> count;          // test sequences per class
+  double honest_mean = 0;
+  std::vector<double> paper_afd;  // per class: min over checkpoints (test-fold selection)
+  std::vector<double> paper_epoch;
+  std::vector<std::pair<int, double>> curve;  // (epoch, mean validation AFD)
+
+  Json ToJson() const {
+    Json j = Json::Object();
+    j.set("variant", variant);
+    j.set("fold", fold);
+    j.set("epochs", epochs);
+    j.set("converged", converged);
+    j.set("wall_seconds", wall_seconds);
+    Json h = Json::Object();
+    h.set("protocol", "honest: best validation checkpoint (held-out training subjects)");
+    h.set("checkpoint", honest_checkpoint);
+    h.set("epoch", honest_epoch);
+    h.set("afd", Vec(honest_afd));
+    std::vector<double> c(count.begin(), count.end());
+    h.set("count", Vec(c));
+    h.set("mean", honest_mean);
+    j.set("honest", std::move(h));
+    if (!paper_afd.empty()) {
+      Json p = Json::Object();
+      p.set("protocol",
+            "paper: per class the lowest test AFD over the checkpoints (selected on "
+            "the test fold)");
+      p.set("afd", Vec(paper_afd));
+      p.set("epoch", Vec(paper_epoch));
+      j.set("paper", std::move(p));
+    }
+    Json cv = Json::Array();
+    for (const auto& [e, a] : curve) {
+      Json pt = Json::Array();
+      pt.push_back(e);
+      pt.push_back(Num(a));
+      cv.push_back(std::move(pt));
+    }
+    j.set("validation_curve", std::move(cv));
+    return j;
+  }
+
+  static absl::StatusOr<RunResult> FromJson(const Json& j) {
+    RunResult r;
+    const Json* v = j.find("variant");
+    const Json* h = j.find("honest");
+    if (v == nullptr || !v->is_string() || h == nullptr || !h->is_object()) {
+      return absl::InvalidArgumentError("result.json: missing variant or honest");
+    }
+    r.variant = v->as_string();
+    r.fold = static_cast<int>(NumOr(j.find("fold"), 0));
+    r.epochs = static_cast<int>(NumOr(j.find("epochs"), 0));
+    const Json* conv = j.find("converged");
+    r.converged = conv != nullptr && conv->is_bool() && conv->as_bool();
+    r.wall_seconds = NumOr(j.find("wall_seconds"), 0);
+    const Json* ck = h->find("checkpoint");
+    if (ck != nullptr && ck->is_string()) r.honest_checkpoint = ck->as_string();
+    r.honest_epoch = static_cast<int>(NumOr(h->find("epoch"), 0));
+    r.honest_afd = VecFrom(h->find("afd"));
+    for (double c : VecFrom(h->find("count"))) r.count.push_back(std::isfinite(c) ? int(c) : 0);
+    r.honest_mean = NumOr(h->find("mean"), std::numeric_limits<double>::quiet_NaN());
+    if (const Json* p = j.find("paper"); p != nullptr) {
+      r.paper_afd = VecFrom(p->find("afd"));
+      r.paper_epoch = VecFrom(p->find("epoch"));
+    }
+    if (r.honest_afd.size() != kNumClasses || r.count.size() != kNumClasses) {
+      return absl::InvalidArgumentError("result.json: honest.afd/count need 6 values");
+    }
+    if (const Json* cv = j.find("validation_curve"); cv != nullptr && cv->is_array()) {
+      for (const Json& pt : cv->items()) {
+        const std::vector<double> xy = VecFrom(&pt);
+        if (xy.size() == 2) r.curve.emplace_back(static_cast<int>(xy[0]), xy[1]);
+      }
+    }
+    return r;
+  }
+};
+
+void SetHonest(const gan::Evaluation& e, RunResult* r) {
+  r->honest_afd = e.afd;
+  r->count = e.count;
+  r->honest_mean = e.mean_afd;
+}
+
+// log.jsonl: validation curve (the last record per epoch wins: a resumed run repeats epochs)
+// and the final record's fields.
+void ReadLog(const std::string& path, RunResult* r) {
+  auto text = ReadFileToString(path);
+  if (!text.ok()) return;
+  std::map<int, double> curve, seconds;
+  for (absl::string_view line : absl::StrSplit(*text, '\n', absl::SkipEmpty())) {
+    auto j = Json::Parse(line);
+    if (!j.ok()) continue;
+    const int epoch = static_cast<int>(NumOr(j->find("epoch"), 0));
+    r->epochs = std::max(r->epochs, epoch);
+    if (const Json* v = j->find("validation_afd"); v != nullptr) {
+      curve[epoch] = NumOr(v->find("mean"), std::numeric_limits<double>::quiet_NaN());
+    }
+    if (j->find("d_loss") != nullptr) seconds[epoch] = NumOr(j->find("seconds"), 0);
+    if (const Json* c = j->find("converged"); c != nullptr && c->is_bool()) {
+      r->converged = c->as_bool();  // the final record of a train session
+    }
+    if (const Json* b = j->find("best_epoch"); b != nullptr && b->is_number()) {
+      r->honest_epoch = static_cast<int>(b->as_number());
+    }
+  }
+  r->curve.assign(curve.begin(), curve.end());
+  r->wall_seconds = 0;  // training time: the epochs' wall time over every session
+  for (const auto& [e, sec] : seconds) r->wall_seconds += sec;
+}
+
+// The newest ckpt-EEEEEE.safetensors of a run directory (epoch, path), or (0, "").
+std::pair<int, std::string> NewestCheckpoint(const std::string& dir) {
+  std::pair<int, std::string> best{0, ""};
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    int epoch = 0;
+    if (name.rfind("ckpt-", 0) == 0 && name.size() > 17 &&
+        absl::SimpleAtoi(name.substr(5, name.size() - 5 - 12), &epoch) && epoch > best.first) {
+      best = {epoch, e.path().string()};
+    }
+  }
+  return best;
+}
+
+absl::StatusOr<gan::Evaluation> TestAfdOf(const std::string& checkpoint, const EvalData& data) {
+  auto ckpt = nn::ReadCheckpoint(checkpoint);
+  if (!ckpt.ok()) return ckpt.status();
+  gan::TrainConfig config;
+  gan::GeneratorParams<float> g;
+  if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return s;
+  return gan::EvaluateAfd(config, g, data.seqs, data.split.test);
+}
+
+// Evaluates a trained run directory under both protocols and removes the intermediate
+// checkpoints.
+absl::StatusOr<RunResult> EvaluateRun(const std::string& variant, int fold, const std::string& dir,
+                                      const EvalData& data) {
+  RunResult r;
+  r.variant = variant;
+  r.fold = fold;
+  ReadLog(dir + "/log.jsonl", &r);
+  const std::string best = dir + "/best.safetensors", last = dir + "/last.safetensors";
+  r.honest_checkpoint = fs::exists(best) ? "best.safetensors" : "last.safetensors";
+  if (!fs::exists(best)) r.honest_epoch = r.epochs;
+  auto honest = TestAfdOf(dir + "/" + r.honest_checkpoint, data);
+  if (!honest.ok()) return honest.status();
+  SetHonest(*honest, &r);
+  // The paper's protocol: every checkpoint of the run against the test fold.
+  std::vector<std::pair<int, std::string>> ckpts;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    int epoch = 0;
+    if (name.rfind("ckpt-", 0) == 0 && name.size() > 17 &&
+        absl::SimpleAtoi(name.substr(5, name.size() - 5 - 12), &epoch)) {
+      ckpts.emplace_back(epoch, e.path().string());
+    }
+  }
+  ckpts.emplace_back(r.epochs, last);
+  std::sort(ckpts.begin(), ckpts.end());
+  r.paper_afd.assign(kNumClasses, std::numeric_limits<double>::infinity());
+  r.paper_epoch.assign(kNumClasses, 0);
+  for (const auto& [epoch, path] : ckpts) {
+    auto ev = TestAfdOf(path, data);
+    if (!ev.ok()) return ev.status();
+    for (int k = 0; k < kNumClasses; ++k) {
+      if (ev->afd[k] < r.paper_afd[k]) {
+        r.paper_afd[k] = ev->afd[k];
+        r.paper_epoch[k] = epoch;
+      }
+    }
+  }
+  for (double& a : r.paper_afd) {
+    if (!std::isfinite(a)) a = std::numeric_limits<double>::quiet_NaN();
+  }
+  if (auto s = WriteFileAtomic(dir + "/result.json", r.ToJson().Dump(2) + "\n"); !s.ok()) return s;
+  for (const auto& [epoch, path] : ckpts) {
+    if (path != last) fs::remove(path, ec);
+  }
+  return r;
+}
+
+// ------------------------------------------------------------------------------------------
+// Aggregation over folds and the report.
+
+struct Pooled {
+  std::vector<double> afd, paper_afd;  // per class, pooled over the folds' test sequences
+  double mean = std::numeric_limits<double>::quiet_NaN();
+  double paper_mean = std::numeric_limits<double>::quiet_NaN();
+  std::vector<int> folds;
+  int epochs_min = 0, epochs_max = 0;
+  double wall_seconds = 0;
+};
+
+double MeanOfClasses(const std::vector<double>& v) {
+  double sum = 0;
+  int n = 0;
+  for (double x : v) {
+    if (std::isfinite(x)) sum += x, ++n;
+  }
+  return n > 0 ? sum / n : std::numeric_limits<double>::quiet_NaN();
+}
+
+Pooled Pool(const std::vector<RunResult>& runs) {
+  Pooled p;
+  std::vector<double> sum(kNumClasses, 0), psum(kNumClasses, 0), n(kNumClasses, 0);
+  double nall = 0;
+  bool have_paper = true;
+  for (const RunResult& r : runs) {
+    p.folds.push_back(r.fold);
+    p.epochs_min = p.folds.size() == 1 ? r.epochs : std::min(p.epochs_min, r.epochs);
+    p.epochs_max = std::max(p.epochs_max, r.epochs);
+    p.wall_seconds += r.wall_seconds;
+    have_paper = have_paper && r.paper_afd.size() == kNumClasses;
+    for (int k = 0; k < kNumClasses; ++k) {
+      if (r.count[k] == 0) continue;
+      sum[k] += r.honest_afd[k] * r.count[k];
+      n[k] += r.count[k];
+      nall += r.count[k];
+      if (have_paper) psum[k] += r.paper_afd[k] * r.count[k];
+    }
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (int k = 0; k < kNumClasses; ++k) {
+    p.afd.push_back(n[k] > 0 ? sum[k] / n[k] : nan);
+    if (have_paper) p.paper_afd.push_back(n[k] > 0 ? psum[k] / n[k] : nan);
+  }
+  // The mean column is the mean of the class means, as in the paper's tables.
+  if (nall > 0) {
+    p.mean = MeanOfClasses(p.afd);
+    if (have_paper) p.paper_mean = MeanOfClasses(p.paper_afd);
+  }
+  return p;
+}
+
+double MeanOf(const std::array<double, 6>& v) {
+  double s = 0;
+  for (double x : v) s += x;
+  return s / v.size();
+}
+
+std::string Cell(double v) { return std::isfinite(v) ? absl::StrFormat("%.3f", v) : "-"; }
+
+std::string Row(const std::string& name, const std::vector<double>& v, double mean,
+                const std::string& note) {
+  std::string s = "| " + name;
+  for (double x : v) s += " | " + Cell(x);
+  return s + " | " + Cell(mean) + " | " + note + " |\n";
+}
+
+std::string PaperRow(const eval::paper::Row& r, const std::string& name) {
+  return Row(name, std::vector<double>(r.values.begin(), r.values.end()), MeanOf(r.values),
+             "paper (its protocol)");
+}
+
+std::string FoldsNote(const Pooled& p) {
+  std::string folds = absl::StrJoin(p.folds, ",");
+  std::string epochs = p.epochs_min == p.epochs_max ? absl::StrCat(p.epochs_max)
+                                                    : absl::StrCat(p.epochs_min, "-", p.epochs_max);
+  return absl::StrCat("folds ", folds, "; ", epochs, " epochs");
+}
+
+struct ReportInput {
+  std::vector<std::string> class_names;
+  std::map<std::string, std::vector<RunResult>> runs;  // variant -> per fold
+  std::string command, commit;
+  double wall_seconds = 0;
+  int epochs = 0, validate_every = 0, patience = 0;
+  std::string sizes;
+};
+
+std::string Header(const ReportInput& in) {
+  std::string s = "| method |";
+  for (const std::string& c : in.class_names) s += " " + c + " |";
+  s += " mean | budget / protocol |\n|---|";
+  for (size_t i = 0; i <= in.class_names.size(); ++i) s += "---|";
+  return s + "---|\n";
+}
+
+std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
+  using eval::paper::FindRow;
+  std::string s = "# mixmatch: the paper's SBU tables, reproduced\n\n";
+  absl::StrAppend(&s, "Command: `", in.command, "`  \n");
+  if (!in.commit.empty()) absl::StrAppend(&s, "Commit: ", in.commit, "  \n");
+  absl::StrAppendFormat(&s,
+                        "Budget: up to %d epochs per run, validation every %d epochs, patience "
+                        "%d, sizes %s; wall time of the runs: %s.\n\n",
+                        in.epochs, in.validate_every, in.patience, in.sizes,
+                        Duration(in.wall_seconds));
+  s += "AFD as the reference computes it (NOTES.md): squared distance of the 45-dim pose vector "
+       "per frame, raw SBU units after the reference normalisation, averaged over frames and "
+       "then over the test sequences of a class, pooled over the leave-one-subject-out folds "
+       "run. Two protocols, labelled in every row: **honest** = the checkpoint with the best "
+       "mean validation AFD on held-out training subjects (the test fold is never looked at); "
+       "**paper** = per class the lowest test AFD over the run's checkpoints (the reference "
+       "code's selection on the test fold; only for comparison with the paper).\n\n";
+
+  auto row = [&](const std::string& variant, bool paper_protocol) -> std::string {
+    auto it = pooled.find(variant);
+    if (it == pooled.end()) return "";
+    const VariantInfo* info = FindInfo(variant);
+    const Pooled& p = it->second;
+    if (paper_protocol) {
+      if (p.paper_afd.empty()) return "";
+      return Row(std::string(info->label) + " [paper protocol]", p.paper_afd, p.paper_mean,
+                 "selected on the test fold; " + FoldsNote(p));
+    }
+    return Row(std::string(info->label) + (info->trains ? " [honest]" : ""), p.afd, p.mean,
+               FoldsNote(p));
+  };
+
+  s += "## Table 1: AFD per class\n\n" + Header(in);
+  s += PaperRow(*FindRow(eval::paper::Table1Afd(), "OURS"), "paper OURS");
+  s += PaperRow(*FindRow(eval::paper::Table1Afd(), "[MSHL22]"), "paper [MSHL22]");
+  s += PaperRow(*FindRow(eval::paper::Table1Afd(), "NN"), "paper NN");
+  for (const char* v : {"full", "online", "men2022"}) s += row(v, false);
+  for (const char* v : {"full", "online", "men2022"}) s += row(v, true);
+  s += row("nn", false) + row("untrained", false) + "\n";
+
+  s += "## Table 4: ablations (AFD)\n\n" + Header(in);
+  for (const VariantInfo& info : Infos()) {
+    if (info.paper_row == nullptr) continue;
+    s += PaperRow(*FindRow(eval::paper::Table4Ablations(), info.paper_row),
+                  std::string("paper ") + info.paper_row);
+  }
+  for (const VariantInfo& info : Infos()) {
+    if (info.paper_row != nullptr) s += row(info.name, false);
+  }
+  for (const VariantInfo& info : Infos()) {
+    if (info.paper_row != nullptr) s += row(info.name, true);
+  }
+  s += "\n";
+
+  s += "## Targets\n\n";
+  if (auto f = pooled.find("full"); f != pooled.end()) {
+    const auto& paper = FindRow(eval::paper::Table1Afd(), "OURS")->values;
+    std::vector<std::string> missed;
+    for (int k = 0; k < kNumClasses; ++k) {
+      const double ours = f->second.afd[k];
+      if (!(ours <= paper[k])) {
+        missed.push_back(absl::StrFormat("%s %.3f vs %.2f (+%.0f%%)", in.class_names[k], ours,
+                                         paper[k], 100 * (ours / paper[k] - 1)));
+      }
+    }
+    absl::StrAppend(
+        &s, "- Honest protocol, full model, AFD per class at or below the paper's: ",
+        missed.empty() ? "**met** in every class" : "**missed** in " + absl::StrJoin(missed, "; "),
+        ".\n");
+    if (auto o = pooled.find("online"); o != pooled.end()) {
+      const double ratio = o->second.mean / f->second.mean;
+      absl::StrAppendFormat(&s,
+                            "- Online variant within 15%% of the offline model's mean AFD: "
+                            "%.3f vs %.3f (%+.1f%%): **%s**.\n",
+                            o->second.mean, f->second.mean, 100 * (ratio - 1),
+                            ratio <= 1.15 ? "met" : "missed");
+    }
+    if (auto u = pooled.find("untrained"); u != pooled.end()) {
+      absl::StrAppendFormat(&s, "- Sanity: trained full model %.3f vs untrained %.3f: %s.\n",
+                            f->second.mean, u->second.mean,
+                            f->second.mean < u->second.mean ? "trained is better" : "NOT better");
+    }
+  }
+  s += "- FID (Table 2), the Interaction Mix study, the t-SNE figures and the augmentation study "
+       "(Table 6) are not computed by this command yet.\n\n";
+
+  s += "## Per fold (mean of the class AFDs on the test fold, honest protocol; epochs trained)"
+       "\n\n| variant |";
+  std::set<int> folds;
+  for (const auto& [v, rs] : in.runs) {
+    for (const RunResult& r : rs) folds.insert(r.fold);
+  }
+  for (int f : folds) absl::StrAppend(&s, " fold ", f, " |");
+  s += "\n|---|";
+  for (size_t i = 0; i < folds.size(); ++i) s += "---|";
+  s += "\n";
+  for (const VariantInfo& info : Infos()) {
+    auto it = in.runs.find(info.name);
+    if (it == in.runs.end()) continue;
+    s += std::string("| ") + info.label + " |";
+    for (int f : folds) {
+      std::string cell = " - |";
+      for (const RunResult& r : it->second) {
+        if (r.fold != f) continue;
+        const double mean = MeanOfClasses(r.honest_afd);
+        cell = info.trains ? absl::StrFormat(" %.3f (%d%s) |", mean, r.epochs,
+                                             r.converged ? ", converged" : "")
+                           : absl::StrFormat(" %.3f |", mean);
+      }
+      s += cell;
+    }
+    s += "\n";
+  }
+  s += "\nPictures: `afd_per_class.svg` (Table 1), `ablations.svg` (Table 4), `curves.svg` "
+       "(validation AFD while training).\n";
+  return s;
+}
+
+absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
+  std::map<std::string, Pooled> pooled;
+  Json results = Json::Object();
+  results.set("command", in.command);
+  results.set("commit", in.commit);
+  Json classes = Json::Array();
+  for (const std::string& c : in.class_names) classes.push_back(c);
+  results.set("classes", std::move(classes));
+  Json variants = Json::Object();
+  for (const auto& [variant, rs] : in.runs) {
+    const Pooled p = Pool(rs);
+    pooled[variant] = p;
+    Json v = Json::Object();
+    v.set("honest_afd", Vec(p.afd));
+    v.set("honest_mean", Num(p.mean));
+    if (!p.paper_afd.empty()) {
+      v.set("paper_protocol_afd", Vec(p.paper_afd));
+      v.set("paper_protocol_mean", Num(p.paper_mean));
+    }
+    Json runs = Json::Array();
+    for (const RunResult& r : rs) runs.push_back(r.ToJson());
+    v.set("runs", std::move(runs));
+    variants.set(variant, std::move(v));
+  }
+  results.set("variants", std::move(variants));
+  Json paper = Json::Object();
+  for (const auto& [name, table] :
+       {std::pair{"table1_afd", &eval::paper::Table1Afd()},
+        std::pair{"table4_ablations", &eval::paper::Table4Ablations()}}) {
+    Json t = Json::Object();
+    for (const eval::paper::Row& r : *table) {
+      t.set(r.method, Vec(std::vector<double>(r.values.begin(), r.values.end())));
+    }
+    paper.set(name, std::move(t));
+  }
+  results.set("paper", std::move(paper));
+  if (auto s = WriteFileAtomic(out_dir + "/results.json", results.Dump(2) + "\n"); !s.ok()) {
+    return s;
+  }
+  if (auto s = WriteFileAtomic(out_dir + "/report.md", Report(in, pooled)); !s.ok()) return s;
+
+  // Pictures.
+  auto values = [](const eval::paper::Row& r) {
+    return std::vector<double>(r.values.begin(), r.values.end());
+  };
+  std::vector<eval::BarSeries> bars = {
+      {"paper OURS", values(*eval::paper::FindRow(eval::paper::Table1Afd(), "OURS"))}};
+  for (const char* v : {"full", "online", "men2022", "nn"}) {
+    if (auto it = pooled.find(v); it != pooled.end()) {
+      bars.push_back({std::string(FindInfo(v)->label), it->second.afd});
+    }
+  }
+  if (auto it = pooled.find("full"); it != pooled.end() && !it->second.paper_afd.empty()) {
+    bars.push_back({"OURS, paper protocol", it->second.paper_afd});
+  }
+  if (auto s = WriteFileAtomic(out_dir + "/afd_per_class.svg",
+                               eval::GroupedBarChartSvg("AFD per class (SBU; lower is better)",
+                                                        "AFD (raw units)", in.class_names, bars));
+      !s.ok()) {
+    return s;
+  }
+  std::vector<eval::BarSeries> abl;
+  for (const VariantInfo& info : Infos()) {
+    if (info.paper_row == nullptr) continue;
+    if (auto it = pooled.find(info.name); it != pooled.end()) {
+      abl.push_back({info.label, it->second.afd});
+    }
+  }
+  if (auto s = WriteFileAtomic(out_dir + "/ablations.svg",
+                               eval::GroupedBarChartSvg("Ablations: AFD per class (honest)",
+                                                        "AFD (raw units)", in.class_names, abl));
+      !s.ok()) {
+    return s;
+  }
+  std::vector<eval::LineSeries> lines;
+  for (const VariantInfo& info : Infos()) {
+    auto it = in.runs.find(info.name);
+    if (it == in.runs.end() || it->second.empty() || !info.trains) continue;
+    const RunResult& r = it->second.front();  // the first fold run
+    eval::LineSeries l{absl::StrCat(info.name, " fold ", r.fold), {}, {}};
+    for (const auto& [e, a] : r.curve) {
+      l.x.push_back(e);
+      l.y.push_back(a);
+    }
+    lines.push_back(std::move(l));
+  }
+  return WriteFileAtomic(
+      out_dir + "/curves.svg",
+      eval::LineChartSvg("Mean validation AFD while training", "epoch", "AFD (raw units)", lines));
+}
+
+absl::StatusOr<std::vector<int>> ParseList(const std::string& s) {
+  std::vector<int> v;
+  for (absl::string_view p : absl::StrSplit(s, ',', absl::SkipEmpty())) {
+    int x = 0;
+    if (!absl::SimpleAtoi(p, &x)) return absl::InvalidArgumentError(absl::StrCat("'", p, "'"));
+    v.push_back(x);
+  }
+  return v;
+}
+
+}  // namespace
+
+const std::vector<std::string>& ReproduceVariants() {
+  static const auto* v = [] {
+    auto* names = new std::vector<std::string>;
+    for (const VariantInfo& i : Infos()) names->push_back(i.name);
+    return names;
+  }();
+  return *v;
+}
+
+absl::StatusOr<gan::TrainConfig> VariantConfig(const gan::TrainConfig& base,
+                                               const std::string& variant, int window,
+                                               int lookahead) {
+  const VariantInfo* info = FindInfo(variant);
+  if (info == nullptr || !info->trains) {
+    return absl::InvalidArgumentError("variant: '" + variant + "' does not train");
+  }
+  gan::TrainConfig c = base;
+  if (variant == "online") {
+    // As GeneratorConfig::Online: causal streams of twice the hidden size (E as offline),
+    // local attention, zero initial decoder state.
+    c.generator.causal = true;
+    c.generator.stream_hidden = 2 * base.generator.stream_hidden;
+    c.generator.window = window;
+    c.generator.lookahead = lookahead;
+    c.generator.init_decoder_from_encoder = false;
+  } else if (variant == "no_d") {
+    c.loss.use_discriminator = false;
+  } else if (variant == "no_bone") {
+    c.loss.use_bone = false;
+  } else if (variant == "no_cont") {
+    c.loss.use_continuity = false;
+  } else if (variant == "no_fc") {
+    c.generator.stream_dense = false;
+  } else if (variant == "no_multihot") {
+    c.generator.label = gan::LabelPlacement::kNone;
+  } else if (variant == "men2022") {
+    c.generator.label = gan::LabelPlacement::kNone;
+    c.discriminator.binary_head = true;
+  }
+  if (auto s = c.Validate(); !s.ok()) return s;
+  return c;
+}
+
+int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
+                        std::ostream& err) {
+  auto args =
+      Args::Parse(argv,
+                  {"sbu", "out", "folds", "variants", "epochs", "validate-every", "patience",
+                   "sizes", "config", "window", "lookahead", "threads", "commit"},
+                  {"no-report", "help"});
+  if (!args.ok()) {
+    err << "error: " << args.status().message() << "\n" << kUsage;
+    return 2;
+  }
+  if (args->Has("help")) {
+    out << kUsage;
+    return 0;
+  }
+  if (!args->Has("sbu") || !args->Has("out")) {
+    err << "error: --sbu and --out are required\n" << kUsage;
+    return 2;
+  }
+  auto folds = ParseList(args->Get("folds", "1,2,3,4,5,6,7"));
+  if (!folds.ok() || folds->empty()) {
+    err << "error: --folds: a comma-separated list of subjects 1..7\n";
+    return 2;
+  }
+  for (int f : *folds) {
+    if (f < 1 || f > 7) {
+      err << "error: --folds: " << f << " is not a subject 1..7\n";
+      return 2;
+    }
+  }
+  std::vector<std::string> variants = ReproduceVariants();
+  if (args->Has("variants")) {
+    variants = absl::StrSplit(args->Get("variants"), ',', absl::SkipEmpty());
+    for (const std::string& v : variants) {
+      if (FindInfo(v) == nullptr) {
+        err << "error: --variants: unknown variant '" << v << "'\n" << kUsage;
+        return 2;
+      }
+    }
+  }
+  auto epochs = args->GetInt("epochs", 300);
+  auto every = args->GetInt("validate-every", 10);
+  auto patience = args->GetInt("patience", 0);
+  auto window = args->GetInt("window", 8);
+  auto lookahead = args->GetInt("lookahead", 0);
+  auto threads = args->GetInt("threads", 1);
+  for (const auto& [name, v] :
+       {std::pair{"epochs", &epochs}, std::pair{"validate-every", &every},
+        std::pair{"patience", &patience}, std::pair{"window", &window},
+        std::pair{"lookahead", &lookahead}, std::pair{"threads", &threads}}) {
+    if (!v->ok() || **v < 0) {
+      err << "error: --" << name << " must be a non-negative integer\n";
+      return 2;
+    }
+  }
+  if (*epochs < 1 || *every < 1) {
+    err << "error: --epochs and --validate-every must be at least 1\n";
+    return 2;
+  }
+  const std::string sizes = args->Get("sizes", "reference");
+  if (sizes != "reference" && sizes != "tiny") {
+    err << "error: --sizes: reference or tiny\n";
+    return 2;
+  }
+  auto base = TrainConfigFromArgs(*args, /*synthetic=*/false);
+  if (!base.ok()) return Fail(err, base.status());
+  if (sizes == "tiny") {
+    base->generator.stream_hidden = 4;
+    base->generator.stream_dense_extra = 4;
+    base->discriminator.hidden = 4;
+    base->discriminator.layers = 1;
+  }
+  base->epochs = *epochs;
+  base->validate_every = *every;
+  base->checkpoint_every = *every;  // the paper protocol's candidates
+  base->patience = *patience;
+  base->threads = *threads;
+  std::vector<std::string> class_names;
+  for (int id : base->class_ids) {
+    class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
+  }
+  if (class_names.size() != kNumClasses) {
+    return Fail(err, absl::InvalidArgumentError("reproduce needs the paper's six SBU classes"));
+  }
+  const std::string out_dir = args->Get("out");
+  std::error_code ec;
+  fs::create_directories(out_dir + "/runs", ec);
+  if (ec) return Fail(err, absl::InternalError("cannot create " + out_dir + ": " + ec.message()));
+
+  int trained_runs = 0;
+  for (const std::string& v : variants) trained_runs += FindInfo(v)->trains;
+  Progress progress(&out, static_cast<int64_t>(trained_runs) * folds->size() * *epochs,
+                    &out == &std::cout && isatty(STDOUT_FILENO));
+  ReportInput report;
+  report.class_names = class_names;
+  report.command = "mixmatch-train reproduce " + absl::StrJoin(argv, " ");
+  report.commit = args->Get("commit");
+  report.epochs = *epochs;
+  report.validate_every = *every;
+  report.patience = *patience;
+  report.sizes = sizes;
+
+  for (int fold : *folds) {
+    auto data = LoadEvalData(args->Get("sbu"), false, fold, base->class_ids);
+    if (!data.ok()) return Fail(err, data.status());
+    for (const std::string& variant : variants) {
+      const VariantInfo* info = FindInfo(variant);
+      const std::string dir = absl::StrFormat("%s/runs/%s/fold%d", out_dir, variant, fold);
+      const std::string name = absl::StrFormat("%s fold %d", variant, fold);
+      fs::create_directories(dir, ec);
+      if (ec) return Fail(err, absl::InternalError("cannot create " + dir + ": " + ec.message()));
+      absl::StatusOr<RunResult> result = absl::NotFoundError("");
+      if (auto text = ReadFileToString(dir + "/result.json"); text.ok()) {
+        auto j = Json::Parse(*text);
+        if (!j.ok())
+          return Fail(err, absl::InvalidArgumentError(
+                               dir + "/result.json: " + std::string(j.status().message())));
+        result = RunResult::FromJson(*j);
+        if (!result.ok()) return Fail(err, result.status());
+        if (info->trains) {
+          progress.StartRun(name, *epochs);
+          progress.EndRun();
+        }
+        progress.Line(absl::StrFormat("%-22s done before: mean test AFD %.3f (honest)", name,
+                                      result->honest_mean));
+      } else if (!info->trains) {
+        RunResult r;
+        r.variant = variant;
+        r.fold = fold;
+        absl::StatusOr<gan::Evaluation> ev;
+        if (variant == "nn") {
+          // The label is known to every method: the neighbour is searched within the class.
+          const std::vector<int> nb =
+              gan::NearestLeaders(data->seqs, data->split.train, data->split.test, true);
+          std::vector<Frames> followers;
+          for (size_t i = 0; i < nb.size(); ++i) {
+            followers.push_back(gan::NeighbourFollower(
+                data->seqs[nb[i]], data->seqs[data->split.test[i]].num_frames()));
+          }
+          ev = gan::AfdOfFollowers(*base, data->seqs, data->split.test, followers);
+        } else {  // untrained
+          auto t = gan::Trainer::Create(*base);
+          if (!t.ok()) return Fail(err, t.status());
+          ev = gan::EvaluateAfd(*base, (*t)->generator(), data->seqs, data->split.test);
+        }
+        if (!ev.ok()) return Fail(err, ev.status());
+        SetHonest(*ev, &r);
+        if (auto s = WriteFileAtomic(dir + "/result.json", r.ToJson().Dump(2) + "\n"); !s.ok()) {
+          return Fail(err, s);
+        }
+        result = r;
+        progress.Line(absl::StrFormat("%-22s mean test AFD %.3f", name, r.honest_mean));
+      } else {
+        auto config = VariantConfig(*base, variant, *window, *lookahead);
+        if (!config.ok()) return Fail(err, config.status());
+        if (auto s = WriteFileAtomic(dir + "/config.json", config->ToJson().Dump(2) + "\n");
+            !s.ok()) {
+          return Fail(err, s);
+        }
+        std::vector<std::string> targv = {
+            "--sbu",    args->Get("sbu"),    "--fold", absl::StrCat(fold), "--out", dir,
+            "--config", dir + "/config.json"};
+        const auto [resume_epoch, resume] = NewestCheckpoint(dir);
+        if (!resume.empty()) {
+          targv.push_back("--resume");
+          targv.push_back(resume);
+        } else {
+          fs::remove(dir + "/log.jsonl", ec);  // a run that never reached a checkpoint restarts
+          fs::remove(dir + "/best.safetensors", ec);
+        }
+        std::ofstream file(dir + "/train.out", std::ios::app);
+        progress.StartRun(name, *epochs);
+        TeeBuf tee(&file, &progress, !resume.empty());
+        std::ostream tee_out(&tee);
+        std::ostringstream train_err;
+        const int rc = RunTrainCommand(targv, tee_out, train_err);
+        file << train_err.str();
+        if (rc != 0) {
+          progress.Line("");
+          err << "error: " << name << ": train failed (exit " << rc << "): " << train_err.str()
+              << "(log: " << dir << "/train.out)\n";
+          return 1;
+        }
+        progress.EndRun();
+        result = EvaluateRun(variant, fold, dir, *data);
+        if (!result.ok()) return Fail(err, result.status());
+        progress.Line(absl::StrFormat(
+            "%-22s %d epochs%s, %s: mean test AFD %.3f (honest, epoch %d), %.3f (paper "
+            "protocol)",
+            name, result->epochs, result->converged ? " (converged)" : "",
+            Duration(result->wall_seconds), result->honest_mean, result->honest_epoch,
+            Pool({*result}).paper_mean));
+      }
+      report.wall_seconds += result->wall_seconds;
+      report.runs[variant].push_back(*std::move(result));
+    }
+  }
+  if (args->Has("no-report")) return 0;
+  if (auto s = WriteOutputs(out_dir, report); !s.ok()) return Fail(err, s);
+  out << "wrote " << out_dir << "/report.md, results.json, afd_per_class.svg, ablations.svg, "
+      << "curves.svg\n";
+  return 0;
+}
+
+}  // namespace mixmatch::tools
