@@ -11,7 +11,8 @@
 # stream failed; the last line names the largest passing stream count.
 #
 # Client and server share the machine: the numbers are for that setup, not for a dedicated
-# server. Only curl, awk and sed besides the two binaries.
+# server; the srv_cpu and cli_cpu columns show how many cores each side used. Only bash, curl,
+# awk and sed besides the two binaries (Linux: the server's CPU time is read from /proc).
 #
 # Environment: MIXMATCH_BUILD_DIR (default build/release), MIXMATCH_BENCH_STREAMS (default
 # "32 64 128 256 384 512"), MIXMATCH_BENCH_FPS (90), MIXMATCH_BENCH_DURATION (10, seconds
@@ -114,17 +115,27 @@ hist_delta() {
 echo "== mixmatch-server on 127.0.0.1:$port (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
 echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"
 echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
-printf "%7s %7s %7s %7s %8s %9s %9s %7s %9s %9s %9s %9s %6s %s\n" streams p50 p95 p99 max sent \
-  received dropped fps/strm step_mean step_p50 step_p99 batch pass
+echo "   cpu = cores used during the run (user + sys over wall time) by the server and by the client"
+printf "%7s %7s %7s %7s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %s\n" streams p50 p95 p99 max sent \
+  received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu cli_cpu pass
 best=0
 for n in $counts; do
   curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
+  srv0=$(awk '{ print $14 + $15 }' "/proc/$server_pid/stat")
   set +e
+  TIMEFORMAT='%U %S %R'
   # shellcheck disable=SC2086
-  json=$("$client_bin" --server "127.0.0.1:$port" --json bench --streams "$n" --fps "$fps" \
-    --duration "$duration" --warmup "$warmup" ${MIXMATCH_BENCH_ARGS:-} 2>"$work/bench.err")
+  { time "$client_bin" --server "127.0.0.1:$port" --json bench --streams "$n" --fps "$fps" \
+    --duration "$duration" --warmup "$warmup" ${MIXMATCH_BENCH_ARGS:-} >"$work/bench.json" \
+    2>"$work/bench.err"; } 2>"$work/time"
   rc=$?
   set -e
+  srv1=$(awk '{ print $14 + $15 }' "/proc/$server_pid/stat")
+  json=$(cat "$work/bench.json")
+  read -r cu cs wall <"$work/time"
+  cli_cpu=$(awk -v u="$cu" -v s="$cs" -v w="$wall" 'BEGIN { printf "%.2f", (u + s) / w }')
+  srv_cpu=$(awk -v a="$srv0" -v b="$srv1" -v t="$(getconf CLK_TCK)" -v w="$wall" \
+    'BEGIN { printf "%.2f", (b - a) / t / w }')
   curl -sf "$metrics" >"$work/m1" || { echo "cannot read $metrics" >&2; exit 1; }
   if [ -z "$json" ]; then
     echo "bench with $n streams failed (exit $rc):" >&2
@@ -144,10 +155,10 @@ for n in $counts; do
   pass=$(awk -v p="$p99" -v b="$budget_ms" -v d="$dropped" -v f="$failed" \
     'BEGIN { print (p < b && d == 0 && f == 0) ? "yes" : "no" }')
   [ "$pass" = yes ] && [ "$n" -gt "$best" ] && best=$n
-  printf "%7d %7.2f %7.2f %7.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %s\n" "$n" \
+  printf "%7d %7.2f %7.2f %7.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" "$n" \
     "$p50" "$p95" "$p99" "$max" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
-    "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$pass"
+    "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" "$pass"
   if [ "$failed" -gt 0 ]; then
     echo "        ($failed streams failed: $(sed -n 's/.*"first_error":"\([^"]*\)".*/\1/p' <<<"$json"))"
   fi

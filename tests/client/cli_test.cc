@@ -15,6 +15,9 @@
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
 #include "model/util/json.h"
+#include "prometheus/registry.h"
+#include "server/jobs/augment_service.h"
+#include "server/model_registry.h"
 #include "tests/server/server_test_util.h"
 
 namespace mixmatch::testing {
@@ -614,6 +617,59 @@ TEST_F(CliAugment, FetchWritesSamplesAndResumes) {
   EXPECT_EQ(r.code, 4);
   EXPECT_TRUE(Has(r.err, "unsafe file name"));
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/escape.txt"));
+}
+
+// The augment commands end to end against the real job service (server/jobs), in process:
+// uploaded leaders, a tiny model, submit --watch, status, fetch.
+TEST(CliAugmentRealService, SubmitWatchFetch) {
+  const std::string root = TempDir("aug_real");
+  WriteTinyModel(root + "/models", "tiny", "1", 7, /*online=*/false);
+  server::ModelRegistry registry(root + "/models");
+  ASSERT_TRUE(registry.Reload().ok());
+  server::jobs::JobsOptions options;
+  options.db_path = root + "/jobs.db";
+  options.poll = absl::Milliseconds(20);
+  prometheus::Registry metrics;
+  auto system = server::jobs::JobSystem::Create(options, &registry, &metrics, nullptr, {});
+  ASSERT_TRUE(system.ok()) << system.status();
+  FakeReaction reaction;  // DescribeModel for the label names
+  grpc::ServerBuilder b;
+  int port = 0;
+  b.AddListeningPort("127.0.0.1:0", grpc::InsecureServerCredentials(), &port);
+  b.RegisterService((*system)->service());
+  b.RegisterService(&reaction);
+  std::unique_ptr<grpc::Server> server = b.BuildAndStart();
+  ASSERT_NE(server, nullptr);
+  (*system)->Start();
+  const std::string flag = "--server=127.0.0.1:" + std::to_string(port);
+  const std::string leader = WriteLeader(root, "leader.csv", 12, 15);
+
+  CliRun r =
+      Cli({flag, "augment", "submit", "--model", "tiny", "--label", "kick,hug=0.5", "--count", "3",
+           "--upload", leader, "--format", "json", "--seed", "3", "--watch", "--deadline", "60"});
+  ASSERT_EQ(r.code, 0) << r.err << r.out;
+  EXPECT_TRUE(Has(r.out, "succeeded  3/3 sequences"));
+  EXPECT_TRUE(Has(r.err, "3/3 100%  succeeded"));
+  const std::string id = r.out.substr(0, r.out.find(' '));
+  r = Cli({flag, "--json", "augment", "status", id});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(ParseJson(r.out).find("state")->as_string(), "JOB_STATE_SUCCEEDED");
+  r = Cli({flag, "augment", "fetch", id, "--out", root + "/set"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "wrote 3 samples"));
+  auto manifest = ReadFileToString(root + "/set/manifest.jsonl");
+  ASSERT_TRUE(manifest.ok());
+  std::vector<std::string> lines = absl::StrSplit(*manifest, '\n', absl::SkipEmpty());
+  ASSERT_EQ(lines.size(), 3u);
+  const Json first = ParseJson(lines[0]);
+  EXPECT_EQ(first.find("class_name")->as_string(), "kicking");
+  auto sample = ReadFileToString(root + "/set/" + first.find("file")->as_string());
+  ASSERT_TRUE(sample.ok());
+  EXPECT_TRUE(Has(*sample, "\"follower\""));
+  EXPECT_EQ(Cli({flag, "augment", "status", "job-0000000000000000"}).code, 6);
+  (*system)->Shutdown();
+  server->Shutdown();
+  std::filesystem::remove_all(root);
 }
 
 // ---- Helpers. ----
