@@ -5,6 +5,7 @@ add_executable(client_tests ${MIXMATCH_CLIENT_TEST_SOURCES})
 target_link_libraries(client_tests PRIVATE mixmatch_client mixmatch_server GTest::gtest
   GTest::gtest_main)
 target_compile_definitions(client_tests PRIVATE
-  MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}")
+  MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}"
+  MIXMATCH_SERVER_TESTDATA="${PROJECT_SOURCE_DIR}/tests/server/testdata")
 gtest_discover_tests(client_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
   PROPERTIES ENVIRONMENT "MIXMATCH_SBU_DIR=${MIXMATCH_SBU_DIR}")

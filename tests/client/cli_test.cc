@@ -251,6 +251,31 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
 }
 
+TEST_F(ServerFixture, CliTlsAndToken) {
+  WriteTinyModel(root_, "tiny", "1", 4, true, 0);
+  const std::string tokens = root_ + "/tokens.txt";
+  ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
+  options_.tokens_file = tokens;
+  options_.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
+  options_.tls_key_file = MIXMATCH_SERVER_TESTDATA "/server.key";
+  auto s = server::ReactionServer::Start(options_);
+  ASSERT_TRUE(s.ok()) << s.status();
+  server_ = *std::move(s);
+  ASSERT_TRUE(server_->WaitUntilLoaded(absl::Seconds(10)));
+  const std::string flag = "--server=localhost:" + std::to_string(server_->port());
+  const std::string ca = MIXMATCH_SERVER_TESTDATA "/server.crt";
+  CliRun r = Cli({flag, "--tls-ca", ca, "--token", "user-token", "models"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "tiny/1"));
+  r = Cli({flag, "--tls-ca", ca, "models"});
+  EXPECT_EQ(r.code, 7) << r.err;
+  EXPECT_TRUE(Has(r.err, "UNAUTHENTICATED"));
+  r = Cli({flag, "--tls-ca", ca, "--token", "wrong", "models"});
+  EXPECT_EQ(r.code, 7) << r.err;
+  r = Cli({flag, "--retries", "1", "--timeout", "2", "--token", "user-token", "models"});
+  EXPECT_EQ(r.code, 5) << r.err;  // plaintext against a TLS port
+}
+
 TEST(CliUsage, ExitCodesAndHelp) {
   CliRun r = Cli({"--help"});
   EXPECT_EQ(r.code, 0);
