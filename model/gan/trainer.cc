@@ -211,13 +211,20 @@ absl::Status Register(nn::ParamRegistry* reg, std::vector<nn::NamedTensor<float>
 absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
                                                       const GeneratorParams<float>& g,
                                                       const std::vector<MotionSequence>& seqs,
-                                                      const std::vector<int>& indices) {
+                                                      const std::vector<int>& indices,
+                                                      const Mat* label) {
+  if (label != nullptr && (label->rows() != 1 || label->cols() != c.generator.num_classes)) {
+    return absl::InvalidArgumentError(absl::StrCat("label: expected (1, ", c.generator.num_classes,
+                                                   "), got (", label->rows(), ", ", label->cols(),
+                                                   ")"));
+  }
   std::vector<Frames> out(indices.size());
   std::map<int, size_t> where;
   for (size_t i = 0; i < indices.size(); ++i) where[indices[i]] = i;
   for (const auto& idx : EvalBatches(seqs, indices, c.batch_size)) {
     auto p = Prepare(c, seqs, idx);
     if (!p.ok()) return p.status();
+    if (label != nullptr) p->labels = label->replicate(p->batch.batch_size, 1);
     Mat y;
     GeneratorCache<float> cache;
     if (auto s = GeneratorForward(c.generator, g, p->batch.leader, p->labels, p->batch.lengths, &y,

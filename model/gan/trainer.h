@@ -100,12 +100,15 @@ struct Evaluation {
   double mean_afd = 0;     // mean over the sequences
 };
 
-// Generates followers for sequences with one-hot labels of their classes (batched by length).
+// Generates followers for sequences with one-hot labels of their classes (batched by length),
+// or, when `label` is given, with that (1, N) label for every sequence (Interaction Mix:
+// multi-hot, negative or scaled labels).
 // REQUIRES: the sequences' classes are in config.class_ids.
 absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& config,
                                                       const GeneratorParams<float>& g,
                                                       const std::vector<MotionSequence>& seqs,
-                                                      const std::vector<int>& indices);
+                                                      const std::vector<int>& indices,
+                                                      const Mat* label = nullptr);
 
 // AFD of followers[i] (frames of seqs[indices[i]]) against the true followers.
 // REQUIRES: followers.size() == indices.size(), each with the sequence's frames.

@@ -9,6 +9,7 @@
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tests/data/test_paths.h"
+#include "tools/train/evaluate_command.h"
 
 namespace mixmatch {
 namespace {
@@ -34,8 +35,8 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   const std::string out = TempDir("reproduce");
   std::ostringstream o, e;
   ASSERT_EQ(RunReproduceCommand(SmallRun(out), o, e), 0) << e.str() << o.str();
-  for (const char* f :
-       {"report.md", "results.json", "afd_per_class.svg", "ablations.svg", "curves.svg"}) {
+  for (const char* f : {"report.md", "results.json", "afd_per_class.svg", "ablations.svg",
+                        "curves.svg", "mix_scale.svg", "recognizer.safetensors"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
   }
   auto text = ReadFileToString(out + "/results.json");
@@ -64,12 +65,44 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   // The report: both tables with the paper's rows beside ours, both protocols labelled.
   auto report = ReadFileToString(out + "/report.md");
   ASSERT_TRUE(report.ok());
-  for (const char* s :
-       {"## Table 1", "## Table 4", "paper OURS", "paper [MSHL22]", "paper NN",
-        "OURS (offline) [honest]", "[paper protocol]", "NN baseline", "[MSHL22] baseline [honest]",
-        "online (server) [honest]", "OURS w/o L_b [honest]", "Commit: test", "## Targets"}) {
+  for (const char* s : {"## Table 1",
+                        "## Table 4",
+                        "paper OURS",
+                        "paper [MSHL22]",
+                        "paper NN",
+                        "OURS (offline) [honest]",
+                        "[paper protocol]",
+                        "NN baseline",
+                        "[MSHL22] baseline [honest]",
+                        "online (server) [honest]",
+                        "OURS w/o L_b [honest]",
+                        "Commit: test",
+                        "## Targets",
+                        "## Table 2",
+                        "OURS (offline) FID [honest]",
+                        "[MSHL22] baseline FID [honest]",
+                        "## Interaction Mix",
+                        "| shaking_hands + hugging |",
+                        "| kicking - pushing |",
+                        "| 1.50 |"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
+  // The studies' numbers: FID of both models, 15 pairs x (mix, avoid), 5 scales; probabilities
+  // sum to one.
+  const Json& fid = Get(*results, "fid");
+  for (const char* v : {"full", "men2022"}) {
+    const Json& f = Get(Get(fid, v), "fid");
+    ASSERT_EQ(f.items().size(), 6u) << v;
+    for (const Json& x : f.items()) EXPECT_TRUE(x.is_number() && x.as_number() >= 0) << v;
+  }
+  const Json& mix = Get(*results, "interaction_mix");
+  ASSERT_EQ(Get(mix, "mixes").items().size(), 30u);
+  double sum = 0;
+  for (const Json& p : Get(Get(mix, "mixes").items()[0], "probabilities").items()) {
+    sum += p.as_number();
+  }
+  EXPECT_NEAR(sum, 1.0, 1e-5);
+  EXPECT_EQ(Get(mix, "scales").items().size(), 5u);
   auto svg = ReadFileToString(out + "/afd_per_class.svg");
   ASSERT_TRUE(svg.ok());
   EXPECT_EQ(svg->rfind("<svg", 0), 0u);
@@ -90,6 +123,42 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   ASSERT_TRUE(jb.ok() && ja.ok());
   EXPECT_EQ(Get(Get(*jb, "honest"), "afd").Dump(), Get(Get(*ja, "honest"), "afd").Dump());
   std::filesystem::remove_all(out);
+}
+
+// GenerateFollowers with an explicit label: the one-hot of a sequence's class reproduces the
+// default; a mix differs; a label of the wrong shape is an error.
+TEST(ReproduceCommand, GenerateFollowersWithAnExplicitLabel) {
+  MIXMATCH_REQUIRE_SBU();
+  auto data = tools::LoadEvalData(SbuDir(), false, 1, {3, 4, 5, 6, 7, 8});
+  ASSERT_TRUE(data.ok()) << data.status();
+  gan::TrainConfig c;
+  c.generator.stream_hidden = 4;
+  c.generator.stream_dense_extra = 4;
+  c.discriminator.hidden = 4;
+  c.discriminator.layers = 1;
+  auto t = gan::Trainer::Create(c);
+  ASSERT_TRUE(t.ok());
+  std::vector<int> idx;  // two test sequences of one class
+  int cls = -1;
+  for (int i : data->split.test) {
+    if (cls < 0) cls = data->seqs[i].class_id;
+    if (data->seqs[i].class_id == cls && idx.size() < 2) idx.push_back(i);
+  }
+  ASSERT_EQ(idx.size(), 2u);
+  auto def = gan::GenerateFollowers(c, (*t)->generator(), data->seqs, idx);
+  nn::Mat onehot = nn::Mat::Zero(1, 6);
+  onehot(0, c.LabelIndex(cls)) = 1;
+  auto same = gan::GenerateFollowers(c, (*t)->generator(), data->seqs, idx, &onehot);
+  nn::Mat mixed = onehot;
+  mixed(0, (c.LabelIndex(cls) + 1) % 6) = 1;
+  auto mix = gan::GenerateFollowers(c, (*t)->generator(), data->seqs, idx, &mixed);
+  ASSERT_TRUE(def.ok() && same.ok() && mix.ok());
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ((*def)[i], (*same)[i]);
+    EXPECT_GT(((*def)[i] - (*mix)[i]).cwiseAbs().maxCoeff(), 1e-6);
+  }
+  nn::Mat wrong = nn::Mat::Zero(1, 5);
+  EXPECT_FALSE(gan::GenerateFollowers(c, (*t)->generator(), data->seqs, idx, &wrong).ok());
 }
 
 TEST(ReproduceCommand, UsageErrors) {

@@ -10,6 +10,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -26,6 +27,7 @@
 #include "model/util/json.h"
 #include "tools/train/args.h"
 #include "tools/train/evaluate_command.h"
+#include "tools/train/reproduce_studies.h"
 #include "tools/train/train_command.h"
 
 namespace mixmatch::tools {
@@ -37,7 +39,7 @@ constexpr char kUsage[] =
     "usage: mixmatch-train reproduce --sbu DIR --out DIR [--folds 1,2,...] [--variants a,b,...]\n"
     "         [--epochs N] [--validate-every E] [--patience P] [--sizes reference|tiny]\n"
     "         [--config FILE] [--window W] [--lookahead L] [--threads T] [--commit TEXT]\n"
-    "         [--no-report]\n"
+    "         [--no-report] [--no-studies]\n"
     "variants: full online no_d no_bone no_cont no_fc no_multihot men2022 nn untrained\n"
     "defaults: folds 1-7, every variant, 300 epochs, validation every 10, patience 0 (all\n"
     "          epochs), reference sizes, window 8, lookahead 0, threads 1\n";
@@ -490,6 +492,10 @@ struct ReportInput {
   double wall_seconds = 0;
   int epochs = 0, validate_every = 0, patience = 0;
   std::string sizes;
+  // The studies (absent when not run).
+  std::map<std::string, FidResult> fid;  // variant -> FID
+  std::optional<MixStudy> mix;
+  std::string recognizer_note;
 };
 
 std::string Header(const ReportInput& in) {
@@ -583,8 +589,61 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                             f->second.mean < u->second.mean ? "trained is better" : "NOT better");
     }
   }
-  s += "- FID (Table 2), the Interaction Mix study, the t-SNE figures and the augmentation study "
-       "(Table 6) are not computed by this command yet.\n\n";
+  if (auto f = in.fid.find("full"), m = in.fid.find("men2022");
+      f != in.fid.end() && m != in.fid.end()) {
+    std::vector<std::string> missed;
+    for (int k = 0; k < kNumClasses; ++k) {
+      if (!(f->second.fid[k] < m->second.fid[k])) {
+        missed.push_back(absl::StrFormat("%s %.2f vs %.2f", in.class_names[k], f->second.fid[k],
+                                         m->second.fid[k]));
+      }
+    }
+    absl::StrAppend(&s, "- FID of the full model below the Men et al. baseline in every class: ",
+                    missed.empty() ? "**met**" : "**missed** in " + absl::StrJoin(missed, "; "),
+                    ".\n");
+  }
+  s += "- Not computed by this command yet: the t-SNE figures (6, 7) and the augmentation "
+       "study (Table 6).\n\n";
+
+  if (!in.fid.empty()) {
+    s += "## Table 2: FID per class, and recognition accuracy of generated motion\n\n" +
+         in.recognizer_note + "\n\n" + Header(in);
+    for (const eval::paper::Row& r : eval::paper::Table2Fid()) {
+      s += PaperRow(r, "paper FID " + r.method);
+    }
+    for (const auto& [variant, f] : in.fid) {
+      s += Row(std::string(FindInfo(variant)->label) + " FID [honest]", f.fid, MeanOfClasses(f.fid),
+               absl::StrFormat("all classes pooled %.2f; %d generated", f.fid_all, f.generated));
+    }
+    for (const auto& [variant, f] : in.fid) {
+      s += Row(std::string(FindInfo(variant)->label) + " accuracy [honest]", f.accuracy,
+               MeanOfClasses(f.accuracy), absl::StrFormat("overall %.3f", f.accuracy_all));
+    }
+    s += "\nThe paper's FID comes from an unpublished extractor: compare the ordering, not the "
+         "values.\n\n";
+  }
+  if (in.mix) {
+    s += "## Interaction Mix (full model, honest checkpoints, test leaders of both classes)\n\n"
+         "Mean class probabilities of the recognizer for label e_a + e_b (mix) and e_a - e_b "
+         "(avoid b).\n\n| label |";
+    for (const std::string& c : in.class_names) s += " P(" + c + ") |";
+    s += " leaders |\n|---|";
+    for (size_t i = 0; i <= in.class_names.size(); ++i) s += "---|";
+    s += "\n";
+    for (const MixRow& r : in.mix->mixes) {
+      absl::StrAppend(&s, "| ", in.class_names[r.a], r.sign > 0 ? " + " : " - ",
+                      in.class_names[r.b], " |");
+      for (double p : r.probs) s += " " + Cell(p) + " |";
+      absl::StrAppend(&s, " ", r.sequences, " |\n");
+    }
+    s += "\nLabel scale (each leader with its own class, label = scale x one-hot): diversity of "
+         "the generated features and recognition accuracy.\n\n| scale | diversity | accuracy "
+         "|\n|---|---|---|\n";
+    for (const ScaleRow& r : in.mix->scales) {
+      absl::StrAppendFormat(&s, "| %.2f | %.3f | %.3f |\n", r.scale, r.diversity, r.accuracy);
+    }
+    absl::StrAppendFormat(&s, "| real followers | %.3f | - |\n\n", in.mix->real_diversity);
+  }
 
   s += "## Per fold (mean of the class AFDs on the test fold, honest protocol; epochs trained)"
        "\n\n| variant |";
@@ -614,7 +673,9 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     s += "\n";
   }
   s += "\nPictures: `afd_per_class.svg` (Table 1), `ablations.svg` (Table 4), `curves.svg` "
-       "(validation AFD while training).\n";
+       "(validation AFD while training)";
+  if (in.mix) s += ", `mix_scale.svg` (diversity and accuracy against the label scale)";
+  s += ".\n";
   return s;
 }
 
@@ -654,6 +715,12 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     paper.set(name, std::move(t));
   }
   results.set("paper", std::move(paper));
+  if (!in.fid.empty()) {
+    Json fid = Json::Object();
+    for (const auto& [variant, f] : in.fid) fid.set(variant, FidJson(f));
+    results.set("fid", std::move(fid));
+  }
+  if (in.mix) results.set("interaction_mix", MixJson(*in.mix, in.class_names));
   if (auto s = WriteFileAtomic(out_dir + "/results.json", results.Dump(2) + "\n"); !s.ok()) {
     return s;
   }
@@ -704,9 +771,61 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     }
     lines.push_back(std::move(l));
   }
-  return WriteFileAtomic(
-      out_dir + "/curves.svg",
-      eval::LineChartSvg("Mean validation AFD while training", "epoch", "AFD (raw units)", lines));
+  if (auto s = WriteFileAtomic(out_dir + "/curves.svg",
+                               eval::LineChartSvg("Mean validation AFD while training", "epoch",
+                                                  "AFD (raw units)", lines));
+      !s.ok()) {
+    return s;
+  }
+  if (in.mix) {
+    eval::LineSeries div{"diversity (generated)", {}, {}}, acc{"accuracy x 10", {}, {}};
+    eval::LineSeries real{"diversity (real)", {}, {}};
+    for (const ScaleRow& r : in.mix->scales) {
+      div.x.push_back(r.scale);
+      div.y.push_back(r.diversity);
+      acc.x.push_back(r.scale);
+      acc.y.push_back(10 * r.accuracy);
+      real.x.push_back(r.scale);
+      real.y.push_back(in.mix->real_diversity);
+    }
+    return WriteFileAtomic(
+        out_dir + "/mix_scale.svg",
+        eval::LineChartSvg("Label scale: diversity and recognition accuracy", "label scale",
+                           "diversity / accuracy x 10", {div, real, acc}));
+  }
+  return absl::OkStatus();
+}
+
+// The studies' feature extractor: OUT/recognizer.safetensors when present, else trained on the
+// followers of every real sequence (seed 1) and saved there.
+absl::StatusOr<eval::Recognizer> StudyRecognizer(const std::string& out_dir,
+                                                 const std::string& sizes, const EvalData& data,
+                                                 ReportInput* report, std::ostream* out) {
+  const std::string path = out_dir + "/recognizer.safetensors";
+  eval::RecognizerConfig config;
+  if (sizes == "tiny") {
+    config.hidden = 4;
+    config.feature_dim = 4;
+    config.epochs = 3;
+  }
+  report->recognizer_note = absl::StrFormat(
+      "Features: the recognizer's tanh feature layer (BiLSTM(%d) -> masked mean -> Dense(%d)), "
+      "trained with seed 1 for %d epochs on the followers of every real sequence of the six "
+      "classes (`recognizer.safetensors`); FID per class against all real followers of the "
+      "class, the generated motion pooled over the folds' test sets.",
+      config.hidden, config.feature_dim, config.epochs);
+  if (fs::exists(path)) {
+    auto ckpt = nn::ReadCheckpoint(path);
+    if (!ckpt.ok()) return ckpt.status();
+    return eval::Recognizer::FromCheckpoint(*ckpt);
+  }
+  *out << "training the recognizer for FID (" << config.epochs << " epochs)\n" << std::flush;
+  std::vector<int> all(data.seqs.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  auto r = eval::Recognizer::Train(config, data.seqs, all);
+  if (!r.ok()) return r.status();
+  if (auto s = nn::WriteCheckpoint(path, r->ToCheckpoint(), nn::DType::kF32); !s.ok()) return s;
+  return r;
 }
 
 absl::StatusOr<std::vector<int>> ParseList(const std::string& s) {
@@ -770,7 +889,7 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
       Args::Parse(argv,
                   {"sbu", "out", "folds", "variants", "epochs", "validate-every", "patience",
                    "sizes", "config", "window", "lookahead", "threads", "commit"},
-                  {"no-report", "help"});
+                  {"no-report", "no-studies", "help"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
     return 2;
@@ -866,6 +985,8 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
   report.patience = *patience;
   report.sizes = sizes;
 
+  std::map<int, EvalData> all_data;          // fold -> data
+  std::map<std::string, FoldModels> models;  // trained variant -> honest checkpoints
   for (int fold : *folds) {
     auto data = LoadEvalData(args->Get("sbu"), false, fold, base->class_ids);
     if (!data.ok()) return Fail(err, data.status());
@@ -958,10 +1079,30 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
             Pool({*result}).paper_mean));
       }
       report.wall_seconds += result->wall_seconds;
+      if (info->trains) {
+        models[variant].checkpoint[fold] = dir + "/" + result->honest_checkpoint;
+      }
       report.runs[variant].push_back(*std::move(result));
     }
+    all_data.emplace(fold, *std::move(data));
   }
   if (args->Has("no-report")) return 0;
+  if (!args->Has("no-studies") && models.count("full")) {
+    auto recognizer = StudyRecognizer(out_dir, sizes, all_data.begin()->second, &report, &out);
+    if (!recognizer.ok()) return Fail(err, recognizer.status());
+    for (const char* v : {"full", "men2022"}) {
+      if (!models.count(v)) continue;
+      auto fid = ComputeFid(*recognizer, all_data, models[v]);
+      if (!fid.ok()) return Fail(err, fid.status());
+      progress.Line(absl::StrFormat("%-22s FID (all classes) %.2f, recognition accuracy %.3f", v,
+                                    fid->fid_all, fid->accuracy_all));
+      report.fid[v] = *std::move(fid);
+    }
+    auto mix = RunMixStudy(*recognizer, all_data, models["full"], {0.5, 0.75, 1.0, 1.25, 1.5});
+    if (!mix.ok()) return Fail(err, mix.status());
+    progress.Line("interaction mix study done");
+    report.mix = *std::move(mix);
+  }
   if (auto s = WriteOutputs(out_dir, report); !s.ok()) return Fail(err, s);
   out << "wrote " << out_dir << "/report.md, results.json, afd_per_class.svg, ablations.svg, "
       << "curves.svg\n";

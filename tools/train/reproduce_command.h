@@ -4,7 +4,7 @@
 //   mixmatch-train reproduce --sbu DIR --out DIR [--folds 1,2,...] [--variants a,b,...]
 //                            [--epochs N] [--validate-every E] [--patience P] [--sizes S]
 //                            [--config FILE] [--window W] [--lookahead L] [--threads T]
-//                            [--commit TEXT] [--no-report]
+//                            [--commit TEXT] [--no-report] [--no-studies]
 //
 // Variants (default all): full (the offline model, the paper's "OURS"), online (the causal,
 // local-attention variant the server streams: window W, lookahead L), the ablations of Table 4
@@ -25,9 +25,14 @@
 //           selection on the test fold; for comparison with the paper only).
 // Intermediate checkpoints are deleted once result.json is written (best and last stay).
 //
-// Then (unless --no-report) OUT/results.json (every number), OUT/report.md (each paper table
-// beside ours, targets met or missed), OUT/afd_per_class.svg, OUT/ablations.svg and
-// OUT/curves.svg (mean validation AFD per epoch, fold 1 or the first fold run).
+// Then, when the full model ran and unless --no-studies (reproduce_studies.h): a recognition
+// network trained on every real follower (OUT/recognizer.safetensors, reused on a rerun), FID
+// per class and recognition accuracy of the full model and the Men et al. baseline (Table 2),
+// and the Interaction Mix study (class probabilities of e_a + e_b and e_a - e_b for every pair;
+// diversity and accuracy for label scales 0.5 to 1.5).
+// Finally (unless --no-report) OUT/results.json (every number), OUT/report.md (each paper table
+// beside ours, targets met or missed), OUT/afd_per_class.svg, OUT/ablations.svg,
+// OUT/curves.svg (mean validation AFD per epoch, the first fold run) and OUT/mix_scale.svg.
 #ifndef MIXMATCH_TOOLS_TRAIN_REPRODUCE_COMMAND_H_
 #define MIXMATCH_TOOLS_TRAIN_REPRODUCE_COMMAND_H_
 

@@ -1,0 +1,227 @@
+#include "tools/train/reproduce_studies.h"
+
+#include <cmath>
+#include <set>
+
+#include "absl/strings/str_cat.h"
+#include "model/eval/diversity.h"
+#include "model/eval/fid.h"
+#include "model/gan/trainer.h"
+#include "model/nn/checkpoint.h"
+
+namespace mixmatch::tools {
+namespace {
+
+struct Generator {
+  gan::TrainConfig config;
+  gan::GeneratorParams<float> params;
+};
+
+absl::StatusOr<Generator> Load(const std::string& path) {
+  auto ckpt = nn::ReadCheckpoint(path);
+  if (!ckpt.ok()) return ckpt.status();
+  Generator g;
+  if (auto s = gan::LoadGenerator(*ckpt, &g.config, &g.params); !s.ok()) return s;
+  return g;
+}
+
+// Rows of `features` whose class_of equals `id`.
+nn::MatD RowsOf(const nn::MatD& features, const std::vector<int>& class_of, int id) {
+  std::vector<int> rows;
+  for (size_t i = 0; i < class_of.size(); ++i) {
+    if (class_of[i] == id) rows.push_back(static_cast<int>(i));
+  }
+  nn::MatD out(static_cast<int>(rows.size()), features.cols());
+  for (size_t i = 0; i < rows.size(); ++i) out.row(static_cast<int>(i)) = features.row(rows[i]);
+  return out;
+}
+
+double NaN() { return std::numeric_limits<double>::quiet_NaN(); }
+
+// Every real follower of the data set once (the folds hold the same sequences).
+void RealFollowers(const std::map<int, EvalData>& data, std::vector<Frames>* motions,
+                   std::vector<int>* class_of) {
+  const EvalData& d = data.begin()->second;
+  for (const MotionSequence& s : d.seqs) {
+    motions->push_back(s.follower_frames());
+    class_of->push_back(s.class_id);
+  }
+}
+
+Json Vec(const std::vector<double>& v) {
+  Json a = Json::Array();
+  for (double x : v) a.push_back(std::isfinite(x) ? Json(x) : Json());
+  return a;
+}
+
+}  // namespace
+
+absl::StatusOr<FidResult> ComputeFid(const eval::Recognizer& recognizer,
+                                     const std::map<int, EvalData>& data,
+                                     const FoldModels& models) {
+  if (data.empty() || models.checkpoint.empty()) {
+    return absl::InvalidArgumentError("FID: no folds");
+  }
+  std::vector<Frames> gen;
+  std::vector<int> gen_class;
+  for (const auto& [fold, path] : models.checkpoint) {
+    auto it = data.find(fold);
+    if (it == data.end()) return absl::NotFoundError(absl::StrCat("FID: no data for fold ", fold));
+    auto g = Load(path);
+    if (!g.ok()) return g.status();
+    auto f = gan::GenerateFollowers(g->config, g->params, it->second.seqs, it->second.split.test);
+    if (!f.ok()) return f.status();
+    for (size_t i = 0; i < f->size(); ++i) {
+      gen.push_back(std::move((*f)[i]));
+      gen_class.push_back(it->second.seqs[it->second.split.test[i]].class_id);
+    }
+  }
+  std::vector<Frames> real;
+  std::vector<int> real_class;
+  RealFollowers(data, &real, &real_class);
+  auto gen_out = recognizer.Run(gen);
+  if (!gen_out.ok()) return gen_out.status();
+  auto real_out = recognizer.Run(real);
+  if (!real_out.ok()) return real_out.status();
+  FidResult r;
+  r.generated = static_cast<int>(gen.size());
+  for (int id : recognizer.config().class_ids) {
+    const nn::MatD a = RowsOf(gen_out->features, gen_class, id);
+    const nn::MatD b = RowsOf(real_out->features, real_class, id);
+    auto fid = a.rows() >= 2 && b.rows() >= 2 ? eval::Fid(a, b) : absl::StatusOr<double>(NaN());
+    r.fid.push_back(fid.ok() ? *fid : NaN());
+  }
+  auto all = eval::Fid(gen_out->features, real_out->features);
+  r.fid_all = all.ok() ? *all : NaN();
+  auto acc = eval::RecognitionAccuracy(recognizer, gen, gen_class);
+  if (!acc.ok()) return acc.status();
+  r.accuracy = acc->mean;
+  r.accuracy_all = acc->mean_all;
+  return r;
+}
+
+absl::StatusOr<MixStudy> RunMixStudy(const eval::Recognizer& recognizer,
+                                     const std::map<int, EvalData>& data, const FoldModels& models,
+                                     const std::vector<double>& scales) {
+  const std::vector<int>& ids = recognizer.config().class_ids;
+  const int n = static_cast<int>(ids.size());
+  std::map<int, Generator> gens;
+  for (const auto& [fold, path] : models.checkpoint) {
+    auto g = Load(path);
+    if (!g.ok()) return g.status();
+    if (g->config.generator.num_classes != n) {
+      return absl::InvalidArgumentError(
+          "mix study: the model's classes differ from the "
+          "recognizer's");
+    }
+    gens.emplace(fold, *std::move(g));
+  }
+  // Generates with `label` for the test sequences of the given classes, over every fold.
+  auto generate = [&](const nn::Mat& label, const std::set<int>& classes, std::vector<Frames>* out,
+                      std::vector<int>* class_of) -> absl::Status {
+    for (const auto& [fold, g] : gens) {
+      auto it = data.find(fold);
+      if (it == data.end()) return absl::NotFoundError(absl::StrCat("no data for fold ", fold));
+      std::vector<int> idx;
+      for (int i : it->second.split.test) {
+        if (classes.count(it->second.seqs[i].class_id)) idx.push_back(i);
+      }
+      if (idx.empty()) continue;
+      auto f = gan::GenerateFollowers(g.config, g.params, it->second.seqs, idx, &label);
+      if (!f.ok()) return f.status();
+      for (size_t i = 0; i < f->size(); ++i) {
+        out->push_back(std::move((*f)[i]));
+        class_of->push_back(it->second.seqs[idx[i]].class_id);
+      }
+    }
+    return absl::OkStatus();
+  };
+  MixStudy m;
+  for (int a = 0; a < n; ++a) {
+    for (int b = a + 1; b < n; ++b) {
+      for (double sign : {1.0, -1.0}) {
+        nn::Mat label = nn::Mat::Zero(1, n);
+        label(0, a) = 1;
+        label(0, b) = static_cast<float>(sign);
+        std::vector<Frames> motions;
+        std::vector<int> class_of;
+        if (auto s = generate(label, {ids[a], ids[b]}, &motions, &class_of); !s.ok()) return s;
+        MixRow row;
+        row.a = a;
+        row.b = b;
+        row.sign = sign;
+        row.sequences = static_cast<int>(motions.size());
+        row.probs.assign(n, NaN());
+        if (!motions.empty()) {
+          auto out = recognizer.Run(motions);
+          if (!out.ok()) return out.status();
+          for (int k = 0; k < n; ++k) row.probs[k] = out->probs.col(k).mean();
+        }
+        m.mixes.push_back(std::move(row));
+      }
+    }
+  }
+  const std::set<int> all_classes(ids.begin(), ids.end());
+  for (double scale : scales) {
+    std::vector<Frames> motions;
+    std::vector<int> class_of;
+    for (int k = 0; k < n; ++k) {  // each leader with its own class, scaled
+      nn::Mat label = nn::Mat::Zero(1, n);
+      label(0, k) = static_cast<float>(scale);
+      if (auto s = generate(label, {ids[k]}, &motions, &class_of); !s.ok()) return s;
+    }
+    if (motions.empty()) return absl::NotFoundError("mix study: no test sequences");
+    auto out = recognizer.Run(motions);
+    if (!out.ok()) return out.status();
+    ScaleRow row;
+    row.scale = scale;
+    row.diversity = eval::Diversity(out->features);
+    int correct = 0;
+    for (size_t i = 0; i < class_of.size(); ++i) correct += out->predicted[i] == class_of[i];
+    row.accuracy = static_cast<double>(correct) / class_of.size();
+    m.scales.push_back(row);
+  }
+  std::vector<Frames> real;
+  std::vector<int> real_class;
+  RealFollowers(data, &real, &real_class);
+  auto real_out = recognizer.Run(real);
+  if (!real_out.ok()) return real_out.status();
+  m.real_diversity = eval::Diversity(real_out->features);
+  return m;
+}
+
+Json FidJson(const FidResult& f) {
+  Json j = Json::Object();
+  j.set("fid", Vec(f.fid));
+  j.set("fid_all", std::isfinite(f.fid_all) ? Json(f.fid_all) : Json());
+  j.set("accuracy", Vec(f.accuracy));
+  j.set("accuracy_all", f.accuracy_all);
+  j.set("generated_sequences", f.generated);
+  return j;
+}
+
+Json MixJson(const MixStudy& m, const std::vector<std::string>& class_names) {
+  Json j = Json::Object();
+  Json mixes = Json::Array();
+  for (const MixRow& r : m.mixes) {
+    Json row = Json::Object();
+    row.set("label", absl::StrCat(class_names[r.a], r.sign > 0 ? "+" : "-", class_names[r.b]));
+    row.set("probabilities", Vec(r.probs));
+    row.set("sequences", r.sequences);
+    mixes.push_back(std::move(row));
+  }
+  j.set("mixes", std::move(mixes));
+  Json scales = Json::Array();
+  for (const ScaleRow& r : m.scales) {
+    Json row = Json::Object();
+    row.set("scale", r.scale);
+    row.set("diversity", r.diversity);
+    row.set("accuracy", r.accuracy);
+    scales.push_back(std::move(row));
+  }
+  j.set("scales", std::move(scales));
+  j.set("real_diversity", m.real_diversity);
+  return j;
+}
+
+}  // namespace mixmatch::tools
