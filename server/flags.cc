@@ -104,6 +104,33 @@ const std::vector<Flag>& Flags() {
              f->options.tokens_file = v;
              return true;
            }},
+      Flag{"jobs-db", "SQLite database of augmentation jobs (created if absent); empty: no jobs",
+           [](const ServerFlags& f) { return f.options.jobs.db_path; },
+           [](const std::string& v, ServerFlags* f) {
+             f->options.jobs.db_path = v;
+             return true;
+           }},
+      MM_INT("job-workers", jobs.workers, 0,
+             "augmentation job worker threads (niced, separate from streaming)"),
+      MM_DUR("job-retention", jobs.retention,
+             "finished jobs and their results are removed this long after they finish"),
+      MM_DUR("job-lease", jobs.lease,
+             "lease of a running job, renewed every third; a dead server's job resumes after it"),
+      MM_INT("job-max-attempts", jobs.max_attempts, 1,
+             "starts of a job (lost workers included) before it fails"),
+      MM_INT("job-max-sequences", jobs.max_sequences, 1,
+             "most sequences in one job (RESOURCE_EXHAUSTED beyond)"),
+      MM_INT("job-nice", jobs.nice, 0, "niceness added to the job worker threads (0..19)"),
+      MM_DUR("job-batch-delay", jobs.batch_delay,
+             "pause after each batch of 16 sequences of a job (throttling)"),
+      Flag{"sbu-dir",
+           "SBU data set for jobs with an empty sbu.path; empty: $MIXMATCH_SBU_DIR, else "
+           "../shared/data/sbu",
+           [](const ServerFlags& f) { return f.options.jobs.sbu_dir; },
+           [](const std::string& v, ServerFlags* f) {
+             f->options.jobs.sbu_dir = v;
+             return true;
+           }},
       Flag{"log-level", "trace, debug, info, warn, error or off",
            [](const ServerFlags& f) { return f.log_level; },
            [](const std::string& v, ServerFlags* f) {
@@ -166,7 +193,8 @@ std::string ServerFlagsHelp() {
   std::string s =
       "usage: mixmatch-server [--flag=value ...]\n"
       "Serves mixmatch reaction models over gRPC (mixmatch.v1.Reaction, mixmatch.v1.Admin,\n"
-      "grpc.health.v1.Health, reflection). SIGHUP reloads the models; SIGTERM drains.\n\n"
+      "mixmatch.v1.Augmentation, grpc.health.v1.Health, reflection). SIGHUP reloads the\n"
+      "models; SIGTERM drains.\n\n"
       "flags:\n";
   const ServerFlags defaults;
   for (const Flag& f : Flags()) {

@@ -19,6 +19,7 @@
 #include "model/util/file.h"
 #include "prometheus/exposer.h"
 #include "server/coordinates.h"
+#include "server/jobs/augment_service.h"
 #include "server/metrics.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
@@ -183,7 +184,7 @@ class ReactionServer::Impl {
   void SetHealth(bool serving);
   // OK without tokens; else the call's "authorization: Bearer TOKEN" must name a known token
   // (an admin one when `admin`).
-  absl::Status Authorize(const grpc::CallbackServerContext* ctx, bool admin) const;
+  absl::Status Authorize(const grpc::ServerContextBase* ctx, bool admin) const;
   void ReapIdle();
 
   // Session tracking (cap, idle timeout, drain).
@@ -196,6 +197,7 @@ class ReactionServer::Impl {
   ModelRegistry registry;
   std::unique_ptr<WorkQueue> work;
   std::unique_ptr<StepBatcher> batcher;
+  std::unique_ptr<jobs::JobSystem> jobs;  // outlives grpc_server (its service is registered)
   std::unique_ptr<grpc::Server> grpc_server;
   std::unique_ptr<prometheus::Exposer> exposer;
   std::unique_ptr<grpc::Service> reaction_service, admin_service;
@@ -740,10 +742,10 @@ void ReactionServer::Impl::SetHealth(bool serving) {
   h->SetServingStatus("", serving);
   h->SetServingStatus(kReactionService, serving);
   h->SetServingStatus(kAdminService, serving);
+  h->SetServingStatus(jobs::kAugmentationService, serving && jobs != nullptr && jobs->enabled());
 }
 
-absl::Status ReactionServer::Impl::Authorize(const grpc::CallbackServerContext* ctx,
-                                             bool admin) const {
+absl::Status ReactionServer::Impl::Authorize(const grpc::ServerContextBase* ctx, bool admin) const {
   if (options.tokens_file.empty()) return absl::OkStatus();
   const auto& md = ctx->client_metadata();
   const auto it = md.find("authorization");
@@ -889,6 +891,14 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   p->batcher = std::make_unique<StepBatcher>(bo, &p->metrics);
   p->reaction_service = std::make_unique<ReactionServiceImpl>(p);
   p->admin_service = std::make_unique<AdminServiceImpl>(p);
+  jobs::JobLimits job_limits;
+  job_limits.max_frames = options.max_generate_frames;
+  job_limits.max_coordinate = options.max_coordinate;
+  auto job_system = jobs::JobSystem::Create(
+      options.jobs, &p->registry, p->metrics.registry().get(),
+      [p](const grpc::ServerContextBase& ctx) { return p->Authorize(&ctx, false); }, job_limits);
+  if (!job_system.ok()) return job_system.status();
+  p->jobs = *std::move(job_system);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
@@ -898,12 +908,14 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(p->reaction_service.get());
   builder.RegisterService(p->admin_service.get());
+  builder.RegisterService(p->jobs->service());
   p->grpc_server = builder.BuildAndStart();
   if (p->grpc_server == nullptr || p->port == 0) {
     return absl::UnavailableError(
         absl::StrCat("cannot listen on ", options.host, ":", options.port));
   }
   p->SetHealth(false);  // not ready until the models are loaded
+  p->jobs->Start();     // its workers wait for the models too
   spdlog::info("listening on {}:{}{}{}", options.host, p->port,
                options.tls_cert_file.empty() ? "" : " (TLS)",
                options.tokens_file.empty() ? "" : " (bearer tokens)");
@@ -959,6 +971,7 @@ void ReactionServer::Shutdown() {
   p->draining = true;
   if (p->loader.joinable()) p->loader.join();
   p->SetHealth(false);
+  p->jobs->Shutdown();  // ends job watchers, stops the job workers after their batch
   // Cancels calls still running, waits for every reactor to finish.
   p->grpc_server->Shutdown(std::chrono::system_clock::now());
   p->grpc_server->Wait();

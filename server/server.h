@@ -22,6 +22,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "server/jobs/jobs_options.h"
 #include "server/model_registry.h"
 
 namespace mixmatch::server {
@@ -55,6 +56,9 @@ struct ServerOptions {
   // Health is always open; reflection (schema only) too. The file is re-read on every reload
   // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens.
   std::string tokens_file;
+  // Augmentation jobs (mixmatch.v1.Augmentation, server/jobs/): the --jobs-db, --job-* flags.
+  // Default no database: the service answers UNAVAILABLE. Tokens apply to it as to Reaction.
+  jobs::JobsOptions jobs;
   // Test seam: runs on the loading thread before the first load (e.g. to hold it).
   std::function<void()> before_first_load;
 };

@@ -136,6 +136,7 @@ void JobRunner::Work() {
       if (stop_) return;
       if (wakeups_ > 0) --wakeups_;
     }
+    if (!registry_->loaded()) continue;  // a job claimed now would fail to find its model
     auto claimed = store_->Claim(owner_, options_.lease);
     if (!claimed.ok()) {
       spdlog::error("job claim failed: {}", claimed.status().ToString());

@@ -19,7 +19,7 @@ struct JobsOptions {
   absl::Duration retention = absl::Hours(24 * 7);  // default 7 days: finished jobs, then removed
   absl::Duration lease = absl::Seconds(15);        // default 15 s lease, heartbeat every 5 s
   int max_attempts = 3;                            // default 3 starts before FAILED
-  int64_t max_sequences = 10000;                   // default 10000 samples per job
+  int max_sequences = 10000;                       // default 10000 samples per job
   int nice = 10;                                   // default +10 niceness of the workers
   // SBU root for specs with an empty sbu.path. Default empty: $MIXMATCH_SBU_DIR, else
   // ../shared/data/sbu.
