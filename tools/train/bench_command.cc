@@ -6,6 +6,7 @@
 #include "model/data/splits.h"
 #include "model/data/synthetic.h"
 #include "model/gan/trainer.h"
+#include "model/nn/allocator.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
 #include "tools/train/train_command.h"
@@ -15,7 +16,7 @@ namespace {
 
 constexpr char kUsage[] =
     "usage: mixmatch-train bench (--sbu DIR [--fold K] | --synthetic) [--config FILE]\n"
-    "                            [--epochs N] [--threads T]\n";
+    "                            [--epochs N] [--threads T] [--default-malloc]\n";
 
 int Fail(std::ostream& err, const absl::Status& s) {
   err << "error: " << s.message() << "\n";
@@ -34,8 +35,8 @@ std::string Profile(const gan::EpochStats& s) {
 }  // namespace
 
 int RunBenchCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args =
-      Args::Parse(argv, {"sbu", "fold", "config", "epochs", "threads"}, {"synthetic", "help"});
+  auto args = Args::Parse(argv, {"sbu", "fold", "config", "epochs", "threads"},
+                          {"synthetic", "help", "default-malloc"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
     return 2;
@@ -44,6 +45,8 @@ int RunBenchCommand(const std::vector<std::string>& argv, std::ostream& out, std
     out << kUsage;
     return 0;
   }
+  // As train does, unless --default-malloc (to measure what the tuning buys).
+  const bool tuned = !args->Has("default-malloc") && nn::TuneAllocatorForTraining();
   const bool synthetic = args->Has("synthetic");
   if (!synthetic && args->Get("sbu").empty()) {
     err << kUsage;
@@ -90,8 +93,9 @@ int RunBenchCommand(const std::vector<std::string>& argv, std::ostream& out, std
   }
   auto trainer = gan::Trainer::Create(config);
   if (!trainer.ok()) return Fail(err, trainer.status());
-  out << absl::StrFormat("bench: %d training sequences, threads %d, %d epochs (first = warm-up)\n",
-                         train.size(), config.threads, *epochs);
+  out << absl::StrFormat(
+      "bench: %d training sequences, threads %d, %d epochs (first = warm-up), malloc %s\n",
+      train.size(), config.threads, *epochs, tuned ? "tuned" : "default");
   gan::EpochStats sum;
   for (int e = 0; e < *epochs; ++e) {
     auto st = (*trainer)->TrainEpoch(seqs, train);

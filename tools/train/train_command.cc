@@ -15,6 +15,7 @@
 #include "model/data/synthetic.h"
 #include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
+#include "model/nn/allocator.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
 
@@ -158,6 +159,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     out << kUsage;
     return 0;
   }
+  nn::TuneAllocatorForTraining();  // keeps freed matrices in the process (model/nn/allocator.h)
   const bool synthetic = args->Has("synthetic");
   if (args->Get("out").empty() || (!synthetic && args->Get("sbu").empty())) {
     err << kUsage;
