@@ -94,6 +94,7 @@ int main(int argc, char** argv) {
   const auto t_submitted = std::chrono::steady_clock::now();
   std::printf("job %s: %lld sequences\n", resp.job().id().c_str(),
               static_cast<long long>(resp.job().total_sequences()));
+  std::fflush(stdout);  // scripts read the id while the job runs
   pb::Job last;
   {
     grpc::ClientContext ctx;
