@@ -185,4 +185,33 @@ std::string LineChartSvg(const std::string& title, const std::string& x_label,
   return s + Legend(names) + "</svg>\n";
 }
 
+std::string ScatterChartSvg(const std::string& title, const std::vector<double>& x,
+                            const std::vector<double>& y, const std::vector<int>& group,
+                            const std::vector<std::string>& group_names) {
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (size_t i = 0; i < x.size(); ++i) {
+    if (!std::isfinite(x[i]) || !std::isfinite(y[i])) continue;
+    lo = std::min({lo, x[i], y[i]});
+    hi = std::max({hi, x[i], y[i]});
+  }
+  if (!(hi > lo)) lo = -1, hi = 1;
+  const double side = std::min(kWidth - kLeft - kRight, kHeight - kTop - kBottom);
+  const double pad = (hi - lo) * 0.05;
+  auto map = [&](double v) { return (v - lo + pad) / (hi - lo + 2 * pad) * side; };
+  std::string s = Header(title);
+  absl::StrAppendFormat(&s,
+                        "<rect x=\"%g\" y=\"%g\" width=\"%g\" height=\"%g\" fill=\"none\" "
+                        "stroke=\"#ccc\"/>\n",
+                        kLeft, kTop, side, side);
+  for (size_t i = 0; i < x.size(); ++i) {
+    if (!std::isfinite(x[i]) || !std::isfinite(y[i])) continue;
+    absl::StrAppendFormat(&s,
+                          "<circle cx=\"%.1f\" cy=\"%.1f\" r=\"3.5\" fill=\"%s\" "
+                          "fill-opacity=\"0.8\"><title>%s</title></circle>\n",
+                          kLeft + map(x[i]), kTop + side - map(y[i]), Colour(group[i]),
+                          SvgEscape(group_names[group[i]]));
+  }
+  return s + Legend(group_names) + "</svg>\n";
+}
+
 }  // namespace mixmatch::eval

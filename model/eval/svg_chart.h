@@ -27,6 +27,12 @@ std::string GroupedBarChartSvg(const std::string& title, const std::string& y_la
 std::string LineChartSvg(const std::string& title, const std::string& x_label,
                          const std::string& y_label, const std::vector<LineSeries>& series);
 
+// Points (x[i], y[i]) coloured by group[i] (an index into group_names), equal axis scales.
+// REQUIRES: x, y and group have the same size; groups in [0, group_names.size()).
+std::string ScatterChartSvg(const std::string& title, const std::vector<double>& x,
+                            const std::vector<double>& y, const std::vector<int>& group,
+                            const std::vector<std::string>& group_names);
+
 // Escapes &, <, >, " for SVG text and attributes.
 std::string SvgEscape(const std::string& text);
 

@@ -38,5 +38,13 @@ TEST(SvgChart, LinesSkipMissingPoints) {
   EXPECT_EQ(Count(pts, ","), 2);  // two finite points
 }
 
+TEST(SvgChart, ScatterOneCirclePerFinitePoint) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::string svg =
+      ScatterChartSvg("t-SNE", {0, 1, nan, 3}, {0, 2, 1, -1}, {0, 1, 1, 0}, {"kick", "push"});
+  EXPECT_EQ(Count(svg, "<circle"), 3);
+  EXPECT_EQ(Count(svg, "<title>push</title>"), 1);
+}
+
 }  // namespace
 }  // namespace mixmatch::eval

@@ -35,8 +35,9 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   const std::string out = TempDir("reproduce");
   std::ostringstream o, e;
   ASSERT_EQ(RunReproduceCommand(SmallRun(out), o, e), 0) << e.str() << o.str();
-  for (const char* f : {"report.md", "results.json", "afd_per_class.svg", "ablations.svg",
-                        "curves.svg", "mix_scale.svg", "recognizer.safetensors"}) {
+  for (const char* f :
+       {"report.md", "results.json", "afd_per_class.svg", "ablations.svg", "curves.svg",
+        "mix_scale.svg", "recognizer.safetensors", "tsne_full.svg", "tsne_men2022.svg"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
   }
   auto text = ReadFileToString(out + "/results.json");
@@ -84,7 +85,8 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
                         "## Interaction Mix",
                         "| shaking_hands + hugging |",
                         "| kicking - pushing |",
-                        "| 1.50 |"}) {
+                        "| 1.50 |",
+                        "## Embedding space"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
   // The studies' numbers: FID of both models, 15 pairs x (mix, avoid), 5 scales; probabilities
@@ -103,6 +105,9 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   }
   EXPECT_NEAR(sum, 1.0, 1e-5);
   EXPECT_EQ(Get(mix, "scales").items().size(), 5u);
+  const Json& emb = Get(Get(*results, "embedding"), "full");
+  EXPECT_GT(Get(emb, "points").as_number(), 100);
+  EXPECT_GT(Get(emb, "purity_embedding").as_number(), 0);
   auto svg = ReadFileToString(out + "/afd_per_class.svg");
   ASSERT_TRUE(svg.ok());
   EXPECT_EQ(svg->rfind("<svg", 0), 0u);

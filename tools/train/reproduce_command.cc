@@ -495,6 +495,7 @@ struct ReportInput {
   // The studies (absent when not run).
   std::map<std::string, FidResult> fid;  // variant -> FID
   std::optional<MixStudy> mix;
+  std::map<std::string, EmbeddingMap> maps;  // variant -> t-SNE of its embedding
   std::string recognizer_note;
 };
 
@@ -602,8 +603,7 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                     missed.empty() ? "**met**" : "**missed** in " + absl::StrJoin(missed, "; "),
                     ".\n");
   }
-  s += "- Not computed by this command yet: the t-SNE figures (6, 7) and the augmentation "
-       "study (Table 6).\n\n";
+  s += "- Not computed by this command yet: the augmentation study (Table 6).\n\n";
 
   if (!in.fid.empty()) {
     s += "## Table 2: FID per class, and recognition accuracy of generated motion\n\n" +
@@ -621,6 +621,24 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     }
     s += "\nThe paper's FID comes from an unpublished extractor: compare the ordering, not the "
          "values.\n\n";
+  }
+  if (!in.maps.empty()) {
+    s += "## Embedding space (Figures 6 and 7)\n\nThe generator's encoder output (the "
+         "concatenated hierarchical BiLSTM states) averaged over each sequence's frames, for "
+         "every sequence with its one-hot label, through one fold's model (honest checkpoint); "
+         "5-nearest-neighbour class purity (1 = classes apart) of the embedding and of its "
+         "t-SNE map. With the label as an encoder stream (the reference's placement) the label's "
+         "own "
+         "BiLSTM states are part of this embedding, so classes separate by construction; the Men "
+         "et al. baseline has no label input.\n\n| model | fold | points | purity (embedding) | "
+         "purity (t-SNE map) | "
+         "picture |\n|---|---|---|---|---|---|\n";
+    for (const auto& [variant, m] : in.maps) {
+      absl::StrAppendFormat(&s, "| %s | %d | %d | %.3f | %.3f | `tsne_%s.svg` |\n",
+                            FindInfo(variant)->label, m.fold, m.group.size(), m.purity_embedding,
+                            m.purity_map, variant);
+    }
+    s += "\n";
   }
   if (in.mix) {
     s += "## Interaction Mix (full model, honest checkpoints, test leaders of both classes)\n\n"
@@ -675,6 +693,7 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
   s += "\nPictures: `afd_per_class.svg` (Table 1), `ablations.svg` (Table 4), `curves.svg` "
        "(validation AFD while training)";
   if (in.mix) s += ", `mix_scale.svg` (diversity and accuracy against the label scale)";
+  for (const auto& [variant, m] : in.maps) s += ", `tsne_" + variant + ".svg`";
   s += ".\n";
   return s;
 }
@@ -721,6 +740,18 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     results.set("fid", std::move(fid));
   }
   if (in.mix) results.set("interaction_mix", MixJson(*in.mix, in.class_names));
+  if (!in.maps.empty()) {
+    Json maps = Json::Object();
+    for (const auto& [variant, m] : in.maps) {
+      Json j = Json::Object();
+      j.set("fold", m.fold);
+      j.set("points", static_cast<int>(m.group.size()));
+      j.set("purity_embedding", m.purity_embedding);
+      j.set("purity_map", m.purity_map);
+      maps.set(variant, std::move(j));
+    }
+    results.set("embedding", std::move(maps));
+  }
   if (auto s = WriteFileAtomic(out_dir + "/results.json", results.Dump(2) + "\n"); !s.ok()) {
     return s;
   }
@@ -776,6 +807,16 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
                                                   "AFD (raw units)", lines));
       !s.ok()) {
     return s;
+  }
+  for (const auto& [variant, m] : in.maps) {
+    if (auto s = WriteFileAtomic(
+            out_dir + "/tsne_" + variant + ".svg",
+            eval::ScatterChartSvg(absl::StrFormat("t-SNE of the generator embedding: %s (fold %d)",
+                                                  FindInfo(variant)->label, m.fold),
+                                  m.x, m.y, m.group, in.class_names));
+        !s.ok()) {
+      return s;
+    }
   }
   if (in.mix) {
     eval::LineSeries div{"diversity (generated)", {}, {}}, acc{"accuracy x 10", {}, {}};
@@ -1102,6 +1143,15 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
     if (!mix.ok()) return Fail(err, mix.status());
     progress.Line("interaction mix study done");
     report.mix = *std::move(mix);
+    for (const char* v : {"full", "men2022"}) {
+      if (!models.count(v)) continue;
+      const auto& [fold, checkpoint] = *models[v].checkpoint.begin();
+      auto map = EmbeddingTsne(all_data.at(fold), fold, checkpoint);
+      if (!map.ok()) return Fail(err, map.status());
+      progress.Line(absl::StrFormat("%-22s embedding class purity %.3f (t-SNE map %.3f)", v,
+                                    map->purity_embedding, map->purity_map));
+      report.maps[v] = *std::move(map);
+    }
   }
   if (auto s = WriteOutputs(out_dir, report); !s.ok()) return Fail(err, s);
   out << "wrote " << out_dir << "/report.md, results.json, afd_per_class.svg, ablations.svg, "

@@ -29,10 +29,12 @@
 // network trained on every real follower (OUT/recognizer.safetensors, reused on a rerun), FID
 // per class and recognition accuracy of the full model and the Men et al. baseline (Table 2),
 // and the Interaction Mix study (class probabilities of e_a + e_b and e_a - e_b for every pair;
-// diversity and accuracy for label scales 0.5 to 1.5).
+// diversity and accuracy for label scales 0.5 to 1.5), and t-SNE maps of the generator
+// embedding of the full model and the baseline (Figures 6 and 7) with class purities.
 // Finally (unless --no-report) OUT/results.json (every number), OUT/report.md (each paper table
 // beside ours, targets met or missed), OUT/afd_per_class.svg, OUT/ablations.svg,
-// OUT/curves.svg (mean validation AFD per epoch, the first fold run) and OUT/mix_scale.svg.
+// OUT/curves.svg (mean validation AFD per epoch, the first fold run), OUT/mix_scale.svg and
+// OUT/tsne_VARIANT.svg.
 #ifndef MIXMATCH_TOOLS_TRAIN_REPRODUCE_COMMAND_H_
 #define MIXMATCH_TOOLS_TRAIN_REPRODUCE_COMMAND_H_
 

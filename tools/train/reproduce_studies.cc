@@ -4,8 +4,10 @@
 #include <set>
 
 #include "absl/strings/str_cat.h"
+#include "model/data/batch.h"
 #include "model/eval/diversity.h"
 #include "model/eval/fid.h"
+#include "model/eval/tsne.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
 
@@ -188,6 +190,52 @@ absl::StatusOr<MixStudy> RunMixStudy(const eval::Recognizer& recognizer,
   if (!real_out.ok()) return real_out.status();
   m.real_diversity = eval::Diversity(real_out->features);
   return m;
+}
+
+absl::StatusOr<EmbeddingMap> EmbeddingTsne(const EvalData& data, int fold,
+                                           const std::string& checkpoint) {
+  auto g = Load(checkpoint);
+  if (!g.ok()) return g.status();
+  const gan::TrainConfig& c = g->config;
+  std::vector<int> all;
+  for (int i = 0; i < static_cast<int>(data.seqs.size()); ++i) {
+    if (c.LabelIndex(data.seqs[i].class_id) >= 0) all.push_back(i);
+  }
+  EmbeddingMap map;
+  map.fold = fold;
+  nn::MatD emb(static_cast<int>(all.size()), c.generator.encoder_dim());
+  std::vector<int> row_of(data.seqs.size(), -1);
+  for (size_t r = 0; r < all.size(); ++r) row_of[all[r]] = static_cast<int>(r);
+  map.group.assign(all.size(), 0);
+  for (const std::vector<int>& idx : BucketByLength(data.seqs, all, c.batch_size, /*seed=*/0)) {
+    const Batch batch = MakeBatch(data.seqs, idx, c.pad_to);
+    const int B = batch.batch_size;
+    nn::Mat labels = nn::Mat::Zero(B, c.generator.num_classes);
+    for (int b = 0; b < B; ++b) labels(b, c.LabelIndex(batch.class_ids[b])) = 1;
+    nn::Mat y;
+    gan::GeneratorCache<float> cache;
+    if (auto s = gan::GeneratorForward(c.generator, g->params, batch.leader, labels, batch.lengths,
+                                       &y, &cache);
+        !s.ok()) {
+      return s;
+    }
+    for (int b = 0; b < B; ++b) {
+      const int row = row_of[idx[b]];
+      Eigen::RowVectorXd mean = Eigen::RowVectorXd::Zero(cache.enc.cols());
+      for (int t = 0; t < batch.lengths[b]; ++t) mean += cache.enc.row(t * B + b).cast<double>();
+      emb.row(row) = mean / std::max(1, batch.lengths[b]);
+      map.group[row] = c.LabelIndex(batch.class_ids[b]);
+    }
+  }
+  map.purity_embedding = eval::KnnClassPurity(emb, map.group, 5);
+  auto y = eval::Tsne(emb);
+  if (!y.ok()) return y.status();
+  map.purity_map = eval::KnnClassPurity(*y, map.group, 5);
+  for (int r = 0; r < y->rows(); ++r) {
+    map.x.push_back((*y)(r, 0));
+    map.y.push_back((*y)(r, 1));
+  }
+  return map;
 }
 
 Json FidJson(const FidResult& f) {

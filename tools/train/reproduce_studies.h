@@ -63,6 +63,20 @@ absl::StatusOr<MixStudy> RunMixStudy(const eval::Recognizer& recognizer,
                                      const std::map<int, EvalData>& data, const FoldModels& models,
                                      const std::vector<double>& scales);
 
+// The paper's Figures 6 and 7: the generator's embedding "just after the concatenation of the
+// hierarchical BiLSTM outputs" (the encoder output, E per frame), averaged over the valid frames
+// of each sequence, for every sequence of the data set with its one-hot label, through one
+// fold's model; its t-SNE map, and the 5-nearest-neighbour class purity of the embedding itself
+// and of the map (1 = classes apart).
+struct EmbeddingMap {
+  int fold = 0;
+  std::vector<double> x, y;  // the map
+  std::vector<int> group;    // label index of each point
+  double purity_embedding = 0, purity_map = 0;
+};
+absl::StatusOr<EmbeddingMap> EmbeddingTsne(const EvalData& data, int fold,
+                                           const std::string& checkpoint);
+
 Json FidJson(const FidResult& f);
 Json MixJson(const MixStudy& m, const std::vector<std::string>& class_names);
 
