@@ -86,7 +86,9 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
                         "| shaking_hands + hugging |",
                         "| kicking - pushing |",
                         "| 1.50 |",
-                        "## Embedding space"}) {
+                        "## Embedding space",
+                        "## Table 6",
+                        "ours Augmented (paper's protocol) |"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
   // The studies' numbers: FID of both models, 15 pairs x (mix, avoid), 5 scales; probabilities
@@ -105,6 +107,14 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   }
   EXPECT_NEAR(sum, 1.0, 1e-5);
   EXPECT_EQ(Get(mix, "scales").items().size(), 5u);
+  const Json& aug = Get(*results, "augmentation");
+  EXPECT_EQ(Get(aug, "train_augmented").as_number(), Get(aug, "train_original").as_number() + 150);
+  EXPECT_EQ(Get(aug, "test_augmented").as_number(), Get(aug, "test_original").as_number() + 150);
+  EXPECT_EQ(Get(aug, "train_original").as_number() + Get(aug, "test_original").as_number(), 197);
+  for (const char* k : {"original_all", "augmented_all", "augmented_train_real_test_all"}) {
+    const double v = Get(aug, k).as_number();
+    EXPECT_TRUE(v >= 0 && v <= 1) << k;
+  }
   const Json& emb = Get(Get(*results, "embedding"), "full");
   EXPECT_GT(Get(emb, "points").as_number(), 100);
   EXPECT_GT(Get(emb, "purity_embedding").as_number(), 0);

@@ -496,6 +496,7 @@ struct ReportInput {
   std::map<std::string, FidResult> fid;  // variant -> FID
   std::optional<MixStudy> mix;
   std::map<std::string, EmbeddingMap> maps;  // variant -> t-SNE of its embedding
+  std::optional<AugmentationStudy> augmentation;
   std::string recognizer_note;
 };
 
@@ -603,7 +604,19 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                     missed.empty() ? "**met**" : "**missed** in " + absl::StrJoin(missed, "; "),
                     ".\n");
   }
-  s += "- Not computed by this command yet: the augmentation study (Table 6).\n\n";
+  if (in.augmentation) {
+    const auto& paper = eval::paper::Table6Accuracy();
+    int up = 0, paper_up = 0;
+    for (int k = 0; k < kNumClasses; ++k) {
+      up += in.augmentation->augmented[k] > in.augmentation->original[k];
+      paper_up += paper[1].values[k] > paper[0].values[k];
+    }
+    absl::StrAppendFormat(&s,
+                          "- The augmented split raises accuracy in at least 5 of 6 classes "
+                          "(paper's protocol): %d of 6 (paper: %d of 6): **%s**.\n",
+                          up, paper_up, up >= 5 ? "met" : "missed");
+  }
+  s += "\n";
 
   if (!in.fid.empty()) {
     s += "## Table 2: FID per class, and recognition accuracy of generated motion\n\n" +
@@ -638,6 +651,40 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                             FindInfo(variant)->label, m.fold, m.group.size(), m.purity_embedding,
                             m.purity_map, variant);
     }
+    s += "\n";
+  }
+  if (in.augmentation) {
+    const AugmentationStudy& a = *in.augmentation;
+    absl::StrAppendFormat(
+        &s,
+        "## Table 6: recognition with augmented data\n\nClassifier: the discriminator's "
+        "structure with N outputs; half-half split per class; 300 generated sequences (50 per "
+        "class, fold %d's full model, label scale jitter 0.8-1.2), half to each side. The "
+        "generator was trained on subjects other than %d and its validation subject, so it has "
+        "seen some sequences of the test half: the last row (augmented train, real test) is the "
+        "fairer view but not leak-free.\n\n",
+        a.fold, a.fold);
+    s += "| split | train | test |";
+    for (const std::string& c : in.class_names) s += " " + c + " |";
+    s += " all |\n|---|---|---|";
+    for (size_t i = 0; i <= in.class_names.size(); ++i) s += "---|";
+    s += "\n";
+    for (const eval::paper::Row& r : eval::paper::Table6Accuracy()) {
+      s += "| paper " + r.method + (r.method == "Original" ? " | 99 | 98 |" : " | 124 | 123 |");
+      for (double v : r.values) s += " " + Cell(v) + " |";
+      s += " - |\n";
+    }
+    auto acc_row = [&](const std::string& name, int tr, int te, const std::vector<double>& v,
+                       double all) {
+      std::string r = absl::StrFormat("| %s | %d | %d |", name, tr, te);
+      for (double x : v) r += " " + Cell(x) + " |";
+      return r + " " + Cell(all) + " |\n";
+    };
+    s += acc_row("ours Original", a.train_original, a.test_original, a.original, a.original_all);
+    s += acc_row("ours Augmented (paper's protocol)", a.train_augmented, a.test_augmented,
+                 a.augmented, a.augmented_all);
+    s += acc_row("ours Augmented train, real test", a.train_augmented, a.test_original,
+                 a.augmented_on_real, a.augmented_on_real_all);
     s += "\n";
   }
   if (in.mix) {
@@ -740,6 +787,7 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     results.set("fid", std::move(fid));
   }
   if (in.mix) results.set("interaction_mix", MixJson(*in.mix, in.class_names));
+  if (in.augmentation) results.set("augmentation", AugmentationJson(*in.augmentation));
   if (!in.maps.empty()) {
     Json maps = Json::Object();
     for (const auto& [variant, m] : in.maps) {
@@ -1152,6 +1200,20 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
                                     map->purity_embedding, map->purity_map));
       report.maps[v] = *std::move(map);
     }
+    ClassifierOptions co;
+    if (sizes == "tiny") {
+      co.hidden = 4;
+      co.layers = 1;
+      co.epochs = 2;
+    }
+    const auto& [fold, checkpoint] = *models["full"].checkpoint.begin();
+    auto aug = RunAugmentationStudy(all_data.at(fold), fold, checkpoint, co);
+    if (!aug.ok()) return Fail(err, aug.status());
+    progress.Line(
+        absl::StrFormat("augmentation study: accuracy original %.3f, augmented %.3f, "
+                        "augmented train on real test %.3f",
+                        aug->original_all, aug->augmented_all, aug->augmented_on_real_all));
+    report.augmentation = *std::move(aug);
   }
   if (auto s = WriteOutputs(out_dir, report); !s.ok()) return Fail(err, s);
   out << "wrote " << out_dir << "/report.md, results.json, afd_per_class.svg, ablations.svg, "

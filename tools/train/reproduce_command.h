@@ -30,7 +30,9 @@
 // per class and recognition accuracy of the full model and the Men et al. baseline (Table 2),
 // and the Interaction Mix study (class probabilities of e_a + e_b and e_a - e_b for every pair;
 // diversity and accuracy for label scales 0.5 to 1.5), and t-SNE maps of the generator
-// embedding of the full model and the baseline (Figures 6 and 7) with class purities.
+// embedding of the full model and the baseline (Figures 6 and 7) with class purities, and the
+// augmentation study (Table 6: a classifier of the discriminator's structure on the half-half
+// split, with and without 300 generated sequences).
 // Finally (unless --no-report) OUT/results.json (every number), OUT/report.md (each paper table
 // beside ours, targets met or missed), OUT/afd_per_class.svg, OUT/ablations.svg,
 // OUT/curves.svg (mean validation AFD per epoch, the first fold run), OUT/mix_scale.svg and

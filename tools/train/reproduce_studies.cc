@@ -1,5 +1,6 @@
 #include "tools/train/reproduce_studies.h"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 
@@ -8,8 +9,11 @@
 #include "model/eval/diversity.h"
 #include "model/eval/fid.h"
 #include "model/eval/tsne.h"
+#include "model/gan/discriminator.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
+#include "model/nn/loss.h"
+#include "model/nn/params.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -236,6 +240,169 @@ absl::StatusOr<EmbeddingMap> EmbeddingTsne(const EvalData& data, int fold,
     map.y.push_back((*y)(r, 1));
   }
   return map;
+}
+
+namespace {
+
+// Per-class and overall accuracy of predictions against classes (label indices).
+void Accuracy(const std::vector<int>& predicted, const std::vector<int>& truth, int n,
+              std::vector<double>* per_class, double* all) {
+  std::vector<int> right(n, 0), count(n, 0);
+  int total = 0;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    ++count[truth[i]];
+    if (predicted[i] == truth[i]) ++right[truth[i]], ++total;
+  }
+  per_class->clear();
+  for (int k = 0; k < n; ++k) per_class->push_back(count[k] ? double(right[k]) / count[k] : NaN());
+  *all = truth.empty() ? NaN() : double(total) / truth.size();
+}
+
+// The discriminator's structure as an N-way classifier. Returns the predicted label index of
+// each sequence of every test set.
+absl::StatusOr<std::vector<std::vector<int>>> TrainClassifier(
+    const gan::TrainConfig& gan_config, const std::vector<MotionSequence>& train,
+    const std::vector<std::vector<MotionSequence>>& tests, const ClassifierOptions& o) {
+  gan::DiscriminatorConfig c = gan_config.discriminator;
+  c.hidden = o.hidden;
+  c.layers = o.layers;
+  c.binary_head = false;
+  for (const auto* set : {&train}) {
+    for (const MotionSequence& s : *set) c.max_frames = std::max(c.max_frames, s.num_frames());
+  }
+  for (const auto& set : tests) {
+    for (const MotionSequence& s : set) c.max_frames = std::max(c.max_frames, s.num_frames());
+  }
+  nn::Rng rng(o.seed);
+  auto p = gan::DiscriminatorParams<float>::Init(c, &rng);
+  auto grads = gan::DiscriminatorParams<float>::Zeros(c);
+  nn::ParamRegistry reg;
+  auto values = p.Tensors();
+  auto gs = grads.Tensors();
+  for (size_t i = 0; i < values.size(); ++i) {
+    if (auto s = reg.Add(values[i].name, values[i].tensor, gs[i].tensor); !s.ok()) return s;
+  }
+  nn::RmsProp opt;
+  std::vector<int> all(train.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  for (int epoch = 0; epoch < o.epochs; ++epoch) {
+    for (const std::vector<int>& idx : BucketByLength(train, all, 16, o.seed + epoch)) {
+      const Batch b = MakeBatch(train, idx);
+      std::vector<int> classes;
+      for (int id : b.class_ids) classes.push_back(gan_config.LabelIndex(id));
+      nn::Mat logits, d_logits;
+      gan::DiscriminatorCache<float> cache;
+      if (auto s = gan::DiscriminatorForward(c, p, b.follower, b.lengths, &logits, &cache);
+          !s.ok()) {
+        return s;
+      }
+      const nn::Mat targets = gan::RealTargets<float>(c, classes);
+      nn::SoftmaxCrossEntropy<float>(logits, targets, {}, &d_logits);
+      for (const auto& e : reg.entries()) e.grad->setZero();
+      gan::DiscriminatorBackward(c, p, cache, d_logits, &grads, nullptr);
+      if (auto s = opt.Step(reg); !s.ok()) return s;
+    }
+  }
+  std::vector<std::vector<int>> out;
+  for (const auto& set : tests) {
+    std::vector<int> pred(set.size(), -1);
+    std::vector<int> idx(set.size());
+    for (size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<int>(i);
+    for (const std::vector<int>& batch_idx : BucketByLength(set, idx, 16, 0)) {
+      const Batch b = MakeBatch(set, batch_idx);
+      nn::Mat logits;
+      gan::DiscriminatorCache<float> cache;
+      if (auto s = gan::DiscriminatorForward(c, p, b.follower, b.lengths, &logits, &cache);
+          !s.ok()) {
+        return s;
+      }
+      for (int r = 0; r < b.batch_size; ++r) {  // argmax over the N class logits
+        int best = 0;
+        for (int k = 1; k < c.num_classes; ++k) {
+          if (logits(r, k) > logits(r, best)) best = k;
+        }
+        pred[batch_idx[r]] = best;
+      }
+    }
+    out.push_back(std::move(pred));
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<AugmentationStudy> RunAugmentationStudy(const EvalData& data, int fold,
+                                                       const std::string& checkpoint,
+                                                       const ClassifierOptions& options) {
+  auto g = Load(checkpoint);
+  if (!g.ok()) return g.status();
+  const gan::TrainConfig& c = g->config;
+  const int n = c.generator.num_classes;
+  // Half-half: per class, sequences sorted by id, alternating.
+  std::vector<std::vector<int>> by_class(n);
+  for (int i = 0; i < static_cast<int>(data.seqs.size()); ++i) {
+    const int k = c.LabelIndex(data.seqs[i].class_id);
+    if (k >= 0) by_class[k].push_back(i);
+  }
+  std::vector<MotionSequence> train, test, train_aug, test_aug;
+  nn::Rng rng(options.seed);
+  for (int k = 0; k < n; ++k) {
+    std::vector<int>& v = by_class[k];
+    if (v.empty())
+      return absl::NotFoundError(absl::StrCat("augmentation: no sequences of class ", k));
+    std::sort(v.begin(), v.end(), [&](int a, int b) { return data.seqs[a].id < data.seqs[b].id; });
+    for (size_t i = 0; i < v.size(); ++i) (i % 2 == 0 ? train : test).push_back(data.seqs[v[i]]);
+    // 50 generated: leader v[j % size], label scale in [0.8, 1.2].
+    for (int j = 0; j < 50; ++j) {
+      const int src = v[j % v.size()];
+      nn::Mat label = nn::Mat::Zero(1, n);
+      label(0, k) = static_cast<float>(rng.Uniform(0.8, 1.2));
+      auto f = gan::GenerateFollowers(c, g->params, data.seqs, {src}, &label);
+      if (!f.ok()) return f.status();
+      MotionSequence s = data.seqs[src];
+      s.id += absl::StrCat("/generated-", j);
+      s.persons[1 - s.leader] = std::move((*f)[0]);
+      (j % 2 == 0 ? train_aug : test_aug).push_back(std::move(s));
+    }
+  }
+  AugmentationStudy a;
+  a.fold = fold;
+  a.train_original = static_cast<int>(train.size());
+  a.test_original = static_cast<int>(test.size());
+  std::vector<MotionSequence> train_all = train, test_all = test;
+  train_all.insert(train_all.end(), train_aug.begin(), train_aug.end());
+  test_all.insert(test_all.end(), test_aug.begin(), test_aug.end());
+  a.train_augmented = static_cast<int>(train_all.size());
+  a.test_augmented = static_cast<int>(test_all.size());
+  auto truth = [&](const std::vector<MotionSequence>& set) {
+    std::vector<int> t;
+    for (const MotionSequence& s : set) t.push_back(c.LabelIndex(s.class_id));
+    return t;
+  };
+  auto orig = TrainClassifier(c, train, {test}, options);
+  if (!orig.ok()) return orig.status();
+  Accuracy((*orig)[0], truth(test), n, &a.original, &a.original_all);
+  auto aug = TrainClassifier(c, train_all, {test_all, test}, options);
+  if (!aug.ok()) return aug.status();
+  Accuracy((*aug)[0], truth(test_all), n, &a.augmented, &a.augmented_all);
+  Accuracy((*aug)[1], truth(test), n, &a.augmented_on_real, &a.augmented_on_real_all);
+  return a;
+}
+
+Json AugmentationJson(const AugmentationStudy& a) {
+  Json j = Json::Object();
+  j.set("generator_fold", a.fold);
+  j.set("train_original", a.train_original);
+  j.set("test_original", a.test_original);
+  j.set("train_augmented", a.train_augmented);
+  j.set("test_augmented", a.test_augmented);
+  j.set("original", Vec(a.original));
+  j.set("original_all", a.original_all);
+  j.set("augmented", Vec(a.augmented));
+  j.set("augmented_all", a.augmented_all);
+  j.set("augmented_train_real_test", Vec(a.augmented_on_real));
+  j.set("augmented_train_real_test_all", a.augmented_on_real_all);
+  return j;
 }
 
 Json FidJson(const FidResult& f) {

@@ -77,7 +77,35 @@ struct EmbeddingMap {
 absl::StatusOr<EmbeddingMap> EmbeddingTsne(const EvalData& data, int fold,
                                            const std::string& checkpoint);
 
+// The augmentation study (Table 6). Split: the paper's half-half split, here per class
+// alternating over the sequences sorted by id (about 99 train / 98 test; subjects appear in
+// both halves, as the paper's counts imply). 50 generated sequences per class from the first
+// fold's full model (honest checkpoint), each for a real leader of the class (cycling through
+// them) with its one-hot label scaled by a seeded factor in [0.8, 1.2]; half of each class's
+// generated sequences join the training half, half the test half. Classifier: the
+// discriminator's structure (BiLSTM stack over the follower's motion, flattened, Dense) with N
+// class outputs, trained with softmax cross-entropy (RMSprop, length-bucketed batches, seeded).
+// Accuracies: original (real train -> real test), augmented (augmented train -> augmented test,
+// the paper's protocol) and augmented train -> real test (does augmentation help on real
+// motion? the generator has seen some test-half sequences in training, see the report).
+struct ClassifierOptions {
+  int hidden = 200;  // default 200 per direction (the discriminator's)
+  int layers = 2;    // default 2
+  int epochs = 100;  // default 100
+  uint64_t seed = 1;
+};
+struct AugmentationStudy {
+  int train_original = 0, test_original = 0, train_augmented = 0, test_augmented = 0;
+  std::vector<double> original, augmented, augmented_on_real;  // accuracy per class
+  double original_all = 0, augmented_all = 0, augmented_on_real_all = 0;
+  int fold = 0;  // whose model generated
+};
+absl::StatusOr<AugmentationStudy> RunAugmentationStudy(const EvalData& data, int fold,
+                                                       const std::string& checkpoint,
+                                                       const ClassifierOptions& options);
+
 Json FidJson(const FidResult& f);
+Json AugmentationJson(const AugmentationStudy& a);
 Json MixJson(const MixStudy& m, const std::vector<std::string>& class_names);
 
 }  // namespace mixmatch::tools
