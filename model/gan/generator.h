@@ -57,7 +57,9 @@ struct GeneratorConfig {
   std::vector<std::vector<int>> parts = {
       {5, 4, 3}, {6, 7, 8}, {11, 10, 9}, {12, 13, 14}, {0, 1, 2}};
   int num_classes = 6;                                  // N; default the paper's six SBU classes
-  LabelPlacement label = LabelPlacement::kSixthStream;  // default the reference
+  // Default the reference's sixth stream: measured against kWholeBody on SBU LOSO folds 1 and 2
+  // (README "Measured choices"), neither was better beyond the run-to-run noise.
+  LabelPlacement label = LabelPlacement::kSixthStream;
   bool stream_dense = true;                             // default on (ablation: off)
   int stream_dense_extra = 50;                          // default 50: Dense(C_k + 50)
   int stream_hidden = 40;                               // default 40 per direction
@@ -71,7 +73,9 @@ struct GeneratorConfig {
   // The reference SBU offline model (the defaults above).
   static GeneratorConfig Offline() { return {}; }
   // The streaming variant: causal LSTM(80) per stream (E = 480 as offline), local attention
-  // over the last `window` encoder steps, zero initial decoder state.
+  // over the last `window` encoder steps, zero initial decoder state. Defaults W = 8, L = 0 by
+  // measurement (README "Measured choices"): W in {4, 8, 16} and L = 2 gave validation AFD
+  // within noise of each other, and each lookahead frame adds 1/fps (67 ms on SBU) of delay.
   static GeneratorConfig Online(int window = 8, int lookahead = 0);
 
   // Derived sizes.
