@@ -176,8 +176,11 @@ void JobRunner::Run(const ClaimedJob& claimed) {
   // Batches are index-aligned; a resumed job starts at the batch that holds its progress.
   for (int64_t first = (claimed.done / kJobBatch) * kJobBatch; first < total; first += kJobBatch) {
     if (stopping()) {
-      spdlog::info("job {} left at {} of {} (server stopping; resumes after the lease)", id, first,
-                   total);
+      // Between batches nothing of this attempt is in flight: the job can go back at once.
+      const absl::Status s = store_->Release(id, owner_);
+      spdlog::info("job {} released at {} of {} (server stopping){}", id, first, total,
+                   s.ok() ? "" : ": " + s.ToString());
+      on_change_(id);
       return;
     }
     const int64_t count = std::min<int64_t>(kJobBatch, total - first);

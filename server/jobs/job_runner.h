@@ -8,9 +8,9 @@
 // end. A housekeeping thread renews the leases of running jobs (every lease / 3), purges
 // expired jobs (every purge_every) and refreshes the job gauges.
 //
-// Stop(): workers finish the batch they are generating and leave their job RUNNING with its
-// lease; it is picked up again (by this or another process) once the lease expires, as after
-// a crash. (Releasing it early would save the wait, but a job must never run twice at once.)
+// Stop(): workers finish the batch they are generating, store it and release their job back
+// to QUEUED (JobStore::Release: the start is not counted), so a restarted server resumes it at
+// once. Only a crash leaves a job RUNNING until its lease expires.
 //
 // Thread safety: Wake() and Stop() are thread-safe; Start() once.
 #ifndef MIXMATCH_SERVER_JOBS_JOB_RUNNER_H_
@@ -87,13 +87,14 @@ class JobRunner {
   void Wake() ABSL_LOCKS_EXCLUDED(mu_);
   void Stop() ABSL_LOCKS_EXCLUDED(mu_);
   const std::string& owner() const { return owner_; }
+  // True once Stop() was called.
+  bool stopping() ABSL_LOCKS_EXCLUDED(mu_);
 
  private:
   void Work();
   void Housekeep();
   // Runs one claimed job to an end (or until Stop / a lost lease).
   void Run(const ClaimedJob& claimed);
-  bool stopping() ABSL_LOCKS_EXCLUDED(mu_);
 
   const RunnerOptions options_;
   std::string owner_;

@@ -506,6 +506,19 @@ absl::Status JobStore::FinishCancelled(const std::string& id, const std::string&
   return FinishLocked(id, owner, pb::JOB_STATE_CANCELLED, "");
 }
 
+absl::Status JobStore::Release(const std::string& id, const std::string& owner) {
+  absl::MutexLock lock(&mu_);
+  Transaction txn(db_);
+  if (auto s = txn.status(); !s.ok()) return s;
+  if (auto s = CheckLeaseLocked(id, owner); !s.ok()) return s;
+  Stmt u(db_,
+         "UPDATE jobs SET state = ?, attempts = MAX(attempts - 1, 0), lease_owner = '', "
+         "lease_expires_ms = 0 WHERE id = ?");
+  u.Bind(1, static_cast<int64_t>(pb::JOB_STATE_QUEUED)).Bind(2, id);
+  if (auto s = u.Run(); !s.ok()) return s;
+  return txn.Commit();
+}
+
 absl::StatusOr<std::vector<pb::AugmentedSample>> JobStore::ReadSamples(const std::string& id,
                                                                        int64_t offset,
                                                                        int64_t limit) {

@@ -108,6 +108,9 @@ class JobStore {
   absl::Status Fail(const std::string& id, const std::string& owner, const std::string& error);
   // RUNNING under owner -> CANCELLED (samples removed).
   absl::Status FinishCancelled(const std::string& id, const std::string& owner);
+  // RUNNING under owner -> QUEUED at once, keeping the samples; the start is not counted
+  // (attempts - 1). For a worker that stops cleanly between batches (server shutdown).
+  absl::Status Release(const std::string& id, const std::string& owner);
 
   // Samples [offset, offset + limit) of a SUCCEEDED job in index order (limit <= 0: all).
   // NotFound for an unknown job, FailedPrecondition unless SUCCEEDED.

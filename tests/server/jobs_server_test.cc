@@ -13,8 +13,8 @@ namespace {
 using HealthStatus = grpc::health::v1::HealthCheckResponse;
 
 HealthStatus::ServingStatus HealthOf(grpc::Channel* ch, const std::string& service) {
-  auto stub = grpc::health::v1::Health::NewStub(std::shared_ptr<grpc::Channel>(
-      ch, [](grpc::Channel*) {}));  // non-owning
+  auto stub = grpc::health::v1::Health::NewStub(
+      std::shared_ptr<grpc::Channel>(ch, [](grpc::Channel*) {}));  // non-owning
   grpc::ClientContext ctx;
   grpc::health::v1::HealthCheckRequest req;
   req.set_service(service);
@@ -106,7 +106,13 @@ TEST_F(ServerFixture, AugmentationServiceIsWiredWithHealthAndTokens) {
     ASSERT_TRUE(r->Finish().ok());
     EXPECT_EQ(n, 18);
   }
-  const std::string metrics = server_->MetricsText();
+  // The duration is observed just after the commit that a watcher may see first.
+  std::string metrics = server_->MetricsText();
+  for (int i = 0;
+       i < 500 && metrics.find("mixmatch_job_duration_seconds_count 1") == std::string::npos; ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+    metrics = server_->MetricsText();
+  }
   EXPECT_NE(metrics.find("mixmatch_job_sequences_generated_total 18"), std::string::npos)
       << metrics;
   EXPECT_NE(metrics.find("mixmatch_job_queue_depth"), std::string::npos);

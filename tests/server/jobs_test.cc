@@ -539,6 +539,36 @@ TEST_F(JobsTest, CancelWhileRunning) {
   EXPECT_TRUE(out.empty());
 }
 
+TEST_F(JobsTest, ShutdownReleasesARunningJobAndARestartContinuesIt) {
+  absl::Notification first_batch;
+  options_.after_batch = [&](int64_t first, int64_t) {
+    if (first != 0) return;
+    first_batch.Notify();
+    while (!system_->runner()->stopping()) absl::SleepFor(absl::Milliseconds(1));
+  };
+  Start();
+  pb::GenerateAugmentedSetResponse resp;
+  ASSERT_TRUE(Submit(UploadSpec(10, 3), &resp).ok());  // 60 samples, 4 batches
+  const std::string id = resp.job().id();
+  ASSERT_TRUE(first_batch.WaitForNotificationWithTimeout(absl::Seconds(30)));
+  system_->runner()->Stop();  // returns after the worker stored batch 0 and released the job
+  auto j = system_->store()->Get(id);
+  ASSERT_TRUE(j.ok());
+  EXPECT_EQ(j->state(), pb::JOB_STATE_QUEUED);
+  EXPECT_EQ(j->done_sequences(), 16);
+  EXPECT_EQ(j->attempts(), 0);  // a clean stop is not an attempt
+  Stop();
+  options_.after_batch = nullptr;
+  Start();
+  const std::vector<pb::Job> seen = Watch(id);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.back().state(), pb::JOB_STATE_SUCCEEDED);
+  EXPECT_EQ(seen.back().attempts(), 1);
+  std::vector<pb::AugmentedSample> out;
+  ASSERT_TRUE(Read(id, 0, 0, &out).ok());
+  EXPECT_EQ(out.size(), 60u);
+}
+
 TEST_F(JobsTest, RetentionRemovesOldJobs) {
   options_.retention = absl::Hours(1);
   options_.purge_every = absl::Milliseconds(10);
