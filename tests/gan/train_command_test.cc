@@ -151,6 +151,19 @@ TEST(TrainCommandTest, PatienceStopsAtConvergenceAndResumes) {
             2);
 }
 
+// The committed training configs parse and validate.
+TEST(TrainCommandTest, CommittedConfigsParse) {
+  for (const char* f :
+       {"/tools/train/configs/sbu-online-fold.json", "/models/sbu-online/1/train_config.json"}) {
+    auto text = ReadFileToString(std::string(MIXMATCH_SOURCE_DIR) + f);
+    ASSERT_TRUE(text.ok()) << f;
+    auto j = Json::Parse(*text);
+    ASSERT_TRUE(j.ok()) << f;
+    auto c = gan::TrainConfig::FromJson(*j);
+    EXPECT_TRUE(c.ok()) << f << ": " << c.status();
+  }
+}
+
 // The shipped model's path: train --holdout K on SBU, export to a model folder with its card.
 TEST(TrainCommandTest, HoldoutTrainingExportsAModelFolder) {
   MIXMATCH_REQUIRE_SBU();
