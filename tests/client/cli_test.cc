@@ -262,7 +262,9 @@ TEST_F(ServerFixture, CliTlsAndToken) {
   ASSERT_TRUE(s.ok()) << s.status();
   server_ = *std::move(s);
   ASSERT_TRUE(server_->WaitUntilLoaded(absl::Seconds(10)));
-  const std::string flag = "--server=localhost:" + std::to_string(server_->port());
+  // 127.0.0.1 (in the certificate): "localhost" would go through the c-ares resolver, whose
+  // allocations LeakSanitizer reports.
+  const std::string flag = "--server=127.0.0.1:" + std::to_string(server_->port());
   const std::string ca = MIXMATCH_SERVER_TESTDATA "/server.crt";
   CliRun r = Cli({flag, "--tls-ca", ca, "--token", "user-token", "models"});
   EXPECT_EQ(r.code, 0) << r.err;
