@@ -558,9 +558,12 @@ std::string ProgressBar(int64_t done, int64_t total, const std::string& note) {
   constexpr int kWidth = 30;
   const double f = total > 0 ? std::clamp(static_cast<double>(done) / total, 0.0, 1.0) : 0.0;
   const int filled = static_cast<int>(f * kWidth);
-  return absl::StrFormat("[%s%s] %d/%d %3d%%  %s", std::string(filled, '#'),
-                         std::string(kWidth - filled, '.'), done, total, static_cast<int>(f * 100),
-                         note);
+  std::string line = absl::StrFormat("[%s%s] %d/%d %3d%%  %s", std::string(filled, '#'),
+                                     std::string(kWidth - filled, '.'), done, total,
+                                     static_cast<int>(f * 100), note);
+  // Redrawn in place with "\r": pad so a shorter line covers the previous one.
+  if (line.size() < 78) line.resize(78, ' ');
+  return line;
 }
 
 }  // namespace cli

@@ -59,9 +59,13 @@ bool Finished(pb::JobState s) {
 }
 
 std::string JobLine(const pb::Job& j) {
-  std::string line = absl::StrFormat("%s  %s  %d/%d sequences  model %s/%s  attempts %d", j.id(),
+  // WatchJob messages may leave the spec out: then only the version is known.
+  const std::string model = j.spec().model().name().empty()
+                                ? "version " + j.model_version()
+                                : j.spec().model().name() + "/" + j.model_version();
+  std::string line = absl::StrFormat("%s  %s  %d/%d sequences  model %s  attempts %d", j.id(),
                                      StateName(j.state()), j.done_sequences(), j.total_sequences(),
-                                     j.spec().model().name(), j.model_version(), j.attempts());
+                                     model, j.attempts());
   if (j.cancel_requested() && !Finished(j.state())) line += "  (cancel requested)";
   if (!j.error().empty()) absl::StrAppend(&line, "  error: ", j.error());
   return line;

@@ -52,7 +52,8 @@ int Usage(const Invocation& inv, const std::string& message);
 int ExitCodeFor(const absl::Status& s);
 // Seconds ("2.5") or an absl duration ("1m30s"); false when malformed or negative.
 bool ParseSeconds(const std::string& text, absl::Duration* out);
-// "[#########...........]  37/300  12%  running" (width 30).
+// "[#########...........] 37/300  12%  running" (bar width 30), padded with spaces to 78
+// characters so that redrawing it after "\r" covers a longer previous line.
 std::string ProgressBar(int64_t done, int64_t total, const std::string& note);
 
 int RunAugment(Invocation& inv);
