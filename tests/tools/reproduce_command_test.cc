@@ -20,7 +20,7 @@ using tools::RunReproduceCommand;
 
 std::vector<std::string> SmallRun(const std::string& out) {
   return {"--sbu", SbuDir(),           "--out", out,       "--folds", "1,2",      "--epochs",
-          "4",     "--validate-every", "2",     "--sizes", "tiny",    "--commit", "test"};
+          "3",     "--validate-every", "1",     "--sizes", "tiny",    "--commit", "test"};
 }
 
 const Json& Get(const Json& j, const std::string& key) {
@@ -97,7 +97,8 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   for (const char* v : {"full", "men2022"}) {
     const Json& f = Get(Get(fid, v), "fid");
     ASSERT_EQ(f.items().size(), 6u) << v;
-    for (const Json& x : f.items()) EXPECT_TRUE(x.is_number() && x.as_number() >= 0) << v;
+    for (const Json& x : f.items()) EXPECT_TRUE(x.is_null() || x.as_number() >= 0) << v;
+    EXPECT_TRUE(Get(Get(fid, v), "fid_all").as_number() >= 0) << v;
   }
   const Json& mix = Get(*results, "interaction_mix");
   ASSERT_EQ(Get(mix, "mixes").items().size(), 30u);

@@ -594,14 +594,21 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
   if (auto f = in.fid.find("full"), m = in.fid.find("men2022");
       f != in.fid.end() && m != in.fid.end()) {
     std::vector<std::string> missed;
+    bool complete = true;
     for (int k = 0; k < kNumClasses; ++k) {
+      complete = complete && std::isfinite(f->second.fid[k]) && std::isfinite(m->second.fid[k]);
+    }
+    for (int k = 0; k < kNumClasses && complete; ++k) {
       if (!(f->second.fid[k] < m->second.fid[k])) {
         missed.push_back(absl::StrFormat("%s %.2f vs %.2f", in.class_names[k], f->second.fid[k],
                                          m->second.fid[k]));
       }
     }
     absl::StrAppend(&s, "- FID of the full model below the Men et al. baseline in every class: ",
-                    missed.empty() ? "**met**" : "**missed** in " + absl::StrJoin(missed, "; "),
+                    !complete        ? "**not evaluated** (a class has too few generated "
+                                       "sequences for a covariance; run more folds)"
+                    : missed.empty() ? "**met**"
+                                     : "**missed** in " + absl::StrJoin(missed, "; "),
                     ".\n");
   }
   if (in.augmentation) {
@@ -626,14 +633,16 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     }
     for (const auto& [variant, f] : in.fid) {
       s += Row(std::string(FindInfo(variant)->label) + " FID [honest]", f.fid, MeanOfClasses(f.fid),
-               absl::StrFormat("all classes pooled %.2f; %d generated", f.fid_all, f.generated));
+               absl::StrFormat("all classes pooled %.2f; %d generated (%s per class)", f.fid_all,
+                               f.generated, absl::StrJoin(f.count, "/")));
     }
     for (const auto& [variant, f] : in.fid) {
       s += Row(std::string(FindInfo(variant)->label) + " accuracy [honest]", f.accuracy,
                MeanOfClasses(f.accuracy), absl::StrFormat("overall %.3f", f.accuracy_all));
     }
-    s += "\nThe paper's FID comes from an unpublished extractor: compare the ordering, not the "
-         "values.\n\n";
+    s += "\nA class's FID needs more generated sequences than feature dimensions (\"-\" "
+         "otherwise). The paper's FID comes from an unpublished extractor: compare the ordering, "
+         "not the values.\n\n";
   }
   if (!in.maps.empty()) {
     s += "## Embedding space (Figures 6 and 7)\n\nThe generator's encoder output (the "

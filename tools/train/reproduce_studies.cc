@@ -94,8 +94,12 @@ absl::StatusOr<FidResult> ComputeFid(const eval::Recognizer& recognizer,
   for (int id : recognizer.config().class_ids) {
     const nn::MatD a = RowsOf(gen_out->features, gen_class, id);
     const nn::MatD b = RowsOf(real_out->features, real_class, id);
-    auto fid = a.rows() >= 2 && b.rows() >= 2 ? eval::Fid(a, b) : absl::StatusOr<double>(NaN());
+    // A covariance estimate needs more samples than feature dimensions; fewer give no value.
+    const int need = static_cast<int>(gen_out->features.cols()) + 1;
+    auto fid =
+        a.rows() >= need && b.rows() >= need ? eval::Fid(a, b) : absl::StatusOr<double>(NaN());
     r.fid.push_back(fid.ok() ? *fid : NaN());
+    r.count.push_back(static_cast<int>(a.rows()));
   }
   auto all = eval::Fid(gen_out->features, real_out->features);
   r.fid_all = all.ok() ? *all : NaN();
@@ -412,6 +416,7 @@ Json FidJson(const FidResult& f) {
   j.set("accuracy", Vec(f.accuracy));
   j.set("accuracy_all", f.accuracy_all);
   j.set("generated_sequences", f.generated);
+  j.set("generated_per_class", Vec(std::vector<double>(f.count.begin(), f.count.end())));
   return j;
 }
 

@@ -28,7 +28,8 @@ struct FoldModels {
 };
 
 struct FidResult {
-  std::vector<double> fid;       // per class (paper order)
+  std::vector<double> fid;       // per class (paper order); NaN with too few samples
+  std::vector<int> count;        // generated sequences per class (a value needs > F of them)
   double fid_all = 0;            // all classes pooled
   std::vector<double> accuracy;  // recognition accuracy of the generated motion per class
   double accuracy_all = 0;
