@@ -18,6 +18,7 @@
 #include "mixmatch/v1/reaction.grpc.pb.h"
 #include "model/util/file.h"
 #include "prometheus/exposer.h"
+#include "server/convention_proto.h"
 #include "server/coordinates.h"
 #include "server/jobs/augment_service.h"
 #include "server/metrics.h"
@@ -56,35 +57,6 @@ grpc::Status ToGrpc(const absl::Status& s) {
 
 std::string CodeName(grpc::StatusCode code) {
   return absl::StatusCodeToString(static_cast<absl::StatusCode>(code));
-}
-
-absl::StatusOr<ClientConvention> ConventionFromProto(const pb::Convention& c,
-                                                     absl::string_view field) {
-  ClientConvention out;
-  switch (c.units()) {
-    case pb::LENGTH_UNIT_METRES:
-      out.metres_per_unit = 1;
-      break;
-    case pb::LENGTH_UNIT_CENTIMETRES:
-      out.metres_per_unit = 0.01;
-      break;
-    case pb::LENGTH_UNIT_MILLIMETRES:
-      out.metres_per_unit = 0.001;
-      break;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(field, ".units: unknown value ", c.units()));
-  }
-  switch (c.up()) {
-    case pb::UP_AXIS_Y:
-      out.z_up = false;
-      break;
-    case pb::UP_AXIS_Z:
-      out.z_up = true;
-      break;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(field, ".up: unknown value ", c.up()));
-  }
-  return out;
 }
 
 absl::StatusOr<nn::Mat> LabelFromProto(const pb::Label& label, const LoadedModel& model,

@@ -13,6 +13,7 @@
 #include "model/data/normalize.h"
 #include "model/data/splits.h"
 #include "model/gan/generator.h"
+#include "server/convention_proto.h"
 #include "server/coordinates.h"
 
 namespace mixmatch::server::jobs {
@@ -86,34 +87,6 @@ int ModelClassOf(const std::vector<std::string>& model_classes, const std::strin
     if (absl::EqualsIgnoreCase(model_classes[k], name)) return static_cast<int>(k);
   }
   return -1;
-}
-
-absl::StatusOr<ClientConvention> Convention(const pb::Convention& c, const std::string& field) {
-  ClientConvention out;
-  switch (c.units()) {
-    case pb::LENGTH_UNIT_METRES:
-      out.metres_per_unit = 1;
-      break;
-    case pb::LENGTH_UNIT_CENTIMETRES:
-      out.metres_per_unit = 0.01;
-      break;
-    case pb::LENGTH_UNIT_MILLIMETRES:
-      out.metres_per_unit = 0.001;
-      break;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(field, ".units: unknown value ", c.units()));
-  }
-  switch (c.up()) {
-    case pb::UP_AXIS_Y:
-      out.z_up = false;
-      break;
-    case pb::UP_AXIS_Z:
-      out.z_up = true;
-      break;
-    default:
-      return absl::InvalidArgumentError(absl::StrCat(field, ".up: unknown value ", c.up()));
-  }
-  return out;
 }
 
 absl::Status CheckRange(float v, float lo, float hi, const std::string& field) {
@@ -199,7 +172,7 @@ absl::StatusOr<std::shared_ptr<const LeaderPool>> UploadedLeaders(const pb::Uplo
   if (up.motions_size() == 0) {
     return absl::InvalidArgumentError("spec.uploaded.motions: needs at least one motion");
   }
-  auto conv = Convention(up.convention(), "spec.uploaded.convention");
+  auto conv = ConventionFromProto(up.convention(), "spec.uploaded.convention");
   if (!conv.ok()) return conv.status();
   const int J = model.num_joints();
   const CoordinateMap to_metres(*conv, Units::kMetres, J);
