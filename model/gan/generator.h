@@ -56,19 +56,19 @@ struct GeneratorConfig {
   // slices (left arm, right arm, left leg, right leg, trunk; 0-based), Skeleton::Sbu15().parts().
   std::vector<std::vector<int>> parts = {
       {5, 4, 3}, {6, 7, 8}, {11, 10, 9}, {12, 13, 14}, {0, 1, 2}};
-  int num_classes = 6;                                  // N; default the paper's six SBU classes
+  int num_classes = 6;  // N; default the paper's six SBU classes
   // Default the reference's sixth stream: measured against kWholeBody on SBU LOSO folds 1 and 2
   // (README "Measured choices"), neither was better beyond the run-to-run noise.
   LabelPlacement label = LabelPlacement::kSixthStream;
-  bool stream_dense = true;                             // default on (ablation: off)
-  int stream_dense_extra = 50;                          // default 50: Dense(C_k + 50)
-  int stream_hidden = 40;                               // default 40 per direction
-  bool causal = false;                                  // default offline (bidirectional)
-  int decoder_units = 0;                                // default 0 = E (480 for SBU)
-  int attention_units = 0;                              // default 0 = decoder units
-  int window = 0;                                       // default 0 = global attention
-  int lookahead = 0;                                    // default 0 (only with window > 0)
-  bool init_decoder_from_encoder = true;                // default on (offline reference)
+  bool stream_dense = true;               // default on (ablation: off)
+  int stream_dense_extra = 50;            // default 50: Dense(C_k + 50)
+  int stream_hidden = 40;                 // default 40 per direction
+  bool causal = false;                    // default offline (bidirectional)
+  int decoder_units = 0;                  // default 0 = E (480 for SBU)
+  int attention_units = 0;                // default 0 = decoder units
+  int window = 0;                         // default 0 = global attention
+  int lookahead = 0;                      // default 0 (only with window > 0)
+  bool init_decoder_from_encoder = true;  // default on (offline reference)
 
   // The reference SBU offline model (the defaults above).
   static GeneratorConfig Offline() { return {}; }
