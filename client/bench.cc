@@ -371,7 +371,6 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   return r;
 }
 
-namespace {
 Json LatencyJson(const LatencySummary& s) {
   Json j = Json::Object();
   j.set("count", s.count);
@@ -382,7 +381,6 @@ Json LatencyJson(const LatencySummary& s) {
   j.set("max", s.max * 1e3);
   return j;
 }
-}  // namespace
 
 Json BenchResultToJson(const BenchResult& r) {
   Json j = Json::Object();

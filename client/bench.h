@@ -89,6 +89,8 @@ struct BenchResult {
 absl::StatusOr<BenchResult> RunBench(const BenchOptions& options);
 
 Json BenchResultToJson(const BenchResult& r);
+// count, mean, p50, p95, p99, max; latencies in milliseconds.
+Json LatencyJson(const LatencySummary& s);
 std::string FormatBenchResult(const BenchResult& r);  // a few human-readable lines
 
 }  // namespace mixmatch::client

@@ -198,17 +198,6 @@ bool ParseResample(const Invocation& inv, pb::ResampleMode def, pb::ResampleMode
   return true;
 }
 
-Json LatencyJson(const LatencySummary& s) {
-  Json j = Json::Object();
-  j.set("count", s.count);
-  j.set("p50", s.p50 * 1e3);
-  j.set("p95", s.p95 * 1e3);
-  j.set("p99", s.p99 * 1e3);
-  j.set("max", s.max * 1e3);
-  j.set("mean", s.mean * 1e3);
-  return j;
-}
-
 // Pads or trims to T rows (holding the last row).
 Frames ToRows(const Frames& f, Eigen::Index T) {
   Frames out(T, f.cols());
