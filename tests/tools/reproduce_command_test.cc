@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "absl/strings/str_format.h"
 #include "gtest/gtest.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
@@ -138,6 +139,32 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   auto jb = Json::Parse(*before), ja = Json::Parse(*after);
   ASSERT_TRUE(jb.ok() && ja.ok());
   EXPECT_EQ(Get(Get(*jb, "honest"), "afd").Dump(), Get(Get(*ja, "honest"), "afd").Dump());
+
+  // A run of fewer variants reports the other runs found in the directory too; ablations on
+  // fewer folds than the full model get the full model's row over their folds beside them.
+  for (const std::string& v : tools::ReproduceVariants()) {
+    if (v.rfind("no_", 0) == 0) std::filesystem::remove_all(out + "/runs/" + v + "/fold2");
+  }
+  std::ostringstream o3, e3;
+  ASSERT_EQ(RunReproduceCommand(
+                {"--sbu", SbuDir(), "--out", out, "--folds", "1,2", "--variants", "full,nn",
+                 "--epochs", "3", "--validate-every", "1", "--sizes", "tiny", "--no-studies"},
+                o3, e3),
+            0)
+      << e3.str();
+  EXPECT_NE(o3.str().find(absl::StrFormat("%-22s from an earlier run", "no_bone fold 1")),
+            std::string::npos)
+      << o3.str();
+  auto report3 = ReadFileToString(out + "/report.md");
+  ASSERT_TRUE(report3.ok());
+  EXPECT_NE(report3->find("| OURS (offline) [honest], the ablations' folds |"), std::string::npos);
+  EXPECT_NE(report3->find("online (server) [honest]"), std::string::npos);
+  auto results3 = Json::Parse(*ReadFileToString(out + "/results.json"));
+  ASSERT_TRUE(results3.ok());
+  const Json& variants3 = Get(*results3, "variants");
+  EXPECT_EQ(Get(Get(variants3, "no_bone"), "runs").items().size(), 1u);
+  EXPECT_EQ(Get(Get(variants3, "online"), "runs").items().size(), 2u);
+  EXPECT_EQ(Get(Get(variants3, "full"), "runs").items().size(), 2u);
   std::filesystem::remove_all(out);
 }
 

@@ -508,6 +508,27 @@ std::string Header(const ReportInput& in) {
   return s + "---|\n";
 }
 
+// The full model pooled over the folds the ablations ran on, when those are fewer than the
+// full model's.
+std::optional<Pooled> FullOnAblationFolds(const ReportInput& in,
+                                          const std::map<std::string, Pooled>& pooled) {
+  std::set<int> folds;
+  for (const VariantInfo& info : Infos()) {
+    if (info.paper_row == nullptr || std::string(info.name) == "full") continue;
+    if (auto it = pooled.find(info.name); it != pooled.end()) {
+      folds.insert(it->second.folds.begin(), it->second.folds.end());
+    }
+  }
+  auto full = in.runs.find("full");
+  if (full == in.runs.end() || folds.empty()) return std::nullopt;
+  std::vector<RunResult> subset;
+  for (const RunResult& r : full->second) {
+    if (folds.count(r.fold)) subset.push_back(r);
+  }
+  if (subset.empty() || subset.size() == full->second.size()) return std::nullopt;
+  return Pool(subset);
+}
+
 std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
   using eval::paper::FindRow;
   std::string s = "# mixmatch: the paper's SBU tables, reproduced\n\n";
@@ -554,9 +575,22 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     s += PaperRow(*FindRow(eval::paper::Table4Ablations(), info.paper_row),
                   std::string("paper ") + info.paper_row);
   }
+  // The ablations may have run on fewer folds than the full model: then the full model's row
+  // over the same folds comes first, the fair comparison.
+  std::string same_folds_honest, same_folds_paper;
+  if (const auto p = FullOnAblationFolds(in, pooled)) {
+    same_folds_honest =
+        Row("OURS (offline) [honest], the ablations' folds", p->afd, p->mean, FoldsNote(*p));
+    if (!p->paper_afd.empty()) {
+      same_folds_paper = Row("OURS (offline) [paper protocol], the ablations' folds", p->paper_afd,
+                             p->paper_mean, "selected on the test fold; " + FoldsNote(*p));
+    }
+  }
+  s += same_folds_honest;
   for (const VariantInfo& info : Infos()) {
     if (info.paper_row != nullptr) s += row(info.name, false);
   }
+  s += same_folds_paper;
   for (const VariantInfo& info : Infos()) {
     if (info.paper_row != nullptr) s += row(info.name, true);
   }
@@ -839,6 +873,11 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     if (info.paper_row == nullptr) continue;
     if (auto it = pooled.find(info.name); it != pooled.end()) {
       abl.push_back({info.label, it->second.afd});
+    }
+    if (std::string(info.name) == "full") {
+      if (const auto p = FullOnAblationFolds(in, pooled)) {
+        abl.back() = {absl::StrCat(info.label, ", folds ", absl::StrJoin(p->folds, ",")), p->afd};
+      }
     }
   }
   if (auto s = WriteFileAtomic(out_dir + "/ablations.svg",
@@ -1185,6 +1224,35 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
     all_data.emplace(fold, *std::move(data));
   }
   if (args->Has("no-report")) return 0;
+  // Runs finished earlier in this output directory for other folds or variants (for example
+  // the ablations on fewer folds) are reported too; each row names the folds it pools. The
+  // studies use the requested runs only.
+  for (const VariantInfo& info : Infos()) {
+    for (int fold = 1; fold <= 7; ++fold) {
+      if (std::find(variants.begin(), variants.end(), info.name) != variants.end() &&
+          std::find(folds->begin(), folds->end(), fold) != folds->end()) {
+        continue;
+      }
+      const std::string path =
+          absl::StrFormat("%s/runs/%s/fold%d/result.json", out_dir, info.name, fold);
+      auto text = ReadFileToString(path);
+      if (!text.ok()) continue;
+      auto j = Json::Parse(*text);
+      if (!j.ok())
+        return Fail(err,
+                    absl::InvalidArgumentError(path + ": " + std::string(j.status().message())));
+      auto r = RunResult::FromJson(*j);
+      if (!r.ok()) return Fail(err, r.status());
+      progress.Line(absl::StrFormat("%-22s from an earlier run: mean test AFD %.3f (honest)",
+                                    absl::StrFormat("%s fold %d", info.name, fold),
+                                    r->honest_mean));
+      report.wall_seconds += r->wall_seconds;
+      auto& runs = report.runs[info.name];
+      runs.push_back(*std::move(r));
+      std::sort(runs.begin(), runs.end(),
+                [](const RunResult& a, const RunResult& b) { return a.fold < b.fold; });
+    }
+  }
   if (!args->Has("no-studies") && models.count("full")) {
     auto recognizer = StudyRecognizer(out_dir, sizes, all_data.begin()->second, &report, &out);
     if (!recognizer.ok()) return Fail(err, recognizer.status());
