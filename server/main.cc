@@ -6,6 +6,7 @@
 #include <thread>
 #include <vector>
 
+#include "absl/synchronization/mutex.h"
 #include "server/flags.h"
 #include "server/server.h"
 #include "spdlog/spdlog.h"
@@ -22,6 +23,9 @@ int main(int argc, char** argv) {
     return 0;
   }
   spdlog::set_level(spdlog::level::from_str(flags->log_level));
+  // Debian's abseil is built with the mutex deadlock graph on (it costs ~5% of the server's
+  // CPU under streaming load); the tests keep it, the binary turns it off.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   // Signals go to one thread that waits for them; block them before any thread starts.
   sigset_t set;
   sigemptyset(&set);
