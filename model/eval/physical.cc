@@ -177,4 +177,37 @@ Interpenetration ComputeInterpenetration(const Frames& a, const Frames& b,
   return r;
 }
 
+PhysicalSummary SummarizePhysical(const std::vector<Frames>& follower,
+                                  const std::vector<Frames>& truth,
+                                  const std::vector<Frames>& leader, const Skeleton& skeleton) {
+  PhysicalSummary p;
+  auto feet = FootJoints(skeleton);
+  const std::vector<Capsule> caps = DefaultCapsules(skeleton);
+  double speed = 0, depth = 0;
+  int64_t contact = 0, steps = 0, frames = 0, pen = 0;
+  const double n = static_cast<double>(follower.size());
+  for (size_t i = 0; i < follower.size(); ++i) {
+    const BoneLengthError b = ComputeBoneLengthError(follower[i], truth[i], skeleton.bones());
+    p.bone_abs += b.mean_abs / n;
+    p.bone_rel += b.mean_relative / n;
+    p.bone_std += b.mean_std / n;
+    if (feet.ok()) {
+      const FootSliding s = ComputeFootSliding(follower[i], *feet);
+      speed += s.mean_speed * s.contact_steps;
+      contact += s.contact_steps;
+      steps += s.steps;
+    }
+    const Interpenetration x = ComputeInterpenetration(leader[i], follower[i], caps);
+    frames += x.frames;
+    pen += x.penetrating_frames;
+    depth += x.mean_depth * x.penetrating_frames;
+    p.pen_max = std::max(p.pen_max, x.max_depth);
+  }
+  p.slide_speed = contact > 0 ? speed / static_cast<double>(contact) : 0;
+  p.contact_share = steps > 0 ? static_cast<double>(contact) / static_cast<double>(steps) : 0;
+  p.pen_share = frames > 0 ? static_cast<double>(pen) / static_cast<double>(frames) : 0;
+  p.pen_depth = pen > 0 ? depth / static_cast<double>(pen) : 0;
+  return p;
+}
+
 }  // namespace mixmatch::eval

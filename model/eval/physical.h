@@ -89,6 +89,24 @@ struct Interpenetration {
 Interpenetration ComputeInterpenetration(const Frames& a, const Frames& b,
                                          const std::vector<Capsule>& capsules);
 
+// ---------------------------------------------------------------------------------------------
+// The three above pooled over a set of sequences (follower i against truth i and leader i).
+
+struct PhysicalSummary {
+  double bone_abs = 0, bone_rel = 0, bone_std = 0;  // BoneLengthError, mean over sequences
+  double slide_speed = 0;                           // mean over all contact steps (m/s)
+  double contact_share = 0;                         // contact steps / steps
+  double pen_share = 0;                             // penetrating frames / frames
+  double pen_depth = 0;                             // mean depth over penetrating frames (m)
+  double pen_max = 0;                               // largest depth (m)
+};
+
+// Foot sliding is skipped (0) when the skeleton has no named feet.
+// REQUIRES: the three vectors have the same size; truth[i] has at least one frame.
+PhysicalSummary SummarizePhysical(const std::vector<Frames>& follower,
+                                  const std::vector<Frames>& truth,
+                                  const std::vector<Frames>& leader, const Skeleton& skeleton);
+
 // Distance between segments [p0, p1] and [q0, q1] (3 doubles each); robust for degenerate
 // (zero-length) and parallel segments.
 double SegmentDistance(const double* p0, const double* p1, const double* q0, const double* q1);

@@ -120,5 +120,28 @@ TEST(InterpenetrationTest, SbuCapsules) {
   EXPECT_DOUBLE_EQ(ComputeInterpenetration(p, far, caps).frame_share, 0.0);
 }
 
+TEST(SummarizePhysicalTest, PoolsOverSequences) {
+  // Two sequences of a static SBU person: the first follower is its own truth, 3 m from its
+  // leader; the second has every bone 10% too long (the pose scaled about joint 0) and stands
+  // in its leader.
+  const Skeleton& skel = Skeleton::Sbu15();
+  Frames p = Frames::Zero(3, 45);
+  for (int t = 0; t < 3; ++t) {
+    for (int j = 0; j < 15; ++j) p(t, 3 * j + 1) = 0.1f * j;
+  }
+  Frames far = p;
+  for (int j = 0; j < 15; ++j) far.col(3 * j).array() += 3.0f;
+  const Frames scaled = (p.array() * 1.1f).matrix();
+  const PhysicalSummary s = SummarizePhysical({p, scaled}, {p, p}, {far, p}, skel);
+  // Bone error: 0 for the first, 10% for the second: the means are half of that.
+  EXPECT_NEAR(s.bone_rel, 0.05, 1e-5);
+  EXPECT_NEAR(s.bone_std, 0.0, 1e-6);
+  EXPECT_DOUBLE_EQ(s.pen_share, 0.5);  // the 3 frames of the second sequence of 6
+  EXPECT_GT(s.pen_depth, 0.0);
+  EXPECT_GE(s.pen_max, s.pen_depth - 1e-12);
+  EXPECT_DOUBLE_EQ(s.slide_speed, 0.0);  // nobody moves
+  EXPECT_GT(s.contact_share, 0.0);
+}
+
 }  // namespace
 }  // namespace mixmatch::eval

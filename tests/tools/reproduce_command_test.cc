@@ -89,17 +89,30 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
                         "| 1.50 |",
                         "## Embedding space",
                         "## Table 6",
+                        "## Beyond the paper: motion quality",
+                        "| real followers | - | - |",
                         "ours Augmented (paper's protocol) |"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
   // The studies' numbers: FID of both models, 15 pairs x (mix, avoid), 5 scales; probabilities
   // sum to one.
   const Json& fid = Get(*results, "fid");
-  for (const char* v : {"full", "men2022"}) {
+  for (const char* v : {"full", "online", "men2022"}) {
     const Json& f = Get(Get(fid, v), "fid");
     ASSERT_EQ(f.items().size(), 6u) << v;
     for (const Json& x : f.items()) EXPECT_TRUE(x.is_null() || x.as_number() >= 0) << v;
     EXPECT_TRUE(Get(Get(fid, v), "fid_all").as_number() >= 0) << v;
+    EXPECT_GT(Get(Get(fid, v), "mpjpe_mm").as_number(), 0) << v;
+    EXPECT_GT(Get(Get(fid, v), "diversity").as_number(), 0) << v;
+    const Json& phys = Get(Get(fid, v), "physical");
+    EXPECT_GT(Get(phys, "bone_length_error_mm").as_number(), 0) << v;
+    const double share = Get(phys, "interpenetration_frame_share").as_number();
+    EXPECT_TRUE(share >= 0 && share <= 1) << v;
+    // The real followers against their own mean bone lengths: Kinect's noise, millimetres.
+    const double real_bone =
+        Get(Get(Get(fid, v), "real_physical"), "bone_length_error_mm").as_number();
+    EXPECT_GT(real_bone, 0.5) << v;
+    EXPECT_LT(real_bone, 30) << v;
   }
   const Json& mix = Get(*results, "interaction_mix");
   ASSERT_EQ(Get(mix, "mixes").items().size(), 30u);

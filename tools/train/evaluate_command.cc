@@ -52,47 +52,7 @@ Json ByClass(const eval::ClassMeans& m, const std::vector<std::string>& names, d
   return j;
 }
 
-// Pooled physical metrics of a set of sequences.
-struct Physical {
-  double bone_abs = 0, bone_rel = 0, bone_std = 0;
-  double slide_speed = 0, contact_share = 0;
-  double pen_share = 0, pen_depth = 0, pen_max = 0;
-};
-
-Physical ComputePhysical(const std::vector<Frames>& follower, const std::vector<Frames>& truth,
-                         const std::vector<Frames>& leader, const Skeleton& skel) {
-  Physical p;
-  auto feet = eval::FootJoints(skel);
-  const std::vector<eval::Capsule> caps = eval::DefaultCapsules(skel);
-  double speed = 0;
-  int64_t contact = 0, steps = 0, frames = 0, pen = 0;
-  double depth = 0;
-  for (size_t i = 0; i < follower.size(); ++i) {
-    const eval::BoneLengthError b =
-        eval::ComputeBoneLengthError(follower[i], truth[i], skel.bones());
-    p.bone_abs += b.mean_abs / follower.size();
-    p.bone_rel += b.mean_relative / follower.size();
-    p.bone_std += b.mean_std / follower.size();
-    if (feet.ok()) {
-      const eval::FootSliding s = eval::ComputeFootSliding(follower[i], *feet);
-      speed += s.mean_speed * s.contact_steps;
-      contact += s.contact_steps;
-      steps += s.steps;
-    }
-    const eval::Interpenetration x = eval::ComputeInterpenetration(leader[i], follower[i], caps);
-    frames += x.frames;
-    pen += x.penetrating_frames;
-    depth += x.mean_depth * x.penetrating_frames;
-    p.pen_max = std::max(p.pen_max, x.max_depth);
-  }
-  p.slide_speed = contact > 0 ? speed / contact : 0;
-  p.contact_share = steps > 0 ? static_cast<double>(contact) / steps : 0;
-  p.pen_share = frames > 0 ? static_cast<double>(pen) / frames : 0;
-  p.pen_depth = pen > 0 ? depth / pen : 0;
-  return p;
-}
-
-Json PhysicalJson(const Physical& p) {
+Json PhysicalJson(const eval::PhysicalSummary& p) {
   Json j = Json::Object();
   j.set("bone_length_error_mm", 1000 * p.bone_abs);
   j.set("bone_length_relative_error", p.bone_rel);
@@ -227,8 +187,8 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   const eval::ClassMeans afd_m = eval::MeanByClass(pe.afd_m, class_of, config.class_ids);
   const eval::ClassMeans mpjpe = eval::MeanByClass(pe.mpjpe_mm, class_of, config.class_ids);
   const Skeleton& skel = *data->seqs[idx[0]].skeleton;
-  const Physical phys_gen = ComputePhysical(pred_m, truth_m, leader_m, skel);
-  const Physical phys_real = ComputePhysical(truth_m, truth_m, leader_m, skel);
+  const eval::PhysicalSummary phys_gen = eval::SummarizePhysical(pred_m, truth_m, leader_m, skel);
+  const eval::PhysicalSummary phys_real = eval::SummarizePhysical(truth_m, truth_m, leader_m, skel);
 
   Json report = Json::Object();
   report.set("checkpoint", args->Get("checkpoint"));
@@ -336,7 +296,8 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   absl::StrAppendFormat(&text, "%-16s %4d %8.4f %8s %9.5f %9.1f\n", "mean", idx.size(),
                         afd.mean_all, "", afd_m.mean_all, mpjpe.mean_all);
   for (const auto& [who, p] :
-       {std::pair<const char*, const Physical*>{"generated", &phys_gen}, {"real", &phys_real}}) {
+       {std::pair<const char*, const eval::PhysicalSummary*>{"generated", &phys_gen},
+        {"real", &phys_real}}) {
     absl::StrAppendFormat(&text,
                           "%-9s bone error %.1f mm (%.3f rel, jitter %.1f mm)  foot sliding %.3f "
                           "m/s (%.2f in contact)  interpenetration %.3f of frames, mean depth %.3f "

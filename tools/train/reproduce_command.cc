@@ -508,6 +508,15 @@ std::string Header(const ReportInput& in) {
   return s + "---|\n";
 }
 
+// The FID study's variants in the order of Table 1 (full, online, men2022).
+std::vector<std::pair<std::string, FidResult>> FidInReportOrder(const ReportInput& in) {
+  std::vector<std::pair<std::string, FidResult>> v;
+  for (const VariantInfo& info : Infos()) {
+    if (auto it = in.fid.find(info.name); it != in.fid.end()) v.emplace_back(*it);
+  }
+  return v;
+}
+
 // The full model pooled over the folds the ablations ran on, when those are fewer than the
 // full model's.
 std::optional<Pooled> FullOnAblationFolds(const ReportInput& in,
@@ -665,18 +674,48 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     for (const eval::paper::Row& r : eval::paper::Table2Fid()) {
       s += PaperRow(r, "paper FID " + r.method);
     }
-    for (const auto& [variant, f] : in.fid) {
+    for (const auto& [variant, f] : FidInReportOrder(in)) {
       s += Row(std::string(FindInfo(variant)->label) + " FID [honest]", f.fid, MeanOfClasses(f.fid),
                absl::StrFormat("all classes pooled %.2f; %d generated (%s per class)", f.fid_all,
                                f.generated, absl::StrJoin(f.count, "/")));
     }
-    for (const auto& [variant, f] : in.fid) {
+    for (const auto& [variant, f] : FidInReportOrder(in)) {
       s += Row(std::string(FindInfo(variant)->label) + " accuracy [honest]", f.accuracy,
                MeanOfClasses(f.accuracy), absl::StrFormat("overall %.3f", f.accuracy_all));
     }
     s += "\nA class's FID needs more generated sequences than feature dimensions (\"-\" "
          "otherwise). The paper's FID comes from an unpublished extractor: compare the ordering, "
          "not the values.\n\n";
+    s += "## Beyond the paper: motion quality\n\n"
+         "The same generated test sequences as Table 2 (honest checkpoints, pooled over the "
+         "folds), in metres after undoing the normalisation: MPJPE and AFD against the real "
+         "follower; bone-length error and jitter (std over frames) against the real follower's "
+         "mean bone lengths; foot sliding (horizontal speed of a foot within 5 cm of the "
+         "sequence's lowest foot height); interpenetration of the follower with its leader "
+         "(share of frames in which limb capsules overlap, mean depth of those frames); "
+         "diversity and multimodality of the recognizer's features (Action2Motion protocol, "
+         "NOTES.md). The last row is the real followers of the same test sequences.\n\n"
+         "| method | MPJPE mm | AFD m^2 | bone error mm | bone jitter mm | foot sliding m/s | "
+         "interpenetration frames | depth mm | diversity | multimodality |\n"
+         "|---|---|---|---|---|---|---|---|---|---|\n";
+    auto quality = [](const std::string& name, double mpjpe, double afd,
+                      const eval::PhysicalSummary& p, double div, double mm) {
+      const bool real = !std::isfinite(mpjpe);
+      return absl::StrFormat(
+          "| %s | %s | %s | %.1f | %.1f | %.3f | %.1f%% | %.1f | %.3f | %.3f |\n", name,
+          real ? "-" : absl::StrFormat("%.1f", mpjpe), real ? "-" : absl::StrFormat("%.4f", afd),
+          1000 * p.bone_abs, 1000 * p.bone_std, p.slide_speed, 100 * p.pen_share,
+          1000 * p.pen_depth, div, mm);
+    };
+    for (const auto& [variant, f] : FidInReportOrder(in)) {
+      s += quality(std::string(FindInfo(variant)->label) + " [honest]", f.mpjpe_mm, f.afd_m2,
+                   f.physical, f.diversity, f.multimodality);
+    }
+    const FidResult& ref = in.fid.begin()->second;
+    const double none = std::numeric_limits<double>::quiet_NaN();
+    s += quality("real followers", none, none, ref.real_physical, ref.real_diversity,
+                 ref.real_multimodality);
+    s += "\n";
   }
   if (!in.maps.empty()) {
     s += "## Embedding space (Figures 6 and 7)\n\nThe generator's encoder output (the "
@@ -1256,7 +1295,7 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
   if (!args->Has("no-studies") && models.count("full")) {
     auto recognizer = StudyRecognizer(out_dir, sizes, all_data.begin()->second, &report, &out);
     if (!recognizer.ok()) return Fail(err, recognizer.status());
-    for (const char* v : {"full", "men2022"}) {
+    for (const char* v : {"full", "online", "men2022"}) {
       if (!models.count(v)) continue;
       auto fid = ComputeFid(*recognizer, all_data, models[v]);
       if (!fid.ok()) return Fail(err, fid.status());

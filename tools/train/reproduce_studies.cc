@@ -8,6 +8,7 @@
 #include "model/data/batch.h"
 #include "model/eval/diversity.h"
 #include "model/eval/fid.h"
+#include "model/eval/pose_metrics.h"
 #include "model/eval/tsne.h"
 #include "model/gan/discriminator.h"
 #include "model/gan/trainer.h"
@@ -68,18 +69,37 @@ absl::StatusOr<FidResult> ComputeFid(const eval::Recognizer& recognizer,
   if (data.empty() || models.checkpoint.empty()) {
     return absl::InvalidArgumentError("FID: no folds");
   }
-  std::vector<Frames> gen;
+  std::vector<Frames> gen, truth;
   std::vector<int> gen_class;
+  // Metric poses (metres, the SBU camera frame) of the generated and real followers and the
+  // leaders, for MPJPE and the physical metrics.
+  std::vector<Frames> gen_m, truth_m, leader_m;
+  std::vector<double> mpjpe, afd_m2;
+  const Skeleton* skeleton = nullptr;
   for (const auto& [fold, path] : models.checkpoint) {
     auto it = data.find(fold);
     if (it == data.end()) return absl::NotFoundError(absl::StrCat("FID: no data for fold ", fold));
+    const EvalData& d = it->second;
     auto g = Load(path);
     if (!g.ok()) return g.status();
-    auto f = gan::GenerateFollowers(g->config, g->params, it->second.seqs, it->second.split.test);
+    auto f = gan::GenerateFollowers(g->config, g->params, d.seqs, d.split.test);
     if (!f.ok()) return f.status();
-    for (size_t i = 0; i < f->size(); ++i) {
-      gen.push_back(std::move((*f)[i]));
-      gen_class.push_back(it->second.seqs[it->second.split.test[i]].class_id);
+    auto to_metres = [&](const Frames& x, int i) {
+      return d.raw_units ? eval::SbuNormalizedRawToMetres(x, d.transforms[i])
+                         : Denormalize(x, d.transforms[i]);
+    };
+    for (size_t n = 0; n < f->size(); ++n) {
+      const int i = d.split.test[n];
+      const MotionSequence& s = d.seqs[i];
+      skeleton = s.skeleton.get();
+      gen_m.push_back(to_metres((*f)[n], i));
+      truth_m.push_back(to_metres(s.follower_frames(), i));
+      leader_m.push_back(to_metres(s.leader_frames(), i));
+      mpjpe.push_back(1000 * eval::SequenceMpjpe(gen_m.back(), truth_m.back()));
+      afd_m2.push_back(eval::SequenceAfd(gen_m.back(), truth_m.back()));
+      gen.push_back(std::move((*f)[n]));
+      truth.push_back(s.follower_frames());
+      gen_class.push_back(s.class_id);
     }
   }
   std::vector<Frames> real;
@@ -107,6 +127,21 @@ absl::StatusOr<FidResult> ComputeFid(const eval::Recognizer& recognizer,
   if (!acc.ok()) return acc.status();
   r.accuracy = acc->mean;
   r.accuracy_all = acc->mean_all;
+  for (size_t i = 0; i < mpjpe.size(); ++i) {
+    r.mpjpe_mm += mpjpe[i] / static_cast<double>(mpjpe.size());
+    r.afd_m2 += afd_m2[i] / static_cast<double>(afd_m2.size());
+  }
+  if (skeleton != nullptr) {
+    r.physical = eval::SummarizePhysical(gen_m, truth_m, leader_m, *skeleton);
+    r.real_physical = eval::SummarizePhysical(truth_m, truth_m, leader_m, *skeleton);
+  }
+  auto truth_out = recognizer.Run(truth);
+  if (!truth_out.ok()) return truth_out.status();
+  const std::vector<int>& ids = recognizer.config().class_ids;
+  r.diversity = eval::Diversity(gen_out->features);
+  r.real_diversity = eval::Diversity(truth_out->features);
+  r.multimodality = eval::ComputeMultimodality(gen_out->features, gen_class, ids).mean;
+  r.real_multimodality = eval::ComputeMultimodality(truth_out->features, gen_class, ids).mean;
   return r;
 }
 
@@ -417,6 +452,25 @@ Json FidJson(const FidResult& f) {
   j.set("accuracy_all", f.accuracy_all);
   j.set("generated_sequences", f.generated);
   j.set("generated_per_class", Vec(std::vector<double>(f.count.begin(), f.count.end())));
+  j.set("mpjpe_mm", f.mpjpe_mm);
+  j.set("afd_m2", f.afd_m2);
+  for (const auto& [name, p] :
+       {std::pair{"physical", &f.physical}, std::pair{"real_physical", &f.real_physical}}) {
+    Json x = Json::Object();
+    x.set("bone_length_error_mm", 1000 * p->bone_abs);
+    x.set("bone_length_relative_error", p->bone_rel);
+    x.set("bone_length_jitter_mm", 1000 * p->bone_std);
+    x.set("foot_sliding_m_per_s", p->slide_speed);
+    x.set("foot_contact_share", p->contact_share);
+    x.set("interpenetration_frame_share", p->pen_share);
+    x.set("interpenetration_mean_depth_m", p->pen_depth);
+    x.set("interpenetration_max_depth_m", p->pen_max);
+    j.set(name, std::move(x));
+  }
+  j.set("diversity", f.diversity);
+  j.set("multimodality", f.multimodality);
+  j.set("real_diversity", f.real_diversity);
+  j.set("real_multimodality", f.real_multimodality);
   return j;
 }
 

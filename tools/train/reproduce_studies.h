@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "model/eval/physical.h"
 #include "model/eval/recognizer.h"
 #include "model/util/json.h"
 #include "tools/train/evaluate_command.h"
@@ -34,9 +35,17 @@ struct FidResult {
   std::vector<double> accuracy;  // recognition accuracy of the generated motion per class
   double accuracy_all = 0;
   int generated = 0;  // sequences
+  // Beyond the paper, over the same generated sequences, and for reference over the real
+  // followers of the same test sequences (real_*): MPJPE (mm) and AFD (m^2) in metres, the
+  // physical metrics against each sequence's own leader (metres), and the Action2Motion
+  // diversity and multimodality of the recognizer's features (NOTES.md).
+  double mpjpe_mm = 0, afd_m2 = 0;  // means over the sequences
+  eval::PhysicalSummary physical, real_physical;
+  double diversity = 0, multimodality = 0, real_diversity = 0, real_multimodality = 0;
 };
 
-// FID of one variant's generated test-fold motion against the real followers.
+// FID and the other metrics of one variant's generated test-fold motion against the real
+// followers.
 absl::StatusOr<FidResult> ComputeFid(const eval::Recognizer& recognizer,
                                      const std::map<int, EvalData>& data, const FoldModels& models);
 
