@@ -19,7 +19,10 @@
 # measured per row), MIXMATCH_BENCH_WARMUP (2), MIXMATCH_BENCH_P99_MS (11),
 # MIXMATCH_BENCH_MODELS (models), MIXMATCH_SERVER_ARGS (extra mixmatch-server flags, e.g.
 # "--step-threads 2"), MIXMATCH_BENCH_ARGS (extra `mixmatch bench` flags, e.g.
-# "--connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none).
+# "--connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none),
+# MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
+# "1": pin each side to its own cores, to see what the server holds on the cores it is given;
+# default: no pinning).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -32,6 +35,9 @@ budget_ms=${MIXMATCH_BENCH_P99_MS:-11}
 models=${MIXMATCH_BENCH_MODELS:-models}
 server_bin=$build/server/mixmatch-server
 client_bin=$build/client/mixmatch
+server_pin=() client_pin=()
+[ -n "${MIXMATCH_BENCH_SERVER_CPUS:-}" ] && server_pin=(taskset -c "$MIXMATCH_BENCH_SERVER_CPUS")
+[ -n "${MIXMATCH_BENCH_CLIENT_CPUS:-}" ] && client_pin=(taskset -c "$MIXMATCH_BENCH_CLIENT_CPUS")
 for b in "$server_bin" "$client_bin"; do
   if [ ! -x "$b" ]; then
     echo "$b not found: build it (ninja -C $build mixmatch-server mixmatch)" >&2
@@ -51,7 +57,7 @@ cleanup() {
 trap cleanup EXIT
 
 # shellcheck disable=SC2086
-"$server_bin" --host 127.0.0.1 --port 0 --metrics-host 127.0.0.1 --metrics-port 0 \
+"${server_pin[@]}" "$server_bin" --host 127.0.0.1 --port 0 --metrics-host 127.0.0.1 --metrics-port 0 \
   --models "$models" ${MIXMATCH_SERVER_ARGS:-} >"$work/server.log" 2>&1 &
 server_pid=$!
 port="" metrics=""
@@ -113,11 +119,13 @@ hist_delta() {
 }
 
 echo "== mixmatch-server on 127.0.0.1:$port (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
+echo "== CPUs: server ${MIXMATCH_BENCH_SERVER_CPUS:-any}, client ${MIXMATCH_BENCH_CLIENT_CPUS:-any} of $(nproc)"
 echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"
 echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
 echo "   cpu = cores used during the run (user + sys over wall time) by the server and by the client"
-printf "%7s %7s %7s %7s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %s\n" streams p50 p95 p99 max sent \
-  received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu cli_cpu pass
+echo "   srv_p99 = p99 of the latency inside the server (leader frame read -> answer queued)"
+printf "%7s %7s %7s %7s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %s\n" streams p50 p95 p99 \
+  max srv_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu cli_cpu pass
 best=0
 for n in $counts; do
   curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
@@ -125,7 +133,7 @@ for n in $counts; do
   set +e
   TIMEFORMAT='%U %S %R'
   # shellcheck disable=SC2086
-  { time "$client_bin" --server "127.0.0.1:$port" --json bench --streams "$n" --fps "$fps" \
+  { time "${client_pin[@]}" "$client_bin" --server "127.0.0.1:$port" --json bench --streams "$n" --fps "$fps" \
     --duration "$duration" --warmup "$warmup" ${MIXMATCH_BENCH_ARGS:-} >"$work/bench.json" \
     2>"$work/bench.err"; } 2>"$work/time"
   rc=$?
@@ -146,6 +154,7 @@ for n in $counts; do
   lat=$(json_obj "$json" latency_ms)
   p50=$(json_num "$lat" p50) p95=$(json_num "$lat" p95) p99=$(json_num "$lat" p99)
   max=$(json_num "$lat" max)
+  srv_p99=$(json_num "$(json_obj "$json" server_latency_ms)" p99)
   sent=$(json_num "$json" frames_sent) recv=$(json_num "$json" frames_received)
   dropped=$(($(json_num "$json" frames_dropped) + $(json_num "$json" frames_unanswered)))
   failed=$(json_num "$json" streams_failed)
@@ -155,8 +164,8 @@ for n in $counts; do
   pass=$(awk -v p="$p99" -v b="$budget_ms" -v d="$dropped" -v f="$failed" \
     'BEGIN { print (p < b && d == 0 && f == 0) ? "yes" : "no" }')
   [ "$pass" = yes ] && [ "$n" -gt "$best" ] && best=$n
-  printf "%7d %7.2f %7.2f %7.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" "$n" \
-    "$p50" "$p95" "$p99" "$max" "$sent" "$recv" "$dropped" "$rate" \
+  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" \
+    "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
     "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" "$pass"
   if [ "$failed" -gt 0 ]; then
