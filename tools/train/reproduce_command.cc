@@ -150,6 +150,10 @@ class Progress {
     const int64_t due = std::max<int64_t>(1, total_ - skipped_);
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    if (total_ - skipped_ <= 0) {  // every run was done before (or ended early)
+      return absl::StrFormat("100%% of the epochs, elapsed %s, ETA %s", Duration(secs),
+                             Duration(0));
+    }
     return absl::StrFormat("%.0f%% of the epochs, elapsed %s, ETA %s",
                            100.0 * std::min<int64_t>(done_, due) / due, Duration(secs),
                            done_ > 0 ? Duration(secs / done_ * (due - done_)) : "?");
@@ -157,10 +161,13 @@ class Progress {
   void Draw() {
     if (!tty_) return;
     const int64_t due = std::max<int64_t>(1, total_ - skipped_);
-    const double frac = std::min(1.0, static_cast<double>(done_) / due);
+    const double frac =
+        total_ - skipped_ <= 0 ? 1.0 : std::min(1.0, static_cast<double>(done_) / due);
     const double secs =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    const std::string eta = done_ > 0 ? Duration(secs / done_ * (due - done_)) : "?";
+    const std::string eta = frac >= 1.0 ? Duration(0)
+                            : done_ > 0 ? Duration(secs / done_ * (due - done_))
+                                        : "?";
     const int width = 30, fill = static_cast<int>(frac * width);
     *out_ << "\r\033[K[" << std::string(fill, '#') << std::string(width - fill, '.') << "] "
           << absl::StrFormat("%3.0f%%  %s epoch %d/%d  elapsed %s  ETA %s", 100 * frac, name_,
