@@ -33,7 +33,7 @@ struct ServerOptions {
   std::string models_dir = "models";     // default "models": <name>/<version>/ folders
   int metrics_port = 9464;               // default 9464; 0 picks a free port; -1 disables
   std::string metrics_host = "0.0.0.0";  // default all interfaces
-  int step_threads = 2;                  // default 2 batcher workers (server/README.md: Performance)
+  int step_threads = 2;                  // default 2 batcher workers (server/README.md)
   int max_batch = 64;                    // default 64 sessions per batched step
   absl::Duration max_batch_wait = absl::Microseconds(200);  // default 200 us
   int work_threads = 1;             // default 1 thread for Generate and reloads
