@@ -52,6 +52,18 @@ Json ByClass(const eval::ClassMeans& m, const std::vector<std::string>& names, d
   return j;
 }
 
+nn::MatD Rows(const nn::MatD& m, const std::vector<int>& class_of, int c) {
+  std::vector<int> rows;
+  for (int i = 0; i < static_cast<int>(class_of.size()); ++i) {
+    if (class_of[i] == c) rows.push_back(i);
+  }
+  nn::MatD out(rows.size(), m.cols());
+  for (size_t i = 0; i < rows.size(); ++i) out.row(i) = m.row(rows[i]);
+  return out;
+}
+
+}  // namespace
+
 Json PhysicalJson(const eval::PhysicalSummary& p) {
   Json j = Json::Object();
   j.set("bone_length_error_mm", 1000 * p.bone_abs);
@@ -64,18 +76,6 @@ Json PhysicalJson(const eval::PhysicalSummary& p) {
   j.set("interpenetration_max_depth_m", p.pen_max);
   return j;
 }
-
-nn::MatD Rows(const nn::MatD& m, const std::vector<int>& class_of, int c) {
-  std::vector<int> rows;
-  for (int i = 0; i < static_cast<int>(class_of.size()); ++i) {
-    if (class_of[i] == c) rows.push_back(i);
-  }
-  nn::MatD out(rows.size(), m.cols());
-  for (size_t i = 0; i < rows.size(); ++i) out.row(i) = m.row(rows[i]);
-  return out;
-}
-
-}  // namespace
 
 absl::StatusOr<EvalData> LoadEvalData(const std::string& sbu_dir, bool synthetic, int fold,
                                       const std::vector<int>& class_ids) {

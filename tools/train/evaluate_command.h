@@ -22,6 +22,8 @@
 #include "model/data/motion.h"
 #include "model/data/normalize.h"
 #include "model/data/splits.h"
+#include "model/eval/physical.h"
+#include "model/util/json.h"
 
 namespace mixmatch::tools {
 
@@ -38,6 +40,10 @@ struct EvalData {
 // interleaved 70/15/15 split of `train --synthetic`.
 absl::StatusOr<EvalData> LoadEvalData(const std::string& sbu_dir, bool synthetic, int fold,
                                       const std::vector<int>& class_ids);
+
+// The physical metrics as JSON (millimetres for bone lengths, metres and m/s otherwise), as
+// `evaluate --json` and the reproduce report's results.json write them.
+Json PhysicalJson(const eval::PhysicalSummary& p);
 
 // argv excludes "evaluate". Returns the exit code (0 ok, 1 failure, 2 usage).
 int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err);

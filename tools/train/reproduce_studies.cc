@@ -454,19 +454,8 @@ Json FidJson(const FidResult& f) {
   j.set("generated_per_class", Vec(std::vector<double>(f.count.begin(), f.count.end())));
   j.set("mpjpe_mm", f.mpjpe_mm);
   j.set("afd_m2", f.afd_m2);
-  for (const auto& [name, p] :
-       {std::pair{"physical", &f.physical}, std::pair{"real_physical", &f.real_physical}}) {
-    Json x = Json::Object();
-    x.set("bone_length_error_mm", 1000 * p->bone_abs);
-    x.set("bone_length_relative_error", p->bone_rel);
-    x.set("bone_length_jitter_mm", 1000 * p->bone_std);
-    x.set("foot_sliding_m_per_s", p->slide_speed);
-    x.set("foot_contact_share", p->contact_share);
-    x.set("interpenetration_frame_share", p->pen_share);
-    x.set("interpenetration_mean_depth_m", p->pen_depth);
-    x.set("interpenetration_max_depth_m", p->pen_max);
-    j.set(name, std::move(x));
-  }
+  j.set("physical", PhysicalJson(f.physical));
+  j.set("real_physical", PhysicalJson(f.real_physical));
   j.set("diversity", f.diversity);
   j.set("multimodality", f.multimodality);
   j.set("real_diversity", f.real_diversity);
