@@ -1274,7 +1274,7 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
   // the ablations on fewer folds) are reported too; each row names the folds it pools. The
   // studies use the requested runs only.
   for (const VariantInfo& info : Infos()) {
-    for (int fold = 1; fold <= 7; ++fold) {
+    for (int fold = 1; fold <= kSbuSubjects; ++fold) {
       if (std::find(variants.begin(), variants.end(), info.name) != variants.end() &&
           std::find(folds->begin(), folds->end(), fold) != folds->end()) {
         continue;
