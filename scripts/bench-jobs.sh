@@ -18,10 +18,10 @@ client=$build/client/mixmatch jobs=$build/bench/jobs_bench
 for b in "$train" "$server" "$client" "$jobs"; do
   [ -x "$b" ] || { echo "$b not found: build it first" >&2; exit 1; }
 done
-tmp=$(mktemp -d /tmp/mixmatch-bench-jobs.XXXXXX)
-server_pid=""
-cleanup() { [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null; wait 2>/dev/null; rm -rf "$tmp"; }
-trap cleanup EXIT
+# shellcheck source=scripts/lib/server.sh
+. scripts/lib/server.sh
+mm_workdir mixmatch-bench-jobs
+tmp=$work
 
 echo "== training a 1-epoch offline model (reference sizes) for the job's speed"
 echo '{"epochs": 1, "seed": 1, "validate_every": 1, "checkpoint_every": 1}' > "$tmp/offline.json"
@@ -31,12 +31,9 @@ mkdir -p "$tmp/models/sbu-offline/1"
 cp "$tmp/train/last.safetensors" "$tmp/models/sbu-offline/1/model.safetensors"
 cp -r models/sbu-online "$tmp/models/"
 
-port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')
+mm_start_server "$client" "$server" --models "$tmp/models" --metrics-port -1 \
+  --jobs-db "$tmp/jobs.db" --job-max-sequences 100000 --sbu-dir "$sbu"
 addr=127.0.0.1:$port
-"$server" --models "$tmp/models" --host 127.0.0.1 --port "$port" --metrics-port -1 \
-  --jobs-db "$tmp/jobs.db" --job-max-sequences 100000 --sbu-dir "$sbu" > "$tmp/server.log" 2>&1 &
-server_pid=$!
-for _ in $(seq 200); do grep -q "models serving" "$tmp/server.log" && break; sleep 0.1; done
 
 echo "== the 300-sequence set (offline model, one worker at nice +10)"
 for seed in 1 2 3; do "$jobs" --server "$addr" --model sbu-offline --per-class 50 --seed "$seed" --read; done

@@ -45,42 +45,13 @@ for b in "$server_bin" "$client_bin"; do
   fi
 done
 
-work=$(mktemp -d "${TMPDIR:-/tmp}/mixmatch-bench.XXXXXX")
-server_pid=""
-cleanup() {
-  if [ -n "$server_pid" ] && kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-  fi
-  rm -rf "$work"
-}
-trap cleanup EXIT
-
+# shellcheck source=scripts/lib/server.sh
+. scripts/lib/server.sh
+mm_workdir mixmatch-bench
 # shellcheck disable=SC2086
-"${server_pin[@]}" "$server_bin" --host 127.0.0.1 --port 0 --metrics-host 127.0.0.1 --metrics-port 0 \
-  --models "$models" ${MIXMATCH_SERVER_ARGS:-} >"$work/server.log" 2>&1 &
-server_pid=$!
-port="" metrics=""
-for _ in $(seq 1 300); do
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "mixmatch-server exited early:" >&2
-    cat "$work/server.log" >&2
-    exit 1
-  fi
-  port=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$work/server.log" | head -1)
-  metrics=$(sed -n 's|.*metrics on \(http://[^ ]*\).*|\1|p' "$work/server.log" | head -1)
-  if [ -n "$port" ] && [ -n "$metrics" ] &&
-    "$client_bin" --server "127.0.0.1:$port" --retries 1 --timeout 1 health >/dev/null 2>&1; then
-    break
-  fi
-  port=""
-  sleep 0.1
-done
-if [ -z "$port" ]; then
-  echo "mixmatch-server did not become ready:" >&2
-  cat "$work/server.log" >&2
-  exit 1
-fi
+mm_start_server "$client_bin" "${server_pin[@]}" "$server_bin" --metrics-host 127.0.0.1 \
+  --metrics-port 0 --models "$models" ${MIXMATCH_SERVER_ARGS:-}
+[ -n "$metrics" ] || { echo "mixmatch-server logged no metrics URL" >&2; exit 1; }
 
 # A number from compact JSON: json_num JSON KEY (top-level keys are unique in the bench output).
 json_num() { sed -n "s/.*[{,]\"$2\":\([-0-9.eE+]*\).*/\1/p" <<<"$1"; }

@@ -32,16 +32,9 @@ if [ ! -x "$server_bin" ] || [ ! -x "$client_bin" ] || [ ! -x "$train_bin" ]; th
   ninja -C "$build" -j"$(nproc)" mixmatch-server mixmatch mixmatch-train
 fi
 
-work=$(mktemp -d "${TMPDIR:-/tmp}/mixmatch-main-job.XXXXXX")
-server_pid=""
-cleanup() {
-  if [ -n "$server_pid" ] && kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    wait "$server_pid" 2>/dev/null || true
-  fi
-  rm -rf "$work"
-}
-trap cleanup EXIT
+# shellcheck source=scripts/lib/server.sh
+. scripts/lib/server.sh
+mm_workdir mixmatch-main-job
 
 # The models: the bundled default if there is one, else a quickly trained stand-in.
 models_dir=models
@@ -88,28 +81,9 @@ case "$class" in
 esac
 label=${MIXMATCH_LABEL:-$default_label}
 
-# The server on a free port (--port 0: it logs the port it chose).
-"$server_bin" --host 127.0.0.1 --port 0 --metrics-host 127.0.0.1 --metrics-port 0 \
-  --models "$models_dir" >"$work/server.log" 2>&1 &
-server_pid=$!
-port=""
-for _ in $(seq 1 300); do
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "mixmatch-server exited early:" >&2
-    cat "$work/server.log" >&2
-    exit 1
-  fi
-  if grep -q "models serving: [1-9]" "$work/server.log"; then
-    port=$(sed -n 's/.*listening on 127.0.0.1:\([0-9]*\).*/\1/p' "$work/server.log" | head -1)
-    break
-  fi
-  sleep 0.1
-done
-if [ -z "$port" ]; then
-  echo "mixmatch-server did not become ready:" >&2
-  cat "$work/server.log" >&2
-  exit 1
-fi
+# The server on a free port (--port 0: it logs the port it chose), once its models are loaded.
+mm_start_server "$client_bin" "$server_bin" --metrics-host 127.0.0.1 --metrics-port 0 \
+  --models "$models_dir"
 echo "== mixmatch-server on 127.0.0.1:$port"
 "$client_bin" --server "127.0.0.1:$port" health
 "$client_bin" --server "127.0.0.1:$port" models
@@ -118,8 +92,6 @@ echo "== streaming $sequence (label $label) in real time"
   --label "$label" --out "$work/follower.json" --realtime
 
 echo "== stopping the server (SIGTERM: drain, then exit)"
-kill -TERM "$server_pid"
-wait "$server_pid"
-server_pid=""
+mm_stop_server
 grep -E "session (start|end)|server stopped" "$work/server.log" | sed 's/^/   server: /'
 echo "== done"
