@@ -164,6 +164,10 @@ class BenchStream final : public grpc::ClientBidiReactor<pb::StreamRequest, pb::
     absl::MutexLock lock(&mu_);
     return late_;
   }
+  LatencyHistogram send_lag() {
+    absl::MutexLock lock(&mu_);
+    return send_lag_;
+  }
   int64_t received() const { return received_; }
   int64_t dropped() const { return dropped_; }
   const LatencyHistogram& e2e() const { return e2e_; }
@@ -181,7 +185,11 @@ class BenchStream final : public grpc::ClientBidiReactor<pb::StreamRequest, pb::
       std::copy(row, row + o_.leader.cols(),
                 f->mutable_pose()->mutable_positions()->mutable_data());
       const int64_t now = Clock::now().time_since_epoch().count();
-      if (now > first_due_ns_.load(std::memory_order_acquire) + (next_ + 1) * period_ns_) ++late_;
+      const int64_t due = first_due_ns_.load(std::memory_order_acquire) + next_ * period_ns_;
+      if (now > due + period_ns_) ++late_;
+      if (next_ >= warm_ && next_ < warm_ + measured_) {
+        send_lag_.Add(static_cast<double>(std::max<int64_t>(0, now - due)) * 1e-9);
+      }
       ++next_;
       ++sent_;
       in_flight_ = true;
@@ -210,6 +218,7 @@ class BenchStream final : public grpc::ClientBidiReactor<pb::StreamRequest, pb::
   int64_t next_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t sent_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t late_ ABSL_GUARDED_BY(mu_) = 0;
+  LatencyHistogram send_lag_ ABSL_GUARDED_BY(mu_);
 
   // Read side: touched only by OnReadDone (one at a time), read after OnDone.
   int64_t received_ = 0, dropped_ = 0;
@@ -299,10 +308,13 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     tracker.mu.AwaitWithTimeout(absl::Condition(&all_settled), o.setup_timeout);
   }
   const std::chrono::nanoseconds step(static_cast<int64_t>(1e9 / o.fps / N));
+  const std::chrono::nanoseconds tick(absl::ToInt64Nanoseconds(o.pace_tick));
   const Clock::time_point t0 = Clock::now() + std::chrono::milliseconds(20);
   for (int i = 0; i < N; ++i) streams[i]->SetSchedule(t0 + i * step);
 
-  // Pacing: event j is frame j / N of stream j % N, due at t0 + j * step.
+  // Pacing: event j is frame j / N of stream j % N, due at t0 + j * step. Pacer p of P starts
+  // the writes of streams s with s % P == p (a write runs the sender's side of the syscall
+  // inline, so one thread alone falls behind at a few hundred streams).
   int started_now;
   {
     absl::MutexLock lock(&tracker.mu);
@@ -310,13 +322,22 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   }
   if (started_now > 0) {
     const int64_t events = total * N;
-    int64_t j = 0;
-    while (j < events && tracker.failed.load() < N) {
-      const Clock::time_point now = Clock::now();
-      const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step + 1);
-      for (; j < jmax; ++j) streams[j % N]->Due(j / N + 1);
-      if (j < events) std::this_thread::sleep_until(t0 + j * step);
-    }
+    const int P = std::max(1, std::min(o.pacers, N));
+    auto pace = [&](int p) {
+      int64_t j = 0;
+      while (j < events && tracker.failed.load() < N) {
+        const Clock::time_point now = Clock::now();
+        const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step + 1);
+        for (; j < jmax; ++j) {
+          if ((j % N) % P == p) streams[j % N]->Due(j / N + 1);
+        }
+        if (j < events) std::this_thread::sleep_until(std::max(t0 + j * step, now + tick));
+      }
+    };
+    std::vector<std::thread> pacers;
+    for (int p = 1; p < P; ++p) pacers.emplace_back(pace, p);
+    pace(0);
+    for (std::thread& t : pacers) t.join();
   }
   const Clock::time_point paced_end = Clock::now();
   for (auto& s : streams) s->Close();
@@ -341,7 +362,7 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     absl::MutexLock lock(&tracker.mu);
     r.streams_started = tracker.started;
   }
-  LatencyHistogram e2e, server;
+  LatencyHistogram e2e, server, send_lag;
   for (auto& s : streams) {
     if (!s->status().ok()) {
       ++r.streams_failed;
@@ -357,12 +378,14 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     r.late_sends += s->late();
     e2e.Merge(s->e2e());
     server.Merge(s->server());
+    send_lag.Merge(s->send_lag());
   }
   r.unanswered = std::max<int64_t>(0, r.sent - r.received - r.dropped);
   r.measured = e2e.count();
   r.achieved_fps = static_cast<double>(r.measured) / r.seconds / N;
   r.end_to_end = e2e.Summary();
   r.server = server.Summary();
+  r.send_lag = send_lag.Summary();
   if (r.streams_started == 0) {
     if (!r.first_error.empty())
       return absl::UnavailableError("bench: no stream started: " + r.first_error);
@@ -401,6 +424,7 @@ Json BenchResultToJson(const BenchResult& r) {
   j.set("achieved_fps_total", r.achieved_fps * r.streams);
   j.set("latency_ms", LatencyJson(r.end_to_end));
   j.set("server_latency_ms", LatencyJson(r.server));
+  j.set("send_lag_ms", LatencyJson(r.send_lag));
   return j;
 }
 
@@ -415,6 +439,7 @@ std::string FormatBenchResult(const BenchResult& r) {
                                         r.achieved_fps, r.achieved_fps * r.streams));
   absl::StrAppend(&out, "latency end-to-end: ", FormatLatency(r.end_to_end), "\n");
   absl::StrAppend(&out, "latency in server:  ", FormatLatency(r.server), "\n");
+  absl::StrAppend(&out, "send lag (pacing):  ", FormatLatency(r.send_lag), "\n");
   if (!r.first_error.empty()) absl::StrAppend(&out, "first error: ", r.first_error, "\n");
   return out;
 }

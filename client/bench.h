@@ -63,6 +63,11 @@ struct BenchOptions {
   pb::ResampleMode resample = pb::RESAMPLE_EXTRAPOLATE;
   Frames leader;                                     // (T, 3J) in metres, looped; required
   absl::Duration setup_timeout = absl::Seconds(20);  // for every stream's SessionStarted
+  // The pacing thread wakes at most once per pace_tick and writes every frame due by then
+  // (default 0: a wake-up per frame). Latency is still measured from each frame's due time,
+  // so a coarser tick is charged to the numbers (up to one tick of send delay).
+  absl::Duration pace_tick = absl::ZeroDuration();
+  int pacers = 2;  // default 2 pacing threads, each starting the writes of every P-th stream
 };
 
 struct BenchResult {
@@ -82,6 +87,7 @@ struct BenchResult {
   int64_t late_sends = 0;     // frames written more than one period after they were due
   LatencySummary end_to_end;  // measured window: frame due -> answer read
   LatencySummary server;      // measured window: FollowerFrame.server_latency_seconds
+  LatencySummary send_lag;    // measured window: frame due -> its write started (pacing)
 };
 
 // Runs the benchmark. InvalidArgument for bad options; the RPC status when no stream could be

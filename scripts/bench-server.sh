@@ -3,7 +3,8 @@
 # models/sbu-online/1) on a free loopback port, then `mixmatch bench` at a sweep of concurrent
 # stream counts, each stream pacing leader frames in real time (like a fleet of VR clients).
 # Prints one row per stream count: end-to-end latency p50/p95/p99/max (frame due -> answer
-# read), frames sent/received/dropped (dropped = dropped by the server + never answered),
+# read), the p99s inside the server and of the load generator's pacing lag, frames
+# sent/received/dropped (dropped = dropped by the server + never answered),
 # the achieved rate, and the server's own batched-step latency and batch size over that run,
 # from the deltas of its /metrics histograms (mixmatch_step_duration_seconds,
 # mixmatch_step_batch_size; percentiles interpolated within the histogram buckets).
@@ -18,8 +19,8 @@
 # "32 64 128 256 384 512"), MIXMATCH_BENCH_FPS (90), MIXMATCH_BENCH_DURATION (10, seconds
 # measured per row), MIXMATCH_BENCH_WARMUP (2), MIXMATCH_BENCH_P99_MS (11),
 # MIXMATCH_BENCH_MODELS (models), MIXMATCH_SERVER_ARGS (extra mixmatch-server flags, e.g.
-# "--step-threads 2"), MIXMATCH_BENCH_ARGS (extra `mixmatch bench` flags, e.g.
-# "--connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none),
+# "--step-priority realtime"), MIXMATCH_BENCH_ARGS (extra `mixmatch bench` flags, e.g.
+# "--pace-tick 1ms --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none),
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
 # "1": pin each side to its own cores, to see what the server holds on the cores it is given;
 # default: no pinning).
@@ -95,8 +96,9 @@ echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pa
 echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
 echo "   cpu = cores used during the run (user + sys over wall time) by the server and by the client"
 echo "   srv_p99 = p99 of the latency inside the server (leader frame read -> answer queued)"
-printf "%7s %7s %7s %7s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %s\n" streams p50 p95 p99 \
-  max srv_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu cli_cpu pass
+echo "   lag_p99 = p99 of the load generator's pacing lag (frame due -> its write started)"
+printf "%7s %7s %7s %7s %8s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %s\n" streams p50 p95 \
+  p99 max srv_p99 lag_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu cli_cpu pass
 best=0
 for n in $counts; do
   curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
@@ -126,6 +128,7 @@ for n in $counts; do
   p50=$(json_num "$lat" p50) p95=$(json_num "$lat" p95) p99=$(json_num "$lat" p99)
   max=$(json_num "$lat" max)
   srv_p99=$(json_num "$(json_obj "$json" server_latency_ms)" p99)
+  lag_p99=$(json_num "$(json_obj "$json" send_lag_ms)" p99)
   sent=$(json_num "$json" frames_sent) recv=$(json_num "$json" frames_received)
   dropped=$(($(json_num "$json" frames_dropped) + $(json_num "$json" frames_unanswered)))
   failed=$(json_num "$json" streams_failed)
@@ -135,8 +138,8 @@ for n in $counts; do
   pass=$(awk -v p="$p99" -v b="$budget_ms" -v d="$dropped" -v f="$failed" \
     'BEGIN { print (p < b && d == 0 && f == 0) ? "yes" : "no" }')
   [ "$pass" = yes ] && [ "$n" -gt "$best" ] && best=$n
-  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" \
-    "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$sent" "$recv" "$dropped" "$rate" \
+  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" \
+    "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$lag_p99" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
     "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" "$pass"
   if [ "$failed" -gt 0 ]; then

@@ -62,6 +62,17 @@ const std::vector<Flag>& Flags() {
       MM_INT("max-batch", max_batch, 1, "most sessions in one batched model step"),
       MM_DUR("max-batch-wait", max_batch_wait,
              "longest wait for a batch to fill after its first session (e.g. 200us)"),
+      Flag{"step-priority",
+           "normal, or realtime: the step workers run under SCHED_FIFO (needs CAP_SYS_NICE; "
+           "see server/README.md)",
+           [](const ServerFlags& f) {
+             return std::string(f.options.step_realtime ? "realtime" : "normal");
+           },
+           [](const std::string& v, ServerFlags* f) {
+             if (v != "normal" && v != "realtime") return false;
+             f->options.step_realtime = v == "realtime";
+             return true;
+           }},
       MM_INT("work-threads", work_threads, 1, "threads for Generate and model reloads"),
       MM_INT("max-sessions", max_sessions, 1, "concurrent streams (RESOURCE_EXHAUSTED beyond)"),
       MM_INT("max-message-bytes", max_message_bytes, 1024,

@@ -860,7 +860,12 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   bo.threads = options.step_threads;
   bo.max_batch = options.max_batch;
   bo.max_wait = options.max_batch_wait;
+  bo.realtime = options.step_realtime;
   p->batcher = std::make_unique<StepBatcher>(bo, &p->metrics);
+  if (!p->batcher->priority_status().ok()) {
+    spdlog::warn("--step-priority realtime: {}; the step workers run at normal priority",
+                 std::string(p->batcher->priority_status().message()));
+  }
   p->reaction_service = std::make_unique<ReactionServiceImpl>(p);
   p->admin_service = std::make_unique<AdminServiceImpl>(p);
   jobs::JobLimits job_limits;

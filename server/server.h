@@ -36,6 +36,9 @@ struct ServerOptions {
   int step_threads = 2;                  // default 2 batcher workers (server/README.md)
   int max_batch = 64;                    // default 64 sessions per batched step
   absl::Duration max_batch_wait = absl::Microseconds(200);  // default 200 us
+  // Default false. True: the batcher's workers run under SCHED_FIFO (BatcherOptions::realtime);
+  // without the privilege the server logs a warning and runs them at normal priority.
+  bool step_realtime = false;
   int work_threads = 1;             // default 1 thread for Generate and reloads
   int max_sessions = 1024;          // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
   int max_message_bytes = 4 << 20;  // default 4 MiB per message (RESOURCE_EXHAUSTED)

@@ -1,14 +1,36 @@
 #include "server/step_batcher.h"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <chrono>
+#include <cstring>
 #include <map>
 #include <utility>
+
+#include "absl/strings/str_cat.h"
 
 namespace mixmatch::server {
 
 StepBatcher::StepBatcher(const BatcherOptions& options, Metrics* metrics)
     : options_(options), metrics_(metrics) {
-  for (int i = 0; i < std::max(1, options_.threads); ++i) workers_.emplace_back([this] { Work(); });
+  for (int i = 0; i < std::max(1, options_.threads); ++i) {
+    workers_.emplace_back([this] { Work(); });
+    if (options_.realtime && priority_status_.ok()) {
+      sched_param param{};
+      param.sched_priority = 1;
+      const int err = pthread_setschedparam(workers_.back().native_handle(), SCHED_FIFO, &param);
+      if (err != 0) {
+        priority_status_ = absl::PermissionDeniedError(
+            absl::StrCat("SCHED_FIFO for the step workers: ", std::strerror(err),
+                         " (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= 1)"));
+      }
+    }
+  }
+  if (!priority_status_.ok()) {  // all workers alike: back to normal priority
+    sched_param param{};
+    for (std::thread& t : workers_) pthread_setschedparam(t.native_handle(), SCHED_OTHER, &param);
+  }
 }
 
 StepBatcher::~StepBatcher() {

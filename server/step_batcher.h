@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "model/gan/generator.h"
@@ -48,6 +49,11 @@ struct BatcherOptions {
   int threads = 1;                                    // default 1 worker
   int max_batch = 64;                                 // default 64 sessions per step
   absl::Duration max_wait = absl::Microseconds(200);  // default 200 us after the first
+  // Default false. True: the workers run under SCHED_FIFO (priority 1), so a due step preempts
+  // gRPC and other normal threads at once and is not preempted by them; needs CAP_SYS_NICE or
+  // an RLIMIT_RTPRIO of at least 1 (else the workers stay normal: see priority_status()). The
+  // kernel's real-time throttling (95% by default) still leaves the other threads CPU time.
+  bool realtime = false;
 };
 
 class StepBatcher {
@@ -62,6 +68,9 @@ class StepBatcher {
   void Attach() ABSL_LOCKS_EXCLUDED(mu_);
   void Detach() ABSL_LOCKS_EXCLUDED(mu_);
   // Steps run so far and sessions stepped (for tests and the benchmark).
+  // OK, or why the workers could not get the real-time priority asked for (they then run at
+  // normal priority).
+  const absl::Status& priority_status() const { return priority_status_; }
   int64_t steps() const ABSL_LOCKS_EXCLUDED(mu_);
   int64_t max_batch_seen() const ABSL_LOCKS_EXCLUDED(mu_);
 
@@ -79,6 +88,7 @@ class StepBatcher {
   int64_t steps_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t max_batch_seen_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<std::thread> workers_;
+  absl::Status priority_status_;
 };
 
 }  // namespace mixmatch::server

@@ -228,7 +228,8 @@ TEST_F(CliServer, StreamResamplesAndReportsLatency) {
 
 TEST_F(CliServer, BenchJson) {
   CliRun r = Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60", "--duration",
-                  "0.3", "--warmup", "0.1", "--connections", "2", "--label", "hug"});
+                  "0.3", "--warmup", "0.1", "--connections", "2", "--label", "hug", "--pace-tick",
+                  "2ms", "--pace-threads", "3"});
   ASSERT_EQ(r.code, 0) << r.err;
   const Json j = ParseJson(r.out);
   EXPECT_EQ(j.find("streams")->as_number(), 4);
@@ -241,6 +242,9 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
   EXPECT_EQ(j.find("frames_measured")->as_number(), 72);
   EXPECT_GT(j.find("latency_ms")->find("max")->as_number(), 0);
+  // Every measured frame's pacing lag is counted; a 2 ms tick delays no write by much more.
+  EXPECT_EQ(j.find("send_lag_ms")->find("count")->as_number(), 72);
+  EXPECT_LT(j.find("send_lag_ms")->find("p50")->as_number(), 50);
   EXPECT_EQ(j.find("model")->as_string(), "tiny");
   // Human output and usage errors.
   r = Cli({server_flag_, "bench", "--streams", "2", "--fps", "30", "--duration", "0.2"});
@@ -248,6 +252,9 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_TRUE(Has(r.out, "latency end-to-end: p50"));
   EXPECT_EQ(Cli({server_flag_, "bench", "--streams", "0"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--duration", "soon"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "-1ms"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "2s"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--pace-threads", "0"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
 }
 

@@ -31,7 +31,7 @@ TEST(ServerBinary, HelpListsEveryFlagWithItsDefault) {
   EXPECT_EQ(pclose(p), 0);
   for (const char* flag :
        {"--port", "--models", "--metrics-port", "--max-batch", "--max-batch-wait", "--idle-timeout",
-        "--max-sessions", "--stream-queue", "--drain-timeout", "--log-level"}) {
+        "--max-sessions", "--stream-queue", "--drain-timeout", "--log-level", "--step-priority"}) {
     EXPECT_NE(out.find(flag), std::string::npos) << flag;
   }
   EXPECT_NE(out.find("(default: 50051)"), std::string::npos);
@@ -41,6 +41,7 @@ TEST(ServerBinary, HelpListsEveryFlagWithItsDefault) {
 TEST(ServerBinary, BadFlagIsAUsageError) {
   EXPECT_EQ(WEXITSTATUS(system(MIXMATCH_SERVER_BIN " --bogus=1 2>/dev/null")), 2);
   EXPECT_EQ(WEXITSTATUS(system(MIXMATCH_SERVER_BIN " --port=-5 2>/dev/null")), 2);
+  EXPECT_EQ(WEXITSTATUS(system(MIXMATCH_SERVER_BIN " --step-priority=high 2>/dev/null")), 2);
 }
 
 TEST(ServerBinary, PortZeroIsLoggedAndSigtermDrains) {

@@ -2,6 +2,8 @@
 // the worker waits (up to max_wait) until all of them are queued, then steps them together.
 #include "server/step_batcher.h"
 
+#include <sched.h>
+
 #include <atomic>
 #include <memory>
 
@@ -31,15 +33,18 @@ class FakeClient final : public StepClient {
   bool StepDone(const absl::Status& status, const std::vector<const float*>& /*followers*/,
                 bool /*flush*/) override {
     EXPECT_TRUE(status.ok()) << status;
+    policy_ = sched_getscheduler(0);  // the worker thread's
     done_.Notify();
     return false;
   }
   bool WaitDone(absl::Duration timeout) { return done_.WaitForNotificationWithTimeout(timeout); }
   bool HasRun() const { return done_.HasBeenNotified(); }
+  int policy() const { return policy_; }  // after WaitDone
 
  private:
   const gan::GeneratorStepper* stepper_;
   gan::GeneratorState state_;
+  int policy_ = -1;
   absl::Notification done_;
 };
 
@@ -117,6 +122,27 @@ TEST_F(StepBatcherTest, WaitIsBoundedByMaxWait) {
   auto a = std::make_shared<FakeClient>(stepper_.get());
   batcher.Submit(a);
   EXPECT_TRUE(a->WaitDone(absl::Seconds(60)));
+}
+
+TEST_F(StepBatcherTest, RealtimeWorkersRunUnderFifoOrSayWhyNot) {
+  for (bool realtime : {false, true}) {
+    BatcherOptions o;
+    o.realtime = realtime;
+    StepBatcher batcher(o, nullptr);
+    auto c = std::make_shared<FakeClient>(stepper_.get());
+    batcher.Submit(c);
+    ASSERT_TRUE(c->WaitDone(absl::Seconds(60)));
+    if (!realtime) {
+      EXPECT_TRUE(batcher.priority_status().ok());
+      EXPECT_EQ(c->policy(), SCHED_OTHER);
+    } else if (batcher.priority_status().ok()) {
+      EXPECT_EQ(c->policy(), SCHED_FIFO);
+    } else {  // no privilege here: normal priority, and the reason names what is missing
+      EXPECT_EQ(batcher.priority_status().code(), absl::StatusCode::kPermissionDenied);
+      EXPECT_NE(batcher.priority_status().message().find("CAP_SYS_NICE"), std::string::npos);
+      EXPECT_EQ(c->policy(), SCHED_OTHER);
+    }
+  }
 }
 
 }  // namespace
