@@ -4,12 +4,15 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <thread>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/mutex.h"
+#include "grpc/support/time.h"
+#include "grpcpp/completion_queue.h"
 #include "grpcpp/support/channel_arguments.h"
 
 namespace mixmatch::client {
@@ -41,189 +44,264 @@ double BucketMid(int b) {
   return (low + width / 2) * 1e-6;
 }
 
-// Counts streams that started and ended; the bench waits on it.
-struct Tracker {
+// Shared by the workers and the thread running RunBench.
+struct Shared {
   absl::Mutex mu;
-  int started ABSL_GUARDED_BY(mu) = 0;
-  int done ABSL_GUARDED_BY(mu) = 0;
-  std::atomic<int> failed{0};
+  int started ABSL_GUARDED_BY(mu) = 0;  // streams that got SessionStarted
+  int failed ABSL_GUARDED_BY(mu) = 0;   // streams that ended with an error
+  int done ABSL_GUARDED_BY(mu) = 0;     // streams that ended
+  // Set once by RunBench: the clock's start (steady_clock ns), or abort (no stream started,
+  // or the run is over and the unfinished streams are to be cancelled).
+  std::atomic<int64_t> t0_ns{0};
+  std::atomic<bool> abort{false};
 };
 
-// One session. Callbacks run on gRPC's threads; Due and Close on the pacing thread.
-class BenchStream final : public grpc::ClientBidiReactor<pb::StreamRequest, pb::StreamResponse> {
+struct BenchStream;
+
+// A completion queue tag: which stream, which operation.
+struct Tag {
+  enum Kind { kStart, kWrite, kRead, kWritesDone, kFinish };
+  BenchStream* stream;
+  Kind kind;
+};
+
+// One session; touched only by the thread of the worker that owns it.
+struct BenchStream {
+  explicit BenchStream(int i)
+      : index(i),
+        start_tag{this, Tag::kStart},
+        write_tag{this, Tag::kWrite},
+        read_tag{this, Tag::kRead},
+        writes_done_tag{this, Tag::kWritesDone},
+        finish_tag{this, Tag::kFinish} {}
+
+  const int index;
+  grpc::ClientContext ctx;
+  std::unique_ptr<grpc::ClientAsyncReaderWriter<pb::StreamRequest, pb::StreamResponse>> rw;
+  pb::StreamRequest config;
+  pb::StreamRequest frame;  // reused; written only while no write is in flight
+  pb::StreamResponse resp;  // reused; one read in flight
+  Tag start_tag, write_tag, read_tag, writes_done_tag, finish_tag;
+
+  bool call_started = false;  // StartCall completed
+  bool session_started = false;
+  bool write_in_flight = false;
+  bool writes_closed = false;  // WritesDone sent, or a write failed
+  bool finishing = false;      // Finish requested
+  bool finished = false;
+  int64_t first_due_ns = 0;  // frame k is due at first_due_ns + k * period
+  int64_t due = 0;           // frames [0, due) are due
+  int64_t next = 0;          // the next frame to write
+  int64_t sent = 0, late = 0, received = 0, dropped = 0;
+  LatencyHistogram e2e, server, send_lag;
+  grpc::Status status;
+};
+
+// A thread with its own completion queue, connections and streams: it starts their writes at
+// their due times and handles every completion itself (no other thread touches its streams,
+// so no locks per frame and no hand-off between a pacing thread and gRPC's threads).
+class Worker {
  public:
-  BenchStream(const BenchOptions& o, Tracker* tracker, int64_t warm_frames, int64_t measured_frames)
-      : o_(o), tracker_(tracker), warm_(warm_frames), measured_(measured_frames) {
+  Worker(const BenchOptions& o, Shared* shared, int64_t warm, int64_t measured)
+      : o_(o), shared_(shared), warm_(warm), measured_(measured), total_(warm + measured) {
     period_ns_ = static_cast<int64_t>(1e9 / o.fps);
   }
 
-  void Start(pb::Reaction::Stub* stub, int index) {
-    ctx_.set_deadline(std::chrono::system_clock::now() +
-                      std::chrono::microseconds(absl::ToInt64Microseconds(
-                          o_.setup_timeout + o_.warmup + o_.duration + absl::Seconds(60))));
-    if (!o_.connect.token.empty()) ctx_.AddMetadata("authorization", "Bearer " + o_.connect.token);
-    pb::SessionConfig* c = config_.mutable_config();
+  void AddStream(pb::Reaction::Stub* stub, std::unique_ptr<BenchStream> s) {
+    stubs_.push_back(stub);
+    streams_.push_back(std::move(s));
+  }
+  const std::vector<std::unique_ptr<BenchStream>>& streams() const { return streams_; }
+
+  // Streams are owned by worker `owner(i)`; the pacing runs over all N streams' events and
+  // acts on this worker's only.
+  void Run(int N, const std::function<int(int)>& owner, int self) {
+    for (size_t k = 0; k < streams_.size(); ++k) Start(stubs_[k], streams_[k].get());
+    std::vector<BenchStream*> by_index(N, nullptr);
+    for (auto& s : streams_) by_index[s->index] = s.get();
+    const int64_t step_ns = static_cast<int64_t>(1e9 / o_.fps / N);
+    const int64_t tick_ns = absl::ToInt64Nanoseconds(o_.pace_tick);
+    const int64_t events = total_ * N;
+    int64_t j = 0;  // the next event: frame j / N of stream j % N, due at t0 + j * step
+    int64_t last_wake = 0;
+    bool closed = false;
+    int64_t cancel_after = 0;  // 0 = not set
+    while (finished_ < static_cast<int>(streams_.size())) {
+      const int64_t t0 = shared_->t0_ns.load(std::memory_order_acquire);
+      int64_t now = NowNs();
+      if (shared_->abort.load(std::memory_order_acquire)) {
+        for (auto& s : streams_) {
+          if (!s->finished) s->ctx.TryCancel();
+        }
+      }
+      int64_t wake = now + 1000000;  // before t0: look for it every millisecond
+      if (t0 != 0 && !closed) {
+        if (j == 0) {
+          for (auto& s : streams_) s->first_due_ns = t0 + s->index * step_ns;
+        }
+        const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step_ns + 1);
+        for (; j < jmax; ++j) {
+          const int i = static_cast<int>(j % N);
+          if (owner(i) != self) continue;
+          BenchStream* s = by_index[i];
+          s->due = j / N + 1;
+          TrySend(s);
+        }
+        last_wake = now;
+        if (j >= events) {
+          closed = true;  // every frame is due: WritesDone after each stream's last
+          for (auto& s : streams_) TrySend(s.get());
+          cancel_after = now + 30000000000LL;
+        } else {
+          wake = std::max(t0 + j * step_ns, last_wake + tick_ns);
+        }
+      }
+      if (closed) {
+        wake = now + 100000000;  // draining: check the cancel deadline now and then
+        if (now > cancel_after) {
+          for (auto& s : streams_) {
+            if (!s->finished) s->ctx.TryCancel();
+          }
+        }
+      }
+      void* tag;
+      bool ok;
+      // gRPC's monotonic clock has its own epoch: the deadline goes in relative to it.
+      const gpr_timespec deadline =
+          gpr_time_add(gpr_now(GPR_CLOCK_MONOTONIC),
+                       gpr_time_from_nanos(std::max<int64_t>(0, wake - now), GPR_TIMESPAN));
+      for (;;) {  // every completion already queued, then the next timer
+        const auto st = cq_.AsyncNext(&tag, &ok, deadline);
+        if (st != grpc::CompletionQueue::GOT_EVENT) break;
+        Handle(static_cast<Tag*>(tag), ok);
+        if (NowNs() >= wake) break;
+      }
+    }
+    cq_.Shutdown();
+    void* tag;
+    bool ok;
+    while (cq_.Next(&tag, &ok)) {
+    }
+  }
+
+ private:
+  static int64_t NowNs() { return Clock::now().time_since_epoch().count(); }
+
+  void Start(pb::Reaction::Stub* stub, BenchStream* s) {
+    s->ctx.set_deadline(std::chrono::system_clock::now() +
+                        std::chrono::microseconds(absl::ToInt64Microseconds(
+                            o_.setup_timeout + o_.warmup + o_.duration + absl::Seconds(60))));
+    if (!o_.connect.token.empty()) {
+      s->ctx.AddMetadata("authorization", "Bearer " + o_.connect.token);
+    }
+    pb::SessionConfig* c = s->config.mutable_config();
     c->mutable_model()->set_name(o_.model);
     c->mutable_model()->set_version(o_.version);
     *c->mutable_label() = o_.label;
     c->set_fps(o_.fps);
     c->set_resample(o_.resample);
-    c->set_client_id(absl::StrCat("mixmatch-bench-", index));
-    pb::LeaderFrame* f = frame_.mutable_frame();
-    f->mutable_pose()->mutable_positions()->Resize(static_cast<int>(o_.leader.cols()), 0.f);
-    stub->async()->StreamReaction(&ctx_, this);
-    AddHold();  // the write side; released when writing ends (see ReleaseWrites)
-    {
-      absl::MutexLock lock(&mu_);
-      in_flight_ = true;
-    }
-    StartWrite(&config_);
-    StartRead(&resp_);
-    StartCall();
+    c->set_client_id(absl::StrCat("mixmatch-bench-", s->index));
+    s->frame.mutable_frame()->mutable_pose()->mutable_positions()->Resize(
+        static_cast<int>(o_.leader.cols()), 0.f);
+    s->rw = stub->PrepareAsyncStreamReaction(&s->ctx, &cq_);
+    s->rw->StartCall(&s->start_tag);
   }
 
-  // Frame k is due at first_due + k * period. Set before the first Due.
-  void SetSchedule(Clock::time_point first_due) {
-    first_due_ns_.store(first_due.time_since_epoch().count(), std::memory_order_release);
-  }
-
-  // Frames [0, count) are due now.
-  void Due(int64_t count) {
-    absl::MutexLock lock(&mu_);
-    due_ = count;
-    TrySendLocked();
-  }
-
-  // No more frames: WritesDone after the last one.
-  void Close() {
-    absl::MutexLock lock(&mu_);
-    closing_ = true;
-    TrySendLocked();
-  }
-
-  void Cancel() { ctx_.TryCancel(); }
-
-  void OnWriteDone(bool ok) override {
-    bool release = false;
-    {
-      absl::MutexLock lock(&mu_);
-      in_flight_ = false;
-      if (!ok) {
-        write_closed_ = true;
-        release = true;
-      } else {
-        TrySendLocked();
-      }
-    }
-    if (release) RemoveHold();
-  }
-
-  void OnWritesDoneDone(bool /*ok*/) override {
-    {
-      absl::MutexLock lock(&mu_);
-      write_closed_ = true;
-      in_flight_ = false;
-    }
-    RemoveHold();
-  }
-
-  void OnReadDone(bool ok) override {
-    if (!ok) return;  // the call is over; OnDone follows
-    const int64_t now = Clock::now().time_since_epoch().count();
-    if (resp_.has_started()) {
-      absl::MutexLock lock(&tracker_->mu);
-      ++tracker_->started;
-    } else if (resp_.has_frame()) {
-      const pb::FollowerFrame& f = resp_.frame();
-      ++received_;
-      dropped_ = static_cast<int64_t>(f.dropped_total());
-      const int64_t seq = static_cast<int64_t>(f.seq());
-      if (seq >= warm_ && seq < warm_ + measured_) {
-        const int64_t due = first_due_ns_.load(std::memory_order_acquire) + seq * period_ns_;
-        e2e_.Add(static_cast<double>(now - due) * 1e-9);
-        server_.Add(f.server_latency_seconds());
-      }
-    }
-    StartRead(&resp_);
-  }
-
-  void OnDone(const grpc::Status& s) override {
-    status_ = s;
-    if (!s.ok()) tracker_->failed.fetch_add(1);
-    absl::MutexLock lock(&tracker_->mu);
-    ++tracker_->done;
-  }
-
-  // After OnDone only.
-  const grpc::Status& status() const { return status_; }
-  int64_t sent() {
-    absl::MutexLock lock(&mu_);
-    return sent_;
-  }
-  int64_t late() {
-    absl::MutexLock lock(&mu_);
-    return late_;
-  }
-  LatencyHistogram send_lag() {
-    absl::MutexLock lock(&mu_);
-    return send_lag_;
-  }
-  int64_t received() const { return received_; }
-  int64_t dropped() const { return dropped_; }
-  const LatencyHistogram& e2e() const { return e2e_; }
-  const LatencyHistogram& server() const { return server_; }
-
- private:
-  void TrySendLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (write_closed_ || in_flight_) return;
-    if (next_ < due_) {
+  void TrySend(BenchStream* s) {
+    if (!s->call_started || s->write_in_flight || s->writes_closed || s->finishing) return;
+    if (s->next < s->due) {
       const int64_t T = o_.leader.rows();
-      const float* row = o_.leader.row(next_ % T).data();
-      pb::LeaderFrame* f = frame_.mutable_frame();
-      f->set_seq(static_cast<uint64_t>(next_));
-      f->set_timestamp(static_cast<double>(next_) / o_.fps);
+      const float* row = o_.leader.row(s->next % T).data();
+      pb::LeaderFrame* f = s->frame.mutable_frame();
+      f->set_seq(static_cast<uint64_t>(s->next));
+      f->set_timestamp(static_cast<double>(s->next) / o_.fps);
       std::copy(row, row + o_.leader.cols(),
                 f->mutable_pose()->mutable_positions()->mutable_data());
-      const int64_t now = Clock::now().time_since_epoch().count();
-      const int64_t due = first_due_ns_.load(std::memory_order_acquire) + next_ * period_ns_;
-      if (now > due + period_ns_) ++late_;
-      if (next_ >= warm_ && next_ < warm_ + measured_) {
-        send_lag_.Add(static_cast<double>(std::max<int64_t>(0, now - due)) * 1e-9);
+      const int64_t now = NowNs();
+      const int64_t due = s->first_due_ns + s->next * period_ns_;
+      if (now > due + period_ns_) ++s->late;
+      if (s->next >= warm_ && s->next < warm_ + measured_) {
+        s->send_lag.Add(static_cast<double>(std::max<int64_t>(0, now - due)) * 1e-9);
       }
-      ++next_;
-      ++sent_;
-      in_flight_ = true;
-      StartWrite(&frame_);
-    } else if (closing_) {
-      in_flight_ = true;
-      StartWritesDone();
+      ++s->next;
+      ++s->sent;
+      s->write_in_flight = true;
+      s->rw->Write(s->frame, &s->write_tag);
+    } else if (s->next >= total_) {
+      s->writes_closed = true;
+      s->write_in_flight = true;
+      s->rw->WritesDone(&s->writes_done_tag);
+    }
+  }
+
+  void Finish(BenchStream* s) {
+    if (s->finishing) return;
+    s->finishing = true;
+    s->rw->Finish(&s->status, &s->finish_tag);
+  }
+
+  void Handle(Tag* tag, bool ok) {
+    BenchStream* s = tag->stream;
+    switch (tag->kind) {
+      case Tag::kStart:
+        if (!ok) return Finish(s);  // the call failed: Finish has its status
+        s->call_started = true;
+        s->write_in_flight = true;
+        s->rw->Write(s->config, &s->write_tag);
+        s->rw->Read(&s->resp, &s->read_tag);
+        return;
+      case Tag::kWrite:
+        s->write_in_flight = false;
+        if (!ok) {  // the stream is broken; the read side sees its end
+          s->writes_closed = true;
+          return;
+        }
+        return TrySend(s);
+      case Tag::kWritesDone:
+        s->write_in_flight = false;
+        return;
+      case Tag::kRead:
+        if (!ok) return Finish(s);  // the server ended the stream
+        OnRead(s);
+        s->rw->Read(&s->resp, &s->read_tag);
+        return;
+      case Tag::kFinish: {
+        s->finished = true;
+        ++finished_;
+        absl::MutexLock lock(&shared_->mu);
+        ++shared_->done;
+        if (!s->status.ok()) ++shared_->failed;
+        return;
+      }
+    }
+  }
+
+  void OnRead(BenchStream* s) {
+    const int64_t now = NowNs();
+    if (s->resp.has_started()) {
+      s->session_started = true;
+      absl::MutexLock lock(&shared_->mu);
+      ++shared_->started;
+    } else if (s->resp.has_frame()) {
+      const pb::FollowerFrame& f = s->resp.frame();
+      ++s->received;
+      s->dropped = static_cast<int64_t>(f.dropped_total());
+      const int64_t seq = static_cast<int64_t>(f.seq());
+      if (seq >= warm_ && seq < warm_ + measured_) {
+        s->e2e.Add(static_cast<double>(now - (s->first_due_ns + seq * period_ns_)) * 1e-9);
+        s->server.Add(f.server_latency_seconds());
+      }
     }
   }
 
   const BenchOptions& o_;
-  Tracker* const tracker_;
-  const int64_t warm_, measured_;
+  Shared* const shared_;
+  const int64_t warm_, measured_, total_;
   int64_t period_ns_ = 0;
-  std::atomic<int64_t> first_due_ns_{0};
-  grpc::ClientContext ctx_;
-  pb::StreamRequest config_;
-  pb::StreamRequest frame_;  // reused; written only while no write is in flight
-  pb::StreamResponse resp_;  // reused; one read in flight
-
-  absl::Mutex mu_;
-  bool in_flight_ ABSL_GUARDED_BY(mu_) = false;
-  bool write_closed_ ABSL_GUARDED_BY(mu_) = false;
-  bool closing_ ABSL_GUARDED_BY(mu_) = false;
-  int64_t due_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t next_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t sent_ ABSL_GUARDED_BY(mu_) = 0;
-  int64_t late_ ABSL_GUARDED_BY(mu_) = 0;
-  LatencyHistogram send_lag_ ABSL_GUARDED_BY(mu_);
-
-  // Read side: touched only by OnReadDone (one at a time), read after OnDone.
-  int64_t received_ = 0, dropped_ = 0;
-  LatencyHistogram e2e_, server_;
-  grpc::Status status_;
+  grpc::CompletionQueue cq_;
+  std::vector<pb::Reaction::Stub*> stubs_;  // per stream
+  std::vector<std::unique_ptr<BenchStream>> streams_;
+  int finished_ = 0;
 };
 
 }  // namespace
@@ -279,6 +357,7 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   if (!creds.ok()) return creds.status();
   const int N = o.streams;
   const int C = o.connections > 0 ? std::min(o.connections, N) : std::max(1, (N + 15) / 16);
+  const int W = std::max(1, std::min({o.threads, C, N}));
   std::vector<std::shared_ptr<grpc::Channel>> channels;
   std::vector<std::unique_ptr<pb::Reaction::Stub>> stubs;
   for (int c = 0; c < C; ++c) {
@@ -290,95 +369,69 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   const int64_t warm = static_cast<int64_t>(std::ceil(absl::ToDoubleSeconds(o.warmup) * o.fps));
   const int64_t measured = std::max<int64_t>(
       1, static_cast<int64_t>(std::llround(absl::ToDoubleSeconds(o.duration) * o.fps)));
-  const int64_t total = warm + measured;
 
-  Tracker tracker;
-  std::vector<std::unique_ptr<BenchStream>> streams;
-  streams.reserve(N);
+  // Stream i goes over connection i % C, and connection c belongs to worker c % W.
+  const std::function<int(int)> owner = [C, W](int i) { return (i % C) % W; };
+  Shared shared;
+  std::vector<std::unique_ptr<Worker>> workers;
+  for (int w = 0; w < W; ++w) {
+    workers.push_back(std::make_unique<Worker>(o, &shared, warm, measured));
+  }
   for (int i = 0; i < N; ++i) {
-    streams.push_back(std::make_unique<BenchStream>(o, &tracker, warm, measured));
-    streams.back()->Start(stubs[i % C].get(), i);
+    workers[owner(i)]->AddStream(stubs[i % C].get(), std::make_unique<BenchStream>(i));
+  }
+  std::vector<std::thread> threads;
+  for (int w = 0; w < W; ++w) {
+    threads.emplace_back([&, w] { workers[w]->Run(N, owner, w); });
   }
   // Every stream started (or failed) before the clock starts.
-  {
-    absl::MutexLock lock(&tracker.mu);
-    auto all_settled = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(tracker.mu) {
-      return tracker.started + tracker.failed.load() >= N;
-    };
-    tracker.mu.AwaitWithTimeout(absl::Condition(&all_settled), o.setup_timeout);
-  }
-  const std::chrono::nanoseconds step(static_cast<int64_t>(1e9 / o.fps / N));
-  const std::chrono::nanoseconds tick(absl::ToInt64Nanoseconds(o.pace_tick));
-  const Clock::time_point t0 = Clock::now() + std::chrono::milliseconds(20);
-  for (int i = 0; i < N; ++i) streams[i]->SetSchedule(t0 + i * step);
-
-  // Pacing: event j is frame j / N of stream j % N, due at t0 + j * step. Pacer p of P starts
-  // the writes of streams s with s % P == p (a write runs the sender's side of the syscall
-  // inline, so one thread alone falls behind at a few hundred streams).
   int started_now;
   {
-    absl::MutexLock lock(&tracker.mu);
-    started_now = tracker.started;
+    absl::MutexLock lock(&shared.mu);
+    auto all_settled = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(shared.mu) {
+      return shared.started + shared.failed >= N;
+    };
+    shared.mu.AwaitWithTimeout(absl::Condition(&all_settled), o.setup_timeout);
+    started_now = shared.started;
   }
   if (started_now > 0) {
-    const int64_t events = total * N;
-    const int P = std::max(1, std::min(o.pacers, N));
-    auto pace = [&](int p) {
-      int64_t j = 0;
-      while (j < events && tracker.failed.load() < N) {
-        const Clock::time_point now = Clock::now();
-        const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step + 1);
-        for (; j < jmax; ++j) {
-          if ((j % N) % P == p) streams[j % N]->Due(j / N + 1);
-        }
-        if (j < events) std::this_thread::sleep_until(std::max(t0 + j * step, now + tick));
-      }
-    };
-    std::vector<std::thread> pacers;
-    for (int p = 1; p < P; ++p) pacers.emplace_back(pace, p);
-    pace(0);
-    for (std::thread& t : pacers) t.join();
+    const auto t0 = Clock::now() + std::chrono::milliseconds(20);
+    shared.t0_ns.store(t0.time_since_epoch().count(), std::memory_order_release);
+  } else {
+    shared.abort.store(true, std::memory_order_release);
   }
-  const Clock::time_point paced_end = Clock::now();
-  for (auto& s : streams) s->Close();
-  {
-    absl::MutexLock lock(&tracker.mu);
-    auto all_done = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(tracker.mu) { return tracker.done >= N; };
-    if (!tracker.mu.AwaitWithTimeout(absl::Condition(&all_done), absl::Seconds(30))) {
-      tracker.mu.Unlock();
-      for (auto& s : streams) s->Cancel();
-      tracker.mu.Lock();
-      tracker.mu.Await(absl::Condition(&all_done));
-    }
-  }
-  (void)paced_end;
+  for (std::thread& t : threads) t.join();
 
   BenchResult r;
   r.streams = N;
   r.connections = C;
   r.fps = o.fps;
   r.seconds = static_cast<double>(measured) / o.fps;
-  {
-    absl::MutexLock lock(&tracker.mu);
-    r.streams_started = tracker.started;
-  }
   LatencyHistogram e2e, server, send_lag;
-  for (auto& s : streams) {
-    if (!s->status().ok()) {
+  {
+    absl::MutexLock lock(&shared.mu);
+    r.streams_started = shared.started;
+  }
+  std::vector<const BenchStream*> all(N, nullptr);
+  for (auto& w : workers) {
+    for (auto& s : w->streams()) all[s->index] = s.get();
+  }
+  for (const BenchStream* s : all) {
+    if (!s->status.ok()) {
       ++r.streams_failed;
       if (r.first_error.empty()) {
         r.first_error = absl::StrCat(
-            absl::StatusCodeToString(static_cast<absl::StatusCode>(s->status().error_code())), ": ",
-            s->status().error_message());
+            absl::StatusCodeToString(static_cast<absl::StatusCode>(s->status.error_code())), ": ",
+            s->status.error_message());
       }
     }
-    r.sent += s->sent();
-    r.received += s->received();
-    r.dropped += s->dropped();
-    r.late_sends += s->late();
-    e2e.Merge(s->e2e());
-    server.Merge(s->server());
-    send_lag.Merge(s->send_lag());
+    r.sent += s->sent;
+    r.received += s->received;
+    r.dropped += s->dropped;
+    r.late_sends += s->late;
+    e2e.Merge(s->e2e);
+    server.Merge(s->server);
+    send_lag.Merge(s->send_lag);
   }
   r.unanswered = std::max<int64_t>(0, r.sent - r.received - r.dropped);
   r.measured = e2e.count();

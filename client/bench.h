@@ -1,12 +1,14 @@
 // The load generator behind `mixmatch bench`: N concurrent StreamReaction sessions, each
 // sending leader frames paced in real time at F frames per second, like a fleet of VR clients.
 //
-// Cost per stream is kept small so the generator can load a server on the same machine: every
-// stream is a gRPC callback reactor (no thread per stream); one pacing thread starts the writes
-// of all streams, spread evenly over the frame period (stream i's frame k is due at
-// t0 + (k + i / N) / F); each stream reuses one request and one response message (no per-frame
-// allocation); latencies go to fixed log-linear histograms (1 us steps below 1 ms, then 64
-// steps per doubling: about 1.5% resolution) rather than growing vectors.
+// Cost per stream is kept small so the generator can load a server on the same machine: the
+// streams are split over a few worker threads (--threads, default 2), each with its own
+// completion queue (gRPC's async API) and connections; a worker starts its streams' writes at
+// their due times (stream i's frame k is due at t0 + (k + i / N) / F) and handles their
+// completions itself, so no lock is taken per frame and no frame is handed between threads.
+// Each stream reuses one request and one response message (no per-frame allocation);
+// latencies go to fixed log-linear histograms (1 us steps below 1 ms, then 64 steps per
+// doubling: about 1.5% resolution) rather than growing vectors.
 //
 // End-to-end latency is measured from the moment a frame was DUE (not when it was written) to
 // the moment its answer was read, so a client or server that falls behind shows it (no
@@ -67,7 +69,9 @@ struct BenchOptions {
   // (default 0: a wake-up per frame). Latency is still measured from each frame's due time,
   // so a coarser tick is charged to the numbers (up to one tick of send delay).
   absl::Duration pace_tick = absl::ZeroDuration();
-  int pacers = 2;  // default 2 pacing threads, each starting the writes of every P-th stream
+  // Default 2 worker threads (at most one per connection); connection c belongs to worker
+  // c % threads.
+  int threads = 2;
 };
 
 struct BenchResult {

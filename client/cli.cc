@@ -37,12 +37,12 @@ constexpr char kUsage[] =
     "                                 dropped frames and latency p50/p95/p99/max\n"
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
     "        [--in FILE] [--connections C] [--resample extrapolate|interpolate]\n"
-    "        [--pace-tick D] [--pace-threads P]\n"
+    "        [--pace-tick D] [--threads T]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
     "                                 --pace-tick: the pacer wakes at most once per D (default\n"
     "                                 0: once per frame), latency still counts from due times;\n"
-    "                                 --pace-threads: threads starting the writes (default 2)\n"
+    "                                 --threads: worker threads (default 2)\n"
     "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"
     "\n"
     "global flags (before or after the command):\n"
@@ -89,8 +89,7 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
         "deadline", "bvh-scale", "sbu-leader", "in-fps"}},
       {"bench",
        {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
-        "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick",
-        "pace-threads"}},
+        "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
@@ -436,8 +435,8 @@ int Bench(Invocation& inv) {
       o.pace_tick < absl::ZeroDuration() || o.pace_tick > absl::Seconds(1)) {
     return Usage(inv, "--pace-tick must be a duration in [0, 1s] (seconds or e.g. 500us)");
   }
-  if (!absl::SimpleAtoi(inv.get("pace-threads", "2"), &o.pacers) || o.pacers < 1 || o.pacers > 64) {
-    return Usage(inv, "--pace-threads must be an integer in [1, 64]");
+  if (!absl::SimpleAtoi(inv.get("threads", "2"), &o.threads) || o.threads < 1 || o.threads > 64) {
+    return Usage(inv, "--threads must be an integer in [1, 64]");
   }
   if (inv.has("connections") &&
       (!absl::SimpleAtoi(inv.get("connections"), &o.connections) || o.connections < 1)) {

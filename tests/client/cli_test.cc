@@ -229,7 +229,7 @@ TEST_F(CliServer, StreamResamplesAndReportsLatency) {
 TEST_F(CliServer, BenchJson) {
   CliRun r = Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60", "--duration",
                   "0.3", "--warmup", "0.1", "--connections", "2", "--label", "hug", "--pace-tick",
-                  "2ms", "--pace-threads", "3"});
+                  "2ms", "--threads", "3"});
   ASSERT_EQ(r.code, 0) << r.err;
   const Json j = ParseJson(r.out);
   EXPECT_EQ(j.find("streams")->as_number(), 4);
@@ -254,7 +254,7 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(Cli({server_flag_, "bench", "--duration", "soon"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "-1ms"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "2s"}).code, 2);
-  EXPECT_EQ(Cli({server_flag_, "bench", "--pace-threads", "0"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--threads", "0"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
 }
 
