@@ -23,7 +23,9 @@
 # "--pace-tick 1ms --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none),
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
 # "1": pin each side to its own cores, to see what the server holds on the cores it is given;
-# default: no pinning).
+# default: no pinning), MIXMATCH_BENCH_ROWS (a file to append "SETTING STREAMS P99 SRV_P99"
+# rows to, SETTING being MIXMATCH_BENCH_SETTING, default "default"; plot repeated sweeps of
+# several settings, medians per point, with `awk -f scripts/lib/plot-bench.awk ROWS > x.svg`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -138,6 +140,10 @@ for n in $counts; do
   pass=$(awk -v p="$p99" -v b="$budget_ms" -v d="$dropped" -v f="$failed" \
     'BEGIN { print (p < b && d == 0 && f == 0) ? "yes" : "no" }')
   [ "$pass" = yes ] && [ "$n" -gt "$best" ] && best=$n
+  if [ -n "${MIXMATCH_BENCH_ROWS:-}" ]; then
+    setting=${MIXMATCH_BENCH_SETTING:-default}
+    echo "${setting// /_} $n $p99 $srv_p99" >>"$MIXMATCH_BENCH_ROWS"
+  fi
   printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" \
     "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$lag_p99" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
