@@ -258,6 +258,39 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
 }
 
+// The load generator's own failure paths: streams the server refuses count as failed while
+// the others run to the end; with no stream started, RunBench says why, without hanging.
+TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
+  WriteTinyModel(root_, "tiny", "1", 4, true, 0);
+  options_.max_sessions = 2;
+  StartServer();
+  client::BenchOptions o;
+  o.target = "127.0.0.1:" + std::to_string(server_->port());
+  o.model = "tiny";
+  o.label.add_class_names("pushing");
+  o.streams = 5;
+  o.fps = 30;
+  o.duration = absl::Seconds(0.3);
+  o.warmup = absl::ZeroDuration();
+  o.connections = 2;
+  o.threads = 2;
+  o.leader = SyntheticLeader(20);
+  auto r = client::RunBench(o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->streams_started, 2);
+  EXPECT_EQ(r->streams_failed, 3);
+  EXPECT_TRUE(absl::StrContains(r->first_error, "RESOURCE_EXHAUSTED")) << r->first_error;
+  EXPECT_EQ(r->sent, 2 * 9);  // 0.3 s at 30 fps for each started stream
+  EXPECT_EQ(r->received, r->sent);
+
+  server_->Shutdown();  // nothing listens any more
+  o.setup_timeout = absl::Seconds(5);
+  r = client::RunBench(o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kUnavailable) << r.status();
+  EXPECT_TRUE(absl::StrContains(r.status().message(), "no stream started")) << r.status();
+}
+
 TEST_F(ServerFixture, CliTlsAndToken) {
   WriteTinyModel(root_, "tiny", "1", 4, true, 0);
   const std::string tokens = root_ + "/tokens.txt";
