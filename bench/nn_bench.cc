@@ -20,6 +20,7 @@
 #include "model/nn/attention_decoder.h"
 #include "model/nn/causal_core.h"
 #include "model/nn/lstm.h"
+#include "model/nn/packed.h"
 
 namespace mixmatch::nn {
 namespace {
@@ -45,6 +46,20 @@ void BM_Gemm(benchmark::State& state) {
   Mat c(m, n);
   for (auto _ : state) {
     c.noalias() = a * b;
+    benchmark::DoNotOptimize(c.data());
+  }
+  SetFlops(state, 2.0 * m * k * n);
+}
+
+// The same product with the weights packed once (nn::PackedMatrix, the steppers' GEMMs).
+void BM_PackedGemm(benchmark::State& state) {
+  const int64_t m = state.range(0), k = state.range(1), n = state.range(2);
+  Rng rng(1);
+  const Mat a = Random(m, k, &rng), b = Random(k, n, &rng);
+  const PackedMatrix packed(b);
+  Mat c(m, n);
+  for (auto _ : state) {
+    packed.Multiply(a, &c);
     benchmark::DoNotOptimize(c.data());
   }
   SetFlops(state, 2.0 * m * k * n);
@@ -323,6 +338,14 @@ void Register() {
         ->Args(shape)
         ->ArgNames({"m", "k", "n"})
         ->Unit(benchmark::kMicrosecond);
+  }
+  for (int64_t m : {1, 8, 16, 40}) {  // the decoder step's [wa | us] product at batch m
+    for (auto* f : {&BM_Gemm, &BM_PackedGemm}) {
+      benchmark::RegisterBenchmark(f == &BM_Gemm ? "step_gemm/eigen" : "step_gemm/packed", f)
+          ->Args({m, 480, 2400})
+          ->ArgNames({"m", "k", "n"})
+          ->Unit(benchmark::kMicrosecond);
+    }
   }
   for (int w : {4, 8, 16, 32}) {
     for (int l : {0, 2, 4}) {

@@ -234,15 +234,16 @@ absl::StatusOr<DecoderStepper> DecoderStepper::Create(const AttentionDecoderPara
   d.attn_dim_ = p.attn_dim();
   d.capacity_ = options.window + options.lookahead;
   const int A = d.attn_dim_, D = d.units_;
-  d.w_sq_.resize(D, A + 4 * D);
-  d.w_sq_.leftCols(A) = p.wa;
-  d.w_sq_.rightCols(4 * D) = p.us;
+  Mat w_sq(D, A + 4 * D);
+  w_sq.leftCols(A) = p.wa;
+  w_sq.rightCols(4 * D) = p.us;
+  d.w_sq_ = PackedMatrix(w_sq);
   d.b_sq_.resize(1, A + 4 * D);
   d.b_sq_.leftCols(A) = p.ba;
   d.b_sq_.rightCols(4 * D) = p.b;
-  d.ua_ = p.ua;
+  d.ua_ = PackedMatrix(p.ua);
   d.va_ = p.va;
-  d.cc_ = p.cc;
+  d.cc_ = PackedMatrix(p.cc);
   return d;
 }
 
@@ -273,8 +274,7 @@ absl::Status DecoderStepper::PushBatch(const Mat& h, absl::Span<DecoderState* co
       return absl::InvalidArgumentError("DecoderStepper: state from another stepper");
     }
   }
-  scratch->uh.resize(n, attn_dim_);
-  scratch->uh.noalias() = h * ua_;
+  ua_.Multiply(h, &scratch->uh);
   for (int64_t i = 0; i < n; ++i) {
     DecoderState& st = *states[i];
     const int64_t slot = st.pushed % capacity_;
@@ -302,8 +302,7 @@ absl::Status DecoderStepper::StepBatch(absl::Span<DecoderState* const> states,
     scratch->s.row(i) = st.s.row(0);
   }
   // [q | z] = s [wa | us] + [ba | b]: one GEMM for all streams.
-  scratch->qz.resize(n, A + 4 * D);
-  scratch->qz.noalias() = scratch->s * w_sq_;
+  w_sq_.Multiply(scratch->s, &scratch->qz);
   scratch->qz.rowwise() += b_sq_.row(0);
   scratch->ctx.setZero(n, enc_dim_);
   scratch->scores.resize(1, capacity_);
@@ -330,7 +329,8 @@ absl::Status DecoderStepper::StepBatch(absl::Span<DecoderState* const> states,
     }
   }
   auto z = scratch->qz.rightCols(4 * D);
-  z.noalias() += scratch->ctx * cc_;
+  cc_.Multiply(scratch->ctx.data(), scratch->ctx.cols(), n, scratch->qz.data() + A,
+               scratch->qz.cols(), /*accumulate=*/true);
   internal::GateActivations(z, D);
   y->resize(n, D);
   for (int64_t i = 0; i < n; ++i) {

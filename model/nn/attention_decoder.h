@@ -25,6 +25,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
+#include "model/nn/packed.h"
 #include "model/nn/tensor.h"
 
 namespace mixmatch::nn {
@@ -149,11 +150,11 @@ class DecoderStepper {
   DecoderStepper() = default;
   AttentionOptions options_;
   int enc_dim_ = 0, units_ = 0, attn_dim_ = 0, capacity_ = 0;
-  Mat w_sq_;  // (D, A + 4D) = [wa | us]
-  Mat b_sq_;  // (1, A + 4D) = [ba | b]
-  Mat ua_;    // (E, A)
-  Mat va_;    // (1, A)
-  Mat cc_;    // (E, 4D)
+  PackedMatrix w_sq_;  // (D, A + 4D) = [wa | us]
+  Mat b_sq_;           // (1, A + 4D) = [ba | b]
+  PackedMatrix ua_;    // (E, A)
+  Mat va_;             // (1, A)
+  PackedMatrix cc_;    // (E, 4D)
 };
 
 }  // namespace mixmatch::nn

@@ -194,9 +194,10 @@ void BiLstmBackward(const BiLstmParams<S>& p, const MatT<S>& x, const BiLstmCach
 
 LstmStepper::LstmStepper(const LstmParams<float>& p)
     : in_dim_(p.in_dim()), hidden_(p.hidden()), b_(p.b) {
-  w_.resize(in_dim_ + hidden_, 4 * hidden_);
-  w_.topRows(in_dim_) = p.wx;
-  w_.bottomRows(hidden_) = p.wh;
+  Mat w(in_dim_ + hidden_, 4 * hidden_);
+  w.topRows(in_dim_) = p.wx;
+  w.bottomRows(hidden_) = p.wh;
+  w_ = PackedMatrix(w);
 }
 
 LstmState LstmStepper::InitialState() const {
@@ -217,8 +218,7 @@ absl::Status LstmStepper::StepBatch(const Mat& x, absl::Span<LstmState* const> s
     }
     scratch->xh.row(i).tail(H) = st.h.row(0);
   }
-  scratch->z.resize(n, 4 * H);
-  scratch->z.noalias() = scratch->xh * w_;
+  w_.Multiply(scratch->xh, &scratch->z);
   scratch->z.rowwise() += b_.row(0);
   internal::GateActivations(scratch->z, H);
   y->resize(n, H);

@@ -21,6 +21,7 @@
 
 #include "absl/status/status.h"
 #include "absl/types/span.h"
+#include "model/nn/packed.h"
 #include "model/nn/tensor.h"
 
 namespace mixmatch::nn {
@@ -122,7 +123,8 @@ struct LstmScratch {
 };
 
 // Immutable, thread-safe LSTM for stepping: the kernels are stacked into one (C + H, 4H)
-// matrix so a step over N streams is one GEMM (N, C + H) x (C + H, 4H).
+// matrix, packed once (PackedMatrix), so a step over N streams is one product
+// (N, C + H) x (C + H, 4H).
 // Thread safety: all methods are const; share one instance between threads, give each caller
 // its own states and scratch.
 class LstmStepper {
@@ -145,8 +147,8 @@ class LstmStepper {
 
  private:
   int in_dim_, hidden_;
-  Mat w_;  // (C + H, 4H) = [wx; wh]
-  Mat b_;  // (1, 4H)
+  PackedMatrix w_;  // (C + H, 4H) = [wx; wh]
+  Mat b_;           // (1, 4H)
 };
 
 }  // namespace mixmatch::nn

@@ -1,0 +1,114 @@
+#include "model/nn/packed.h"
+
+#include <cstring>
+
+namespace mixmatch::nn {
+namespace {
+
+// 16 floats: one AVX-512 register where the target has them, else a pair or four of smaller
+// ones (GCC and Clang vector extensions; the build's -march decides).
+typedef float V16 __attribute__((vector_size(64)));
+constexpr int kLanes = 16;
+
+inline V16 Load(const float* p) {
+  V16 v;
+  std::memcpy(&v, p, sizeof(v));
+  return v;
+}
+inline void Store(float* p, const V16& v) { std::memcpy(p, &v, sizeof(v)); }
+
+// y[r][q*16 + j] (+)= sum_k x[r][k] * panel_q[k][j] for R rows and Q panels; the last panel
+// holds `last` (1..16) real columns.
+template <int R, int Q>
+void Block(const float* x, int64_t ldx, const float* w, int64_t K, float* y, int64_t ldy, int last,
+           bool accumulate) {
+  V16 acc[R][Q];
+  for (int r = 0; r < R; ++r) {
+    for (int q = 0; q < Q; ++q) {
+      if (accumulate && (q < Q - 1 || last == kLanes)) {
+        acc[r][q] = Load(y + r * ldy + q * kLanes);
+      } else if (accumulate) {
+        float tmp[kLanes] = {};
+        std::memcpy(tmp, y + r * ldy + q * kLanes, sizeof(float) * last);
+        acc[r][q] = Load(tmp);
+      } else {
+        acc[r][q] = V16{};
+      }
+    }
+  }
+  for (int64_t k = 0; k < K; ++k) {
+    V16 wv[Q];
+    for (int q = 0; q < Q; ++q) wv[q] = Load(w + (q * K + k) * kLanes);
+    for (int r = 0; r < R; ++r) {
+      const float xs = x[r * ldx + k];
+      for (int q = 0; q < Q; ++q) acc[r][q] += xs * wv[q];
+    }
+  }
+  for (int r = 0; r < R; ++r) {
+    for (int q = 0; q < Q; ++q) {
+      float* out = y + r * ldy + q * kLanes;
+      if (q < Q - 1 || last == kLanes) {
+        Store(out, acc[r][q]);
+      } else {
+        float tmp[kLanes];
+        Store(tmp, acc[r][q]);
+        std::memcpy(out, tmp, sizeof(float) * last);
+      }
+    }
+  }
+}
+
+// All n rows against Q panels starting at panel p0: blocks of 8 rows, then 4, then 1.
+template <int Q>
+void Panels(const float* x, int64_t ldx, int64_t n, const float* w, int64_t K, float* y,
+            int64_t ldy, int last, bool accumulate) {
+  int64_t b = 0;
+  for (; b + 8 <= n; b += 8)
+    Block<8, Q>(x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
+  for (; b + 4 <= n; b += 4)
+    Block<4, Q>(x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
+  for (; b < n; ++b) Block<1, Q>(x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
+}
+
+}  // namespace
+
+PackedMatrix::PackedMatrix(const Mat& w)
+    : k_(w.rows()), n_(w.cols()), panels_((w.cols() + kLanes - 1) / kLanes) {
+  data_.assign(static_cast<size_t>(panels_ * k_ * kLanes), 0.f);
+  for (int64_t p = 0; p < panels_; ++p) {
+    for (int64_t k = 0; k < k_; ++k) {
+      for (int j = 0; j < kLanes; ++j) {
+        const int64_t c = p * kLanes + j;
+        if (c < n_) data_[static_cast<size_t>((p * k_ + k) * kLanes + j)] = w(k, c);
+      }
+    }
+  }
+}
+
+void PackedMatrix::Multiply(const float* x, int64_t ldx, int64_t n, float* y, int64_t ldy,
+                            bool accumulate) const {
+  if (n <= 0 || n_ == 0) return;
+  if (k_ == 0) {  // an empty sum
+    if (!accumulate) {
+      for (int64_t r = 0; r < n; ++r) std::memset(y + r * ldy, 0, sizeof(float) * n_);
+    }
+    return;
+  }
+  // Pairs of panels (32 columns: 8 x 2 accumulators and 2 weight registers), then the odd one.
+  int64_t p = 0;
+  for (; p + 2 <= panels_; p += 2) {
+    const int last = static_cast<int>(std::min<int64_t>(kLanes, n_ - (p + 1) * kLanes));
+    Panels<2>(x, ldx, n, data_.data() + p * k_ * kLanes, k_, y + p * kLanes, ldy, last, accumulate);
+  }
+  if (p < panels_) {
+    const int last = static_cast<int>(n_ - p * kLanes);
+    Panels<1>(x, ldx, n, data_.data() + p * k_ * kLanes, k_, y + p * kLanes, ldy, last, accumulate);
+  }
+}
+
+void PackedMatrix::Multiply(const Mat& x, Mat* y) const {
+  y->resize(x.rows(), n_);
+  Multiply(x.data(), x.cols(), x.rows(), y->data(), n_, /*accumulate=*/false);
+}
+
+}  // namespace mixmatch::nn
