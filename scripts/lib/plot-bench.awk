@@ -39,7 +39,7 @@ END {
   }
   yb = ylog(budget)
   printf "<line x1=\"%d\" y1=\"%.1f\" x2=\"%d\" y2=\"%.1f\" stroke=\"black\" stroke-dasharray=\"2,3\"/>\n", left, yb, left + w, yb
-  printf "<text x=\"%d\" y=\"%.1f\" text-anchor=\"end\">budget %g ms</text>\n", left + w, yb - 4, budget
+  printf "<text x=\"%d\" y=\"%.1f\">budget %g ms</text>\n", left + 4, yb - 4, budget
   for (s = 1; s <= nset; s++) {
     name = order[s]
     for (i = 1; i <= cnt[name]; i++) xs[i] = ns[name, i] + 0
