@@ -123,22 +123,25 @@ class Worker {
     const int64_t tick_ns = absl::ToInt64Nanoseconds(o_.pace_tick);
     const int64_t events = total_ * N;
     int64_t j = 0;  // the next event: frame j / N of stream j % N, due at t0 + j * step
-    int64_t last_wake = 0;
-    bool closed = false;
-    int64_t cancel_after = 0;  // 0 = not set
+    bool scheduled = false, closed = false, cancelled = false;
+    int64_t cancel_after = 0;  // once closed: streams still running then are cancelled
+    auto cancel_all = [&] {
+      if (cancelled) return;
+      cancelled = true;
+      for (auto& s : streams_) {
+        if (!s->finished) s->ctx.TryCancel();
+      }
+    };
     while (finished_ < static_cast<int>(streams_.size())) {
       const int64_t t0 = shared_->t0_ns.load(std::memory_order_acquire);
-      int64_t now = NowNs();
-      if (shared_->abort.load(std::memory_order_acquire)) {
-        for (auto& s : streams_) {
-          if (!s->finished) s->ctx.TryCancel();
-        }
-      }
+      const int64_t now = NowNs();
+      if (shared_->abort.load(std::memory_order_acquire)) cancel_all();
       int64_t wake = now + 1000000;  // before t0: look for it every millisecond
+      if (t0 != 0 && !scheduled) {
+        scheduled = true;
+        for (auto& s : streams_) s->first_due_ns = t0 + s->index * step_ns;
+      }
       if (t0 != 0 && !closed) {
-        if (j == 0) {
-          for (auto& s : streams_) s->first_due_ns = t0 + s->index * step_ns;
-        }
         const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step_ns + 1);
         for (; j < jmax; ++j) {
           const int i = static_cast<int>(j % N);
@@ -147,22 +150,17 @@ class Worker {
           s->due = j / N + 1;
           TrySend(s);
         }
-        last_wake = now;
         if (j >= events) {
           closed = true;  // every frame is due: WritesDone after each stream's last
           for (auto& s : streams_) TrySend(s.get());
           cancel_after = now + 30000000000LL;
         } else {
-          wake = std::max(t0 + j * step_ns, last_wake + tick_ns);
+          wake = std::max(t0 + j * step_ns, now + tick_ns);
         }
       }
       if (closed) {
-        wake = now + 100000000;  // draining: check the cancel deadline now and then
-        if (now > cancel_after) {
-          for (auto& s : streams_) {
-            if (!s->finished) s->ctx.TryCancel();
-          }
-        }
+        wake = now + 100000000;  // draining: look at the cancel deadline now and then
+        if (now > cancel_after) cancel_all();
       }
       void* tag;
       bool ok;
