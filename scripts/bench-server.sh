@@ -20,7 +20,9 @@
 # measured per row), MIXMATCH_BENCH_WARMUP (2), MIXMATCH_BENCH_P99_MS (11),
 # MIXMATCH_BENCH_MODELS (models), MIXMATCH_SERVER_ARGS (extra mixmatch-server flags, e.g.
 # "--step-priority realtime"), MIXMATCH_BENCH_ARGS (extra `mixmatch bench` flags, e.g.
-# "--pace-tick 1ms --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none),
+# "--pace-tick 1ms --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines;
+# default: none), MIXMATCH_BENCH_UNIX (1: the load generator connects over a Unix-domain
+# socket, the server's --unix-socket, instead of loopback TCP; default 0),
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
 # "1": pin each side to its own cores, to see what the server holds on the cores it is given;
 # default: no pinning), MIXMATCH_BENCH_ROWS (a file to append "SETTING STREAMS P99 SRV_P99"
@@ -52,7 +54,10 @@ done
 . scripts/lib/server.sh
 mm_workdir mixmatch-bench
 # shellcheck disable=SC2086
-mm_start_server "$client_bin" "${server_pin[@]}" "$server_bin" --metrics-host 127.0.0.1 \
+# MIXMATCH_BENCH_UNIX=1: the load generator connects over a Unix-domain socket instead of TCP.
+unix_args=()
+[ "${MIXMATCH_BENCH_UNIX:-0}" = 1 ] && unix_args=(--unix-socket "$work/mixmatch.sock")
+mm_start_server "$client_bin" "${server_pin[@]}" "$server_bin" "${unix_args[@]}" --metrics-host 127.0.0.1 \
   --metrics-port 0 --models "$models" ${MIXMATCH_SERVER_ARGS:-}
 [ -n "$metrics" ] || { echo "mixmatch-server logged no metrics URL" >&2; exit 1; }
 
@@ -92,7 +97,9 @@ hist_delta() {
     }' "$1" "$2"
 }
 
-echo "== mixmatch-server on 127.0.0.1:$port (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
+target=127.0.0.1:$port
+[ "${MIXMATCH_BENCH_UNIX:-0}" = 1 ] && target=unix:$work/mixmatch.sock
+echo "== mixmatch-server on $target (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
 echo "== CPUs: server ${MIXMATCH_BENCH_SERVER_CPUS:-any}, client ${MIXMATCH_BENCH_CLIENT_CPUS:-any} of $(nproc)"
 echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"
 echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
@@ -108,7 +115,7 @@ for n in $counts; do
   set +e
   TIMEFORMAT='%U %S %R'
   # shellcheck disable=SC2086
-  { time "${client_pin[@]}" "$client_bin" --server "127.0.0.1:$port" --json bench --streams "$n" --fps "$fps" \
+  { time "${client_pin[@]}" "$client_bin" --server "$target" --json bench --streams "$n" --fps "$fps" \
     --duration "$duration" --warmup "$warmup" ${MIXMATCH_BENCH_ARGS:-} >"$work/bench.json" \
     2>"$work/bench.err"; } 2>"$work/time"
   rc=$?

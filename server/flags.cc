@@ -58,6 +58,13 @@ const std::vector<Flag>& Flags() {
       MM_INT("metrics-port", metrics_port, -1,
              "Prometheus /metrics port; 0 picks a free port, -1 disables"),
       MM_STR("metrics-host", metrics_host, "address of the metrics endpoint"),
+      Flag{"unix-socket",
+           "also listen on this Unix-domain socket (clients use --server unix:PATH); empty: no",
+           [](const ServerFlags& f) { return f.options.unix_socket; },
+           [](const std::string& v, ServerFlags* f) {
+             f->options.unix_socket = v;
+             return true;
+           }},
       MM_INT("step-threads", step_threads, 1, "worker threads of the step batcher"),
       MM_INT("max-batch", max_batch, 1, "most sessions in one batched model step"),
       MM_DUR("max-batch-wait", max_batch_wait,

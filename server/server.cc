@@ -881,21 +881,29 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(absl::StrCat(options.host, ":", options.port), *creds, &p->port);
+  int unix_ok = 0;
+  if (!options.unix_socket.empty()) {
+    builder.AddListeningPort("unix:" + options.unix_socket, *creds, &unix_ok);
+  }
   builder.SetMaxReceiveMessageSize(options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(p->reaction_service.get());
   builder.RegisterService(p->admin_service.get());
   builder.RegisterService(p->jobs->service());
   p->grpc_server = builder.BuildAndStart();
-  if (p->grpc_server == nullptr || p->port == 0) {
+  const std::string unix_text =
+      options.unix_socket.empty() ? "" : " and on the Unix-domain socket " + options.unix_socket;
+  if (p->grpc_server == nullptr || p->port == 0 || (!options.unix_socket.empty() && !unix_ok)) {
+    if (p->grpc_server != nullptr) p->grpc_server->Shutdown();
     return absl::UnavailableError(
-        absl::StrCat("cannot listen on ", options.host, ":", options.port));
+        absl::StrCat("cannot listen on ", options.host, ":", options.port, unix_text));
   }
   p->SetHealth(false);  // not ready until the models are loaded
   p->jobs->Start();     // its workers wait for the models too
   spdlog::info("listening on {}:{}{}{}", options.host, p->port,
                options.tls_cert_file.empty() ? "" : " (TLS)",
                options.tokens_file.empty() ? "" : " (bearer tokens)");
+  if (!options.unix_socket.empty()) spdlog::info("listening on unix:{}", options.unix_socket);
 
   if (options.metrics_port >= 0) {
     try {

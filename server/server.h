@@ -33,8 +33,12 @@ struct ServerOptions {
   std::string models_dir = "models";     // default "models": <name>/<version>/ folders
   int metrics_port = 9464;               // default 9464; 0 picks a free port; -1 disables
   std::string metrics_host = "0.0.0.0";  // default all interfaces
-  int step_threads = 2;                  // default 2 batcher workers (server/README.md)
-  int max_batch = 64;                    // default 64 sessions per batched step
+  // Default empty. A path: also listen on this Unix-domain socket (gRPC address unix:PATH, the
+  // same services, credentials and tokens) for clients on the same machine, which then skip
+  // the TCP/IP stack. A file left at the path is replaced.
+  std::string unix_socket;
+  int step_threads = 2;  // default 2 batcher workers (server/README.md)
+  int max_batch = 64;    // default 64 sessions per batched step
   absl::Duration max_batch_wait = absl::Microseconds(200);  // default 200 us
   // Default false. True: the batcher's workers run under SCHED_FIFO (BatcherOptions::realtime);
   // without the privilege the server logs a warning and runs them at normal priority.

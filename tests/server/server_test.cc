@@ -8,6 +8,7 @@
 #include <regex>
 #include <thread>
 
+#include "absl/strings/match.h"
 #include "absl/synchronization/notification.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "gtest/gtest.h"
@@ -222,6 +223,38 @@ TEST_F(ServerFixture, SbuSequenceStreamedFrameByFrameEqualsOfflineInference) {
     }
   }
   EXPECT_EQ(ActiveSessionsSettled(), 0);
+}
+
+// --unix-socket: the same services on a Unix-domain socket; a stream over it answers like one
+// over TCP. A socket the server cannot create is an error at start.
+TEST_F(ServerFixture, UnixSocketServesTheSameStreams) {
+  WriteTinyModel(root_, "tiny", "1", 5, true, 0);
+  const std::string path = root_ + "/mixmatch.sock";
+  options_.unix_socket = path;
+  StartServer();
+  auto unix_channel = grpc::CreateChannel("unix:" + path, grpc::InsecureChannelCredentials());
+  auto unix_stub = pb::Reaction::NewStub(unix_channel);
+  EXPECT_EQ(Health(unix_channel.get(), ""), HealthStatus::SERVING);
+  const Frames leader = SyntheticLeader(12);
+  const StreamResult over_unix = StreamAll(unix_stub.get(), Config("tiny", OneHot(6, 2)), leader);
+  const StreamResult over_tcp = StreamAll(stub_.get(), Config("tiny", OneHot(6, 2)), leader);
+  ASSERT_TRUE(over_unix.status.ok()) << over_unix.status.error_message();
+  ASSERT_TRUE(over_tcp.status.ok()) << over_tcp.status.error_message();
+  ASSERT_EQ(over_unix.frames.size(), leader.rows());
+  ASSERT_EQ(over_tcp.frames.size(), over_unix.frames.size());
+  for (size_t t = 0; t < over_unix.frames.size(); ++t) {
+    for (int i = 0; i < 45; ++i) {
+      ASSERT_EQ(over_unix.frames[t].pose().positions(i), over_tcp.frames[t].pose().positions(i));
+    }
+  }
+  server_->Shutdown();
+  server_.reset();
+
+  options_.unix_socket = root_ + "/no/such/dir/mixmatch.sock";
+  auto bad = server::ReactionServer::Start(options_);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_TRUE(absl::StrContains(bad.status().message(), "no/such/dir")) << bad.status();
 }
 
 TEST_F(ServerFixture, LabelChangeMidStreamChangesOnlyLaterFrames) {
