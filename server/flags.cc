@@ -50,6 +50,16 @@ bool SetDuration(const std::string& v, absl::Duration* out) {
         }                                                             \
   }
 
+// A text option that may be empty (paths whose absence means "off").
+#define MM_PATH(flag, field, text)                                    \
+  Flag {                                                              \
+    flag, text, [](const ServerFlags& f) { return f.options.field; }, \
+        [](const std::string& v, ServerFlags* f) {                    \
+          f->options.field = v;                                       \
+          return true;                                                \
+        }                                                             \
+  }
+
 const std::vector<Flag>& Flags() {
   static const std::vector<Flag> kFlags = {
       MM_STR("host", host, "address to listen on"),
@@ -58,13 +68,8 @@ const std::vector<Flag>& Flags() {
       MM_INT("metrics-port", metrics_port, -1,
              "Prometheus /metrics port; 0 picks a free port, -1 disables"),
       MM_STR("metrics-host", metrics_host, "address of the metrics endpoint"),
-      Flag{"unix-socket",
-           "also listen on this Unix-domain socket (clients use --server unix:PATH); empty: no",
-           [](const ServerFlags& f) { return f.options.unix_socket; },
-           [](const std::string& v, ServerFlags* f) {
-             f->options.unix_socket = v;
-             return true;
-           }},
+      MM_PATH("unix-socket", unix_socket,
+              "also listen on this Unix-domain socket (clients use --server unix:PATH); empty: no"),
       MM_INT("step-threads", step_threads, 1, "worker threads of the step batcher"),
       MM_INT("max-batch", max_batch, 1, "most sessions in one batched model step"),
       MM_DUR("max-batch-wait", max_batch_wait,
@@ -103,31 +108,12 @@ const std::vector<Flag>& Flags() {
            }},
       MM_DUR("drain-timeout", drain_timeout,
              "on SIGTERM, how long running streams may finish before shutdown"),
-      Flag{"tls-cert", "TLS certificate chain (PEM); with --tls-key enables TLS",
-           [](const ServerFlags& f) { return f.options.tls_cert_file; },
-           [](const std::string& v, ServerFlags* f) {
-             f->options.tls_cert_file = v;
-             return true;
-           }},
-      Flag{"tls-key", "TLS private key (PEM)",
-           [](const ServerFlags& f) { return f.options.tls_key_file; },
-           [](const std::string& v, ServerFlags* f) {
-             f->options.tls_key_file = v;
-             return true;
-           }},
-      Flag{"tokens",
-           "bearer tokens file (\"TOKEN [admin]\" per line, re-read on reload); empty: no auth",
-           [](const ServerFlags& f) { return f.options.tokens_file; },
-           [](const std::string& v, ServerFlags* f) {
-             f->options.tokens_file = v;
-             return true;
-           }},
-      Flag{"jobs-db", "SQLite database of augmentation jobs (created if absent); empty: no jobs",
-           [](const ServerFlags& f) { return f.options.jobs.db_path; },
-           [](const std::string& v, ServerFlags* f) {
-             f->options.jobs.db_path = v;
-             return true;
-           }},
+      MM_PATH("tls-cert", tls_cert_file, "TLS certificate chain (PEM); with --tls-key enables TLS"),
+      MM_PATH("tls-key", tls_key_file, "TLS private key (PEM)"),
+      MM_PATH("tokens", tokens_file,
+              "bearer tokens file (\"TOKEN [admin]\" per line, re-read on reload); empty: no auth"),
+      MM_PATH("jobs-db", jobs.db_path,
+              "SQLite database of augmentation jobs (created if absent); empty: no jobs"),
       MM_INT("job-workers", jobs.workers, 0,
              "augmentation job worker threads (niced, separate from streaming)"),
       MM_DUR("job-retention", jobs.retention,
@@ -141,14 +127,9 @@ const std::vector<Flag>& Flags() {
       MM_INT("job-nice", jobs.nice, 0, "niceness added to the job worker threads (0..19)"),
       MM_DUR("job-batch-delay", jobs.batch_delay,
              "pause after each batch of 16 sequences of a job (throttling)"),
-      Flag{"sbu-dir",
-           "SBU data set for jobs with an empty sbu.path; empty: $MIXMATCH_SBU_DIR, else "
-           "../shared/data/sbu",
-           [](const ServerFlags& f) { return f.options.jobs.sbu_dir; },
-           [](const std::string& v, ServerFlags* f) {
-             f->options.jobs.sbu_dir = v;
-             return true;
-           }},
+      MM_PATH("sbu-dir", jobs.sbu_dir,
+              "SBU data set for jobs with an empty sbu.path; empty: $MIXMATCH_SBU_DIR, else "
+              "../shared/data/sbu"),
       Flag{"log-level", "trace, debug, info, warn, error or off",
            [](const ServerFlags& f) { return f.log_level; },
            [](const std::string& v, ServerFlags* f) {
