@@ -4,7 +4,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <functional>
 #include <memory>
 #include <thread>
 
@@ -49,9 +48,8 @@ struct Shared {
   absl::Mutex mu;
   int started ABSL_GUARDED_BY(mu) = 0;  // streams that got SessionStarted
   int failed ABSL_GUARDED_BY(mu) = 0;   // streams that ended with an error
-  int done ABSL_GUARDED_BY(mu) = 0;     // streams that ended
-  // Set once by RunBench: the clock's start (steady_clock ns), or abort (no stream started,
-  // or the run is over and the unfinished streams are to be cancelled).
+  // Set once by RunBench after the setup wait: the clock's start (steady_clock ns), or abort
+  // (no stream started: the workers cancel what is still running).
   std::atomic<int64_t> t0_ns{0};
   std::atomic<bool> abort{false};
 };
@@ -84,7 +82,6 @@ struct BenchStream {
   Tag start_tag, write_tag, read_tag, writes_done_tag, finish_tag;
 
   bool call_started = false;  // StartCall completed
-  bool session_started = false;
   bool write_in_flight = false;
   bool writes_closed = false;  // WritesDone sent, or a write failed
   bool finishing = false;      // Finish requested
@@ -113,11 +110,10 @@ class Worker {
   }
   const std::vector<std::unique_ptr<BenchStream>>& streams() const { return streams_; }
 
-  // Streams are owned by worker `owner(i)`; the pacing runs over all N streams' events and
-  // acts on this worker's only.
-  void Run(int N, const std::function<int(int)>& owner, int self) {
+  // The pacing runs over all N streams' events and acts on this worker's streams only.
+  void Run(int N) {
     for (size_t k = 0; k < streams_.size(); ++k) Start(stubs_[k], streams_[k].get());
-    std::vector<BenchStream*> by_index(N, nullptr);
+    std::vector<BenchStream*> by_index(N, nullptr);  // this worker's streams; null: another's
     for (auto& s : streams_) by_index[s->index] = s.get();
     const int64_t step_ns = static_cast<int64_t>(1e9 / o_.fps / N);
     const int64_t tick_ns = absl::ToInt64Nanoseconds(o_.pace_tick);
@@ -144,9 +140,8 @@ class Worker {
       if (t0 != 0 && !closed) {
         const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step_ns + 1);
         for (; j < jmax; ++j) {
-          const int i = static_cast<int>(j % N);
-          if (owner(i) != self) continue;
-          BenchStream* s = by_index[i];
+          BenchStream* s = by_index[j % N];
+          if (s == nullptr) continue;
           s->due = j / N + 1;
           TrySend(s);
         }
@@ -266,9 +261,10 @@ class Worker {
       case Tag::kFinish: {
         s->finished = true;
         ++finished_;
-        absl::MutexLock lock(&shared_->mu);
-        ++shared_->done;
-        if (!s->status.ok()) ++shared_->failed;
+        if (!s->status.ok()) {
+          absl::MutexLock lock(&shared_->mu);
+          ++shared_->failed;
+        }
         return;
       }
     }
@@ -277,7 +273,6 @@ class Worker {
   void OnRead(BenchStream* s) {
     const int64_t now = NowNs();
     if (s->resp.has_started()) {
-      s->session_started = true;
       absl::MutexLock lock(&shared_->mu);
       ++shared_->started;
     } else if (s->resp.has_frame()) {
@@ -369,18 +364,17 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
       1, static_cast<int64_t>(std::llround(absl::ToDoubleSeconds(o.duration) * o.fps)));
 
   // Stream i goes over connection i % C, and connection c belongs to worker c % W.
-  const std::function<int(int)> owner = [C, W](int i) { return (i % C) % W; };
   Shared shared;
   std::vector<std::unique_ptr<Worker>> workers;
   for (int w = 0; w < W; ++w) {
     workers.push_back(std::make_unique<Worker>(o, &shared, warm, measured));
   }
   for (int i = 0; i < N; ++i) {
-    workers[owner(i)]->AddStream(stubs[i % C].get(), std::make_unique<BenchStream>(i));
+    workers[(i % C) % W]->AddStream(stubs[i % C].get(), std::make_unique<BenchStream>(i));
   }
   std::vector<std::thread> threads;
   for (int w = 0; w < W; ++w) {
-    threads.emplace_back([&, w] { workers[w]->Run(N, owner, w); });
+    threads.emplace_back([&, w] { workers[w]->Run(N); });
   }
   // Every stream started (or failed) before the clock starts.
   int started_now;

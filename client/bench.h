@@ -65,8 +65,8 @@ struct BenchOptions {
   pb::ResampleMode resample = pb::RESAMPLE_EXTRAPOLATE;
   Frames leader;                                     // (T, 3J) in metres, looped; required
   absl::Duration setup_timeout = absl::Seconds(20);  // for every stream's SessionStarted
-  // The pacing thread wakes at most once per pace_tick and writes every frame due by then
-  // (default 0: a wake-up per frame). Latency is still measured from each frame's due time,
+  // Each worker's timer wakes it at most once per pace_tick to write every frame due by then
+  // (default 0: a wake-up per due frame). Latency is still measured from each frame's due time,
   // so a coarser tick is charged to the numbers (up to one tick of send delay).
   absl::Duration pace_tick = absl::ZeroDuration();
   // Default 2 worker threads (at most one per connection); connection c belongs to worker

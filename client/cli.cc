@@ -40,7 +40,7 @@ constexpr char kUsage[] =
     "        [--pace-tick D] [--threads T]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
-    "                                 --pace-tick: the pacer wakes at most once per D (default\n"
+    "                                 --pace-tick: a worker wakes at most once per D (default\n"
     "                                 0: once per frame), latency still counts from due times;\n"
     "                                 --threads: worker threads (default 2)\n"
     "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"

@@ -55,8 +55,11 @@ done
 mm_workdir mixmatch-bench
 # shellcheck disable=SC2086
 # MIXMATCH_BENCH_UNIX=1: the load generator connects over a Unix-domain socket instead of TCP.
-unix_args=()
-[ "${MIXMATCH_BENCH_UNIX:-0}" = 1 ] && unix_args=(--unix-socket "$work/mixmatch.sock")
+sock="" unix_args=()
+if [ "${MIXMATCH_BENCH_UNIX:-0}" = 1 ]; then
+  sock=$work/mixmatch.sock
+  unix_args=(--unix-socket "$sock")
+fi
 mm_start_server "$client_bin" "${server_pin[@]}" "$server_bin" "${unix_args[@]}" --metrics-host 127.0.0.1 \
   --metrics-port 0 --models "$models" ${MIXMATCH_SERVER_ARGS:-}
 [ -n "$metrics" ] || { echo "mixmatch-server logged no metrics URL" >&2; exit 1; }
@@ -98,7 +101,7 @@ hist_delta() {
 }
 
 target=127.0.0.1:$port
-[ "${MIXMATCH_BENCH_UNIX:-0}" = 1 ] && target=unix:$work/mixmatch.sock
+[ -n "$sock" ] && target=unix:$sock
 echo "== mixmatch-server on $target (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
 echo "== CPUs: server ${MIXMATCH_BENCH_SERVER_CPUS:-any}, client ${MIXMATCH_BENCH_CLIENT_CPUS:-any} of $(nproc)"
 echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"

@@ -35,7 +35,8 @@ struct ServerOptions {
   std::string metrics_host = "0.0.0.0";  // default all interfaces
   // Default empty. A path: also listen on this Unix-domain socket (gRPC address unix:PATH, the
   // same services, credentials and tokens) for clients on the same machine, which then skip
-  // the TCP/IP stack. A file left at the path is replaced.
+  // the TCP/IP stack. A socket left at the path (a crashed server's) is replaced; any other file
+  // there fails the start.
   std::string unix_socket;
   int step_threads = 2;  // default 2 batcher workers (server/README.md)
   int max_batch = 64;    // default 64 sessions per batched step

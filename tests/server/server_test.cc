@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <fstream>
 #include <regex>
 #include <thread>
 
@@ -250,11 +251,22 @@ TEST_F(ServerFixture, UnixSocketServesTheSameStreams) {
   server_->Shutdown();
   server_.reset();
 
-  options_.unix_socket = root_ + "/no/such/dir/mixmatch.sock";
-  auto bad = server::ReactionServer::Start(options_);
-  ASSERT_FALSE(bad.ok());
-  EXPECT_EQ(bad.status().code(), absl::StatusCode::kUnavailable);
-  EXPECT_TRUE(absl::StrContains(bad.status().message(), "no/such/dir")) << bad.status();
+  // The socket left behind is replaced by the next server.
+  StartServer();
+  EXPECT_EQ(Health(unix_channel.get(), ""), HealthStatus::SERVING);
+  server_->Shutdown();
+  server_.reset();
+
+  // A path in no directory, or a file that is not a socket: the start fails and names it.
+  const std::string plain = root_ + "/plain-file";
+  { std::ofstream(plain) << "not a socket"; }
+  for (const std::string& bad_path : {root_ + "/no/such/dir/mixmatch.sock", plain}) {
+    options_.unix_socket = bad_path;
+    auto bad = server::ReactionServer::Start(options_);
+    ASSERT_FALSE(bad.ok()) << bad_path;
+    EXPECT_EQ(bad.status().code(), absl::StatusCode::kUnavailable);
+    EXPECT_TRUE(absl::StrContains(bad.status().message(), bad_path)) << bad.status();
+  }
 }
 
 TEST_F(ServerFixture, LabelChangeMidStreamChangesOnlyLaterFrames) {
