@@ -83,6 +83,7 @@ struct BenchStream {
 
   bool call_started = false;  // StartCall completed
   bool write_in_flight = false;
+  bool read_in_flight = false;
   bool writes_closed = false;  // WritesDone sent, or a write failed
   bool finishing = false;      // Finish requested
   bool finished = false;
@@ -145,6 +146,9 @@ class Worker {
           s->due = j / N + 1;
           TrySend(s);
         }
+        // Sleep until this worker's next event, not the next event of any worker (the other
+        // workers' frames would wake every worker once each).
+        while (j < events && by_index[j % N] == nullptr) ++j;
         if (j >= events) {
           closed = true;  // every frame is due: WritesDone after each stream's last
           for (auto& s : streams_) TrySend(s.get());
@@ -220,11 +224,24 @@ class Worker {
       ++s->sent;
       s->write_in_flight = true;
       s->rw->Write(s->frame, &s->write_tag);
+      Read(s);
     } else if (s->next >= total_) {
       s->writes_closed = true;
       s->write_in_flight = true;
       s->rw->WritesDone(&s->writes_done_tag);
+      Read(s);
     }
+  }
+
+  // Posts the stream's read unless one is in flight. Reads are posted after writes, not as
+  // soon as the previous read completes: gRPC 1.51 sends a stream WINDOW_UPDATE in a write of
+  // its own when a read is posted while the window of the message just read is still
+  // unannounced, but folds it into the next data write when the write comes first (one
+  // system call less per frame on each side; the server does the same).
+  void Read(BenchStream* s) {
+    if (s->read_in_flight) return;
+    s->read_in_flight = true;
+    s->rw->Read(&s->resp, &s->read_tag);
   }
 
   void Finish(BenchStream* s) {
@@ -241,7 +258,7 @@ class Worker {
         s->call_started = true;
         s->write_in_flight = true;
         s->rw->Write(s->config, &s->write_tag);
-        s->rw->Read(&s->resp, &s->read_tag);
+        Read(s);
         return;
       case Tag::kWrite:
         s->write_in_flight = false;
@@ -254,9 +271,12 @@ class Worker {
         s->write_in_flight = false;
         return;
       case Tag::kRead:
+        s->read_in_flight = false;
         if (!ok) return Finish(s);  // the server ended the stream
         OnRead(s);
-        s->rw->Read(&s->resp, &s->read_tag);
+        // Answers still owed (frames written and neither answered nor reported dropped), or
+        // the end of the stream after WritesDone: read on now; else the next write reads.
+        if (s->next > s->received + s->dropped || s->writes_closed) Read(s);
         return;
       case Tag::kFinish: {
         s->finished = true;

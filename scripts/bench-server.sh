@@ -106,11 +106,13 @@ echo "== mixmatch-server on $target (models: $models; extra flags: ${MIXMATCH_SE
 echo "== CPUs: server ${MIXMATCH_BENCH_SERVER_CPUS:-any}, client ${MIXMATCH_BENCH_CLIENT_CPUS:-any} of $(nproc)"
 echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"
 echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
-echo "   cpu = cores used during the run (user + sys over wall time) by the server and by the client"
+echo "   cpu = cores used during the run (user + sys over wall time) by the server and by the client;"
+echo "   us/f = their CPU microseconds per leader frame sent (the cost of a frame's round trip)"
 echo "   srv_p99 = p99 of the latency inside the server (leader frame read -> answer queued)"
 echo "   lag_p99 = p99 of the load generator's pacing lag (frame due -> its write started)"
-printf "%7s %7s %7s %7s %8s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %s\n" streams p50 p95 \
-  p99 max srv_p99 lag_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu cli_cpu pass
+printf "%7s %7s %7s %7s %8s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %8s %8s %s\n" streams p50 \
+  p95 p99 max srv_p99 lag_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu \
+  cli_cpu srv_us/f cli_us/f pass
 best=0
 for n in $counts; do
   curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
@@ -129,6 +131,7 @@ for n in $counts; do
   cli_cpu=$(awk -v u="$cu" -v s="$cs" -v w="$wall" 'BEGIN { printf "%.2f", (u + s) / w }')
   srv_cpu=$(awk -v a="$srv0" -v b="$srv1" -v t="$(getconf CLK_TCK)" -v w="$wall" \
     'BEGIN { printf "%.2f", (b - a) / t / w }')
+  srv_sec=$(awk -v a="$srv0" -v b="$srv1" -v t="$(getconf CLK_TCK)" 'BEGIN { print (b - a) / t }')
   curl -sf "$metrics" >"$work/m1" || { echo "cannot read $metrics" >&2; exit 1; }
   if [ -z "$json" ]; then
     echo "bench with $n streams failed (exit $rc):" >&2
@@ -154,10 +157,12 @@ for n in $counts; do
     setting=${MIXMATCH_BENCH_SETTING:-default}
     echo "${setting// /_} $n $p99 $srv_p99" >>"$MIXMATCH_BENCH_ROWS"
   fi
-  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %s\n" \
+  per_frame() { awk -v c="$1" -v f="$sent" 'BEGIN { printf "%.1f", (f > 0 ? c * 1e6 / f : 0) }'; }
+  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %8s %8s %s\n" \
     "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$lag_p99" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
-    "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" "$pass"
+    "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" \
+    "$(per_frame "$srv_sec")" "$(per_frame "$(awk -v u="$cu" -v s="$cs" 'BEGIN { print u + s }')")" "$pass"
   if [ "$failed" -gt 0 ]; then
     echo "        ($failed streams failed: $(sed -n 's/.*"first_error":"\([^"]*\)".*/\1/p' <<<"$json"))"
   fi

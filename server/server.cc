@@ -294,8 +294,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     for (Tick& t : ticks) ticks_.push_back(std::move(t));
     if (!ticks_.empty()) SubmitLocked();
     for (Answer& a : answers) EnqueueAnswerLocked(std::move(a));
-    MaybeReadLocked();
+    // Write before the next read: gRPC 1.51 answers a read posted while the window of the
+    // message just read is unannounced with a WINDOW_UPDATE in a system call of its own; a
+    // write first carries that update (one sendmsg per frame instead of two).
     MaybeWriteLocked();
+    MaybeReadLocked();
   }
 
   void OnWriteDone(bool ok) override {
@@ -384,8 +387,8 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
       end_after_drain_ = true;
     }
     for (Answer& a : answers) EnqueueAnswerLocked(std::move(a));
-    MaybeReadLocked();
     MaybeWriteLocked();
+    MaybeReadLocked();
     MaybeEndLocked();
     const bool more = !finished_ && (!ticks_.empty() || (flush_requested_ && !flush_taken_));
     if (!more) in_batcher_ = false;
