@@ -113,6 +113,8 @@ echo "   lag_p99 = p99 of the load generator's pacing lag (frame due -> its writ
 printf "%7s %7s %7s %7s %8s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %8s %8s %s\n" streams p50 \
   p95 p99 max srv_p99 lag_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu \
   cli_cpu srv_us/f cli_us/f pass
+# CPU microseconds per frame: per_frame CPU_SECONDS FRAMES.
+per_frame() { awk -v c="$1" -v f="$2" 'BEGIN { printf "%.1f", (f > 0 ? c * 1e6 / f : 0) }'; }
 best=0
 for n in $counts; do
   curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
@@ -157,12 +159,12 @@ for n in $counts; do
     setting=${MIXMATCH_BENCH_SETTING:-default}
     echo "${setting// /_} $n $p99 $srv_p99" >>"$MIXMATCH_BENCH_ROWS"
   fi
-  per_frame() { awk -v c="$1" -v f="$sent" 'BEGIN { printf "%.1f", (f > 0 ? c * 1e6 / f : 0) }'; }
   printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %8s %8s %s\n" \
     "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$lag_p99" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
     "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" \
-    "$(per_frame "$srv_sec")" "$(per_frame "$(awk -v u="$cu" -v s="$cs" 'BEGIN { print u + s }')")" "$pass"
+    "$(per_frame "$srv_sec" "$sent")" "$(per_frame "$(awk -v u="$cu" -v s="$cs" 'BEGIN { print u + s }')" "$sent")" \
+    "$pass"
   if [ "$failed" -gt 0 ]; then
     echo "        ($failed streams failed: $(sed -n 's/.*"first_error":"\([^"]*\)".*/\1/p' <<<"$json"))"
   fi
