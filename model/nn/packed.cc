@@ -1,5 +1,6 @@
 #include "model/nn/packed.h"
 
+#include <algorithm>
 #include <cstring>
 
 namespace mixmatch::nn {
@@ -58,7 +59,7 @@ void Block(const float* x, int64_t ldx, const float* w, int64_t K, float* y, int
   }
 }
 
-// All n rows against Q panels starting at panel p0: blocks of 8 rows, then 4, then 1.
+// All n rows against the Q panels at w: blocks of 8 rows, then 4, then 1.
 template <int Q>
 void Panels(const float* x, int64_t ldx, int64_t n, const float* w, int64_t K, float* y,
             int64_t ldy, int last, bool accumulate) {
