@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/synchronization/mutex.h"
+#include "client/bench_internal.h"
 #include "grpc/support/time.h"
 #include "grpcpp/completion_queue.h"
 #include "grpcpp/support/channel_arguments.h"
@@ -17,7 +18,15 @@
 namespace mixmatch::client {
 namespace {
 
-using Clock = std::chrono::steady_clock;
+using internal::BenchPlan;
+using internal::BenchShared;
+using internal::NowNs;
+using internal::Pacer;
+using internal::StreamTally;
+using internal::TallyResponse;
+using internal::TallySend;
+using internal::FillConfig;
+using internal::FillFrame;
 
 constexpr int kLinear = 1024;  // 1 us buckets below 1024 us
 constexpr int kSub = 64;       // buckets per doubling above
@@ -43,17 +52,6 @@ double BucketMid(int b) {
   return (low + width / 2) * 1e-6;
 }
 
-// Shared by the workers and the thread running RunBench.
-struct Shared {
-  absl::Mutex mu;
-  int started ABSL_GUARDED_BY(mu) = 0;  // streams that got SessionStarted
-  int failed ABSL_GUARDED_BY(mu) = 0;   // streams that ended with an error
-  // Set once by RunBench after the setup wait: the clock's start (steady_clock ns), or abort
-  // (no stream started: the workers cancel what is still running).
-  std::atomic<int64_t> t0_ns{0};
-  std::atomic<bool> abort{false};
-};
-
 struct BenchStream;
 
 // A completion queue tag: which stream, which operation.
@@ -66,14 +64,14 @@ struct Tag {
 // One session; touched only by the thread of the worker that owns it.
 struct BenchStream {
   explicit BenchStream(int i)
-      : index(i),
+      : t(i),
         start_tag{this, Tag::kStart},
         write_tag{this, Tag::kWrite},
         read_tag{this, Tag::kRead},
         writes_done_tag{this, Tag::kWritesDone},
         finish_tag{this, Tag::kFinish} {}
 
-  const int index;
+  StreamTally t;
   grpc::ClientContext ctx;
   std::unique_ptr<grpc::ClientAsyncReaderWriter<pb::StreamRequest, pb::StreamResponse>> rw;
   pb::StreamRequest config;
@@ -90,8 +88,6 @@ struct BenchStream {
   int64_t first_due_ns = 0;  // frame k is due at first_due_ns + k * period
   int64_t due = 0;           // frames [0, due) are due
   int64_t next = 0;          // the next frame to write
-  int64_t sent = 0, late = 0, received = 0, dropped = 0;
-  LatencyHistogram e2e, server, send_lag;
   grpc::Status status;
 };
 
@@ -100,10 +96,8 @@ struct BenchStream {
 // so no locks per frame and no hand-off between a pacing thread and gRPC's threads).
 class Worker {
  public:
-  Worker(const BenchOptions& o, Shared* shared, int64_t warm, int64_t measured)
-      : o_(o), shared_(shared), warm_(warm), measured_(measured), total_(warm + measured) {
-    period_ns_ = static_cast<int64_t>(1e9 / o.fps);
-  }
+  Worker(const BenchOptions& o, const BenchPlan& plan, int w, BenchShared* shared)
+      : o_(o), plan_(plan), pacer_(o, plan, w), shared_(shared) {}
 
   void AddStream(pb::Reaction::Stub* stub, std::unique_ptr<BenchStream> s) {
     stubs_.push_back(stub);
@@ -111,16 +105,11 @@ class Worker {
   }
   const std::vector<std::unique_ptr<BenchStream>>& streams() const { return streams_; }
 
-  // The pacing runs over all N streams' events and acts on this worker's streams only.
-  void Run(int N) {
+  void Run() {
     for (size_t k = 0; k < streams_.size(); ++k) Start(stubs_[k], streams_[k].get());
-    std::vector<BenchStream*> by_index(N, nullptr);  // this worker's streams; null: another's
-    for (auto& s : streams_) by_index[s->index] = s.get();
-    const int64_t step_ns = static_cast<int64_t>(1e9 / o_.fps / N);
-    const int64_t tick_ns = absl::ToInt64Nanoseconds(o_.pace_tick);
-    const int64_t events = total_ * N;
-    int64_t j = 0;  // the next event: frame j / N of stream j % N, due at t0 + j * step
-    bool scheduled = false, closed = false, cancelled = false;
+    std::vector<BenchStream*> by_index(plan_.streams, nullptr);  // this worker's streams
+    for (auto& s : streams_) by_index[s->t.index] = s.get();
+    bool scheduled = false, cancelled = false;
     int64_t cancel_after = 0;  // once closed: streams still running then are cancelled
     auto cancel_all = [&] {
       if (cancelled) return;
@@ -136,28 +125,19 @@ class Worker {
       int64_t wake = now + 1000000;  // before t0: look for it every millisecond
       if (t0 != 0 && !scheduled) {
         scheduled = true;
-        for (auto& s : streams_) s->first_due_ns = t0 + s->index * step_ns;
+        for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
       }
-      if (t0 != 0 && !closed) {
-        const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events, (now - t0) / step_ns + 1);
-        for (; j < jmax; ++j) {
-          BenchStream* s = by_index[j % N];
-          if (s == nullptr) continue;
-          s->due = j / N + 1;
-          TrySend(s);
-        }
-        // Sleep until this worker's next event, not the next event of any worker (the other
-        // workers' frames would wake every worker once each).
-        while (j < events && by_index[j % N] == nullptr) ++j;
-        if (j >= events) {
-          closed = true;  // every frame is due: WritesDone after each stream's last
+      if (t0 != 0 && !pacer_.closed()) {
+        wake = pacer_.Advance(t0, now, [&](int i, int64_t due) {
+          by_index[i]->due = due;
+          TrySend(by_index[i]);
+        });
+        if (pacer_.closed()) {  // every frame is due: WritesDone after each stream's last
           for (auto& s : streams_) TrySend(s.get());
           cancel_after = now + 30000000000LL;
-        } else {
-          wake = std::max(t0 + j * step_ns, now + tick_ns);
         }
       }
-      if (closed) {
+      if (pacer_.closed()) {
         wake = now + 100000000;  // draining: look at the cancel deadline now and then
         if (now > cancel_after) cancel_all();
       }
@@ -182,8 +162,6 @@ class Worker {
   }
 
  private:
-  static int64_t NowNs() { return Clock::now().time_since_epoch().count(); }
-
   void Start(pb::Reaction::Stub* stub, BenchStream* s) {
     s->ctx.set_deadline(std::chrono::system_clock::now() +
                         std::chrono::microseconds(absl::ToInt64Microseconds(
@@ -191,13 +169,7 @@ class Worker {
     if (!o_.connect.token.empty()) {
       s->ctx.AddMetadata("authorization", "Bearer " + o_.connect.token);
     }
-    pb::SessionConfig* c = s->config.mutable_config();
-    c->mutable_model()->set_name(o_.model);
-    c->mutable_model()->set_version(o_.version);
-    *c->mutable_label() = o_.label;
-    c->set_fps(o_.fps);
-    c->set_resample(o_.resample);
-    c->set_client_id(absl::StrCat("mixmatch-bench-", s->index));
+    FillConfig(o_, s->t.index, &s->config);
     s->frame.mutable_frame()->mutable_pose()->mutable_positions()->Resize(
         static_cast<int>(o_.leader.cols()), 0.f);
     s->rw = stub->PrepareAsyncStreamReaction(&s->ctx, &cq_);
@@ -207,25 +179,14 @@ class Worker {
   void TrySend(BenchStream* s) {
     if (!s->call_started || s->write_in_flight || s->writes_closed || s->finishing) return;
     if (s->next < s->due) {
-      const int64_t T = o_.leader.rows();
-      const float* row = o_.leader.row(s->next % T).data();
-      pb::LeaderFrame* f = s->frame.mutable_frame();
-      f->set_seq(static_cast<uint64_t>(s->next));
-      f->set_timestamp(static_cast<double>(s->next) / o_.fps);
-      std::copy(row, row + o_.leader.cols(),
-                f->mutable_pose()->mutable_positions()->mutable_data());
-      const int64_t now = NowNs();
-      const int64_t due = s->first_due_ns + s->next * period_ns_;
-      if (now > due + period_ns_) ++s->late;
-      if (s->next >= warm_ && s->next < warm_ + measured_) {
-        s->send_lag.Add(static_cast<double>(std::max<int64_t>(0, now - due)) * 1e-9);
-      }
+      FillFrame(o_, s->next, &s->frame);
+      TallySend(NowNs(), s->first_due_ns + s->next * pacer_.period_ns(), s->next,
+                pacer_.period_ns(), plan_, &s->t);
       ++s->next;
-      ++s->sent;
       s->write_in_flight = true;
       s->rw->Write(s->frame, &s->write_tag);
       Read(s);
-    } else if (s->next >= total_) {
+    } else if (s->next >= plan_.total()) {
       s->writes_closed = true;
       s->write_in_flight = true;
       s->rw->WritesDone(&s->writes_done_tag);
@@ -273,14 +234,17 @@ class Worker {
       case Tag::kRead:
         s->read_in_flight = false;
         if (!ok) return Finish(s);  // the server ended the stream
-        OnRead(s);
+        TallyResponse(s->resp, NowNs(), s->first_due_ns, pacer_.period_ns(), plan_, shared_,
+                      &s->t);
         // Answers still owed (frames written and neither answered nor reported dropped), or
         // the end of the stream after WritesDone: read on now; else the next write reads.
-        if (s->next > s->received + s->dropped || s->writes_closed) Read(s);
+        if (s->next > s->t.received + s->t.dropped || s->writes_closed) Read(s);
         return;
       case Tag::kFinish: {
         s->finished = true;
         ++finished_;
+        s->t.status = absl::Status(static_cast<absl::StatusCode>(s->status.error_code()),
+                                   s->status.error_message());
         if (!s->status.ok()) {
           absl::MutexLock lock(&shared_->mu);
           ++shared_->failed;
@@ -290,27 +254,10 @@ class Worker {
     }
   }
 
-  void OnRead(BenchStream* s) {
-    const int64_t now = NowNs();
-    if (s->resp.has_started()) {
-      absl::MutexLock lock(&shared_->mu);
-      ++shared_->started;
-    } else if (s->resp.has_frame()) {
-      const pb::FollowerFrame& f = s->resp.frame();
-      ++s->received;
-      s->dropped = static_cast<int64_t>(f.dropped_total());
-      const int64_t seq = static_cast<int64_t>(f.seq());
-      if (seq >= warm_ && seq < warm_ + measured_) {
-        s->e2e.Add(static_cast<double>(now - (s->first_due_ns + seq * period_ns_)) * 1e-9);
-        s->server.Add(f.server_latency_seconds());
-      }
-    }
-  }
-
   const BenchOptions& o_;
-  Shared* const shared_;
-  const int64_t warm_, measured_, total_;
-  int64_t period_ns_ = 0;
+  const BenchPlan& plan_;
+  Pacer pacer_;
+  BenchShared* const shared_;
   grpc::CompletionQueue cq_;
   std::vector<pb::Reaction::Stub*> stubs_;  // per stream
   std::vector<std::unique_ptr<BenchStream>> streams_;
@@ -356,7 +303,9 @@ LatencySummary LatencyHistogram::Summary() const {
   return s;
 }
 
-absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
+namespace internal {
+
+absl::StatusOr<BenchPlan> PlanBench(const BenchOptions& o) {
   if (o.streams < 1) return absl::InvalidArgumentError("--streams must be >= 1");
   if (!(o.fps > 0) || o.fps > 10000)
     return absl::InvalidArgumentError("--fps must be in (0, 10000]");
@@ -366,88 +315,120 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   if (o.leader.rows() == 0 || o.leader.cols() == 0) {
     return absl::InvalidArgumentError("bench: empty leader motion");
   }
-  auto creds = MakeCredentials(o.connect);
-  if (!creds.ok()) return creds.status();
+  BenchPlan p;
+  p.streams = o.streams;
   const int N = o.streams;
-  const int C = o.connections > 0 ? std::min(o.connections, N) : std::max(1, (N + 15) / 16);
-  const int W = std::max(1, std::min({o.threads, C, N}));
-  std::vector<std::shared_ptr<grpc::Channel>> channels;
-  std::vector<std::unique_ptr<pb::Reaction::Stub>> stubs;
-  for (int c = 0; c < C; ++c) {
-    grpc::ChannelArguments args;
-    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // a connection per channel
-    channels.push_back(grpc::CreateCustomChannel(o.target, *creds, args));
-    stubs.push_back(pb::Reaction::NewStub(channels.back()));
-  }
-  const int64_t warm = static_cast<int64_t>(std::ceil(absl::ToDoubleSeconds(o.warmup) * o.fps));
-  const int64_t measured = std::max<int64_t>(
+  p.connections = o.connections > 0 ? std::min(o.connections, N) : std::max(1, (N + 15) / 16);
+  p.workers = std::max(1, std::min({o.threads, p.connections, N}));
+  p.warm = static_cast<int64_t>(std::ceil(absl::ToDoubleSeconds(o.warmup) * o.fps));
+  p.measured = std::max<int64_t>(
       1, static_cast<int64_t>(std::llround(absl::ToDoubleSeconds(o.duration) * o.fps)));
+  return p;
+}
 
-  // Stream i goes over connection i % C, and connection c belongs to worker c % W.
-  Shared shared;
-  std::vector<std::unique_ptr<Worker>> workers;
-  for (int w = 0; w < W; ++w) {
-    workers.push_back(std::make_unique<Worker>(o, &shared, warm, measured));
-  }
-  for (int i = 0; i < N; ++i) {
-    workers[(i % C) % W]->AddStream(stubs[i % C].get(), std::make_unique<BenchStream>(i));
-  }
-  std::vector<std::thread> threads;
-  for (int w = 0; w < W; ++w) {
-    threads.emplace_back([&, w] { workers[w]->Run(N); });
-  }
-  // Every stream started (or failed) before the clock starts.
+Pacer::Pacer(const BenchOptions& o, const BenchPlan& plan, int worker)
+    : streams_(plan.streams), events_(plan.total() * plan.streams), mine_(plan.streams, 0) {
+  period_ns_ = static_cast<int64_t>(1e9 / o.fps);
+  step_ns_ = std::max<int64_t>(1, static_cast<int64_t>(1e9 / o.fps / plan.streams));
+  tick_ns_ = absl::ToInt64Nanoseconds(o.pace_tick);
+  for (int i = 0; i < plan.streams; ++i) mine_[i] = plan.WorkerOf(i) == worker;
+}
+
+void StartClockWhenSettled(const BenchOptions& o, const BenchPlan& plan, BenchShared* shared) {
   int started_now;
   {
-    absl::MutexLock lock(&shared.mu);
-    auto all_settled = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(shared.mu) {
-      return shared.started + shared.failed >= N;
+    absl::MutexLock lock(&shared->mu);
+    auto all_settled = [&]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(shared->mu) {
+      return shared->started + shared->failed >= plan.streams;
     };
-    shared.mu.AwaitWithTimeout(absl::Condition(&all_settled), o.setup_timeout);
-    started_now = shared.started;
+    shared->mu.AwaitWithTimeout(absl::Condition(&all_settled), o.setup_timeout);
+    started_now = shared->started;
   }
   if (started_now > 0) {
-    const auto t0 = Clock::now() + std::chrono::milliseconds(20);
-    shared.t0_ns.store(t0.time_since_epoch().count(), std::memory_order_release);
+    shared->t0_ns.store(NowNs() + 20000000, std::memory_order_release);
   } else {
-    shared.abort.store(true, std::memory_order_release);
+    shared->abort.store(true, std::memory_order_release);
   }
-  for (std::thread& t : threads) t.join();
+}
 
+void FillConfig(const BenchOptions& o, int stream, pb::StreamRequest* config) {
+  pb::SessionConfig* c = config->mutable_config();
+  c->mutable_model()->set_name(o.model);
+  c->mutable_model()->set_version(o.version);
+  *c->mutable_label() = o.label;
+  c->set_fps(o.fps);
+  c->set_resample(o.resample);
+  c->set_client_id(absl::StrCat("mixmatch-bench-", stream));
+}
+
+void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame) {
+  const int64_t T = o.leader.rows();
+  const float* row = o.leader.row(k % T).data();
+  pb::LeaderFrame* f = frame->mutable_frame();
+  f->set_seq(static_cast<uint64_t>(k));
+  f->set_timestamp(static_cast<double>(k) / o.fps);
+  std::copy(row, row + o.leader.cols(), f->mutable_pose()->mutable_positions()->mutable_data());
+}
+
+void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns,
+               const BenchPlan& plan, StreamTally* t) {
+  ++t->sent;
+  if (now_ns > due_ns + period_ns) ++t->late;
+  if (k >= plan.warm && k < plan.total()) {
+    t->send_lag.Add(static_cast<double>(std::max<int64_t>(0, now_ns - due_ns)) * 1e-9);
+  }
+}
+
+void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, int64_t first_due_ns,
+                   int64_t period_ns, const BenchPlan& plan, BenchShared* shared,
+                   StreamTally* t) {
+  if (resp.has_started()) {
+    absl::MutexLock lock(&shared->mu);
+    ++shared->started;
+  } else if (resp.has_frame()) {
+    const pb::FollowerFrame& f = resp.frame();
+    ++t->received;
+    t->dropped = static_cast<int64_t>(f.dropped_total());
+    const int64_t seq = static_cast<int64_t>(f.seq());
+    if (seq >= plan.warm && seq < plan.total()) {
+      t->e2e.Add(static_cast<double>(now_ns - (first_due_ns + seq * period_ns)) * 1e-9);
+      t->server.Add(f.server_latency_seconds());
+    }
+  }
+}
+
+absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& plan,
+                                      BenchShared* shared,
+                                      const std::vector<const StreamTally*>& tallies) {
   BenchResult r;
-  r.streams = N;
-  r.connections = C;
+  r.streams = plan.streams;
+  r.connections = plan.connections;
   r.fps = o.fps;
-  r.seconds = static_cast<double>(measured) / o.fps;
+  r.seconds = static_cast<double>(plan.measured) / o.fps;
   LatencyHistogram e2e, server, send_lag;
   {
-    absl::MutexLock lock(&shared.mu);
-    r.streams_started = shared.started;
+    absl::MutexLock lock(&shared->mu);
+    r.streams_started = shared->started;
   }
-  std::vector<const BenchStream*> all(N, nullptr);
-  for (auto& w : workers) {
-    for (auto& s : w->streams()) all[s->index] = s.get();
-  }
-  for (const BenchStream* s : all) {
-    if (!s->status.ok()) {
+  for (const StreamTally* t : tallies) {
+    if (!t->status.ok()) {
       ++r.streams_failed;
       if (r.first_error.empty()) {
-        r.first_error = absl::StrCat(
-            absl::StatusCodeToString(static_cast<absl::StatusCode>(s->status.error_code())), ": ",
-            s->status.error_message());
+        r.first_error =
+            absl::StrCat(absl::StatusCodeToString(t->status.code()), ": ", t->status.message());
       }
     }
-    r.sent += s->sent;
-    r.received += s->received;
-    r.dropped += s->dropped;
-    r.late_sends += s->late;
-    e2e.Merge(s->e2e);
-    server.Merge(s->server);
-    send_lag.Merge(s->send_lag);
+    r.sent += t->sent;
+    r.received += t->received;
+    r.dropped += t->dropped;
+    r.late_sends += t->late;
+    e2e.Merge(t->e2e);
+    server.Merge(t->server);
+    send_lag.Merge(t->send_lag);
   }
   r.unanswered = std::max<int64_t>(0, r.sent - r.received - r.dropped);
   r.measured = e2e.count();
-  r.achieved_fps = static_cast<double>(r.measured) / r.seconds / N;
+  r.achieved_fps = static_cast<double>(r.measured) / r.seconds / plan.streams;
   r.end_to_end = e2e.Summary();
   r.server = server.Summary();
   r.send_lag = send_lag.Summary();
@@ -457,6 +438,43 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     return absl::DeadlineExceededError("bench: no stream started within the setup timeout");
   }
   return r;
+}
+
+}  // namespace internal
+
+absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
+  auto plan_or = internal::PlanBench(o);
+  if (!plan_or.ok()) return plan_or.status();
+  const BenchPlan& plan = *plan_or;
+  if (o.engine == BenchEngine::kHttp2) return internal::RunBenchHttp2(o, plan);
+  auto creds = MakeCredentials(o.connect);
+  if (!creds.ok()) return creds.status();
+  std::vector<std::shared_ptr<grpc::Channel>> channels;
+  std::vector<std::unique_ptr<pb::Reaction::Stub>> stubs;
+  for (int c = 0; c < plan.connections; ++c) {
+    grpc::ChannelArguments args;
+    args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // a connection per channel
+    channels.push_back(grpc::CreateCustomChannel(o.target, *creds, args));
+    stubs.push_back(pb::Reaction::NewStub(channels.back()));
+  }
+  BenchShared shared;
+  std::vector<std::unique_ptr<Worker>> workers;
+  for (int w = 0; w < plan.workers; ++w) {
+    workers.push_back(std::make_unique<Worker>(o, plan, w, &shared));
+  }
+  for (int i = 0; i < plan.streams; ++i) {
+    workers[plan.WorkerOf(i)]->AddStream(stubs[i % plan.connections].get(),
+                                         std::make_unique<BenchStream>(i));
+  }
+  std::vector<std::thread> threads;
+  for (auto& w : workers) threads.emplace_back([&w] { w->Run(); });
+  internal::StartClockWhenSettled(o, plan, &shared);  // every stream started (or failed)
+  for (std::thread& t : threads) t.join();
+  std::vector<const StreamTally*> tallies(plan.streams, nullptr);
+  for (auto& w : workers) {
+    for (auto& s : w->streams()) tallies[s->t.index] = &s->t;
+  }
+  return internal::Summarize(o, plan, &shared, tallies);
 }
 
 Json LatencyJson(const LatencySummary& s) {

@@ -47,6 +47,15 @@ class LatencyHistogram {
   double sum_ = 0, max_ = 0;
 };
 
+// How the load generator speaks gRPC. kGrpc: gRPC's C++ async API, like any client built on
+// the generated stubs. kHttp2: gRPC's wire protocol over a lean HTTP/2 client (nghttp2, one
+// epoll loop per worker, messages framed and parsed in place), which costs a few times less
+// CPU per frame, so a server sharing the machine with its load generator keeps more of it.
+// The server sees the same protocol either way: one request message per frame, each written
+// when it falls due (frames of several streams share a write only when they fall due at the
+// same wake-up, as with kGrpc). kHttp2 speaks plaintext TCP to host:port targets only.
+enum class BenchEngine { kGrpc, kHttp2 };
+
 struct BenchOptions {
   std::string target;                           // host:port, required
   ConnectOptions connect;                       // token, TLS (timeout and retry: unused)
@@ -72,6 +81,7 @@ struct BenchOptions {
   // Default 2 worker threads (at most one per connection); connection c belongs to worker
   // c % threads.
   int threads = 2;
+  BenchEngine engine = BenchEngine::kGrpc;
 };
 
 struct BenchResult {

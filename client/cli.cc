@@ -37,12 +37,15 @@ constexpr char kUsage[] =
     "                                 dropped frames and latency p50/p95/p99/max\n"
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
     "        [--in FILE] [--connections C] [--resample extrapolate|interpolate]\n"
-    "        [--pace-tick D] [--threads T]\n"
+    "        [--pace-tick D] [--threads T] [--engine grpc|http2]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
     "                                 --pace-tick: a worker wakes at most once per D (default\n"
     "                                 0: once per frame), latency still counts from due times;\n"
-    "                                 --threads: worker threads (default 2)\n"
+    "                                 --threads: worker threads (default 2); --engine: gRPC's\n"
+    "                                 C++ async API (grpc, default) or a lean HTTP/2 client\n"
+    "                                 speaking the same protocol, a few times cheaper per\n"
+    "                                 frame (http2: plaintext host:port only)\n"
     "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"
     "\n"
     "global flags (before or after the command):\n"
@@ -89,7 +92,8 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
         "deadline", "bvh-scale", "sbu-leader", "in-fps"}},
       {"bench",
        {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
-        "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads"}},
+        "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads",
+        "engine"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
@@ -441,6 +445,17 @@ int Bench(Invocation& inv) {
   if (inv.has("connections") &&
       (!absl::SimpleAtoi(inv.get("connections"), &o.connections) || o.connections < 1)) {
     return Usage(inv, "--connections must be a positive integer");
+  }
+  const std::string engine = inv.get("engine", "grpc");
+  if (engine == "grpc") {
+    o.engine = BenchEngine::kGrpc;
+  } else if (engine == "http2") {
+    o.engine = BenchEngine::kHttp2;
+    if (!inv.connect.tls_ca_file.empty()) {
+      return Usage(inv, "--engine http2 speaks plaintext only (no --tls-ca)");
+    }
+  } else {
+    return Usage(inv, "--engine must be grpc or http2");
   }
   MotionClip clip;
   if (inv.has("in") && !ReadInput(inv, inv.get("in"), &clip, &code)) return code;

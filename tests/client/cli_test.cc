@@ -227,27 +227,31 @@ TEST_F(CliServer, StreamResamplesAndReportsLatency) {
 }
 
 TEST_F(CliServer, BenchJson) {
-  CliRun r = Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60", "--duration",
-                  "0.3", "--warmup", "0.1", "--connections", "2", "--label", "hug", "--pace-tick",
-                  "2ms", "--threads", "3"});
-  ASSERT_EQ(r.code, 0) << r.err;
-  const Json j = ParseJson(r.out);
-  EXPECT_EQ(j.find("streams")->as_number(), 4);
-  EXPECT_EQ(j.find("streams_started")->as_number(), 4);
-  EXPECT_EQ(j.find("streams_failed")->as_number(), 0);
-  EXPECT_EQ(j.find("connections")->as_number(), 2);
-  // Each stream sends ceil(0.1 * 60) + 0.3 * 60 = 24 frames; all are answered.
-  EXPECT_EQ(j.find("frames_sent")->as_number(), 96);
-  EXPECT_EQ(j.find("frames_received")->as_number(), 96);
-  EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
-  EXPECT_EQ(j.find("frames_measured")->as_number(), 72);
-  EXPECT_GT(j.find("latency_ms")->find("max")->as_number(), 0);
-  // Every measured frame's pacing lag is counted; a 2 ms tick delays no write by much more.
-  EXPECT_EQ(j.find("send_lag_ms")->find("count")->as_number(), 72);
-  EXPECT_LT(j.find("send_lag_ms")->find("p50")->as_number(), 50);
-  EXPECT_EQ(j.find("model")->as_string(), "tiny");
+  for (const char* engine : {"grpc", "http2"}) {
+    SCOPED_TRACE(engine);
+    CliRun r = Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60",
+                    "--duration", "0.3", "--warmup", "0.1", "--connections", "2", "--label",
+                    "hug", "--pace-tick", "2ms", "--threads", "3", "--engine", engine});
+    ASSERT_EQ(r.code, 0) << r.err;
+    const Json j = ParseJson(r.out);
+    EXPECT_EQ(j.find("streams")->as_number(), 4);
+    EXPECT_EQ(j.find("streams_started")->as_number(), 4);
+    EXPECT_EQ(j.find("streams_failed")->as_number(), 0);
+    EXPECT_EQ(j.find("connections")->as_number(), 2);
+    // Each stream sends ceil(0.1 * 60) + 0.3 * 60 = 24 frames; all are answered.
+    EXPECT_EQ(j.find("frames_sent")->as_number(), 96);
+    EXPECT_EQ(j.find("frames_received")->as_number(), 96);
+    EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
+    EXPECT_EQ(j.find("frames_measured")->as_number(), 72);
+    EXPECT_GT(j.find("latency_ms")->find("max")->as_number(), 0);
+    EXPECT_GT(j.find("server_latency_ms")->find("max")->as_number(), 0);
+    // Every measured frame's pacing lag is counted; a 2 ms tick delays no write by much more.
+    EXPECT_EQ(j.find("send_lag_ms")->find("count")->as_number(), 72);
+    EXPECT_LT(j.find("send_lag_ms")->find("p50")->as_number(), 50);
+    EXPECT_EQ(j.find("model")->as_string(), "tiny");
+  }
   // Human output and usage errors.
-  r = Cli({server_flag_, "bench", "--streams", "2", "--fps", "30", "--duration", "0.2"});
+  CliRun r = Cli({server_flag_, "bench", "--streams", "2", "--fps", "30", "--duration", "0.2"});
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(Has(r.out, "latency end-to-end: p50"));
   EXPECT_EQ(Cli({server_flag_, "bench", "--streams", "0"}).code, 2);
@@ -255,6 +259,11 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "-1ms"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "2s"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--threads", "0"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--engine", "quic"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "--tls-ca", MIXMATCH_SERVER_TESTDATA "/server.crt", "bench",
+                 "--engine", "http2"})
+                .code,
+            2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
 }
 
@@ -275,20 +284,75 @@ TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
   o.connections = 2;
   o.threads = 2;
   o.leader = SyntheticLeader(20);
-  auto r = client::RunBench(o);
-  ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_EQ(r->streams_started, 2);
-  EXPECT_EQ(r->streams_failed, 3);
-  EXPECT_TRUE(absl::StrContains(r->first_error, "RESOURCE_EXHAUSTED")) << r->first_error;
-  EXPECT_EQ(r->sent, 2 * 9);  // 0.3 s at 30 fps for each started stream
-  EXPECT_EQ(r->received, r->sent);
+  for (auto engine : {client::BenchEngine::kGrpc, client::BenchEngine::kHttp2}) {
+    SCOPED_TRACE(static_cast<int>(engine));
+    o.engine = engine;
+    auto r = client::RunBench(o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->streams_started, 2);
+    EXPECT_EQ(r->streams_failed, 3);
+    EXPECT_TRUE(absl::StrContains(r->first_error, "RESOURCE_EXHAUSTED")) << r->first_error;
+    EXPECT_EQ(r->sent, 2 * 9);  // 0.3 s at 30 fps for each started stream
+    EXPECT_EQ(r->received, r->sent);
+    EXPECT_EQ(r->unanswered, 0);
+  }
+  // The HTTP/2 engine's own limits.
+  o.engine = client::BenchEngine::kHttp2;
+  o.target = "unix:/tmp/mixmatch.sock";
+  EXPECT_EQ(client::RunBench(o).status().code(), absl::StatusCode::kInvalidArgument);
+  o.target = "127.0.0.1:" + std::to_string(server_->port());
+  o.connect.tls_ca_file = "ca.pem";
+  EXPECT_EQ(client::RunBench(o).status().code(), absl::StatusCode::kInvalidArgument);
+  o.connect.tls_ca_file.clear();
 
   server_->Shutdown();  // nothing listens any more
   o.setup_timeout = absl::Seconds(5);
+  for (auto engine : {client::BenchEngine::kGrpc, client::BenchEngine::kHttp2}) {
+    SCOPED_TRACE(static_cast<int>(engine));
+    o.engine = engine;
+    auto r = client::RunBench(o);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kUnavailable) << r.status();
+    EXPECT_TRUE(absl::StrContains(r.status().message(), "no stream started")) << r.status();
+  }
+}
+
+// The HTTP/2 engine sends the bearer token, and reports the server's status and message
+// (percent-decoded) when it refuses the streams.
+TEST_F(ServerFixture, BenchHttp2SendsTokenAndReportsRefusals) {
+  WriteTinyModel(root_, "tiny", "1", 4, true, 0);
+  const std::string tokens = root_ + "/tokens.txt";
+  ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
+  options_.tokens_file = tokens;
+  StartServer();
+  client::BenchOptions o;
+  o.engine = client::BenchEngine::kHttp2;
+  o.target = "127.0.0.1:" + std::to_string(server_->port());
+  o.model = "tiny";
+  o.label.add_class_names("hugging");
+  o.streams = 3;
+  o.fps = 30;
+  o.duration = absl::Seconds(0.2);
+  o.warmup = absl::ZeroDuration();
+  o.leader = SyntheticLeader(20);
+  o.connect.token = "user-token";
+  auto r = client::RunBench(o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->streams_started, 3);
+  EXPECT_EQ(r->streams_failed, 0) << r->first_error;
+  EXPECT_EQ(r->received, 3 * 6);
+
+  o.connect.token = "wrong";
   r = client::RunBench(o);
   ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.status().code(), absl::StatusCode::kUnavailable) << r.status();
-  EXPECT_TRUE(absl::StrContains(r.status().message(), "no stream started")) << r.status();
+  EXPECT_TRUE(absl::StrContains(r.status().message(), "UNAUTHENTICATED")) << r.status();
+
+  o.connect.token = "user-token";
+  o.model = "no such mod\u00e9l";  // non-ASCII: percent-encoded in grpc-message
+  r = client::RunBench(o);
+  ASSERT_FALSE(r.ok());
+  EXPECT_TRUE(absl::StrContains(r.status().message(), "NOT_FOUND")) << r.status();
+  EXPECT_TRUE(absl::StrContains(r.status().message(), "no such mod\u00e9l")) << r.status();
 }
 
 TEST_F(ServerFixture, CliTlsAndToken) {
