@@ -339,7 +339,7 @@ void Register() {
         ->ArgNames({"m", "k", "n"})
         ->Unit(benchmark::kMicrosecond);
   }
-  for (int64_t m : {1, 8, 16, 40}) {  // the decoder step's [wa | us] product at batch m
+  for (int64_t m : {1, 2, 3, 5, 7, 8, 10, 13, 16, 40}) {  // the decoder step's [wa | us] product at batch m
     for (auto* f : {&BM_Gemm, &BM_PackedGemm}) {
       benchmark::RegisterBenchmark(f == &BM_Gemm ? "step_gemm/eigen" : "step_gemm/packed", f)
           ->Args({m, 480, 2400})
@@ -371,7 +371,7 @@ void Register() {
     benchmark::RegisterBenchmark((std::string("decoder480_step_N1") + tag).c_str(), BM_DecoderStep,
                                  fused)
         ->Unit(benchmark::kMicrosecond);
-    for (int n : {1, 16, 64, 256}) {
+    for (int n : {1, 10, 16, 64, 256}) {
       benchmark::RegisterBenchmark((std::string("core_step_N") + std::to_string(n) + tag).c_str(),
                                    BM_CoreStep, n, fused)
           ->Unit(benchmark::kMicrosecond);

@@ -35,12 +35,36 @@ TEST(PackedMatrixTest, MatchesEigenForEveryBlockRemainder) {
       const PackedMatrix p(w);
       EXPECT_EQ(p.rows(), K);
       EXPECT_EQ(p.cols(), N);
-      for (int64_t n : {1, 3, 4, 5, 8, 9, 12, 17}) {
+      for (int64_t n = 1; n <= 17; ++n) {
         const Mat x = Random(n, K, &rng);
         Mat y;
         p.Multiply(x, &y);
         const Mat want = x * w;
         ExpectNear(want, y, K);
+      }
+    }
+  }
+}
+
+// A row's result is bit for bit the same in every batch size (block of 8 or a rest of 1..7):
+// a streaming session's answers do not depend on which sessions were stepped with it.
+TEST(PackedMatrixTest, RowsDoNotDependOnTheBatch) {
+  Rng rng(9);
+  const int64_t K = 96, N = 50;
+  const PackedMatrix p(Random(K, N, &rng));
+  const Mat x = Random(17, K, &rng);
+  Mat alone(17, N);
+  for (int64_t r = 0; r < 17; ++r) {
+    Mat y;
+    p.Multiply(Mat(x.row(r)), &y);
+    alone.row(r) = y.row(0);
+  }
+  for (int64_t n = 2; n <= 17; ++n) {
+    Mat y;
+    p.Multiply(Mat(x.topRows(n)), &y);
+    for (int64_t r = 0; r < n; ++r) {
+      for (int64_t c = 0; c < N; ++c) {
+        ASSERT_EQ(alone(r, c), y(r, c)) << "batch " << n << " at (" << r << ", " << c << ")";
       }
     }
   }
