@@ -3,7 +3,8 @@
 //
 // Cost per stream is kept small so the generator can load a server on the same machine: the
 // streams are split over a few worker threads (--threads, default 2), each with its own
-// completion queue (gRPC's async API) and connections; a worker starts its streams' writes at
+// connections and either its own completion queue (BenchEngine::kGrpc, gRPC's async API) or
+// its own epoll loop (kHttp2, bench_http2.cc); a worker starts its streams' writes at
 // their due times (stream i's frame k is due at t0 + (k + i / N) / F) and handles their
 // completions itself, so no lock is taken per frame and no frame is handed between threads.
 // Each stream reuses one request and one response message (no per-frame allocation);
@@ -12,8 +13,9 @@
 //
 // End-to-end latency is measured from the moment a frame was DUE (not when it was written) to
 // the moment its answer was read, so a client or server that falls behind shows it (no
-// coordinated omission). At most one write is in flight per stream; a frame that comes due
-// while the previous write is still in flight is sent right after it.
+// coordinated omission). kGrpc has at most one write in flight per stream; a frame that comes
+// due while the previous write is still in flight is sent right after it. kHttp2 queues
+// every due frame at once (HTTP/2 flow control paces them).
 //
 // Thread safety: RunBench blocks the calling thread until the run ends; it may run from any
 // thread.

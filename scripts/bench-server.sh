@@ -12,15 +12,20 @@
 # stream failed; the last line names the largest passing stream count.
 #
 # Client and server share the machine: the numbers are for that setup, not for a dedicated
-# server; the srv_cpu and cli_cpu columns show how many cores each side used. Only bash, curl,
+# server; the srv_cpu and cli_cpu columns show how many cores each side used. To leave the
+# server as much of the machine as a fleet of remote clients would, the load generator speaks
+# gRPC's protocol through its lean HTTP/2 engine and wakes every 250 us to write the frames
+# due and read the answers that came (`--engine http2 --pace-tick 250us`; both delays are
+# charged to the latencies, which count from each frame's due time). MIXMATCH_BENCH_ARGS=""
+# runs it on gRPC's C++ async API with a wake-up per frame instead. Only bash, curl,
 # awk and sed besides the two binaries (Linux: the server's CPU time is read from /proc).
 #
 # Environment: MIXMATCH_BUILD_DIR (default build/release), MIXMATCH_BENCH_STREAMS (default
 # "32 64 128 256 384 512"), MIXMATCH_BENCH_FPS (90), MIXMATCH_BENCH_DURATION (10, seconds
 # measured per row), MIXMATCH_BENCH_WARMUP (2), MIXMATCH_BENCH_P99_MS (11),
 # MIXMATCH_BENCH_MODELS (models), MIXMATCH_SERVER_ARGS (extra mixmatch-server flags, e.g.
-# "--step-priority realtime"), MIXMATCH_BENCH_ARGS (extra `mixmatch bench` flags, e.g.
-# "--pace-tick 1ms --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines;
+# "--step-priority realtime"), MIXMATCH_BENCH_ARGS (`mixmatch bench` flags; default
+# "--engine http2 --pace-tick 250us"; e.g. "--engine grpc --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines;
 # default: none), MIXMATCH_BENCH_UNIX (1: the load generator connects over a Unix-domain
 # socket, the server's --unix-socket, instead of loopback TCP; default 0),
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
@@ -37,6 +42,7 @@ fps=${MIXMATCH_BENCH_FPS:-90}
 duration=${MIXMATCH_BENCH_DURATION:-10}
 warmup=${MIXMATCH_BENCH_WARMUP:-2}
 budget_ms=${MIXMATCH_BENCH_P99_MS:-11}
+bench_args=${MIXMATCH_BENCH_ARGS-"--engine http2 --pace-tick 250us"}
 models=${MIXMATCH_BENCH_MODELS:-models}
 server_bin=$build/server/mixmatch-server
 client_bin=$build/client/mixmatch
@@ -103,6 +109,7 @@ hist_delta() {
 target=127.0.0.1:$port
 [ -n "$sock" ] && target=unix:$sock
 echo "== mixmatch-server on $target (models: $models; extra flags: ${MIXMATCH_SERVER_ARGS:-none})"
+echo "== load generator: mixmatch bench ${bench_args:-(its defaults)}"
 echo "== CPUs: server ${MIXMATCH_BENCH_SERVER_CPUS:-any}, client ${MIXMATCH_BENCH_CLIENT_CPUS:-any} of $(nproc)"
 echo "== $fps fps per stream, ${duration}s measured after ${warmup}s warm-up; pass: p99 < ${budget_ms} ms, no drops"
 echo "   end-to-end latency in ms; step = one batched model step (server /metrics); batch = sessions per step"
@@ -123,7 +130,7 @@ for n in $counts; do
   TIMEFORMAT='%U %S %R'
   # shellcheck disable=SC2086
   { time "${client_pin[@]}" "$client_bin" --server "$target" --json bench --streams "$n" --fps "$fps" \
-    --duration "$duration" --warmup "$warmup" ${MIXMATCH_BENCH_ARGS:-} >"$work/bench.json" \
+    --duration "$duration" --warmup "$warmup" $bench_args >"$work/bench.json" \
     2>"$work/bench.err"; } 2>"$work/time"
   rc=$?
   set -e
