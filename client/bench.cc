@@ -1,7 +1,6 @@
 #include "client/bench.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -20,13 +19,13 @@ namespace {
 
 using internal::BenchPlan;
 using internal::BenchShared;
+using internal::FillConfig;
+using internal::FillFrame;
 using internal::NowNs;
 using internal::Pacer;
 using internal::StreamTally;
 using internal::TallyResponse;
 using internal::TallySend;
-using internal::FillConfig;
-using internal::FillFrame;
 
 constexpr int kLinear = 1024;  // 1 us buckets below 1024 us
 constexpr int kSub = 64;       // buckets per doubling above
