@@ -108,8 +108,7 @@ class Worker {
     for (size_t k = 0; k < streams_.size(); ++k) Start(stubs_[k], streams_[k].get());
     std::vector<BenchStream*> by_index(plan_.streams, nullptr);  // this worker's streams
     for (auto& s : streams_) by_index[s->t.index] = s.get();
-    bool scheduled = false, cancelled = false;
-    int64_t cancel_after = 0;  // once closed: streams still running then are cancelled
+    bool cancelled = false;
     auto cancel_all = [&] {
       if (cancelled) return;
       cancelled = true;
@@ -118,28 +117,21 @@ class Worker {
       }
     };
     while (finished_ < static_cast<int>(streams_.size())) {
-      const int64_t t0 = shared_->t0_ns.load(std::memory_order_acquire);
       const int64_t now = NowNs();
-      if (shared_->abort.load(std::memory_order_acquire)) cancel_all();
-      int64_t wake = now + 1000000;  // before t0: look for it every millisecond
-      if (t0 != 0 && !scheduled) {
-        scheduled = true;
-        for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
-      }
-      if (t0 != 0 && !pacer_.closed()) {
-        wake = pacer_.Advance(t0, now, [&](int i, int64_t due) {
-          by_index[i]->due = due;
-          TrySend(by_index[i]);
-        });
-        if (pacer_.closed()) {  // every frame is due: WritesDone after each stream's last
-          for (auto& s : streams_) TrySend(s.get());
-          cancel_after = now + 30000000000LL;
-        }
-      }
-      if (pacer_.closed()) {
-        wake = now + 100000000;  // draining: look at the cancel deadline now and then
-        if (now > cancel_after) cancel_all();
-      }
+      bool cancel = false;
+      const int64_t wake = pacer_.Turn(
+          *shared_, now, /*drain_poll_ns=*/100000000, &cancel,
+          [&](int64_t t0) {
+            for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
+          },
+          [&](int i, int64_t due) {
+            by_index[i]->due = due;
+            TrySend(by_index[i]);
+          },
+          [&] {  // every frame is due: WritesDone after each stream's last
+            for (auto& s : streams_) TrySend(s.get());
+          });
+      if (cancel) cancel_all();
       void* tag;
       bool ok;
       // gRPC's monotonic clock has its own epoch: the deadline goes in relative to it.

@@ -174,8 +174,7 @@ class H2Worker {
     for (auto& c : conns_) Open(c.get(), host, port);
     std::vector<H2Stream*> by_index(plan_.streams, nullptr);
     for (auto& s : streams_) by_index[s->t.index] = s.get();
-    bool scheduled = false, cancelled = false;
-    int64_t cancel_after = 0;
+    bool cancelled = false;
     // With a pace tick the worker wakes only on its timer, not when an answer arrives: one
     // wake-up per tick for all its sends and reads (answers are read up to a tick late, and
     // that is charged to the end-to-end latency).
@@ -183,31 +182,22 @@ class H2Worker {
     const bool ticking = tick_ns > 0;
     epoll_event events[64];
     while (finished_ < static_cast<int>(streams_.size())) {
-      const int64_t t0 = shared_->t0_ns.load(std::memory_order_acquire);
       int64_t now = NowNs();
-      if (!cancelled && shared_->abort.load(std::memory_order_acquire)) {
+      bool cancel = false;
+      // Draining: look at the cancel deadline now and then (ticking: read every tick).
+      const int64_t wake = pacer_.Turn(
+          *shared_, now, ticking ? tick_ns : 100000000, &cancel,
+          [&](int64_t t0) {
+            for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
+          },
+          [&](int i, int64_t due) {
+            by_index[i]->due = due;
+            Queue(by_index[i]);
+          },
+          [] {});
+      if (cancel && !cancelled) {
         cancelled = true;
         CancelAll();
-      }
-      int64_t wake = now + 1000000;  // before t0: look for it every millisecond
-      if (t0 != 0 && !scheduled) {
-        scheduled = true;
-        for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
-      }
-      if (t0 != 0 && !pacer_.closed()) {
-        wake = pacer_.Advance(t0, now, [&](int i, int64_t due) {
-          by_index[i]->due = due;
-          Queue(by_index[i]);
-        });
-        if (pacer_.closed()) cancel_after = now + 30000000000LL;
-      }
-      if (pacer_.closed()) {
-        // Draining: look at the cancel deadline now and then (ticking: read every tick).
-        wake = ticking ? now + tick_ns : now + 100000000;
-        if (!cancelled && now > cancel_after) {
-          cancelled = true;
-          CancelAll();
-        }
       }
       FlushAll();
       now = NowNs();
@@ -215,10 +205,9 @@ class H2Worker {
       timespec ts{static_cast<time_t>(wait / 1000000000), static_cast<long>(wait % 1000000000)};
       int n;
       if (ticking) {  // sleep through arrivals; then take whatever has come
-        if (wait > 0) {
-          const int64_t at = NowNs() + wait;  // steady_clock is CLOCK_MONOTONIC
-          const timespec abs{static_cast<time_t>(at / 1000000000),
-                             static_cast<long>(at % 1000000000)};
+        if (wait > 0) {  // steady_clock is CLOCK_MONOTONIC
+          const timespec abs{static_cast<time_t>(wake / 1000000000),
+                             static_cast<long>(wake % 1000000000)};
           while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &abs, nullptr) == EINTR) {
           }
         }

@@ -67,6 +67,34 @@ class Pacer {
   // True once every frame of every stream is due.
   bool closed() const { return closed_; }
 
+  // One turn of a worker's loop, at `now`: once the clock has started, calls on_start(t0) once,
+  // then Advance; when the last frame falls due, on_close() once. Returns when to wake: every
+  // millisecond before the clock starts, every drain_poll_ns once closed. Sets *cancel when
+  // the run is aborted, or 30 s after closing (streams still running then are cancelled).
+  template <typename OnStart, typename OnDue, typename OnClose>
+  int64_t Turn(const BenchShared& shared, int64_t now, int64_t drain_poll_ns, bool* cancel,
+               OnStart&& on_start, OnDue&& on_due, OnClose&& on_close) {
+    const int64_t t0 = shared.t0_ns.load(std::memory_order_acquire);
+    *cancel = shared.abort.load(std::memory_order_acquire);
+    int64_t wake = now + 1000000;
+    if (t0 != 0 && !started_) {
+      started_ = true;
+      on_start(t0);
+    }
+    if (t0 != 0 && !closed_) {
+      wake = Advance(t0, now, on_due);
+      if (closed_) {
+        on_close();
+        cancel_after_ = now + 30000000000LL;
+      }
+    }
+    if (closed_) {
+      wake = now + drain_poll_ns;
+      if (now > cancel_after_) *cancel = true;
+    }
+    return wake;
+  }
+
   // Calls on_due(stream, frames_due) for each of this worker's frames due by `now`, in due
   // order (frames [0, frames_due) of that stream are then due); returns when this worker's
   // next frame is due (no earlier than now + pace_tick), or now once closed.
@@ -93,7 +121,8 @@ class Pacer {
   int64_t period_ns_, step_ns_, tick_ns_;
   std::vector<char> mine_;  // by stream index
   int64_t j_ = 0;           // the next event: frame j / N of stream j % N, due at t0 + j * step
-  bool closed_ = false;
+  bool started_ = false, closed_ = false;
+  int64_t cancel_after_ = 0;
 };
 
 // Blocks until every stream started or failed (or the setup timeout passed), then starts the
