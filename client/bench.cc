@@ -84,7 +84,6 @@ struct BenchStream {
   bool writes_closed = false;  // WritesDone sent, or a write failed
   bool finishing = false;      // Finish requested
   bool finished = false;
-  int64_t first_due_ns = 0;  // frame k is due at first_due_ns + k * period
   int64_t due = 0;           // frames [0, due) are due
   int64_t next = 0;          // the next frame to write
   grpc::Status status;
@@ -121,9 +120,6 @@ class Worker {
       bool cancel = false;
       const int64_t wake = pacer_.Turn(
           *shared_, now, /*drain_poll_ns=*/100000000, &cancel,
-          [&](int64_t t0) {
-            for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
-          },
           [&](int i, int64_t due) {
             by_index[i]->due = due;
             TrySend(by_index[i]);
@@ -171,8 +167,8 @@ class Worker {
     if (!s->call_started || s->write_in_flight || s->writes_closed || s->finishing) return;
     if (s->next < s->due) {
       FillFrame(o_, s->next, &s->frame);
-      TallySend(NowNs(), s->first_due_ns + s->next * pacer_.period_ns(), s->next,
-                pacer_.period_ns(), plan_, &s->t);
+      TallySend(NowNs(), pacer_.DueNs(s->t.index, s->next), s->next, pacer_.period_ns(), plan_,
+                &s->t);
       ++s->next;
       s->write_in_flight = true;
       s->rw->Write(s->frame, &s->write_tag);
@@ -225,8 +221,7 @@ class Worker {
       case Tag::kRead:
         s->read_in_flight = false;
         if (!ok) return Finish(s);  // the server ended the stream
-        TallyResponse(s->resp, NowNs(), s->first_due_ns, pacer_.period_ns(), plan_, shared_,
-                      &s->t);
+        TallyResponse(s->resp, NowNs(), pacer_, plan_, shared_, &s->t);
         // Answers still owed (frames written and neither answered nor reported dropped), or
         // the end of the stream after WritesDone: read on now; else the next write reads.
         if (s->next > s->t.received + s->t.dropped || s->writes_closed) Read(s);
@@ -370,9 +365,8 @@ void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns,
   }
 }
 
-void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, int64_t first_due_ns,
-                   int64_t period_ns, const BenchPlan& plan, BenchShared* shared,
-                   StreamTally* t) {
+void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& pacer,
+                   const BenchPlan& plan, BenchShared* shared, StreamTally* t) {
   if (resp.has_started()) {
     absl::MutexLock lock(&shared->mu);
     ++shared->started;
@@ -382,7 +376,7 @@ void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, int64_t first
     t->dropped = static_cast<int64_t>(f.dropped_total());
     const int64_t seq = static_cast<int64_t>(f.seq());
     if (seq >= plan.warm && seq < plan.total()) {
-      t->e2e.Add(static_cast<double>(now_ns - (first_due_ns + seq * period_ns)) * 1e-9);
+      t->e2e.Add(static_cast<double>(now_ns - pacer.DueNs(t->index, seq)) * 1e-9);
       t->server.Add(f.server_latency_seconds());
     }
   }

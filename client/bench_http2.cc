@@ -54,7 +54,6 @@ struct H2Stream {
   int http_status = 0;
   int grpc_status = -1;  // from the trailers (or a trailers-only answer)
   std::string grpc_message;
-  int64_t first_due_ns = 0;
   int64_t due = 0, next = 0;  // frames [0, due) are due; `next` is the next to queue
 };
 
@@ -187,9 +186,6 @@ class H2Worker {
       // Draining: look at the cancel deadline now and then (ticking: read every tick).
       const int64_t wake = pacer_.Turn(
           *shared_, now, ticking ? tick_ns : 100000000, &cancel,
-          [&](int64_t t0) {
-            for (auto& s : streams_) s->first_due_ns = pacer_.FirstDue(t0, s->t.index);
-          },
           [&](int i, int64_t due) {
             by_index[i]->due = due;
             Queue(by_index[i]);
@@ -285,8 +281,8 @@ class H2Worker {
     const int64_t now = NowNs();
     for (; s->next < s->due; ++s->next) {
       FillFrame(o_, s->next, &frame_);
-      TallySend(now, s->first_due_ns + s->next * pacer_.period_ns(), s->next,
-                pacer_.period_ns(), plan_, &s->t);
+      TallySend(now, pacer_.DueNs(s->t.index, s->next), s->next, pacer_.period_ns(), plan_,
+                &s->t);
       Append(s, frame_);
     }
     if (s->next >= plan_.total()) {
@@ -397,7 +393,7 @@ class H2Worker {
         return Finish(s, absl::InternalError(p[0] != 0 ? "compressed answer (not asked for)"
                                                        : "unparseable StreamResponse"));
       }
-      TallyResponse(resp_, now, s->first_due_ns, pacer_.period_ns(), plan_, shared_, &s->t);
+      TallyResponse(resp_, now, pacer_, plan_, shared_, &s->t);
       at += 5 + len;
     }
     s->in.erase(0, at);

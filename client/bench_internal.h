@@ -62,25 +62,23 @@ class Pacer {
  public:
   Pacer(const BenchOptions& o, const BenchPlan& plan, int worker);
 
-  int64_t FirstDue(int64_t t0, int stream) const { return t0 + stream * step_ns_; }
+  // When frame k of `stream` is due (once the clock has started).
+  int64_t DueNs(int stream, int64_t k) const { return t0_ + stream * step_ns_ + k * period_ns_; }
   int64_t period_ns() const { return period_ns_; }
   // True once every frame of every stream is due.
   bool closed() const { return closed_; }
 
-  // One turn of a worker's loop, at `now`: once the clock has started, calls on_start(t0) once,
-  // then Advance; when the last frame falls due, on_close() once. Returns when to wake: every
+  // One turn of a worker's loop, at `now`: once the clock has started, Advance; when the last
+  // frame falls due, on_close() once. Returns when to wake: every
   // millisecond before the clock starts, every drain_poll_ns once closed. Sets *cancel when
   // the run is aborted, or 30 s after closing (streams still running then are cancelled).
-  template <typename OnStart, typename OnDue, typename OnClose>
+  template <typename OnDue, typename OnClose>
   int64_t Turn(const BenchShared& shared, int64_t now, int64_t drain_poll_ns, bool* cancel,
-               OnStart&& on_start, OnDue&& on_due, OnClose&& on_close) {
+               OnDue&& on_due, OnClose&& on_close) {
     const int64_t t0 = shared.t0_ns.load(std::memory_order_acquire);
     *cancel = shared.abort.load(std::memory_order_acquire);
     int64_t wake = now + 1000000;
-    if (t0 != 0 && !started_) {
-      started_ = true;
-      on_start(t0);
-    }
+    if (t0 != 0) t0_ = t0;
     if (t0 != 0 && !closed_) {
       wake = Advance(t0, now, on_due);
       if (closed_) {
@@ -121,7 +119,8 @@ class Pacer {
   int64_t period_ns_, step_ns_, tick_ns_;
   std::vector<char> mine_;  // by stream index
   int64_t j_ = 0;           // the next event: frame j / N of stream j % N, due at t0 + j * step
-  bool started_ = false, closed_ = false;
+  int64_t t0_ = 0;
+  bool closed_ = false;
   int64_t cancel_after_ = 0;
 };
 
@@ -142,9 +141,8 @@ void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns,
 
 // Adds one answer to the tally: SessionStarted counts the stream as started; a FollowerFrame
 // in the measured window adds its latencies (end-to-end from the frame's due time).
-void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, int64_t first_due_ns,
-                   int64_t period_ns, const BenchPlan& plan, BenchShared* shared,
-                   StreamTally* t);
+void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& pacer,
+                   const BenchPlan& plan, BenchShared* shared, StreamTally* t);
 
 // The result over every stream's tally (indexed by stream); an error when none started.
 absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& plan,

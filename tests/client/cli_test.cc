@@ -317,13 +317,18 @@ TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
   }
 }
 
+// The tiny model under `root`, and a tokens file with one token, "user-token", for the server.
+void WriteTinyModelAndToken(const std::string& root, server::ServerOptions* options) {
+  WriteTinyModel(root, "tiny", "1", 4, true, 0);
+  const std::string tokens = root + "/tokens.txt";
+  ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
+  options->tokens_file = tokens;
+}
+
 // The HTTP/2 engine sends the bearer token, and reports the server's status and message
 // (percent-decoded) when it refuses the streams.
 TEST_F(ServerFixture, BenchHttp2SendsTokenAndReportsRefusals) {
-  WriteTinyModel(root_, "tiny", "1", 4, true, 0);
-  const std::string tokens = root_ + "/tokens.txt";
-  ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
-  options_.tokens_file = tokens;
+  WriteTinyModelAndToken(root_, &options_);
   StartServer();
   client::BenchOptions o;
   o.engine = client::BenchEngine::kHttp2;
@@ -356,10 +361,7 @@ TEST_F(ServerFixture, BenchHttp2SendsTokenAndReportsRefusals) {
 }
 
 TEST_F(ServerFixture, CliTlsAndToken) {
-  WriteTinyModel(root_, "tiny", "1", 4, true, 0);
-  const std::string tokens = root_ + "/tokens.txt";
-  ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
-  options_.tokens_file = tokens;
+  WriteTinyModelAndToken(root_, &options_);
   options_.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
   options_.tls_key_file = MIXMATCH_SERVER_TESTDATA "/server.key";
   auto s = server::ReactionServer::Start(options_);
