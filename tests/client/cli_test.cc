@@ -267,23 +267,30 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(Cli({server_flag_, "bench", "--model", "nope"}).code, 6);
 }
 
+// A bench of `streams` streams of the tiny model at 30 fps on the local server, no warm-up.
+client::BenchOptions TinyBench(int port, const std::string& label, int streams,
+                               absl::Duration duration) {
+  client::BenchOptions o;
+  o.target = "127.0.0.1:" + std::to_string(port);
+  o.model = "tiny";
+  o.label.add_class_names(label);
+  o.streams = streams;
+  o.fps = 30;
+  o.duration = duration;
+  o.warmup = absl::ZeroDuration();
+  o.leader = SyntheticLeader(20);
+  return o;
+}
+
 // The load generator's own failure paths: streams the server refuses count as failed while
 // the others run to the end; with no stream started, RunBench says why, without hanging.
 TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
   WriteTinyModel(root_, "tiny", "1", 4, true, 0);
   options_.max_sessions = 2;
   StartServer();
-  client::BenchOptions o;
-  o.target = "127.0.0.1:" + std::to_string(server_->port());
-  o.model = "tiny";
-  o.label.add_class_names("pushing");
-  o.streams = 5;
-  o.fps = 30;
-  o.duration = absl::Seconds(0.3);
-  o.warmup = absl::ZeroDuration();
+  client::BenchOptions o = TinyBench(server_->port(), "pushing", 5, absl::Seconds(0.3));
   o.connections = 2;
   o.threads = 2;
-  o.leader = SyntheticLeader(20);
   for (auto engine : {client::BenchEngine::kGrpc, client::BenchEngine::kHttp2}) {
     SCOPED_TRACE(static_cast<int>(engine));
     o.engine = engine;
@@ -330,16 +337,8 @@ void WriteTinyModelAndToken(const std::string& root, server::ServerOptions* opti
 TEST_F(ServerFixture, BenchHttp2SendsTokenAndReportsRefusals) {
   WriteTinyModelAndToken(root_, &options_);
   StartServer();
-  client::BenchOptions o;
+  client::BenchOptions o = TinyBench(server_->port(), "hugging", 3, absl::Seconds(0.2));
   o.engine = client::BenchEngine::kHttp2;
-  o.target = "127.0.0.1:" + std::to_string(server_->port());
-  o.model = "tiny";
-  o.label.add_class_names("hugging");
-  o.streams = 3;
-  o.fps = 30;
-  o.duration = absl::Seconds(0.2);
-  o.warmup = absl::ZeroDuration();
-  o.leader = SyntheticLeader(20);
   o.connect.token = "user-token";
   auto r = client::RunBench(o);
   ASSERT_TRUE(r.ok()) << r.status();
