@@ -84,8 +84,8 @@ struct BenchStream {
   bool writes_closed = false;  // WritesDone sent, or a write failed
   bool finishing = false;      // Finish requested
   bool finished = false;
-  int64_t due = 0;           // frames [0, due) are due
-  int64_t next = 0;          // the next frame to write
+  int64_t due = 0;   // frames [0, due) are due
+  int64_t next = 0;  // the next frame to write
   grpc::Status status;
 };
 
@@ -356,8 +356,8 @@ void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame) {
   std::copy(row, row + o.leader.cols(), f->mutable_pose()->mutable_positions()->mutable_data());
 }
 
-void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns,
-               const BenchPlan& plan, StreamTally* t) {
+void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns, const BenchPlan& plan,
+               StreamTally* t) {
   ++t->sent;
   if (now_ns > due_ns + period_ns) ++t->late;
   if (k >= plan.warm && k < plan.total()) {

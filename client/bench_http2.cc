@@ -17,8 +17,8 @@
 #include <unistd.h>
 
 #include <cerrno>
-#include <ctime>
 #include <cstring>
+#include <ctime>
 #include <memory>
 #include <string>
 #include <thread>
@@ -44,10 +44,10 @@ struct H2Stream {
   explicit H2Stream(int i) : t(i) {}
   StreamTally t;
   H2Conn* conn = nullptr;
-  int32_t id = -1;      // HTTP/2 stream id once submitted
-  std::string out;      // framed messages nghttp2 has not taken yet
-  size_t out_taken = 0; // of `out`
-  std::string in;       // DATA bytes not yet parsed into messages
+  int32_t id = -1;             // HTTP/2 stream id once submitted
+  std::string out;             // framed messages nghttp2 has not taken yet
+  size_t out_taken = 0;        // of `out`
+  std::string in;              // DATA bytes not yet parsed into messages
   bool deferred = false;       // the data source said "nothing now"
   bool writes_closed = false;  // every frame queued: END_STREAM after the last
   bool finished = false;
@@ -140,7 +140,8 @@ absl::StatusOr<int> Connect(const std::string& host, const std::string& port,
     }
   }
   freeaddrinfo(res);
-  if (fd < 0) return absl::UnavailableError(absl::StrCat("connect to ", host, ":", port, ": ", error));
+  if (fd < 0)
+    return absl::UnavailableError(absl::StrCat("connect to ", host, ":", port, ": ", error));
   const int one = 1;
   setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one);
   fcntl(fd, F_SETFL, fcntl(fd, F_GETFL) | O_NONBLOCK);
@@ -200,7 +201,7 @@ class H2Worker {
       const int64_t wait = std::max<int64_t>(0, wake - now);
       timespec ts{static_cast<time_t>(wait / 1000000000), static_cast<long>(wait % 1000000000)};
       int n;
-      if (ticking) {  // sleep through arrivals; then take whatever has come
+      if (ticking) {     // sleep through arrivals; then take whatever has come
         if (wait > 0) {  // steady_clock is CLOCK_MONOTONIC
           const timespec abs{static_cast<time_t>(wake / 1000000000),
                              static_cast<long>(wake % 1000000000)};
@@ -248,14 +249,17 @@ class H2Worker {
 
     const std::string authority = absl::StrCat(host, ":", port);
     const std::string timeout = absl::StrCat(
-        absl::ToInt64Seconds(o_.setup_timeout + o_.warmup + o_.duration + absl::Seconds(60)),
-        "S");
+        absl::ToInt64Seconds(o_.setup_timeout + o_.warmup + o_.duration + absl::Seconds(60)), "S");
     const std::string bearer = "Bearer " + o_.connect.token;
     std::vector<nghttp2_nv> hdrs = {
-        Header(":method", "POST"),        Header(":scheme", "http"),
-        Header(":path", kPath),           Header(":authority", authority),
-        Header("content-type", "application/grpc"), Header("te", "trailers"),
-        Header("grpc-timeout", timeout),  Header("user-agent", "mixmatch-bench-http2"),
+        Header(":method", "POST"),
+        Header(":scheme", "http"),
+        Header(":path", kPath),
+        Header(":authority", authority),
+        Header("content-type", "application/grpc"),
+        Header("te", "trailers"),
+        Header("grpc-timeout", timeout),
+        Header("user-agent", "mixmatch-bench-http2"),
     };
     if (!o_.connect.token.empty()) hdrs.push_back(Header("authorization", bearer));
     pb::StreamRequest config;
@@ -265,8 +269,8 @@ class H2Worker {
       source.read_callback = &H2Worker::ReadOut;
       s->id = nghttp2_submit_request(c->session, nullptr, hdrs.data(), hdrs.size(), &source, s);
       if (s->id < 0) {
-        Finish(s, absl::InternalError(absl::StrCat("nghttp2_submit_request: ",
-                                                   nghttp2_strerror(s->id))));
+        Finish(s, absl::InternalError(
+                      absl::StrCat("nghttp2_submit_request: ", nghttp2_strerror(s->id))));
         continue;
       }
       FillConfig(o_, s->t.index, &config);
@@ -281,8 +285,7 @@ class H2Worker {
     const int64_t now = NowNs();
     for (; s->next < s->due; ++s->next) {
       FillFrame(o_, s->next, &frame_);
-      TallySend(now, pacer_.DueNs(s->t.index, s->next), s->next, pacer_.period_ns(), plan_,
-                &s->t);
+      TallySend(now, pacer_.DueNs(s->t.index, s->next), s->next, pacer_.period_ns(), plan_, &s->t);
       Append(s, frame_);
     }
     if (s->next >= plan_.total()) {
@@ -312,8 +315,8 @@ class H2Worker {
     nghttp2_session_resume_data(s->conn->session, s->id);
   }
 
-  static ssize_t ReadOut(nghttp2_session*, int32_t, uint8_t* buf, size_t length,
-                         uint32_t* flags, nghttp2_data_source* source, void*) {
+  static ssize_t ReadOut(nghttp2_session*, int32_t, uint8_t* buf, size_t length, uint32_t* flags,
+                         nghttp2_data_source* source, void*) {
     H2Stream* s = static_cast<H2Stream*>(source->ptr);
     const size_t n = std::min(length, s->out.size() - s->out_taken);
     std::memcpy(buf, s->out.data() + s->out_taken, n);
@@ -334,8 +337,8 @@ class H2Worker {
   static int OnHeader(nghttp2_session* session, const nghttp2_frame* frame, const uint8_t* name,
                       size_t namelen, const uint8_t* value, size_t valuelen, uint8_t, void*) {
     if (frame->hd.type != NGHTTP2_HEADERS) return 0;
-    auto* s = static_cast<H2Stream*>(
-        nghttp2_session_get_stream_user_data(session, frame->hd.stream_id));
+    auto* s =
+        static_cast<H2Stream*>(nghttp2_session_get_stream_user_data(session, frame->hd.stream_id));
     if (s == nullptr) return 0;
     const absl::string_view n(reinterpret_cast<const char*>(name), namelen);
     const absl::string_view v(reinterpret_cast<const char*>(value), valuelen);
@@ -358,8 +361,7 @@ class H2Worker {
     return 0;
   }
 
-  static int OnClose(nghttp2_session* session, int32_t stream_id, uint32_t error_code,
-                     void* user) {
+  static int OnClose(nghttp2_session* session, int32_t stream_id, uint32_t error_code, void* user) {
     auto* s = static_cast<H2Stream*>(nghttp2_session_get_stream_user_data(session, stream_id));
     if (s == nullptr || s->finished) return 0;
     absl::Status status;
@@ -432,8 +434,8 @@ class H2Worker {
       if (n > 0) {
         const ssize_t used = nghttp2_session_mem_recv(c->session, buf, static_cast<size_t>(n));
         if (used < 0) {
-          return Fail(c, absl::InternalError(absl::StrCat("HTTP/2: ", nghttp2_strerror(
-                                                                          static_cast<int>(used)))));
+          return Fail(c, absl::InternalError(
+                             absl::StrCat("HTTP/2: ", nghttp2_strerror(static_cast<int>(used)))));
         }
         if (static_cast<size_t>(n) < sizeof buf) return;  // level-triggered: no EAGAIN read
         continue;
@@ -494,8 +496,8 @@ class H2Worker {
   Pacer pacer_;
   BenchShared* const shared_;
   int epfd_ = -1;
-  pb::StreamRequest frame_;   // reused for every frame
-  pb::StreamResponse resp_;   // reused for every answer
+  pb::StreamRequest frame_;  // reused for every frame
+  pb::StreamResponse resp_;  // reused for every answer
   std::vector<std::unique_ptr<H2Conn>> conns_;
   std::vector<std::unique_ptr<H2Stream>> streams_;
   int finished_ = 0;
@@ -510,8 +512,8 @@ absl::StatusOr<BenchResult> RunBenchHttp2(const BenchOptions& o, const BenchPlan
   }
   std::string host, port;
   if (!SplitTarget(o.target, &host, &port)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "bench: --engine http2 needs a host:port target, not \"", o.target, "\""));
+    return absl::InvalidArgumentError(
+        absl::StrCat("bench: --engine http2 needs a host:port target, not \"", o.target, "\""));
   }
   BenchShared shared;
   std::vector<std::unique_ptr<H2Worker>> workers;

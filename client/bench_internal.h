@@ -34,11 +34,11 @@ struct BenchShared {
 
 // The run's shape, from validated options.
 struct BenchPlan {
-  int streams = 0;      // N
-  int connections = 0;  // C: stream i goes over connection i % C
-  int workers = 0;      // W: connection c belongs to worker c % W
-  int64_t warm = 0;     // frames per stream before the measured window
-  int64_t measured = 0; // frames per stream in it
+  int streams = 0;       // N
+  int connections = 0;   // C: stream i goes over connection i % C
+  int workers = 0;       // W: connection c belongs to worker c % W
+  int64_t warm = 0;      // frames per stream before the measured window
+  int64_t measured = 0;  // frames per stream in it
   int64_t total() const { return warm + measured; }
   int WorkerOf(int stream) const { return (stream % connections) % workers; }
 };
@@ -136,8 +136,8 @@ void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame);
 
 // Counts frame k, due at due_ns, as written at now_ns: late when more than a period after its
 // due time; its send lag when in the measured window.
-void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns,
-               const BenchPlan& plan, StreamTally* t);
+void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns, const BenchPlan& plan,
+               StreamTally* t);
 
 // Adds one answer to the tally: SessionStarted counts the stream as started; a FollowerFrame
 // in the measured window adds its latencies (end-to-end from the frame's due time).

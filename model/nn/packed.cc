@@ -72,14 +72,22 @@ void Panels(const float* x, int64_t ldx, int64_t n, const float* w, int64_t K, f
   x += b * ldx;
   y += b * ldy;
   switch (n - b) {
-    case 7: return Block<7, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 6: return Block<6, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 5: return Block<5, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 4: return Block<4, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 3: return Block<3, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 2: return Block<2, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 1: return Block<1, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    default: return;
+    case 7:
+      return Block<7, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    case 6:
+      return Block<6, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    case 5:
+      return Block<5, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    case 4:
+      return Block<4, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    case 3:
+      return Block<3, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    case 2:
+      return Block<2, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    case 1:
+      return Block<1, Q>(x, ldx, w, K, y, ldy, last, accumulate);
+    default:
+      return;
   }
 }
 

@@ -229,9 +229,10 @@ TEST_F(CliServer, StreamResamplesAndReportsLatency) {
 TEST_F(CliServer, BenchJson) {
   for (const char* engine : {"grpc", "http2"}) {
     SCOPED_TRACE(engine);
-    CliRun r = Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60",
-                    "--duration", "0.3", "--warmup", "0.1", "--connections", "2", "--label",
-                    "hug", "--pace-tick", "2ms", "--threads", "3", "--engine", engine});
+    CliRun r = Cli({server_flag_, "--json",     "bench", "--streams",   "4",   "--fps",
+                    "60",         "--duration", "0.3",   "--warmup",    "0.1", "--connections",
+                    "2",          "--label",    "hug",   "--pace-tick", "2ms", "--threads",
+                    "3",          "--engine",   engine});
     ASSERT_EQ(r.code, 0) << r.err;
     const Json j = ParseJson(r.out);
     EXPECT_EQ(j.find("streams")->as_number(), 4);
