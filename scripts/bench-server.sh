@@ -25,9 +25,10 @@
 # measured per row), MIXMATCH_BENCH_WARMUP (2), MIXMATCH_BENCH_P99_MS (11),
 # MIXMATCH_BENCH_MODELS (models), MIXMATCH_SERVER_ARGS (extra mixmatch-server flags, e.g.
 # "--step-priority realtime"), MIXMATCH_BENCH_ARGS (`mixmatch bench` flags; default
-# "--engine http2 --pace-tick 250us"; e.g. "--engine grpc --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines;
-# default: none), MIXMATCH_BENCH_UNIX (1: the load generator connects over a Unix-domain
-# socket, the server's --unix-socket, instead of loopback TCP; default 0),
+# "--engine http2 --pace-tick 250us", or none with MIXMATCH_BENCH_UNIX=1; e.g. "--engine grpc
+# --connections 32"), MIXMATCH_BENCH_OUT (a file for the raw JSON lines; default: none),
+# MIXMATCH_BENCH_UNIX (1: the load generator connects over a Unix-domain socket, the server's
+# --unix-socket, instead of loopback TCP, with the gRPC engine; default 0),
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
 # "1": pin each side to its own cores, to see what the server holds on the cores it is given;
 # default: no pinning), MIXMATCH_BENCH_ROWS (a file to append "SETTING STREAMS P99 SRV_P99"
@@ -42,7 +43,9 @@ fps=${MIXMATCH_BENCH_FPS:-90}
 duration=${MIXMATCH_BENCH_DURATION:-10}
 warmup=${MIXMATCH_BENCH_WARMUP:-2}
 budget_ms=${MIXMATCH_BENCH_P99_MS:-11}
-bench_args=${MIXMATCH_BENCH_ARGS-"--engine http2 --pace-tick 250us"}
+default_bench_args="--engine http2 --pace-tick 250us"
+[ "${MIXMATCH_BENCH_UNIX:-0}" = 1 ] && default_bench_args=""  # the HTTP/2 engine speaks TCP only
+bench_args=${MIXMATCH_BENCH_ARGS-$default_bench_args}
 models=${MIXMATCH_BENCH_MODELS:-models}
 server_bin=$build/server/mixmatch-server
 client_bin=$build/client/mixmatch
