@@ -1,7 +1,9 @@
 #include "model/nn/packed.h"
 
 #include <algorithm>
+#include <array>
 #include <cstring>
+#include <utility>
 
 namespace mixmatch::nn {
 namespace {
@@ -59,6 +61,14 @@ void Block(const float* x, int64_t ldx, const float* w, int64_t K, float* y, int
   }
 }
 
+using BlockFn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, int, bool);
+
+// Block<1..7, Q>, by row count.
+template <int Q, int... R>
+constexpr std::array<BlockFn, 8> RestBlocks(std::integer_sequence<int, R...>) {
+  return {{nullptr, &Block<R + 1, Q>...}};
+}
+
 // All n rows against the Q panels at w: blocks of 8 rows, then the rest in one block of 1..7
 // rows (one more pass over the panels' weights, with 2 x rest independent accumulators rather
 // than rest passes with 2). Every row's sum runs over k in the same order in every block size,
@@ -66,29 +76,12 @@ void Block(const float* x, int64_t ldx, const float* w, int64_t K, float* y, int
 template <int Q>
 void Panels(const float* x, int64_t ldx, int64_t n, const float* w, int64_t K, float* y,
             int64_t ldy, int last, bool accumulate) {
+  static constexpr std::array<BlockFn, 8> kRest =
+      RestBlocks<Q>(std::make_integer_sequence<int, 7>{});
   int64_t b = 0;
   for (; b + 8 <= n; b += 8)
     Block<8, Q>(x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
-  x += b * ldx;
-  y += b * ldy;
-  switch (n - b) {
-    case 7:
-      return Block<7, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 6:
-      return Block<6, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 5:
-      return Block<5, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 4:
-      return Block<4, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 3:
-      return Block<3, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 2:
-      return Block<2, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    case 1:
-      return Block<1, Q>(x, ldx, w, K, y, ldy, last, accumulate);
-    default:
-      return;
-  }
+  if (b < n) kRest[n - b](x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
 }
 
 }  // namespace
