@@ -167,8 +167,7 @@ class Worker {
     if (!s->call_started || s->write_in_flight || s->writes_closed || s->finishing) return;
     if (s->next < s->due) {
       FillFrame(o_, s->next, &s->frame);
-      TallySend(NowNs(), pacer_.DueNs(s->t.index, s->next), s->next, pacer_.period_ns(), plan_,
-                &s->t);
+      TallySend(NowNs(), s->next, pacer_, plan_, &s->t);
       ++s->next;
       s->write_in_flight = true;
       s->rw->Write(s->frame, &s->write_tag);
@@ -356,10 +355,11 @@ void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame) {
   std::copy(row, row + o.leader.cols(), f->mutable_pose()->mutable_positions()->mutable_data());
 }
 
-void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns, const BenchPlan& plan,
+void TallySend(int64_t now_ns, int64_t k, const Pacer& pacer, const BenchPlan& plan,
                StreamTally* t) {
+  const int64_t due_ns = pacer.DueNs(t->index, k);
   ++t->sent;
-  if (now_ns > due_ns + period_ns) ++t->late;
+  if (now_ns > due_ns + pacer.period_ns()) ++t->late;
   if (k >= plan.warm && k < plan.total()) {
     t->send_lag.Add(static_cast<double>(std::max<int64_t>(0, now_ns - due_ns)) * 1e-9);
   }

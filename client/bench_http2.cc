@@ -166,7 +166,6 @@ class H2Worker {
     conns_[conn]->streams.push_back(s.get());
     streams_.push_back(std::move(s));
   }
-  int num_connections() const { return static_cast<int>(conns_.size()); }
   const std::vector<std::unique_ptr<H2Stream>>& streams() const { return streams_; }
 
   void Run(const std::string& host, const std::string& port) {
@@ -199,7 +198,6 @@ class H2Worker {
       FlushAll();
       now = NowNs();
       const int64_t wait = std::max<int64_t>(0, wake - now);
-      timespec ts{static_cast<time_t>(wait / 1000000000), static_cast<long>(wait % 1000000000)};
       int n;
       if (ticking) {     // sleep through arrivals; then take whatever has come
         if (wait > 0) {  // steady_clock is CLOCK_MONOTONIC
@@ -210,6 +208,8 @@ class H2Worker {
         }
         n = epoll_wait(epfd_, events, 64, 0);
       } else {
+        const timespec ts{static_cast<time_t>(wait / 1000000000),
+                          static_cast<long>(wait % 1000000000)};
         n = epoll_pwait2(epfd_, events, 64, &ts, nullptr);
         if (n < 0 && errno == ENOSYS) {  // kernels before 5.11: millisecond timeouts
           n = epoll_wait(epfd_, events, 64, static_cast<int>((wait + 999999) / 1000000));
@@ -285,7 +285,7 @@ class H2Worker {
     const int64_t now = NowNs();
     for (; s->next < s->due; ++s->next) {
       FillFrame(o_, s->next, &frame_);
-      TallySend(now, pacer_.DueNs(s->t.index, s->next), s->next, pacer_.period_ns(), plan_, &s->t);
+      TallySend(now, s->next, pacer_, plan_, &s->t);
       Append(s, frame_);
     }
     if (s->next >= plan_.total()) {

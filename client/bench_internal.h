@@ -68,10 +68,12 @@ class Pacer {
   // True once every frame of every stream is due.
   bool closed() const { return closed_; }
 
-  // One turn of a worker's loop, at `now`: once the clock has started, Advance; when the last
-  // frame falls due, on_close() once. Returns when to wake: every
-  // millisecond before the clock starts, every drain_poll_ns once closed. Sets *cancel when
-  // the run is aborted, or 30 s after closing (streams still running then are cancelled).
+  // One turn of a worker's loop, at `now`. Once the clock has started, calls on_due(stream,
+  // frames_due) for each of this worker's frames due by `now`, in due order (frames
+  // [0, frames_due) of that stream are then due), and on_close() once when the last frame falls
+  // due. Returns when to wake: this worker's next due frame (no earlier than now + pace_tick),
+  // every millisecond before the clock starts, every drain_poll_ns once closed. Sets *cancel
+  // when the run is aborted, or 30 s after closing (streams still running then are cancelled).
   template <typename OnDue, typename OnClose>
   int64_t Turn(const BenchShared& shared, int64_t now, int64_t drain_poll_ns, bool* cancel,
                OnDue&& on_due, OnClose&& on_close) {
@@ -93,9 +95,8 @@ class Pacer {
     return wake;
   }
 
-  // Calls on_due(stream, frames_due) for each of this worker's frames due by `now`, in due
-  // order (frames [0, frames_due) of that stream are then due); returns when this worker's
-  // next frame is due (no earlier than now + pace_tick), or now once closed.
+ private:
+  // The due part of Turn; returns the next wake-up, or now once closed.
   template <typename F>
   int64_t Advance(int64_t t0, int64_t now, F&& on_due) {
     const int64_t jmax = now < t0 ? 0 : std::min<int64_t>(events_, (now - t0) / step_ns_ + 1);
@@ -113,7 +114,6 @@ class Pacer {
     return std::max(t0 + j_ * step_ns_, now + tick_ns_);
   }
 
- private:
   const int streams_;
   const int64_t events_;
   int64_t period_ns_, step_ns_, tick_ns_;
@@ -134,9 +134,9 @@ void FillConfig(const BenchOptions& o, int stream, pb::StreamRequest* config);
 // o.leader.cols() values.
 void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame);
 
-// Counts frame k, due at due_ns, as written at now_ns: late when more than a period after its
-// due time; its send lag when in the measured window.
-void TallySend(int64_t now_ns, int64_t due_ns, int64_t k, int64_t period_ns, const BenchPlan& plan,
+// Counts frame k of the tally's stream as written at now_ns: late when more than a period after
+// its due time; its send lag when in the measured window.
+void TallySend(int64_t now_ns, int64_t k, const Pacer& pacer, const BenchPlan& plan,
                StreamTally* t);
 
 // Adds one answer to the tally: SessionStarted counts the stream as started; a FollowerFrame
