@@ -340,7 +340,7 @@ void Register() {
         ->Unit(benchmark::kMicrosecond);
   }
   // The decoder step's [wa | us] product at batch m.
-  for (int64_t m : {1, 2, 3, 5, 7, 8, 10, 13, 16, 40}) {
+  for (int64_t m : {1, 2, 3, 5, 7, 8, 9, 10, 13, 16, 20, 40}) {
     for (auto* f : {&BM_Gemm, &BM_PackedGemm}) {
       benchmark::RegisterBenchmark(f == &BM_Gemm ? "step_gemm/eigen" : "step_gemm/packed", f)
           ->Args({m, 480, 2400})

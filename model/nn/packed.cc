@@ -63,25 +63,38 @@ void Block(const float* x, int64_t ldx, const float* w, int64_t K, float* y, int
 
 using BlockFn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, int, bool);
 
-// Block<1..7, Q>, by row count.
+// The most rows one block holds: its 2 x rows accumulators and 2 weight vectors stay in
+// registers (32 with AVX-512: 14 rows; 8 rows otherwise, as tuned before AVX-512 was used).
+#if defined(__AVX512F__)
+constexpr int kMaxRows = 14;
+#else
+constexpr int kMaxRows = 8;
+#endif
+
+// Block<1..kMaxRows, Q>, by row count.
 template <int Q, int... R>
-constexpr std::array<BlockFn, 8> RestBlocks(std::integer_sequence<int, R...>) {
+constexpr std::array<BlockFn, kMaxRows + 1> Blocks(std::integer_sequence<int, R...>) {
   return {{nullptr, &Block<R + 1, Q>...}};
 }
 
-// All n rows against the Q panels at w: blocks of 8 rows, then the rest in one block of 1..7
-// rows (one more pass over the panels' weights, with 2 x rest independent accumulators rather
-// than rest passes with 2). Every row's sum runs over k in the same order in every block size,
-// so a session's result does not depend on the batch it was stepped in.
+// All n rows against the Q panels at w, in the fewest blocks of at most kMaxRows rows, sized
+// within one row of each other (n = 9 is one block of 9, n = 16 two of 8, n = 40 three of 13
+// or 14). Each block reads the panels' weights once, so a small remainder block costs about
+// a full pass (at these n the weights, not the arithmetic, bound a pass of few rows): 8 + 1
+// rows took 1.4x the time of one block of 9 (bench/nn_bench step_gemm rows). Every row's sum
+// runs over k in the same order in every block size, so a session's result does not depend
+// on the batch it was stepped in.
 template <int Q>
 void Panels(const float* x, int64_t ldx, int64_t n, const float* w, int64_t K, float* y,
             int64_t ldy, int last, bool accumulate) {
-  static constexpr std::array<BlockFn, 8> kRest =
-      RestBlocks<Q>(std::make_integer_sequence<int, 7>{});
-  int64_t b = 0;
-  for (; b + 8 <= n; b += 8)
-    Block<8, Q>(x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
-  if (b < n) kRest[n - b](x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
+  static constexpr std::array<BlockFn, kMaxRows + 1> kBlocks =
+      Blocks<Q>(std::make_integer_sequence<int, kMaxRows>{});
+  const int64_t blocks = (n + kMaxRows - 1) / kMaxRows;
+  for (int64_t i = 0, b = 0; i < blocks; ++i) {
+    const int64_t rows = (n - b) / (blocks - i);
+    kBlocks[rows](x + b * ldx, ldx, w, K, y + b * ldy, ldy, last, accumulate);
+    b += rows;
+  }
 }
 
 }  // namespace

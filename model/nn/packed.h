@@ -2,8 +2,9 @@
 // batches (one row per stream, n of 1 to ~64). Eigen's GEMM packs both operands on every
 // product, which at these n costs about as much as the arithmetic; here W (K, N) is stored
 // once as column panels of 16 ([panel][k][16], zero-padded), and a product runs register
-// blocks of 8 rows x 32 columns over each pair of panels while the pair is in cache, reading
-// every weight once per product. Measured in bench/nn_bench (packed_gemm rows).
+// blocks of up to 14 rows (8 without AVX-512) x 32 columns over each pair of panels while the
+// pair is in cache, in as few blocks as the rows need: every weight is read once per block.
+// Measured in bench/nn_bench (step_gemm/packed rows).
 //
 // Results equal Eigen's product up to float rounding (the sums run in k order).
 // Thread safety: immutable after construction; Multiply may run on many threads at once.

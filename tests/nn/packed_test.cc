@@ -1,5 +1,6 @@
-// PackedMatrix against Eigen's product: every register-block remainder (rows 1..17, columns not
-// a multiple of 16, odd panel counts), accumulation, and blocks of wider matrices.
+// PackedMatrix against Eigen's product: every row count from 1 to 30 (one, two and three
+// blocks, every block height), columns not a multiple of 16, odd panel counts, accumulation,
+// and blocks of wider matrices.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include "model/nn/packed.h"
@@ -35,7 +36,7 @@ TEST(PackedMatrixTest, MatchesEigenForEveryBlockRemainder) {
       const PackedMatrix p(w);
       EXPECT_EQ(p.rows(), K);
       EXPECT_EQ(p.cols(), N);
-      for (int64_t n = 1; n <= 17; ++n) {
+      for (int64_t n = 1; n <= 30; ++n) {
         const Mat x = Random(n, K, &rng);
         Mat y;
         p.Multiply(x, &y);
@@ -46,20 +47,20 @@ TEST(PackedMatrixTest, MatchesEigenForEveryBlockRemainder) {
   }
 }
 
-// A row's result is bit for bit the same in every batch size (block of 8 or a rest of 1..7):
+// A row's result is bit for bit the same in every batch size (whatever block it falls in):
 // a streaming session's answers do not depend on which sessions were stepped with it.
 TEST(PackedMatrixTest, RowsDoNotDependOnTheBatch) {
   Rng rng(9);
   const int64_t K = 96, N = 50;
   const PackedMatrix p(Random(K, N, &rng));
-  const Mat x = Random(17, K, &rng);
-  Mat alone(17, N);
-  for (int64_t r = 0; r < 17; ++r) {
+  const Mat x = Random(30, K, &rng);
+  Mat alone(30, N);
+  for (int64_t r = 0; r < 30; ++r) {
     Mat y;
     p.Multiply(Mat(x.row(r)), &y);
     alone.row(r) = y.row(0);
   }
-  for (int64_t n = 2; n <= 17; ++n) {
+  for (int64_t n = 2; n <= 30; ++n) {
     Mat y;
     p.Multiply(Mat(x.topRows(n)), &y);
     for (int64_t r = 0; r < n; ++r) {
