@@ -6,3 +6,8 @@ target_link_libraries(nn_bench PRIVATE mixmatch_model benchmark::benchmark)
 # One augmentation job's throughput on a running server. Run: build/bench/jobs_bench --help
 add_executable(jobs_bench jobs_bench.cc)
 target_link_libraries(jobs_bench PRIVATE mixmatch_proto absl::strings)
+
+# How much of the CPUs the host takes away (stalls of a spinning thread per CPU); run by
+# scripts/bench-server.sh before each row. Run: build/bench/host_check --help
+add_executable(host_check host_check.cc)
+target_link_libraries(host_check PRIVATE Threads::Threads)

@@ -12,7 +12,11 @@
 # stream failed; the last line names the largest passing stream count.
 #
 # Client and server share the machine: the numbers are for that setup, not for a dedicated
-# server; the srv_cpu and cli_cpu columns show how many cores each side used. To leave the
+# server; the srv_cpu and cli_cpu columns show how many cores each side used. Before each row,
+# while the server is idle, bench/host_check (when built) spins a thread on every CPU for
+# 0.5 s: host% is the share of that time the threads were not running (stalls over 20 us; on
+# a virtual machine mostly the host's doing), stall/s how many stalls a second. Rows taken while
+# the host was busy show there (about 600 stalls/s and 1.5% quiet, 1200/s and 4% busy here). To leave the
 # server as much of the machine as a fleet of remote clients would, the load generator speaks
 # gRPC's protocol through its lean HTTP/2 engine and wakes every 250 us to write the frames
 # due and read the answers that came (`--engine http2 --pace-tick 250us`; both delays are
@@ -31,8 +35,8 @@
 # --unix-socket, instead of loopback TCP, with the gRPC engine; default 0),
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
 # "1": pin each side to its own cores, to see what the server holds on the cores it is given;
-# default: no pinning), MIXMATCH_BENCH_ROWS (a file to append "SETTING STREAMS P99 SRV_P99"
-# rows to, SETTING being MIXMATCH_BENCH_SETTING, default "default"; plot repeated sweeps of
+# default: no pinning), MIXMATCH_BENCH_ROWS (a file to append "SETTING STREAMS P99 SRV_P99
+# HOST_PERCENT" rows to, SETTING being MIXMATCH_BENCH_SETTING, default "default"; plot repeated sweeps of
 # several settings, medians per point, with `awk -f scripts/lib/plot-bench.awk ROWS > x.svg`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -49,6 +53,7 @@ bench_args=${MIXMATCH_BENCH_ARGS-$default_bench_args}
 models=${MIXMATCH_BENCH_MODELS:-models}
 server_bin=$build/server/mixmatch-server
 client_bin=$build/client/mixmatch
+host_bin=$build/bench/host_check  # optional (MIXMATCH_BUILD_BENCH)
 server_pin=() client_pin=()
 [ -n "${MIXMATCH_BENCH_SERVER_CPUS:-}" ] && server_pin=(taskset -c "$MIXMATCH_BENCH_SERVER_CPUS")
 [ -n "${MIXMATCH_BENCH_CLIENT_CPUS:-}" ] && client_pin=(taskset -c "$MIXMATCH_BENCH_CLIENT_CPUS")
@@ -120,13 +125,18 @@ echo "   cpu = cores used during the run (user + sys over wall time) by the serv
 echo "   us/f = their CPU microseconds per leader frame sent (the cost of a frame's round trip)"
 echo "   srv_p99 = p99 of the latency inside the server (leader frame read -> answer queued)"
 echo "   lag_p99 = p99 of the load generator's pacing lag (frame due -> its write started)"
-printf "%7s %7s %7s %7s %8s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %8s %8s %s\n" streams p50 \
-  p95 p99 max srv_p99 lag_p99 sent received dropped fps/strm step_mean step_p50 step_p99 batch srv_cpu \
-  cli_cpu srv_us/f cli_us/f pass
+echo "   host% / stall/s = CPU time lost to stalls of a spinning thread just before the row (host_check)"
+printf "%7s %7s %7s %7s %8s %8s %8s %9s %9s %7s %9s %9s %9s %9s %6s %7s %7s %8s %8s %5s %7s %s\n" \
+  streams p50 p95 p99 max srv_p99 lag_p99 sent received dropped fps/strm step_mean step_p50 step_p99 \
+  batch srv_cpu cli_cpu srv_us/f cli_us/f host% stall/s pass
 # CPU microseconds per frame: per_frame CPU_SECONDS FRAMES.
 per_frame() { awk -v c="$1" -v f="$2" 'BEGIN { printf "%.1f", (f > 0 ? c * 1e6 / f : 0) }'; }
 best=0
 for n in $counts; do
+  host_pct=- host_stalls=-
+  if [ -x "$host_bin" ]; then
+    read -r host_pct host_stalls _ < <("$host_bin" --seconds 0.5 2>/dev/null || echo "- -")
+  fi
   curl -sf "$metrics" >"$work/m0" || { echo "cannot read $metrics" >&2; exit 1; }
   srv0=$(awk '{ print $14 + $15 }' "/proc/$server_pid/stat")
   set +e
@@ -167,14 +177,14 @@ for n in $counts; do
   [ "$pass" = yes ] && [ "$n" -gt "$best" ] && best=$n
   if [ -n "${MIXMATCH_BENCH_ROWS:-}" ]; then
     setting=${MIXMATCH_BENCH_SETTING:-default}
-    echo "${setting// /_} $n $p99 $srv_p99" >>"$MIXMATCH_BENCH_ROWS"
+    echo "${setting// /_} $n $p99 $srv_p99 $host_pct" >>"$MIXMATCH_BENCH_ROWS"
   fi
-  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %8s %8s %s\n" \
+  printf "%7d %7.2f %7.2f %7.2f %8.2f %8.2f %8.2f %9d %9d %7d %9.2f %9.3f %9.3f %9.3f %6.1f %7s %7s %8s %8s %5s %7s %s\n" \
     "$n" "$p50" "$p95" "$p99" "$max" "$srv_p99" "$lag_p99" "$sent" "$recv" "$dropped" "$rate" \
     "$(awk -v x="$step_mean" 'BEGIN{print x*1e3}')" "$(awk -v x="$step_p50" 'BEGIN{print x*1e3}')" \
     "$(awk -v x="$step_p99" 'BEGIN{print x*1e3}')" "$batch_mean" "$srv_cpu" "$cli_cpu" \
     "$(per_frame "$srv_sec" "$sent")" "$(per_frame "$(awk -v u="$cu" -v s="$cs" 'BEGIN { print u + s }')" "$sent")" \
-    "$pass"
+    "$host_pct" "$host_stalls" "$pass"
   if [ "$failed" -gt 0 ]; then
     echo "        ($failed streams failed: $(sed -n 's/.*"first_error":"\([^"]*\)".*/\1/p' <<<"$json"))"
   fi

@@ -34,3 +34,13 @@ endif()
 if(MIXMATCH_BUILD_SERVICE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/client/CMakeLists.txt)
   add_subdirectory(client)
 endif()
+
+# bench/host_check (run by scripts/bench-server.sh): its per-CPU lines on stderr, then one
+# line of three numbers; bad arguments exit 2.
+if(TARGET host_check)
+  add_test(NAME host_check.PrintsLostStallsLongest COMMAND host_check --seconds 0.05)
+  set_tests_properties(host_check.PrintsLostStallsLongest PROPERTIES
+    PASS_REGULAR_EXPRESSION "us\n[0-9]+\\.[0-9][0-9] [0-9]+ [0-9]+\n$")
+  add_test(NAME host_check.RejectsBadArguments COMMAND host_check --seconds 0)
+  set_tests_properties(host_check.RejectsBadArguments PROPERTIES WILL_FAIL TRUE)
+endif()

@@ -63,8 +63,9 @@ void Block(const float* x, int64_t ldx, const float* w, int64_t K, float* y, int
 
 using BlockFn = void (*)(const float*, int64_t, const float*, int64_t, float*, int64_t, int, bool);
 
-// The most rows one block holds: its 2 x rows accumulators and 2 weight vectors stay in
-// registers (32 with AVX-512: 14 rows; 8 rows otherwise, as tuned before AVX-512 was used).
+// The most rows one block holds. With AVX-512's 32 vector registers, a block of 14 rows keeps
+// its 2 x 14 accumulators and 2 weight vectors in registers. Without AVX-512 the block stays
+// at 8 rows, the height used before this split (not measured on such a machine).
 #if defined(__AVX512F__)
 constexpr int kMaxRows = 14;
 #else
