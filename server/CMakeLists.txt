@@ -5,6 +5,7 @@ find_package(spdlog REQUIRED)
 find_package(SQLite3 REQUIRED)
 
 add_library(mixmatch_server STATIC
+  callback_threads.cc
   convention_proto.cc
   coordinates.cc
   flags.cc

@@ -18,6 +18,7 @@
 #include "mixmatch/v1/reaction.grpc.pb.h"
 #include "model/util/file.h"
 #include "prometheus/exposer.h"
+#include "server/callback_threads.h"
 #include "server/convention_proto.h"
 #include "server/coordinates.h"
 #include "server/jobs/augment_service.h"
@@ -185,6 +186,7 @@ class ReactionServer::Impl {
   std::atomic<uint64_t> next_session{1};
   absl::Notification first_load_done, shutdown_done;
   std::thread loader, reaper;
+  std::unique_ptr<CallbackThreadParking> parking;  // after grpc_server: destroyed before it
 
   mutable absl::Mutex mu;
   std::map<uint64_t, std::weak_ptr<StreamReactor>> sessions ABSL_GUARDED_BY(mu);
@@ -901,6 +903,16 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
     return absl::UnavailableError(
         absl::StrCat("cannot listen on ", options.host, ":", options.port, unix_text));
   }
+  const int callback_started = GrpcCallbackThreads();
+  const int callback_keep = CallbackThreadsToKeep(options.callback_threads);
+  p->parking = std::make_unique<CallbackThreadParking>(
+      p->grpc_server.get(), callback_started - callback_keep, absl::Seconds(5));
+  if (p->parking->parked() != callback_started - callback_keep) {
+    spdlog::warn("gRPC callback threads: parked {} of the {} asked for (--callback-threads)",
+                 p->parking->parked(), callback_started - callback_keep);
+  }
+  spdlog::info("gRPC callback threads: {} serving, {} parked (--callback-threads)",
+               callback_started - p->parking->parked(), p->parking->parked());
   p->SetHealth(false);  // not ready until the models are loaded
   p->jobs->Start();     // its workers wait for the models too
   spdlog::info("listening on {}:{}{}{}", options.host, p->port,
@@ -960,9 +972,11 @@ void ReactionServer::Shutdown() {
   if (p->loader.joinable()) p->loader.join();
   p->SetHealth(false);
   p->jobs->Shutdown();  // ends job watchers, stops the job workers after their batch
+  p->parking->Release();  // every callback thread, for the reactions of the calls cancelled next
   // Cancels calls still running, waits for every reactor to finish.
   p->grpc_server->Shutdown(std::chrono::system_clock::now());
   p->grpc_server->Wait();
+  p->parking.reset();
   {
     absl::MutexLock lock(&p->mu);
     p->stop_reaper = true;

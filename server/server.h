@@ -45,6 +45,9 @@ struct ServerOptions {
   // without the privilege the server logs a warning and runs them at normal priority.
   bool step_realtime = false;
   int work_threads = 1;             // default 1 thread for Generate and reloads
+  // gRPC's callback threads that serve RPCs (server/callback_threads.h). Default 0: one on
+  // machines of up to 4 cores, all that gRPC starts on larger ones. The rest are parked.
+  int callback_threads = 0;
   int max_sessions = 1024;          // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
   int max_message_bytes = 4 << 20;  // default 4 MiB per message (RESOURCE_EXHAUSTED)
   int max_generate_frames = 10000;  // default 10000 frames per Generate (RESOURCE_EXHAUSTED)
