@@ -11,3 +11,7 @@ target_link_libraries(jobs_bench PRIVATE mixmatch_proto absl::strings)
 # scripts/bench-server.sh before each row. Run: build/bench/host_check --help
 add_executable(host_check host_check.cc)
 target_link_libraries(host_check PRIVATE Threads::Threads)
+
+# gRPC's per-frame cost without the model, callback API against one completion-queue thread.
+add_executable(stream_echo stream_echo.cc)
+target_link_libraries(stream_echo PRIVATE mixmatch_server)
