@@ -44,7 +44,8 @@ void Describe(pb::ListModelsResponse* r) {
   for (const std::string& j : mixmatch::Skeleton::Sbu15().joint_names()) {
     m->mutable_skeleton()->add_joint_names(j);
   }
-  for (const char* c : {"kicking", "pushing", "shaking_hands", "hugging", "exchanging", "punching"}) {
+  for (const char* c :
+       {"kicking", "pushing", "shaking_hands", "hugging", "exchanging", "punching"}) {
     m->add_class_names(c);
   }
 }
@@ -254,12 +255,16 @@ int main(int argc, char** argv) {
     } else if (a == "--cq-threads") {
       cq_threads = std::atoi(argv[i + 1]);
     } else {
-      std::fprintf(stderr, "usage: stream_echo --api callback|async [--callback-threads N] [--cq-threads N] [--port P]\n");
+      std::fprintf(stderr,
+                   "usage: stream_echo --api callback|async [--callback-threads N] [--cq-threads "
+                   "N] [--port P]\n");
       return 2;
     }
   }
   if ((api != "callback" && api != "async") || cq_threads < 1) {
-    std::fprintf(stderr, "usage: stream_echo --api callback|async [--callback-threads N] [--cq-threads N] [--port P]\n");
+    std::fprintf(stderr,
+                 "usage: stream_echo --api callback|async [--callback-threads N] [--cq-threads N] "
+                 "[--port P]\n");
     return 2;
   }
   grpc::EnableDefaultHealthCheckService(false);

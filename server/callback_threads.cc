@@ -24,8 +24,7 @@ int GrpcCallbackThreads() { return std::clamp(static_cast<int>(gpr_cpu_num_cores
 
 int CallbackThreadsToKeep(int requested) {
   const int started = GrpcCallbackThreads();
-  if (requested > 0) return std::min(requested, started);
-  return gpr_cpu_num_cores() <= 4 ? 1 : started;
+  return requested > 0 ? std::min(requested, started) : started;
 }
 
 CallbackThreadParking::CallbackThreadParking(grpc::Server* server, int count,

@@ -1,16 +1,20 @@
-// How many of gRPC's callback threads serve the server's RPCs.
+// How many of gRPC's callback threads serve the server's RPCs (--callback-threads).
 //
 // gRPC 1.51 runs every callback-API reaction of the process (server and client side) on
 // max(2, min(16, cores / 2)) threads of its own that take turns polling epoll: when the one
-// polling wakes with work, it hands polling to another, which wakes too. On a machine of a
-// few cores that hand-off costs more than the second thread adds: with bench/stream_echo (a
-// StreamReaction that answers each frame at once, no model) at 256 streams x 90 fps, gRPC's
-// work per frame was ~42 us of CPU with both threads and ~25 us with one. gRPC has no setting
-// for the count, so CallbackThreadParking holds the threads that are not wanted: each one runs
-// the completion callback of an in-process call (to a method no service implements, so no
-// handler, metric or log sees it), which waits until Release(). The remaining thread then
-// polls and runs every reaction; reactions never block (STYLE.md), so it is never held up by
-// one of them.
+// polling wakes with work, it hands polling to another, which wakes too. That hand-off costs:
+// with bench/stream_echo (a StreamReaction that answers each frame at once, no model) at 256
+// streams x 90 fps on a 2-core VM, gRPC's work per frame was ~47 us of CPU with both threads
+// and ~28 us with one (scripts/bench-echo.sh). gRPC has no setting for the count, so
+// CallbackThreadParking holds the threads that are not wanted: each runs the completion
+// callback of an in-process call (to a method no service implements, so no handler, metric
+// or log sees it), which waits until Release(). The threads left poll and run every reaction;
+// reactions never block (STYLE.md), so none holds them up.
+//
+// The default keeps them all. With one thread the server needs a third less CPU per frame,
+// but every stall of that thread (a step worker or the host taking its core) stalls all
+// streams, and it has no second thread to catch up with: on the development VM the end-to-end
+// p99 at 256 streams was the same, and worse from 320 streams (server/README.md, Performance).
 //
 // Thread safety: Release() may be called from any thread, once or more.
 #ifndef MIXMATCH_SERVER_CALLBACK_THREADS_H_
@@ -28,9 +32,8 @@ namespace mixmatch::server {
 // The number of callback threads gRPC 1.51 starts on this machine.
 int GrpcCallbackThreads();
 
-// The callback threads to keep for `requested` (--callback-threads): 0 chooses 1 on machines of
-// up to 4 cores and all of them on larger ones (where one thread would cap the server's gRPC
-// work at one core); otherwise min(requested, GrpcCallbackThreads()).
+// The callback threads to keep for `requested` (--callback-threads): all for 0, otherwise
+// min(requested, GrpcCallbackThreads()).
 int CallbackThreadsToKeep(int requested);
 
 class CallbackThreadParking {

@@ -87,8 +87,8 @@ const std::vector<Flag>& Flags() {
            }},
       MM_INT("work-threads", work_threads, 1, "threads for Generate and model reloads"),
       MM_INT("callback-threads", callback_threads, 0,
-             "gRPC callback threads serving RPCs, the others parked; 0: 1 on up to 4 cores, "
-             "else all gRPC starts (server/README.md)"),
+             "gRPC callback threads serving RPCs, the others parked (1: a third less CPU per "
+             "frame, worse tails near capacity; server/README.md); 0: all gRPC starts"),
       MM_INT("max-sessions", max_sessions, 1, "concurrent streams (RESOURCE_EXHAUSTED beyond)"),
       MM_INT("max-message-bytes", max_message_bytes, 1024,
              "largest request or response message (RESOURCE_EXHAUSTED beyond)"),

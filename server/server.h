@@ -45,8 +45,8 @@ struct ServerOptions {
   // without the privilege the server logs a warning and runs them at normal priority.
   bool step_realtime = false;
   int work_threads = 1;             // default 1 thread for Generate and reloads
-  // gRPC's callback threads that serve RPCs (server/callback_threads.h). Default 0: one on
-  // machines of up to 4 cores, all that gRPC starts on larger ones. The rest are parked.
+  // gRPC's callback threads that serve RPCs (server/callback_threads.h); the rest are parked.
+  // Default 0: all that gRPC starts (1.51: max(2, min(16, cores / 2))).
   int callback_threads = 0;
   int max_sessions = 1024;          // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
   int max_message_bytes = 4 << 20;  // default 4 MiB per message (RESOURCE_EXHAUSTED)

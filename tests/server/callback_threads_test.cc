@@ -7,7 +7,6 @@
 #include <vector>
 
 #include "absl/synchronization/notification.h"
-#include "grpc/support/cpu.h"
 #include "grpcpp/generic/generic_stub.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
@@ -96,7 +95,7 @@ TEST(CallbackThreadsToKeepTest, DefaultAndBounds) {
   const int started = GrpcCallbackThreads();
   EXPECT_EQ(CallbackThreadsToKeep(1), 1);
   EXPECT_EQ(CallbackThreadsToKeep(started + 5), started);
-  EXPECT_EQ(CallbackThreadsToKeep(0), gpr_cpu_num_cores() <= 4 ? 1 : started);
+  EXPECT_EQ(CallbackThreadsToKeep(0), started);
 }
 
 }  // namespace

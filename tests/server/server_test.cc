@@ -226,6 +226,46 @@ TEST_F(ServerFixture, SbuSequenceStreamedFrameByFrameEqualsOfflineInference) {
   EXPECT_EQ(ActiveSessionsSettled(), 0);
 }
 
+// --callback-threads 1: the other callback thread is parked; concurrent streams, Generate and
+// health are all served by the one left, answers match those of a lone stream, and shutdown
+// (which releases the parked thread first) returns.
+TEST_F(ServerFixture, OneCallbackThreadServesConcurrentStreamsAndShutsDown) {
+  WriteTinyModel(root_, "tiny", "1", 5, true, 0);
+  options_.callback_threads = 1;
+  StartServer();
+  EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::SERVING);
+  const Frames leader = SyntheticLeader(20);
+  const StreamResult alone = StreamAll(stub_.get(), Config("tiny", OneHot(6, 3)), leader);
+  ASSERT_TRUE(alone.status.ok()) << alone.status.error_message();
+  ASSERT_EQ(alone.frames.size(), leader.rows());
+  std::vector<StreamResult> results(6);
+  std::vector<std::thread> clients;
+  for (auto& r : results) {
+    clients.emplace_back([&] { r = StreamAll(stub_.get(), Config("tiny", OneHot(6, 3)), leader); });
+  }
+  pb::GenerateRequest req;
+  req.mutable_model()->set_name("tiny");
+  req.mutable_label()->add_class_names("hugging");
+  for (int t = 0; t < leader.rows(); ++t) *req.add_leader() = ToPose(leader, t);
+  grpc::ClientContext ctx;
+  pb::GenerateResponse resp;
+  const grpc::Status g = stub_->Generate(&ctx, req, &resp);
+  for (std::thread& c : clients) c.join();
+  EXPECT_TRUE(g.ok()) << g.error_message();
+  EXPECT_EQ(resp.follower_size(), leader.rows());
+  for (const StreamResult& r : results) {
+    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+    ASSERT_EQ(r.frames.size(), alone.frames.size());
+    for (size_t t = 0; t < r.frames.size(); ++t) {
+      for (int i = 0; i < 45; ++i) {  // batched with the others: float rounding may differ
+        ASSERT_NEAR(r.frames[t].pose().positions(i), alone.frames[t].pose().positions(i), 1e-5);
+      }
+    }
+  }
+  server_->Shutdown();
+  server_.reset();
+}
+
 // --unix-socket: the same services on a Unix-domain socket; a stream over it answers like one
 // over TCP. A socket the server cannot create is an error at start.
 TEST_F(ServerFixture, UnixSocketServesTheSameStreams) {
