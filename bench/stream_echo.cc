@@ -67,6 +67,38 @@ bool Answer(const pb::StreamRequest& req, pb::StreamResponse* resp) {
   return true;
 }
 
+// A stream's echo state, the same with either API: answers wait while a write is in flight.
+class EchoState {
+ public:
+  void Read(const pb::StreamRequest& req) {
+    pb::StreamResponse r;
+    if (Answer(req, &r)) out_.push_back(std::move(r));
+  }
+  void ReadsDone() { reading_ = false; }
+  void WriteDone(bool ok) {
+    writing_ = false;
+    if (!ok) out_.clear();
+  }
+  // Moves the next answer to *w when one waits and no write is in flight.
+  bool TakeWrite(pb::StreamResponse* w) {
+    if (writing_ || out_.empty()) return false;
+    writing_ = true;
+    *w = std::move(out_.front());
+    out_.pop_front();
+    return true;
+  }
+  // True once, when the client is done and every answer written.
+  bool TakeFinish() {
+    if (reading_ || writing_ || !out_.empty() || finished_) return false;
+    finished_ = true;
+    return true;
+  }
+
+ private:
+  std::deque<pb::StreamResponse> out_;
+  bool reading_ = true, writing_ = false, finished_ = false;
+};
+
 // Callback API ---------------------------------------------------------------------------
 
 class EchoReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb::StreamResponse> {
@@ -76,42 +108,29 @@ class EchoReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb::
   void OnReadDone(bool ok) override {
     std::lock_guard<std::mutex> lock(mu_);
     if (!ok) {
-      reading_ = false;
-      return MaybeFinish();
+      state_.ReadsDone();
+      return Next();
     }
-    pb::StreamResponse r;
-    if (Answer(req_, &r)) out_.push_back(std::move(r));
-    MaybeWrite();
+    state_.Read(req_);
+    Next();  // the answer before the next read, as mixmatch-server does (server/server.cc)
     StartRead(&req_);
   }
   void OnWriteDone(bool ok) override {
     std::lock_guard<std::mutex> lock(mu_);
-    writing_ = false;
-    if (!ok) out_.clear();
-    MaybeWrite();
-    MaybeFinish();
+    state_.WriteDone(ok);
+    Next();
   }
   void OnDone() override { delete this; }
 
  private:
-  void MaybeWrite() {
-    if (writing_ || out_.empty()) return;
-    writing_ = true;
-    w_ = std::move(out_.front());
-    out_.pop_front();
-    StartWrite(&w_);
-  }
-  void MaybeFinish() {
-    if (!reading_ && !writing_ && out_.empty() && !finished_) {
-      finished_ = true;
-      Finish(grpc::Status::OK);
-    }
+  void Next() {
+    if (state_.TakeWrite(&w_)) StartWrite(&w_);
+    if (state_.TakeFinish()) Finish(grpc::Status::OK);
   }
   std::mutex mu_;
   pb::StreamRequest req_;
   pb::StreamResponse w_;
-  std::deque<pb::StreamResponse> out_;
-  bool reading_ = true, writing_ = false, finished_ = false;
+  EchoState state_;
 };
 
 class CallbackEcho final : public pb::Reaction::CallbackService {
@@ -185,21 +204,16 @@ class StreamCall final : public Call {
         return;
       case Tag::kRead:
         if (!ok) {
-          reading_ = false;
-          return MaybeFinish();
+          state_.ReadsDone();
+          return Next();
         }
-        {
-          pb::StreamResponse r;
-          if (Answer(req_, &r)) out_.push_back(std::move(r));
-        }
-        MaybeWrite();
+        state_.Read(req_);
+        Next();
         stream_.Read(&req_, &read_);
         return;
       case Tag::kWrite:
-        writing_ = false;
-        if (!ok) out_.clear();
-        MaybeWrite();
-        return MaybeFinish();
+        state_.WriteDone(ok);
+        return Next();
       case Tag::kFinish:
         return Delete(&lock);
     }
@@ -210,18 +224,9 @@ class StreamCall final : public Call {
     lock->unlock();
     delete this;
   }
-  void MaybeWrite() {
-    if (writing_ || out_.empty()) return;
-    writing_ = true;
-    w_ = std::move(out_.front());
-    out_.pop_front();
-    stream_.Write(w_, &write_);
-  }
-  void MaybeFinish() {
-    if (!reading_ && !writing_ && out_.empty() && !finished_) {
-      finished_ = true;
-      stream_.Finish(grpc::Status::OK, &finish_);
-    }
+  void Next() {
+    if (state_.TakeWrite(&w_)) stream_.Write(w_, &write_);
+    if (state_.TakeFinish()) stream_.Finish(grpc::Status::OK, &finish_);
   }
   pb::Reaction::AsyncService* s_;
   grpc::ServerCompletionQueue* cq_;
@@ -230,8 +235,7 @@ class StreamCall final : public Call {
   std::mutex mu_;
   pb::StreamRequest req_;
   pb::StreamResponse w_;
-  std::deque<pb::StreamResponse> out_;
-  bool reading_ = true, writing_ = false, finished_ = false;
+  EchoState state_;
   Tag new_{this, Tag::kNew}, read_{this, Tag::kRead}, write_{this, Tag::kWrite},
       finish_{this, Tag::kFinish};
 };
