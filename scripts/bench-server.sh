@@ -15,8 +15,9 @@
 # server; the srv_cpu and cli_cpu columns show how many cores each side used. Before each row,
 # while the server is idle, bench/host_check (when built) spins a thread on every CPU for
 # 0.5 s: host% is the share of that time the threads were not running (stalls over 20 us; on
-# a virtual machine mostly the host's doing), stall/s how many stalls a second. Rows taken while
-# the host was busy show there (about 600 stalls/s and 1.5% quiet, 1200/s and 4% busy here). To leave the
+# a virtual machine mostly the host's doing), stall/s how many stalls a second. Rows taken
+# while the host was busy show there (on the development VM 1-2% and 400-800 stalls/s quiet,
+# 3-5% and ~1200/s busy; server/README.md, Performance). To leave the
 # server as much of the machine as a fleet of remote clients would, the load generator speaks
 # gRPC's protocol through its lean HTTP/2 engine and wakes every 250 us to write the frames
 # due and read the answers that came (`--engine http2 --pace-tick 250us`; both delays are
@@ -36,8 +37,9 @@
 # MIXMATCH_BENCH_SERVER_CPUS / MIXMATCH_BENCH_CLIENT_CPUS (taskset CPU lists, e.g. "0" and
 # "1": pin each side to its own cores, to see what the server holds on the cores it is given;
 # default: no pinning), MIXMATCH_BENCH_ROWS (a file to append "SETTING STREAMS P99 SRV_P99
-# HOST_PERCENT" rows to, SETTING being MIXMATCH_BENCH_SETTING, default "default"; plot repeated sweeps of
-# several settings, medians per point, with `awk -f scripts/lib/plot-bench.awk ROWS > x.svg`).
+# HOST_PERCENT" rows to, SETTING being MIXMATCH_BENCH_SETTING, default "default"; plot
+# repeated sweeps of several settings, medians per point, with
+# `awk -f scripts/lib/plot-bench.awk ROWS > x.svg`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

@@ -81,8 +81,8 @@ constexpr std::array<BlockFn, kMaxRows + 1> Blocks(std::integer_sequence<int, R.
 // All n rows against the Q panels at w, in the fewest blocks of at most kMaxRows rows, sized
 // within one row of each other (n = 9 is one block of 9, n = 16 two of 8, n = 40 three of 13
 // or 14). Each block reads the panels' weights once, so a small remainder block costs about
-// a full pass (at these n the weights, not the arithmetic, bound a pass of few rows): 8 + 1
-// rows took 1.4x the time of one block of 9 (bench/nn_bench step_gemm rows). Every row's sum
+// a full pass (at these n the weights, not the arithmetic, bound a pass of few rows): 8 + 2
+// rows took 1.2x the time of one block of 10 (bench/nn_bench step_gemm m=10). Every row's sum
 // runs over k in the same order in every block size, so a session's result does not depend
 // on the batch it was stepped in.
 template <int Q>
