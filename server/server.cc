@@ -971,7 +971,7 @@ void ReactionServer::Shutdown() {
   p->draining = true;
   if (p->loader.joinable()) p->loader.join();
   p->SetHealth(false);
-  p->jobs->Shutdown();  // ends job watchers, stops the job workers after their batch
+  p->jobs->Shutdown();    // ends job watchers, stops the job workers after their batch
   p->parking->Release();  // every callback thread, for the reactions of the calls cancelled next
   // Cancels calls still running, waits for every reactor to finish.
   p->grpc_server->Shutdown(std::chrono::system_clock::now());

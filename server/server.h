@@ -44,7 +44,7 @@ struct ServerOptions {
   // Default false. True: the batcher's workers run under SCHED_FIFO (BatcherOptions::realtime);
   // without the privilege the server logs a warning and runs them at normal priority.
   bool step_realtime = false;
-  int work_threads = 1;             // default 1 thread for Generate and reloads
+  int work_threads = 1;  // default 1 thread for Generate and reloads
   // gRPC's callback threads that serve RPCs (server/callback_threads.h); the rest are parked.
   // Default 0: all that gRPC starts (1.51: max(2, min(16, cores / 2))).
   int callback_threads = 0;
