@@ -64,7 +64,8 @@ CallbackThreadParking::~CallbackThreadParking() {
   auto all_returned = [this, n]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(state_->mu) {
     return state_->returned >= n;
   };
-  // Callbacks that have not run yet return at once when gRPC runs them (the server still runs).
+  // Callbacks that have not run yet return at once when gRPC runs them: its callback threads
+  // live on until the server object and this channel are gone, even after Shutdown().
   state_->mu.Await(absl::Condition(&all_returned));
 }
 
