@@ -85,7 +85,7 @@ struct BenchStream {
   bool finishing = false;      // Finish requested
   bool finished = false;
   int64_t due = 0;   // frames [0, due) are due
-  int64_t next = 0;  // the next frame to write
+  int64_t next = 0;  // the next frame to write (from BenchPlan::FirstFrame)
   grpc::Status status;
 };
 
@@ -223,7 +223,10 @@ class Worker {
         TallyResponse(s->resp, NowNs(), pacer_, plan_, shared_, &s->t);
         // Answers still owed (frames written and neither answered nor reported dropped), or
         // the end of the stream after WritesDone: read on now; else the next write reads.
-        if (s->next > s->t.received + s->t.dropped || s->writes_closed) Read(s);
+        if (s->next - plan_.FirstFrame(s->t.index) > s->t.received + s->t.dropped ||
+            s->writes_closed) {
+          Read(s);
+        }
         return;
       case Tag::kFinish: {
         s->finished = true;
@@ -308,6 +311,11 @@ absl::StatusOr<BenchPlan> PlanBench(const BenchOptions& o) {
   p.warm = static_cast<int64_t>(std::ceil(absl::ToDoubleSeconds(o.warmup) * o.fps));
   p.measured = std::max<int64_t>(
       1, static_cast<int64_t>(std::llround(absl::ToDoubleSeconds(o.duration) * o.fps)));
+  if (o.stagger < absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("--stagger must not be negative");
+  }
+  p.stagger = std::min<int64_t>(
+      p.warm, static_cast<int64_t>(std::llround(absl::ToDoubleSeconds(o.stagger) * o.fps)));
   return p;
 }
 
@@ -388,6 +396,7 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
   BenchResult r;
   r.streams = plan.streams;
   r.connections = plan.connections;
+  r.stagger_frames = plan.stagger;
   r.fps = o.fps;
   r.seconds = static_cast<double>(plan.measured) / o.fps;
   LatencyHistogram e2e, server, send_lag;
@@ -448,8 +457,9 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     workers.push_back(std::make_unique<Worker>(o, plan, w, &shared));
   }
   for (int i = 0; i < plan.streams; ++i) {
-    workers[plan.WorkerOf(i)]->AddStream(stubs[i % plan.connections].get(),
-                                         std::make_unique<BenchStream>(i));
+    auto s = std::make_unique<BenchStream>(i);
+    s->next = plan.FirstFrame(i);
+    workers[plan.WorkerOf(i)]->AddStream(stubs[i % plan.connections].get(), std::move(s));
   }
   std::vector<std::thread> threads;
   for (auto& w : workers) threads.emplace_back([&w] { w->Run(); });
@@ -480,6 +490,7 @@ Json BenchResultToJson(const BenchResult& r) {
   j.set("streams_failed", r.streams_failed);
   if (!r.first_error.empty()) j.set("first_error", r.first_error);
   j.set("connections", r.connections);
+  j.set("stagger_frames", r.stagger_frames);
   j.set("fps", r.fps);
   j.set("seconds", r.seconds);
   j.set("frames_sent", r.sent);
@@ -498,8 +509,10 @@ Json BenchResultToJson(const BenchResult& r) {
 
 std::string FormatBenchResult(const BenchResult& r) {
   std::string out = absl::StrFormat(
-      "streams %d (started %d, failed %d) over %d connections at %g fps for %.1f s\n", r.streams,
-      r.streams_started, r.streams_failed, r.connections, r.fps, r.seconds);
+      "streams %d (started %d, failed %d) over %d connections at %g fps for %.1f s, started "
+      "over %d frames\n",
+      r.streams, r.streams_started, r.streams_failed, r.connections, r.fps, r.seconds,
+      r.stagger_frames);
   absl::StrAppend(&out, absl::StrFormat("frames sent %d, received %d, dropped %d, unanswered %d, "
                                         "late sends %d\n",
                                         r.sent, r.received, r.dropped, r.unanswered, r.late_sends));

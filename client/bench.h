@@ -68,6 +68,13 @@ struct BenchOptions {
   double fps = 90;                              // frames per second per stream, > 0
   absl::Duration duration = absl::Seconds(10);  // the measured part of the run
   absl::Duration warmup = absl::Seconds(1);     // paced but not measured, before `duration`
+  // The streams start over this span (default 1 s), as clients that connect at different
+  // times do: stream i of N skips the first floor(i * stagger * fps / N) frames of its
+  // schedule and sends from there, so a model stepping at a lower rate than fps steps the
+  // streams at spread phases. 0: every stream starts at frame 0, and the model steps of all
+  // streams fall due together (lockstep clients, the worst case for the server). Cut to the
+  // warm-up, so that every stream runs through the measured window.
+  absl::Duration stagger = absl::Seconds(1);
   // HTTP/2 connections the streams are spread over (round robin). 0 (default): one per 16
   // streams, at least 1.
   int connections = 0;
@@ -92,6 +99,7 @@ struct BenchResult {
   int streams_failed = 0;   // ended with a non-OK status
   std::string first_error;  // the first failure, "CODE: message"
   int connections = 0;
+  int64_t stagger_frames = 0;  // BenchOptions::stagger in frames, as used
   double fps = 0;
   double seconds = 0;         // the measured window
   int64_t sent = 0;           // leader frames written (whole run)

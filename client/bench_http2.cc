@@ -54,7 +54,8 @@ struct H2Stream {
   int http_status = 0;
   int grpc_status = -1;  // from the trailers (or a trailers-only answer)
   std::string grpc_message;
-  int64_t due = 0, next = 0;  // frames [0, due) are due; `next` is the next to queue
+  // Frames [0, due) are due; `next` is the next to queue (from BenchPlan::FirstFrame).
+  int64_t due = 0, next = 0;
 };
 
 class H2Worker;
@@ -524,7 +525,9 @@ absl::StatusOr<BenchResult> RunBenchHttp2(const BenchOptions& o, const BenchPlan
   for (int c = 0; c < plan.connections; ++c) workers[c % plan.workers]->AddConnection();
   for (int i = 0; i < plan.streams; ++i) {
     const int c = i % plan.connections;
-    workers[c % plan.workers]->AddStream(c / plan.workers, std::make_unique<H2Stream>(i));
+    auto s = std::make_unique<H2Stream>(i);
+    s->next = plan.FirstFrame(i);
+    workers[c % plan.workers]->AddStream(c / plan.workers, std::move(s));
   }
   std::vector<std::thread> threads;
   for (auto& w : workers) threads.emplace_back([&w, &host, &port] { w->Run(host, port); });

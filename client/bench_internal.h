@@ -39,7 +39,9 @@ struct BenchPlan {
   int workers = 0;       // W: connection c belongs to worker c % W
   int64_t warm = 0;      // frames per stream before the measured window
   int64_t measured = 0;  // frames per stream in it
+  int64_t stagger = 0;   // S <= warm: stream i sends from frame FirstFrame(i) = i * S / N
   int64_t total() const { return warm + measured; }
+  int64_t FirstFrame(int stream) const { return stagger * stream / streams; }
   int WorkerOf(int stream) const { return (stream % connections) % workers; }
 };
 

@@ -37,9 +37,12 @@ constexpr char kUsage[] =
     "                                 dropped frames and latency p50/p95/p99/max\n"
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
     "        [--in FILE] [--connections C] [--resample extrapolate|interpolate]\n"
-    "        [--pace-tick D] [--threads T] [--engine grpc|http2]\n"
+    "        [--pace-tick D] [--threads T] [--engine grpc|http2] [--stagger D]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
+    "                                 --stagger: the streams start over D (default 1s, cut\n"
+    "                                 to --warmup), as independent clients do; 0: all at\n"
+    "                                 once, in lockstep (their model steps fall together);\n"
     "                                 --pace-tick: a worker wakes at most once per D (default\n"
     "                                 0: once per frame), latency still counts from due times;\n"
     "                                 --threads: worker threads (default 2); --engine: gRPC's\n"
@@ -93,7 +96,7 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"bench",
        {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
         "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads",
-        "engine"}},
+        "stagger", "engine"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
@@ -434,6 +437,9 @@ int Bench(Invocation& inv) {
   }
   if (!ParseSeconds(inv.get("warmup", "1"), &o.warmup)) {
     return Usage(inv, "--warmup must be a duration");
+  }
+  if (!ParseSeconds(inv.get("stagger", "1"), &o.stagger) || o.stagger < absl::ZeroDuration()) {
+    return Usage(inv, "--stagger must be a duration >= 0 (seconds or e.g. 500ms)");
   }
   if (!ParseSeconds(inv.get("pace-tick", "0"), &o.pace_tick) ||
       o.pace_tick < absl::ZeroDuration() || o.pace_tick > absl::Seconds(1)) {

@@ -73,7 +73,8 @@ const std::vector<Flag>& Flags() {
       MM_INT("step-threads", step_threads, 1, "worker threads of the step batcher"),
       MM_INT("max-batch", max_batch, 1, "most sessions in one batched model step"),
       MM_DUR("max-batch-wait", max_batch_wait,
-             "longest wait for a batch to fill after its first session (e.g. 200us)"),
+             "longest wait for a batch to fill after its first session (e.g. 500us; "
+             "server/README.md, Performance)"),
       Flag{"step-priority",
            "normal, or realtime: the step workers run under SCHED_FIFO (needs CAP_SYS_NICE; "
            "see server/README.md)",

@@ -40,7 +40,7 @@ struct ServerOptions {
   std::string unix_socket;
   int step_threads = 2;  // default 2 batcher workers (server/README.md)
   int max_batch = 64;    // default 64 sessions per batched step
-  absl::Duration max_batch_wait = absl::Microseconds(200);  // default 200 us
+  absl::Duration max_batch_wait = absl::Milliseconds(1);  // default 1 ms
   // Default false. True: the batcher's workers run under SCHED_FIFO (BatcherOptions::realtime);
   // without the privilege the server logs a warning and runs them at normal priority.
   bool step_realtime = false;

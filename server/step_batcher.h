@@ -46,9 +46,9 @@ class StepClient {
 };
 
 struct BatcherOptions {
-  int threads = 1;                                    // default 1 worker
-  int max_batch = 64;                                 // default 64 sessions per step
-  absl::Duration max_wait = absl::Microseconds(200);  // default 200 us after the first
+  int threads = 1;                                  // default 1 worker
+  int max_batch = 64;                               // default 64 sessions per step
+  absl::Duration max_wait = absl::Milliseconds(1);  // default 1 ms after the first
   // Default false. True: the workers run under SCHED_FIFO (priority 1), so a due step preempts
   // gRPC and other normal threads at once and is not preempted by them; needs CAP_SYS_NICE or
   // an RLIMIT_RTPRIO of at least 1 (else the workers stay normal: see priority_status()). The

@@ -228,28 +228,35 @@ TEST_F(CliServer, StreamResamplesAndReportsLatency) {
 
 TEST_F(CliServer, BenchJson) {
   for (const char* engine : {"grpc", "http2"}) {
-    SCOPED_TRACE(engine);
-    CliRun r = Cli({server_flag_, "--json",     "bench", "--streams",   "4",   "--fps",
-                    "60",         "--duration", "0.3",   "--warmup",    "0.1", "--connections",
-                    "2",          "--label",    "hug",   "--pace-tick", "2ms", "--threads",
-                    "3",          "--engine",   engine});
-    ASSERT_EQ(r.code, 0) << r.err;
-    const Json j = ParseJson(r.out);
-    EXPECT_EQ(j.find("streams")->as_number(), 4);
-    EXPECT_EQ(j.find("streams_started")->as_number(), 4);
-    EXPECT_EQ(j.find("streams_failed")->as_number(), 0);
-    EXPECT_EQ(j.find("connections")->as_number(), 2);
-    // Each stream sends ceil(0.1 * 60) + 0.3 * 60 = 24 frames; all are answered.
-    EXPECT_EQ(j.find("frames_sent")->as_number(), 96);
-    EXPECT_EQ(j.find("frames_received")->as_number(), 96);
-    EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
-    EXPECT_EQ(j.find("frames_measured")->as_number(), 72);
-    EXPECT_GT(j.find("latency_ms")->find("max")->as_number(), 0);
-    EXPECT_GT(j.find("server_latency_ms")->find("max")->as_number(), 0);
-    // Every measured frame's pacing lag is counted; a 2 ms tick delays no write by much more.
-    EXPECT_EQ(j.find("send_lag_ms")->find("count")->as_number(), 72);
-    EXPECT_LT(j.find("send_lag_ms")->find("p50")->as_number(), 50);
-    EXPECT_EQ(j.find("model")->as_string(), "tiny");
+    for (const char* stagger : {"0", "1s"}) {
+      SCOPED_TRACE(absl::StrCat(engine, " --stagger ", stagger));
+      CliRun r = Cli({server_flag_, "--json",     "bench", "--streams",   "4",    "--fps",
+                      "60",         "--duration", "0.3",   "--warmup",    "0.1",  "--connections",
+                      "2",          "--label",    "hug",   "--pace-tick", "2ms",  "--threads",
+                      "3",          "--engine",   engine,  "--stagger",   stagger});
+      ASSERT_EQ(r.code, 0) << r.err;
+      const Json j = ParseJson(r.out);
+      EXPECT_EQ(j.find("streams")->as_number(), 4);
+      EXPECT_EQ(j.find("streams_started")->as_number(), 4);
+      EXPECT_EQ(j.find("streams_failed")->as_number(), 0);
+      EXPECT_EQ(j.find("connections")->as_number(), 2);
+      // Each stream's schedule is ceil(0.1 * 60) + 0.3 * 60 = 24 frames. A stagger of 1 s is
+      // cut to the 6 warm-up frames: streams 0..3 skip 0, 1, 3 and 4 of them. All are answered,
+      // and every stream has all 18 measured frames.
+      const int sent = stagger[0] == '0' ? 96 : 96 - 8;
+      EXPECT_EQ(j.find("stagger_frames")->as_number(), stagger[0] == '0' ? 0 : 6);
+      EXPECT_EQ(j.find("frames_sent")->as_number(), sent);
+      EXPECT_EQ(j.find("frames_received")->as_number(), sent);
+      EXPECT_EQ(j.find("frames_unanswered")->as_number(), 0);
+      EXPECT_EQ(j.find("frames_dropped")->as_number(), 0);
+      EXPECT_EQ(j.find("frames_measured")->as_number(), 72);
+      EXPECT_GT(j.find("latency_ms")->find("max")->as_number(), 0);
+      EXPECT_GT(j.find("server_latency_ms")->find("max")->as_number(), 0);
+      // Every measured frame's pacing lag is counted; a 2 ms tick delays no write by much more.
+      EXPECT_EQ(j.find("send_lag_ms")->find("count")->as_number(), 72);
+      EXPECT_LT(j.find("send_lag_ms")->find("p50")->as_number(), 50);
+      EXPECT_EQ(j.find("model")->as_string(), "tiny");
+    }
   }
   // Human output and usage errors.
   CliRun r = Cli({server_flag_, "bench", "--streams", "2", "--fps", "30", "--duration", "0.2"});
@@ -258,6 +265,7 @@ TEST_F(CliServer, BenchJson) {
   EXPECT_EQ(Cli({server_flag_, "bench", "--streams", "0"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--duration", "soon"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "-1ms"}).code, 2);
+  EXPECT_EQ(Cli({server_flag_, "bench", "--stagger", "-1s"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--pace-tick", "2s"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--threads", "0"}).code, 2);
   EXPECT_EQ(Cli({server_flag_, "bench", "--engine", "quic"}).code, 2);
