@@ -102,6 +102,18 @@ const std::vector<Flag>& Flags() {
              "a stream without frames for this long ends with DEADLINE_EXCEEDED"),
       MM_INT("label-blend-frames", label_blend_frames, 0,
              "model frames over which a label change is blended"),
+      Flag{"tick-phase",
+           "first-frame: a session's model steps start at its first frame (streams equal "
+           "offline inference), or spread: each session's start is offset by a part of the "
+           "model period, spreading the steps of clients that send in lockstep (server/README.md)",
+           [](const ServerFlags& f) {
+             return std::string(f.options.spread_tick_phase ? "spread" : "first-frame");
+           },
+           [](const std::string& v, ServerFlags* f) {
+             if (v != "first-frame" && v != "spread") return false;
+             f->options.spread_tick_phase = v == "spread";
+             return true;
+           }},
       Flag{"max-coordinate", "largest |coordinate| accepted, in metres",
            [](const ServerFlags& f) { return absl::StrCat(f.options.max_coordinate); },
            [](const std::string& v, ServerFlags* f) {

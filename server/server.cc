@@ -422,6 +422,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     so.extrapolate = c.resample() == pb::RESAMPLE_EXTRAPOLATE;
     so.convention = *conv;
     so.max_abs_coordinate = impl_->options.max_coordinate;
+    if (impl_->options.spread_tick_phase) so.tick_phase = SpreadTickPhase(id_);
     auto session = ReactionSession::Create(*model, *label, so);
     if (!session.ok()) return session.status();
     session_ = *std::move(session);

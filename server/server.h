@@ -53,8 +53,13 @@ struct ServerOptions {
   int max_generate_frames = 10000;  // default 10000 frames per Generate (RESOURCE_EXHAUSTED)
   int stream_queue = 64;            // default 64 answers queued per stream (then drop oldest)
   int max_pending_ticks = 8;        // default 8 unstepped ticks per stream (then stop reading)
-  absl::Duration idle_timeout = absl::Seconds(30);   // default 30 s without a frame
-  int label_blend_frames = 4;                        // default 4 model frames
+  absl::Duration idle_timeout = absl::Seconds(30);  // default 30 s without a frame
+  int label_blend_frames = 4;                       // default 4 model frames
+  // Default false: each session's model grid starts at its first frame (streams equal offline
+  // inference). True (--tick-phase spread): session k's grid starts frac(k * 0.618...) of a
+  // model period later (SessionOptions::tick_phase), so that the model steps of clients that
+  // send in lockstep are spread over the period instead of falling due in the same frame.
+  bool spread_tick_phase = false;
   float max_coordinate = 100;                        // default 100 metres: the largest |coordinate|
   absl::Duration drain_timeout = absl::Seconds(10);  // default 10 s for Drain
   // TLS: both files set = TLS with this certificate chain and private key (PEM); default

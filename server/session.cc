@@ -21,6 +21,12 @@ void Lerp(const std::vector<float>& a, const std::vector<float>& b, double alpha
 
 }  // namespace
 
+double SpreadTickPhase(uint64_t k) {
+  constexpr double kGolden = 0.6180339887498949;  // (sqrt(5) - 1) / 2
+  const double x = static_cast<double>(k % (uint64_t{1} << 40)) * kGolden;
+  return x - std::floor(x);
+}
+
 absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
     std::shared_ptr<const LoadedModel> model, const nn::Mat& label, const SessionOptions& options) {
   if (model == nullptr || !model->streamable()) {
@@ -34,6 +40,9 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
   }
   if (!(options.client_fps >= 0) || options.client_fps > 1000) {
     return absl::InvalidArgumentError("config.fps: must be 0 (timestamps) or in (0, 1000]");
+  }
+  if (!(options.tick_phase >= 0 && options.tick_phase < 1)) {
+    return absl::InvalidArgumentError("tick phase: must be in [0, 1)");
   }
   std::unique_ptr<ReactionSession> s(new ReactionSession());
   s->model_ = std::move(model);
@@ -94,7 +103,7 @@ absl::Status ReactionSession::AddFrame(uint64_t seq, double timestamp, absl::Spa
   if (direct_) {
     MakeTick(cur.data(), ticks);
   } else {
-    if (frames_in_ == 0) t0_ = t;
+    if (frames_in_ == 0) t0_ = t + options_.tick_phase * period_;
     while (t0_ + ticks_made_ * period_ <= t + kTimeEps) {
       const double tau = t0_ + ticks_made_ * period_;
       if (frames_in_ == 0 || t - last_t_ <= kTimeEps) {

@@ -10,7 +10,8 @@
 //
 // Rates. With the client's fps equal to the model's native fps ("direct"), leader frame i is
 // model tick i and answer i is follower tick i: exactly offline inference on the same frames.
-// Otherwise the model ticks at t0 + k / native_fps (t0 = the first frame's time):
+// Otherwise the model ticks at t0 + (phase + k) / native_fps (t0 = the first frame's time,
+// phase = SessionOptions::tick_phase, default 0):
 //   in:  tick k is the linear interpolation of the two leader frames around its time, made
 //        as soon as the first leader frame at or after it arrives (no delay).
 //   out: kInterpolate answers a leader frame at time t from the follower ticks around t, so
@@ -18,7 +19,8 @@
 //        kExtrapolate answers it as soon as the ticks its frame made are stepped, linearly
 //        extrapolating the last two follower ticks to t: no extra delay.
 // In both, a model with lookahead L answers L model frames late; the last ones come after the
-// stream ends (Flush).
+// stream ends (Flush). Leader frames before the first tick (a phase > 0) are answered with the
+// first follower tick, when it is stepped.
 //
 // Labels: a new label takes effect from the next tick and is blended linearly over
 // `label_blend_frames` ticks (label_t = old + (new - old) * min(1, (i + 1) / blend)).
@@ -49,7 +51,18 @@ struct SessionOptions {
   bool extrapolate = false;        // default interpolate (see above)
   ClientConvention convention;     // default metres, Y up
   float max_abs_coordinate = 100;  // default 100: |coordinate| limit in metres
+  // Default 0: the model's grid starts at the first leader frame, so a stream is stepped
+  // exactly as offline inference resamples it. In [0, 1): the grid starts this fraction of a
+  // model period later. The server spreads it over its sessions (--tick-phase spread) so that
+  // clients sending in lockstep do not all fall due for a model step in the same frame. Not
+  // used when the client's rate is the model's ("direct").
+  double tick_phase = 0;
 };
+
+// The tick phase of the k-th session under --tick-phase spread: frac(k * (sqrt(5) - 1) / 2),
+// the golden-ratio sequence. Any n consecutive sessions get phases that split [0, 1) into
+// gaps of at most three lengths (the three-gap theorem), the largest under 2 / n.
+double SpreadTickPhase(uint64_t k);
 
 struct Tick {
   std::vector<float> frame;  // (3J) normalised leader frame

@@ -347,6 +347,30 @@ TEST_F(ServerFixture, StreamAtTwiceTheModelRateResamples) {
   for (int t = 0; t < 30; ++t) EXPECT_EQ(r.frames[t].seq(), static_cast<uint64_t>(100 + t));
 }
 
+// --tick-phase spread: sessions start their model grids at different phases; every frame is
+// still answered once, in order, and a direct-rate stream still equals offline inference.
+TEST_F(ServerFixture, SpreadTickPhaseAnswersEveryFrame) {
+  const std::string ckpt = WriteTinyModel(root_, "tiny", "1", 5);
+  options_.spread_tick_phase = true;
+  StartServer();
+  const Frames leader = SyntheticLeader(30);
+  for (int k = 0; k < 3; ++k) {
+    const StreamResult r = StreamAll(stub_.get(), Config("tiny", OneHot(6, 0), 90), leader);
+    ASSERT_TRUE(r.status.ok()) << r.status.error_message();
+    ASSERT_EQ(r.frames.size(), 30u);
+    for (int t = 0; t < 30; ++t) EXPECT_EQ(r.frames[t].seq(), static_cast<uint64_t>(100 + t));
+  }
+  const StreamResult direct = StreamAll(stub_.get(), Config("tiny", OneHot(6, 0), 15), leader);
+  ASSERT_TRUE(direct.status.ok()) << direct.status.error_message();
+  const Frames want = OfflineFollower(ckpt, leader, OneHot(6, 0));
+  ASSERT_EQ(direct.frames.size(), 30u);
+  for (int t = 0; t < 30; ++t) {
+    for (int i = 0; i < 45; ++i) {
+      ASSERT_NEAR(direct.frames[t].pose().positions(i), want(t, i), 1e-4) << t;
+    }
+  }
+}
+
 TEST_F(ServerFixture, BadInputsGiveTheirCodesAndNameTheField) {
   WriteTinyModel(root_, "tiny", "1", 1);
   WriteTinyModel(root_, "offline", "1", 2, false);

@@ -1,5 +1,6 @@
 #include "server/session.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -116,6 +117,76 @@ TEST_F(SessionTest, DoubleRateInterpolatesBetweenModelFrames) {
       const float want =
           t % 2 == 0 ? slow[t / 2].pose[i] : 0.5f * (slow[t / 2].pose[i] + slow[t / 2 + 1].pose[i]);
       ASSERT_NEAR(answers[t].pose[i], want, 1e-4) << "frame " << t;  // float rounding
+    }
+  }
+}
+
+// A tick phase of half a model period at twice the model's rate puts the ticks on the odd
+// frames: the session then steps exactly the odd frames, as a direct session on them would,
+// answers odd frames with those ticks and even ones between them, and the frame before the
+// first tick with the first tick's follower.
+TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
+  const Frames fast = SyntheticLeader(23);
+  Frames odd(11, 45);
+  for (int m = 0; m < 11; ++m) odd.row(m) = fast.row(2 * m + 1);
+  SessionOptions direct_o;
+  direct_o.client_fps = 15;
+  auto d = ReactionSession::Create(model_, Label(3), direct_o);
+  ASSERT_TRUE(d.ok());
+  std::vector<Tick> direct_ticks;
+  const std::vector<Answer> slow = Run(d->get(), odd, 15, &direct_ticks);
+  ASSERT_EQ(slow.size(), 11u);
+
+  SessionOptions o;
+  o.client_fps = 30;
+  o.tick_phase = 0.5;
+  auto s = ReactionSession::Create(model_, Label(3), o);
+  ASSERT_TRUE(s.ok()) << s.status();
+  std::vector<Tick> ticks;
+  const std::vector<Answer> answers = Run(s->get(), fast, 30, &ticks);
+  ASSERT_EQ(ticks.size(), 11u);
+  for (size_t m = 0; m < ticks.size(); ++m) {
+    for (int i = 0; i < 45; ++i) ASSERT_NEAR(ticks[m].frame[i], direct_ticks[m].frame[i], 1e-5);
+  }
+  ASSERT_EQ(answers.size(), 23u);
+  for (int t = 0; t < 23; ++t) {
+    EXPECT_EQ(answers[t].seq, static_cast<uint64_t>(t));
+    const int m = t / 2;
+    for (int i = 0; i < 45; ++i) {
+      float want;
+      if (t == 0) {
+        want = slow[0].pose[i];
+      } else if (t % 2 == 1) {
+        want = slow[m].pose[i];
+      } else if (t == 22) {
+        want = slow[10].pose[i];  // after the last tick: its follower, at the end (Finish)
+      } else {
+        want = 0.5f * (slow[m - 1].pose[i] + slow[m].pose[i]);
+      }
+      ASSERT_NEAR(answers[t].pose[i], want, 1e-4) << "frame " << t << " value " << i;
+    }
+  }
+  o.tick_phase = 1;
+  EXPECT_EQ(ReactionSession::Create(model_, Label(3), o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  o.tick_phase = -0.1;
+  EXPECT_EQ(ReactionSession::Create(model_, Label(3), o).status().code(),
+            absl::StatusCode::kInvalidArgument);
+}
+
+TEST(SpreadTickPhase, ConsecutiveSessionsCoverThePeriodEvenly) {
+  for (uint64_t start : {uint64_t{1}, uint64_t{57}, uint64_t{1} << 33}) {
+    for (int n : {2, 6, 16, 100, 384}) {
+      std::vector<double> p;
+      for (int k = 0; k < n; ++k) {
+        p.push_back(SpreadTickPhase(start + k));
+        ASSERT_GE(p.back(), 0);
+        ASSERT_LT(p.back(), 1);
+      }
+      std::sort(p.begin(), p.end());
+      double gap = 1 - p.back() + p.front();
+      for (int k = 1; k < n; ++k) gap = std::max(gap, p[k] - p[k - 1]);
+      EXPECT_LT(gap, 2.0 / n) << "start " << start << " n " << n;
     }
   }
 }
