@@ -166,6 +166,19 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
       ASSERT_NEAR(answers[t].pose[i], want, 1e-4) << "frame " << t << " value " << i;
     }
   }
+  // Extrapolating: the same ticks; every frame is still answered once, in order, and the
+  // frame before the first tick with the first tick's follower.
+  o.extrapolate = true;
+  auto e = ReactionSession::Create(model_, Label(3), o);
+  ASSERT_TRUE(e.ok());
+  std::vector<Tick> e_ticks;
+  const std::vector<Answer> e_answers = Run(e->get(), fast, 30, &e_ticks);
+  EXPECT_EQ(e_ticks.size(), 11u);
+  ASSERT_EQ(e_answers.size(), 23u);
+  for (int t = 0; t < 23; ++t) EXPECT_EQ(e_answers[t].seq, static_cast<uint64_t>(t));
+  for (int i = 0; i < 45; ++i) ASSERT_NEAR(e_answers[0].pose[i], slow[0].pose[i], 1e-4);
+  o.extrapolate = false;
+
   o.tick_phase = 1;
   EXPECT_EQ(ReactionSession::Create(model_, Label(3), o).status().code(),
             absl::StatusCode::kInvalidArgument);
