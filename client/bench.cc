@@ -13,6 +13,7 @@
 #include "grpc/support/time.h"
 #include "grpcpp/completion_queue.h"
 #include "grpcpp/support/channel_arguments.h"
+#include "model/util/file.h"
 
 namespace mixmatch::client {
 namespace {
@@ -316,6 +317,7 @@ absl::StatusOr<BenchPlan> PlanBench(const BenchOptions& o) {
   }
   p.stagger = std::min<int64_t>(
       p.warm, static_cast<int64_t>(std::llround(absl::ToDoubleSeconds(o.stagger) * o.fps)));
+  p.trace = !o.trace_path.empty();
   return p;
 }
 
@@ -369,7 +371,12 @@ void TallySend(int64_t now_ns, int64_t k, const Pacer& pacer, const BenchPlan& p
   ++t->sent;
   if (now_ns > due_ns + pacer.period_ns()) ++t->late;
   if (k >= plan.warm && k < plan.total()) {
-    t->send_lag.Add(static_cast<double>(std::max<int64_t>(0, now_ns - due_ns)) * 1e-9);
+    const int64_t lag_ns = std::max<int64_t>(0, now_ns - due_ns);
+    t->send_lag.Add(static_cast<double>(lag_ns) * 1e-9);
+    if (plan.trace) {
+      if (t->trace_lag_ns.empty()) t->trace_lag_ns.assign(plan.measured, -1);
+      t->trace_lag_ns[k - plan.warm] = lag_ns;
+    }
   }
 }
 
@@ -384,8 +391,13 @@ void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& 
     t->dropped = static_cast<int64_t>(f.dropped_total());
     const int64_t seq = static_cast<int64_t>(f.seq());
     if (seq >= plan.warm && seq < plan.total()) {
-      t->e2e.Add(static_cast<double>(now_ns - pacer.DueNs(t->index, seq)) * 1e-9);
+      const int64_t e2e_ns = now_ns - pacer.DueNs(t->index, seq);
+      t->e2e.Add(static_cast<double>(e2e_ns) * 1e-9);
       t->server.Add(f.server_latency_seconds());
+      if (plan.trace) {
+        t->trace.push_back(
+            {seq, e2e_ns, static_cast<int64_t>(std::llround(f.server_latency_seconds() * 1e9))});
+      }
     }
   }
 }
@@ -421,6 +433,20 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
     send_lag.Merge(t->send_lag);
   }
   r.unanswered = std::max<int64_t>(0, r.sent - r.received - r.dropped);
+  if (plan.trace) {
+    std::string out = "stream\tseq\tsend_lag_us\te2e_us\tserver_us\n";
+    for (const StreamTally* t : tallies) {
+      for (const StreamTally::TraceRow& row : t->trace) {
+        const int64_t lag = t->trace_lag_ns.empty() ? -1 : t->trace_lag_ns[row.seq - plan.warm];
+        absl::StrAppendFormat(&out, "%d\t%d\t%.1f\t%.1f\t%.1f\n", t->index, row.seq,
+                              lag < 0 ? -1.0 : lag * 1e-3, row.e2e_ns * 1e-3, row.server_ns * 1e-3);
+      }
+    }
+    // The file was created before the run (RunBench), so this rarely fails; say so if it does.
+    if (auto s = WriteFileAtomic(o.trace_path, out); !s.ok()) {
+      r.first_error = absl::StrCat("--trace: ", s.message());
+    }
+  }
   r.measured = e2e.count();
   r.achieved_fps = static_cast<double>(r.measured) / r.seconds / plan.streams;
   r.end_to_end = e2e.Summary();
@@ -440,6 +466,11 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   auto plan_or = internal::PlanBench(o);
   if (!plan_or.ok()) return plan_or.status();
   const BenchPlan& plan = *plan_or;
+  if (plan.trace) {  // fail before the run, not after it
+    if (auto s = WriteFileAtomic(o.trace_path, ""); !s.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("--trace: ", s.message()));
+    }
+  }
   if (o.engine == BenchEngine::kHttp2) return internal::RunBenchHttp2(o, plan);
   auto creds = MakeCredentials(o.connect);
   if (!creds.ok()) return creds.status();

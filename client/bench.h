@@ -91,6 +91,10 @@ struct BenchOptions {
   // c % threads.
   int threads = 2;
   BenchEngine engine = BenchEngine::kGrpc;
+  // Default empty. A path: after the run, one tab-separated line per answer in the measured
+  // window (stream, seq, send lag, end-to-end and in-server latency in microseconds), for
+  // looking into a tail (e.g. scripts/lib/trace-by-phase.awk groups it by seq modulo a period).
+  std::string trace_path;
 };
 
 struct BenchResult {

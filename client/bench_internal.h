@@ -40,6 +40,7 @@ struct BenchPlan {
   int64_t warm = 0;      // frames per stream before the measured window
   int64_t measured = 0;  // frames per stream in it
   int64_t stagger = 0;   // S <= warm: stream i sends from frame FirstFrame(i) = i * S / N
+  bool trace = false;    // keep per-frame rows (BenchOptions::trace_path)
   int64_t total() const { return warm + measured; }
   int64_t FirstFrame(int stream) const { return stagger * stream / streams; }
   int WorkerOf(int stream) const { return (stream % connections) % workers; }
@@ -56,6 +57,13 @@ struct StreamTally {
   int64_t dropped = 0;  // the last FollowerFrame.dropped_total
   LatencyHistogram e2e, server, send_lag;
   absl::Status status;  // how the stream ended
+  // With BenchPlan::trace: the measured frames' send lags (ns, by seq - warm; -1 = not sent)
+  // and one row per measured answer: seq, end-to-end ns, in-server ns.
+  std::vector<int64_t> trace_lag_ns;
+  struct TraceRow {
+    int64_t seq, e2e_ns, server_ns;
+  };
+  std::vector<TraceRow> trace;
 };
 
 // The due times of every stream's frames (stream i's frame k is due at

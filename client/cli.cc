@@ -13,6 +13,7 @@
 #include "google/protobuf/util/json_util.h"
 #include "model/data/motion_io.h"
 #include "model/data/synthetic.h"
+#include "model/util/file.h"
 
 namespace mixmatch::client {
 namespace cli {
@@ -37,12 +38,14 @@ constexpr char kUsage[] =
     "                                 dropped frames and latency p50/p95/p99/max\n"
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
     "        [--in FILE] [--connections C] [--resample extrapolate|interpolate]\n"
-    "        [--pace-tick D] [--threads T] [--engine grpc|http2] [--stagger D]\n"
+    "        [--pace-tick D] [--threads T] [--engine grpc|http2] [--stagger D] [--trace F]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
     "                                 --stagger: the streams start over D (default 1s, cut\n"
     "                                 to --warmup), as independent clients do; 0: all at\n"
     "                                 once, in lockstep (their model steps fall together);\n"
+    "                                 --trace FILE: a line per measured answer (stream, seq,\n"
+    "                                 send lag, end-to-end and server latency, us; TSV);\n"
     "                                 --pace-tick: a worker wakes at most once per D (default\n"
     "                                 0: once per frame), latency still counts from due times;\n"
     "                                 --threads: worker threads (default 2); --engine: gRPC's\n"
@@ -96,7 +99,7 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"bench",
        {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
         "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads",
-        "stagger", "engine"}},
+        "stagger", "trace", "engine"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
@@ -438,6 +441,7 @@ int Bench(Invocation& inv) {
   if (!ParseSeconds(inv.get("warmup", "1"), &o.warmup)) {
     return Usage(inv, "--warmup must be a duration");
   }
+  o.trace_path = inv.get("trace", "");
   if (!ParseSeconds(inv.get("stagger", "1"), &o.stagger) || o.stagger < absl::ZeroDuration()) {
     return Usage(inv, "--stagger must be a duration >= 0 (seconds or e.g. 500ms)");
   }
@@ -514,6 +518,9 @@ int Bench(Invocation& inv) {
     *inv.err << absl::StrFormat("bench: %d streams of %s at %g fps for %s (+%s warm-up)...\n",
                                 o.streams, o.model, o.fps, absl::FormatDuration(o.duration),
                                 absl::FormatDuration(o.warmup));
+  }
+  if (!o.trace_path.empty()) {  // an unwritable trace file is a file error, before the run
+    if (auto s = WriteFileAtomic(o.trace_path, ""); !s.ok()) return FailFile(inv, s);
   }
   auto r = RunBench(o);
   if (!r.ok()) return Fail(inv, r.status());

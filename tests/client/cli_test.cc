@@ -5,9 +5,11 @@
 #include "client/cli.h"
 
 #include <filesystem>
+#include <fstream>
 #include <sstream>
 
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_split.h"
 #include "absl/synchronization/mutex.h"
 #include "client/bench.h"
@@ -258,6 +260,35 @@ TEST_F(CliServer, BenchJson) {
       EXPECT_EQ(j.find("model")->as_string(), "tiny");
     }
   }
+  // --trace: a header and a line per measured answer (4 streams x 18 frames).
+  const std::string trace = root_ + "/trace.tsv";
+  CliRun t =
+      Cli({server_flag_, "--json", "bench", "--streams", "4", "--fps", "60", "--duration", "0.3",
+           "--warmup", "0.1", "--label", "hug", "--engine", "http2", "--trace", trace});
+  ASSERT_EQ(t.code, 0) << t.err;
+  std::ifstream in(trace);
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "stream\tseq\tsend_lag_us\te2e_us\tserver_us");
+  int rows = 0;
+  while (std::getline(in, line)) {
+    const std::vector<std::string> f = absl::StrSplit(line, '\t');
+    ASSERT_EQ(f.size(), 5u) << line;
+    int seq = -1;
+    double lag = -1, e2e = -1;
+    ASSERT_TRUE(absl::SimpleAtoi(f[1], &seq) && absl::SimpleAtod(f[2], &lag) &&
+                absl::SimpleAtod(f[3], &e2e))
+        << line;
+    EXPECT_GE(seq, 6);  // the measured window: frames 6 to 23
+    EXPECT_LT(seq, 24);
+    EXPECT_GE(lag, 0);
+    EXPECT_GT(e2e, 0);
+    ++rows;
+  }
+  EXPECT_EQ(rows, 72);
+  EXPECT_EQ(
+      Cli({server_flag_, "bench", "--duration", "0.2", "--trace", root_ + "/no/such/dir/t"}).code,
+      4);
   // Human output and usage errors.
   CliRun r = Cli({server_flag_, "bench", "--streams", "2", "--fps", "30", "--duration", "0.2"});
   EXPECT_EQ(r.code, 0) << r.err;
