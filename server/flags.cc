@@ -50,6 +50,17 @@ bool SetDuration(const std::string& v, absl::Duration* out) {
         }                                                             \
   }
 
+// A bool option spelled as one of two words: `off` (false) or `on` (true).
+#define MM_CHOICE(flag, field, off, on, text)                                                 \
+  Flag {                                                                                      \
+    flag, text, [](const ServerFlags& f) { return std::string(f.options.field ? on : off); }, \
+        [](const std::string& v, ServerFlags* f) {                                            \
+          if (v != off && v != on) return false;                                              \
+          f->options.field = v == on;                                                         \
+          return true;                                                                        \
+        }                                                                                     \
+  }
+
 // A text option that may be empty (paths whose absence means "off").
 #define MM_PATH(flag, field, text)                                    \
   Flag {                                                              \
@@ -75,17 +86,9 @@ const std::vector<Flag>& Flags() {
       MM_DUR("max-batch-wait", max_batch_wait,
              "longest wait for a batch to fill after its first session (e.g. 500us; "
              "server/README.md, Performance)"),
-      Flag{"step-priority",
-           "normal, or realtime: the step workers run under SCHED_FIFO (needs CAP_SYS_NICE; "
-           "see server/README.md)",
-           [](const ServerFlags& f) {
-             return std::string(f.options.step_realtime ? "realtime" : "normal");
-           },
-           [](const std::string& v, ServerFlags* f) {
-             if (v != "normal" && v != "realtime") return false;
-             f->options.step_realtime = v == "realtime";
-             return true;
-           }},
+      MM_CHOICE("step-priority", step_realtime, "normal", "realtime",
+                "normal, or realtime: the step workers run under SCHED_FIFO (needs CAP_SYS_NICE; "
+                "see server/README.md)"),
       MM_INT("work-threads", work_threads, 1, "threads for Generate and model reloads"),
       MM_INT("callback-threads", callback_threads, 0,
              "gRPC callback threads serving RPCs, the others parked (1: a third less CPU per "
@@ -102,18 +105,11 @@ const std::vector<Flag>& Flags() {
              "a stream without frames for this long ends with DEADLINE_EXCEEDED"),
       MM_INT("label-blend-frames", label_blend_frames, 0,
              "model frames over which a label change is blended"),
-      Flag{"tick-phase",
-           "first-frame: a session's model steps start at its first frame (streams equal "
-           "offline inference), or spread: each session's start is offset by a part of the "
-           "model period, spreading the steps of clients that send in lockstep (server/README.md)",
-           [](const ServerFlags& f) {
-             return std::string(f.options.spread_tick_phase ? "spread" : "first-frame");
-           },
-           [](const std::string& v, ServerFlags* f) {
-             if (v != "first-frame" && v != "spread") return false;
-             f->options.spread_tick_phase = v == "spread";
-             return true;
-           }},
+      MM_CHOICE("tick-phase", spread_tick_phase, "first-frame", "spread",
+                "first-frame: a session's model steps start at its first frame (streams equal "
+                "offline inference), or spread: each session's start is offset by a part of the "
+                "model period, spreading the steps of clients that send in lockstep "
+                "(server/README.md)"),
       Flag{"max-coordinate", "largest |coordinate| accepted, in metres",
            [](const ServerFlags& f) { return absl::StrCat(f.options.max_coordinate); },
            [](const std::string& v, ServerFlags* f) {
