@@ -354,12 +354,24 @@ TEST_F(ServerFixture, SpreadTickPhaseAnswersEveryFrame) {
   options_.spread_tick_phase = true;
   StartServer();
   const Frames leader = SyntheticLeader(30);
+  std::vector<StreamResult> runs;
   for (int k = 0; k < 3; ++k) {
-    const StreamResult r = StreamAll(stub_.get(), Config("tiny", OneHot(6, 0), 90), leader);
+    runs.push_back(StreamAll(stub_.get(), Config("tiny", OneHot(6, 0), 90), leader));
+    const StreamResult& r = runs.back();
     ASSERT_TRUE(r.status.ok()) << r.status.error_message();
     ASSERT_EQ(r.frames.size(), 30u);
     for (int t = 0; t < 30; ++t) EXPECT_EQ(r.frames[t].seq(), static_cast<uint64_t>(100 + t));
   }
+  // The same leader, stepped on grids of different phases, gives different followers (with
+  // one phase for all, the three runs would answer alike).
+  float diff = 0;
+  for (int t = 0; t < 30; ++t) {
+    for (int i = 0; i < 45; ++i) {
+      diff = std::max(diff, std::fabs(runs[0].frames[t].pose().positions(i) -
+                                      runs[1].frames[t].pose().positions(i)));
+    }
+  }
+  EXPECT_GT(diff, 1e-3);
   const StreamResult direct = StreamAll(stub_.get(), Config("tiny", OneHot(6, 0), 15), leader);
   ASSERT_TRUE(direct.status.ok()) << direct.status.error_message();
   const Frames want = OfflineFollower(ckpt, leader, OneHot(6, 0));
