@@ -224,10 +224,7 @@ class Worker {
         TallyResponse(s->resp, NowNs(), pacer_, plan_, shared_, &s->t);
         // Answers still owed (frames written and neither answered nor reported dropped), or
         // the end of the stream after WritesDone: read on now; else the next write reads.
-        if (s->next - plan_.FirstFrame(s->t.index) > s->t.received + s->t.dropped ||
-            s->writes_closed) {
-          Read(s);
-        }
+        if (s->t.sent > s->t.received + s->t.dropped || s->writes_closed) Read(s);
         return;
       case Tag::kFinish: {
         s->finished = true;
