@@ -78,9 +78,10 @@ struct BenchOptions {
   // HTTP/2 connections the streams are spread over (round robin). 0 (default): one per 16
   // streams, at least 1.
   int connections = 0;
-  // Default RESAMPLE_EXTRAPOLATE: with fps != the model's native rate, RESAMPLE_INTERPOLATE
-  // holds each answer until the next model tick (up to 1 / native_fps, 67 ms at 15 fps).
-  pb::ResampleMode resample = pb::RESAMPLE_EXTRAPOLATE;
+  // Default RESAMPLE_DEFAULT (forecast blending, the server's default): no wait for the next
+  // model tick. RESAMPLE_INTERPOLATE holds each answer until the next model tick (up to
+  // 1 / native_fps, 67 ms at 15 fps).
+  pb::ResampleMode resample = pb::RESAMPLE_DEFAULT;
   Frames leader;                                     // (T, 3J) in metres, looped; required
   absl::Duration setup_timeout = absl::Seconds(20);  // for every stream's SessionStarted
   // Each worker's timer wakes it at most once per pace_tick to write every frame due by then

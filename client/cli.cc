@@ -8,6 +8,9 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "model/eval/motion_quality.h"
 #include "client/bench.h"
 #include "client/cli_internal.h"
 #include "google/protobuf/util/json_util.h"
@@ -31,13 +34,14 @@ constexpr char kUsage[] =
     "                                 the leader is resampled to the model's rate and the\n"
     "                                 follower back to the file's\n"
     "  stream --model M [--version V] (--label L | --label-vector V) --in FILE [--out FILE]\n"
-    "         [--fps F] [--realtime] [--resample interpolate|extrapolate] [--deadline D]\n"
+    "         [--fps F] [--realtime] [--resample forecast|interpolate|extrapolate]\n"
+    "         [--rig LENGTHS] [--deadline D]\n"
     "                                 replays the leader through StreamReaction at F frames/s\n"
     "                                 (default: the file's rate; the file is resampled to F),\n"
     "                                 paced in real time with --realtime; prints frames,\n"
     "                                 dropped frames and latency p50/p95/p99/max\n"
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
-    "        [--in FILE] [--connections C] [--resample extrapolate|interpolate]\n"
+    "        [--in FILE] [--connections C] [--resample forecast|interpolate|extrapolate]\n"
     "        [--pace-tick D] [--threads T] [--engine grpc|http2] [--stagger D] [--trace F]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
@@ -70,6 +74,8 @@ constexpr char kUsage[] =
     "  (frame,joint,x,y,z or frame,person,joint,x,y,z; metres), .json (\"leader\" [and\n"
     "  \"follower\"] frames, metres), .bvh (input only; --bvh-scale S, e.g. 0.01 for cm).\n"
     "  Two-person SBU input: --sbu-leader A|B|auto (default auto: the leader rule).\n"
+    "rigs: --rig L0,L1,... (generate, stream) gives the follower's J bone lengths in metres\n"
+    "  (entry j: joint j's parent to joint j; 0 for the root); default the model's bones.\n"
     "\n"
     "exit codes:\n"
     "  0 ok                     1 other failure            2 usage (flags, label names)\n"
@@ -92,10 +98,10 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"model", {"version"}},
       {"generate",
        {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
-        "in-fps"}},
+        "in-fps", "rig"}},
       {"stream",
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
-        "deadline", "bvh-scale", "sbu-leader", "in-fps"}},
+        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig"}},
       {"bench",
        {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
         "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads",
@@ -201,13 +207,31 @@ bool ParseResample(const Invocation& inv, pb::ResampleMode def, pb::ResampleMode
   const std::string r = inv.get("resample");
   if (r.empty()) {
     *mode = def;
+  } else if (r == "forecast") {
+    *mode = pb::RESAMPLE_FORECAST;
   } else if (r == "interpolate") {
     *mode = pb::RESAMPLE_INTERPOLATE;
   } else if (r == "extrapolate") {
     *mode = pb::RESAMPLE_EXTRAPOLATE;
   } else {
-    *code = Usage(inv, "--resample must be interpolate or extrapolate");
+    *code = Usage(inv, "--resample must be forecast, interpolate or extrapolate");
     return false;
+  }
+  return true;
+}
+
+// --rig: comma-separated bone lengths (metres) into a Rig; empty flag, empty rig. The server
+// checks the count and values (INVALID_ARGUMENT "rig.bone_lengths[j]").
+bool ParseRig(const Invocation& inv, pb::Rig* rig, int* code) {
+  rig->clear_bone_lengths();
+  if (!inv.has("rig")) return true;
+  for (absl::string_view part : absl::StrSplit(inv.get("rig"), ',')) {
+    float v = 0;
+    if (!absl::SimpleAtof(absl::StripAsciiWhitespace(part), &v)) {
+      *code = Usage(inv, absl::StrCat("--rig: \"", part, "\" is not a number"));
+      return false;
+    }
+    rig->add_bone_lengths(v);
   }
   return true;
 }
@@ -299,7 +323,9 @@ int Generate(Invocation& inv) {
   pb::ModelRef ref;
   ref.set_name(m->name());
   ref.set_version(inv.get("version"));
-  auto g = inv.client->Generate(ref, label, at_native);
+  pb::Rig rig;
+  if (!ParseRig(inv, &rig, &code)) return code;
+  auto g = inv.client->Generate(ref, label, at_native, rig);
   if (!g.ok()) return Fail(inv, g.status());
   MotionClip result;
   result.joint_names = Names(m->skeleton().joint_names());
@@ -339,7 +365,8 @@ int Stream(Invocation& inv) {
   }
   int code = 0;
   StreamOptions o;
-  if (!ParseResample(inv, pb::RESAMPLE_INTERPOLATE, &o.resample, &code)) return code;
+  if (!ParseResample(inv, pb::RESAMPLE_DEFAULT, &o.resample, &code)) return code;
+  if (!ParseRig(inv, &o.rig, &code)) return code;
   if (inv.has("deadline") && !ParseSeconds(inv.get("deadline"), &o.deadline)) {
     return Usage(inv, "--deadline must be a duration (seconds or e.g. 2m)");
   }
@@ -393,6 +420,23 @@ int Stream(Invocation& inv) {
   const LatencySummary e2e = Summarize(result->end_to_end_seconds);
   const LatencySummary srv = Summarize(result->server_seconds);
   const int64_t unanswered = std::max<int64_t>(0, missing - static_cast<int64_t>(result->dropped));
+  // Smoothness at the stream's rate: the largest joint jump and bone change per frame of the
+  // follower, beside the real motion of the file resampled the same way (its follower when the
+  // file has one, else the leader).
+  std::vector<std::pair<int, int>> bones;
+  for (int j = 0; j < m->skeleton().parents_size(); ++j) {
+    if (m->skeleton().parents(j) >= 0) bones.emplace_back(j, m->skeleton().parents(j));
+  }
+  Frames real = frames;
+  if (clip.has_follower()) {
+    auto rf = MatchJoints(clip.follower, clip.joint_names, Names(m->skeleton().joint_names()),
+                          inv.get("in"));
+    if (rf.ok()) real = ResampleFrames(*rf, in_fps, o.fps);
+  }
+  const eval::Spread jump = eval::Summarize(eval::MaxJointSteps(follower));
+  const eval::Spread bone = eval::Summarize(eval::BoneChanges(follower, bones));
+  const eval::Spread real_jump = eval::Summarize(eval::MaxJointSteps(real));
+  const eval::Spread real_bone = eval::Summarize(eval::BoneChanges(real, bones));
   if (inv.json) {
     Json j = Json::Object();
     j.set("model", result->started.model_name());
@@ -405,6 +449,16 @@ int Stream(Invocation& inv) {
     j.set("frames_unanswered", unanswered);
     j.set("latency_ms", LatencyJson(e2e));
     j.set("server_latency_ms", LatencyJson(srv));
+    Json sm = Json::Object();
+    sm.set("joint_jump_p99_m", jump.p99);
+    sm.set("joint_jump_max_m", jump.max);
+    sm.set("bone_change_p99_m", bone.p99);
+    sm.set("bone_change_max_m", bone.max);
+    sm.set("real_joint_jump_p99_m", real_jump.p99);
+    sm.set("real_joint_jump_max_m", real_jump.max);
+    sm.set("real_bone_change_p99_m", real_bone.p99);
+    sm.set("real_bone_change_max_m", real_bone.max);
+    j.set("smoothness", std::move(sm));
     if (inv.has("out")) j.set("out", inv.get("out"));
     *inv.out << j.Dump() << "\n";
   } else {
@@ -418,6 +472,11 @@ int Stream(Invocation& inv) {
                            inv.has("out") ? "; wrote " + inv.get("out") : "");
     out << "latency end-to-end: " << FormatLatency(e2e) << "\n";
     out << "latency in server:  " << FormatLatency(srv) << "\n";
+    out << absl::StrFormat(
+        "smoothness per frame (p99 / max): joint jump %.1f / %.1f cm, bone change %.2f / %.2f cm; "
+        "real motion resampled alike: %.1f / %.1f cm, %.2f / %.2f cm\n",
+        100 * jump.p99, 100 * jump.max, 100 * bone.p99, 100 * bone.max, 100 * real_jump.p99,
+        100 * real_jump.max, 100 * real_bone.p99, 100 * real_bone.max);
   }
   return missing > 0 ? kExitQuality : kExitOk;
 }
@@ -427,7 +486,7 @@ int Bench(Invocation& inv) {
   o.target = inv.target;
   o.connect = inv.connect;
   int code = 0;
-  if (!ParseResample(inv, pb::RESAMPLE_EXTRAPOLATE, &o.resample, &code)) return code;
+  if (!ParseResample(inv, pb::RESAMPLE_DEFAULT, &o.resample, &code)) return code;
   if (!absl::SimpleAtoi(inv.get("streams", "1"), &o.streams) || o.streams < 1 ||
       o.streams > 100000) {
     return Usage(inv, "--streams must be a positive integer");

@@ -221,10 +221,11 @@ absl::StatusOr<pb::ModelDescription> Client::Describe(const std::string& name,
 }
 
 absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const pb::Label& label,
-                                                const Frames& leader) {
+                                                const Frames& leader, const pb::Rig& rig) {
   pb::GenerateRequest req;
   *req.mutable_model() = model;
   *req.mutable_label() = label;
+  *req.mutable_rig() = rig;
   for (Eigen::Index t = 0; t < leader.rows(); ++t) {
     req.add_leader()->mutable_positions()->Add(leader.row(t).data(),
                                                leader.row(t).data() + leader.cols());
@@ -266,6 +267,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   c->set_fps(options.fps);
   c->set_resample(options.resample);
   c->set_client_id(options.client_id);
+  *c->mutable_rig() = options.rig;
   StreamResult result;
   const int T = static_cast<int>(leader.rows());
   // Send times per frame, written by the sender before the frame goes out.

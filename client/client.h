@@ -80,9 +80,10 @@ struct StreamOptions {
   pb::Label label;        // required
   double fps = 15;        // the rate frames are labelled with (and paced at when realtime)
   bool realtime = false;  // default false: send as fast as the server accepts
-  pb::ResampleMode resample = pb::RESAMPLE_INTERPOLATE;  // used when fps != the model's rate
+  pb::ResampleMode resample = pb::RESAMPLE_DEFAULT;      // forecast; when fps != the model's
   absl::Duration deadline = absl::Seconds(120);          // for the whole stream
   std::string client_id;                                 // echoed in the server's logs
+  pb::Rig rig;  // default empty: the model's bones
 };
 
 struct StreamResult {
@@ -112,8 +113,9 @@ class Client {
   absl::StatusOr<pb::ModelDescription> Describe(const std::string& name,
                                                 const std::string& version);
   // Unary Generate of the whole leader (T, 3J), at the model's native rate.
+  // `rig`: the follower's bone lengths (empty: the model's).
   absl::StatusOr<GenerateResult> Generate(const pb::ModelRef& model, const pb::Label& label,
-                                          const Frames& leader);
+                                          const Frames& leader, const pb::Rig& rig = pb::Rig());
   // Streams every frame of `leader` (seq = frame index, timestamp = index / fps) through
   // StreamReaction, reading answers concurrently. The stream's final status on failure.
   absl::StatusOr<StreamResult> Stream(const StreamOptions& options, const Frames& leader);

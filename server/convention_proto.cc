@@ -1,5 +1,7 @@
 #include "server/convention_proto.h"
 
+#include <cmath>
+
 #include "absl/strings/str_cat.h"
 
 namespace mixmatch::server {
@@ -31,6 +33,30 @@ absl::StatusOr<ClientConvention> ConventionFromProto(const pb::Convention& c,
       break;
     default:
       return absl::InvalidArgumentError(absl::StrCat(field, ".up: unknown value ", c.up()));
+  }
+  return out;
+}
+
+absl::StatusOr<std::vector<float>> RigFromProto(const pb::Rig& rig, const std::vector<int>& parents,
+                                                const ClientConvention& convention,
+                                                absl::string_view field) {
+  const int J = static_cast<int>(parents.size());
+  if (rig.bone_lengths_size() == 0) return std::vector<float>();
+  if (rig.bone_lengths_size() != J) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ".bone_lengths: the skeleton has ", J,
+                                                   " joints, got ", rig.bone_lengths_size()));
+  }
+  std::vector<float> out(J, 0.0f);
+  const double max_len = 10.0 / convention.metres_per_unit;  // 10 m in client units
+  for (int j = 0; j < J; ++j) {
+    if (parents[j] < 0) continue;
+    const float v = rig.bone_lengths(j);
+    if (!std::isfinite(v) || !(v > 0) || v > max_len) {
+      return absl::InvalidArgumentError(absl::StrCat(field, ".bone_lengths[", j, "] = ", v,
+                                                     ": must be finite and in (0, ", max_len,
+                                                     "] (10 m in the request's unit)"));
+    }
+    out[j] = v;
   }
   return out;
 }

@@ -3,6 +3,8 @@
 #ifndef MIXMATCH_SERVER_CONVENTION_PROTO_H_
 #define MIXMATCH_SERVER_CONVENTION_PROTO_H_
 
+#include <vector>
+
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
 #include "mixmatch/v1/reaction.pb.h"
@@ -13,6 +15,15 @@ namespace mixmatch::server {
 // InvalidArgument naming `field` (e.g. "config.convention") for an unknown unit or axis.
 absl::StatusOr<ClientConvention> ConventionFromProto(const mixmatch::v1::Convention& c,
                                                      absl::string_view field);
+
+// The follower's bone lengths in client units (J entries, 0 at roots) from a Rig, or empty
+// when the rig is unset (the model's own bones). InvalidArgument naming `field`
+// (".bone_lengths" / ".bone_lengths[j]") for a wrong count or a non-root length that is not
+// finite or not in (0, 10 m]. `parents`: the model skeleton's (J).
+absl::StatusOr<std::vector<float>> RigFromProto(const mixmatch::v1::Rig& rig,
+                                                const std::vector<int>& parents,
+                                                const ClientConvention& convention,
+                                                absl::string_view field);
 
 }  // namespace mixmatch::server
 

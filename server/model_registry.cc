@@ -9,6 +9,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "model/nn/bone_fk.h"
 #include "model/data/sbu_reader.h"
 #include "model/data/synthetic.h"
 #include "model/nn/checkpoint.h"
@@ -49,11 +50,13 @@ absl::StatusOr<std::string> FindCheckpoint(const std::string& dir) {
 std::vector<std::string> DefaultClassNames(const gan::TrainConfig& config, Units units) {
   std::vector<std::string> names;
   for (int id : config.class_ids) {
-    if (units == Units::kSbuRaw && id >= 1 && id <= 8) {
-      names.push_back(SbuClassNames()[id - 1]);
-    } else if (units == Units::kMetres && id >= 1 &&
-               id <= static_cast<int>(SyntheticClassNames().size())) {
+    // Synthetic models are metric with class ids 1..2; SBU models use 3..8 in either unit
+    // (the paper drops SBU's approaching and departing).
+    if (units == Units::kMetres && id >= 1 &&
+        id <= static_cast<int>(SyntheticClassNames().size())) {
       names.push_back(SyntheticClassNames()[id - 1]);
+    } else if (id >= 1 && id <= 8) {
+      names.push_back(SbuClassNames()[id - 1]);
     } else {
       names.push_back(absl::StrCat("class", id));
     }
@@ -139,9 +142,18 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
         absl::StrCat(dir, ": the model has ", m->num_joints(), " joints, its skeleton ",
                      m->skeleton->num_joints(), " (set \"skeleton\" in card.json)"));
   }
-  auto spec = SpecForSkeleton(*m->skeleton);
+  auto heading = ParseHeading(m->config.heading);
+  if (!heading.ok()) return heading.status();
+  m->config.units = unit_name;  // the checkpoint's metadata is what the weights were fit in
+  auto spec = SpecForSkeleton(*m->skeleton, *heading);
   if (!spec.ok()) return spec.status();
   m->spec = *spec;
+  if (auto s = nn::BoneFkOrder(m->skeleton->parents(), &m->fk_order); !s.ok()) return s;
+  if (m->config.generator.exact_bones() &&
+      m->config.generator.bone_parents != m->skeleton->parents()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(dir, ": the model's bone_parents differ from its skeleton's parents"));
+  }
   const gan::GeneratorConfig& g = m->config.generator;
   if (g.causal && g.window > 0 && !g.init_decoder_from_encoder) {
     auto stepper = gan::GeneratorStepper::Create(g, m->params);
@@ -150,6 +162,11 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
   }
   m->loaded_unix_ms = absl::ToUnixMillis(absl::Now());
   return std::shared_ptr<const LoadedModel>(std::move(m));
+}
+
+void LoadedModel::ApplyRig(const std::vector<float>& lengths, float* pose) const {
+  if (lengths.empty()) return;
+  nn::BoneFkPose(skeleton->parents(), fk_order, lengths, pose);
 }
 
 absl::StatusOr<std::vector<LoadResult>> ModelRegistry::Reload() {

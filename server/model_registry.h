@@ -44,7 +44,8 @@ struct LoadedModel {
   // Non-null for online (causal, windowed) models: the shared const stepper of StreamReaction.
   std::unique_ptr<const gan::GeneratorStepper> stepper;
   std::shared_ptr<const Skeleton> skeleton;
-  NormalizationSpec spec;
+  NormalizationSpec spec;                // with the heading of config.heading
+  std::vector<int> fk_order;             // BoneFkOrder(skeleton parents): applies client rigs
   Units units = Units::kSbuRaw;          // the units the model works in
   std::vector<std::string> class_names;  // (N)
   double native_fps = 15;
@@ -54,6 +55,9 @@ struct LoadedModel {
   int num_classes() const { return config.generator.num_classes; }
   bool streamable() const { return stepper != nullptr; }
   bool online() const { return config.generator.causal; }
+  // Puts a client-space pose (3J) on the bones `lengths` (J, client units; RigFromProto).
+  // Nothing when lengths is empty.
+  void ApplyRig(const std::vector<float>& lengths, float* pose) const;
 };
 
 // Orders versions: numeric ones as numbers (2 < 10), before non-numeric ones, which compare

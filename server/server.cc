@@ -93,6 +93,8 @@ void FillDescription(const LoadedModel& m, const VersionMap& versions, pb::Model
   d->set_checkpoint(m.checkpoint);
   d->set_loaded_unix_ms(m.loaded_unix_ms);
   d->set_streamable(m.streamable());
+  // Exact bones need metric units (TrainConfig::Validate), so rest_bones are metres.
+  for (float v : m.config.generator.rest_bones) d->add_rest_bone_lengths(v);
 }
 
 // Whole-sequence inference: the same normalisation as streaming, GeneratorForward.
@@ -109,6 +111,8 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
     return absl::ResourceExhaustedError(
         absl::StrCat("leader: ", T, " frames, the limit is ", options.max_generate_frames));
   }
+  auto rig = RigFromProto(req.rig(), m.skeleton->parents(), *conv, "rig");
+  if (!rig.ok()) return rig.status();
   const CoordinateMap map(*conv, m.units, J);
   StreamNormalizer norm(m.spec);
   std::vector<FrameTransform> tfs(T);
@@ -139,6 +143,7 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
     auto* pose = resp->add_follower()->mutable_positions();
     pose->Resize(3 * J, 0.f);
     map.ToClient(model_frame.data(), pose->mutable_data());
+    m.ApplyRig(*rig, pose->mutable_data());
   }
   return absl::OkStatus();
 }
@@ -411,15 +416,28 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     if (!label.ok()) return label.status();
     auto conv = ConventionFromProto(c.convention(), "config.convention");
     if (!conv.ok()) return conv.status();
-    if (c.resample() != pb::RESAMPLE_INTERPOLATE && c.resample() != pb::RESAMPLE_EXTRAPOLATE) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("config.resample: unknown value ", c.resample()));
-    }
     SessionOptions so;
+    switch (c.resample()) {
+      case pb::RESAMPLE_DEFAULT:
+      case pb::RESAMPLE_FORECAST:
+        so.resample = Resample::kForecast;
+        break;
+      case pb::RESAMPLE_EXTRAPOLATE:
+        so.resample = Resample::kExtrapolate;
+        break;
+      case pb::RESAMPLE_INTERPOLATE:
+        so.resample = Resample::kInterpolate;
+        break;
+      default:
+        return absl::InvalidArgumentError(
+            absl::StrCat("config.resample: unknown value ", c.resample()));
+    }
+    auto rig = RigFromProto(c.rig(), (*model)->skeleton->parents(), *conv, "config.rig");
+    if (!rig.ok()) return rig.status();
+    so.rig = *std::move(rig);
     so.client_fps = c.fps();
     so.label_blend_frames =
         c.label_blend_frames() == 0 ? impl_->options.label_blend_frames : c.label_blend_frames();
-    so.extrapolate = c.resample() == pb::RESAMPLE_EXTRAPOLATE;
     so.convention = *conv;
     so.max_abs_coordinate = impl_->options.max_coordinate;
     if (impl_->options.spread_tick_phase) so.tick_phase = SpreadTickPhase(id_);

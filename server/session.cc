@@ -1,5 +1,6 @@
 #include "server/session.h"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -54,6 +55,17 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
   s->period_ = 1.0 / s->model_->native_fps;
   s->direct_ = options.client_fps > 0 && std::fabs(options.client_fps - s->model_->native_fps) <=
                                              1e-6 * s->model_->native_fps;
+  const int J = s->J_;
+  if (!options.rig.empty() && static_cast<int>(options.rig.size()) != J) {
+    return absl::InvalidArgumentError(absl::StrCat("config.rig: needs ", J, " bone lengths"));
+  }
+  s->rig_ = options.rig;
+  const gan::GeneratorConfig& g = s->model_->config.generator;
+  if (s->rig_.empty() && g.exact_bones() && s->model_->units == Units::kMetres) {
+    for (float v : g.rest_bones) {
+      s->rig_.push_back(static_cast<float>(v / options.convention.metres_per_unit));
+    }
+  }
   s->label_from_ = label;
   s->label_to_ = label;
   s->blend_len_ = std::max(1, options.label_blend_frames);
@@ -148,6 +160,7 @@ void ReactionSession::Emit(const Pending& p, const float* model_pose, bool extra
   a.timestamp = p.timestamp;
   a.pose.resize(3 * J_);
   map_->ToClient(model_pose, a.pose.data());
+  model_->ApplyRig(rig_, a.pose.data());
   a.extrapolated = extrapolated;
   a.arrival_ns = p.arrival_ns;
   answers->push_back(std::move(a));
@@ -161,6 +174,16 @@ void ReactionSession::OnFollower(const float* follower, std::vector<Answer>* ans
   f_last_.resize(3 * J_);
   DenormalizeFrame(tf, follower, f_last_.data(), J_);
   ++followers_;
+  if (!direct_ && options_.resample == Resample::kForecast) {
+    if (followers_ == 1) {
+      seg_from_ = f_last_;
+      seg_to_ = f_last_;
+    } else {
+      seg_from_.swap(seg_to_);  // the previous segment ends (alpha = 1) at its target
+      seg_to_.resize(3 * J_);
+      for (int i = 0; i < 3 * J_; ++i) seg_to_[i] = 2 * f_last_[i] - f_prev_[i];
+    }
+  }
   if (direct_) {
     if (!pending_.empty()) {
       Emit(pending_.front(), f_last_.data(), false, answers);
@@ -177,7 +200,12 @@ void ReactionSession::DrainPending(std::vector<Answer>* answers) {
   const int L = model_->config.generator.lookahead;
   while (!pending_.empty()) {
     const Pending& p = pending_.front();
-    if (!options_.extrapolate) {
+    if (options_.resample == Resample::kForecast) {
+      if (followers_ < std::max<int64_t>(1, p.ticks_made - L)) break;
+      const double alpha = std::clamp((p.t - tau) / period_, 0.0, 1.0 + L);
+      Lerp(seg_from_, seg_to_, alpha, &out_);
+      Emit(p, out_.data(), p.t > tau + kTimeEps, answers);
+    } else if (options_.resample == Resample::kInterpolate) {
       if (p.t > tau + kTimeEps) break;
       if (followers_ == 1 || p.t >= tau - kTimeEps) {
         Emit(p, f_last_.data(), false, answers);

@@ -14,13 +14,24 @@
 // phase = SessionOptions::tick_phase, default 0):
 //   in:  tick k is the linear interpolation of the two leader frames around its time, made
 //        as soon as the first leader frame at or after it arrives (no delay).
-//   out: kInterpolate answers a leader frame at time t from the follower ticks around t, so
+//   out: kForecast (the default) answers a leader frame as soon as the ticks its frame made are
+//        stepped. Follower tick k (time tau_k) starts a segment from d_k, where the previous
+//        segment had got to at tau_k (d_0 = f_0), towards the forecast g_k = 2 f_k - f_(k-1)
+//        (g_0 = f_0); an answer at time t is d_k + (g_k - d_k) (t - tau_k) / period. The path
+//        is continuous by construction (d_(k+1) = g_k) and never waits: a forecast error is
+//        absorbed over the next period instead of showing as a jump.
+//        kInterpolate answers a leader frame at time t from the follower ticks around t, so
 //        it waits for the first tick at or after t: up to one model frame of extra delay.
 //        kExtrapolate answers it as soon as the ticks its frame made are stepped, linearly
-//        extrapolating the last two follower ticks to t: no extra delay.
-// In both, a model with lookahead L answers L model frames late; the last ones come after the
+//        extrapolating the last two follower ticks to t: no extra delay, but every new tick
+//        can jump the pose by the forecast error.
+// In all, a model with lookahead L answers L model frames late; the last ones come after the
 // stream ends (Flush). Leader frames before the first tick (a phase > 0) are answered with the
 // first follower tick, when it is stepped.
+//
+// Bones. Every answer is put on the session's bones (SessionOptions::rig, client units) with
+// LoadedModel::ApplyRig, so resampled answers keep exact bone lengths too; without a rig an
+// exact-bones model uses its rest bones, other models answer their raw positions.
 //
 // Labels: a new label takes effect from the next tick and is blended linearly over
 // `label_blend_frames` ticks (label_t = old + (new - old) * min(1, (i + 1) / blend)).
@@ -45,10 +56,14 @@
 
 namespace mixmatch::server {
 
+enum class Resample { kForecast, kInterpolate, kExtrapolate };
+
 struct SessionOptions {
   double client_fps = 0;           // 0: every frame carries its timestamp
   int label_blend_frames = 4;      // default 4 model frames; <= 1 switches at once
-  bool extrapolate = false;        // default interpolate (see above)
+  Resample resample = Resample::kForecast;  // default forecast blending (see above)
+  // The follower's bone lengths in client units (J; RigFromProto). Default empty: the model's.
+  std::vector<float> rig;
   ClientConvention convention;     // default metres, Y up
   float max_abs_coordinate = 100;  // default 100: |coordinate| limit in metres
   // Default 0: the model's grid starts at the first leader frame, so a stream is stepped
@@ -146,6 +161,8 @@ class ReactionSession {
   std::deque<Pending> pending_;            // leader frames not yet answered
   int64_t followers_ = 0;                  // follower ticks received
   std::vector<float> f_prev_, f_last_;     // the last two follower ticks (model units)
+  std::vector<float> seg_from_, seg_to_;   // kForecast: d_k and g_k (model units)
+  std::vector<float> rig_;                 // bones of every answer (client units); may be empty
   std::vector<float> scratch_, out_;
 };
 

@@ -1,21 +1,47 @@
 #include "model/data/normalize.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "absl/status/status.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 namespace mixmatch {
 
-absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton) {
-  static const char* kNames[][3] = {{"TORSO", "L_HIP", "R_HIP"},
-                                    {"Hips", "LeftUpLeg", "RightUpLeg"},
-                                    {"Hips", "LHipJoint", "RHipJoint"}};
+const char* HeadingName(Heading h) { return h == Heading::kRobust ? "robust" : "reference"; }
+
+absl::StatusOr<Heading> ParseHeading(const std::string& name) {
+  if (name == "reference") return Heading::kReference;
+  if (name == "robust") return Heading::kRobust;
+  return absl::InvalidArgumentError(
+      absl::StrCat("heading: \"", name, "\" (expected reference or robust)"));
+}
+
+absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton, Heading heading) {
+  // root, left hip, right hip, left shoulder, right shoulder, elbows and hands.
+  static const char* kNames[][9] = {
+      {"TORSO", "L_HIP", "R_HIP", "L_SHOULDER", "R_SHOULDER", "L_ELBOW", "L_HAND", "R_ELBOW",
+       "R_HAND"},
+      {"Hips", "LeftUpLeg", "RightUpLeg", "LeftArm", "RightArm", "LeftForeArm", "LeftHand",
+       "RightForeArm", "RightHand"},
+      {"Hips", "LHipJoint", "RHipJoint", "LeftArm", "RightArm", "LeftForeArm", "LeftHand",
+       "RightForeArm", "RightHand"}};
   for (const auto& names : kNames) {
     NormalizationSpec spec;
+    spec.heading = heading;
     spec.root_joint = skeleton.JointIndex(names[0]);
     spec.left_hip = skeleton.JointIndex(names[1]);
     spec.right_hip = skeleton.JointIndex(names[2]);
+    spec.left_shoulder = skeleton.JointIndex(names[3]);
+    spec.right_shoulder = skeleton.JointIndex(names[4]);
+    if (spec.left_shoulder < 0 || spec.right_shoulder < 0) {
+      spec.left_shoulder = spec.right_shoulder = -1;
+    }
+    spec.arm_joints.clear();
+    for (int k = 5; k < 9; ++k) {
+      if (const int j = skeleton.JointIndex(names[k]); j >= 0) spec.arm_joints.push_back(j);
+    }
     if (spec.root_joint >= 0 && spec.left_hip >= 0 && spec.right_hip >= 0) return spec;
   }
   return absl::InvalidArgumentError(absl::StrCat(
@@ -44,17 +70,47 @@ void DenormalizeFrame(const FrameTransform& tf, const float* in, float* out, int
   }
 }
 
-FrameTransform StreamNormalizer::Next(const float* leader_frame) {
-  if (!started_) {
-    const float dx = leader_frame[3 * spec_.right_hip] - leader_frame[3 * spec_.left_hip];
-    const float dz = leader_frame[3 * spec_.right_hip + 2] - leader_frame[3 * spec_.left_hip + 2];
-    const double len = std::sqrt(static_cast<double>(dx) * dx + static_cast<double>(dz) * dz);
-    if (len > 1e-12) {  // a degenerate hip line keeps the identity rotation
-      cos_yaw_ = static_cast<float>(dx / len);
-      sin_yaw_ = static_cast<float>(dz / len);
+void StreamNormalizer::UpdateYaw(const float* f) {
+  const auto line = [f](int l, int r, double* out) {
+    out[0] += static_cast<double>(f[3 * r]) - f[3 * l];
+    out[1] += static_cast<double>(f[3 * r + 2]) - f[3 * l + 2];
+  };
+  double right[2] = {0, 0};
+  if (spec_.heading == Heading::kReference) {
+    line(spec_.left_hip, spec_.right_hip, right);
+  } else {
+    line(spec_.left_hip, spec_.right_hip, right_);
+    if (spec_.left_shoulder >= 0) line(spec_.left_shoulder, spec_.right_shoulder, right_);
+    for (int j : spec_.arm_joints) {
+      arms_.push_back(f[3 * j] - f[3 * spec_.root_joint]);
+      arms_.push_back(f[3 * j + 2] - f[3 * spec_.root_joint + 2]);
     }
-    started_ = true;
+    right[0] = right_[0];
+    right[1] = right_[1];
   }
+  const double len = std::hypot(right[0], right[1]);
+  if (len <= 1e-12) return;  // a degenerate line keeps the previous (initially identity) yaw
+  double c = right[0] / len, s = right[1] / len;
+  mirrored_ = false;
+  if (spec_.heading == Heading::kRobust && !arms_.empty()) {
+    // Forward = up x right = (s, -c) in (x, z). Mean forward offset of the arm joints.
+    double cue = 0;
+    for (size_t i = 0; i < arms_.size(); i += 2) cue += arms_[i] * s - arms_[i + 1] * c;
+    cue /= static_cast<double>(arms_.size() / 2);
+    if (cue < -spec_.mirror_cue) {
+      mirrored_ = true;
+      c = -c;
+      s = -s;
+    }
+  }
+  cos_yaw_ = static_cast<float>(c);
+  sin_yaw_ = static_cast<float>(s);
+}
+
+FrameTransform StreamNormalizer::Next(const float* leader_frame) {
+  const int frames = spec_.heading == Heading::kRobust ? std::max(1, spec_.heading_frames) : 1;
+  if (frames_ < frames) UpdateYaw(leader_frame);
+  ++frames_;
   FrameTransform tf;
   for (int k = 0; k < 3; ++k) tf.origin[k] = leader_frame[3 * spec_.root_joint + k];
   tf.cos_yaw = cos_yaw_;
@@ -75,6 +131,7 @@ NormalizedSequence Normalize(const MotionSequence& seq, const NormalizationSpec&
     }
     out.transforms.push_back(tf);
   }
+  out.mirrored = norm.mirrored();
   return out;
 }
 
@@ -85,6 +142,15 @@ Frames Denormalize(const Frames& frames, const std::vector<FrameTransform>& tran
     DenormalizeFrame(transforms[t], frames.row(t).data(), out.row(t).data(), joints);
   }
   return out;
+}
+
+std::string CheckNormalized(const MotionSequence& normalized, const NormalizationSpec& spec) {
+  if (normalized.num_frames() == 0) return "no frames";
+  // Forward is -z in metres (Y up); raw SBU units have y pointing down, so there it is +z.
+  const float z = normalized.follower_frames()(0, 3 * spec.root_joint + 2);
+  const float ahead = normalized.units == Units::kSbuRaw ? z : -z;
+  if (ahead > 0) return "";
+  return absl::StrFormat("follower behind the leader at frame 0 (z = %.2f)", z);
 }
 
 }  // namespace mixmatch

@@ -1,9 +1,23 @@
-// The reference normalisation, streaming-safe, with an exact inverse.
+// Normalisation of a two-person sequence to the leader's frame, streaming-safe, with an exact
+// inverse.
 //
 // For every frame t: subtract the leader's root joint (SBU: TORSO) of frame t from both persons,
-// then rotate about the vertical axis by the yaw that makes the leader's hip line (left hip to
-// right hip) at frame 0 lie along +x. Frame t uses frames <= t only (frame 0 fixes the yaw), so a
-// server applies the same code frame by frame with StreamNormalizer.
+// then rotate about the vertical axis by a yaw (the heading) that turns the leader's right
+// direction onto +x. Frame t uses frames <= t only, so a server applies the same code frame by
+// frame with StreamNormalizer. Two headings:
+//
+//   Heading::kReference  the authors' code: the hip line (left hip to right hip) of frame 0.
+//                        A swapped left/right label at frame 0 turns the scene by ~180 degrees.
+//   Heading::kRobust     the sum of the hip and shoulder lines, averaged over the first
+//                        `heading_frames` frames (frame t < heading_frames uses frames 0..t, then
+//                        the yaw is fixed), and a facing check: arms cannot reach far behind the
+//                        body, so when the elbows and hands lie on average more than `mirror_cue`
+//                        behind the torso (against the facing that the labels imply), the labels
+//                        are taken as mirrored and the heading is turned by 180 degrees. The
+//                        threshold is in metres: use it on metric, isotropic coordinates.
+//
+// In the normalised frame the leader's right points along +x, up is +y and the leader faces -z
+// (forward = up x right).
 //
 // The code is unit-agnostic: it works in metres (Y up) and in raw SBU units (whose y axis is the
 // image's, pointing down: the rotation is about the same axis). The reference computes its AFD
@@ -15,6 +29,7 @@
 #ifndef MIXMATCH_MODEL_DATA_NORMALIZE_H_
 #define MIXMATCH_MODEL_DATA_NORMALIZE_H_
 
+#include <string>
 #include <vector>
 
 #include "absl/status/statusor.h"
@@ -22,15 +37,29 @@
 
 namespace mixmatch {
 
+enum class Heading {
+  kReference,  // frame 0's hip line (the authors' code; the paper-comparable AFD uses it)
+  kRobust,     // hips + shoulders over the first frames, with the facing check (metric units)
+};
+const char* HeadingName(Heading h);
+absl::StatusOr<Heading> ParseHeading(const std::string& name);  // "reference" | "robust"
+
 struct NormalizationSpec {
-  int root_joint = 2;  // SBU TORSO
-  int left_hip = 9;    // SBU L_HIP
-  int right_hip = 12;  // SBU R_HIP
+  int root_joint = 2;       // SBU TORSO
+  int left_hip = 9;         // SBU L_HIP
+  int right_hip = 12;       // SBU R_HIP
+  int left_shoulder = 3;    // SBU L_SHOULDER; -1: the robust heading uses the hips only
+  int right_shoulder = 6;   // SBU R_SHOULDER
+  std::vector<int> arm_joints = {4, 5, 7, 8};  // SBU elbows and hands (the facing check)
+  Heading heading = Heading::kReference;       // default the reference's
+  int heading_frames = 3;                      // kRobust: frames averaged (default 3, 0.2 s)
+  double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
 };
 
 // From the skeleton's joint names (TORSO/L_HIP/R_HIP or, for BVH rigs, Hips/LeftUpLeg/
-// RightUpLeg); InvalidArgument when the skeleton lacks them.
-absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton);
+// RightUpLeg; shoulders and arms where named); InvalidArgument when it lacks root or hips.
+absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton,
+                                                  Heading heading = Heading::kReference);
 
 // The rigid map of one frame.
 struct FrameTransform {
@@ -48,23 +77,38 @@ class StreamNormalizer {
   explicit StreamNormalizer(const NormalizationSpec& spec) : spec_(spec) {}
   // `leader_frame` holds the leader's 3J coordinates at the next frame.
   FrameTransform Next(const float* leader_frame);
-  bool started() const { return started_; }
+  bool started() const { return frames_ > 0; }
+  // kRobust: the facing check turned the labels' heading by 180 degrees.
+  bool mirrored() const { return mirrored_; }
 
  private:
+  void UpdateYaw(const float* leader_frame);
   NormalizationSpec spec_;
-  bool started_ = false;
+  int frames_ = 0;
   float cos_yaw_ = 1, sin_yaw_ = 0;
+  bool mirrored_ = false;
+  // kRobust, the first heading_frames frames: the summed right vector (x, z) and, per frame,
+  // the arm joints' horizontal offsets from the root (x, z pairs).
+  double right_[2] = {0, 0};
+  std::vector<float> arms_;
 };
 
 // Whole-sequence form: the normalised copy of `seq` (both persons) and the per-frame transforms.
 struct NormalizedSequence {
   MotionSequence motion;
   std::vector<FrameTransform> transforms;  // (T)
+  bool mirrored = false;                   // kRobust: the facing check turned the heading
 };
 NormalizedSequence Normalize(const MotionSequence& seq, const NormalizationSpec& spec);
 // Maps a normalised person's (T, 3J) frames back with the sequence's transforms.
 // REQUIRES: frames.rows() <= transforms.size().
 Frames Denormalize(const Frames& frames, const std::vector<FrameTransform>& transforms);
+
+// Checks a normalised sequence the way a person would: the two face each other, so the
+// follower's root at frame 0 should be in front of the leader (z < 0 in metres, z > 0 in raw
+// SBU units, whose y points down; MotionSequence::units says which). Returns "" when it is,
+// else a short reason ("follower behind the leader (z = 0.41)").
+std::string CheckNormalized(const MotionSequence& normalized, const NormalizationSpec& spec);
 
 }  // namespace mixmatch
 

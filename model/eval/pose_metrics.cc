@@ -40,6 +40,18 @@ Frames SbuNormalizedRawToMetres(const Frames& normalized_raw,
   return f;
 }
 
+Frames MetricNormalizedToReferenceRaw(const Frames& normalized_metres,
+                                      const std::vector<FrameTransform>& model_transforms,
+                                      const std::vector<FrameTransform>& reference_transforms) {
+  Frames f = Denormalize(normalized_metres, model_transforms);
+  SbuMetresToRaw(&f);
+  const int joints = static_cast<int>(f.cols() / 3);
+  for (Eigen::Index t = 0; t < f.rows(); ++t) {
+    NormalizeFrame(reference_transforms[t], f.row(t).data(), f.row(t).data(), joints);
+  }
+  return f;
+}
+
 ClassMeans MeanByClass(absl::Span<const double> values, absl::Span<const int> class_of,
                        const std::vector<int>& class_ids) {
   const int n = static_cast<int>(class_ids.size());

@@ -81,6 +81,21 @@ absl::Status GeneratorConfig::Validate() const {
   if (stream_dense_extra < 0) return bad("stream_dense_extra must be >= 0");
   if (stream_hidden <= 0) return bad("stream_hidden must be positive");
   if (decoder_units < 0 || attention_units < 0) return bad("decoder sizes must be >= 0");
+  if (exact_bones()) {
+    std::vector<int> order;
+    if (static_cast<int>(bone_parents.size()) != num_joints) {
+      return bad(absl::StrCat("bone_parents needs ", num_joints, " entries"));
+    }
+    if (auto s = nn::BoneFkOrder(bone_parents, &order); !s.ok()) return bad(std::string(s.message()));
+    if (static_cast<int>(rest_bones.size()) != num_joints) {
+      return bad(absl::StrCat("rest_bones needs ", num_joints, " entries"));
+    }
+    for (int j = 0; j < num_joints; ++j) {
+      if (bone_parents[j] >= 0 && !(rest_bones[j] > 0 && rest_bones[j] < 100)) {
+        return bad(absl::StrCat("rest_bones[", j, "] must be in (0, 100)"));
+      }
+    }
+  }
   if (window < 0 || lookahead < 0) return bad("window and lookahead must be >= 0");
   if (lookahead > 0 && window == 0) return bad("lookahead needs a local window (window > 0)");
   if (init_decoder_from_encoder && decoder_dim() != encoder_dim()) {
@@ -111,6 +126,13 @@ Json GeneratorConfig::ToJson() const {
   j.set("window", window);
   j.set("lookahead", lookahead);
   j.set("init_decoder_from_encoder", init_decoder_from_encoder);
+  if (exact_bones()) {
+    Json parents = Json::Array(), rest = Json::Array();
+    for (int v : bone_parents) parents.push_back(v);
+    for (float v : rest_bones) rest.push_back(static_cast<double>(v));
+    j.set("bone_parents", std::move(parents));
+    j.set("rest_bones", std::move(rest));
+  }
   return j;
 }
 
@@ -131,6 +153,8 @@ absl::StatusOr<GeneratorConfig> GeneratorConfig::FromJson(const Json& j) {
   f.Int("window", &c.window);
   f.Int("lookahead", &c.lookahead);
   f.Bool("init_decoder_from_encoder", &c.init_decoder_from_encoder);
+  f.Ints("bone_parents", &c.bone_parents);
+  f.Floats("rest_bones", &c.rest_bones);
   if (auto s = f.Finish(); !s.ok()) return s;
   auto lp = ParseLabelPlacement(label);
   if (!lp.ok()) return lp.status();
@@ -253,7 +277,7 @@ template <typename S>
 absl::Status GeneratorForward(const GeneratorConfig& c, const GeneratorParams<S>& p,
                               const MatT<S>& leader, const MatT<S>& labels,
                               absl::Span<const int> lengths, MatT<S>* out,
-                              GeneratorCache<S>* cache) {
+                              GeneratorCache<S>* cache, const MatT<S>* bones) {
   int T = 0;
   if (auto s = nn::CheckSequence("GeneratorForward leader", leader.rows(), lengths, &T); !s.ok()) {
     return s;
@@ -333,7 +357,31 @@ absl::Status GeneratorForward(const GeneratorConfig& c, const GeneratorParams<S>
       !s.ok()) {
     return s;
   }
-  if (auto s = nn::DenseForward(p.out, cache->dec_y, out); !s.ok()) return s;
+  if (!c.exact_bones()) {
+    if (auto s = nn::DenseForward(p.out, cache->dec_y, out); !s.ok()) return s;
+    out->array().colwise() *= cache->row_mask.col(0).array();
+    return absl::OkStatus();
+  }
+  if (auto s = nn::DenseForward(p.out, cache->dec_y, &cache->raw); !s.ok()) return s;
+  const int J = c.num_joints;
+  if (bones != nullptr) {
+    if (auto s = nn::CheckShape("GeneratorForward bones", bones->rows(), bones->cols(), B, J);
+        !s.ok()) {
+      return s;
+    }
+  }
+  MatT<S> len(rows, J);
+  for (int64_t r = 0; r < rows; ++r) {
+    for (int j = 0; j < J; ++j) {
+      len(r, j) = bones != nullptr ? (*bones)(r % B, j) : static_cast<S>(c.rest_bones[j]);
+    }
+  }
+  std::vector<int> order;
+  if (auto s = nn::BoneFkOrder(c.bone_parents, &order); !s.ok()) return s;
+  if (auto s = nn::BoneFkForward<S>(c.bone_parents, order, cache->raw, len, out, &cache->fk);
+      !s.ok()) {
+    return s;
+  }
   out->array().colwise() *= cache->row_mask.col(0).array();
   return absl::OkStatus();
 }
@@ -345,6 +393,13 @@ void GeneratorBackward(const GeneratorConfig& c, const GeneratorParams<S>& p,
   const int K = c.num_streams(), H = c.stream_hidden, W = StreamWidth(c);
   const bool init = c.init_decoder_from_encoder;
   MatT<S> d_pre = (d_out.array().colwise() * cache.row_mask.col(0).array()).matrix();
+  if (c.exact_bones()) {
+    std::vector<int> order;
+    (void)nn::BoneFkOrder(c.bone_parents, &order);  // validated in forward
+    MatT<S> d_raw;
+    nn::BoneFkBackward<S>(c.bone_parents, order, cache.fk, d_pre, &d_raw);
+    d_pre = std::move(d_raw);
+  }
   MatT<S> d_dec, d_enc, ds0, dc0;
   nn::DenseBackward(p.out, cache.dec_y, d_pre, &grads->out, &d_dec);
   nn::AttentionDecoderBackward(p.decoder, cache.enc, cache.dec, d_dec, &grads->decoder, &d_enc,
@@ -394,11 +449,11 @@ template struct GeneratorParams<float>;
 template struct GeneratorParams<double>;
 template absl::Status GeneratorForward<float>(const GeneratorConfig&, const GeneratorParams<float>&,
                                               const Mat&, const Mat&, absl::Span<const int>, Mat*,
-                                              GeneratorCache<float>*);
+                                              GeneratorCache<float>*, const Mat*);
 template absl::Status GeneratorForward<double>(const GeneratorConfig&,
                                                const GeneratorParams<double>&, const nn::MatD&,
                                                const nn::MatD&, absl::Span<const int>, nn::MatD*,
-                                               GeneratorCache<double>*);
+                                               GeneratorCache<double>*, const nn::MatD*);
 template void GeneratorBackward<float>(const GeneratorConfig&, const GeneratorParams<float>&,
                                        const GeneratorCache<float>&, const Mat&,
                                        GeneratorParams<float>*);
@@ -429,7 +484,17 @@ absl::StatusOr<GeneratorStepper> GeneratorStepper::Create(const GeneratorConfig&
   if (!dec.ok()) return dec.status();
   st.decoder_.push_back(*std::move(dec));
   st.out_ = params.out;
+  if (config.exact_bones()) {
+    if (auto s = nn::BoneFkOrder(config.bone_parents, &st.fk_order_); !s.ok()) return s;
+  }
   return st;
+}
+
+void GeneratorStepper::ApplyBones(Mat* frames) const {
+  if (fk_order_.empty()) return;
+  for (Eigen::Index r = 0; r < frames->rows(); ++r) {
+    nn::BoneFkPose(config_.bone_parents, fk_order_, config_.rest_bones, frames->row(r).data());
+  }
 }
 
 GeneratorState GeneratorStepper::InitialState(const Mat& label) const {
@@ -448,7 +513,9 @@ absl::Status GeneratorStepper::StepDecoder(GeneratorState* state, GeneratorScrat
     return s;
   }
   ++state->produced;
-  return nn::DenseForward(out_, scratch->dec, follower);
+  if (auto s = nn::DenseForward(out_, scratch->dec, follower); !s.ok()) return s;
+  ApplyBones(follower);
+  return absl::OkStatus();
 }
 
 absl::Status GeneratorStepper::PushBatch(const Mat& leader_frames,
@@ -516,6 +583,7 @@ absl::Status GeneratorStepper::PushBatch(const Mat& leader_frames,
     return s;
   }
   if (auto s = nn::DenseForward(out_, scratch->dec, &scratch->out); !s.ok()) return s;
+  ApplyBones(&scratch->out);
   for (size_t i = 0; i < scratch->rows.size(); ++i) {
     const int n = scratch->rows[i];
     ++states[n]->produced;

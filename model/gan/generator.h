@@ -14,7 +14,10 @@
 //   enc (T*B, E)      concatenation [e_0 | e_1 | ...]
 //   dec (T*B, D)      attention decoder (global attention, or local window W with lookahead L)
 //                     with initial state = the encoder's final states (offline) or zeros
-//   out (T*B, 3J)     Dense(3J) per frame times the frame mask
+//   raw (T*B, 3J)     Dense(3J) per frame
+//   out (T*B, 3J)     with exact bones (bone_parents set): BoneFk(raw, bone lengths), the root
+//                     joint of raw and each bone's direction, every bone at its given length
+//                     (model/nn/bone_fk.h); else raw. Times the frame mask.
 // The decoder's initial state (offline) is [fw_h_0 | bw_h_0 | fw_h_1 | ...] (B, E), the same
 // for the cell state: the concatenated final states of the encoder, so D must equal E.
 //
@@ -32,6 +35,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "model/nn/attention_decoder.h"
+#include "model/nn/bone_fk.h"
 #include "model/nn/dense.h"
 #include "model/nn/lstm.h"
 #include "model/nn/tensor.h"
@@ -69,6 +73,12 @@ struct GeneratorConfig {
   int window = 0;                         // default 0 = global attention
   int lookahead = 0;                      // default 0 (only with window > 0)
   bool init_decoder_from_encoder = true;  // default on (offline reference)
+  // Exact bones: the follower skeleton's parents (J, -1 at the root). Default empty = off (the
+  // output is joint positions, as the reference and model version 1).
+  std::vector<int> bone_parents;
+  // (J) the default bone lengths in model units (entry j: bone parent(j) -> j; 0 at the root):
+  // the training followers' typical skeleton. Required (positive) with bone_parents.
+  std::vector<float> rest_bones;
 
   // The reference SBU offline model (the defaults above).
   static GeneratorConfig Offline() { return {}; }
@@ -85,6 +95,7 @@ struct GeneratorConfig {
   int encoder_dim() const;               // E
   int decoder_dim() const;               // D
   nn::AttentionOptions attention() const { return {window, lookahead}; }
+  bool exact_bones() const { return !bone_parents.empty(); }
 
   // InvalidArgument naming the field when inconsistent.
   absl::Status Validate() const;
@@ -128,15 +139,19 @@ struct GeneratorCache {
   MatT<S> s0, c0;                      // (B, D) decoder initial state (empty when zero)
   nn::AttentionDecoderCache<S> dec;
   MatT<S> dec_y;  // (T*B, D)
+  MatT<S> raw;    // (T*B, 3J) Dense output before BoneFk (exact bones only)
+  nn::BoneFkCache<S> fk;
 };
 
 // leader (T*B, 3J), labels (B, N) (ignored with LabelPlacement::kNone; may then be empty),
-// lengths (B) -> out (T*B, 3J), zero on padded frames. InvalidArgument on shape mismatch.
+// lengths (B) -> out (T*B, 3J), zero on padded frames. With exact bones, `bones` (B, J) gives
+// each sequence's bone lengths (training: the true follower's); nullptr uses rest_bones.
+// InvalidArgument on shape mismatch.
 template <typename S>
 absl::Status GeneratorForward(const GeneratorConfig& config, const GeneratorParams<S>& p,
                               const MatT<S>& leader, const MatT<S>& labels,
                               absl::Span<const int> lengths, MatT<S>* out,
-                              GeneratorCache<S>* cache);
+                              GeneratorCache<S>* cache, const MatT<S>* bones = nullptr);
 
 // d_out (T*B, 3J) -> grads += parameter gradients.
 // REQUIRES: cache from the matching GeneratorForward; grads = GeneratorParams::Zeros layout.
@@ -204,6 +219,8 @@ class GeneratorStepper {
   std::vector<nn::LstmStepper> lstm_;          // (K)
   std::vector<nn::DecoderStepper> decoder_;    // one (DecoderStepper has no default ctor)
   nn::DenseParams<float> out_;
+  std::vector<int> fk_order_;  // exact bones: BoneFkOrder(bone_parents)
+  void ApplyBones(Mat* frames) const;
 };
 
 }  // namespace mixmatch::gan

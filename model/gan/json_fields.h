@@ -62,6 +62,16 @@ class JsonFields {
     if (f == nullptr) return;
     if (!ReadInts(*f, v)) Fail(key, "must be an array of integers");
   }
+  void Floats(const char* key, std::vector<float>* v) {
+    const Json* f = Get(key);
+    if (f == nullptr) return;
+    if (!f->is_array()) return Fail(key, "must be an array of numbers");
+    v->clear();
+    for (const Json& x : f->items()) {
+      if (!x.is_number()) return Fail(key, "must be an array of numbers");
+      v->push_back(static_cast<float>(x.as_number()));
+    }
+  }
   void IntLists(const char* key, std::vector<std::vector<int>>* v) {
     const Json* f = Get(key);
     if (f == nullptr) return;

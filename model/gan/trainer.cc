@@ -4,6 +4,7 @@
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include "model/gan/trainer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -55,6 +56,12 @@ absl::Status TrainConfig::Validate() const {
   if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
   if (patience < 0) return bad("patience must be >= 0");
   if (patience > 0 && validate_every == 0) return bad("patience needs validate_every > 0");
+  if (units != "sbu_raw" && units != "metres") return bad("units must be sbu_raw or metres");
+  if (heading != "reference" && heading != "robust") {
+    return bad("heading must be reference or robust");
+  }
+  if (heading == "robust" && units != "metres") return bad("heading robust needs units metres");
+  if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
   return absl::OkStatus();
 }
 
@@ -78,6 +85,9 @@ Json TrainConfig::ToJson() const {
   j.set("checkpoint_every", checkpoint_every);
   j.set("threads", threads);
   j.set("patience", patience);
+  j.set("units", units);
+  j.set("heading", heading);
+  j.set("exact_bones", exact_bones);
   return j;
 }
 
@@ -113,6 +123,9 @@ absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
   f.Int("checkpoint_every", &c.checkpoint_every);
   f.Int("threads", &c.threads);
   f.Int("patience", &c.patience);
+  f.String("units", &c.units);
+  f.String("heading", &c.heading);
+  f.Bool("exact_bones", &c.exact_bones);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (version > kTrainConfigVersion) {
     return absl::FailedPreconditionError(
@@ -131,6 +144,7 @@ struct PreparedBatch {
   Mat mask;                  // (T, B)
   Mat labels;                // (B, N) one-hot
   std::vector<int> classes;  // (B) label indices
+  Mat bones;                 // (B, J) the true followers' bone lengths (exact bones only)
 };
 
 absl::StatusOr<PreparedBatch> Prepare(const TrainConfig& c, const std::vector<MotionSequence>& seqs,
@@ -149,6 +163,15 @@ absl::StatusOr<PreparedBatch> Prepare(const TrainConfig& c, const std::vector<Mo
     }
     p.labels(b, k) = 1;
     p.classes.push_back(k);
+  }
+  if (c.generator.exact_bones()) {
+    const int J = c.generator.num_joints;
+    p.bones.resize(p.batch.batch_size, J);
+    for (int b = 0; b < p.batch.batch_size; ++b) {
+      const std::vector<float> len =
+          MeanBoneLengths(seqs[idx[b]].follower_frames(), c.generator.bone_parents);
+      for (int j = 0; j < J; ++j) p.bones(b, j) = len[j];
+    }
   }
   return p;
 }
@@ -207,6 +230,43 @@ absl::Status Register(nn::ParamRegistry* reg, std::vector<nn::NamedTensor<float>
 }
 
 }  // namespace
+
+std::vector<float> MeanBoneLengths(const Frames& person, const std::vector<int>& parents,
+                                   int frames) {
+  const int J = static_cast<int>(parents.size());
+  const int T = frames < 0 ? static_cast<int>(person.rows())
+                           : std::min<int>(frames, static_cast<int>(person.rows()));
+  std::vector<float> out(J, 0.0f);
+  for (int j = 0; j < J; ++j) {
+    const int p = parents[j];
+    if (p < 0 || T == 0) continue;
+    double sum = 0;
+    for (int t = 0; t < T; ++t) {
+      sum += (person.block(t, 3 * j, 1, 3) - person.block(t, 3 * p, 1, 3)).cast<double>().norm();
+    }
+    out[j] = static_cast<float>(sum / T);
+  }
+  return out;
+}
+
+std::vector<float> TypicalFollowerBones(const std::vector<MotionSequence>& seqs,
+                                        const std::vector<int>& indices,
+                                        const std::vector<int>& parents) {
+  const int J = static_cast<int>(parents.size());
+  std::vector<std::vector<float>> per_bone(J);
+  for (int i : indices) {
+    const std::vector<float> len = MeanBoneLengths(seqs[i].follower_frames(), parents);
+    for (int j = 0; j < J; ++j) per_bone[j].push_back(len[j]);
+  }
+  std::vector<float> out(J, 0.0f);
+  for (int j = 0; j < J; ++j) {
+    auto& v = per_bone[j];
+    if (v.empty() || parents[j] < 0) continue;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    out[j] = v[v.size() / 2];
+  }
+  return out;
+}
 
 absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
                                                       const GeneratorParams<float>& g,
@@ -369,6 +429,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     auto t0 = Clock::now();
     Mat fake;
     GeneratorCache<float> gcache;
+    const Mat* bones_ptr = config_.generator.exact_bones() ? &p->bones : nullptr;
     if (use_d && config_.threads > 1) {
       // The real pass on a second thread, G(A) and the fake pass here; sum fake + real.
       const DiscriminatorConfig& dc = config_.discriminator;
@@ -380,8 +441,8 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
         return DiscriminatorPass<float>(dc, d_, b.follower, b.lengths, real_targets, w,
                                         /*is_real=*/true, &d_grad_real_);
       });
-      absl::Status gs =
-          GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths, &fake, &gcache);
+      absl::Status gs = GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths,
+                                         &fake, &gcache, bones_ptr);
       absl::StatusOr<double> fl = absl::InternalError("G forward failed");
       if (gs.ok()) {
         fl = DiscriminatorPass<float>(dc, d_, fake, b.lengths, FakeTargets<float>(dc, b.batch_size),
@@ -401,7 +462,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
       st.d_loss += *rl + *fl;
     } else {
       if (auto s = GeneratorForward(config_.generator, g_, b.leader, p->labels, b.lengths, &fake,
-                                    &gcache);
+                                    &gcache, bones_ptr);
           !s.ok()) {
         return s;
       }

@@ -68,6 +68,17 @@ struct TrainConfig {
   // the upper bound. The train command keeps the best-validation checkpoint (best.safetensors).
   // Requires validate_every > 0.
   int patience = 0;
+  // Geometry of the data the model sees (the server and tools rebuild it from the checkpoint).
+  // units: "sbu_raw" (default, the reference and model version 1: raw SBU units, whose axes
+  // have different scales, so a yaw of the world is a shear for the model) or "metres"
+  // (isotropic: a rigid motion of the world moves the follower by exactly that motion).
+  std::string units = "sbu_raw";
+  // heading: "reference" (default: frame 0's hip line) or "robust" (normalize.h; metres only).
+  std::string heading = "reference";
+  // exact_bones: default off. On, the train command sets generator.bone_parents from the data's
+  // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
+  // training sequence is generated with its true follower's bone lengths.
+  bool exact_bones = false;
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;
@@ -99,6 +110,15 @@ struct Evaluation {
   std::vector<int> count;  // sequences per label index
   double mean_afd = 0;     // mean over the sequences
 };
+
+// Bone lengths of a person's frames (T, 3J): (J) the mean over the first `frames` frames (all
+// when < 0) of each bone parent(j) -> j; 0 at roots.
+std::vector<float> MeanBoneLengths(const Frames& person, const std::vector<int>& parents,
+                                   int frames = -1);
+// The median over seqs[indices] of their followers' mean bone lengths: the default skeleton.
+std::vector<float> TypicalFollowerBones(const std::vector<MotionSequence>& seqs,
+                                        const std::vector<int>& indices,
+                                        const std::vector<int>& parents);
 
 // Generates followers for sequences with one-hot labels of their classes (batched by length),
 // or, when `label` is given, with that (1, N) label for every sequence (Interaction Mix:

@@ -310,6 +310,9 @@ absl::StatusOr<ResolvedSpec> ResolveSpec(const pb::AugmentationSpec& spec,
   r.model = *std::move(model);
   const LoadedModel& m = *r.model;
   const int N = m.num_classes();
+  auto rig = RigFromProto(spec.rig(), m.skeleton->parents(), ClientConvention{}, "spec.rig");
+  if (!rig.ok()) return rig.status();
+  r.rig = *std::move(rig);
 
   // Labels.
   if (spec.sequences_per_class() < 0) {
@@ -538,6 +541,7 @@ absl::StatusOr<std::vector<pb::AugmentedSample>> GenerateSamples(const ResolvedS
     for (int t = 0; t < lengths[b]; ++t) {
       DenormalizeFrame(tfs[b][t], y.row(static_cast<int64_t>(t) * B + b).data(), frame.data(), J);
       map.ToClient(frame.data(), follower.row(t).data());
+      m.ApplyRig(r.rig, follower.row(t).data());
     }
     pb::AugmentedSample& s = out[b];
     const SamplePlan& p = plans[b];

@@ -75,6 +75,7 @@ struct ResolvedSpec {
   std::vector<std::vector<int>> by_class;
   std::vector<int> mirror;   // (J) the joint exchanged with j by mirroring (j itself if none)
   int64_t total_frames = 0;  // sum over samples of the leader's frames before warping (approx.)
+  std::vector<float> rig;    // (J) the followers' bone lengths in metres; empty = the model's
 };
 
 // Validates `spec` completely. Errors: InvalidArgument naming the field, NotFound for an

@@ -1,10 +1,12 @@
 #include "model/data/normalize.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "gtest/gtest.h"
 #include "model/data/sbu_reader.h"
 #include "model/data/synthetic.h"
+#include "model/nn/tensor.h"
 #include "tests/data/test_paths.h"
 
 namespace mixmatch {
@@ -90,6 +92,103 @@ TEST(Normalize, RotationIsProper) {
   EXPECT_NEAR(n[0], 0.0f, 1e-6f);
   EXPECT_NEAR(n[1], 2.0f, 1e-6f);
   EXPECT_NEAR(n[2], -1.0f, 1e-6f);
+}
+
+NormalizationSpec RobustSpec() {
+  NormalizationSpec spec;
+  spec.heading = Heading::kRobust;
+  return spec;
+}
+
+// Swaps the left/right labels of every joint pair of one person (a mirrored Kinect fit).
+void SwapLeftRight(Frames* f) {
+  const int pairs[][2] = {{3, 6}, {4, 7}, {5, 8}, {9, 12}, {10, 13}, {11, 14}};
+  for (const auto& p : pairs) {
+    for (int a = 0; a < 3; ++a) f->col(3 * p[0] + a).swap(f->col(3 * p[1] + a));
+  }
+}
+
+TEST(Normalize, RobustHeadingRoundTripsAndIsStreamingSafe) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 2;
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const NormalizedSequence n = Normalize(seq, RobustSpec());
+    for (int p = 0; p < 2; ++p) {
+      const Frames back = Denormalize(n.motion.persons[p], n.transforms);
+      ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
+    }
+    StreamNormalizer stream(RobustSpec());
+    for (int k = 0; k < seq.num_frames(); ++k) {
+      const FrameTransform tf = stream.Next(seq.leader_frames().row(k).data());
+      EXPECT_EQ(tf.cos_yaw, n.transforms[k].cos_yaw) << k;
+      EXPECT_EQ(tf.sin_yaw, n.transforms[k].sin_yaw) << k;
+    }
+    // The yaw is fixed after heading_frames frames.
+    for (int k = RobustSpec().heading_frames; k < seq.num_frames(); ++k) {
+      EXPECT_EQ(n.transforms[k].cos_yaw, n.transforms.back().cos_yaw);
+    }
+  }
+}
+
+TEST(Normalize, RobustHeadingSurvivesSwappedLabelsAndANoisyFirstFrame) {
+  MIXMATCH_REQUIRE_SBU();
+  SbuOptions opt;
+  opt.classes = SbuPaperClasses();
+  absl::StatusOr<SbuDataset> data = ReadSbuDataset(testing::SbuDir(), opt);
+  ASSERT_TRUE(data.ok()) << data.status();
+  const auto spec = SpecForSkeleton(Skeleton::Sbu15(), Heading::kRobust);
+  ASSERT_TRUE(spec.ok());
+  int checked = 0, swaps = 0, behind_reference = 0, behind_robust = 0;
+  for (const MotionSequence& seq : data->sequences) {
+    const bool named = seq.id == "s06s03/05/001" || seq.id == "s02s03/04/001";
+    const bool ref_ok = CheckNormalized(Normalize(seq, NormalizationSpec{}).motion, *spec).empty();
+    const NormalizedSequence robust = Normalize(seq, *spec);
+    const bool rob_ok = CheckNormalized(robust.motion, *spec).empty();
+    behind_reference += !ref_ok;
+    behind_robust += !rob_ok;
+    if (named) {
+      // The two sequences: the reference puts the follower behind the leader.
+      EXPECT_FALSE(ref_ok) << seq.id;
+      EXPECT_TRUE(rob_ok) << seq.id << ": " << CheckNormalized(robust.motion, *spec);
+      EXPECT_TRUE(robust.mirrored) << seq.id;
+      ++checked;
+    }
+    if (!ref_ok || named) continue;
+    // Synthetic swap of the leader's labels. The facing check can only see it where the arms
+    // reach forward over the first frames (neutral arms look the same either way): there, with
+    // 5 cm of margin over the threshold, the swapped sequence gets the same heading.
+    const Frames& lead = robust.motion.leader_frames();
+    double forward = 0;
+    const int frames = std::min(spec->heading_frames, seq.num_frames());
+    for (int t = 0; t < frames; ++t) {
+      for (int j : spec->arm_joints) forward += -lead(t, 3 * j + 2);  // forward is -z
+    }
+    forward /= frames * static_cast<double>(spec->arm_joints.size());
+    if (forward > spec->mirror_cue + 0.05) {
+      MotionSequence swapped = seq;
+      SwapLeftRight(&swapped.persons[swapped.leader]);
+      const NormalizedSequence sn = Normalize(swapped, *spec);
+      EXPECT_TRUE(sn.mirrored) << seq.id << " swapped";
+      EXPECT_TRUE(CheckNormalized(sn.motion, *spec).empty()) << seq.id << " swapped";
+      ++swaps;
+    }
+    // A noisy first frame (5 cm on every joint of the leader): the heading moves little.
+    MotionSequence noisy = seq;
+    nn::Rng rng(static_cast<uint64_t>(seq.id.size() + seq.num_frames()));
+    for (int i = 0; i < noisy.persons[noisy.leader].cols(); ++i) {
+      noisy.persons[noisy.leader](0, i) += static_cast<float>(rng.Uniform(-0.05, 0.05));
+    }
+    const NormalizedSequence nn_ = Normalize(noisy, *spec);
+    const double dot = nn_.transforms.back().cos_yaw * robust.transforms.back().cos_yaw +
+                       nn_.transforms.back().sin_yaw * robust.transforms.back().sin_yaw;
+    // cos 20 degrees: 5 cm noise on a ~0.3 m hip + shoulder line averaged over 3 frames.
+    EXPECT_GT(dot, std::cos(20.0 * M_PI / 180)) << seq.id;
+  }
+  EXPECT_EQ(checked, 2);
+  EXPECT_GT(swaps, 10);  // enough leaders reach forward at the start for the check to mean much
+  // The robust heading leaves fewer sequences with the follower behind (reported by data stats).
+  EXPECT_LT(behind_robust, behind_reference);
+  EXPECT_LE(behind_robust, 3);
 }
 
 TEST(Normalize, SpecFromSkeletonNames) {

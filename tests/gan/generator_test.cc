@@ -43,7 +43,14 @@ GeneratorParams<double> RandomParams(const GeneratorConfig& c, Rng* rng) {
   return p;
 }
 
-void CheckWholeModelGradients(const GeneratorConfig& c, const std::string& label) {
+// Exact bones on the tiny skeleton: 1 is the root, 0 <- 1, 2 <- 1, 3 <- 2.
+void AddBones(GeneratorConfig* c) {
+  c->bone_parents = {1, -1, 1, 2};
+  c->rest_bones = {0.3f, 0.0f, 0.5f, 0.4f};
+}
+
+void CheckWholeModelGradients(const GeneratorConfig& c, const std::string& label,
+                              const MatD* bones = nullptr) {
   ASSERT_TRUE(c.Validate().ok()) << c.Validate();
   Rng rng(7);
   GeneratorParams<double> p = RandomParams(c, &rng);
@@ -53,12 +60,25 @@ void CheckWholeModelGradients(const GeneratorConfig& c, const std::string& label
   auto f = [&] {
     MatD y;
     GeneratorCache<double> cache;
-    EXPECT_TRUE(GeneratorForward(c, p, leader, labels, kLengths, &y, &cache).ok());
+    EXPECT_TRUE(GeneratorForward(c, p, leader, labels, kLengths, &y, &cache, bones).ok());
     return Project(y, r);
   };
   MatD y;
   GeneratorCache<double> cache;
-  ASSERT_TRUE(GeneratorForward(c, p, leader, labels, kLengths, &y, &cache).ok());
+  ASSERT_TRUE(GeneratorForward(c, p, leader, labels, kLengths, &y, &cache, bones).ok());
+  if (c.exact_bones()) {
+    for (int row = 0; row < kT * kB; ++row) {
+      if (cache.row_mask(row, 0) == 0) continue;
+      for (int j = 0; j < c.num_joints; ++j) {
+        const int par = c.bone_parents[j];
+        if (par < 0) continue;
+        const double want = bones != nullptr ? (*bones)(row % kB, j) : c.rest_bones[j];
+        // Double rounding of a 3-vector norm: 1e-12 leaves orders of margin.
+        EXPECT_NEAR((y.block(row, 3 * j, 1, 3) - y.block(row, 3 * par, 1, 3)).norm(), want, 1e-12)
+            << label << " row " << row << " joint " << j;
+      }
+    }
+  }
   ASSERT_EQ(y.rows(), kT * kB);
   ASSERT_EQ(y.cols(), 3 * c.num_joints);
   EXPECT_EQ(y.row(3 * kB + 1).norm(), 0.0) << label << ": padded frame must be zero";
@@ -135,6 +155,38 @@ TEST(GeneratorTest, GradientsOnlineVariant) {
   CheckWholeModelGradients(c, "online");
 }
 
+TEST(GeneratorTest, GradientsWithExactBones) {
+  GeneratorConfig c = TinyConfig();
+  c.causal = true;
+  c.stream_hidden = 3;
+  c.window = 2;
+  c.init_decoder_from_encoder = false;
+  AddBones(&c);
+  CheckWholeModelGradients(c, "bones (rest)");
+  MatD bones(kB, 4);
+  bones << 0, 0, 0.2, 0.7, 0.35, 0, 0.6, 0.25;
+  CheckWholeModelGradients(c, "bones (per sequence)", &bones);
+}
+
+TEST(GeneratorTest, ExactBonesConfigIsValidatedAndRoundTrips) {
+  GeneratorConfig c = TinyConfig();
+  AddBones(&c);
+  ASSERT_TRUE(c.Validate().ok());
+  auto back = GeneratorConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->bone_parents, c.bone_parents);
+  EXPECT_EQ(back->rest_bones, c.rest_bones);
+  GeneratorConfig bad = c;
+  bad.rest_bones[2] = 0;
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = c;
+  bad.bone_parents = {1, 0, 1, 2};  // a cycle
+  EXPECT_FALSE(bad.Validate().ok());
+  bad = c;
+  bad.rest_bones.pop_back();
+  EXPECT_FALSE(bad.Validate().ok());
+}
+
 TEST(GeneratorTest, GradientsCausalWithEncoderInitialState) {
   GeneratorConfig c = TinyConfig();
   c.causal = true;
@@ -178,8 +230,10 @@ TEST(GeneratorTest, RejectsBadShapes) {
 }
 
 // The stepper's frames equal the sequence forward of the same online model.
-void CheckStepperMatchesSequence(int window, int lookahead, LabelPlacement label) {
+void CheckStepperMatchesSequence(int window, int lookahead, LabelPlacement label,
+                                 bool bones = false) {
   GeneratorConfig c = TinyConfig();
+  if (bones) AddBones(&c);
   c.causal = true;
   c.stream_hidden = 4;
   c.window = window;
@@ -231,6 +285,9 @@ TEST(GeneratorStepperTest, MatchesSequenceCausal) {
 }
 TEST(GeneratorStepperTest, MatchesSequenceWithLookahead) {
   CheckStepperMatchesSequence(2, 2, LabelPlacement::kWholeBody);
+}
+TEST(GeneratorStepperTest, MatchesSequenceWithExactBones) {
+  CheckStepperMatchesSequence(3, 1, LabelPlacement::kSixthStream, /*bones=*/true);
 }
 TEST(GeneratorStepperTest, MatchesSequenceWithoutLabel) {
   CheckStepperMatchesSequence(4, 1, LabelPlacement::kNone);

@@ -55,6 +55,28 @@ inline std::string WriteTinyModel(const std::string& root, const std::string& na
   return path;
 }
 
+// A tiny online model in the metric geometry of model version 2: units metres, the robust
+// heading and exact bones (rest bones of a typical adult, metres, SBU joint order).
+inline std::string WriteTinyMetricModel(const std::string& root, const std::string& name,
+                                        const std::string& version, uint64_t seed) {
+  const std::string dir = root + "/" + name + "/" + version;
+  std::filesystem::create_directories(dir);
+  gan::TrainConfig c = TinyConfig(/*online=*/true, /*lookahead=*/0, seed);
+  c.units = "metres";
+  c.heading = "robust";
+  c.exact_bones = true;
+  c.generator.bone_parents = Skeleton::Sbu15().parents();
+  c.generator.rest_bones = {0.21f, 0.22f, 0.0f,  0.15f, 0.29f, 0.28f, 0.15f, 0.30f,
+                            0.28f, 0.24f, 0.43f, 0.41f, 0.24f, 0.43f, 0.41f};
+  auto trainer = gan::Trainer::Create(c);
+  EXPECT_TRUE(trainer.ok()) << trainer.status();
+  nn::Checkpoint ckpt = (*trainer)->ToCheckpoint();
+  ckpt.metadata["units"] = "metres";
+  const std::string path = dir + "/model.safetensors";
+  EXPECT_TRUE(nn::WriteCheckpoint(path, ckpt, nn::DType::kF32).ok());
+  return path;
+}
+
 // The leader of a real SBU sequence (s01s02/04/001, pushing), in metres. Empty without SBU.
 inline Frames SbuLeader() {
   const std::string path = SbuDir() + "/s01s02/04/001/skeleton_pos.txt";

@@ -103,6 +103,7 @@ TEST_F(SessionTest, DoubleRateInterpolatesBetweenModelFrames) {
   const std::vector<Answer> slow = Run(d->get(), base, 15);
 
   SessionOptions o;
+  o.resample = Resample::kInterpolate;
   o.client_fps = 30;
   auto s = ReactionSession::Create(model_, Label(0), o);
   ASSERT_TRUE(s.ok());
@@ -138,6 +139,7 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
   ASSERT_EQ(slow.size(), 11u);
 
   SessionOptions o;
+  o.resample = Resample::kInterpolate;
   o.client_fps = 30;
   o.tick_phase = 0.5;
   auto s = ReactionSession::Create(model_, Label(3), o);
@@ -168,7 +170,7 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
   }
   // Extrapolating: the same ticks; every frame is still answered once, in order, and the
   // frame before the first tick with the first tick's follower.
-  o.extrapolate = true;
+  o.resample = Resample::kExtrapolate;
   auto e = ReactionSession::Create(model_, Label(3), o);
   ASSERT_TRUE(e.ok());
   std::vector<Tick> e_ticks;
@@ -177,7 +179,7 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
   ASSERT_EQ(e_answers.size(), 23u);
   for (int t = 0; t < 23; ++t) EXPECT_EQ(e_answers[t].seq, static_cast<uint64_t>(t));
   for (int i = 0; i < 45; ++i) ASSERT_NEAR(e_answers[0].pose[i], slow[0].pose[i], 1e-4);
-  o.extrapolate = false;
+  o.resample = Resample::kInterpolate;
 
   o.tick_phase = 1;
   EXPECT_EQ(ReactionSession::Create(model_, Label(3), o).status().code(),
@@ -208,7 +210,7 @@ TEST_F(SessionTest, ExtrapolationAnswersWithoutWaiting) {
   const Frames leader = SyntheticLeader(24);
   SessionOptions o;
   o.client_fps = 30;
-  o.extrapolate = true;
+  o.resample = Resample::kExtrapolate;
   auto s = ReactionSession::Create(model_, Label(1), o);
   ASSERT_TRUE(s.ok());
   const std::vector<Answer> answers = Run(s->get(), leader, 30);
@@ -220,6 +222,89 @@ TEST_F(SessionTest, ExtrapolationAnswersWithoutWaiting) {
     for (float v : answers[t].pose) ASSERT_TRUE(std::isfinite(v));
   }
   EXPECT_GT(extrapolated, 0);
+}
+
+// Steps every tick at once and counts the answers out after each leader frame.
+struct Stepped {
+  std::vector<Answer> answers;
+  std::vector<size_t> out_after;      // answers out after leader frame t
+  std::vector<std::vector<float>> f;  // follower ticks in client coordinates (metres)
+};
+
+Stepped RunCounting(const LoadedModel& m, ReactionSession* s, const Frames& leader, double fps) {
+  Stepped r;
+  gan::GeneratorScratch scratch;
+  nn::Mat f;
+  const CoordinateMap map(ClientConvention{}, m.units, m.num_joints());
+  for (int t = 0; t < leader.rows(); ++t) {
+    std::vector<Tick> ticks;
+    EXPECT_TRUE(s->AddFrame(t, t / fps, absl::MakeConstSpan(leader.row(t).data(), leader.cols()),
+                            nullptr, 0, &ticks, &r.answers)
+                    .ok());
+    for (Tick& tick : ticks) {
+      s->state()->label = tick.label;
+      auto ready = m.stepper->Push(tick.frame, s->state(), &scratch, &f);
+      EXPECT_TRUE(ready.ok());
+      if (*ready) s->OnFollower(f.data(), &r.answers);
+    }
+    r.out_after.push_back(r.answers.size());
+  }
+  s->Finish(0, &r.answers);
+  return r;
+}
+
+double MaxStep(const std::vector<Answer>& a) {
+  double m = 0;
+  for (size_t t = 1; t < a.size(); ++t) {
+    for (size_t i = 0; i < a[t].pose.size(); ++i) {
+      m = std::max(m, std::fabs(static_cast<double>(a[t].pose[i]) - a[t - 1].pose[i]));
+    }
+  }
+  return m;
+}
+
+TEST_F(SessionTest, ForecastAnswersAtOnceAndMovesContinuously) {
+  // A model without lookahead: every 90 fps frame is answered as soon as its ticks are stepped.
+  WriteTinyModel(root_, "l0", "1", 9, /*online=*/true, /*lookahead=*/0);
+  auto m = LoadModelVersion(root_ + "/l0/1", "l0", "1");
+  ASSERT_TRUE(m.ok()) << m.status();
+  const Frames leader = SyntheticLeader(90);  // 1 s at 90 fps
+  SessionOptions o;
+  o.client_fps = 90;
+  EXPECT_EQ(o.resample, Resample::kForecast);  // the default
+  auto fs = ReactionSession::Create(*m, Label(3), o);
+  ASSERT_TRUE(fs.ok());
+  const Stepped forecast = RunCounting(**m, fs->get(), leader, 90);
+  ASSERT_EQ(forecast.answers.size(), 90u);
+  for (int t = 0; t < 90; ++t) {
+    EXPECT_EQ(forecast.out_after[t], static_cast<size_t>(t + 1)) << "frame " << t << " waited";
+    EXPECT_EQ(forecast.answers[t].seq, static_cast<uint64_t>(t));
+  }
+  o.resample = Resample::kExtrapolate;
+  auto es = ReactionSession::Create(*m, Label(3), o);
+  ASSERT_TRUE(es.ok());
+  const Stepped extrapolate = RunCounting(**m, es->get(), leader, 90);
+  o.resample = Resample::kInterpolate;
+  auto is = ReactionSession::Create(*m, Label(3), o);
+  ASSERT_TRUE(is.ok());
+  const Stepped interpolate = RunCounting(**m, is->get(), leader, 90);
+  // The model's own frames are interpolate's answers at the ticks (every 6th frame).
+  double model_step = 0;
+  for (int t = 6; t < 90; t += 6) {
+    for (size_t i = 0; i < 45; ++i) {
+      model_step = std::max(model_step, std::fabs(static_cast<double>(interpolate.answers[t].pose[i]) -
+                                                  interpolate.answers[t - 6].pose[i]));
+    }
+  }
+  // Forecast: an answer moves by (g_k - d_k) / 6 with |g_k - d_k| <= |f_k - f_(k-1)| plus the
+  // forecast error |f_k - g_(k-1)| <= 2 model steps (per coordinate): at most half a model
+  // step per 90 fps frame, where extrapolation jumps by the whole forecast error at a tick.
+  EXPECT_LE(MaxStep(forecast.answers), 0.5 * model_step + 1e-6);
+  EXPECT_LT(MaxStep(forecast.answers), MaxStep(extrapolate.answers));
+  // Interpolation waits: some frames are answered only after a later frame arrives.
+  int waited = 0;
+  for (int t = 0; t < 90; ++t) waited += interpolate.out_after[t] < static_cast<size_t>(t + 1);
+  EXPECT_GT(waited, 60);
 }
 
 TEST_F(SessionTest, TimestampsDriveResamplingWhenFpsIsZero) {

@@ -14,14 +14,19 @@
 #include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
+#include "model/eval/pose_metrics.h"
 #include "tools/train/args.h"
+#include "tools/train/geometry.h"
 
 namespace mixmatch::tools {
 namespace {
 
 constexpr char kUsage[] =
     "usage: mixmatch-train export --checkpoint TRAIN.safetensors --sbu DIR --holdout K --out DIR\n"
-    "                             [--name NAME] [--version V] [--recreate \"COMMAND\"]\n";
+    "                             [--name NAME] [--version V] [--recreate \"COMMAND\"]\n"
+    "                             [--compare CHECKPOINT [--compare-name NAME]]\n"
+    "  --compare: another model (e.g. the previous version) measured on the same validation\n"
+    "  subject, in its own geometry, beside this one in the card.\n";
 using nn::Mat;
 constexpr int kTorso = 2;  // SBU joint TORSO (0-based); the leader's is the origin after Normalize
 
@@ -66,6 +71,76 @@ Json AfdJson(const gan::Evaluation& e, const std::vector<std::string>& names) {
   return j;
 }
 
+std::string AfdRow(const gan::Evaluation& e) {
+  std::string s;
+  for (double v : e.afd) absl::StrAppendFormat(&s, "%.3f | ", v);
+  absl::StrAppendFormat(&s, "%.3f", e.mean_afd);
+  return s;
+}
+
+Json SpreadJson(const eval::Spread& s) {
+  Json j = Json::Object();
+  j.set("n", s.n);
+  j.set("median_m", s.median);
+  j.set("p90_m", s.p90);
+  j.set("p99_m", s.p99);
+  j.set("max_m", s.max);
+  return j;
+}
+
+Json QualityJson(const MotionQuality& q) {
+  Json j = Json::Object();
+  j.set("sequences", q.sequences);
+  Json afd = Json::Array();
+  for (double v : q.afd_metres) afd.push_back(std::isnan(v) ? Json() : Json(v));
+  j.set("afd_metres_per_class", std::move(afd));
+  j.set("afd_metres_mean_of_classes", q.afd_metres_mean);
+  j.set("start_jump", SpreadJson(q.start_jump));
+  j.set("real_start_jump", SpreadJson(q.real_start));
+  j.set("steps", SpreadJson(q.steps));
+  j.set("real_steps", SpreadJson(q.real_steps));
+  j.set("bone_change_per_step", SpreadJson(q.bone_change));
+  j.set("bone_error_m", q.bone_error);
+  j.set("real_bone_error_m", q.real_bone_error);
+  j.set("bone_jitter_m", q.bone_jitter);
+  j.set("real_bone_jitter_m", q.real_bone_jitter);
+  if (q.max_rest_error >= 0) j.set("max_error_vs_rest_bones_m", q.max_rest_error);
+  return j;
+}
+
+struct QualityRow {
+  std::string name;
+  MotionQuality val, all;
+};
+
+// The motion-quality table of the card (centimetres / millimetres).
+std::string QualityTable(const std::vector<QualityRow>& rows) {
+  std::string s =
+      "| model | frame 0 -> 1 jump, all 197 (median / p90 / max, cm) | later steps (median / "
+      "p90, cm) | bone error vs the real follower (mm) | bone jitter (mm) | largest bone change "
+      "per step (p90 / max, cm) | bones vs the lengths used (max, mm) |\n"
+      "|---|---|---|---|---|---|---|\n";
+  for (const QualityRow& r : rows) {
+    const MotionQuality& a = r.all;
+    absl::StrAppendFormat(&s, "| %s | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | %.1f / %.1f | %s |\n",
+                          r.name, 100 * a.start_jump.median, 100 * a.start_jump.p90,
+                          100 * a.start_jump.max, 100 * a.steps.median, 100 * a.steps.p90,
+                          1000 * r.val.bone_error, 1000 * r.val.bone_jitter,
+                          100 * a.bone_change.p90, 100 * a.bone_change.max,
+                          a.max_rest_error >= 0 ? absl::StrFormat("%.3f", 1000 * a.max_rest_error)
+                                                : std::string("-"));
+  }
+  if (!rows.empty()) {
+    const MotionQuality& a = rows[0].all;
+    absl::StrAppendFormat(&s, "| real followers | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | | |\n",
+                          100 * a.real_start.median, 100 * a.real_start.p90,
+                          100 * a.real_start.max, 100 * a.real_steps.median,
+                          100 * a.real_steps.p90, 1000 * rows[0].val.real_bone_error,
+                          1000 * rows[0].val.real_bone_jitter);
+  }
+  return s;
+}
+
 std::string LabelText(const std::vector<float>& label) {
   std::string s;
   for (size_t k = 0; k < label.size(); ++k) absl::StrAppend(&s, k ? "," : "", label[k]);
@@ -76,7 +151,10 @@ std::string LabelText(const std::vector<float>& label) {
 
 int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
   auto args = Args::Parse(
-      argv, {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate"}, {"help"});
+      argv,
+      {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate", "compare",
+       "compare-name"},
+      {"help"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
     return 2;
@@ -123,15 +201,20 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   if (auto s = gan::LoadGenerator(*shipped, &config, &g); !s.ok()) return Fail(err, s);
 
   SbuOptions o;
-  o.units = Units::kSbuRaw;
+  o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
   o.classes = config.class_ids;
   auto ds = ReadSbuDataset(args->Get("sbu"), o);
   if (!ds.ok()) return Fail(err, ds.status());
   if (ds->sequences.empty()) return Fail(err, absl::NotFoundError("no sequences"));
-  auto spec = SpecForSkeleton(*ds->sequences[0].skeleton);
-  if (!spec.ok()) return Fail(err, spec.status());
-  std::vector<MotionSequence> seqs;
-  for (const MotionSequence& s : ds->sequences) seqs.push_back(Normalize(s, *spec).motion);
+  auto geo = NormalizeForModel(ds->sequences, config);
+  if (!geo.ok()) return Fail(err, geo.status());
+  const std::vector<MotionSequence>& seqs = geo->seqs;
+  // The paper's frame (raw units, reference normalisation) of a follower of sequence i.
+  auto paper = [&](int i, const Frames& f) {
+    return geo->reference.empty() ? f
+                                  : eval::MetricNormalizedToReferenceRaw(
+                                        f, geo->transforms[i], geo->reference_transforms[i]);
+  };
   auto split = LeaveOneSubjectOut(seqs, *holdout, /*validation_subject=*/-1);
   if (!split.ok()) return Fail(err, split.status());
   const std::vector<int>& train = split->train;
@@ -140,14 +223,52 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   for (int id : config.class_ids) {
     names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
   }
-  auto ev = gan::EvaluateAfd(config, g, seqs, val);
+  auto ev = PaperAfd(config, g, *geo, val);
   if (!ev.ok()) return Fail(err, ev.status());
   const std::vector<int> nn_idx = gan::NearestLeaders(seqs, train, val, /*same_class=*/false);
   std::vector<Frames> nn_followers;
   for (size_t i = 0; i < nn_idx.size(); ++i) {
     nn_followers.push_back(gan::NeighbourFollower(seqs[nn_idx[i]], seqs[val[i]].num_frames()));
   }
-  const gan::Evaluation nn_eval = gan::AfdOfFollowers(config, seqs, val, nn_followers);
+  const gan::Evaluation nn_eval = PaperAfdOfFollowers(config, *geo, val, nn_followers);
+  // Motion quality: the validation sequences, and all of them as the geometry issue measured.
+  std::vector<int> all(seqs.size());
+  for (size_t i = 0; i < seqs.size(); ++i) all[i] = static_cast<int>(i);
+  auto q_val = MeasureMotion(config, g, *geo, val);
+  if (!q_val.ok()) return Fail(err, q_val.status());
+  auto q_all = MeasureMotion(config, g, *geo, all);
+  if (!q_all.ok()) return Fail(err, q_all.status());
+  // The model to compare with (the previous version) on the same validation subject.
+  std::string compare_md;
+  Json compare = Json::Object();
+  std::vector<QualityRow> card_quality_rows;
+  if (args->Has("compare")) {
+    auto cc = nn::ReadCheckpoint(args->Get("compare"));
+    if (!cc.ok()) return Fail(err, cc.status());
+    gan::TrainConfig c2;
+    gan::GeneratorParams<float> g2;
+    if (auto s = gan::LoadGenerator(*cc, &c2, &g2); !s.ok()) return Fail(err, s);
+    if (auto u = cc->metadata.find("units"); u != cc->metadata.end()) c2.units = u->second;
+    SbuOptions o2 = o;
+    o2.units = c2.units == "metres" ? Units::kMetres : Units::kSbuRaw;
+    auto ds2 = ReadSbuDataset(args->Get("sbu"), o2);
+    if (!ds2.ok()) return Fail(err, ds2.status());
+    auto geo2 = NormalizeForModel(ds2->sequences, c2);
+    if (!geo2.ok()) return Fail(err, geo2.status());
+    auto ev2 = PaperAfd(c2, g2, *geo2, val);
+    if (!ev2.ok()) return Fail(err, ev2.status());
+    auto q2_val = MeasureMotion(c2, g2, *geo2, val);
+    auto q2_all = MeasureMotion(c2, g2, *geo2, all);
+    if (!q2_val.ok() || !q2_all.ok()) return Fail(err, q2_val.status());
+    compare.set("checkpoint", args->Get("compare"));
+    compare.set("validation_afd", AfdJson(*ev2, names));
+    compare.set("motion_validation", QualityJson(*q2_val));
+    compare.set("motion_all", QualityJson(*q2_all));
+    compare_md = absl::StrCat("| ", args->Get("compare-name", "previous"), " | ", AfdRow(*ev2),
+                              " |\n");
+    card_quality_rows.push_back({args->Get("compare-name", "previous"), *q2_val, *q2_all});
+  }
+  card_quality_rows.insert(card_quality_rows.begin(), {"this model", *q_val, *q_all});
 
   // Examples on the first validation sequence of shaking hands (5): one-hot shake and hug, the
   // mix shake + hug, and shake with hug negated.
@@ -170,10 +291,12 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       return l;
     };
     const Frames& leader = seqs[ex].leader_frames();
-    const Frames& truth = seqs[ex].follower_frames();
+    const Frames truth = paper(ex, seqs[ex].follower_frames());
     auto f_shake = Generate(config, g, leader, label(1, 0));
     auto f_hug = Generate(config, g, leader, label(0, 1));
     if (!f_shake.ok() || !f_hug.ok()) return Fail(err, f_shake.status());
+    *f_shake = paper(ex, *f_shake);
+    *f_hug = paper(ex, *f_hug);
     examples.set("sequence", seqs[ex].id);
     examples.set("summary_units",
                  "distance: squared pose distance per frame (AFD units, sbu_raw); torso: mean "
@@ -194,6 +317,7 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
                           Case{"mix", label(1, 1)}, Case{"negative", label(1, -1)}}) {
       auto f = Generate(config, g, leader, c.l);
       if (!f.ok()) return Fail(err, f.status());
+      *f = paper(ex, *f);
       Json e = Json::Object();
       e.set("label", LabelText(c.l));
       e.set("distance_to_one_hot_shake", Distance(*f, *f_shake));
@@ -225,7 +349,11 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   card.set("config", config.ToJson());
   Json data = Json::Object();
   data.set("dataset", "SBU Kinect Interaction (clean skeletons), classes 3..8");
-  data.set("units", "sbu_raw, normalised as in the reference (leader torso origin, hip line +x)");
+  data.set("units", config.units == "metres"
+                        ? "metres (the SBU camera frame), normalised with the robust heading; "
+                          "AFD mapped to the reference frame in sbu_raw"
+                        : "sbu_raw, normalised as in the reference (leader torso origin, hip "
+                          "line +x)");
   data.set("split", absl::StrCat("holdout-", *holdout));
   data.set("validation_subject", *holdout);
   data.set("train_sequences", static_cast<int>(train.size()));
@@ -235,6 +363,9 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   card.set("data", std::move(data));
   card.set("validation_afd", AfdJson(*ev, names));
   card.set("nearest_neighbour_validation_afd", AfdJson(nn_eval, names));
+  card.set("motion_validation", QualityJson(*q_val));
+  card.set("motion_all", QualityJson(*q_all));
+  if (args->Has("compare")) card.set("compare", std::move(compare));
   card.set("examples", std::move(examples));
   card.set("command", args->Get("recreate"));
   {
@@ -255,26 +386,41 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       "not selected on validation data.\n\n"
       "## Data\n\nSBU Kinect Interaction, six classes (%s), %d training sequences: every "
       "sequence without subject %d. Validation: the %d sequences with subject %d (listed in "
-      "`card.json` under data.validation_sequences). Units: raw SBU coordinates after the "
-      "reference normalisation.\n\n"
+      "`card.json` under data.validation_sequences). Geometry: %s.\n\n"
       "## Validation AFD (float16 weights, last checkpoint)\n\n| | %s | mean |\n|---|",
       name, version, config.generator.stream_hidden,
       gan::LabelPlacementName(config.generator.label), config.generator.window,
       config.generator.lookahead, config.generator.decoder_dim(),
       static_cast<long long>(num_params), epoch, absl::StrJoin(names, ", "),
       static_cast<int>(train.size()), *holdout, static_cast<int>(val.size()), *holdout,
+      config.units == "metres"
+          ? absl::StrCat("the SBU camera frame in metres, normalised with the robust heading "
+                         "(hips and shoulders over 3 frames, facing check)",
+                         config.generator.exact_bones()
+                             ? "; exact bones (the follower's bone directions through forward "
+                               "kinematics with the training followers' median skeleton)"
+                             : "")
+          : "raw SBU coordinates after the reference normalisation",
       absl::StrJoin(names, " | "));
   for (size_t k = 0; k <= names.size(); ++k) md += "---|";
   md += "\n| this model |";
   for (double a : ev->afd) absl::StrAppendFormat(&md, " %.3f |", a);
   absl::StrAppendFormat(&md, " %.3f |\n| nearest neighbour |", ev->mean_afd);
   for (double a : nn_eval.afd) absl::StrAppendFormat(&md, " %.3f |", a);
-  absl::StrAppendFormat(&md, " %.3f |\n\n", nn_eval.mean_afd);
+  absl::StrAppendFormat(&md, " %.3f |\n", nn_eval.mean_afd);
+  md += compare_md;
   md +=
-      "AFD as the reference computes it (squared distance of the 45-dim pose, summed over "
-      "frames / frames, averaged per class). Not comparable to the paper's table directly: "
-      "the paper reports the offline model, 1600+ epochs, on leave-one-subject-out test folds "
-      "(with per-class best-epoch selection on the test fold).\n\n## Mix and negative labels\n\n";
+      "\nAFD as the reference computes it (squared distance of the 45-dim pose, summed over "
+      "frames / frames, averaged per class) in raw SBU units after the reference normalisation; "
+      "a metric model's followers are mapped there first. Not comparable to the paper's table "
+      "directly: the paper reports the offline model, 1600+ epochs, on leave-one-subject-out "
+      "test folds (with per-class best-epoch selection on the test fold).\n\n"
+      "## Motion quality\n\nFollowers generated with their own one-hot labels, in metres. "
+      "Jumps and steps: the mean joint displacement between consecutive frames at 15 fps, over "
+      "all 197 sequences; bone figures over the validation sequences (error: mean |L - the real "
+      "follower's mean L|; jitter: mean std of a bone's length within a sequence).\n\n";
+  md += QualityTable(card_quality_rows);
+  md += "\n## Mix and negative labels\n\n";
   md += examples_md;
   absl::StrAppendFormat(&md,
                         "\n## Recreate\n\n```\n%s\n```\n\nthen\n\n```\nmixmatch-train export "

@@ -126,7 +126,9 @@ int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, 
     err << "error: --label is required with --in\n";
     return 2;
   }
-  auto spec = SpecForSkeleton(*seq.skeleton);
+  auto heading = ParseHeading(config.heading);
+  if (!heading.ok()) return Fail(err, heading.status());
+  auto spec = SpecForSkeleton(*seq.skeleton, *heading);
   if (!spec.ok()) return Fail(err, spec.status());
   const Frames& leader = seq.leader_frames();
   const int T = leader.rows();

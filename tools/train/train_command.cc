@@ -18,6 +18,7 @@
 #include "model/nn/allocator.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
+#include "tools/train/geometry.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -29,7 +30,8 @@ constexpr char kUsage[] =
     "                            without subject K, validate on those with K; no test fold)\n";
 
 struct Data {
-  std::vector<MotionSequence> seqs;
+  std::vector<MotionSequence> seqs;  // normalised, in the model's units (geo.seqs)
+  ModelData geo;
   Split split;
   std::vector<std::string> class_names;  // per label index
   std::string units;
@@ -42,27 +44,31 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     SyntheticOptions o;
     o.sequences_per_class = 12;
     raw = GenerateSyntheticInteractions(o);
-    d.units = "metres";
     for (int id : config.class_ids) {
       d.class_names.push_back(id >= 1 && id <= 2 ? SyntheticClassNames()[id - 1]
                                                  : absl::StrCat(id));
     }
   } else {
-    SbuOptions o;
-    o.units = Units::kSbuRaw;  // the paper's AFD units
+    SbuOptions o;  // the model's units (raw: the paper's AFD units, as read)
+    o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
     o.classes = config.class_ids;
     auto ds = ReadSbuDataset(args.Get("sbu"), o);
     if (!ds.ok()) return ds.status();
     raw = std::move(ds->sequences);
-    d.units = "sbu_raw";
     for (int id : config.class_ids) {
       d.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
     }
   }
   if (raw.empty()) return absl::NotFoundError("no sequences");
-  auto spec = SpecForSkeleton(*raw[0].skeleton);
-  if (!spec.ok()) return spec.status();
-  for (const MotionSequence& s : raw) d.seqs.push_back(Normalize(s, *spec).motion);
+  // Synthetic data is metric with no raw units: its models train in metres whatever the config.
+  gan::TrainConfig geometry = config;
+  if (args.Has("synthetic")) geometry.units = "metres";
+  auto geo = NormalizeForModel(raw, geometry, /*sbu=*/!args.Has("synthetic"));
+  if (!geo.ok()) return geo.status();
+  d.geo = *std::move(geo);
+  d.units = d.geo.units;
+  if (args.Has("synthetic")) d.units = "metres";
+  d.seqs = d.geo.seqs;
   if (args.Has("synthetic")) {
     // Synthetic data has one subject pair: a fixed 70/15/15 interleaved split.
     d.split.name = "synthetic";
@@ -119,7 +125,7 @@ absl::Status Save(const gan::Trainer& t, const gan::EarlyStopping& es, const std
 // Test AFD of a generator and its log record / printed line.
 absl::StatusOr<gan::Evaluation> TestAfd(const gan::TrainConfig& config,
                                         const gan::GeneratorParams<float>& g, const Data& d) {
-  return gan::EvaluateAfd(config, g, d.seqs, d.split.test);
+  return PaperAfd(config, g, d.geo, d.split.test);
 }
 
 int Fail(std::ostream& err, const absl::Status& s) {
@@ -198,11 +204,20 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     return 2;
   }
   config.patience = *patience;
+  if (synthetic) config.units = "metres";  // synthetic data has no raw units
   if (auto s = config.Validate(); !s.ok()) return Fail(err, s);
   out << "config: " << config.ToJson().Dump(2) << "\n";
 
   auto data = LoadData(*args, config, *fold);
   if (!data.ok()) return Fail(err, data.status());
+  if (!args->Has("resume") && config.exact_bones) {
+    SetDefaultBones(data->geo, data->split.train, &config);
+    if (auto s = config.Validate(); !s.ok()) return Fail(err, s);
+    out << "exact bones: rest lengths (m) of the training followers' median skeleton:";
+    for (float v : config.generator.rest_bones) out << absl::StrFormat(" %.3f", v);
+    out << "\n";
+  }
+  for (const std::string& u : data->geo.unnormalised) out << "cannot normalise: " << u << "\n";
   out << absl::StrFormat("data: %s, %d train / %d validation / %d test sequences (%s)\n",
                          data->split.name, data->split.train.size(), data->split.validation.size(),
                          data->split.test.size(), data->units);
@@ -265,7 +280,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     const bool validate = config.validate_every > 0 && !data->split.validation.empty() &&
                           (st->epoch % config.validate_every == 0 || st->epoch == config.epochs);
     if (validate) {
-      auto ev = gan::EvaluateAfd(config, t.generator(), data->seqs, data->split.validation);
+      auto ev = PaperAfd(config, t.generator(), data->geo, data->split.validation);
       if (!ev.ok()) return Fail(err, ev.status());
       rec.set("validation_afd", AfdJson(*ev, data->class_names));
       line += "\n  validation AFD: " + AfdLine(*ev, data->class_names);
@@ -310,7 +325,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     if (!ckpt.ok()) return Fail(err, ckpt.status());
     if (auto s = gan::LoadGenerator(*ckpt, &best_config, &best_g); !s.ok()) return Fail(err, s);
     have_best = true;
-    auto ev = gan::EvaluateAfd(config, best_g, data->seqs, data->split.validation);
+    auto ev = PaperAfd(config, best_g, data->geo, data->split.validation);
     if (!ev.ok()) return Fail(err, ev.status());
     rec.set("best_epoch", es.best_epoch);
     rec.set("best_validation_afd", AfdJson(*ev, data->class_names));
@@ -344,7 +359,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
                                                   data->seqs[data->split.test[i]].num_frames()));
   }
   const gan::Evaluation nn_eval =
-      gan::AfdOfFollowers(config, data->seqs, data->split.test, nn_followers);
+      PaperAfdOfFollowers(config, data->geo, data->split.test, nn_followers);
   rec.set("nearest_neighbour_test_afd", AfdJson(nn_eval, data->class_names));
   log << rec.Dump() << "\n";
   out << "test AFD (last checkpoint, " << data->split.name

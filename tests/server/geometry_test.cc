@@ -1,0 +1,263 @@
+// The client's world does not matter: a rigid motion of the leader (any yaw about the up axis,
+// any translation, in either up-axis convention) moves the follower by exactly that motion,
+// through Generate and StreamReaction; and the follower's bones are exact.
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "gtest/gtest.h"
+#include "tests/server/server_test_util.h"
+
+namespace mixmatch::testing {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// A rigid motion of the Y-up world: yaw `deg` about the vertical axis, then a translation.
+struct Rigid {
+  double deg = 0;
+  double dx = 0, dy = 0, dz = 0;
+};
+
+void ApplyRigid(const Rigid& m, bool inverse, Frames* f) {
+  const double a = (inverse ? -1 : 1) * m.deg * kPi / 180, c = std::cos(a), s = std::sin(a);
+  for (Eigen::Index t = 0; t < f->rows(); ++t) {
+    for (Eigen::Index j = 0; j < f->cols() / 3; ++j) {
+      double x = (*f)(t, 3 * j), y = (*f)(t, 3 * j + 1), z = (*f)(t, 3 * j + 2);
+      if (inverse) {
+        x -= m.dx;
+        y -= m.dy;
+        z -= m.dz;
+      }
+      double xr = c * x + s * z, zr = -s * x + c * z;
+      if (!inverse) {
+        xr += m.dx;
+        y += m.dy;
+        zr += m.dz;
+      }
+      (*f)(t, 3 * j) = static_cast<float>(xr);
+      (*f)(t, 3 * j + 1) = static_cast<float>(y);
+      (*f)(t, 3 * j + 2) = static_cast<float>(zr);
+    }
+  }
+}
+
+// Y up <-> Z up (right-handed both): (x, y, z)_Y = (x, -z, y)_Z... as proto UpAxis says.
+Frames YupToZup(const Frames& f) {
+  Frames o = f;
+  for (Eigen::Index j = 0; j < f.cols() / 3; ++j) {
+    o.col(3 * j + 1) = -f.col(3 * j + 2);
+    o.col(3 * j + 2) = f.col(3 * j + 1);
+  }
+  return o;
+}
+Frames ZupToYup(const Frames& f) {
+  Frames o = f;
+  for (Eigen::Index j = 0; j < f.cols() / 3; ++j) {
+    o.col(3 * j + 1) = f.col(3 * j + 2);
+    o.col(3 * j + 2) = -f.col(3 * j + 1);
+  }
+  return o;
+}
+
+pb::Convention Conv(bool z_up, pb::LengthUnit unit = pb::LENGTH_UNIT_METRES) {
+  pb::Convention c;
+  c.set_up(z_up ? pb::UP_AXIS_Z : pb::UP_AXIS_Y);
+  c.set_units(unit);
+  return c;
+}
+
+Frames FromPoses(const google::protobuf::RepeatedPtrField<pb::Pose>& poses, int cols) {
+  Frames f(poses.size(), cols);
+  for (int t = 0; t < poses.size(); ++t) {
+    for (int i = 0; i < cols; ++i) f(t, i) = poses[t].positions(i);
+  }
+  return f;
+}
+
+// Linear resampling from one rate to another (the first and last frames kept).
+Frames ResampleForTest(const Frames& f, double from_fps, double to_fps) {
+  const int T = static_cast<int>(f.rows());
+  const int n = static_cast<int>(std::floor((T - 1) * to_fps / from_fps)) + 1;
+  Frames o(n, f.cols());
+  for (int i = 0; i < n; ++i) {
+    const double x = i * from_fps / to_fps;
+    const int a = std::min(T - 1, static_cast<int>(x));
+    const int b = std::min(T - 1, a + 1);
+    const float w = static_cast<float>(x - a);
+    o.row(i) = f.row(a) * (1 - w) + f.row(b) * w;
+  }
+  return o;
+}
+
+Frames Leader() { return HaveSbu() ? SbuLeader() : SyntheticLeader(24); }
+
+class GeometryTest : public ServerFixture {
+ protected:
+  Frames Generate(const std::string& model, const Frames& leader, const pb::Convention& conv,
+                  const pb::Rig& rig = pb::Rig()) {
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name(model);
+    req.mutable_label()->add_class_names("hugging");
+    *req.mutable_convention() = conv;
+    *req.mutable_rig() = rig;
+    for (int t = 0; t < leader.rows(); ++t) *req.add_leader() = ToPose(leader, t);
+    grpc::ClientContext ctx;
+    pb::GenerateResponse resp;
+    const grpc::Status s = stub_->Generate(&ctx, req, &resp);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return FromPoses(resp.follower(), static_cast<int>(leader.cols()));
+  }
+  Frames Stream(const std::string& model, const Frames& leader, const pb::Convention& conv,
+                double fps, const pb::Rig& rig = pb::Rig()) {
+    pb::SessionConfig c = Config(model, OneHot(6, 3), fps);
+    *c.mutable_convention() = conv;
+    *c.mutable_rig() = rig;
+    StreamResult r = StreamAll(stub_.get(), c, leader);
+    EXPECT_TRUE(r.status.ok()) << r.status.error_message();
+    Frames f(r.frames.size(), leader.cols());
+    for (size_t t = 0; t < r.frames.size(); ++t) {
+      for (int i = 0; i < leader.cols(); ++i) f(t, i) = r.frames[t].pose().positions(i);
+    }
+    return f;
+  }
+  // The follower of `leader` moved by `m` (in Y up or Z up coordinates), moved back.
+  Frames Moved(const std::string& model, const Frames& leader, const Rigid& m, bool z_up,
+               bool stream, double fps) {
+    Frames in = leader;
+    ApplyRigid(m, false, &in);
+    if (z_up) in = YupToZup(in);
+    Frames out = stream ? Stream(model, in, Conv(z_up), fps) : Generate(model, in, Conv(z_up));
+    if (z_up) out = ZupToYup(out);
+    ApplyRigid(m, true, &out);
+    return out;
+  }
+};
+
+double MaxDiff(const Frames& a, const Frames& b) {
+  if (a.rows() != b.rows() || a.cols() != b.cols() || a.rows() == 0) return 1e9;
+  return (a - b).cwiseAbs().maxCoeff();
+}
+
+const Rigid kMotions[] = {{15, 0, 0, 0}, {45, 0.7, 0, -1.3}, {90, -2, 0.1, 3}, {137, 1, 0, 1},
+                          {250, -0.4, -0.2, 5}};
+
+// Float rounding: coordinates of a few metres through the client map, the normalisation, the
+// model and back in float32 lose ~1e-6 relative per step; 2e-4 m (0.2 mm) is far below any
+// geometric effect (a 1 degree error moves a joint 1 m away by 17 mm).
+constexpr double kRigidTol = 2e-4;
+
+TEST_F(GeometryTest, MetricModelFollowsARigidMotionOfTheWorldExactly) {
+  WriteTinyMetricModel(root_, "metric", "1", 5);
+  StartServer();
+  const Frames leader = Leader();
+  const Frames base_gen = Generate("metric", leader, Conv(false));
+  const Frames base_15 = Stream("metric", leader, Conv(false), 15);
+  const Frames base_90_in = ResampleForTest(leader, 15, 90);
+  const Frames base_90 = Stream("metric", base_90_in, Conv(false), 90);
+  ASSERT_EQ(base_gen.rows(), leader.rows());
+  for (const Rigid& m : kMotions) {
+    for (bool z_up : {false, true}) {
+      const std::string what = absl::StrCat(m.deg, " deg, ", z_up ? "Z" : "Y", " up");
+      EXPECT_LT(MaxDiff(Moved("metric", leader, m, z_up, false, 15), base_gen), kRigidTol)
+          << "Generate " << what;
+      EXPECT_LT(MaxDiff(Moved("metric", leader, m, z_up, true, 15), base_15), kRigidTol)
+          << "stream 15 fps " << what;
+      EXPECT_LT(MaxDiff(Moved("metric", base_90_in, m, z_up, true, 90), base_90), kRigidTol)
+          << "stream 90 fps " << what;
+    }
+  }
+}
+
+TEST_F(GeometryTest, RawUnitModelDependsOnTheHeadingAsTheIssueFound) {
+  // Model version 1's geometry: the same check fails by far more than the tolerance, so the
+  // test above can tell the two geometries apart.
+  WriteTinyModel(root_, "raw", "1", 5);
+  StartServer();
+  const Frames leader = Leader();
+  const Frames base = Generate("raw", leader, Conv(false));
+  EXPECT_GT(MaxDiff(Moved("raw", leader, {45, 0, 0, 0}, false, false, 15), base), 100 * kRigidTol);
+}
+
+std::vector<double> BoneLengths(const Frames& f, int t) {
+  const auto& parents = Skeleton::Sbu15().parents();
+  std::vector<double> out(parents.size(), 0.0);
+  for (size_t j = 0; j < parents.size(); ++j) {
+    if (parents[j] < 0) continue;
+    out[j] = (f.block(t, 3 * j, 1, 3) - f.block(t, 3 * parents[j], 1, 3)).cast<double>().norm();
+  }
+  return out;
+}
+
+TEST_F(GeometryTest, BonesAreExactWithTheModelsOrTheClientsRig) {
+  WriteTinyMetricModel(root_, "metric", "1", 6);
+  WriteTinyModel(root_, "raw", "1", 6);
+  StartServer();
+  {
+    grpc::ClientContext ctx;
+    pb::DescribeModelRequest req;
+    req.mutable_model()->set_name("metric");
+    pb::ModelDescription d;
+    ASSERT_TRUE(stub_->DescribeModel(&ctx, req, &d).ok());
+    ASSERT_EQ(d.rest_bone_lengths_size(), 15);
+    EXPECT_FLOAT_EQ(d.rest_bone_lengths(10), 0.43f);
+  }
+  const Frames leader = Leader();
+  const Frames leader_90 = ResampleForTest(leader, 15, 90);
+  const std::vector<float> rest = {0.21f, 0.22f, 0.0f,  0.15f, 0.29f, 0.28f, 0.15f, 0.30f,
+                                   0.28f, 0.24f, 0.43f, 0.41f, 0.24f, 0.43f, 0.41f};
+  // A child-sized rig, sent in centimetres.
+  pb::Rig rig_cm;
+  std::vector<float> rig_m(15);
+  for (int j = 0; j < 15; ++j) {
+    rig_m[j] = 0.7f * rest[j];
+    rig_cm.add_bone_lengths(100 * rig_m[j]);
+  }
+  // 1 mm: the issue's bound; float rounding is ~1e-6 m here.
+  auto check = [&](const Frames& f, const std::vector<float>& want, double scale,
+                   const std::string& what) {
+    ASSERT_GT(f.rows(), 0) << what;
+    for (int t = 0; t < f.rows(); ++t) {
+      const std::vector<double> got = BoneLengths(f, t);
+      for (int j = 0; j < 15; ++j) {
+        if (want[j] == 0) continue;
+        ASSERT_NEAR(got[j] * scale, want[j], 1e-3) << what << " frame " << t << " joint " << j;
+      }
+    }
+  };
+  check(Generate("metric", leader, Conv(false)), rest, 1, "Generate, rest bones");
+  check(Stream("metric", leader_90, Conv(true), 90), rest, 1, "stream 90 fps, rest bones");
+  const pb::Convention cm = Conv(false, pb::LENGTH_UNIT_CENTIMETRES);
+  Frames leader_cm = leader * 100, leader_90_cm = leader_90 * 100;
+  check(Generate("metric", leader_cm, cm, rig_cm), rig_m, 0.01, "Generate, rig");
+  check(Stream("metric", leader_90_cm, cm, 90, rig_cm), rig_m, 0.01, "stream 90 fps, rig");
+  // A model that outputs positions takes a rig too.
+  check(Generate("raw", leader_cm, cm, rig_cm), rig_m, 0.01, "raw model, rig");
+  // A bad rig names the entry.
+  pb::Rig bad = rig_cm;
+  bad.set_bone_lengths(4, -1);
+  pb::GenerateRequest req;
+  req.mutable_model()->set_name("metric");
+  req.mutable_label()->add_class_names("hugging");
+  *req.mutable_rig() = bad;
+  *req.mutable_convention() = cm;
+  *req.add_leader() = ToPose(leader_cm, 0);
+  grpc::ClientContext ctx;
+  pb::GenerateResponse resp;
+  const grpc::Status s = stub_->Generate(&ctx, req, &resp);
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(s.error_message().find("rig.bone_lengths[4]"), std::string::npos) << s.error_message();
+  pb::Rig short_rig;
+  short_rig.add_bone_lengths(1);
+  pb::SessionConfig c = Config("metric", OneHot(6, 0), 90);
+  *c.mutable_rig() = short_rig;
+  StreamResult r = StreamAll(stub_.get(), c, leader_90);
+  EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(r.status.error_message().find("config.rig.bone_lengths"), std::string::npos)
+      << r.status.error_message();
+}
+
+}  // namespace
+}  // namespace mixmatch::testing

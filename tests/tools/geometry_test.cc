@@ -1,0 +1,83 @@
+#include "tools/train/geometry.h"
+
+#include "gtest/gtest.h"
+#include "model/data/sbu_reader.h"
+#include "tests/data/test_paths.h"
+
+namespace mixmatch::tools {
+namespace {
+
+std::vector<MotionSequence> PaperSequences(Units units) {
+  SbuOptions o;
+  o.units = units;
+  o.classes = SbuPaperClasses();
+  auto ds = ReadSbuDataset(testing::SbuDir(), o);
+  EXPECT_TRUE(ds.ok()) << ds.status();
+  return ds.ok() ? ds->sequences : std::vector<MotionSequence>();
+}
+
+// The true follower of a metric model's frame, mapped to the paper's frame, is the reference
+// follower: the paper-comparable AFD of the truth is 0 for either geometry.
+TEST(Geometry, PaperAfdOfTheTruthIsZeroInEitherGeometry) {
+  MIXMATCH_REQUIRE_SBU();
+  for (const char* units : {"sbu_raw", "metres"}) {
+    gan::TrainConfig c;
+    c.units = units;
+    c.heading = c.units == "metres" ? "robust" : "reference";
+    auto d = NormalizeForModel(PaperSequences(Units::kMetres), c);
+    ASSERT_TRUE(d.ok()) << d.status();
+    std::vector<int> idx;
+    std::vector<Frames> truth;
+    for (int i = 0; i < static_cast<int>(d->seqs.size()); ++i) {
+      idx.push_back(i);
+      truth.push_back(d->seqs[i].follower_frames());
+    }
+    const gan::Evaluation e = PaperAfdOfFollowers(c, *d, idx, truth);
+    // Float round trip of raw coordinates (< 8) through metres and two rotations: ~1e-6 per
+    // coordinate, squared and summed over 45 values: 1e-8 is generous.
+    EXPECT_LT(e.mean_afd, 1e-8) << units;
+    EXPECT_EQ(d->units, units);
+    EXPECT_EQ(d->reference.empty(), c.units == "sbu_raw");
+  }
+}
+
+TEST(Geometry, RawModelDataEqualsTheRawReader) {
+  MIXMATCH_REQUIRE_SBU();
+  gan::TrainConfig c;  // the reference geometry (model version 1)
+  auto from_raw = NormalizeForModel(PaperSequences(Units::kSbuRaw), c);
+  ASSERT_TRUE(from_raw.ok());
+  auto from_metres = NormalizeForModel(PaperSequences(Units::kMetres), c);
+  ASSERT_TRUE(from_metres.ok());
+  ASSERT_EQ(from_raw->seqs.size(), from_metres->seqs.size());
+  for (size_t i = 0; i < from_raw->seqs.size(); ++i) {
+    for (int p = 0; p < 2; ++p) {
+      // The metres round trip of raw values: float rounding only.
+      EXPECT_LT((from_raw->seqs[i].persons[p] - from_metres->seqs[i].persons[p])
+                    .cwiseAbs()
+                    .maxCoeff(),
+                1e-5)
+          << from_raw->seqs[i].id;
+    }
+  }
+}
+
+TEST(Geometry, RobustHeadingLeavesFewerSequencesItCannotNormalise) {
+  MIXMATCH_REQUIRE_SBU();
+  gan::TrainConfig ref, robust;
+  robust.units = "metres";
+  robust.heading = "robust";
+  auto a = NormalizeForModel(PaperSequences(Units::kMetres), ref);
+  auto b = NormalizeForModel(PaperSequences(Units::kMetres), robust);
+  ASSERT_TRUE(a.ok() && b.ok());
+  bool named = false;
+  for (const std::string& u : a->unnormalised) named |= u.rfind("s06s03/05/001", 0) == 0;
+  EXPECT_TRUE(named) << "the reference heading puts s06s03/05/001's follower behind";
+  EXPECT_LT(b->unnormalised.size(), a->unnormalised.size());
+  for (const std::string& u : b->unnormalised) {
+    EXPECT_NE(u.rfind("s06s03/05/001", 0), 0u) << u;
+    EXPECT_NE(u.rfind("s02s03/04/001", 0), 0u) << u;
+  }
+}
+
+}  // namespace
+}  // namespace mixmatch::tools

@@ -1,0 +1,134 @@
+#include "tools/train/geometry.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "model/data/sbu_reader.h"
+#include "model/eval/physical.h"
+#include "model/eval/pose_metrics.h"
+
+namespace mixmatch::tools {
+
+absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& metres,
+                                            const gan::TrainConfig& config, bool sbu) {
+  ModelData d;
+  d.units = config.units;
+  if (metres.empty()) return d;
+  auto heading = ParseHeading(config.heading);
+  if (!heading.ok()) return heading.status();
+  auto spec = SpecForSkeleton(*metres[0].skeleton, *heading);
+  if (!spec.ok()) return spec.status();
+  const bool raw_model = config.units == "sbu_raw";
+  for (const MotionSequence& s : metres) {
+    MotionSequence in = s;
+    if (sbu) ConvertSbuUnits(&in, raw_model ? Units::kSbuRaw : Units::kMetres);
+    NormalizedSequence n = Normalize(in, *spec);
+    if (const std::string why = CheckNormalized(n.motion, *spec); !why.empty()) {
+      d.unnormalised.push_back(absl::StrCat(s.id, ": ", why));
+    }
+    d.seqs.push_back(std::move(n.motion));
+    d.transforms.push_back(std::move(n.transforms));
+    if (!raw_model && sbu) {
+      MotionSequence raw = s;
+      ConvertSbuUnits(&raw, Units::kSbuRaw);
+      NormalizedSequence r = Normalize(raw, NormalizationSpec{});
+      d.reference.push_back(std::move(r.motion));
+      d.reference_transforms.push_back(std::move(r.transforms));
+    }
+  }
+  return d;
+}
+
+void SetDefaultBones(const ModelData& data, const std::vector<int>& train,
+                     gan::TrainConfig* config) {
+  if (!config->exact_bones || config->generator.exact_bones() || data.seqs.empty()) return;
+  config->generator.bone_parents = data.seqs[0].skeleton->parents();
+  config->generator.rest_bones =
+      gan::TypicalFollowerBones(data.seqs, train, config->generator.bone_parents);
+}
+
+gan::Evaluation PaperAfdOfFollowers(const gan::TrainConfig& config, const ModelData& data,
+                                    const std::vector<int>& indices,
+                                    const std::vector<Frames>& followers) {
+  if (data.reference.empty()) return gan::AfdOfFollowers(config, data.seqs, indices, followers);
+  std::vector<Frames> mapped;
+  mapped.reserve(followers.size());
+  for (size_t i = 0; i < indices.size(); ++i) {
+    mapped.push_back(eval::MetricNormalizedToReferenceRaw(
+        followers[i], data.transforms[indices[i]], data.reference_transforms[indices[i]]));
+  }
+  return gan::AfdOfFollowers(config, data.reference, indices, mapped);
+}
+
+absl::StatusOr<gan::Evaluation> PaperAfd(const gan::TrainConfig& config,
+                                         const gan::GeneratorParams<float>& g,
+                                         const ModelData& data, const std::vector<int>& indices,
+                                         const gan::Mat* label) {
+  auto followers = gan::GenerateFollowers(config, g, data.seqs, indices, label);
+  if (!followers.ok()) return followers.status();
+  return PaperAfdOfFollowers(config, data, indices, *followers);
+}
+
+Frames ToCameraMetres(const ModelData& data, int index, const Frames& model_frame) {
+  Frames f = Denormalize(model_frame, data.transforms[index]);
+  if (data.units == "sbu_raw") SbuRawToMetres(&f);
+  return f;
+}
+
+absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
+                                            const gan::GeneratorParams<float>& g,
+                                            const ModelData& data,
+                                            const std::vector<int>& indices) {
+  auto followers = gan::GenerateFollowers(config, g, data.seqs, indices);
+  if (!followers.ok()) return followers.status();
+  MotionQuality q;
+  q.sequences = static_cast<int>(indices.size());
+  if (indices.empty()) return q;
+  const auto& bones = data.seqs[indices[0]].skeleton->bones();
+  std::vector<double> start, real_start, steps, real_steps, change;
+  const bool exact = config.generator.exact_bones() && data.units == "metres";
+  std::vector<double> afd;
+  std::vector<int> classes;
+  if (exact) q.max_rest_error = 0;
+  for (size_t i = 0; i < indices.size(); ++i) {
+    const int k = indices[i];
+    const Frames pred = ToCameraMetres(data, k, (*followers)[i]);
+    const Frames real = ToCameraMetres(data, k, data.seqs[k].follower_frames());
+    afd.push_back(eval::SequenceAfd(pred, real));
+    classes.push_back(data.seqs[k].class_id);
+    const std::vector<double> sp = eval::FrameSteps(pred), sr = eval::FrameSteps(real);
+    for (size_t t = 0; t < sp.size(); ++t) (t == 0 ? start : steps).push_back(sp[t]);
+    for (size_t t = 0; t < sr.size(); ++t) (t == 0 ? real_start : real_steps).push_back(sr[t]);
+    for (double c : eval::BoneChanges(pred, bones)) change.push_back(c);
+    const eval::BoneLengthError be = eval::ComputeBoneLengthError(pred, real, bones);
+    const eval::BoneLengthError re = eval::ComputeBoneLengthError(real, real, bones);
+    q.bone_error += be.mean_abs / indices.size();
+    q.bone_jitter += be.mean_std / indices.size();
+    q.real_bone_error += re.mean_abs / indices.size();
+    q.real_bone_jitter += re.mean_std / indices.size();
+    if (exact) {
+      q.max_rest_error = std::max(
+          q.max_rest_error, eval::MaxBoneError(pred, bones, config.generator.rest_bones));
+    }
+  }
+  const eval::ClassMeans cm = eval::MeanByClass(afd, classes, config.class_ids);
+  q.afd_metres = cm.mean;
+  q.afd_metres_mean = 0;
+  int n = 0;
+  for (double v : cm.mean) {
+    if (!std::isnan(v)) {
+      q.afd_metres_mean += v;
+      ++n;
+    }
+  }
+  if (n > 0) q.afd_metres_mean /= n;
+  q.start_jump = eval::Summarize(start);
+  q.real_start = eval::Summarize(real_start);
+  q.steps = eval::Summarize(steps);
+  q.real_steps = eval::Summarize(real_steps);
+  q.bone_change = eval::Summarize(change);
+  return q;
+}
+
+}  // namespace mixmatch::tools
