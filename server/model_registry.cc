@@ -148,6 +148,7 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
   auto spec = SpecForSkeleton(*m->skeleton, *heading);
   if (!spec.ok()) return spec.status();
   m->spec = *spec;
+  m->spec.heading_frames = m->config.heading_frames;
   if (auto s = nn::BoneFkOrder(m->skeleton->parents(), &m->fk_order); !s.ok()) return s;
   if (m->config.generator.exact_bones() &&
       m->config.generator.bone_parents != m->skeleton->parents()) {

@@ -9,8 +9,8 @@
 //   Heading::kReference  the authors' code: the hip line (left hip to right hip) of frame 0.
 //                        A swapped left/right label at frame 0 turns the scene by ~180 degrees.
 //   Heading::kRobust     the sum of the hip and shoulder lines, averaged over the first
-//                        `heading_frames` frames (frame t < heading_frames uses frames 0..t, then
-//                        the yaw is fixed), and a facing check: arms cannot reach far behind the
+//                        `heading_frames` frames (default 1; frame t < heading_frames uses
+//                        frames 0..t, then the yaw is fixed), and a facing check: arms cannot reach far behind the
 //                        body, so when the elbows and hands lie on average more than `mirror_cue`
 //                        behind the torso (against the facing that the labels imply), the labels
 //                        are taken as mirrored and the heading is turned by 180 degrees. The
@@ -52,7 +52,7 @@ struct NormalizationSpec {
   int right_shoulder = 6;   // SBU R_SHOULDER
   std::vector<int> arm_joints = {4, 5, 7, 8};  // SBU elbows and hands (the facing check)
   Heading heading = Heading::kReference;       // default the reference's
-  int heading_frames = 3;                      // kRobust: frames averaged (default 3, 0.2 s)
+  int heading_frames = 1;  // kRobust: frames averaged (default 1: a fixed frame from frame 0)
   double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
 };
 

@@ -81,6 +81,7 @@ absl::Status GeneratorConfig::Validate() const {
   if (stream_dense_extra < 0) return bad("stream_dense_extra must be >= 0");
   if (stream_hidden <= 0) return bad("stream_hidden must be positive");
   if (decoder_units < 0 || attention_units < 0) return bad("decoder sizes must be >= 0");
+  if (preroll < 0 || preroll > 64) return bad("preroll must be in [0, 64]");
   if (exact_bones()) {
     std::vector<int> order;
     if (static_cast<int>(bone_parents.size()) != num_joints) {
@@ -126,6 +127,7 @@ Json GeneratorConfig::ToJson() const {
   j.set("window", window);
   j.set("lookahead", lookahead);
   j.set("init_decoder_from_encoder", init_decoder_from_encoder);
+  if (preroll > 0) j.set("preroll", preroll);
   if (exact_bones()) {
     Json parents = Json::Array(), rest = Json::Array();
     for (int v : bone_parents) parents.push_back(v);
@@ -153,6 +155,7 @@ absl::StatusOr<GeneratorConfig> GeneratorConfig::FromJson(const Json& j) {
   f.Int("window", &c.window);
   f.Int("lookahead", &c.lookahead);
   f.Bool("init_decoder_from_encoder", &c.init_decoder_from_encoder);
+  f.Int("preroll", &c.preroll);
   f.Ints("bone_parents", &c.bone_parents);
   f.Floats("rest_bones", &c.rest_bones);
   if (auto s = f.Finish(); !s.ok()) return s;
@@ -273,11 +276,12 @@ std::vector<nn::NamedTensor<S>> GeneratorParams<S>::Tensors(const GeneratorConfi
   return all;
 }
 
+namespace {
+
 template <typename S>
-absl::Status GeneratorForward(const GeneratorConfig& c, const GeneratorParams<S>& p,
-                              const MatT<S>& leader, const MatT<S>& labels,
-                              absl::Span<const int> lengths, MatT<S>* out,
-                              GeneratorCache<S>* cache, const MatT<S>* bones) {
+absl::Status ForwardCore(const GeneratorConfig& c, const GeneratorParams<S>& p,
+                         const MatT<S>& leader, const MatT<S>& labels, absl::Span<const int> lengths,
+                         MatT<S>* out, GeneratorCache<S>* cache, const MatT<S>* bones) {
   int T = 0;
   if (auto s = nn::CheckSequence("GeneratorForward leader", leader.rows(), lengths, &T); !s.ok()) {
     return s;
@@ -387,9 +391,8 @@ absl::Status GeneratorForward(const GeneratorConfig& c, const GeneratorParams<S>
 }
 
 template <typename S>
-void GeneratorBackward(const GeneratorConfig& c, const GeneratorParams<S>& p,
-                       const GeneratorCache<S>& cache, const MatT<S>& d_out,
-                       GeneratorParams<S>* grads) {
+void BackwardCore(const GeneratorConfig& c, const GeneratorParams<S>& p,
+                  const GeneratorCache<S>& cache, const MatT<S>& d_out, GeneratorParams<S>* grads) {
   const int K = c.num_streams(), H = c.stream_hidden, W = StreamWidth(c);
   const bool init = c.init_decoder_from_encoder;
   MatT<S> d_pre = (d_out.array().colwise() * cache.row_mask.col(0).array()).matrix();
@@ -443,6 +446,46 @@ void GeneratorBackward(const GeneratorConfig& c, const GeneratorParams<S>& p,
       [&] {
         for (int k = half; k < K; ++k) stream_backward(k);
       });
+}
+
+}  // namespace
+
+template <typename S>
+absl::Status GeneratorForward(const GeneratorConfig& c, const GeneratorParams<S>& p,
+                              const MatT<S>& leader, const MatT<S>& labels,
+                              absl::Span<const int> lengths, MatT<S>* out,
+                              GeneratorCache<S>* cache, const MatT<S>* bones) {
+  const int P = c.preroll;
+  if (P <= 0) {
+    cache->preroll = 0;
+    return ForwardCore(c, p, leader, labels, lengths, out, cache, bones);
+  }
+  int T = 0;
+  if (auto s = nn::CheckSequence("GeneratorForward leader", leader.rows(), lengths, &T); !s.ok()) {
+    return s;
+  }
+  const int B = static_cast<int>(lengths.size());
+  // (P + T)*B rows: P copies of each sequence's first frame, then the sequence (time-major).
+  MatT<S> ext(static_cast<int64_t>(P + T) * B, leader.cols());
+  for (int t = 0; t < P; ++t) ext.middleRows(static_cast<int64_t>(t) * B, B) = leader.topRows(B);
+  ext.bottomRows(static_cast<int64_t>(T) * B) = leader;
+  std::vector<int> ext_lengths(lengths.begin(), lengths.end());
+  for (int& l : ext_lengths) l += P;
+  MatT<S> y;
+  if (auto s = ForwardCore(c, p, ext, labels, ext_lengths, &y, cache, bones); !s.ok()) return s;
+  cache->preroll = P;
+  *out = y.bottomRows(static_cast<int64_t>(T) * B);
+  return absl::OkStatus();
+}
+
+template <typename S>
+void GeneratorBackward(const GeneratorConfig& c, const GeneratorParams<S>& p,
+                       const GeneratorCache<S>& cache, const MatT<S>& d_out,
+                       GeneratorParams<S>* grads) {
+  if (cache.preroll <= 0) return BackwardCore(c, p, cache, d_out, grads);
+  MatT<S> d_ext = MatT<S>::Zero(static_cast<int64_t>(cache.T) * cache.B, d_out.cols());
+  d_ext.bottomRows(d_out.rows()) = d_out;
+  BackwardCore(c, p, cache, d_ext, grads);
 }
 
 template struct GeneratorParams<float>;
@@ -499,6 +542,7 @@ void GeneratorStepper::ApplyBones(Mat* frames) const {
 
 GeneratorState GeneratorStepper::InitialState(const Mat& label) const {
   GeneratorState s;
+  s.skip = config_.preroll;
   for (const auto& l : lstm_) s.lstm.push_back(l.InitialState());
   s.decoder = decoder_[0].InitialState();
   s.label = label;
@@ -522,6 +566,13 @@ absl::Status GeneratorStepper::PushBatch(const Mat& leader_frames,
                                          absl::Span<GeneratorState* const> states,
                                          GeneratorScratch* scratch, Mat* followers,
                                          std::vector<uint8_t>* ready) const {
+  return PushBatchImpl(leader_frames, states, scratch, followers, ready, /*preroll=*/true);
+}
+
+absl::Status GeneratorStepper::PushBatchImpl(const Mat& leader_frames,
+                                             absl::Span<GeneratorState* const> states,
+                                             GeneratorScratch* scratch, Mat* followers,
+                                             std::vector<uint8_t>* ready, bool preroll) const {
   const GeneratorConfig& c = config_;
   const int N = static_cast<int>(states.size());
   if (auto s = nn::CheckShape("GeneratorStepper::PushBatch frames", leader_frames.rows(),
@@ -536,6 +587,27 @@ absl::Status GeneratorStepper::PushBatch(const Mat& leader_frames,
     }
     if (st->pushed - st->produced > c.lookahead) {
       return absl::FailedPreconditionError("GeneratorStepper: stream is ahead of its decoder");
+    }
+  }
+  // Pre-roll: a stream's first frame is pushed preroll extra times first (outputs dropped).
+  if (preroll && c.preroll > 0) {
+    std::vector<GeneratorState*> fresh;
+    Mat first;
+    for (int n = 0; n < N; ++n) {
+      if (states[n]->pushed == 0) fresh.push_back(states[n]);
+    }
+    if (!fresh.empty()) {
+      first.resize(static_cast<int64_t>(fresh.size()), leader_frames.cols());
+      for (int n = 0, i = 0; n < N; ++n) {
+        if (states[n]->pushed == 0) first.row(i++) = leader_frames.row(n);
+      }
+      Mat drop;
+      std::vector<uint8_t> drop_ready;
+      for (int k = 0; k < c.preroll; ++k) {
+        if (auto s = PushBatchImpl(first, fresh, scratch, &drop, &drop_ready, false); !s.ok()) {
+          return s;
+        }
+      }
     }
   }
   const int H = c.stream_hidden;
@@ -587,6 +659,11 @@ absl::Status GeneratorStepper::PushBatch(const Mat& leader_frames,
   for (size_t i = 0; i < scratch->rows.size(); ++i) {
     const int n = scratch->rows[i];
     ++states[n]->produced;
+    if (states[n]->skip > 0) {  // a pre-roll frame's output
+      --states[n]->skip;
+      (*ready)[n] = 0;
+      continue;
+    }
     followers->row(n) = scratch->out.row(i);
   }
   return absl::OkStatus();
@@ -612,9 +689,12 @@ absl::StatusOr<bool> GeneratorStepper::Push(absl::Span<const float> leader_frame
 
 absl::StatusOr<bool> GeneratorStepper::Flush(GeneratorState* state, GeneratorScratch* scratch,
                                              Mat* follower) const {
-  if (state->produced >= state->pushed) return false;
-  if (auto s = StepDecoder(state, scratch, follower); !s.ok()) return s;
-  return true;
+  while (state->produced < state->pushed) {
+    if (auto s = StepDecoder(state, scratch, follower); !s.ok()) return s;
+    if (state->skip == 0) return true;
+    --state->skip;  // a pre-roll frame's output
+  }
+  return false;
 }
 
 }  // namespace mixmatch::gan

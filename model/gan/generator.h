@@ -76,6 +76,11 @@ struct GeneratorConfig {
   // Exact bones: the follower skeleton's parents (J, -1 at the root). Default empty = off (the
   // output is joint positions, as the reference and model version 1).
   std::vector<int> bone_parents;
+  // Pre-roll: the first leader frame is fed this many extra times before the sequence (their
+  // outputs dropped), so the recurrent states have settled on the first pose when frame 0 is
+  // answered: without it an online model's first answers jump (a cold zero state). Default 0
+  // (model version 1); streaming-safe, no delay. Applied by GeneratorForward and the stepper.
+  int preroll = 0;
   // (J) the default bone lengths in model units (entry j: bone parent(j) -> j; 0 at the root):
   // the training followers' typical skeleton. Required (positive) with bone_parents.
   std::vector<float> rest_bones;
@@ -128,8 +133,9 @@ struct GeneratorParams {
 
 template <typename S>
 struct GeneratorCache {
-  int T = 0, B = 0;
-  std::vector<int> lengths;            // (B)
+  int T = 0, B = 0;                    // T includes the pre-roll frames
+  int preroll = 0;
+  std::vector<int> lengths;            // (B) pre-roll included
   MatT<S> row_mask;                    // (T*B, 1)
   std::vector<MatT<S>> x;              // (K) stream inputs (T*B, C_k)
   std::vector<MatT<S>> u;              // (K) Dense outputs (T*B, C_k + X); empty without Dense
@@ -167,8 +173,9 @@ struct GeneratorState {
   std::vector<nn::LstmState> lstm;  // (K)
   nn::DecoderState decoder;
   Mat label;  // (1, N)
-  int64_t pushed = 0;
-  int64_t produced = 0;
+  int64_t pushed = 0;    // frames pushed, pre-roll included
+  int64_t produced = 0;  // frames decoded, pre-roll included
+  int64_t skip = 0;      // pre-roll outputs still to drop
 };
 
 struct GeneratorScratch {
@@ -214,6 +221,9 @@ class GeneratorStepper {
  private:
   GeneratorStepper() = default;
   absl::Status StepDecoder(GeneratorState* state, GeneratorScratch* scratch, Mat* follower) const;
+  absl::Status PushBatchImpl(const Mat& leader_frames, absl::Span<GeneratorState* const> states,
+                             GeneratorScratch* scratch, Mat* followers,
+                             std::vector<uint8_t>* ready, bool preroll) const;
   GeneratorConfig config_;
   std::vector<nn::DenseParams<float>> dense_;  // (K), empty without Dense
   std::vector<nn::LstmStepper> lstm_;          // (K)

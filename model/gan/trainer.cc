@@ -61,6 +61,7 @@ absl::Status TrainConfig::Validate() const {
     return bad("heading must be reference or robust");
   }
   if (heading == "robust" && units != "metres") return bad("heading robust needs units metres");
+  if (heading_frames < 1 || heading_frames > 64) return bad("heading_frames must be in [1, 64]");
   if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
   return absl::OkStatus();
 }
@@ -87,6 +88,7 @@ Json TrainConfig::ToJson() const {
   j.set("patience", patience);
   j.set("units", units);
   j.set("heading", heading);
+  j.set("heading_frames", heading_frames);
   j.set("exact_bones", exact_bones);
   return j;
 }
@@ -125,6 +127,7 @@ absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
   f.Int("patience", &c.patience);
   f.String("units", &c.units);
   f.String("heading", &c.heading);
+  f.Int("heading_frames", &c.heading_frames);
   f.Bool("exact_bones", &c.exact_bones);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (version > kTrainConfigVersion) {

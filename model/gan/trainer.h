@@ -75,6 +75,11 @@ struct TrainConfig {
   std::string units = "sbu_raw";
   // heading: "reference" (default: frame 0's hip line) or "robust" (normalize.h; metres only).
   std::string heading = "reference";
+  // heading "robust": frames averaged for the heading (NormalizationSpec::heading_frames).
+  // Default 1: frame 0 alone fixes the frame; more frames rotate the model's frame over the
+  // first frames, which the follower shows as a start jump (measured on SBU: 3 frames gave no
+  // better nearest-neighbour AFD than 1 and a larger frame 0 -> 1 jump).
+  int heading_frames = 1;
   // exact_bones: default off. On, the train command sets generator.bone_parents from the data's
   // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
   // training sequence is generated with its true follower's bone lengths.

@@ -68,7 +68,7 @@ void CheckWholeModelGradients(const GeneratorConfig& c, const std::string& label
   ASSERT_TRUE(GeneratorForward(c, p, leader, labels, kLengths, &y, &cache, bones).ok());
   if (c.exact_bones()) {
     for (int row = 0; row < kT * kB; ++row) {
-      if (cache.row_mask(row, 0) == 0) continue;
+      if (row / kB >= kLengths[row % kB]) continue;  // padding
       for (int j = 0; j < c.num_joints; ++j) {
         const int par = c.bone_parents[j];
         if (par < 0) continue;
@@ -168,6 +168,40 @@ TEST(GeneratorTest, GradientsWithExactBones) {
   CheckWholeModelGradients(c, "bones (per sequence)", &bones);
 }
 
+TEST(GeneratorTest, GradientsWithPreroll) {
+  GeneratorConfig c = TinyConfig();
+  c.causal = true;
+  c.stream_hidden = 3;
+  c.window = 2;
+  c.init_decoder_from_encoder = false;
+  c.preroll = 2;
+  AddBones(&c);
+  CheckWholeModelGradients(c, "preroll");
+}
+
+TEST(GeneratorTest, PrerollEqualsTheFirstFramePrepended) {
+  GeneratorConfig c = TinyConfig();
+  c.causal = true;
+  c.window = 3;
+  c.init_decoder_from_encoder = false;
+  Rng rng(13);
+  const GeneratorParams<double> p = GeneratorParams<double>::Init(c, &rng);
+  const MatD leader = RandomMat(kT * kB, 12, &rng), labels = RandomMat(kB, 2, &rng);
+  // By hand: two copies of each sequence's first frame, then the sequence.
+  MatD ext(static_cast<int64_t>(kT + 2) * kB, 12);
+  ext << leader.topRows(kB), leader.topRows(kB), leader;
+  const std::vector<int> ext_lengths = {kLengths[0] + 2, kLengths[1] + 2};
+  MatD want, got;
+  GeneratorCache<double> c1, c2;
+  ASSERT_TRUE(GeneratorForward(c, p, ext, labels, ext_lengths, &want, &c1).ok());
+  GeneratorConfig pc = c;
+  pc.preroll = 2;
+  ASSERT_TRUE(GeneratorForward(pc, p, leader, labels, kLengths, &got, &c2).ok());
+  ASSERT_EQ(got.rows(), kT * kB);
+  EXPECT_EQ(got, MatD(want.bottomRows(kT * kB)));  // the same arithmetic: exact
+  EXPECT_NE(got, MatD(want.topRows(kT * kB)));
+}
+
 TEST(GeneratorTest, ExactBonesConfigIsValidatedAndRoundTrips) {
   GeneratorConfig c = TinyConfig();
   AddBones(&c);
@@ -231,9 +265,10 @@ TEST(GeneratorTest, RejectsBadShapes) {
 
 // The stepper's frames equal the sequence forward of the same online model.
 void CheckStepperMatchesSequence(int window, int lookahead, LabelPlacement label,
-                                 bool bones = false) {
+                                 bool bones = false, int preroll = 0) {
   GeneratorConfig c = TinyConfig();
   if (bones) AddBones(&c);
+  c.preroll = preroll;
   c.causal = true;
   c.stream_hidden = 4;
   c.window = window;
@@ -289,12 +324,17 @@ TEST(GeneratorStepperTest, MatchesSequenceWithLookahead) {
 TEST(GeneratorStepperTest, MatchesSequenceWithExactBones) {
   CheckStepperMatchesSequence(3, 1, LabelPlacement::kSixthStream, /*bones=*/true);
 }
+TEST(GeneratorStepperTest, MatchesSequenceWithPreroll) {
+  CheckStepperMatchesSequence(3, 0, LabelPlacement::kSixthStream, /*bones=*/true, /*preroll=*/2);
+  CheckStepperMatchesSequence(2, 2, LabelPlacement::kSixthStream, /*bones=*/false, /*preroll=*/3);
+}
 TEST(GeneratorStepperTest, MatchesSequenceWithoutLabel) {
   CheckStepperMatchesSequence(4, 1, LabelPlacement::kNone);
 }
 
-TEST(GeneratorStepperTest, BatchOfStreamsMatchesSequence) {
+void CheckBatchOfStreams(int preroll) {
   GeneratorConfig c = TinyConfig();
+  c.preroll = preroll;
   c.causal = true;
   c.stream_hidden = 4;
   c.window = 3;
@@ -345,6 +385,11 @@ TEST(GeneratorStepperTest, BatchOfStreamsMatchesSequence) {
       EXPECT_LT((frames[b][t] - y.row(t * 2 + b)).cwiseAbs().maxCoeff(), 1e-5) << b << " " << t;
     }
   }
+}
+
+TEST(GeneratorStepperTest, BatchOfStreamsMatchesSequence) {
+  CheckBatchOfStreams(0);
+  CheckBatchOfStreams(2);  // a fresh stream pre-rolls inside the batch
 }
 
 TEST(GeneratorStepperTest, RejectsOfflineConfig) {

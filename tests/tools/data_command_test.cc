@@ -44,6 +44,21 @@ TEST(DataCommand, StatsJsonReportsRealCounts) {
   ASSERT_EQ(per->items().size(), expected.size());
   for (size_t i = 0; i < expected.size(); ++i) EXPECT_EQ(per->items()[i].as_number(), expected[i]);
   EXPECT_NE(j->find("leader_choice")->find("kicking"), nullptr);
+  // The sequences a heading cannot normalise: the reference's frame-0 hip line turns the two
+  // swapped-label sequences around; the robust heading does not.
+  const Json* bad = j->find("cannot_normalise");
+  ASSERT_NE(bad, nullptr);
+  auto has = [](const Json* list, const std::string& id) {
+    for (const Json& e : list->items()) {
+      if (e.as_string().rfind(id, 0) == 0) return true;
+    }
+    return false;
+  };
+  EXPECT_TRUE(has(bad->find("reference"), "s06s03/05/001"));
+  EXPECT_TRUE(has(bad->find("reference"), "s02s03/04/001"));
+  EXPECT_FALSE(has(bad->find("robust"), "s06s03/05/001"));
+  EXPECT_FALSE(has(bad->find("robust"), "s02s03/04/001"));
+  EXPECT_LT(bad->find("robust")->items().size(), bad->find("reference")->items().size());
 }
 
 TEST(DataCommand, ExportCsvAndJson) {

@@ -39,10 +39,35 @@ int Stats(const Args& args, std::ostream& out, std::ostream& err) {
   Json stats =
       DatasetStats(data->sequences, data->leader_report, SbuClassNames(), SbuPaperClasses());
   stats.set("load_seconds", load_s);
+  // Sequences whose normalisation still puts the follower behind the leader, per heading
+  // (metres for the robust one, whose facing check is in metres).
+  Json unnormalised = Json::Object();
+  std::string unnormalised_text;
+  for (Heading h : {Heading::kReference, Heading::kRobust}) {
+    auto spec = SpecForSkeleton(Skeleton::Sbu15(), h);
+    if (!spec.ok()) break;
+    Json list = Json::Array();
+    for (const MotionSequence& s : data->sequences) {
+      MotionSequence m = s;
+      ConvertSbuUnits(&m, Units::kMetres);
+      const std::string why = CheckNormalized(Normalize(m, *spec).motion, *spec);
+      if (why.empty()) continue;
+      list.push_back(absl::StrCat(s.id, ": ", why));
+      absl::StrAppend(&unnormalised_text, "  ", HeadingName(h), " heading: ", s.id, ": ", why,
+                      "\n");
+    }
+    unnormalised.set(HeadingName(h), std::move(list));
+  }
+  stats.set("cannot_normalise", std::move(unnormalised));
   if (args.Has("json")) {
     out << stats.Dump(2) << "\n";
   } else {
-    out << FormatDatasetStats(stats) << absl::StrCat("loaded in ", load_s, " s\n");
+    out << FormatDatasetStats(stats)
+        << (unnormalised_text.empty()
+                ? std::string("normalisation: every follower is in front of its leader\n")
+                : "sequences that cannot be normalised (follower behind the leader):\n" +
+                      unnormalised_text)
+        << absl::StrCat("loaded in ", load_s, " s\n");
   }
   return 0;
 }

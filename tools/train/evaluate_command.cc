@@ -16,6 +16,7 @@
 #include "model/gan/trainer.h"
 #include "model/util/json.h"
 #include "tools/train/args.h"
+#include "tools/train/geometry.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -144,10 +145,33 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   gan::TrainConfig config;
   gan::GeneratorParams<float> g;
   if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return Fail(err, s);
-  auto data = LoadEvalData(args->Get("sbu"), synthetic, *fold, config.class_ids);
+  auto ck_units = ckpt->metadata.find("units");
+  const bool metric_sbu =
+      !synthetic && ck_units != ckpt->metadata.end() && ck_units->second == "metres";
+  absl::StatusOr<EvalData> data;
+  ModelData geo;  // metric SBU models: the model's geometry and the paper's frame
+  if (metric_sbu) {
+    config.units = "metres";
+    SbuOptions o;
+    o.classes = config.class_ids;
+    auto ds = ReadSbuDataset(args->Get("sbu"), o);
+    if (!ds.ok()) return Fail(err, ds.status());
+    auto g2 = NormalizeForModel(ds->sequences, config);
+    if (!g2.ok()) return Fail(err, g2.status());
+    geo = *std::move(g2);
+    EvalData d;
+    d.seqs = geo.seqs;
+    d.transforms = geo.transforms;
+    d.raw_units = false;
+    auto split = LeaveOneSubjectOut(d.seqs, *fold);
+    if (!split.ok()) return Fail(err, split.status());
+    d.split = *std::move(split);
+    data = std::move(d);
+  } else {
+    data = LoadEvalData(args->Get("sbu"), synthetic, *fold, config.class_ids);
+  }
   if (!data.ok()) return Fail(err, data.status());
   const std::string units = data->raw_units ? "sbu_raw" : "metres";
-  auto ck_units = ckpt->metadata.find("units");
   if (ck_units != ckpt->metadata.end() && ck_units->second != units) {
     return Fail(err, absl::InvalidArgumentError("the generator was trained in " + ck_units->second +
                                                 ", the data is in " + units));
@@ -164,9 +188,17 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
     return data->raw_units ? eval::SbuNormalizedRawToMetres(f, data->transforms[i])
                            : Denormalize(f, data->transforms[i]);
   };
+  std::vector<Frames> paper_gen;  // the AFD's frame: the model's, or the paper's for metric SBU
   for (size_t n = 0; n < idx.size(); ++n) {
     const MotionSequence& s = data->seqs[idx[n]];
-    truth.push_back(s.follower_frames());
+    if (metric_sbu) {
+      truth.push_back(geo.reference[idx[n]].follower_frames());
+      paper_gen.push_back(eval::MetricNormalizedToReferenceRaw(
+          (*gen)[n], geo.transforms[idx[n]], geo.reference_transforms[idx[n]]));
+    } else {
+      truth.push_back(s.follower_frames());
+      paper_gen.push_back((*gen)[n]);
+    }
     class_of.push_back(s.class_id);
     pred_m.push_back(to_metres((*gen)[n], idx[n]));
     truth_m.push_back(to_metres(s.follower_frames(), idx[n]));
@@ -182,7 +214,7 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
       names.push_back(absl::StrCat(id));
     }
   }
-  const eval::PoseErrors pe = eval::ComputePoseErrors(*gen, truth, pred_m, truth_m);
+  const eval::PoseErrors pe = eval::ComputePoseErrors(paper_gen, truth, pred_m, truth_m);
   const eval::ClassMeans afd = eval::MeanByClass(pe.afd, class_of, config.class_ids);
   const eval::ClassMeans afd_m = eval::MeanByClass(pe.afd_m, class_of, config.class_ids);
   const eval::ClassMeans mpjpe = eval::MeanByClass(pe.mpjpe_mm, class_of, config.class_ids);
@@ -196,6 +228,9 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   report.set("fold", data->split.name);
   report.set("sequences", static_cast<int>(idx.size()));
   report.set("units", units);
+  // The AFD keeps the paper's definition: raw units after the reference normalisation (a
+  // metric model's followers are mapped there, tools/train/geometry.h).
+  report.set("afd_units", metric_sbu || data->raw_units ? "sbu_raw" : units);
   report.set("afd", ByClass(afd, names));
   const bool paper_classes = !synthetic && config.class_ids == std::vector<int>{3, 4, 5, 6, 7, 8};
   if (paper_classes) {

@@ -395,10 +395,15 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       static_cast<int>(train.size()), *holdout, static_cast<int>(val.size()), *holdout,
       config.units == "metres"
           ? absl::StrCat("the SBU camera frame in metres, normalised with the robust heading "
-                         "(hips and shoulders over 3 frames, facing check)",
+                         "(hips and shoulders, facing check)",
                          config.generator.exact_bones()
                              ? "; exact bones (the follower's bone directions through forward "
                                "kinematics with the training followers' median skeleton)"
+                             : "",
+                         config.generator.preroll > 0
+                             ? absl::StrCat("; pre-roll ", config.generator.preroll,
+                                            " (the first leader frame fed that many extra "
+                                            "times, so the first answers do not jump)")
                              : "")
           : "raw SBU coordinates after the reference normalisation",
       absl::StrJoin(names, " | "));

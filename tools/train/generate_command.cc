@@ -130,6 +130,7 @@ int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   if (!heading.ok()) return Fail(err, heading.status());
   auto spec = SpecForSkeleton(*seq.skeleton, *heading);
   if (!spec.ok()) return Fail(err, spec.status());
+  spec->heading_frames = config.heading_frames;
   const Frames& leader = seq.leader_frames();
   const int T = leader.rows();
   StreamNormalizer norm(*spec);

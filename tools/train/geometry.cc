@@ -19,6 +19,7 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
   if (!heading.ok()) return heading.status();
   auto spec = SpecForSkeleton(*metres[0].skeleton, *heading);
   if (!spec.ok()) return spec.status();
+  spec->heading_frames = config.heading_frames;
   const bool raw_model = config.units == "sbu_raw";
   for (const MotionSequence& s : metres) {
     MotionSequence in = s;

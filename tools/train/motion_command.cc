@@ -1,0 +1,173 @@
+#include "tools/train/motion_command.h"
+
+#include <cmath>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "model/data/sbu_reader.h"
+#include "model/data/splits.h"
+#include "model/gan/nearest_neighbour.h"
+#include "model/nn/checkpoint.h"
+#include "tools/train/args.h"
+#include "tools/train/geometry.h"
+
+namespace mixmatch::tools {
+namespace {
+
+constexpr char kUsage[] =
+    "usage: mixmatch-train motion --checkpoint C --sbu DIR --holdout K [--preroll P,...]\n"
+    "       mixmatch-train motion --headings --sbu DIR\n"
+    "  The first form: paper-comparable validation AFD (subject K) and motion quality of the\n"
+    "  model (frame 0 -> 1 jump and later steps over all sequences, bone error and jitter),\n"
+    "  once per pre-roll P (default: the model's own).\n"
+    "  --headings: the nearest-neighbour baseline (no model) over the 7 leave-one-subject-out\n"
+    "  folds under each normalisation, and how far the follower's bearing from the leader\n"
+    "  spreads: how much of the AFD a heading costs before any model.\n";
+
+int Fail(std::ostream& err, const absl::Status& s) {
+  err << "error: " << s.message() << "\n";
+  return 1;
+}
+
+absl::StatusOr<std::vector<MotionSequence>> Load(const std::string& dir, Units units) {
+  SbuOptions o;
+  o.units = units;
+  o.classes = SbuPaperClasses();
+  auto ds = ReadSbuDataset(dir, o);
+  if (!ds.ok()) return ds.status();
+  return std::move(ds->sequences);
+}
+
+int Headings(const Args& args, std::ostream& out, std::ostream& err) {
+  struct Variant {
+    const char* name;
+    const char* units;
+    const char* heading;
+    int frames;
+  };
+  const Variant variants[] = {{"reference, raw units (model version 1)", "sbu_raw", "reference", 1},
+                              {"reference, metres", "metres", "reference", 1},
+                              {"robust, 1 frame (model version 2)", "metres", "robust", 1},
+                              {"robust, 3 frames", "metres", "robust", 3},
+                              {"robust, 8 frames", "metres", "robust", 8}};
+  out << "nearest-neighbour baseline, paper-comparable AFD, mean over the 7 folds; follower\n"
+         "bearing = the angle of the follower's torso around the leader's at frame 0 in the\n"
+         "normalised frame (its spread over the 197 sequences)\n";
+  out << absl::StrFormat("%-40s %10s %14s %8s\n", "normalisation", "NN AFD", "bearing sd", "behind");
+  for (const Variant& v : variants) {
+    gan::TrainConfig c;
+    c.units = v.units;
+    c.heading = v.heading;
+    c.heading_frames = v.frames;
+    auto seqs = Load(args.Get("sbu"), c.units == "metres" ? Units::kMetres : Units::kSbuRaw);
+    if (!seqs.ok()) return Fail(err, seqs.status());
+    auto geo = NormalizeForModel(*seqs, c);
+    if (!geo.ok()) return Fail(err, geo.status());
+    double afd = 0;
+    for (int fold = 1; fold <= kSbuSubjects; ++fold) {
+      auto split = LeaveOneSubjectOut(geo->seqs, fold, /*validation_subject=*/-1);
+      if (!split.ok()) return Fail(err, split.status());
+      const std::vector<int> nn =
+          gan::NearestLeaders(geo->seqs, split->train, split->test, /*same_class=*/false);
+      std::vector<Frames> f;
+      for (size_t i = 0; i < nn.size(); ++i) {
+        f.push_back(gan::NeighbourFollower(geo->seqs[nn[i]], geo->seqs[split->test[i]].num_frames()));
+      }
+      afd += PaperAfdOfFollowers(c, *geo, split->test, f).mean_afd / kSbuSubjects;
+    }
+    // Bearing in the normalised frame; raw units have y down, so forward is +z there.
+    double sum = 0, sum2 = 0;
+    const double forward = c.units == "metres" ? -1 : 1;
+    for (const MotionSequence& s : geo->seqs) {
+      const auto& f = s.follower_frames();
+      const double a = std::atan2(f(0, 6), forward * f(0, 8)) * 180 / M_PI;
+      sum += a;
+      sum2 += a * a;
+    }
+    const double n = static_cast<double>(geo->seqs.size());
+    const double sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+    out << absl::StrFormat("%-40s %10.3f %11.1f deg %8d\n", v.name, afd, sd,
+                           geo->unnormalised.size());
+  }
+  return 0;
+}
+
+std::string SpreadCm(const eval::Spread& s) {
+  return absl::StrFormat("median %.1f p90 %.1f max %.1f cm", 100 * s.median, 100 * s.p90,
+                         100 * s.max);
+}
+
+}  // namespace
+
+int RunMotionCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
+  auto args = Args::Parse(argv, {"checkpoint", "sbu", "holdout", "preroll"}, {"headings", "help"});
+  if (!args.ok()) {
+    err << "error: " << args.status().message() << "\n" << kUsage;
+    return 2;
+  }
+  if (args->Has("help")) {
+    out << kUsage;
+    return 0;
+  }
+  if (args->Get("sbu").empty()) {
+    err << kUsage;
+    return 2;
+  }
+  if (args->Has("headings")) return Headings(*args, out, err);
+  auto holdout = args->GetInt("holdout", 0);
+  if (args->Get("checkpoint").empty() || !holdout.ok() || *holdout < 1 ||
+      *holdout > kSbuSubjects) {
+    err << kUsage;
+    return 2;
+  }
+  auto ckpt = nn::ReadCheckpoint(args->Get("checkpoint"));
+  if (!ckpt.ok()) return Fail(err, ckpt.status());
+  gan::TrainConfig config;
+  gan::GeneratorParams<float> g;
+  if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return Fail(err, s);
+  if (auto u = ckpt->metadata.find("units"); u != ckpt->metadata.end()) config.units = u->second;
+  auto seqs = Load(args->Get("sbu"), config.units == "metres" ? Units::kMetres : Units::kSbuRaw);
+  if (!seqs.ok()) return Fail(err, seqs.status());
+  auto geo = NormalizeForModel(*seqs, config);
+  if (!geo.ok()) return Fail(err, geo.status());
+  auto split = LeaveOneSubjectOut(geo->seqs, *holdout, /*validation_subject=*/-1);
+  if (!split.ok()) return Fail(err, split.status());
+  std::vector<int> all(geo->seqs.size());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  std::vector<int> prerolls = {config.generator.preroll};
+  if (args->Has("preroll")) {
+    prerolls.clear();
+    for (absl::string_view p : absl::StrSplit(args->Get("preroll"), ',')) {
+      int v = 0;
+      if (!absl::SimpleAtoi(p, &v) || v < 0 || v > 64) {
+        err << "error: --preroll takes integers in [0, 64]\n";
+        return 2;
+      }
+      prerolls.push_back(v);
+    }
+  }
+  out << absl::StrFormat("%s: units %s, heading %s, exact bones %s; validation subject %d\n",
+                         args->Get("checkpoint"), config.units, config.heading,
+                         config.generator.exact_bones() ? "on" : "off", *holdout);
+  for (int p : prerolls) {
+    gan::TrainConfig c = config;
+    c.generator.preroll = p;
+    auto ev = PaperAfd(c, g, *geo, split->test);
+    if (!ev.ok()) return Fail(err, ev.status());
+    auto q = MeasureMotion(c, g, *geo, all);
+    if (!q.ok()) return Fail(err, q.status());
+    auto qv = MeasureMotion(c, g, *geo, split->test);
+    if (!qv.ok()) return Fail(err, qv.status());
+    out << absl::StrFormat(
+        "preroll %d: validation AFD %.3f (paper-comparable), %.3f in metres; frame 0 -> 1 jump "
+        "%s (real %s); later steps %s; bone error %.1f mm, jitter %.1f mm (real %.1f, %.1f)\n",
+        p, ev->mean_afd, qv->afd_metres_mean, SpreadCm(q->start_jump), SpreadCm(q->real_start),
+        SpreadCm(q->steps), 1000 * qv->bone_error, 1000 * qv->bone_jitter,
+        1000 * qv->real_bone_error, 1000 * qv->real_bone_jitter);
+  }
+  return 0;
+}
+
+}  // namespace mixmatch::tools
