@@ -118,6 +118,17 @@ const std::vector<Flag>& Flags() {
              f->options.max_coordinate = x;
              return true;
            }},
+      Flag{"forecast-gain",
+           "RESAMPLE_FORECAST: the share of the last model step a forecast adds, in [0, 1] (0: "
+           "the model's own path one model period late, smoothest; 1: a constant-velocity "
+           "forecast, least lag; server/README.md)",
+           [](const ServerFlags& f) { return absl::StrCat(f.options.forecast_gain); },
+           [](const std::string& v, ServerFlags* f) {
+             double x;
+             if (!absl::SimpleAtod(v, &x) || !(x >= 0 && x <= 1)) return false;
+             f->options.forecast_gain = x;
+             return true;
+           }},
       MM_DUR("drain-timeout", drain_timeout,
              "on SIGTERM, how long running streams may finish before shutdown"),
       MM_PATH("tls-cert", tls_cert_file, "TLS certificate chain (PEM); with --tls-key enables TLS"),

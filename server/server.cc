@@ -439,6 +439,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     so.label_blend_frames =
         c.label_blend_frames() == 0 ? impl_->options.label_blend_frames : c.label_blend_frames();
     so.convention = *conv;
+    so.forecast_gain = impl_->options.forecast_gain;
     so.max_abs_coordinate = impl_->options.max_coordinate;
     if (impl_->options.spread_tick_phase) so.tick_phase = SpreadTickPhase(id_);
     auto session = ReactionSession::Create(*model, *label, so);

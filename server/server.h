@@ -55,6 +55,7 @@ struct ServerOptions {
   int max_pending_ticks = 8;        // default 8 unstepped ticks per stream (then stop reading)
   absl::Duration idle_timeout = absl::Seconds(30);  // default 30 s without a frame
   int label_blend_frames = 4;                       // default 4 model frames
+  double forecast_gain = 0.5;  // RESAMPLE_FORECAST's forecast share (SessionOptions)
   // Default false: each session's model grid starts at its first frame (streams equal offline
   // inference). True (--tick-phase spread): session k's grid starts frac(k * 0.618...) of a
   // model period later (SessionOptions::tick_phase), so that the model steps of clients that

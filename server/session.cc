@@ -42,6 +42,9 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
   if (!(options.client_fps >= 0) || options.client_fps > 1000) {
     return absl::InvalidArgumentError("config.fps: must be 0 (timestamps) or in (0, 1000]");
   }
+  if (!(options.forecast_gain >= 0 && options.forecast_gain <= 1)) {
+    return absl::InvalidArgumentError("forecast gain: must be in [0, 1]");
+  }
   if (!(options.tick_phase >= 0 && options.tick_phase < 1)) {
     return absl::InvalidArgumentError("tick phase: must be in [0, 1)");
   }
@@ -181,7 +184,8 @@ void ReactionSession::OnFollower(const float* follower, std::vector<Answer>* ans
     } else {
       seg_from_.swap(seg_to_);  // the previous segment ends (alpha = 1) at its target
       seg_to_.resize(3 * J_);
-      for (int i = 0; i < 3 * J_; ++i) seg_to_[i] = 2 * f_last_[i] - f_prev_[i];
+      const float b = static_cast<float>(options_.forecast_gain);
+      for (int i = 0; i < 3 * J_; ++i) seg_to_[i] = f_last_[i] + b * (f_last_[i] - f_prev_[i]);
     }
   }
   if (direct_) {

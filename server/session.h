@@ -16,10 +16,14 @@
 //        as soon as the first leader frame at or after it arrives (no delay).
 //   out: kForecast (the default) answers a leader frame as soon as the ticks its frame made are
 //        stepped. Follower tick k (time tau_k) starts a segment from d_k, where the previous
-//        segment had got to at tau_k (d_0 = f_0), towards the forecast g_k = 2 f_k - f_(k-1)
-//        (g_0 = f_0); an answer at time t is d_k + (g_k - d_k) (t - tau_k) / period. The path
-//        is continuous by construction (d_(k+1) = g_k) and never waits: a forecast error is
-//        absorbed over the next period instead of showing as a jump.
+//        segment had got to at tau_k (d_0 = f_0), towards the forecast
+//        g_k = f_k + b (f_k - f_(k-1)) (g_0 = f_0; b = forecast_gain); an answer at time t is
+//        d_k + (g_k - d_k) (t - tau_k) / period. The path is continuous by construction
+//        (d_(k+1) = g_k) and never waits: a forecast error is absorbed over the next period
+//        instead of showing as a jump. b = 0 plays the model's path one period late (as
+//        smooth as the model); b = 1 forecasts at constant velocity (least lag, but the
+//        forecast amplifies the model's frame-to-frame jitter); per 90 fps answer the pose
+//        moves at most (1 + 2b) / 6 of a model step.
 //        kInterpolate answers a leader frame at time t from the follower ticks around t, so
 //        it waits for the first tick at or after t: up to one model frame of extra delay.
 //        kExtrapolate answers it as soon as the ticks its frame made are stepped, linearly
@@ -62,6 +66,7 @@ struct SessionOptions {
   double client_fps = 0;           // 0: every frame carries its timestamp
   int label_blend_frames = 4;      // default 4 model frames; <= 1 switches at once
   Resample resample = Resample::kForecast;  // default forecast blending (see above)
+  double forecast_gain = 0.5;  // kForecast's b in [0, 1]; default 0.5 by measurement
   // The follower's bone lengths in client units (J; RigFromProto). Default empty: the model's.
   std::vector<float> rig;
   ClientConvention convention;     // default metres, Y up

@@ -280,6 +280,7 @@ TEST_F(SessionTest, ForecastAnswersAtOnceAndMovesContinuously) {
     EXPECT_EQ(forecast.out_after[t], static_cast<size_t>(t + 1)) << "frame " << t << " waited";
     EXPECT_EQ(forecast.answers[t].seq, static_cast<uint64_t>(t));
   }
+  const SessionOptions forecast_options = o;
   o.resample = Resample::kExtrapolate;
   auto es = ReactionSession::Create(*m, Label(3), o);
   ASSERT_TRUE(es.ok());
@@ -296,11 +297,28 @@ TEST_F(SessionTest, ForecastAnswersAtOnceAndMovesContinuously) {
                                                   interpolate.answers[t - 6].pose[i]));
     }
   }
-  // Forecast: an answer moves by (g_k - d_k) / 6 with |g_k - d_k| <= |f_k - f_(k-1)| plus the
-  // forecast error |f_k - g_(k-1)| <= 2 model steps (per coordinate): at most half a model
-  // step per 90 fps frame, where extrapolation jumps by the whole forecast error at a tick.
-  EXPECT_LE(MaxStep(forecast.answers), 0.5 * model_step + 1e-6);
+  // Forecast (gain b): an answer moves by (g_k - d_k) / 6 with
+  // g_k - d_k = (f_k - f_(k-1)) + b ((f_k - f_(k-1)) - (f_(k-1) - f_(k-2))), at most 1 + 2b model
+  // steps per coordinate: (1 + 2b) / 6 of a model step per 90 fps frame, where extrapolation
+  // jumps by the whole forecast error at a tick.
+  EXPECT_LE(MaxStep(forecast.answers),
+            (1 + 2 * forecast_options.forecast_gain) / 6 * model_step + 1e-6);
   EXPECT_LT(MaxStep(forecast.answers), MaxStep(extrapolate.answers));
+  // Gain 0 plays the model's own path one model period late: the answer at tick k + 1 is f_k.
+  o.resample = Resample::kForecast;
+  o.forecast_gain = 0;
+  auto zs = ReactionSession::Create(*m, Label(3), o);
+  ASSERT_TRUE(zs.ok());
+  const Stepped late = RunCounting(**m, zs->get(), leader, 90);
+  for (int t = 12; t < 90; t += 6) {
+    for (size_t i = 0; i < 45; ++i) {
+      // Float rounding of a lerp of O(1) values.
+      ASSERT_NEAR(late.answers[t].pose[i], interpolate.answers[t - 6].pose[i], 1e-5) << t;
+    }
+  }
+  o.forecast_gain = 1.5;
+  EXPECT_EQ(ReactionSession::Create(*m, Label(3), o).status().code(),
+            absl::StatusCode::kInvalidArgument);
   // Interpolation waits: some frames are answered only after a later frame arrives.
   int waited = 0;
   for (int t = 0; t < 90; ++t) waited += interpolate.out_after[t] < static_cast<size_t>(t + 1);
