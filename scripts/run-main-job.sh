@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The main job: mixmatch-server with the models of models/ on a free port, one SBU leader
-# sequence streamed through StreamReaction with the client, the latency summary, then a
-# graceful stop (SIGTERM).
+# sequence streamed through StreamReaction with the client at 90 fps, the latency and
+# smoothness summary, then a graceful stop (SIGTERM).
 #
 # Without a bundled default model in models/ (models/<name>/<version>/*.safetensors), the script
 # trains a small online model quickly with `mixmatch-train train` and says so: that model is a
@@ -87,9 +87,10 @@ mm_start_server "$client_bin" "$server_bin" --metrics-host 127.0.0.1 --metrics-p
 echo "== mixmatch-server on 127.0.0.1:$port"
 "$client_bin" --server "127.0.0.1:$port" health
 "$client_bin" --server "127.0.0.1:$port" models
-echo "== streaming $sequence (label $label) in real time"
+echo "== streaming $sequence (label $label) in real time at 90 fps, as a VR client (the 15 fps"
+echo "   model's frames resampled by the server's default, forecast blending)"
 "$client_bin" --server "127.0.0.1:$port" stream --in "$work/leader.json" --model "$model_name" \
-  --label "$label" --out "$work/follower.json" --realtime
+  --label "$label" --out "$work/follower.json" --realtime --fps 90
 
 echo "== stopping the server (SIGTERM: drain, then exit)"
 mm_stop_server

@@ -1,6 +1,6 @@
-// The shipped default model (models/sbu-online/1): it loads as the server loads it, reproduces
-// the validation AFD of its card, streams, and answers mix and negative labels differently from
-// one-hot ones.
+// The shipped models (models/sbu-online/1, raw units; /2, the default: metres, robust heading,
+// exact bones, pre-roll): each loads as the server loads it, reproduces the validation AFD of
+// its card, streams, and answers mix and negative labels differently from one-hot ones.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include <cmath>
@@ -18,12 +18,16 @@
 #include "model/nn/checkpoint.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
+#include "model/eval/pose_metrics.h"
 #include "tests/data/test_paths.h"
+#include "tools/train/geometry.h"
 
 namespace mixmatch::gan {
 namespace {
 
-const std::string kDir = std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/1";
+std::string Dir(const std::string& version) {
+  return std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/" + version;
+}
 
 // The card's AFD was measured by `mixmatch-train export` with the same float16 weights and the
 // same code path, so on the machine that wrote it the figures agree to float rounding. Another
@@ -38,13 +42,14 @@ struct Shipped {
   Json card;
 };
 
-Shipped Load() {
+Shipped Load(const std::string& version) {
   Shipped s;
-  auto ckpt = nn::ReadCheckpoint(kDir + "/model.safetensors");
+  auto ckpt = nn::ReadCheckpoint(Dir(version) + "/model.safetensors");
   EXPECT_TRUE(ckpt.ok()) << ckpt.status();
   if (!ckpt.ok()) return s;
   EXPECT_TRUE(LoadGenerator(*ckpt, &s.config, &s.g).ok());
-  auto text = ReadFileToString(kDir + "/card.json");
+  if (auto u = ckpt->metadata.find("units"); u != ckpt->metadata.end()) s.config.units = u->second;
+  auto text = ReadFileToString(Dir(version) + "/card.json");
   EXPECT_TRUE(text.ok()) << text.status();
   auto j = Json::Parse(text.ok() ? *text : "{}");
   EXPECT_TRUE(j.ok());
@@ -52,34 +57,35 @@ Shipped Load() {
   return s;
 }
 
-std::vector<MotionSequence> SbuSequences(const TrainConfig& config) {
+// The sequences in the model's geometry (tools/train/geometry.h), as export measured them.
+tools::ModelData SbuSequences(const TrainConfig& config) {
   SbuOptions o;
-  o.units = Units::kSbuRaw;
+  o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
   o.classes = config.class_ids;
   auto ds = ReadSbuDataset(::mixmatch::testing::SbuDir(), o);
   EXPECT_TRUE(ds.ok()) << ds.status();
-  std::vector<MotionSequence> seqs;
-  if (!ds.ok() || ds->sequences.empty()) return seqs;
-  auto spec = SpecForSkeleton(*ds->sequences[0].skeleton);
-  EXPECT_TRUE(spec.ok());
-  for (const MotionSequence& s : ds->sequences) seqs.push_back(Normalize(s, *spec).motion);
-  return seqs;
+  if (!ds.ok()) return {};
+  auto geo = tools::NormalizeForModel(ds->sequences, config);
+  EXPECT_TRUE(geo.ok()) << geo.status();
+  return geo.ok() ? *std::move(geo) : tools::ModelData();
 }
+
+class ShippedModelTest : public ::testing::TestWithParam<std::string> {};
 
 double Num(const Json& j, const std::string& key) {
   const Json* v = j.find(key);
   return v != nullptr && v->is_number() ? v->as_number() : std::nan("");
 }
 
-TEST(ShippedModelTest, IsSmallFloat16AndOnline) {
-  const std::string path = kDir + "/model.safetensors";
+TEST_P(ShippedModelTest, IsSmallFloat16AndOnline) {
+  const std::string path = Dir(GetParam()) + "/model.safetensors";
   ASSERT_TRUE(std::filesystem::exists(path));
   EXPECT_LT(std::filesystem::file_size(path), 8u << 20);  // float16: about 5 MB
   auto bytes = ReadFileToString(path);
   ASSERT_TRUE(bytes.ok());
   EXPECT_NE(bytes->substr(0, 4096).find("\"F16\""), std::string::npos);
   EXPECT_EQ(bytes->substr(0, 4096).find("\"F32\""), std::string::npos);
-  Shipped s = Load();
+  Shipped s = Load(GetParam());
   EXPECT_TRUE(s.config.generator.causal);
   EXPECT_GT(s.config.generator.window, 0);
   EXPECT_EQ(s.config.class_ids, (std::vector<int>{3, 4, 5, 6, 7, 8}));
@@ -87,10 +93,11 @@ TEST(ShippedModelTest, IsSmallFloat16AndOnline) {
   EXPECT_TRUE(GeneratorStepper::Create(s.config.generator, s.g).ok());
 }
 
-TEST(ShippedModelTest, ReproducesTheCardsValidationAfd) {
+TEST_P(ShippedModelTest, ReproducesTheCardsValidationAfd) {
   MIXMATCH_REQUIRE_SBU();
-  Shipped s = Load();
-  const std::vector<MotionSequence> seqs = SbuSequences(s.config);
+  Shipped s = Load(GetParam());
+  const tools::ModelData geo = SbuSequences(s.config);
+  const std::vector<MotionSequence>& seqs = geo.seqs;
   std::map<std::string, int> by_id;
   for (size_t i = 0; i < seqs.size(); ++i) by_id[seqs[i].id] = static_cast<int>(i);
   const Json* data = s.card.find("data");
@@ -111,7 +118,7 @@ TEST(ShippedModelTest, ReproducesTheCardsValidationAfd) {
     const std::string sub = absl::StrFormat("s%02d", subject);
     EXPECT_TRUE(id.substr(0, 3) == sub || id.substr(3, 3) == sub) << id;
   }
-  auto ev = EvaluateAfd(s.config, s.g, seqs, val);
+  auto ev = tools::PaperAfd(s.config, s.g, geo, val);
   ASSERT_TRUE(ev.ok()) << ev.status();
   const Json* afd = s.card.find("validation_afd");
   ASSERT_NE(afd, nullptr);
@@ -125,17 +132,22 @@ TEST(ShippedModelTest, ReproducesTheCardsValidationAfd) {
   EXPECT_NEAR(ev->mean_afd, Num(*afd, "mean"), kRelTol * Num(*afd, "mean"));
 }
 
-TEST(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
+TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   MIXMATCH_REQUIRE_SBU();
-  Shipped s = Load();
-  const std::vector<MotionSequence> seqs = SbuSequences(s.config);
+  Shipped s = Load(GetParam());
+  const tools::ModelData geo = SbuSequences(s.config);
+  const std::vector<MotionSequence>& seqs = geo.seqs;
   const Json* ex = s.card.find("examples");
   ASSERT_NE(ex, nullptr);
   const Json* seq = ex->find("sequence");
   ASSERT_NE(seq, nullptr);
   const MotionSequence* m = nullptr;
-  for (const MotionSequence& q : seqs) {
-    if (q.id == seq->as_string()) m = &q;
+  int mi = -1;
+  for (size_t i = 0; i < seqs.size(); ++i) {
+    if (seqs[i].id == seq->as_string()) {
+      m = &seqs[i];
+      mi = static_cast<int>(i);
+    }
   }
   ASSERT_NE(m, nullptr);
   const int shake = s.config.LabelIndex(5), hug = s.config.LabelIndex(6);
@@ -147,7 +159,9 @@ TEST(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
     GeneratorCache<float> cache;
     const std::vector<int> lengths = {static_cast<int>(x.rows())};
     EXPECT_TRUE(GeneratorForward(s.config.generator, s.g, x, l, lengths, &y, &cache).ok());
-    return y;
+    if (geo.reference.empty()) return y;  // the paper's frame already
+    return Mat(eval::MetricNormalizedToReferenceRaw(y, geo.transforms[mi],
+                                                    geo.reference_transforms[mi]));
   };
   auto dist = [](const Mat& a, const Mat& b) {
     return (a - b).cast<double>().squaredNorm() / static_cast<double>(a.rows());
@@ -169,6 +183,8 @@ TEST(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   EXPECT_NEAR(dist(mix, shake1), want_mix, kRelTol * want_mix + 1e-6);
   EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
 }
+
+INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2"));
 
 }  // namespace
 }  // namespace mixmatch::gan

@@ -393,6 +393,41 @@ TEST_F(JobsTest, SbuTextHasBothCharactersIn91Columns) {
   EXPECT_TRUE(parsed.ok()) << parsed.status();
 }
 
+TEST_F(JobsTest, RigPutsEveryFollowerOnItsBones) {
+  jobs::SbuCache sbu;
+  pb::AugmentationSpec spec = UploadSpec(1, 5);
+  spec.set_format(pb::OUTPUT_FORMAT_JSON);
+  const std::vector<float> want = {0.2f, 0.2f, 0.f,  0.15f, 0.3f, 0.25f, 0.15f, 0.3f,
+                                   0.25f, 0.1f, 0.45f, 0.4f, 0.1f, 0.45f, 0.4f};
+  for (float v : want) spec.mutable_rig()->add_bone_lengths(v);
+  auto r = jobs::ResolveSpec(spec, *registry_, {}, &sbu);
+  ASSERT_TRUE(r.ok()) << r.status();
+  auto samples = jobs::GenerateSamples(*r, 0, 2);
+  ASSERT_TRUE(samples.ok()) << samples.status();
+  for (const pb::AugmentedSample& sample : *samples) {
+    auto j = Json::Parse(sample.data());
+    ASSERT_TRUE(j.ok());
+    const auto& parents = Skeleton::Sbu15().parents();
+    for (const Json& frame : j->find("follower")->items()) {
+      for (int c = 0; c < 15; ++c) {
+        if (parents[c] < 0) continue;
+        double d2 = 0;
+        for (int a = 0; a < 3; ++a) {
+          const double v = frame.items()[3 * c + a].as_number() -
+                           frame.items()[3 * parents[c] + a].as_number();
+          d2 += v * v;
+        }
+        // 1 mm, the bound (float rounding is ~1e-6 m).
+        ASSERT_NEAR(std::sqrt(d2), want[c], 1e-3) << sample.index() << " joint " << c;
+      }
+    }
+  }
+  spec.mutable_rig()->set_bone_lengths(3, 20);  // 20 m
+  const absl::Status bad = jobs::ResolveSpec(spec, *registry_, {}, &sbu).status();
+  EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("spec.rig.bone_lengths[3]"), std::string::npos) << bad;
+}
+
 TEST_F(JobsTest, SbuLeadersOfTheLabelsClass) {
   MIXMATCH_REQUIRE_SBU();
   jobs::SbuCache sbu;

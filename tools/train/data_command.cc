@@ -1,5 +1,6 @@
 #include "tools/train/data_command.h"
 
+#include <algorithm>
 #include <chrono>
 
 #include "absl/strings/str_cat.h"
@@ -48,6 +49,9 @@ int Stats(const Args& args, std::ostream& out, std::ostream& err) {
     if (!spec.ok()) break;
     Json list = Json::Array();
     for (const MotionSequence& s : data->sequences) {
+      // Approaching and departing (1, 2) do not face each other; the check is for 3..8.
+      const auto& paper = SbuPaperClasses();
+      if (std::find(paper.begin(), paper.end(), s.class_id) == paper.end()) continue;
       MotionSequence m = s;
       ConvertSbuUnits(&m, Units::kMetres);
       const std::string why = CheckNormalized(Normalize(m, *spec).motion, *spec);
@@ -65,7 +69,8 @@ int Stats(const Args& args, std::ostream& out, std::ostream& err) {
     out << FormatDatasetStats(stats)
         << (unnormalised_text.empty()
                 ? std::string("normalisation: every follower is in front of its leader\n")
-                : "sequences that cannot be normalised (follower behind the leader):\n" +
+                : "sequences of classes 3..8 that cannot be normalised (follower behind the "
+                  "leader):\n" +
                       unnormalised_text)
         << absl::StrCat("loaded in ", load_s, " s\n");
   }
