@@ -59,13 +59,7 @@ Shipped Load(const std::string& version) {
 
 // The sequences in the model's geometry (tools/train/geometry.h), as export measured them.
 tools::ModelData SbuSequences(const TrainConfig& config) {
-  SbuOptions o;
-  o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
-  o.classes = config.class_ids;
-  auto ds = ReadSbuDataset(::mixmatch::testing::SbuDir(), o);
-  EXPECT_TRUE(ds.ok()) << ds.status();
-  if (!ds.ok()) return {};
-  auto geo = tools::NormalizeForModel(ds->sequences, config);
+  auto geo = tools::LoadModelData(::mixmatch::testing::SbuDir(), config);
   EXPECT_TRUE(geo.ok()) << geo.status();
   return geo.ok() ? *std::move(geo) : tools::ModelData();
 }

@@ -200,13 +200,7 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   if (!shipped.ok()) return Fail(err, shipped.status());
   if (auto s = gan::LoadGenerator(*shipped, &config, &g); !s.ok()) return Fail(err, s);
 
-  SbuOptions o;
-  o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
-  o.classes = config.class_ids;
-  auto ds = ReadSbuDataset(args->Get("sbu"), o);
-  if (!ds.ok()) return Fail(err, ds.status());
-  if (ds->sequences.empty()) return Fail(err, absl::NotFoundError("no sequences"));
-  auto geo = NormalizeForModel(ds->sequences, config);
+  auto geo = LoadModelData(args->Get("sbu"), config);
   if (!geo.ok()) return Fail(err, geo.status());
   const std::vector<MotionSequence>& seqs = geo->seqs;
   // The paper's frame (raw units, reference normalisation) of a follower of sequence i.
@@ -243,17 +237,12 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   Json compare = Json::Object();
   std::vector<QualityRow> card_quality_rows;
   if (args->Has("compare")) {
-    auto cc = nn::ReadCheckpoint(args->Get("compare"));
-    if (!cc.ok()) return Fail(err, cc.status());
     gan::TrainConfig c2;
     gan::GeneratorParams<float> g2;
-    if (auto s = gan::LoadGenerator(*cc, &c2, &g2); !s.ok()) return Fail(err, s);
-    if (auto u = cc->metadata.find("units"); u != cc->metadata.end()) c2.units = u->second;
-    SbuOptions o2 = o;
-    o2.units = c2.units == "metres" ? Units::kMetres : Units::kSbuRaw;
-    auto ds2 = ReadSbuDataset(args->Get("sbu"), o2);
-    if (!ds2.ok()) return Fail(err, ds2.status());
-    auto geo2 = NormalizeForModel(ds2->sequences, c2);
+    if (auto s = LoadCheckpointGenerator(args->Get("compare"), &c2, &g2); !s.ok()) {
+      return Fail(err, s);
+    }
+    auto geo2 = LoadModelData(args->Get("sbu"), c2);
     if (!geo2.ok()) return Fail(err, geo2.status());
     auto ev2 = PaperAfd(c2, g2, *geo2, val);
     if (!ev2.ok()) return Fail(err, ev2.status());

@@ -5,6 +5,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "model/data/sbu_reader.h"
+#include "model/nn/checkpoint.h"
 #include "model/eval/physical.h"
 #include "model/eval/pose_metrics.h"
 
@@ -39,6 +40,27 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
     }
   }
   return d;
+}
+
+absl::StatusOr<ModelData> LoadModelData(const std::string& sbu_dir,
+                                        const gan::TrainConfig& config) {
+  SbuOptions o;
+  o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
+  o.classes = config.class_ids;
+  auto ds = ReadSbuDataset(sbu_dir, o);
+  if (!ds.ok()) return ds.status();
+  if (ds->sequences.empty()) return absl::NotFoundError("no sequences in " + sbu_dir);
+  return NormalizeForModel(ds->sequences, config);
+}
+
+absl::Status LoadCheckpointGenerator(const std::string& path, gan::TrainConfig* config,
+                                     gan::GeneratorParams<float>* g) {
+  auto ckpt = nn::ReadCheckpoint(path);
+  if (!ckpt.ok()) return ckpt.status();
+  if (auto s = gan::LoadGenerator(*ckpt, config, g); !s.ok()) return s;
+  const auto u = ckpt->metadata.find("units");
+  config->units = u == ckpt->metadata.end() ? "sbu_raw" : u->second;
+  return absl::OkStatus();
 }
 
 void SetDefaultBones(const ModelData& data, const std::vector<int>& train,

@@ -9,7 +9,6 @@
 #include "model/data/sbu_reader.h"
 #include "model/data/splits.h"
 #include "model/gan/nearest_neighbour.h"
-#include "model/nn/checkpoint.h"
 #include "tools/train/args.h"
 #include "tools/train/geometry.h"
 
@@ -29,15 +28,6 @@ constexpr char kUsage[] =
 int Fail(std::ostream& err, const absl::Status& s) {
   err << "error: " << s.message() << "\n";
   return 1;
-}
-
-absl::StatusOr<std::vector<MotionSequence>> Load(const std::string& dir, Units units) {
-  SbuOptions o;
-  o.units = units;
-  o.classes = SbuPaperClasses();
-  auto ds = ReadSbuDataset(dir, o);
-  if (!ds.ok()) return ds.status();
-  return std::move(ds->sequences);
 }
 
 int Headings(const Args& args, std::ostream& out, std::ostream& err) {
@@ -61,9 +51,7 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
     c.units = v.units;
     c.heading = v.heading;
     c.heading_frames = v.frames;
-    auto seqs = Load(args.Get("sbu"), c.units == "metres" ? Units::kMetres : Units::kSbuRaw);
-    if (!seqs.ok()) return Fail(err, seqs.status());
-    auto geo = NormalizeForModel(*seqs, c);
+    auto geo = LoadModelData(args.Get("sbu"), c);
     if (!geo.ok()) return Fail(err, geo.status());
     double afd = 0;
     for (int fold = 1; fold <= kSbuSubjects; ++fold) {
@@ -122,15 +110,12 @@ int RunMotionCommand(const std::vector<std::string>& argv, std::ostream& out, st
     err << kUsage;
     return 2;
   }
-  auto ckpt = nn::ReadCheckpoint(args->Get("checkpoint"));
-  if (!ckpt.ok()) return Fail(err, ckpt.status());
   gan::TrainConfig config;
   gan::GeneratorParams<float> g;
-  if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return Fail(err, s);
-  if (auto u = ckpt->metadata.find("units"); u != ckpt->metadata.end()) config.units = u->second;
-  auto seqs = Load(args->Get("sbu"), config.units == "metres" ? Units::kMetres : Units::kSbuRaw);
-  if (!seqs.ok()) return Fail(err, seqs.status());
-  auto geo = NormalizeForModel(*seqs, config);
+  if (auto s = LoadCheckpointGenerator(args->Get("checkpoint"), &config, &g); !s.ok()) {
+    return Fail(err, s);
+  }
+  auto geo = LoadModelData(args->Get("sbu"), config);
   if (!geo.ok()) return Fail(err, geo.status());
   auto split = LeaveOneSubjectOut(geo->seqs, *holdout, /*validation_subject=*/-1);
   if (!split.ok()) return Fail(err, split.status());
