@@ -9,7 +9,9 @@
 #
 # Environment: MIXMATCH_BUILD_DIR (default build/release), MIXMATCH_SBU_DIR (default
 # ../shared/data/sbu), MIXMATCH_BENCH_MODEL (default sbu-online, its default version),
-# MIXMATCH_BENCH_SEQUENCES (default: six sequences, one per class, validation subject 1).
+# MIXMATCH_BENCH_SEQUENCES (default: six sequences, one per class, validation subject 1),
+# MIXMATCH_BENCH_MODES (default "forecast interpolate extrapolate"), MIXMATCH_SERVER_ARGS
+# (extra mixmatch-server flags, e.g. "--forecast-gain 0").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -30,12 +32,14 @@ for s in $sequences; do
   "$train_bin" data export --sbu "$sbu" --id "$s" --format json --units metres \
     --out "$work/$(echo "$s" | tr / _).json"
 done
-mm_start_server "$client_bin" "$server_bin" --metrics-port -1 --models models
-echo "== mixmatch-server on 127.0.0.1:$port; model $model; $(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg)"
+# shellcheck disable=SC2086
+mm_start_server "$client_bin" "$server_bin" --metrics-port -1 --models models ${MIXMATCH_SERVER_ARGS:-}
+echo "== mixmatch-server on 127.0.0.1:$port (extra flags: ${MIXMATCH_SERVER_ARGS:-none}); model $model;" \
+  "$(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "== per mode: stream --fps 90 --realtime of: $sequences"
 printf "%-12s %8s %8s %8s %10s %10s %10s %10s %12s %12s\n" mode p50_ms p99_ms max_ms \
   jump_p99 jump_max bone_p99 bone_max real_jump_p99 real_bone_p99
-for mode in forecast interpolate extrapolate; do
+for mode in ${MIXMATCH_BENCH_MODES:-forecast interpolate extrapolate}; do
   : >"$work/$mode.lat"
   : >"$work/$mode.sm"
   for s in $sequences; do

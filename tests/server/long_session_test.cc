@@ -145,7 +145,7 @@ TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
   std::printf(
       "long session: %.0f s at 90 fps, %d label changes; follower-leader distance (m) per tenth:%s "
       "(data %.2f..%.2f); bones vs rest max %.4f mm; joint jump per frame p99 %.1f max %.1f cm "
-      "(chained real leader p99 %.1f max %.1f cm)\n",
+      "(the chained real leader, seams included: p99 %.1f max %.1f cm)\n",
       seconds, frames / change_every, per_tenth.c_str(), real_min, real_max, 1000 * bone_err,
       100 * jump.p99, 100 * jump.max, 100 * real.p99, 100 * real.max);
 }
