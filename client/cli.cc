@@ -10,12 +10,12 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
-#include "model/eval/motion_quality.h"
 #include "client/bench.h"
 #include "client/cli_internal.h"
 #include "google/protobuf/util/json_util.h"
 #include "model/data/motion_io.h"
 #include "model/data/synthetic.h"
+#include "model/eval/motion_quality.h"
 #include "model/util/file.h"
 
 namespace mixmatch::client {

@@ -80,10 +80,10 @@ struct StreamOptions {
   pb::Label label;        // required
   double fps = 15;        // the rate frames are labelled with (and paced at when realtime)
   bool realtime = false;  // default false: send as fast as the server accepts
-  pb::ResampleMode resample = pb::RESAMPLE_DEFAULT;      // forecast; when fps != the model's
-  absl::Duration deadline = absl::Seconds(120);          // for the whole stream
-  std::string client_id;                                 // echoed in the server's logs
-  pb::Rig rig;  // default empty: the model's bones
+  pb::ResampleMode resample = pb::RESAMPLE_DEFAULT;  // forecast; when fps != the model's
+  absl::Duration deadline = absl::Seconds(120);      // for the whole stream
+  std::string client_id;                             // echoed in the server's logs
+  pb::Rig rig;                                       // default empty: the model's bones
 };
 
 struct StreamResult {

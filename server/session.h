@@ -63,10 +63,10 @@ namespace mixmatch::server {
 enum class Resample { kForecast, kInterpolate, kExtrapolate };
 
 struct SessionOptions {
-  double client_fps = 0;           // 0: every frame carries its timestamp
-  int label_blend_frames = 4;      // default 4 model frames; <= 1 switches at once
+  double client_fps = 0;                    // 0: every frame carries its timestamp
+  int label_blend_frames = 4;               // default 4 model frames; <= 1 switches at once
   Resample resample = Resample::kForecast;  // default forecast blending (see above)
-  double forecast_gain = 0.5;  // kForecast's b in [0, 1]; default 0.5 by measurement
+  double forecast_gain = 0.5;               // kForecast's b in [0, 1]; default 0.5 by measurement
   // The follower's bone lengths in client units (J; RigFromProto). Default empty: the model's.
   std::vector<float> rig;
   ClientConvention convention;     // default metres, Y up

@@ -20,13 +20,12 @@ absl::StatusOr<Heading> ParseHeading(const std::string& name) {
 
 absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton, Heading heading) {
   // root, left hip, right hip, left shoulder, right shoulder, elbows and hands.
-  static const char* kNames[][9] = {
-      {"TORSO", "L_HIP", "R_HIP", "L_SHOULDER", "R_SHOULDER", "L_ELBOW", "L_HAND", "R_ELBOW",
-       "R_HAND"},
-      {"Hips", "LeftUpLeg", "RightUpLeg", "LeftArm", "RightArm", "LeftForeArm", "LeftHand",
-       "RightForeArm", "RightHand"},
-      {"Hips", "LHipJoint", "RHipJoint", "LeftArm", "RightArm", "LeftForeArm", "LeftHand",
-       "RightForeArm", "RightHand"}};
+  static const char* kNames[][9] = {{"TORSO", "L_HIP", "R_HIP", "L_SHOULDER", "R_SHOULDER",
+                                     "L_ELBOW", "L_HAND", "R_ELBOW", "R_HAND"},
+                                    {"Hips", "LeftUpLeg", "RightUpLeg", "LeftArm", "RightArm",
+                                     "LeftForeArm", "LeftHand", "RightForeArm", "RightHand"},
+                                    {"Hips", "LHipJoint", "RHipJoint", "LeftArm", "RightArm",
+                                     "LeftForeArm", "LeftHand", "RightForeArm", "RightHand"}};
   for (const auto& names : kNames) {
     NormalizationSpec spec;
     spec.heading = heading;

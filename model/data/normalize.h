@@ -10,11 +10,11 @@
 //                        A swapped left/right label at frame 0 turns the scene by ~180 degrees.
 //   Heading::kRobust     the sum of the hip and shoulder lines, averaged over the first
 //                        `heading_frames` frames (default 1; frame t < heading_frames uses
-//                        frames 0..t, then the yaw is fixed), and a facing check: arms cannot reach far behind the
-//                        body, so when the elbows and hands lie on average more than `mirror_cue`
-//                        behind the torso (against the facing that the labels imply), the labels
-//                        are taken as mirrored and the heading is turned by 180 degrees. The
-//                        threshold is in metres: use it on metric, isotropic coordinates.
+//                        frames 0..t, then the yaw is fixed), and a facing check: arms cannot reach
+//                        far behind the body, so when the elbows and hands lie on average more than
+//                        `mirror_cue` behind the torso (against the facing that the labels imply),
+//                        the labels are taken as mirrored and the heading is turned by 180 degrees.
+//                        The threshold is in metres: use it on metric, isotropic coordinates.
 //
 // In the normalised frame the leader's right points along +x, up is +y and the leader faces -z
 // (forward = up x right).
@@ -45,14 +45,14 @@ const char* HeadingName(Heading h);
 absl::StatusOr<Heading> ParseHeading(const std::string& name);  // "reference" | "robust"
 
 struct NormalizationSpec {
-  int root_joint = 2;       // SBU TORSO
-  int left_hip = 9;         // SBU L_HIP
-  int right_hip = 12;       // SBU R_HIP
-  int left_shoulder = 3;    // SBU L_SHOULDER; -1: the robust heading uses the hips only
-  int right_shoulder = 6;   // SBU R_SHOULDER
+  int root_joint = 2;      // SBU TORSO
+  int left_hip = 9;        // SBU L_HIP
+  int right_hip = 12;      // SBU R_HIP
+  int left_shoulder = 3;   // SBU L_SHOULDER; -1: the robust heading uses the hips only
+  int right_shoulder = 6;  // SBU R_SHOULDER
   std::vector<int> arm_joints = {4, 5, 7, 8};  // SBU elbows and hands (the facing check)
   Heading heading = Heading::kReference;       // default the reference's
-  int heading_frames = 1;  // kRobust: frames averaged (default 1: a fixed frame from frame 0)
+  int heading_frames = 1;   // kRobust: frames averaged (default 1: a fixed frame from frame 0)
   double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
 };
 

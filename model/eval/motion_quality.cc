@@ -39,8 +39,7 @@ std::vector<double> MaxJointSteps(const Frames& motion) {
   return out;
 }
 
-std::vector<double> BoneChanges(const Frames& motion,
-                                absl::Span<const std::pair<int, int>> bones) {
+std::vector<double> BoneChanges(const Frames& motion, absl::Span<const std::pair<int, int>> bones) {
   std::vector<double> out;
   for (int t = 1; t < motion.rows(); ++t) {
     double m = 0;

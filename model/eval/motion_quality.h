@@ -21,8 +21,7 @@ std::vector<double> FrameSteps(const Frames& motion);
 std::vector<double> MaxJointSteps(const Frames& motion);
 
 // Per step t: the largest |L_b(t) - L_b(t-1)| over bones (metres). T-1 values.
-std::vector<double> BoneChanges(const Frames& motion,
-                                absl::Span<const std::pair<int, int>> bones);
+std::vector<double> BoneChanges(const Frames& motion, absl::Span<const std::pair<int, int>> bones);
 
 // Largest |L_b(t) - want_b| over frames and bones (metres); want (J) by child joint.
 double MaxBoneError(const Frames& motion, absl::Span<const std::pair<int, int>> bones,

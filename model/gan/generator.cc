@@ -87,7 +87,8 @@ absl::Status GeneratorConfig::Validate() const {
     if (static_cast<int>(bone_parents.size()) != num_joints) {
       return bad(absl::StrCat("bone_parents needs ", num_joints, " entries"));
     }
-    if (auto s = nn::BoneFkOrder(bone_parents, &order); !s.ok()) return bad(std::string(s.message()));
+    if (auto s = nn::BoneFkOrder(bone_parents, &order); !s.ok())
+      return bad(std::string(s.message()));
     if (static_cast<int>(rest_bones.size()) != num_joints) {
       return bad(absl::StrCat("rest_bones needs ", num_joints, " entries"));
     }
@@ -280,8 +281,9 @@ namespace {
 
 template <typename S>
 absl::Status ForwardCore(const GeneratorConfig& c, const GeneratorParams<S>& p,
-                         const MatT<S>& leader, const MatT<S>& labels, absl::Span<const int> lengths,
-                         MatT<S>* out, GeneratorCache<S>* cache, const MatT<S>* bones) {
+                         const MatT<S>& leader, const MatT<S>& labels,
+                         absl::Span<const int> lengths, MatT<S>* out, GeneratorCache<S>* cache,
+                         const MatT<S>* bones) {
   int T = 0;
   if (auto s = nn::CheckSequence("GeneratorForward leader", leader.rows(), lengths, &T); !s.ok()) {
     return s;
@@ -453,8 +455,8 @@ void BackwardCore(const GeneratorConfig& c, const GeneratorParams<S>& p,
 template <typename S>
 absl::Status GeneratorForward(const GeneratorConfig& c, const GeneratorParams<S>& p,
                               const MatT<S>& leader, const MatT<S>& labels,
-                              absl::Span<const int> lengths, MatT<S>* out,
-                              GeneratorCache<S>* cache, const MatT<S>* bones) {
+                              absl::Span<const int> lengths, MatT<S>* out, GeneratorCache<S>* cache,
+                              const MatT<S>* bones) {
   const int P = c.preroll;
   if (P <= 0) {
     cache->preroll = 0;

@@ -133,7 +133,7 @@ struct GeneratorParams {
 
 template <typename S>
 struct GeneratorCache {
-  int T = 0, B = 0;                    // T includes the pre-roll frames
+  int T = 0, B = 0;  // T includes the pre-roll frames
   int preroll = 0;
   std::vector<int> lengths;            // (B) pre-roll included
   MatT<S> row_mask;                    // (T*B, 1)
@@ -156,8 +156,8 @@ struct GeneratorCache {
 template <typename S>
 absl::Status GeneratorForward(const GeneratorConfig& config, const GeneratorParams<S>& p,
                               const MatT<S>& leader, const MatT<S>& labels,
-                              absl::Span<const int> lengths, MatT<S>* out,
-                              GeneratorCache<S>* cache, const MatT<S>* bones = nullptr);
+                              absl::Span<const int> lengths, MatT<S>* out, GeneratorCache<S>* cache,
+                              const MatT<S>* bones = nullptr);
 
 // d_out (T*B, 3J) -> grads += parameter gradients.
 // REQUIRES: cache from the matching GeneratorForward; grads = GeneratorParams::Zeros layout.
@@ -172,7 +172,7 @@ void GeneratorBackward(const GeneratorConfig& config, const GeneratorParams<S>& 
 struct GeneratorState {
   std::vector<nn::LstmState> lstm;  // (K)
   nn::DecoderState decoder;
-  Mat label;  // (1, N)
+  Mat label;             // (1, N)
   int64_t pushed = 0;    // frames pushed, pre-roll included
   int64_t produced = 0;  // frames decoded, pre-roll included
   int64_t skip = 0;      // pre-roll outputs still to drop
@@ -222,8 +222,8 @@ class GeneratorStepper {
   GeneratorStepper() = default;
   absl::Status StepDecoder(GeneratorState* state, GeneratorScratch* scratch, Mat* follower) const;
   absl::Status PushBatchImpl(const Mat& leader_frames, absl::Span<GeneratorState* const> states,
-                             GeneratorScratch* scratch, Mat* followers,
-                             std::vector<uint8_t>* ready, bool preroll) const;
+                             GeneratorScratch* scratch, Mat* followers, std::vector<uint8_t>* ready,
+                             bool preroll) const;
   GeneratorConfig config_;
   std::vector<nn::DenseParams<float>> dense_;  // (K), empty without Dense
   std::vector<nn::LstmStepper> lstm_;          // (K)

@@ -40,9 +40,9 @@ absl::Status BoneFkForward(absl::Span<const int> parents, absl::Span<const int> 
   const int J = static_cast<int>(parents.size());
   if (x.cols() != 3 * J || lengths.cols() != J || lengths.rows() != x.rows() ||
       static_cast<int>(order.size()) != J) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "bone fk: x (", x.rows(), ", ", x.cols(), "), lengths (", lengths.rows(), ", ",
-        lengths.cols(), "), ", order.size(), " ordered joints for J = ", J));
+    return absl::InvalidArgumentError(
+        absl::StrCat("bone fk: x (", x.rows(), ", ", x.cols(), "), lengths (", lengths.rows(), ", ",
+                     lengths.cols(), "), ", order.size(), " ordered joints for J = ", J));
   }
   const Eigen::Index N = x.rows();
   y->resize(N, 3 * J);
@@ -136,11 +136,11 @@ void BoneFkPose(absl::Span<const int> parents, absl::Span<const int> order,
   }
 }
 
-#define MIXMATCH_INSTANTIATE(S)                                                               \
-  template absl::Status BoneFkForward<S>(absl::Span<const int>, absl::Span<const int>,        \
-                                         const MatT<S>&, const MatT<S>&, MatT<S>*,            \
-                                         BoneFkCache<S>*);                                    \
-  template void BoneFkBackward<S>(absl::Span<const int>, absl::Span<const int>,               \
+#define MIXMATCH_INSTANTIATE(S)                                                        \
+  template absl::Status BoneFkForward<S>(absl::Span<const int>, absl::Span<const int>, \
+                                         const MatT<S>&, const MatT<S>&, MatT<S>*,     \
+                                         BoneFkCache<S>*);                             \
+  template void BoneFkBackward<S>(absl::Span<const int>, absl::Span<const int>,        \
                                   const BoneFkCache<S>&, const MatT<S>&, MatT<S>*);
 MIXMATCH_INSTANTIATE(float)
 MIXMATCH_INSTANTIATE(double)

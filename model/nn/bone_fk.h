@@ -31,9 +31,9 @@ absl::Status BoneFkOrder(absl::Span<const int> parents, std::vector<int>* order)
 
 template <typename S>
 struct BoneFkCache {
-  MatT<S> unit;   // (N, 3J) unit direction per bone (zero at roots)
-  MatT<S> norm;   // (N, J) |x_j - x_parent| clamped below at kBoneFkMinLength (1 at roots)
-  MatT<S> len;    // (N, J) the lengths used
+  MatT<S> unit;  // (N, 3J) unit direction per bone (zero at roots)
+  MatT<S> norm;  // (N, J) |x_j - x_parent| clamped below at kBoneFkMinLength (1 at roots)
+  MatT<S> len;   // (N, J) the lengths used
 };
 
 // x (N, 3J), lengths (N, J) (entry j: the length of the bone parent(j) -> j; roots ignored)

@@ -8,7 +8,7 @@ namespace {
 TEST(MotionQuality, StepsBoneChangesAndErrors) {
   // Two joints, a bone 1 -> 0; the child moves 0.3 m in x at step 1, then the bone stretches.
   Frames f(3, 6);
-  f << 0, 0, 0, 0, 1, 0,  //
+  f << 0, 0, 0, 0, 1, 0,    //
       0, 0, 0, 0.3f, 1, 0,  //
       0, 0, 0, 0.3f, 1.5f, 0;
   const std::vector<double> steps = FrameSteps(f);

@@ -13,12 +13,12 @@
 #include "gtest/gtest.h"
 #include "model/data/normalize.h"
 #include "model/data/sbu_reader.h"
+#include "model/eval/pose_metrics.h"
 #include "model/gan/generator.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
-#include "model/eval/pose_metrics.h"
 #include "tests/data/test_paths.h"
 #include "tools/train/geometry.h"
 
@@ -154,8 +154,8 @@ TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
     const std::vector<int> lengths = {static_cast<int>(x.rows())};
     EXPECT_TRUE(GeneratorForward(s.config.generator, s.g, x, l, lengths, &y, &cache).ok());
     if (geo.reference.empty()) return y;  // the paper's frame already
-    return Mat(eval::MetricNormalizedToReferenceRaw(y, geo.transforms[mi],
-                                                    geo.reference_transforms[mi]));
+    return Mat(
+        eval::MetricNormalizedToReferenceRaw(y, geo.transforms[mi], geo.reference_transforms[mi]));
   };
   auto dist = [](const Mat& a, const Mat& b) {
     return (a - b).cast<double>().squaredNorm() / static_cast<double>(a.rows());

@@ -116,11 +116,9 @@ TEST(BoneFkTest, RejectsShapeMismatch) {
   MatD y;
   BoneFkCache<double> cache;
   EXPECT_FALSE(
-      BoneFkForward<double>(kParents, order, MatD::Zero(2, 14), MatD::Ones(2, 5), &y, &cache)
-          .ok());
+      BoneFkForward<double>(kParents, order, MatD::Zero(2, 14), MatD::Ones(2, 5), &y, &cache).ok());
   EXPECT_FALSE(
-      BoneFkForward<double>(kParents, order, MatD::Zero(2, 15), MatD::Ones(3, 5), &y, &cache)
-          .ok());
+      BoneFkForward<double>(kParents, order, MatD::Zero(2, 15), MatD::Ones(3, 5), &y, &cache).ok());
 }
 
 }  // namespace

@@ -146,8 +146,8 @@ double MaxDiff(const Frames& a, const Frames& b) {
   return (a - b).cwiseAbs().maxCoeff();
 }
 
-const Rigid kMotions[] = {{15, 0, 0, 0}, {45, 0.7, 0, -1.3}, {90, -2, 0.1, 3}, {137, 1, 0, 1},
-                          {250, -0.4, -0.2, 5}};
+const Rigid kMotions[] = {
+    {15, 0, 0, 0}, {45, 0.7, 0, -1.3}, {90, -2, 0.1, 3}, {137, 1, 0, 1}, {250, -0.4, -0.2, 5}};
 
 // Float rounding: coordinates of a few metres through the client map, the normalisation, the
 // model and back in float32 lose ~1e-6 relative per step; 2e-4 m (0.2 mm) is far below any

@@ -397,8 +397,8 @@ TEST_F(JobsTest, RigPutsEveryFollowerOnItsBones) {
   jobs::SbuCache sbu;
   pb::AugmentationSpec spec = UploadSpec(1, 5);
   spec.set_format(pb::OUTPUT_FORMAT_JSON);
-  const std::vector<float> want = {0.2f, 0.2f, 0.f,  0.15f, 0.3f, 0.25f, 0.15f, 0.3f,
-                                   0.25f, 0.1f, 0.45f, 0.4f, 0.1f, 0.45f, 0.4f};
+  const std::vector<float> want = {0.2f,  0.2f, 0.f,   0.15f, 0.3f, 0.25f, 0.15f, 0.3f,
+                                   0.25f, 0.1f, 0.45f, 0.4f,  0.1f, 0.45f, 0.4f};
   for (float v : want) spec.mutable_rig()->add_bone_lengths(v);
   auto r = jobs::ResolveSpec(spec, *registry_, {}, &sbu);
   ASSERT_TRUE(r.ok()) << r.status();
@@ -413,8 +413,8 @@ TEST_F(JobsTest, RigPutsEveryFollowerOnItsBones) {
         if (parents[c] < 0) continue;
         double d2 = 0;
         for (int a = 0; a < 3; ++a) {
-          const double v = frame.items()[3 * c + a].as_number() -
-                           frame.items()[3 * parents[c] + a].as_number();
+          const double v =
+              frame.items()[3 * c + a].as_number() - frame.items()[3 * parents[c] + a].as_number();
           d2 += v * v;
         }
         // 1 mm, the bound (float rounding is ~1e-6 m).

@@ -7,8 +7,8 @@
 //       --gtest_filter='LongSession*'
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
@@ -59,8 +59,8 @@ TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
   double real_min = 1e9, real_max = 0;
   for (const MotionSequence& s : ds->sequences) {
     for (int t = 0; t < s.num_frames(); ++t) {
-      const double d = TorsoDistance(s.leader_frames().row(t).data(),
-                                     s.follower_frames().row(t).data());
+      const double d =
+          TorsoDistance(s.leader_frames().row(t).data(), s.follower_frames().row(t).data());
       real_min = std::min(real_min, d);
       real_max = std::max(real_max, d);
     }

@@ -293,8 +293,9 @@ TEST_F(SessionTest, ForecastAnswersAtOnceAndMovesContinuously) {
   double model_step = 0;
   for (int t = 6; t < 90; t += 6) {
     for (size_t i = 0; i < 45; ++i) {
-      model_step = std::max(model_step, std::fabs(static_cast<double>(interpolate.answers[t].pose[i]) -
-                                                  interpolate.answers[t - 6].pose[i]));
+      model_step =
+          std::max(model_step, std::fabs(static_cast<double>(interpolate.answers[t].pose[i]) -
+                                         interpolate.answers[t - 6].pose[i]));
     }
   }
   // Forecast (gain b): an answer moves by (g_k - d_k) / 6 with

@@ -52,10 +52,9 @@ TEST(Geometry, RawModelDataEqualsTheRawReader) {
   for (size_t i = 0; i < from_raw->seqs.size(); ++i) {
     for (int p = 0; p < 2; ++p) {
       // The metres round trip of raw values: float rounding only.
-      EXPECT_LT((from_raw->seqs[i].persons[p] - from_metres->seqs[i].persons[p])
-                    .cwiseAbs()
-                    .maxCoeff(),
-                1e-5)
+      EXPECT_LT(
+          (from_raw->seqs[i].persons[p] - from_metres->seqs[i].persons[p]).cwiseAbs().maxCoeff(),
+          1e-5)
           << from_raw->seqs[i].id;
     }
   }

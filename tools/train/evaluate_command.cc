@@ -193,8 +193,8 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
     const MotionSequence& s = data->seqs[idx[n]];
     if (metric_sbu) {
       truth.push_back(geo.reference[idx[n]].follower_frames());
-      paper_gen.push_back(eval::MetricNormalizedToReferenceRaw(
-          (*gen)[n], geo.transforms[idx[n]], geo.reference_transforms[idx[n]]));
+      paper_gen.push_back(eval::MetricNormalizedToReferenceRaw((*gen)[n], geo.transforms[idx[n]],
+                                                               geo.reference_transforms[idx[n]]));
     } else {
       truth.push_back(s.follower_frames());
       paper_gen.push_back((*gen)[n]);

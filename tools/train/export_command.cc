@@ -11,10 +11,10 @@
 #include "model/data/normalize.h"
 #include "model/data/sbu_reader.h"
 #include "model/data/splits.h"
+#include "model/eval/pose_metrics.h"
 #include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
-#include "model/eval/pose_metrics.h"
 #include "tools/train/args.h"
 #include "tools/train/geometry.h"
 
@@ -122,21 +122,21 @@ std::string QualityTable(const std::vector<QualityRow>& rows) {
       "|---|---|---|---|---|---|---|\n";
   for (const QualityRow& r : rows) {
     const MotionQuality& a = r.all;
-    absl::StrAppendFormat(&s, "| %s | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | %.1f / %.1f | %s |\n",
-                          r.name, 100 * a.start_jump.median, 100 * a.start_jump.p90,
-                          100 * a.start_jump.max, 100 * a.steps.median, 100 * a.steps.p90,
-                          1000 * r.val.bone_error, 1000 * r.val.bone_jitter,
-                          100 * a.bone_change.p90, 100 * a.bone_change.max,
-                          a.max_rest_error >= 0 ? absl::StrFormat("%.3f", 1000 * a.max_rest_error)
-                                                : std::string("-"));
+    absl::StrAppendFormat(
+        &s, "| %s | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | %.1f / %.1f | %s |\n", r.name,
+        100 * a.start_jump.median, 100 * a.start_jump.p90, 100 * a.start_jump.max,
+        100 * a.steps.median, 100 * a.steps.p90, 1000 * r.val.bone_error, 1000 * r.val.bone_jitter,
+        100 * a.bone_change.p90, 100 * a.bone_change.max,
+        a.max_rest_error >= 0 ? absl::StrFormat("%.3f", 1000 * a.max_rest_error)
+                              : std::string("-"));
   }
   if (!rows.empty()) {
     const MotionQuality& a = rows[0].all;
-    absl::StrAppendFormat(&s, "| real followers | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | | |\n",
-                          100 * a.real_start.median, 100 * a.real_start.p90,
-                          100 * a.real_start.max, 100 * a.real_steps.median,
-                          100 * a.real_steps.p90, 1000 * rows[0].val.real_bone_error,
-                          1000 * rows[0].val.real_bone_jitter);
+    absl::StrAppendFormat(
+        &s, "| real followers | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | | |\n",
+        100 * a.real_start.median, 100 * a.real_start.p90, 100 * a.real_start.max,
+        100 * a.real_steps.median, 100 * a.real_steps.p90, 1000 * rows[0].val.real_bone_error,
+        1000 * rows[0].val.real_bone_jitter);
   }
   return s;
 }
@@ -150,11 +150,10 @@ std::string LabelText(const std::vector<float>& label) {
 }  // namespace
 
 int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(
-      argv,
-      {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate", "compare",
-       "compare-name"},
-      {"help"});
+  auto args = Args::Parse(argv,
+                          {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate",
+                           "compare", "compare-name"},
+                          {"help"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
     return 2;
@@ -253,8 +252,8 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
     compare.set("validation_afd", AfdJson(*ev2, names));
     compare.set("motion_validation", QualityJson(*q2_val));
     compare.set("motion_all", QualityJson(*q2_all));
-    compare_md = absl::StrCat("| ", args->Get("compare-name", "previous"), " | ", AfdRow(*ev2),
-                              " |\n");
+    compare_md =
+        absl::StrCat("| ", args->Get("compare-name", "previous"), " | ", AfdRow(*ev2), " |\n");
     card_quality_rows.push_back({args->Get("compare-name", "previous"), *q2_val, *q2_all});
   }
   card_quality_rows.insert(card_quality_rows.begin(), {"this model", *q_val, *q_all});

@@ -5,9 +5,9 @@
 
 #include "absl/strings/str_cat.h"
 #include "model/data/sbu_reader.h"
-#include "model/nn/checkpoint.h"
 #include "model/eval/physical.h"
 #include "model/eval/pose_metrics.h"
+#include "model/nn/checkpoint.h"
 
 namespace mixmatch::tools {
 
@@ -78,8 +78,8 @@ gan::Evaluation PaperAfdOfFollowers(const gan::TrainConfig& config, const ModelD
   std::vector<Frames> mapped;
   mapped.reserve(followers.size());
   for (size_t i = 0; i < indices.size(); ++i) {
-    mapped.push_back(eval::MetricNormalizedToReferenceRaw(
-        followers[i], data.transforms[indices[i]], data.reference_transforms[indices[i]]));
+    mapped.push_back(eval::MetricNormalizedToReferenceRaw(followers[i], data.transforms[indices[i]],
+                                                          data.reference_transforms[indices[i]]));
   }
   return gan::AfdOfFollowers(config, data.reference, indices, mapped);
 }
@@ -131,8 +131,8 @@ absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
     q.real_bone_error += re.mean_abs / indices.size();
     q.real_bone_jitter += re.mean_std / indices.size();
     if (exact) {
-      q.max_rest_error = std::max(
-          q.max_rest_error, eval::MaxBoneError(pred, bones, config.generator.rest_bones));
+      q.max_rest_error =
+          std::max(q.max_rest_error, eval::MaxBoneError(pred, bones, config.generator.rest_bones));
     }
   }
   const eval::ClassMeans cm = eval::MeanByClass(afd, classes, config.class_ids);

@@ -21,9 +21,9 @@
 namespace mixmatch::tools {
 
 struct ModelData {
-  std::string units;                                      // "sbu_raw" or "metres"
-  std::vector<MotionSequence> seqs;                       // normalised, in the model's units
-  std::vector<std::vector<FrameTransform>> transforms;    // the model's, per sequence
+  std::string units;                                    // "sbu_raw" or "metres"
+  std::vector<MotionSequence> seqs;                     // normalised, in the model's units
+  std::vector<std::vector<FrameTransform>> transforms;  // the model's, per sequence
   // Metres models only: raw units, reference normalisation (the truth of the paper's AFD).
   std::vector<MotionSequence> reference;
   std::vector<std::vector<FrameTransform>> reference_transforms;
@@ -39,8 +39,7 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
 
 // Reads the SBU data set's paper classes (config.class_ids) in the model's units and normalises
 // it for the model: ReadSbuDataset + NormalizeForModel.
-absl::StatusOr<ModelData> LoadModelData(const std::string& sbu_dir,
-                                        const gan::TrainConfig& config);
+absl::StatusOr<ModelData> LoadModelData(const std::string& sbu_dir, const gan::TrainConfig& config);
 
 // A checkpoint's generator and config, with config.units from the checkpoint's "units"
 // metadata (what the weights were fit in; "sbu_raw" when absent, as model version 1).
@@ -65,10 +64,10 @@ absl::StatusOr<gan::Evaluation> PaperAfd(const gan::TrainConfig& config,
 // camera frame), beside the real followers of the same sequences.
 struct MotionQuality {
   int sequences = 0;
-  eval::Spread start_jump, real_start;  // frame 0 -> 1 step per sequence (metres)
-  eval::Spread steps, real_steps;       // every later step t -> t+1 (metres)
-  eval::Spread bone_change;             // per step, the largest bone-length change (metres)
-  double bone_error = 0, real_bone_error = 0;    // mean |L - L_real mean| (metres)
+  eval::Spread start_jump, real_start;         // frame 0 -> 1 step per sequence (metres)
+  eval::Spread steps, real_steps;              // every later step t -> t+1 (metres)
+  eval::Spread bone_change;                    // per step, the largest bone-length change (metres)
+  double bone_error = 0, real_bone_error = 0;  // mean |L - L_real mean| (metres)
   double bone_jitter = 0, real_bone_jitter = 0;  // mean std of a bone's length (metres)
   double max_rest_error = -1;  // exact bones: largest |L - rest_bones| (metres); -1 otherwise
   // AFD in metres (eval/pose_metrics.h) in the camera frame: per label index, mean of classes.
@@ -77,8 +76,7 @@ struct MotionQuality {
 };
 absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
                                             const gan::GeneratorParams<float>& g,
-                                            const ModelData& data,
-                                            const std::vector<int>& indices);
+                                            const ModelData& data, const std::vector<int>& indices);
 // A model's frame back to the SBU camera frame in metres.
 Frames ToCameraMetres(const ModelData& data, int index, const Frames& model_frame);
 

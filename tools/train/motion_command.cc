@@ -45,7 +45,8 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
   out << "nearest-neighbour baseline, paper-comparable AFD, mean over the 7 folds; follower\n"
          "bearing = the angle of the follower's torso around the leader's at frame 0 in the\n"
          "normalised frame (its spread over the 197 sequences)\n";
-  out << absl::StrFormat("%-40s %10s %14s %8s\n", "normalisation", "NN AFD", "bearing sd", "behind");
+  out << absl::StrFormat("%-40s %10s %14s %8s\n", "normalisation", "NN AFD", "bearing sd",
+                         "behind");
   for (const Variant& v : variants) {
     gan::TrainConfig c;
     c.units = v.units;
@@ -61,7 +62,8 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
           gan::NearestLeaders(geo->seqs, split->train, split->test, /*same_class=*/false);
       std::vector<Frames> f;
       for (size_t i = 0; i < nn.size(); ++i) {
-        f.push_back(gan::NeighbourFollower(geo->seqs[nn[i]], geo->seqs[split->test[i]].num_frames()));
+        f.push_back(
+            gan::NeighbourFollower(geo->seqs[nn[i]], geo->seqs[split->test[i]].num_frames()));
       }
       afd += PaperAfdOfFollowers(c, *geo, split->test, f).mean_afd / kSbuSubjects;
     }
@@ -105,8 +107,7 @@ int RunMotionCommand(const std::vector<std::string>& argv, std::ostream& out, st
   }
   if (args->Has("headings")) return Headings(*args, out, err);
   auto holdout = args->GetInt("holdout", 0);
-  if (args->Get("checkpoint").empty() || !holdout.ok() || *holdout < 1 ||
-      *holdout > kSbuSubjects) {
+  if (args->Get("checkpoint").empty() || !holdout.ok() || *holdout < 1 || *holdout > kSbuSubjects) {
     err << kUsage;
     return 2;
   }
