@@ -152,11 +152,7 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   ModelData geo;  // metric SBU models: the model's geometry and the paper's frame
   if (metric_sbu) {
     config.units = "metres";
-    SbuOptions o;
-    o.classes = config.class_ids;
-    auto ds = ReadSbuDataset(args->Get("sbu"), o);
-    if (!ds.ok()) return Fail(err, ds.status());
-    auto g2 = NormalizeForModel(ds->sequences, config);
+    auto g2 = LoadModelData(args->Get("sbu"), config);
     if (!g2.ok()) return Fail(err, g2.status());
     geo = *std::move(g2);
     EvalData d;

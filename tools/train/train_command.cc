@@ -30,11 +30,9 @@ constexpr char kUsage[] =
     "                            without subject K, validate on those with K; no test fold)\n";
 
 struct Data {
-  std::vector<MotionSequence> seqs;  // normalised, in the model's units (geo.seqs)
-  ModelData geo;
+  ModelData geo;  // normalised sequences in the model's units (geo.seqs, geo.units)
   Split split;
   std::vector<std::string> class_names;  // per label index
-  std::string units;
 };
 
 absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, int fold) {
@@ -60,30 +58,25 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     }
   }
   if (raw.empty()) return absl::NotFoundError("no sequences");
-  // Synthetic data is metric with no raw units: its models train in metres whatever the config.
-  gan::TrainConfig geometry = config;
-  if (args.Has("synthetic")) geometry.units = "metres";
-  auto geo = NormalizeForModel(raw, geometry, /*sbu=*/!args.Has("synthetic"));
+  // REQUIRES: config.units is "metres" for synthetic data (RunTrainCommand sets it).
+  auto geo = NormalizeForModel(raw, config, /*sbu=*/!args.Has("synthetic"));
   if (!geo.ok()) return geo.status();
   d.geo = *std::move(geo);
-  d.units = d.geo.units;
-  if (args.Has("synthetic")) d.units = "metres";
-  d.seqs = d.geo.seqs;
   if (args.Has("synthetic")) {
     // Synthetic data has one subject pair: a fixed 70/15/15 interleaved split.
     d.split.name = "synthetic";
-    for (int i = 0; i < static_cast<int>(d.seqs.size()); ++i) {
+    for (int i = 0; i < static_cast<int>(d.geo.seqs.size()); ++i) {
       (i % 7 == 5 ? d.split.validation : i % 7 == 6 ? d.split.test : d.split.train).push_back(i);
     }
   } else if (args.Has("holdout")) {
     // The shipped model's split: subject K's sequences are the validation set, the rest train.
-    auto split = LeaveOneSubjectOut(d.seqs, fold, /*validation_subject=*/-1);
+    auto split = LeaveOneSubjectOut(d.geo.seqs, fold, /*validation_subject=*/-1);
     if (!split.ok()) return split.status();
     d.split.name = absl::StrCat("holdout-", fold);
     d.split.train = split->train;
     d.split.validation = split->test;
   } else {
-    auto split = LeaveOneSubjectOut(d.seqs, fold);
+    auto split = LeaveOneSubjectOut(d.geo.seqs, fold);
     if (!split.ok()) return split.status();
     d.split = *split;
   }
@@ -220,7 +213,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   for (const std::string& u : data->geo.unnormalised) out << "cannot normalise: " << u << "\n";
   out << absl::StrFormat("data: %s, %d train / %d validation / %d test sequences (%s)\n",
                          data->split.name, data->split.train.size(), data->split.validation.size(),
-                         data->split.test.size(), data->units);
+                         data->split.test.size(), data->geo.units);
   auto trainer = gan::Trainer::Create(config);
   if (!trainer.ok()) return Fail(err, trainer.status());
   gan::Trainer& t = **trainer;
@@ -253,7 +246,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   int trained = 0;
   const auto wall_start = std::chrono::steady_clock::now();
   while (t.epoch() < config.epochs && !es.Converged(config.patience)) {
-    auto st = t.TrainEpoch(data->seqs, data->split.train);
+    auto st = t.TrainEpoch(data->geo.seqs, data->split.train);
     if (!st.ok()) return Fail(err, st.status());
     elapsed += st->seconds;
     cpu_elapsed += st->cpu_seconds;
@@ -285,7 +278,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
       rec.set("validation_afd", AfdJson(*ev, data->class_names));
       line += "\n  validation AFD: " + AfdLine(*ev, data->class_names);
       if (es.Update(st->epoch, ev->mean_afd)) {
-        if (auto s = Save(t, es, best_path, data->units); !s.ok()) return Fail(err, s);
+        if (auto s = Save(t, es, best_path, data->geo.units); !s.ok()) return Fail(err, s);
         line += "  (best)";
       } else {
         line += absl::StrFormat("  (best %.3f at epoch %d, %d without improvement)", es.best_afd,
@@ -300,10 +293,11 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
     if (!quiet || validate || st->epoch == config.epochs) out << line << "\n" << std::flush;
     if (config.checkpoint_every > 0 && st->epoch % config.checkpoint_every == 0) {
       const std::string path = absl::StrFormat("%s/ckpt-%06d.safetensors", dir, st->epoch);
-      if (auto s = Save(t, es, path, data->units); !s.ok()) return Fail(err, s);
+      if (auto s = Save(t, es, path, data->geo.units); !s.ok()) return Fail(err, s);
     }
   }
-  if (auto s = Save(t, es, dir + "/last.safetensors", data->units); !s.ok()) return Fail(err, s);
+  if (auto s = Save(t, es, dir + "/last.safetensors", data->geo.units); !s.ok())
+    return Fail(err, s);
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   out << absl::StrFormat(
@@ -351,12 +345,12 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
         << data->split.name << "): " << AfdLine(*best_test, data->class_names) << "\n";
   }
   // The paper's nearest-neighbour baseline on the same test sequences.
-  const std::vector<int> nn_idx =
-      gan::NearestLeaders(data->seqs, data->split.train, data->split.test, /*same_class=*/false);
+  const std::vector<int> nn_idx = gan::NearestLeaders(data->geo.seqs, data->split.train,
+                                                      data->split.test, /*same_class=*/false);
   std::vector<Frames> nn_followers;
   for (size_t i = 0; i < nn_idx.size(); ++i) {
-    nn_followers.push_back(gan::NeighbourFollower(data->seqs[nn_idx[i]],
-                                                  data->seqs[data->split.test[i]].num_frames()));
+    nn_followers.push_back(gan::NeighbourFollower(
+        data->geo.seqs[nn_idx[i]], data->geo.seqs[data->split.test[i]].num_frames()));
   }
   const gan::Evaluation nn_eval =
       PaperAfdOfFollowers(config, data->geo, data->split.test, nn_followers);
