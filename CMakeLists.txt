@@ -39,8 +39,9 @@ enable_testing()
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Layers look down only: model <- tools, proto <- server <- client.
+# Layers look down only: model <- viz <- tools, proto <- server <- client (client uses viz).
 add_subdirectory(model)
+add_subdirectory(viz)
 add_subdirectory(tools)
 if(MIXMATCH_BUILD_SERVICE)
   foreach(dir proto server client)

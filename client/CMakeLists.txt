@@ -4,9 +4,10 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(NGHTTP2 REQUIRED IMPORTED_TARGET libnghttp2)  # bench's HTTP/2 engine
 
-add_library(mixmatch_client STATIC client.cc bench.cc bench_http2.cc cli.cc cli_augment.cc)
+add_library(mixmatch_client STATIC client.cc bench.cc bench_http2.cc cli.cc cli_augment.cc
+  cli_render.cc)
 target_include_directories(mixmatch_client PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(mixmatch_client PUBLIC mixmatch_proto mixmatch_model gRPC::grpc++
+target_link_libraries(mixmatch_client PUBLIC mixmatch_proto mixmatch_model mixmatch_viz gRPC::grpc++
   absl::synchronization absl::time PkgConfig::NGHTTP2)
 
 add_executable(mixmatch main.cc)

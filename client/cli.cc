@@ -57,6 +57,8 @@ constexpr char kUsage[] =
     "                                 speaking the same protocol, cheaper per frame (half\n"
     "                                 with --pace-tick 250us; http2: plaintext host:port only)\n"
     "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"
+    "  render --in FILE[,FILE...] --out OUT.png|.gif|.html   pictures and the 3D viewer page of\n"
+    "                                 motion files, no server needed (mixmatch render --help)\n"
     "\n"
     "global flags (before or after the command):\n"
     "  --server HOST:PORT   default localhost:50051\n"
@@ -95,6 +97,8 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
   static const std::map<std::string, std::set<std::string>> k = {
       {"health", {"service"}},
       {"models", {}},
+      {"render", {"in", "out", "names", "title", "size", "columns", "bvh-scale", "sbu-leader",
+                  "in-fps"}},
       {"model", {"version"}},
       {"generate",
        {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
@@ -142,12 +146,6 @@ std::string ProtoJson(const google::protobuf::Message& m) {
   return s;
 }
 
-// A file error keeps its message, classed as exit 4.
-int FailFile(const Invocation& inv, const absl::Status& s) {
-  *inv.err << "error: " << s.message() << "\n";
-  return kExitFile;
-}
-
 std::vector<std::string> Names(const google::protobuf::RepeatedPtrField<std::string>& r) {
   return std::vector<std::string>(r.begin(), r.end());
 }
@@ -168,38 +166,6 @@ bool LabelFor(const Invocation& inv, const pb::ModelDescription& m, pb::Label* l
     return false;
   }
   *label = *std::move(l);
-  return true;
-}
-
-// Reads a motion file with the input flags. On failure writes the error and sets *code.
-bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code) {
-  MotionReadOptions ro;
-  if (inv.has("bvh-scale") &&
-      (!absl::SimpleAtod(inv.get("bvh-scale"), &ro.bvh_scale) || !(ro.bvh_scale > 0))) {
-    *code = Usage(inv, "--bvh-scale must be a positive number");
-    return false;
-  }
-  const std::string who = absl::AsciiStrToLower(inv.get("sbu-leader", "auto"));
-  if (who == "a") {
-    ro.sbu_leader = 0;
-  } else if (who == "b") {
-    ro.sbu_leader = 1;
-  } else if (who != "auto") {
-    *code = Usage(inv, "--sbu-leader must be A, B or auto");
-    return false;
-  }
-  auto c = ReadMotionFile(path, ro);
-  if (!c.ok()) {
-    *code = FailFile(inv, c.status());
-    return false;
-  }
-  if (inv.has("in-fps")) {
-    if (!absl::SimpleAtod(inv.get("in-fps"), &c->fps) || !(c->fps > 0)) {
-      *code = Usage(inv, "--in-fps must be a positive number");
-      return false;
-    }
-  }
-  *clip = *std::move(c);
   return true;
 }
 
@@ -304,8 +270,9 @@ int Generate(Invocation& inv) {
   for (const char* f : {"model", "in", "out"}) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("generate needs --", f));
   }
-  if (auto f = MotionFormatForPath(inv.get("out")); !f.ok() || *f == MotionFormat::kBvh) {
-    return Usage(inv, "--out must end in .txt, .csv or .json");
+  if (auto f = MotionFormatForPath(inv.get("out"));
+      !IsPictureOut(inv.get("out")) && (!f.ok() || *f == MotionFormat::kBvh)) {
+    return Usage(inv, "--out must end in .txt, .csv, .json, .png, .gif or .html");
   }
   int code = 0;
   MotionClip clip;
@@ -333,7 +300,21 @@ int Generate(Invocation& inv) {
   result.fps = in_fps;
   result.leader = *leader;
   result.follower = ToRows(ResampleFrames(g->follower, native, in_fps), leader->rows());
-  if (auto s = WriteMotionFile(inv.get("out"), result); !s.ok()) return FailFile(inv, s);
+  const std::string label_text = inv.has("label") ? inv.get("label") : inv.get("label-vector");
+  if (IsPictureOut(inv.get("out"))) {
+    // The file's own follower, when it has one, as the real panel beside the generated one.
+    absl::StatusOr<Frames> real = absl::NotFoundError("no follower");
+    if (clip.has_follower()) {
+      real = MatchJoints(clip.follower, clip.joint_names, result.joint_names, inv.get("in"));
+    }
+    if (auto s = WriteMotionPicture(inv.get("out"), result, real.ok() ? &*real : nullptr,
+                                    label_text);
+        !s.ok()) {
+      return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
+    }
+  } else if (auto s = WriteMotionFile(inv.get("out"), result); !s.ok()) {
+    return FailFile(inv, s);
+  }
   if (inv.json) {
     Json j = Json::Object();
     j.set("model", m->name());
@@ -359,8 +340,9 @@ int Stream(Invocation& inv) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("stream needs --", f));
   }
   if (inv.has("out")) {
-    if (auto f = MotionFormatForPath(inv.get("out")); !f.ok() || *f == MotionFormat::kBvh) {
-      return Usage(inv, "--out must end in .txt, .csv or .json");
+    if (auto f = MotionFormatForPath(inv.get("out"));
+        !IsPictureOut(inv.get("out")) && (!f.ok() || *f == MotionFormat::kBvh)) {
+      return Usage(inv, "--out must end in .txt, .csv, .json, .png, .gif or .html");
     }
   }
   int code = 0;
@@ -415,7 +397,9 @@ int Stream(Invocation& inv) {
     out.fps = o.fps;
     out.leader = frames;
     out.follower = follower;
-    if (auto s = WriteMotionFile(inv.get("out"), out); !s.ok()) return FailFile(inv, s);
+    if (!IsPictureOut(inv.get("out"))) {
+      if (auto s = WriteMotionFile(inv.get("out"), out); !s.ok()) return FailFile(inv, s);
+    }
   }
   const LatencySummary e2e = Summarize(result->end_to_end_seconds);
   const LatencySummary srv = Summarize(result->server_seconds);
@@ -428,10 +412,24 @@ int Stream(Invocation& inv) {
     if (m->skeleton().parents(j) >= 0) bones.emplace_back(j, m->skeleton().parents(j));
   }
   Frames real = frames;
+  bool have_real = false;
   if (clip.has_follower()) {
     auto rf = MatchJoints(clip.follower, clip.joint_names, Names(m->skeleton().joint_names()),
                           inv.get("in"));
-    if (rf.ok()) real = ResampleFrames(*rf, in_fps, o.fps);
+    if (rf.ok()) real = ResampleFrames(*rf, in_fps, o.fps), have_real = real.rows() == T;
+  }
+  if (inv.has("out") && IsPictureOut(inv.get("out"))) {
+    MotionClip out;
+    out.joint_names = Names(m->skeleton().joint_names());
+    out.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
+    out.fps = o.fps;
+    out.leader = frames;
+    out.follower = follower;
+    if (auto s = WriteMotionPicture(inv.get("out"), out, have_real ? &real : nullptr,
+                                    inv.has("label") ? inv.get("label") : inv.get("label-vector"));
+        !s.ok()) {
+      return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
+    }
   }
   const eval::Spread jump = eval::Summarize(eval::MaxJointSteps(follower));
   const eval::Spread bone = eval::Summarize(eval::BoneChanges(follower, bones));
@@ -653,6 +651,42 @@ std::string ProgressBar(int64_t done, int64_t total, const std::string& note) {
   return line;
 }
 
+int FailFile(const Invocation& inv, const absl::Status& s) {
+  *inv.err << "error: " << s.message() << "\n";
+  return kExitFile;
+}
+
+bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code) {
+  MotionReadOptions ro;
+  if (inv.has("bvh-scale") &&
+      (!absl::SimpleAtod(inv.get("bvh-scale"), &ro.bvh_scale) || !(ro.bvh_scale > 0))) {
+    *code = Usage(inv, "--bvh-scale must be a positive number");
+    return false;
+  }
+  const std::string who = absl::AsciiStrToLower(inv.get("sbu-leader", "auto"));
+  if (who == "a") {
+    ro.sbu_leader = 0;
+  } else if (who == "b") {
+    ro.sbu_leader = 1;
+  } else if (who != "auto") {
+    *code = Usage(inv, "--sbu-leader must be A, B or auto");
+    return false;
+  }
+  auto c = ReadMotionFile(path, ro);
+  if (!c.ok()) {
+    *code = FailFile(inv, c.status());
+    return false;
+  }
+  if (inv.has("in-fps")) {
+    if (!absl::SimpleAtod(inv.get("in-fps"), &c->fps) || !(c->fps > 0)) {
+      *code = Usage(inv, "--in-fps must be a positive number");
+      return false;
+    }
+  }
+  *clip = *std::move(c);
+  return true;
+}
+
 }  // namespace cli
 
 int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
@@ -685,6 +719,8 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   if (inv.has("help")) {
     if (!words.empty() && words[0] == "augment") {
       out << kAugmentUsage;
+    } else if (!words.empty() && words[0] == "render") {
+      out << kRenderUsage;
     } else {
       out << kUsage;
     }
@@ -719,6 +755,7 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   }
   inv.connect.token = inv.get("token");
   inv.connect.tls_ca_file = inv.get("tls-ca");
+  if (inv.command == "render") return RunRender(inv);  // local files only
   inv.target = inv.get("server", "localhost:50051");
   if (inv.target.empty()) return Usage(inv, "--server must be HOST:PORT");
   auto client = Client::Connect(inv.target, inv.connect);

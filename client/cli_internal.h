@@ -11,6 +11,7 @@
 #include "absl/status/status.h"
 #include "absl/time/time.h"
 #include "client/client.h"
+#include "model/data/motion_io.h"
 
 namespace mixmatch::client::cli {
 
@@ -56,8 +57,24 @@ bool ParseSeconds(const std::string& text, absl::Duration* out);
 // characters so that redrawing it after "\r" covers a longer previous line.
 std::string ProgressBar(int64_t done, int64_t total, const std::string& note);
 
+// A file error keeps its message, classed as exit 4.
+int FailFile(const Invocation& inv, const absl::Status& s);
+// Reads a motion file with the input flags (--bvh-scale, --sbu-leader, --in-fps). On failure
+// writes the error and sets *code.
+bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code);
+
 int RunAugment(Invocation& inv);
 extern const char kAugmentUsage[];
+
+// `render`: motion files to a picture (cli_render.cc); needs no server.
+int RunRender(Invocation& inv);
+extern const char kRenderUsage[];
+// Writes `motion` (its leader and follower) to a .png, .gif or .html picture, with the real
+// follower `real` (when non-null, the leader's shape) as a second panel, captioned with
+// `label`. True for such a path; false (nothing written) for another extension.
+bool IsPictureOut(const std::string& path);
+absl::Status WriteMotionPicture(const std::string& path, const MotionClip& motion,
+                                const Frames* real, const std::string& label);
 
 }  // namespace mixmatch::client::cli
 

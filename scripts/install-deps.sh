@@ -10,8 +10,10 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libgrpc++-dev libgrpc-dev protobuf-compiler protobuf-compiler-grpc libprotobuf-dev
   prometheus-cpp-dev libsqlite3-dev libnghttp2-dev
+  libgd-dev
   assimp-testmodels
   clang-format
+  chromium
 )
 
 missing=()
@@ -21,14 +23,29 @@ for p in "${PACKAGES[@]}"; do
   fi
 done
 
+# Node.js and npm for the viewer's three.js bundle and the browser tests: Debian's, unless the
+# machine already has a node.
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then missing+=(nodejs npm); fi
+
 if [ ${#missing[@]} -eq 0 ]; then
   echo "install-deps: all ${#PACKAGES[@]} packages present"
-  exit 0
+else
+  SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+  echo "install-deps: installing ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-echo "install-deps: installing ${missing[*]}"
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+# npm packages pinned in viz/web/package-lock.json: three.js and esbuild (the viewer page's
+# script, bundled at build time) and playwright-core (drives chromium in tests/web).
+web="$(dirname "$0")/../viz/web"
+if [ ! -f "$web/node_modules/.package-lock.json" ] ||
+   ! cmp -s "$web/package-lock.json" "$web/node_modules/.package-lock.json.source" 2>/dev/null; then
+  echo "install-deps: npm ci in viz/web"
+  (cd "$web" && npm ci --no-audit --no-fund --loglevel=error)
+  cp "$web/package-lock.json" "$web/node_modules/.package-lock.json.source"
+else
+  echo "install-deps: viz/web npm packages present"
+fi

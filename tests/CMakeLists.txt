@@ -26,6 +26,10 @@ mixmatch_test_binary(nn_tests ${CMAKE_CURRENT_SOURCE_DIR}/nn/*_test.cc)
 mixmatch_test_binary(gan_tests ${CMAKE_CURRENT_SOURCE_DIR}/gan/*_test.cc)
 mixmatch_test_binary(eval_tests ${CMAKE_CURRENT_SOURCE_DIR}/eval/*_test.cc)
 mixmatch_test_binary(tools_tests ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cc)
+mixmatch_test_binary(viz_tests ${CMAKE_CURRENT_SOURCE_DIR}/viz/*_test.cc)
+if(TARGET viz_tests)
+  target_link_libraries(viz_tests PRIVATE mixmatch_viz PkgConfig::GD)  # decodes what it renders
+endif()
 
 # Service tests (gRPC) live with their own CMake file, built only with the service.
 if(MIXMATCH_BUILD_SERVICE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt)
@@ -33,6 +37,14 @@ if(MIXMATCH_BUILD_SERVICE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLis
 endif()
 if(MIXMATCH_BUILD_SERVICE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/client/CMakeLists.txt)
   add_subdirectory(client)
+endif()
+
+# The viewer page in headless Debian chromium (tests/web/viewer_test.mjs, playwright-core from
+# viz/web/node_modules); exit 77 = skipped, when chromium or playwright-core is missing.
+if(MIXMATCH_NODE AND TARGET mixmatch)
+  add_test(NAME web.viewer COMMAND ${MIXMATCH_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/web/viewer_test.mjs
+    $<TARGET_FILE:mixmatch>)
+  set_tests_properties(web.viewer PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120 LABELS browser)
 endif()
 
 # bench/host_check (run by scripts/bench-server.sh): its per-CPU lines on stderr, then one

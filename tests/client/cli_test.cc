@@ -21,6 +21,7 @@
 #include "server/jobs/augment_service.h"
 #include "server/model_registry.h"
 #include "tests/server/server_test_util.h"
+#include "viz/viewer.h"
 
 namespace mixmatch::testing {
 namespace {
@@ -188,6 +189,107 @@ TEST_F(CliServer, GenerateErrorsAndExitCodes) {
   // Output not writable (4).
   r = gen({"--label", "push", "--in", in, "--out", root_ + "/no/such/dir/f.json"});
   EXPECT_EQ(r.code, 4);
+}
+
+// A PNG's height from its IHDR chunk (bytes 20..23, big-endian).
+int PngHeight(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  std::string head(24, '\0');
+  f.read(head.data(), 24);
+  if (head.compare(1, 3, "PNG") != 0) return -1;
+  return (static_cast<unsigned char>(head[20]) << 24) | (static_cast<unsigned char>(head[21]) << 16) |
+         (static_cast<unsigned char>(head[22]) << 8) | static_cast<unsigned char>(head[23]);
+}
+
+std::string Head(const std::string& path, size_t n) {
+  std::ifstream f(path, std::ios::binary);
+  std::string head(n, '\0');
+  f.read(head.data(), static_cast<std::streamsize>(n));
+  return head;
+}
+
+TEST_F(CliServer, GenerateAndStreamWritePictures) {
+  // A two-person input: its own follower becomes the "real" panel beside the generated one.
+  MotionClip two;
+  two.joint_names = Skeleton::Sbu15().joint_names();
+  two.fps = 15;
+  two.leader = SyntheticLeader(10);
+  two.follower = SyntheticLeader(10);
+  two.follower.array() += 1.0f;
+  const std::string in2 = root_ + "/two.json";
+  ASSERT_TRUE(WriteMotionFile(in2, two).ok());
+  const std::string in1 = WriteLeader(root_, "one.json", 10, 15);
+  CliRun r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "push", "--in", in2,
+                  "--out", root_ + "/g.png"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(PngHeight(root_ + "/g.png"), 2 * 320);  // real + generated rows
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "push", "--in", in1, "--out",
+           root_ + "/g1.png"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(PngHeight(root_ + "/g1.png"), 320);  // generated only
+  r = Cli({server_flag_, "stream", "--model", "tiny", "--label", "hug", "--in", in2, "--fps", "30",
+           "--out", root_ + "/s.gif"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Head(root_ + "/s.gif", 6), "GIF89a");
+  r = Cli({server_flag_, "stream", "--model", "tiny", "--label", "hug", "--in", in1, "--out",
+           root_ + "/s.html"});
+  if (viz::ViewerAvailable()) {
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_EQ(Head(root_ + "/s.html", 15), "<!doctype html>");
+  } else {
+    EXPECT_EQ(r.code, 1);
+    EXPECT_TRUE(Has(r.err, "no viewer script"));
+  }
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "push", "--in", in1, "--out",
+           root_ + "/g.jpg"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--out must end in .txt, .csv, .json, .png, .gif or .html"));
+}
+
+TEST(CliRender, RendersFilesWithoutAServer) {
+  const std::string dir = ::testing::TempDir() + "/render";
+  std::filesystem::create_directories(dir);
+  MotionClip c;
+  c.joint_names = Skeleton::Sbu15().joint_names();
+  c.fps = 15;
+  c.leader = SyntheticLeader(8);
+  c.follower = SyntheticLeader(8);
+  c.follower.array() += 1.0f;
+  ASSERT_TRUE(WriteMotionFile(dir + "/a.json", c).ok());
+  ASSERT_TRUE(WriteMotionFile(dir + "/b.csv", c).ok());
+  // No --server and none listening: render reads local files only.
+  CliRun r = Cli({"--server=127.0.0.1:1", "--json", "render", "--in", dir + "/a.json," + dir + "/b.csv",
+                  "--names", "real,hug", "--size", "100x80", "--columns", "3", "--out",
+                  dir + "/x.png"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const Json j = ParseJson(r.out);
+  EXPECT_EQ(j.find("panels")->as_number(), 2);
+  EXPECT_EQ(j.find("frames")->as_number(), 8);
+  EXPECT_EQ(PngHeight(dir + "/x.png"), 160);
+  r = Cli({"render", "--in", dir + "/a.json", "--out", dir + "/x.gif"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "wrote " + dir + "/x.gif: 8 frames, 1 panel(s)"));
+  // Errors: usage (2) and files (4), each named.
+  r = Cli({"render", "--in", dir + "/a.json", "--out", dir + "/x.bmp"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--out must end in .png, .gif or .html"));
+  r = Cli({"render", "--in", dir + "/a.json", "--out", dir + "/x.png", "--size", "9x9"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "panels must be 64 to 2048 pixels"));
+  r = Cli({"render", "--in", dir + "/a.json", "--out", dir + "/x.png", "--names", "a,b"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--names has 2 names for 1 files"));
+  r = Cli({"render", "--in", dir + "/missing.json", "--out", dir + "/x.png"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "missing.json"));
+  MotionClip other = c;
+  other.leader = SyntheticLeader(5);
+  other.follower = SyntheticLeader(5);
+  ASSERT_TRUE(WriteMotionFile(dir + "/short.json", other).ok());
+  r = Cli({"render", "--in", dir + "/a.json," + dir + "/short.json", "--out", dir + "/y.png"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "short.json: its leader (5 frames"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/y.png"));
 }
 
 TEST_F(CliServer, StreamResamplesAndReportsLatency) {

@@ -1,0 +1,108 @@
+// `mixmatch render`: motion files to pictures and viewer pages (viz/), without a server; and
+// the picture outputs of `generate` and `stream`.
+#include <filesystem>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+#include "client/cli_internal.h"
+#include "model/util/json.h"
+#include "viz/write.h"
+
+namespace mixmatch::client::cli {
+
+const char kRenderUsage[] =
+    "usage: mixmatch render --in FILE[,FILE...] --out OUT.png|OUT.gif|OUT.html\n"
+    "                       [--names N1,N2,...] [--title TEXT] [--size WxH] [--columns C]\n"
+    "  Draws the leader of the first file and the follower of every file (one panel each,\n"
+    "  beside its own copy of the leader; the files must share the leader): .png a contact\n"
+    "  sheet (a row per follower, C frames from first to last, default 8), .gif an animation\n"
+    "  (panels side by side, at most 25 frames/s), .html the 3D viewer page (offline; orbit,\n"
+    "  scrub, play, speed). --names captions the panels (default the file names; a name that\n"
+    "  starts with \"real\" is drawn green as a recorded follower, others orange); --size is\n"
+    "  one panel in pixels (default 320x320). Input flags as for generate (--bvh-scale,\n"
+    "  --sbu-leader, --in-fps).\n";
+
+bool IsPictureOut(const std::string& path) { return viz::IsPicturePath(path); }
+
+namespace {
+
+viz::Rgb ColorFor(const std::string& name) {
+  return absl::StartsWith(absl::AsciiStrToLower(name), "real") ? viz::kRealFollowerColor
+                                                               : viz::kFollowerColor;
+}
+
+}  // namespace
+
+absl::Status WriteMotionPicture(const std::string& path, const MotionClip& motion,
+                                const Frames* real, const std::string& label) {
+  std::vector<viz::NamedClip> clips;
+  if (real != nullptr) {
+    MotionClip r = motion;
+    r.follower = *real;
+    clips.push_back({"real", std::move(r), viz::kRealFollowerColor});
+  }
+  clips.push_back({absl::StrCat("generated: ", label), motion, viz::kFollowerColor});
+  auto scene = viz::SceneFromClips(clips, label);
+  if (!scene.ok()) return scene.status();
+  return viz::WritePicture(path, *scene);
+}
+
+int RunRender(Invocation& inv) {
+  for (const char* f : {"in", "out"}) {
+    if (inv.get(f).empty()) return Usage(inv, absl::StrCat("render needs --", f));
+  }
+  if (!viz::IsPicturePath(inv.get("out"))) {
+    return Usage(inv, "--out must end in .png, .gif or .html");
+  }
+  viz::RenderOptions o;
+  if (inv.has("size")) {
+    std::vector<std::string> wh = absl::StrSplit(inv.get("size"), 'x');
+    if (wh.size() != 2 || !absl::SimpleAtoi(wh[0], &o.panel_width) ||
+        !absl::SimpleAtoi(wh[1], &o.panel_height)) {
+      return Usage(inv, "--size must be WIDTHxHEIGHT in pixels, e.g. 320x320");
+    }
+  }
+  if (inv.has("columns") && !absl::SimpleAtoi(inv.get("columns"), &o.columns)) {
+    return Usage(inv, "--columns must be an integer");
+  }
+  if (auto s = o.Validate(); !s.ok()) return Usage(inv, std::string(s.message()));
+  const std::vector<std::string> files = absl::StrSplit(inv.get("in"), ',', absl::SkipEmpty());
+  std::vector<std::string> names;
+  if (inv.has("names")) names = absl::StrSplit(inv.get("names"), ',');
+  if (!names.empty() && names.size() != files.size()) {
+    return Usage(inv, absl::StrFormat("--names has %d names for %d files", names.size(),
+                                      files.size()));
+  }
+  std::vector<viz::NamedClip> clips;
+  for (size_t i = 0; i < files.size(); ++i) {
+    int code = 0;
+    MotionClip clip;
+    if (!ReadInput(inv, files[i], &clip, &code)) return code;
+    const std::string name =
+        names.empty() ? std::filesystem::path(files[i]).filename().string() : names[i];
+    clips.push_back({name, std::move(clip), ColorFor(name)});
+  }
+  auto scene = viz::SceneFromClips(clips, inv.get("title"));
+  if (!scene.ok()) return FailFile(inv, scene.status());
+  if (auto s = viz::WritePicture(inv.get("out"), *scene, o); !s.ok()) {
+    return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
+  }
+  if (inv.json) {
+    Json j = Json::Object();
+    j.set("out", inv.get("out"));
+    j.set("frames", static_cast<int64_t>(scene->num_frames()));
+    j.set("panels", static_cast<int64_t>(std::max<size_t>(1, scene->followers.size())));
+    *inv.out << j.Dump() << "\n";
+  } else {
+    *inv.out << absl::StrFormat("wrote %s: %d frames, %d panel(s)\n", inv.get("out"),
+                                scene->num_frames(),
+                                std::max<int>(1, static_cast<int>(scene->followers.size())));
+  }
+  return kExitOk;
+}
+
+}  // namespace mixmatch::client::cli
