@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The main job: mixmatch-server with the models of models/ on a free port, one SBU leader
 # sequence streamed through StreamReaction with the client at 90 fps, the latency and
-# smoothness summary, then a graceful stop (SIGTERM).
+# smoothness summary, then a graceful stop (SIGTERM). What was streamed is written as the viewer
+# page out/main-job.html (leader, recorded follower and generated follower in 3D; a GIF,
+# out/main-job.gif, where the build has no viewer script), whose path it prints.
 #
 # Without a bundled default model in models/ (models/<name>/<version>/*.safetensors), the script
 # trains a small online model quickly with `mixmatch-train train` and says so: that model is a
@@ -89,8 +91,13 @@ echo "== mixmatch-server on 127.0.0.1:$port"
 "$client_bin" --server "127.0.0.1:$port" models
 echo "== streaming $sequence (label $label) in real time at 90 fps, as a VR client (the 15 fps"
 echo "   model's frames resampled by the server's default, forecast blending)"
+mkdir -p out
+view=out/main-job.html
+if ! grep -q "mixmatchViewer" "$build/viz/viewer.bundle.js" 2>/dev/null; then view=out/main-job.gif; fi
 "$client_bin" --server "127.0.0.1:$port" stream --in "$work/leader.json" --model "$model_name" \
-  --label "$label" --out "$work/follower.json" --realtime --fps 90
+  --label "$label" --out "$view" --realtime --fps 90
+echo "== wrote $(pwd)/$view: what was streamed (leader blue, recorded follower green, generated"
+echo "   follower orange); open it in a browser"
 
 echo "== stopping the server (SIGTERM: drain, then exit)"
 mm_stop_server

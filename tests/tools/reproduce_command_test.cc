@@ -91,8 +91,18 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
                         "## Table 6",
                         "## Beyond the paper: motion quality",
                         "| real followers | - | - |",
-                        "ours Augmented (paper's protocol) |"}) {
+                        "ours Augmented (paper's protocol) |",
+                        "## Motion: best, median and worst test sequence per class",
+                        "](strips/kicking-best.png)",
+                        "](strips/punching-worst.png)"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
+  }
+  // The strips the report shows exist, one per class and rank (each class has >= 3 test
+  // sequences over the two folds).
+  for (const char* c : {"kicking", "pushing", "shaking_hands", "hugging", "exchanging", "punching"}) {
+    for (const char* r : {"best", "median", "worst"}) {
+      EXPECT_TRUE(std::filesystem::exists(out + "/strips/" + c + "-" + r + ".png")) << c << r;
+    }
   }
   // The studies' numbers: FID of both models, 15 pairs x (mix, avoid), 5 scales; probabilities
   // sum to one.

@@ -17,13 +17,15 @@
 #include "model/util/json.h"
 #include "tools/train/args.h"
 #include "tools/train/geometry.h"
+#include "tools/train/strips.h"
 
 namespace mixmatch::tools {
 namespace {
 
 constexpr char kUsage[] =
     "usage: mixmatch-train evaluate --checkpoint FILE (--sbu DIR --fold K | --synthetic)\n"
-    "                               [--split validation|test] [--recognizer FILE] [--json]\n";
+    "                               [--split validation|test] [--recognizer FILE] [--json]\n"
+    "                               [--pictures DIR]\n";
 
 // The paper's AFD (Table 1, "OURS") for SBU classes 3..8.
 const std::map<int, double>& PaperAfd() {
@@ -118,7 +120,7 @@ absl::StatusOr<EvalData> LoadEvalData(const std::string& sbu_dir, bool synthetic
 }
 
 int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"checkpoint", "sbu", "fold", "split", "recognizer"},
+  auto args = Args::Parse(argv, {"checkpoint", "sbu", "fold", "split", "recognizer", "pictures"},
                           {"synthetic", "json", "help"});
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
@@ -311,6 +313,19 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
                           "real %.3f\n",
                           *all, div.find("generated")->as_number(), div.find("real")->as_number(),
                           mm.find("generated")->as_number(), mm.find("real")->as_number());
+  }
+  if (args->Has("pictures")) {
+    // Best, median and worst sequence of each class by the paper-comparable AFD.
+    std::vector<EvaluatedSequence> evaluated;
+    for (size_t n = 0; n < idx.size(); ++n) {
+      evaluated.push_back({data->seqs[idx[n]].id, class_of[n], pe.afd[n], &leader_m[n],
+                           &truth_m[n], &pred_m[n]});
+    }
+    auto strips = WriteAfdStrips(args->Get("pictures"), evaluated, config.class_ids, names, skel);
+    if (!strips.ok()) return Fail(err, strips.status());
+    report.set("pictures", strips->index);
+    absl::StrAppendFormat(&text, "pictures: %d strips in %s (best, median, worst per class)\n",
+                          strips->index.items().size(), args->Get("pictures"));
   }
   if (args->Has("json")) {
     out << report.Dump(2) << "\n";

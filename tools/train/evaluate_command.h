@@ -2,6 +2,7 @@
 //
 //   mixmatch-train evaluate --checkpoint FILE (--sbu DIR --fold K | --synthetic)
 //                           [--split validation|test] [--recognizer FILE] [--json]
+//                           [--pictures DIR]
 //
 // Data as `train` uses it (the checkpoint's classes, raw SBU units after the reference
 // normalisation, leave-one-subject-out fold K; --synthetic: the seeded synthetic set and its
@@ -10,7 +11,8 @@
 // classes), AFD in m^2 and MPJPE in mm, bone-length error, foot sliding and interpenetration
 // (generated and, for reference, real followers), and with --recognizer (a checkpoint of
 // `mixmatch-train recognizer`): FID per class and overall, recognition accuracy, diversity and
-// multimodality of generated and real followers.
+// multimodality of generated and real followers. --pictures DIR: PNG strips of the best, median
+// and worst sequence of each class by AFD (tools/train/strips.h), listed in the report.
 #ifndef MIXMATCH_TOOLS_TRAIN_EVALUATE_COMMAND_H_
 #define MIXMATCH_TOOLS_TRAIN_EVALUATE_COMMAND_H_
 

@@ -8,6 +8,7 @@
 #include "tools/train/evaluate_command.h"
 #include "tools/train/export_command.h"
 #include "tools/train/generate_command.h"
+#include "tools/train/gallery_command.h"
 #include "tools/train/motion_command.h"
 #include "tools/train/recognizer_command.h"
 #include "tools/train/reproduce_command.h"
@@ -25,6 +26,7 @@ constexpr char kUsage[] =
     "  export              a training checkpoint to a shipped model folder (export --help)\n"
     "  evaluate            metrics of a generator on a fold (evaluate --help)\n"
     "  motion              geometry and motion quality of a model; --headings (motion --help)\n"
+    "  gallery             GIFs and strips of a model's followers on validation leaders\n"
     "  recognizer          train the FID feature network (recognizer --help)\n"
     "  reproduce           the paper's SBU tables over the folds, resumable (reproduce --help)\n"
     "exit codes: 0 ok, 1 failure, 2 usage error\n";
@@ -45,6 +47,7 @@ int main(int argc, char** argv) {
   if (cmd == "bench") return mixmatch::tools::RunBenchCommand(args, std::cout, std::cerr);
   if (cmd == "generate") return mixmatch::tools::RunGenerateCommand(args, std::cout, std::cerr);
   if (cmd == "motion") return mixmatch::tools::RunMotionCommand(args, std::cout, std::cerr);
+  if (cmd == "gallery") return mixmatch::tools::RunGalleryCommand(args, std::cout, std::cerr);
   if (cmd == "evaluate") return mixmatch::tools::RunEvaluateCommand(args, std::cout, std::cerr);
   if (cmd == "recognizer") return mixmatch::tools::RunRecognizerCommand(args, std::cout, std::cerr);
   if (cmd == "reproduce") return mixmatch::tools::RunReproduceCommand(args, std::cout, std::cerr);

@@ -17,6 +17,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_replace.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "model/data/sbu_reader.h"
@@ -26,6 +27,7 @@
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tools/train/args.h"
+#include "tools/train/strips.h"
 #include "tools/train/evaluate_command.h"
 #include "tools/train/reproduce_studies.h"
 #include "tools/train/train_command.h"
@@ -505,6 +507,7 @@ struct ReportInput {
   std::map<std::string, EmbeddingMap> maps;  // variant -> t-SNE of its embedding
   std::optional<AugmentationStudy> augmentation;
   std::string recognizer_note;
+  std::string strips;  // Markdown of strips/ (the full model's best, median, worst per class)
 };
 
 std::string Header(const ReportInput& in) {
@@ -825,6 +828,12 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
       s += cell;
     }
     s += "\n";
+  }
+  if (!in.strips.empty()) {
+    s += "\n## Motion: best, median and worst test sequence per class\n\nThe full model's honest "
+         "checkpoints on their folds' test sequences, ranked by AFD (leader blue, recorded "
+         "follower green, generated follower orange; six frames from first to last):\n\n";
+    s += in.strips;
   }
   s += "\nPictures: `afd_per_class.svg` (Table 1), `ablations.svg` (Table 4), `curves.svg` "
        "(validation AFD while training)";
@@ -1337,6 +1346,42 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
                         "augmented train on real test %.3f",
                         aug->original_all, aug->augmented_all, aug->augmented_on_real_all));
     report.augmentation = *std::move(aug);
+  }
+  if (models.count("full") > 0) {
+    // Strips of the full model's test sequences, pooled over its folds.
+    std::vector<Frames> leader_m, truth_m, pred_m;
+    std::vector<EvaluatedSequence> evaluated;
+    std::vector<std::pair<std::string, int>> ids;
+    std::vector<double> afds;
+    for (const auto& [fold, checkpoint] : models["full"].checkpoint) {
+      const EvalData& d = all_data.at(fold);
+      auto ckpt = nn::ReadCheckpoint(checkpoint);
+      if (!ckpt.ok()) return Fail(err, ckpt.status());
+      gan::TrainConfig config;
+      gan::GeneratorParams<float> g;
+      if (auto st = gan::LoadGenerator(*ckpt, &config, &g); !st.ok()) return Fail(err, st);
+      auto gen = gan::GenerateFollowers(config, g, d.seqs, d.split.test);
+      if (!gen.ok()) return Fail(err, gen.status());
+      std::vector<Frames> truth;
+      for (int i : d.split.test) truth.push_back(d.seqs[i].follower_frames());
+      const eval::PoseErrors pe = eval::ComputePoseErrors(*gen, truth, {}, {});
+      for (size_t n = 0; n < d.split.test.size(); ++n) {
+        const int i = d.split.test[n];
+        leader_m.push_back(eval::SbuNormalizedRawToMetres(d.seqs[i].leader_frames(), d.transforms[i]));
+        truth_m.push_back(eval::SbuNormalizedRawToMetres(truth[n], d.transforms[i]));
+        pred_m.push_back(eval::SbuNormalizedRawToMetres((*gen)[n], d.transforms[i]));
+        ids.emplace_back(d.seqs[i].id, d.seqs[i].class_id);
+        afds.push_back(pe.afd[n]);
+      }
+    }
+    for (size_t n = 0; n < ids.size(); ++n) {
+      evaluated.push_back({ids[n].first, ids[n].second, afds[n], &leader_m[n], &truth_m[n], &pred_m[n]});
+    }
+    const EvalData& any = all_data.begin()->second;
+    auto strips = WriteAfdStrips(out_dir + "/strips", evaluated, base->class_ids, report.class_names,
+                                 *any.seqs[0].skeleton);
+    if (!strips.ok()) return Fail(err, strips.status());
+    report.strips = absl::StrReplaceAll(strips->markdown, {{"](", "](strips/"}});
   }
   if (auto s = WriteOutputs(out_dir, report); !s.ok()) return Fail(err, s);
   out << "wrote " << out_dir << "/report.md, results.json, afd_per_class.svg, ablations.svg, "
