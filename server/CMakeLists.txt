@@ -3,12 +3,14 @@ find_package(gRPC CONFIG REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(SQLite3 REQUIRED)
+find_package(civetweb CONFIG REQUIRED)  # the live page (prometheus-cpp's pull brings it too)
 
 add_library(mixmatch_server STATIC
   callback_threads.cc
   convention_proto.cc
   coordinates.cc
   flags.cc
+  live_page.cc
   metrics.cc
   model_registry.cc
   server.cc
@@ -20,11 +22,12 @@ add_library(mixmatch_server STATIC
   jobs/job_store.cc)
 target_include_directories(mixmatch_server PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mixmatch_server PUBLIC
-  mixmatch_model mixmatch_proto
+  mixmatch_model mixmatch_viz mixmatch_proto
   gRPC::grpc++ gRPC::grpc++_reflection
   prometheus-cpp::core prometheus-cpp::pull
   spdlog::spdlog
   SQLite::SQLite3
+  civetweb::civetweb
   absl::synchronization absl::time)
 
 add_executable(mixmatch-server main.cc)

@@ -79,6 +79,10 @@ const std::vector<Flag>& Flags() {
       MM_INT("metrics-port", metrics_port, -1,
              "Prometheus /metrics port; 0 picks a free port, -1 disables"),
       MM_STR("metrics-host", metrics_host, "address of the metrics endpoint"),
+      MM_INT("web-port", web_port, -1,
+             "live page (label sliders in a browser; server/README.md); 0 picks a free port, "
+             "-1 (default) off"),
+      MM_STR("web-host", web_host, "address of the live page (default loopback only)"),
       MM_PATH("unix-socket", unix_socket,
               "also listen on this Unix-domain socket (clients use --server unix:PATH); empty: no"),
       MM_INT("step-threads", step_threads, 1, "worker threads of the step batcher"),

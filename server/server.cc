@@ -22,6 +22,7 @@
 #include "server/convention_proto.h"
 #include "server/coordinates.h"
 #include "server/jobs/augment_service.h"
+#include "server/live_page.h"
 #include "server/metrics.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
@@ -163,6 +164,8 @@ class ReactionServer::Impl {
   // OK without tokens; else the call's "authorization: Bearer TOKEN" must name a known token
   // (an admin one when `admin`).
   absl::Status Authorize(const grpc::ServerContextBase* ctx, bool admin) const;
+  // OK without tokens; else `presented` must be a known token (an admin one when `admin`).
+  absl::Status CheckToken(absl::string_view presented, bool admin) const;
   void ReapIdle();
 
   // Session tracking (cap, idle timeout, drain).
@@ -178,6 +181,7 @@ class ReactionServer::Impl {
   std::unique_ptr<jobs::JobSystem> jobs;  // outlives grpc_server (its service is registered)
   std::unique_ptr<grpc::Server> grpc_server;
   std::unique_ptr<prometheus::Exposer> exposer;
+  std::unique_ptr<LivePage> live;  // before grpc_server goes: its calls are this server's
   std::unique_ptr<grpc::Service> reaction_service, admin_service;
   // Bearer tokens (token, admin); re-read from options.tokens_file on every Reload (a file
   // that fails to parse keeps the previous tokens). Empty = no authentication.
@@ -186,7 +190,7 @@ class ReactionServer::Impl {
   void ReloadTokens() ABSL_LOCKS_EXCLUDED(tokens_mu);
   mutable absl::Mutex tokens_mu;
   std::shared_ptr<const Tokens> tokens ABSL_GUARDED_BY(tokens_mu);
-  int port = 0, metrics_port = -1;
+  int port = 0, metrics_port = -1, web_port = -1;
   std::atomic<bool> draining{false};
   std::atomic<uint64_t> next_session{1};
   absl::Notification first_load_done, shutdown_done;
@@ -754,7 +758,11 @@ absl::Status ReactionServer::Impl::Authorize(const grpc::ServerContextBase* ctx,
   if (!absl::StartsWith(value, "Bearer ")) {
     return absl::UnauthenticatedError("authorization: not a bearer token");
   }
-  const absl::string_view presented = value.substr(7);
+  return CheckToken(value.substr(7), admin);
+}
+
+absl::Status ReactionServer::Impl::CheckToken(absl::string_view presented, bool admin) const {
+  if (options.tokens_file.empty()) return absl::OkStatus();
   // Every token is compared, each in time that depends on the lengths only, so the answer's
   // timing does not tell how much of a guess was right.
   bool found = false, is_admin = false;
@@ -954,6 +962,28 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
                                                  ":", options.metrics_port, ": ", e.what()));
     }
   }
+  if (options.web_port >= 0) {
+    LivePageOptions lo;
+    lo.host = options.web_host;
+    lo.port = options.web_port;
+    const bool any = options.host.empty() || options.host == "0.0.0.0" || options.host == "::" ||
+                     options.host == "[::]";
+    lo.grpc_target = absl::StrCat(any ? "127.0.0.1" : options.host, ":", p->port);
+    lo.tls_ca_file = options.tls_cert_file;
+    // The leaders: --sbu-dir, else $MIXMATCH_SBU_DIR, else ../shared/data/sbu (as for jobs).
+    const char* env = std::getenv("MIXMATCH_SBU_DIR");
+    lo.sbu_dir = !options.jobs.sbu_dir.empty()    ? options.jobs.sbu_dir
+                 : env != nullptr && *env != '\0' ? std::string(env)
+                                                  : std::string("../shared/data/sbu");
+    lo.authorize = [p](const std::string& token) { return p->CheckToken(token, false); };
+    auto live = LivePage::Start(lo, &p->registry);
+    if (!live.ok()) {
+      p->grpc_server->Shutdown();
+      return live.status();
+    }
+    p->live = *std::move(live);
+    p->web_port = p->live->port();
+  }
   p->reaper = std::thread([p] { p->ReapIdle(); });
   p->loader = std::thread([p] {
     if (p->options.before_first_load) p->options.before_first_load();
@@ -965,6 +995,7 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
 
 int ReactionServer::port() const { return impl_->port; }
 int ReactionServer::metrics_port() const { return impl_->metrics_port; }
+int ReactionServer::web_port() const { return impl_->web_port; }
 
 bool ReactionServer::WaitUntilLoaded(absl::Duration timeout) {
   return impl_->first_load_done.WaitForNotificationWithTimeout(timeout) && impl_->registry.loaded();
@@ -992,6 +1023,7 @@ void ReactionServer::Shutdown() {
   if (p->loader.joinable()) p->loader.join();
   p->SetHealth(false);
   p->jobs->Shutdown();    // ends job watchers, stops the job workers after their batch
+  p->live.reset();        // closes the page's sockets, cancelling their calls
   p->parking->Release();  // every callback thread, for the reactions of the calls cancelled next
   // Cancels calls still running, waits for every reactor to finish.
   p->grpc_server->Shutdown(std::chrono::system_clock::now());

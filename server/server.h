@@ -73,6 +73,9 @@ struct ServerOptions {
   // Health is always open; reflection (schema only) too. The file is re-read on every reload
   // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens.
   std::string tokens_file;
+  // The live page (server/live_page.h): -1 = off (default); 0 picks a free port (logged).
+  int web_port = -1;
+  std::string web_host = "127.0.0.1";  // default loopback only
   // Augmentation jobs (mixmatch.v1.Augmentation, server/jobs/): the --jobs-db, --job-* flags.
   // Default no database: the service answers UNAVAILABLE. Tokens apply to it as to Reaction.
   jobs::JobsOptions jobs;
@@ -89,6 +92,7 @@ class ReactionServer {
 
   int port() const;          // the bound port
   int metrics_port() const;  // the bound metrics port, -1 when disabled
+  int web_port() const;      // the live page's port, -1 when off
   // Blocks until the first model load has finished (or the timeout passed). True if loaded.
   bool WaitUntilLoaded(absl::Duration timeout);
   // Reloads the models directory (blocking; file I/O). Per-version results.

@@ -46,6 +46,14 @@ if(MIXMATCH_NODE AND TARGET mixmatch)
     $<TARGET_FILE:mixmatch>)
   set_tests_properties(web.viewer PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120 LABELS browser)
 endif()
+# The live page: mixmatch-server --web-port with the repository's models and the SBU data set
+# (tests/web/live_test.mjs); skipped (77) without chromium, playwright-core or the data set.
+if(MIXMATCH_NODE AND TARGET mixmatch-server)
+  add_test(NAME web.live COMMAND ${MIXMATCH_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/web/live_test.mjs
+    $<TARGET_FILE:mixmatch-server> ${PROJECT_SOURCE_DIR}/models)
+  set_tests_properties(web.live PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120 LABELS browser
+    ENVIRONMENT "MIXMATCH_SBU_DIR=${MIXMATCH_SBU_DIR}")
+endif()
 
 # bench/host_check (run by scripts/bench-server.sh): its per-CPU lines on stderr, then one
 # line of three numbers; bad arguments exit 2.

@@ -15,6 +15,10 @@ extern const char mixmatch_viz_viewer_html[];
 extern const char mixmatch_viz_viewer_html_end[];
 extern const char mixmatch_viz_viewer_js[];
 extern const char mixmatch_viz_viewer_js_end[];
+extern const char mixmatch_viz_live_html[];
+extern const char mixmatch_viz_live_html_end[];
+extern const char mixmatch_viz_live_js[];
+extern const char mixmatch_viz_live_js_end[];
 }
 
 namespace mixmatch::viz {
@@ -109,6 +113,19 @@ absl::StatusOr<std::string> ViewerHtml(const Scene& scene) {
   return absl::StrCat(html.substr(0, at_json), SceneJson(scene),
                       html.substr(at_json + kJsonMark, at_js - at_json - kJsonMark), js,
                       html.substr(at_js + kJsMark));
+}
+
+absl::StatusOr<std::string> LivePageHtml() {
+  const absl::string_view js = Asset(mixmatch_viz_live_js, mixmatch_viz_live_js_end);
+  if (js.empty()) {
+    return absl::FailedPreconditionError(
+        "this build has no live page script: install viz/web's npm packages "
+        "(scripts/install-deps.sh does) and rebuild");
+  }
+  const absl::string_view html = Asset(mixmatch_viz_live_html, mixmatch_viz_live_html_end);
+  const size_t at = html.find("@LIVE_JS@");
+  if (at == absl::string_view::npos) return absl::InternalError("live page template without @LIVE_JS@");
+  return absl::StrCat(html.substr(0, at), js, html.substr(at + sizeof("@LIVE_JS@") - 1));
 }
 
 }  // namespace mixmatch::viz

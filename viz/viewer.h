@@ -28,6 +28,10 @@ bool ViewerAvailable();
 // bundled viewer script.
 absl::StatusOr<std::string> ViewerHtml(const Scene& scene);
 
+// The live page of the server (server/live_page.h): viz/web/live.html with viz/web/live.js
+// bundled with three.js. FailedPrecondition when this build has no bundled script.
+absl::StatusOr<std::string> LivePageHtml();
+
 // The scene as the page's JSON: {"title", "fps", "frames" (T), "joints" [J], "bones"
 // [[child, parent]], "leader_color" "#rrggbb", "leader" [T*3J numbers, mm precision],
 // "followers" [{"name", "color", "frames" [T*3J]}]}, with "</" written "<\/" so that it can sit

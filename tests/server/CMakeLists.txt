@@ -1,8 +1,10 @@
 # server_tests: the gRPC server, started in-process on a free loopback port, talked to with the
 # generated stubs; plus the session logic, registry and client library without a server.
+find_package(civetweb CONFIG REQUIRED)  # live_page_test: HTTP and WebSocket client
 file(GLOB MIXMATCH_SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 add_executable(server_tests ${MIXMATCH_SERVER_TEST_SOURCES})
-target_link_libraries(server_tests PRIVATE mixmatch_server GTest::gtest GTest::gtest_main)
+target_link_libraries(server_tests PRIVATE mixmatch_server civetweb::civetweb GTest::gtest
+  GTest::gtest_main)
 if(TARGET mixmatch_client)
   target_link_libraries(server_tests PRIVATE mixmatch_client)
   target_compile_definitions(server_tests PRIVATE MIXMATCH_HAVE_CLIENT=1)
