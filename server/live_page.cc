@@ -413,6 +413,7 @@ absl::StatusOr<std::unique_ptr<LivePage>> LivePage::Start(const LivePageOptions&
   mg_callbacks callbacks{};
   impl->ctx = mg_start(&callbacks, impl.get(), opts);
   if (impl->ctx == nullptr) {
+    mg_exit_library();
     return absl::UnavailableError("live page: cannot listen on " + listen + " (--web-port)");
   }
   Impl* p = impl.get();
@@ -438,6 +439,7 @@ LivePage::LivePage(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 LivePage::~LivePage() {
   if (impl_->ctx != nullptr) mg_stop(impl_->ctx);
+  mg_exit_library();  // balances Start's mg_init_library (reference counted)
 }
 
 int LivePage::port() const { return impl_->port; }
