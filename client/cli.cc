@@ -76,6 +76,9 @@ constexpr char kUsage[] =
     "  (frame,joint,x,y,z or frame,person,joint,x,y,z; metres), .json (\"leader\" [and\n"
     "  \"follower\"] frames, metres), .bvh (input only; --bvh-scale S, e.g. 0.01 for cm).\n"
     "  Two-person SBU input: --sbu-leader A|B|auto (default auto: the leader rule).\n"
+    "  Rigs in: joints are matched by the model's names, else through a built-in joint map\n"
+    "  (cmu, biovision, mixamo, unity, smpl, smplx; found from the names) or --joint-map\n"
+    "  NAME|FILE (lines TARGET = SOURCE..., client/README.md).\n"
     "rigs: --rig L0,L1,... (generate, stream) gives the follower's J bone lengths in metres\n"
     "  (entry j: joint j's parent to joint j; 0 for the root); default the model's bones.\n"
     "\n"
@@ -98,23 +101,23 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"health", {"service"}},
       {"models", {}},
       {"render", {"in", "out", "names", "title", "size", "columns", "bvh-scale", "sbu-leader",
-                  "in-fps"}},
+                  "in-fps", "joint-map"}},
       {"model", {"version"}},
       {"generate",
        {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
-        "in-fps", "rig"}},
+        "in-fps", "rig", "joint-map"}},
       {"stream",
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
-        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig"}},
+        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map"}},
       {"bench",
        {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
         "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads",
-        "stagger", "trace", "engine"}},
+        "stagger", "trace", "engine", "joint-map"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
                    "noise",    "watch",     "out",        "offset",       "limit",     "state",
-                   "deadline", "bvh-scale", "sbu-leader", "in-fps"}},
+                   "deadline", "bvh-scale", "sbu-leader", "in-fps", "joint-map"}},
   };
   return k;
 }
@@ -282,7 +285,8 @@ int Generate(Invocation& inv) {
   pb::Label label;
   if (!LabelFor(inv, *m, &label, &code)) return code;
   auto leader =
-      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"));
+      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"),
+                  inv.map());
   if (!leader.ok()) return FailFile(inv, leader.status());
   const double native = m->native_fps() > 0 ? m->native_fps() : 15;
   const double in_fps = clip.fps > 0 ? clip.fps : native;
@@ -305,7 +309,8 @@ int Generate(Invocation& inv) {
     // The file's own follower, when it has one, as the real panel beside the generated one.
     absl::StatusOr<Frames> real = absl::NotFoundError("no follower");
     if (clip.has_follower()) {
-      real = MatchJoints(clip.follower, clip.joint_names, result.joint_names, inv.get("in"));
+      real = MatchJoints(clip.follower, clip.joint_names, result.joint_names, inv.get("in"),
+                         inv.map());
     }
     if (auto s = WriteMotionPicture(inv.get("out"), result, real.ok() ? &*real : nullptr,
                                     label_text);
@@ -362,7 +367,8 @@ int Stream(Invocation& inv) {
   if (!m.ok()) return Fail(inv, m.status());
   if (!LabelFor(inv, *m, &o.label, &code)) return code;
   auto leader =
-      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"));
+      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"),
+                  inv.map());
   if (!leader.ok()) return FailFile(inv, leader.status());
   const double in_fps = clip.fps > 0 ? clip.fps : (m->native_fps() > 0 ? m->native_fps() : 15);
   o.fps = fps > 0 ? fps : in_fps;
@@ -415,7 +421,7 @@ int Stream(Invocation& inv) {
   bool have_real = false;
   if (clip.has_follower()) {
     auto rf = MatchJoints(clip.follower, clip.joint_names, Names(m->skeleton().joint_names()),
-                          inv.get("in"));
+                          inv.get("in"), inv.map());
     if (rf.ok()) real = ResampleFrames(*rf, in_fps, o.fps), have_real = real.rows() == T;
   }
   if (inv.has("out") && IsPictureOut(inv.get("out"))) {
@@ -555,7 +561,7 @@ int Bench(Invocation& inv) {
   }
   const std::vector<std::string> joints = Names(model.skeleton().joint_names());
   if (inv.has("in")) {
-    auto leader = MatchJoints(clip.leader, clip.joint_names, joints, inv.get("in"));
+    auto leader = MatchJoints(clip.leader, clip.joint_names, joints, inv.get("in"), inv.map());
     if (!leader.ok()) return FailFile(inv, leader.status());
     const double in_fps = clip.fps > 0 ? clip.fps : model.native_fps();
     o.leader = ResampleFrames(*leader, in_fps, o.fps);
@@ -677,6 +683,17 @@ bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip,
     *code = FailFile(inv, c.status());
     return false;
   }
+  // A BVH file's numbers have no unit: without --bvh-scale, a rig whose unit is known (CMU's
+  // 0.0564 m) gives it.
+  if (!inv.has("bvh-scale") && MotionFormatForPath(path).value_or(MotionFormat::kJson) == MotionFormat::kBvh) {
+    const JointMap* rig = inv.map() != nullptr ? inv.map() : DetectJointMap(c->joint_names);
+    if (rig != nullptr && rig->metres_per_unit > 0) {
+      c->leader *= static_cast<float>(rig->metres_per_unit);
+      if (c->has_follower()) c->follower *= static_cast<float>(rig->metres_per_unit);
+      *inv.err << absl::StrFormat("note: %s: the %s rig, %g m per unit (--bvh-scale overrides)\n",
+                                  path, rig->name, rig->metres_per_unit);
+    }
+  }
   if (inv.has("in-fps")) {
     if (!absl::SimpleAtod(inv.get("in-fps"), &c->fps) || !(c->fps > 0)) {
       *code = Usage(inv, "--in-fps must be a positive number");
@@ -745,6 +762,15 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     return Usage(inv, "unexpected argument \"" + inv.words[0] + "\" for " + inv.command);
   }
   inv.json = inv.has("json");
+  if (inv.has("joint-map")) {
+    auto map = LoadJointMap(inv.get("joint-map"));
+    if (!map.ok()) {
+      return map.status().code() == absl::StatusCode::kNotFound
+                 ? Usage(inv, std::string(map.status().message()))
+                 : FailFile(inv, map.status());
+    }
+    inv.joint_map = *std::move(map);
+  }
   if (!ParseSeconds(inv.get("timeout", "10"), &inv.connect.timeout) ||
       inv.connect.timeout <= absl::ZeroDuration()) {
     return Usage(inv, "--timeout must be a positive duration (seconds or e.g. 1m30s)");

@@ -161,17 +161,11 @@ int Submit(Invocation& inv) {
     const std::vector<std::string> paths =
         absl::StrSplit(inv.get("upload"), ',', absl::SkipEmpty());
     for (const std::string& path : paths) {
-      MotionReadOptions ro;
-      if (inv.has("bvh-scale") &&
-          (!absl::SimpleAtod(inv.get("bvh-scale"), &ro.bvh_scale) || !(ro.bvh_scale > 0))) {
-        return Usage(inv, "--bvh-scale must be a positive number");
-      }
-      auto clip = ReadMotionFile(path, ro);
-      if (!clip.ok()) {
-        *inv.err << "error: " << clip.status().message() << "\n";
-        return kExitFile;
-      }
-      auto leader = MatchJoints(clip->leader, clip->joint_names, joints, path);
+      int code = 0;
+      MotionClip read;
+      if (!ReadInput(inv, path, &read, &code)) return code;
+      const MotionClip* clip = &read;
+      auto leader = MatchJoints(clip->leader, clip->joint_names, joints, path, inv.map());
       if (!leader.ok()) {
         *inv.err << "error: " << leader.status().message() << "\n";
         return kExitFile;

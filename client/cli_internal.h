@@ -4,6 +4,7 @@
 
 #include <map>
 #include <memory>
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -38,6 +39,9 @@ struct Invocation {
   std::string target;
   ConnectOptions connect;
   std::unique_ptr<Client> client;
+  std::optional<JointMap> joint_map;  // --joint-map NAME|FILE; empty: found per file
+
+  const JointMap* map() const { return joint_map ? &*joint_map : nullptr; }
 
   bool has(const std::string& name) const { return flags.count(name) > 0; }
   std::string get(const std::string& name, const std::string& def = "") const {

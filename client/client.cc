@@ -469,30 +469,10 @@ Frames ResampleFrames(const Frames& frames, double from_fps, double to_fps) {
 absl::StatusOr<Frames> MatchJoints(const Frames& frames,
                                    const std::vector<std::string>& file_joints,
                                    const std::vector<std::string>& model_joints,
-                                   const std::string& file) {
-  const int J = static_cast<int>(model_joints.size());
-  const int Jf = static_cast<int>(frames.cols() / 3);
-  if (file_joints.empty() || file_joints == model_joints) {
-    if (Jf == J) return frames;
-    return absl::InvalidArgumentError(
-        absl::StrCat(file, ": ", Jf, " joints, the model's skeleton has ", J));
-  }
-  std::vector<int> pick(J, -1);
-  std::vector<std::string> missing;
-  for (int j = 0; j < J; ++j) {
-    for (int k = 0; k < static_cast<int>(file_joints.size()); ++k) {
-      if (absl::EqualsIgnoreCase(file_joints[k], model_joints[j])) pick[j] = k;
-    }
-    if (pick[j] < 0) missing.push_back(model_joints[j]);
-  }
-  if (!missing.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        file, ": joints do not match the model's skeleton; missing ", absl::StrJoin(missing, ", "),
-        " (the model's joints: ", absl::StrJoin(model_joints, ", "), ")"));
-  }
-  Frames out(frames.rows(), 3 * J);
-  for (int j = 0; j < J; ++j) out.middleCols(3 * j, 3) = frames.middleCols(3 * pick[j], 3);
-  return out;
+                                   const std::string& file, const JointMap* map) {
+  auto m = MapJoints(frames, file_joints, model_joints, map, file);
+  if (!m.ok()) return m.status();
+  return std::move(m->frames);
 }
 
 }  // namespace mixmatch::client

@@ -28,6 +28,7 @@
 #include "grpcpp/grpcpp.h"
 #include "mixmatch/v1/augment.grpc.pb.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
+#include "model/data/joint_map.h"
 #include "model/data/motion.h"
 
 namespace mixmatch::client {
@@ -159,13 +160,15 @@ class Client {
 Frames ResampleFrames(const Frames& frames, double from_fps, double to_fps);
 
 // The columns of `frames` (J' joints named `file_joints`, may be empty) in the order of
-// `model_joints` (J): unchanged when the names are equal or the file has no names and J' = J;
-// selected by name (case-insensitive) when the file has every model joint. InvalidArgument
-// naming `file` and the missing joints otherwise.
+// `model_joints` (J), through the joint map `map` or, when null, the one MapJoints finds
+// (model/data/joint_map.h: the model's own names, a built-in rig such as CMU BVH, Mixamo,
+// Unity or SMPL, or an unnamed file of J joints). The client maps rigs before sending: the
+// server sees the model's joints only. InvalidArgument naming `file`, the joints it cannot
+// place and the known rigs otherwise.
 absl::StatusOr<Frames> MatchJoints(const Frames& frames,
                                    const std::vector<std::string>& file_joints,
                                    const std::vector<std::string>& model_joints,
-                                   const std::string& file);
+                                   const std::string& file, const JointMap* map = nullptr);
 
 }  // namespace mixmatch::client
 

@@ -17,6 +17,7 @@
 #include "google/protobuf/util/json_util.h"
 #include "grpcpp/grpcpp.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
+#include "model/data/joint_map.h"
 #include "model/data/motion_io.h"
 #include "model/data/sbu_reader.h"
 #include "model/util/file.h"
@@ -262,32 +263,18 @@ int LivePage::Impl::HandleUpload(mg_connection* c, const mg_request_info* ri) {
   if (!model.ok()) return SendText(c, 404, std::string(model.status().message()));
   auto clip = ParseMotion(body, name, *format);
   if (!clip.ok()) return SendText(c, 400, std::string(clip.status().message()));
-  // The model's joints by name (the file may have more); files without names must have the
-  // model's joints in its order.
-  const std::vector<std::string>& want = (*model)->skeleton->joint_names();
+  // The model's joints: by name, or through a rig's joint map (model/data/joint_map.h); a
+  // BVH file's unit from its rig where known (CMU), else metres.
+  auto mapped = MapJoints(clip->leader, clip->joint_names, (*model)->skeleton->joint_names(),
+                          nullptr, name);
+  if (!mapped.ok()) return SendText(c, 400, std::string(mapped.status().message()));
   MotionClip out;
-  out.joint_names = want;
+  out.joint_names = (*model)->skeleton->joint_names();
   out.parents = (*model)->skeleton->parents();
   out.fps = clip->fps > 0 ? clip->fps : (*model)->native_fps;
-  out.leader.resize(clip->leader.rows(), 3 * static_cast<int>(want.size()));
-  std::vector<std::string> missing;
-  for (size_t j = 0; j < want.size(); ++j) {
-    int from = -1;
-    for (size_t k = 0; k < clip->joint_names.size(); ++k) {
-      if (absl::EqualsIgnoreCase(clip->joint_names[k], want[j])) from = static_cast<int>(k);
-    }
-    if (clip->joint_names.empty() && clip->num_joints() == static_cast<int>(want.size())) {
-      from = static_cast<int>(j);
-    }
-    if (from < 0) {
-      missing.push_back(want[j]);
-      continue;
-    }
-    out.leader.middleCols(3 * j, 3) = clip->leader.middleCols(3 * from, 3);
-  }
-  if (!missing.empty()) {
-    return SendText(c, 400, absl::StrCat(name, ": joints do not match the model's skeleton; missing ",
-                                         absl::StrJoin(missing, ", ")));
+  out.leader = std::move(mapped->frames);
+  if (*format == MotionFormat::kBvh && mapped->metres_per_unit > 0) {
+    out.leader *= static_cast<float>(mapped->metres_per_unit);
   }
   auto text = FormatMotion(out, MotionFormat::kJson);
   if (!text.ok()) return SendText(c, 400, std::string(text.status().message()));

@@ -18,8 +18,9 @@
 //   GET  /api/leaders       [{id, class}]: the classes 3..8 of the SBU data set (--sbu-dir)
 //   GET  /api/leader?id=ID  that sequence as motion JSON (motion_io.h), metres, Y up
 //   POST /api/upload?name=F the body as a motion file named F (.bvh, .json, .csv, .txt):
-//                           motion JSON of its leader with the model's joints, or 400 with
-//                           the parser's message (file and line)
+//                           motion JSON of its leader with the model's joints (by name or a
+//                           rig's joint map, model/data/joint_map.h), or 400 with the
+//                           parser's message (file and line) or the joints it cannot place
 //   GET  /ws?token=T        the WebSocket bridge
 // With bearer tokens configured, /api/* and /ws need ?token= (401 otherwise); the page asks.
 //
