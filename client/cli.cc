@@ -59,6 +59,8 @@ constexpr char kUsage[] =
     "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"
     "  render --in FILE[,FILE...] --out OUT.png|.gif|.html   pictures and the 3D viewer page of\n"
     "                                 motion files, no server needed (mixmatch render --help)\n"
+    "  convert --in FILE --out FILE   a motion file to .txt, .csv, .json or .bvh (an animated\n"
+    "                                 skeleton), rigs mapped with --joint-map (convert --help)\n"
     "\n"
     "global flags (before or after the command):\n"
     "  --server HOST:PORT   default localhost:50051\n"
@@ -102,6 +104,7 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"models", {}},
       {"render", {"in", "out", "names", "title", "size", "columns", "bvh-scale", "sbu-leader",
                   "in-fps", "joint-map"}},
+      {"convert", {"in", "out", "person", "bvh-scale", "sbu-leader", "in-fps", "joint-map"}},
       {"model", {"version"}},
       {"generate",
        {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
@@ -273,9 +276,8 @@ int Generate(Invocation& inv) {
   for (const char* f : {"model", "in", "out"}) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("generate needs --", f));
   }
-  if (auto f = MotionFormatForPath(inv.get("out"));
-      !IsPictureOut(inv.get("out")) && (!f.ok() || *f == MotionFormat::kBvh)) {
-    return Usage(inv, "--out must end in .txt, .csv, .json, .png, .gif or .html");
+  if (auto f = MotionFormatForPath(inv.get("out")); !IsPictureOut(inv.get("out")) && !f.ok()) {
+    return Usage(inv, "--out must end in .txt, .csv, .json, .bvh, .png, .gif or .html");
   }
   int code = 0;
   MotionClip clip;
@@ -317,7 +319,7 @@ int Generate(Invocation& inv) {
         !s.ok()) {
       return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
     }
-  } else if (auto s = WriteMotionFile(inv.get("out"), result); !s.ok()) {
+  } else if (auto s = WriteMotionOut(inv.get("out"), result); !s.ok()) {
     return FailFile(inv, s);
   }
   if (inv.json) {
@@ -345,9 +347,8 @@ int Stream(Invocation& inv) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("stream needs --", f));
   }
   if (inv.has("out")) {
-    if (auto f = MotionFormatForPath(inv.get("out"));
-        !IsPictureOut(inv.get("out")) && (!f.ok() || *f == MotionFormat::kBvh)) {
-      return Usage(inv, "--out must end in .txt, .csv, .json, .png, .gif or .html");
+    if (auto f = MotionFormatForPath(inv.get("out")); !IsPictureOut(inv.get("out")) && !f.ok()) {
+      return Usage(inv, "--out must end in .txt, .csv, .json, .bvh, .png, .gif or .html");
     }
   }
   int code = 0;
@@ -404,7 +405,7 @@ int Stream(Invocation& inv) {
     out.leader = frames;
     out.follower = follower;
     if (!IsPictureOut(inv.get("out"))) {
-      if (auto s = WriteMotionFile(inv.get("out"), out); !s.ok()) return FailFile(inv, s);
+      if (auto s = WriteMotionOut(inv.get("out"), out); !s.ok()) return FailFile(inv, s);
     }
   }
   const LatencySummary e2e = Summarize(result->end_to_end_seconds);
@@ -738,6 +739,8 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
       out << kAugmentUsage;
     } else if (!words.empty() && words[0] == "render") {
       out << kRenderUsage;
+    } else if (!words.empty() && words[0] == "convert") {
+      out << kConvertUsage;
     } else {
       out << kUsage;
     }
@@ -782,6 +785,7 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   inv.connect.token = inv.get("token");
   inv.connect.tls_ca_file = inv.get("tls-ca");
   if (inv.command == "render") return RunRender(inv);  // local files only
+  if (inv.command == "convert") return RunConvert(inv);
   inv.target = inv.get("server", "localhost:50051");
   if (inv.target.empty()) return Usage(inv, "--server must be HOST:PORT");
   auto client = Client::Connect(inv.target, inv.connect);

@@ -73,10 +73,16 @@ extern const char kAugmentUsage[];
 // `render`: motion files to a picture (cli_render.cc); needs no server.
 int RunRender(Invocation& inv);
 extern const char kRenderUsage[];
+// `convert`: a motion file to another format (cli_render.cc); needs no server.
+int RunConvert(Invocation& inv);
+extern const char kConvertUsage[];
 // Writes `motion` (its leader and follower) to a .png, .gif or .html picture, with the real
 // follower `real` (when non-null, the leader's shape) as a second panel, captioned with
 // `label`. True for such a path; false (nothing written) for another extension.
 bool IsPictureOut(const std::string& path);
+// Writes `motion` by the path's extension: SBU text, CSV or JSON with both persons, or (.bvh)
+// the follower as an animated skeleton (model/data/bvh_writer.h, metres, at the clip's fps).
+absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion);
 absl::Status WriteMotionPicture(const std::string& path, const MotionClip& motion,
                                 const Frames* real, const std::string& label);
 

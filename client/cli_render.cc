@@ -9,6 +9,10 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "client/cli_internal.h"
+#include "model/data/bvh_writer.h"
+#include "model/data/joint_map.h"
+#include "model/data/skeleton.h"
+#include "model/util/file.h"
 #include "model/util/json.h"
 #include "viz/write.h"
 
@@ -26,7 +30,26 @@ const char kRenderUsage[] =
     "  one panel in pixels (default 320x320). Input flags as for generate (--bvh-scale,\n"
     "  --sbu-leader, --in-fps).\n";
 
+const char kConvertUsage[] =
+    "usage: mixmatch convert --in FILE --out FILE [--person leader|follower] [--joint-map M]\n"
+    "  Rewrites a motion file in the format of --out's extension (.txt, .csv, .json, .bvh),\n"
+    "  without a server. .bvh holds one person as an animated skeleton (--person, default the\n"
+    "  follower when the file has one); the others hold both. --joint-map NAME|FILE puts the\n"
+    "  joints on the SBU 15-joint skeleton of the models first (rigs in, e.g. cmu, mixamo,\n"
+    "  smpl). Input flags as for generate (--bvh-scale, --sbu-leader, --in-fps).\n";
+
 bool IsPictureOut(const std::string& path) { return viz::IsPicturePath(path); }
+
+absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion) {
+  auto format = MotionFormatForPath(path);
+  if (!format.ok()) return format.status();
+  if (*format != MotionFormat::kBvh) return WriteMotionFile(path, motion);
+  BvhWriteOptions o;
+  o.fps = motion.fps > 0 ? motion.fps : 15;
+  auto text = FormatBvh(motion.joint_names, motion.parents, motion.follower, o);
+  if (!text.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", text.status().message()));
+  return WriteFileAtomic(path, *text);
+}
 
 namespace {
 
@@ -102,6 +125,49 @@ int RunRender(Invocation& inv) {
                                 scene->num_frames(),
                                 std::max<int>(1, static_cast<int>(scene->followers.size())));
   }
+  return kExitOk;
+}
+
+int RunConvert(Invocation& inv) {
+  for (const char* f : {"in", "out"}) {
+    if (inv.get(f).empty()) return Usage(inv, absl::StrCat("convert needs --", f));
+  }
+  auto format = MotionFormatForPath(inv.get("out"));
+  if (!format.ok()) return Usage(inv, "--out must end in .txt, .csv, .json or .bvh");
+  const std::string person = inv.get("person", "");
+  if (!person.empty() && person != "leader" && person != "follower") {
+    return Usage(inv, "--person must be leader or follower");
+  }
+  int code = 0;
+  MotionClip clip;
+  if (!ReadInput(inv, inv.get("in"), &clip, &code)) return code;
+  if (inv.map() != nullptr) {
+    const Skeleton& sbu = Skeleton::Sbu15();
+    auto l = MapJoints(clip.leader, clip.joint_names, sbu.joint_names(), inv.map(), inv.get("in"));
+    if (!l.ok()) return FailFile(inv, l.status());
+    if (clip.has_follower()) {
+      auto f = MapJoints(clip.follower, clip.joint_names, sbu.joint_names(), inv.map(), inv.get("in"));
+      if (!f.ok()) return FailFile(inv, f.status());
+      clip.follower = std::move(f->frames);
+    }
+    clip.leader = std::move(l->frames);
+    clip.joint_names = sbu.joint_names();
+    clip.parents = sbu.parents();
+  }
+  if (*format == MotionFormat::kBvh) {
+    if (clip.parents.empty()) {
+      return FailFile(inv, absl::InvalidArgumentError(
+                               inv.get("in") + ": no joint hierarchy to write a BVH from (give "
+                                               "--joint-map to use the SBU skeleton's)"));
+    }
+    if (person == "follower" && !clip.has_follower()) {
+      return FailFile(inv, absl::InvalidArgumentError(inv.get("in") + ": has no follower"));
+    }
+    if (person == "leader" || !clip.has_follower()) clip.follower = clip.leader;
+  }
+  if (auto s = WriteMotionOut(inv.get("out"), clip); !s.ok()) return FailFile(inv, s);
+  *inv.out << absl::StrFormat("wrote %s: %d frames, %d joints\n", inv.get("out"),
+                              clip.num_frames(), clip.num_joints());
   return kExitOk;
 }
 

@@ -14,6 +14,7 @@ PACKAGES=(
   assimp-testmodels
   clang-format
   chromium
+  blender
 )
 
 missing=()
