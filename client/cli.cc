@@ -276,8 +276,9 @@ int Generate(Invocation& inv) {
   for (const char* f : {"model", "in", "out"}) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("generate needs --", f));
   }
-  if (auto f = MotionFormatForPath(inv.get("out")); !IsPictureOut(inv.get("out")) && !f.ok()) {
-    return Usage(inv, "--out must end in .txt, .csv, .json, .bvh, .png, .gif or .html");
+  if (auto f = MotionFormatForPath(inv.get("out"));
+      !IsPictureOut(inv.get("out")) && !IsGlbPath(inv.get("out")) && !f.ok()) {
+    return Usage(inv, "--out must end in .txt, .csv, .json, .bvh, .glb, .png, .gif or .html");
   }
   int code = 0;
   MotionClip clip;
@@ -347,8 +348,9 @@ int Stream(Invocation& inv) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("stream needs --", f));
   }
   if (inv.has("out")) {
-    if (auto f = MotionFormatForPath(inv.get("out")); !IsPictureOut(inv.get("out")) && !f.ok()) {
-      return Usage(inv, "--out must end in .txt, .csv, .json, .bvh, .png, .gif or .html");
+    if (auto f = MotionFormatForPath(inv.get("out"));
+        !IsPictureOut(inv.get("out")) && !IsGlbPath(inv.get("out")) && !f.ok()) {
+      return Usage(inv, "--out must end in .txt, .csv, .json, .bvh, .glb, .png, .gif or .html");
     }
   }
   int code = 0;

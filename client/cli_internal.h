@@ -80,8 +80,10 @@ extern const char kConvertUsage[];
 // follower `real` (when non-null, the leader's shape) as a second panel, captioned with
 // `label`. True for such a path; false (nothing written) for another extension.
 bool IsPictureOut(const std::string& path);
-// Writes `motion` by the path's extension: SBU text, CSV or JSON with both persons, or (.bvh)
-// the follower as an animated skeleton (model/data/bvh_writer.h, metres, at the clip's fps).
+// Writes `motion` by the path's extension: SBU text, CSV or JSON with both persons, or the
+// follower as an animated skeleton (.bvh: model/data/bvh_writer.h; .glb: gltf_writer.h;
+// metres, at the clip's fps).
+bool IsGlbPath(const std::string& path);
 absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion);
 absl::Status WriteMotionPicture(const std::string& path, const MotionClip& motion,
                                 const Frames* real, const std::string& label);

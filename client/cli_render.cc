@@ -10,6 +10,7 @@
 #include "absl/strings/str_split.h"
 #include "client/cli_internal.h"
 #include "model/data/bvh_writer.h"
+#include "model/data/gltf_writer.h"
 #include "model/data/joint_map.h"
 #include "model/data/skeleton.h"
 #include "model/util/file.h"
@@ -32,15 +33,26 @@ const char kRenderUsage[] =
 
 const char kConvertUsage[] =
     "usage: mixmatch convert --in FILE --out FILE [--person leader|follower] [--joint-map M]\n"
-    "  Rewrites a motion file in the format of --out's extension (.txt, .csv, .json, .bvh),\n"
-    "  without a server. .bvh holds one person as an animated skeleton (--person, default the\n"
+    "  Rewrites a motion file in the format of --out's extension (.txt, .csv, .json, .bvh,\n"
+    "  .glb), without a server. .bvh and .glb (glTF binary: skin, stick-figure mesh,\n"
+    "  animation) hold one person as an animated skeleton (--person, default the\n"
     "  follower when the file has one); the others hold both. --joint-map NAME|FILE puts the\n"
     "  joints on the SBU 15-joint skeleton of the models first (rigs in, e.g. cmu, mixamo,\n"
     "  smpl). Input flags as for generate (--bvh-scale, --sbu-leader, --in-fps).\n";
 
 bool IsPictureOut(const std::string& path) { return viz::IsPicturePath(path); }
 
+bool IsGlbPath(const std::string& path) {
+  return absl::EndsWith(absl::AsciiStrToLower(path), ".glb");
+}
+
 absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion) {
+  if (IsGlbPath(path)) {
+    auto bytes = FormatGlb(motion.joint_names, motion.parents, motion.follower,
+                           motion.fps > 0 ? motion.fps : 15);
+    if (!bytes.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", bytes.status().message()));
+    return WriteFileAtomic(path, *bytes);
+  }
   auto format = MotionFormatForPath(path);
   if (!format.ok()) return format.status();
   if (*format != MotionFormat::kBvh) return WriteMotionFile(path, motion);
@@ -133,7 +145,8 @@ int RunConvert(Invocation& inv) {
     if (inv.get(f).empty()) return Usage(inv, absl::StrCat("convert needs --", f));
   }
   auto format = MotionFormatForPath(inv.get("out"));
-  if (!format.ok()) return Usage(inv, "--out must end in .txt, .csv, .json or .bvh");
+  const bool glb = IsGlbPath(inv.get("out"));
+  if (!format.ok() && !glb) return Usage(inv, "--out must end in .txt, .csv, .json, .bvh or .glb");
   const std::string person = inv.get("person", "");
   if (!person.empty() && person != "leader" && person != "follower") {
     return Usage(inv, "--person must be leader or follower");
@@ -154,10 +167,10 @@ int RunConvert(Invocation& inv) {
     clip.joint_names = sbu.joint_names();
     clip.parents = sbu.parents();
   }
-  if (*format == MotionFormat::kBvh) {
+  if (glb || *format == MotionFormat::kBvh) {
     if (clip.parents.empty()) {
       return FailFile(inv, absl::InvalidArgumentError(
-                               inv.get("in") + ": no joint hierarchy to write a BVH from (give "
+                               inv.get("in") + ": no joint hierarchy to write a skeleton from (give "
                                                "--joint-map to use the SBU skeleton's)"));
     }
     if (person == "follower" && !clip.has_follower()) {

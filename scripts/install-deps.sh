@@ -14,7 +14,7 @@ PACKAGES=(
   assimp-testmodels
   clang-format
   chromium
-  blender
+  blender python3-numpy
 )
 
 missing=()

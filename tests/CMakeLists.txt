@@ -46,12 +46,12 @@ if(MIXMATCH_NODE AND TARGET mixmatch)
     $<TARGET_FILE:mixmatch>)
   set_tests_properties(web.viewer PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120 LABELS browser)
 endif()
-# three.js's BVHLoader reads the BVH that `mixmatch convert` writes (tests/web/bvh_loader_test.mjs,
-# Node only); skipped (77) without viz/web/node_modules.
+# three.js's BVHLoader and GLTFLoader read the .bvh and .glb that `mixmatch convert` writes
+# (tests/web/rig_loaders_test.mjs, Node only); skipped (77) without viz/web/node_modules.
 if(MIXMATCH_NODE AND TARGET mixmatch)
-  add_test(NAME web.bvh_loader COMMAND ${MIXMATCH_NODE}
-    ${CMAKE_CURRENT_SOURCE_DIR}/web/bvh_loader_test.mjs $<TARGET_FILE:mixmatch>)
-  set_tests_properties(web.bvh_loader PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60 LABELS browser)
+  add_test(NAME web.rig_loaders COMMAND ${MIXMATCH_NODE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/web/rig_loaders_test.mjs $<TARGET_FILE:mixmatch>)
+  set_tests_properties(web.rig_loaders PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 60 LABELS browser)
 endif()
 # The live page: mixmatch-server --web-port with the repository's models and the SBU data set
 # (tests/web/live_test.mjs); skipped (77) without chromium, playwright-core or the data set.

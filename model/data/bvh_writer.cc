@@ -16,16 +16,6 @@ using Eigen::Matrix3d;
 using Eigen::Quaterniond;
 using Eigen::Vector3d;
 
-// One BVH node: a skeleton joint, or a connector from a joint to one of its children.
-struct Node {
-  std::string name;
-  int joint = -1;        // the skeleton joint at this node's position
-  int parent = -1;       // node index
-  std::vector<int> children;
-  Vector3d offset = Vector3d::Zero();  // metres, from the parent node
-  int bone_child = -1;   // the one skeleton joint whose bone this node's rotation turns; -1: none
-};
-
 Vector3d Pos(const Frames& f, int t, int j) {
   return Vector3d(f(t, 3 * j), f(t, 3 * j + 1), f(t, 3 * j + 2));
 }
@@ -51,9 +41,9 @@ std::map<std::string, Vector3d> SbuRest() {
 
 }  // namespace
 
-absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
-                                      const std::vector<int>& parents, const Frames& positions,
-                                      const BvhWriteOptions& options) {
+absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
+                                   const std::vector<int>& parents, const Frames& positions,
+                                   const std::vector<float>& bone_lengths) {
   const int J = static_cast<int>(names.size());
   const int T = static_cast<int>(positions.rows());
   if (J == 0 || static_cast<int>(parents.size()) != J || positions.cols() != 3 * J || T == 0) {
@@ -61,12 +51,8 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
         "bvh: %d names, %d parents and %d x %d positions do not fit", J, parents.size(), T,
         positions.cols()));
   }
-  if (!(options.fps > 0 && options.fps <= 1e6) ||
-      !(options.units_per_metre > 0 && options.units_per_metre <= 1e6)) {
-    return absl::InvalidArgumentError("bvh: fps and units must be in (0, 1e6]");
-  }
   if (!positions.allFinite()) return absl::InvalidArgumentError("bvh: a non-finite position");
-  if (!options.bone_lengths.empty() && static_cast<int>(options.bone_lengths.size()) != J) {
+  if (!bone_lengths.empty() && static_cast<int>(bone_lengths.size()) != J) {
     return absl::InvalidArgumentError("bvh: bone_lengths needs one length per joint");
   }
   // The skeleton's validation: one root, parents in range, no cycle.
@@ -84,8 +70,8 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
   std::vector<double> length(J, 0);
   for (int j = 0; j < J; ++j) {
     if (parents[j] < 0) continue;
-    if (!options.bone_lengths.empty()) {
-      length[j] = options.bone_lengths[j];
+    if (!bone_lengths.empty()) {
+      length[j] = bone_lengths[j];
     } else {
       for (int t = 0; t < T; ++t) length[j] += (Pos(positions, t, j) - Pos(positions, t, parents[j])).norm();
       length[j] /= T;
@@ -104,10 +90,11 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
     }
   }
   // Nodes: joints, and connectors for joints with several children.
-  std::vector<Node> nodes;
+  SolvedRig rig;
+  std::vector<RigNode>& nodes = rig.nodes;
   std::vector<int> node_of(J, -1);
   std::function<void(int, int)> add = [&](int j, int parent_node) {
-    Node n;
+    RigNode n;
     n.name = names[j];
     n.joint = j;
     n.parent = parent_node;
@@ -121,7 +108,7 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
       add(kids[j][0], me);
     } else {
       for (int c : kids[j]) {
-        Node k;
+        RigNode k;
         k.name = absl::StrCat(names[j], ".", names[c]);
         k.joint = j;
         k.parent = me;
@@ -136,12 +123,14 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
   add(root, -1);
 
   // Rotations per frame (nodes are in depth-first order: parents before children).
-  const double u = options.units_per_metre;
-  std::vector<std::vector<Vector3d>> euler(T, std::vector<Vector3d>(nodes.size()));
+  rig.rest_root = Pos(positions, 0, root);
+  rig.root.resize(T);
+  rig.local.assign(T, std::vector<Quaterniond>(nodes.size(), Quaterniond::Identity()));
   for (int t = 0; t < T; ++t) {
+    rig.root[t] = Pos(positions, t, root);
     std::vector<Matrix3d> W(nodes.size());
     for (size_t i = 0; i < nodes.size(); ++i) {
-      const Node& n = nodes[i];
+      const RigNode& n = nodes[i];
       const Matrix3d Wp = n.parent >= 0 ? W[n.parent] : Matrix3d::Identity();
       W[i] = Wp;
       if (n.bone_child >= 0) {
@@ -151,14 +140,35 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
           W[i] = Quaterniond::FromTwoVectors(from, d.normalized()).toRotationMatrix() * Wp;
         }
       }
-      const Matrix3d R = Wp.transpose() * W[i];  // local: R = Rz Rx Ry
-      euler[t][i] = R.eulerAngles(2, 0, 1) * (180.0 / M_PI);
+      rig.local[t][i] = Quaterniond(Wp.transpose() * W[i]).normalized();
     }
   }
+  return rig;
+}
+
+absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
+                                      const std::vector<int>& parents, const Frames& positions,
+                                      const BvhWriteOptions& options) {
+  if (!(options.fps > 0 && options.fps <= 1e6) ||
+      !(options.units_per_metre > 0 && options.units_per_metre <= 1e6)) {
+    return absl::InvalidArgumentError("bvh: fps and units must be in (0, 1e6]");
+  }
+  auto solved = SolveRig(names, parents, positions, options.bone_lengths);
+  if (!solved.ok()) return solved.status();
+  const std::vector<RigNode>& nodes = solved->nodes;
+  const int T = static_cast<int>(positions.rows());
+  const double u = options.units_per_metre;
+  auto rest_of = [&](int joint) {
+    const RigNode* n = nullptr;
+    for (const RigNode& x : nodes) {
+      if (x.joint == joint && x.bone_child < 0 && x.children.empty()) n = &x;
+    }
+    return n != nullptr && n->offset.norm() > 1e-12 ? Vector3d(n->offset.normalized()) : Vector3d(0, 1, 0);
+  };
 
   std::string out = "HIERARCHY\n";
   std::function<void(int, int)> write = [&](int i, int depth) {
-    const Node& n = nodes[i];
+    const RigNode& n = nodes[i];
     const std::string pad(2 * depth, ' ');
     absl::StrAppend(&out, pad, n.parent < 0 ? "ROOT " : "JOINT ", n.name, "\n", pad, "{\n");
     absl::StrAppendFormat(&out, "%s  OFFSET %.6f %.6f %.6f\n", pad, u * n.offset.x(),
@@ -169,7 +179,7 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
                                  : "  CHANNELS 3 Zrotation Xrotation Yrotation\n");
     for (int c : n.children) write(c, depth + 1);
     if (n.children.empty()) {
-      const Vector3d e = 0.05 * (n.joint >= 0 && parents[n.joint] >= 0 ? rest[n.joint] : Vector3d(0, 1, 0));
+      const Vector3d e = 0.05 * rest_of(n.joint);
       absl::StrAppendFormat(&out, "%s  End Site\n%s  {\n%s    OFFSET %.6f %.6f %.6f\n%s  }\n", pad,
                             pad, pad, u * e.x(), u * e.y(), u * e.z(), pad);
     }
@@ -178,11 +188,12 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
   write(0, 0);
   absl::StrAppendFormat(&out, "MOTION\nFrames: %d\nFrame Time: %.10f\n", T, 1.0 / options.fps);
   for (int t = 0; t < T; ++t) {
-    const Vector3d r = Pos(positions, t, root) * u;
+    const Vector3d r = solved->root[t] * u;
     absl::StrAppendFormat(&out, "%.6f %.6f %.6f", r.x(), r.y(), r.z());
     for (size_t i = 0; i < nodes.size(); ++i) {
-      absl::StrAppendFormat(&out, " %.6f %.6f %.6f", euler[t][i].x(), euler[t][i].y(),
-                            euler[t][i].z());
+      // local R = Rz Rx Ry (the channel order)
+      const Vector3d e = solved->local[t][i].toRotationMatrix().eulerAngles(2, 0, 1) * (180.0 / M_PI);
+      absl::StrAppendFormat(&out, " %.6f %.6f %.6f", e.x(), e.y(), e.z());
     }
     out += "\n";
   }

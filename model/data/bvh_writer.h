@@ -34,10 +34,34 @@
 #include <string>
 #include <vector>
 
+#include "Eigen/Core"
+#include "Eigen/Geometry"
 #include "absl/status/statusor.h"
 #include "model/data/motion.h"
 
 namespace mixmatch {
+
+// The solve above as data, for writers of other formats (gltf_writer.h): the nodes (skeleton
+// joints and connectors, parents before children) with their rest offsets, and per frame each
+// node's local rotation and the root's position.
+struct RigNode {
+  std::string name;
+  int joint = -1;   // the skeleton joint at this node's position
+  int parent = -1;  // node index; -1 for the root
+  std::vector<int> children;
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();  // rest offset from the parent, metres
+  int bone_child = -1;  // the skeleton joint whose bone this node turns; -1: none
+};
+struct SolvedRig {
+  std::vector<RigNode> nodes;
+  Eigen::Vector3d rest_root = Eigen::Vector3d::Zero();  // the root's position in frame 0
+  std::vector<Eigen::Vector3d> root;                    // (T) the root joint's position
+  std::vector<std::vector<Eigen::Quaterniond>> local;   // (T, nodes) rotation from the parent
+};
+// InvalidArgument as FormatBvh.
+absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
+                                   const std::vector<int>& parents, const Frames& positions,
+                                   const std::vector<float>& bone_lengths = {});
 
 struct BvhWriteOptions {
   double fps = 15;                 // Frame Time = 1 / fps

@@ -21,13 +21,21 @@ if path.endswith(".bvh"):
     bpy.ops.import_anim.bvh(filepath=path, global_scale=1.0, rotate_mode="NATIVE",
                             update_scene_fps=True, update_scene_duration=True)
 else:
+    # Debian's Blender 3.4 glTF importer uses numpy.bool, which bookworm's numpy 1.24 dropped.
+    import numpy
+    if not hasattr(numpy, "bool") or "bool" in getattr(numpy, "__former_attrs__", {}):
+        numpy.bool = bool
+    # glTF keys are in seconds: run the scene at the motion's rate so that frame k is key k.
+    bpy.context.scene.render.fps = int(round(expected["fps"]))
+    bpy.context.scene.render.fps_base = bpy.context.scene.render.fps / expected["fps"]
     bpy.ops.import_scene.gltf(filepath=path)
 arms = [o for o in bpy.context.scene.objects if o.type == "ARMATURE"]
 scene = bpy.context.scene
 result = {"armatures": len(arms), "frames": 0, "max_error_m": None}
 if arms:
     arm = arms[0]
-    first = scene.frame_start
+    # The BVH importer keys frame 1 first; the glTF importer puts time 0 on frame 0.
+    first = scene.frame_start if path.endswith(".bvh") else 0
     worst = (0.0, -1, "")
     for t, row in enumerate(expected["frames"]):
         scene.frame_set(first + t)

@@ -243,7 +243,7 @@ TEST_F(CliServer, GenerateAndStreamWritePictures) {
   r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "push", "--in", in1, "--out",
            root_ + "/g.jpg"});
   EXPECT_EQ(r.code, 2);
-  EXPECT_TRUE(Has(r.err, "--out must end in .txt, .csv, .json, .png, .gif or .html"));
+  EXPECT_TRUE(Has(r.err, "--out must end in .txt, .csv, .json, .bvh, .glb, .png, .gif or .html"));
 }
 
 TEST(CliRender, RendersFilesWithoutAServer) {

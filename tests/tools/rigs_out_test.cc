@@ -1,5 +1,5 @@
-// Rigs out, checked in the tools people import into: BVH files written by
-// model/data/bvh_writer.h, imported by Blender (Debian's blender, headless, through
+// Rigs out, checked in the tools people import into: BVH and glTF binary files written by
+// model/data/bvh_writer.h and gltf_writer.h, imported by Blender (Debian's blender, headless, through
 // tests/blender/check_import.py), give back every joint's world position within 1 cm in every
 // frame: a follower of the shipped model turned through a whole turn (so it faces away and
 // sideways), a synthetic person spinning on the spot, and the CMU mocap file 01_01.bvh of
@@ -14,6 +14,7 @@
 #include "gtest/gtest.h"
 #include "model/data/bvh_reader.h"
 #include "model/data/bvh_writer.h"
+#include "model/data/gltf_writer.h"
 #include "model/data/skeleton.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
@@ -51,17 +52,23 @@ Frames Spin(const Frames& f) {
   return out;
 }
 
-// Writes positions as BVH, imports it in Blender, returns the largest joint error (metres).
-double BlenderError(const std::string& dir, const std::string& name,
+// Writes positions as BVH or .glb (`ext`), imports the file in Blender, returns the largest
+// joint error (metres).
+double BlenderError(const std::string& dir, const std::string& name, const std::string& ext,
                     const std::vector<std::string>& joints, const std::vector<int>& parents,
                     const Frames& positions, double fps) {
-  BvhWriteOptions o;
-  o.fps = fps;
-  auto text = FormatBvh(joints, parents, positions, o);
+  absl::StatusOr<std::string> text;
+  if (ext == "bvh") {
+    BvhWriteOptions o;
+    o.fps = fps;
+    text = FormatBvh(joints, parents, positions, o);
+  } else {
+    text = FormatGlb(joints, parents, positions, fps);
+  }
   EXPECT_TRUE(text.ok()) << text.status();
   if (!text.ok()) return 1e9;
-  const std::string bvh = dir + "/" + name + ".bvh", exp = dir + "/" + name + ".expected.json",
-                    res = dir + "/" + name + ".result.json";
+  const std::string base = dir + "/" + name + "." + ext;
+  const std::string bvh = base, exp = base + ".expected.json", res = base + ".result.json";
   EXPECT_TRUE(WriteFileAtomic(bvh, *text).ok());
   Json e = Json::Object(), names = Json::Array(), frames = Json::Array();
   for (const std::string& j : joints) names.push_back(j);
@@ -71,11 +78,12 @@ double BlenderError(const std::string& dir, const std::string& name,
     frames.push_back(std::move(row));
   }
   e.set("joints", std::move(names));
+  e.set("fps", fps);
   e.set("frames", std::move(frames));
   EXPECT_TRUE(WriteFileAtomic(exp, e.Dump()).ok());
   const std::string cmd = absl::StrCat(
       "timeout 120 ", Blender(), " -b --factory-startup --python ", MIXMATCH_SOURCE_DIR,
-      "/tests/blender/check_import.py -- ", bvh, " ", exp, " ", res, " > ", dir, "/", name,
+      "/tests/blender/check_import.py -- ", bvh, " ", exp, " ", res, " > ", base,
       ".blender.log 2>&1");
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
   auto r = ReadFileToString(res);
@@ -85,11 +93,11 @@ double BlenderError(const std::string& dir, const std::string& name,
   EXPECT_TRUE(j.ok()) << *r;
   EXPECT_EQ(j->find("armatures")->as_number(), 1) << *r;
   EXPECT_EQ(j->find("frames")->as_number(), positions.rows()) << *r;
-  std::cout << name << ": Blender " << *r << "\n";
+  std::cout << name << "." << ext << ": Blender " << *r << "\n";
   return j->find("max_error_m")->as_number();
 }
 
-TEST(RigsOut, BlenderImportsWrittenBvhWithinACentimetre) {
+TEST(RigsOut, BlenderImportsWrittenBvhAndGlbWithinACentimetre) {
   if (Blender().empty()) GTEST_SKIP() << "no blender (scripts/install-deps.sh installs it)";
   const std::string dir = TempDir("rigs_out");
   const Skeleton& sbu = Skeleton::Sbu15();
@@ -106,7 +114,10 @@ TEST(RigsOut, BlenderImportsWrittenBvhWithinACentimetre) {
         for (int i = 0; i < 3; ++i) f(t, 3 * j + i) = pose[j][i] + (i == 0 ? 1.0f : 0.f);
       }
     }
-    EXPECT_LT(BlenderError(dir, "spinning", sbu.joint_names(), sbu.parents(), Spin(f), 30), 0.01);
+    for (const char* ext : {"bvh", "glb"}) {
+      EXPECT_LT(BlenderError(dir, "spinning", ext, sbu.joint_names(), sbu.parents(), Spin(f), 30),
+                0.01);
+    }
   }
   // The shipped model's follower of a validation leader, turned through every heading.
   if (testing::HaveSbu()) {
@@ -126,7 +137,10 @@ TEST(RigsOut, BlenderImportsWrittenBvhWithinACentimetre) {
     for (size_t t = 0; t < rows.size(); ++t) {
       for (int i = 0; i < 45; ++i) f(t, i) = static_cast<float>(rows[t].items()[i].as_number());
     }
-    EXPECT_LT(BlenderError(dir, "follower", sbu.joint_names(), sbu.parents(), Spin(f), 15), 0.01);
+    for (const char* ext : {"bvh", "glb"}) {
+      EXPECT_LT(BlenderError(dir, "follower", ext, sbu.joint_names(), sbu.parents(), Spin(f), 15),
+                0.01);
+    }
   }
   // A real mocap rig: CMU 01_01.bvh (31 joints) through our writer.
   const std::string cmu = "/usr/share/assimp/models/BVH/01_01.bvh";
@@ -136,9 +150,11 @@ TEST(RigsOut, BlenderImportsWrittenBvhWithinACentimetre) {
     auto in = ReadBvhFile(cmu, ro);
     ASSERT_TRUE(in.ok()) << in.status();
     const Frames first = in->positions.topRows(240);  // 2 s at 120 fps
-    EXPECT_LT(BlenderError(dir, "cmu", in->skeleton->joint_names(), in->skeleton->parents(), first,
-                           in->fps()),
-              0.01);
+    for (const char* ext : {"bvh", "glb"}) {
+      EXPECT_LT(BlenderError(dir, "cmu", ext, in->skeleton->joint_names(), in->skeleton->parents(),
+                             first, in->fps()),
+                0.01);
+    }
   }
 }
 
