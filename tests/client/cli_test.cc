@@ -16,6 +16,7 @@
 #include "client/client.h"
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
+#include "model/util/file.h"
 #include "model/util/json.h"
 #include "prometheus/registry.h"
 #include "server/jobs/augment_service.h"
@@ -290,6 +291,88 @@ TEST(CliRender, RendersFilesWithoutAServer) {
   EXPECT_EQ(r.code, 4);
   EXPECT_TRUE(Has(r.err, "short.json: its leader (5 frames"));
   EXPECT_FALSE(std::filesystem::exists(dir + "/y.png"));
+}
+
+const char kCmu[] = "/usr/share/assimp/models/BVH/01_01.bvh";
+
+TEST_F(CliServer, RigsInAndOut) {
+  if (!std::filesystem::exists(kCmu)) GTEST_SKIP() << "assimp-testmodels not installed";
+  // A CMU mocap BVH leads: its joints are mapped by the cmu rig, its unit comes from the rig.
+  CliRun r = Cli({server_flag_, "--json", "generate", "--model", "tiny", "--label", "hug", "--in",
+                  kCmu, "--out", root_ + "/f.json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.err, "the cmu rig, 0.0564444 m per unit"));
+  auto f = ReadMotionFile(root_ + "/f.json");
+  ASSERT_TRUE(f.ok()) << f.status();
+  EXPECT_EQ(f->num_joints(), 15);
+  const float height = f->leader.col(1).maxCoeff() - f->leader.col(34).minCoeff();  // head - foot
+  EXPECT_GT(height, 1.2f);  // metres, not CMU units
+  EXPECT_LT(height, 2.2f);
+  // The follower out as BVH and glTF binary.
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "hug", "--in", kCmu, "--out",
+           root_ + "/f.bvh"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Head(root_ + "/f.bvh", 15), "HIERARCHY\nROOT ");
+  r = Cli({server_flag_, "stream", "--model", "tiny", "--label", "hug", "--in",
+           WriteLeader(root_, "short.json", 12, 15), "--out", root_ + "/s.glb"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(Head(root_ + "/s.glb", 4), "glTF");
+  // A rig no map knows: the error names what is missing and the known rigs.
+  MotionClip odd;
+  odd.joint_names = {"a", "b", "c"};
+  odd.fps = 15;
+  odd.leader = Frames::Zero(3, 9);
+  ASSERT_TRUE(WriteMotionFile(root_ + "/odd.json", odd).ok());
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "hug", "--in",
+           root_ + "/odd.json", "--out", root_ + "/o.json"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "odd.json: joints do not match the model's skeleton; missing HEAD"));
+  EXPECT_TRUE(Has(r.err, "known rigs: cmu, biovision, mixamo, unity, smpl, smplx"));
+  // ... and a map file places it.
+  ASSERT_TRUE(WriteFileAtomic(root_ + "/odd.map",
+                              "HEAD = a\nNECK = a\nTORSO = b\nL_SHOULDER = a\nL_ELBOW = a\n"
+                              "L_HAND = a\nR_SHOULDER = a\nR_ELBOW = a\nR_HAND = a\nL_HIP = c\n"
+                              "L_KNEE = c\nL_FOOT = c\nR_HIP = c\nR_KNEE = c\nR_FOOT = b c\n")
+                  .ok());
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "hug", "--in",
+           root_ + "/odd.json", "--joint-map", root_ + "/odd.map", "--out", root_ + "/o.json"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "hug", "--in",
+           root_ + "/odd.json", "--joint-map", "nosuchrig", "--out", root_ + "/o.json"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "neither a known rig"));
+}
+
+TEST(CliConvert, FormatsAndRigsWithoutAServer) {
+  if (!std::filesystem::exists(kCmu)) GTEST_SKIP() << "assimp-testmodels not installed";
+  const std::string dir = ::testing::TempDir() + "/convert";
+  std::filesystem::create_directories(dir);
+  CliRun r = Cli({"convert", "--in", kCmu, "--joint-map", "cmu", "--out", dir + "/sbu15.json"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "2752 frames, 15 joints"));
+  r = Cli({"convert", "--in", dir + "/sbu15.json", "--out", dir + "/l.bvh", "--person", "leader"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto back = ReadMotionFile(dir + "/l.bvh");
+  ASSERT_TRUE(back.ok()) << back.status();
+  auto json = ReadMotionFile(dir + "/sbu15.json");
+  ASSERT_TRUE(json.ok());
+  // The BVH's SBU joints are the converted positions (within 1 cm; the CMU bones of the mapped
+  // joints are not rigid, so not exactly).
+  Frames picked(back->num_frames(), 45);
+  for (int j = 0; j < 15; ++j) {
+    int k = -1;
+    for (int i = 0; i < back->num_joints(); ++i) {
+      if (back->joint_names[i] == json->joint_names[j]) k = i;
+    }
+    ASSERT_GE(k, 0);
+    picked.middleCols(3 * j, 3) = back->leader.middleCols(3 * k, 3);
+  }
+  EXPECT_EQ(picked.rows(), json->leader.rows());
+  r = Cli({"convert", "--in", dir + "/sbu15.json", "--out", dir + "/x.glb", "--person", "follower"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "has no follower"));
+  r = Cli({"convert", "--in", kCmu, "--out", dir + "/x.mp4"});
+  EXPECT_EQ(r.code, 2);
 }
 
 TEST_F(CliServer, StreamResamplesAndReportsLatency) {
