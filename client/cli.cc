@@ -30,6 +30,8 @@ constexpr char kUsage[] =
     "  models                         every model version the server hosts\n"
     "  model NAME [--version V]       one model: skeleton, classes, rates, card\n"
     "  generate --model M [--version V] (--label L | --label-vector V) --in FILE --out FILE\n"
+    "           [--leader-rig]        (the follower in the leader's proportions and, in .bvh /\n"
+    "                                 .glb, its rig's joint names and unit)\n"
     "                                 the follower of a whole leader motion (unary Generate);\n"
     "                                 the leader is resampled to the model's rate and the\n"
     "                                 follower back to the file's\n"
@@ -108,7 +110,7 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"model", {"version"}},
       {"generate",
        {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
-        "in-fps", "rig", "joint-map"}},
+        "in-fps", "rig", "joint-map", "leader-rig"}},
       {"stream",
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
         "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map"}},
@@ -126,7 +128,8 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
 }
 
 const std::set<std::string>& Switches() {
-  static const std::set<std::string> k = {"realtime", "help", "json", "any-class", "watch"};
+  static const std::set<std::string> k = {"realtime", "help", "json", "any-class", "watch",
+                                          "leader-rig"};
   return k;
 }
 
@@ -299,6 +302,23 @@ int Generate(Invocation& inv) {
   ref.set_version(inv.get("version"));
   pb::Rig rig;
   if (!ParseRig(inv, &rig, &code)) return code;
+  // --leader-rig: the follower gets the leader's proportions (its median bone lengths) and, in
+  // a .bvh or .glb, the names and unit of the leader's rig.
+  SkeletonOut as_leader;
+  if (inv.has("leader-rig")) {
+    if (inv.has("rig")) return Usage(inv, "--leader-rig and --rig exclude each other");
+    std::vector<int> parents(m->skeleton().parents().begin(), m->skeleton().parents().end());
+    for (int j = 0; j < static_cast<int>(parents.size()); ++j) {
+      std::vector<float> len;
+      for (Eigen::Index t = 0; t < leader->rows() && parents[j] >= 0; ++t) {
+        len.push_back((leader->row(t).segment(3 * j, 3) -
+                       leader->row(t).segment(3 * parents[j], 3)).norm());
+      }
+      std::nth_element(len.begin(), len.begin() + len.size() / 2, len.end());
+      rig.add_bone_lengths(len.empty() ? 0.f : len[len.size() / 2]);
+    }
+    as_leader = LeaderSkeleton(inv, clip, Names(m->skeleton().joint_names()));
+  }
   auto g = inv.client->Generate(ref, label, at_native, rig);
   if (!g.ok()) return Fail(inv, g.status());
   MotionClip result;
@@ -320,7 +340,9 @@ int Generate(Invocation& inv) {
         !s.ok()) {
       return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
     }
-  } else if (auto s = WriteMotionOut(inv.get("out"), result); !s.ok()) {
+  } else if (auto s = WriteMotionOut(inv.get("out"), result,
+                                     inv.has("leader-rig") ? &as_leader : nullptr);
+             !s.ok()) {
     return FailFile(inv, s);
   }
   if (inv.json) {

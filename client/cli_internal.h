@@ -84,7 +84,17 @@ bool IsPictureOut(const std::string& path);
 // follower as an animated skeleton (.bvh: model/data/bvh_writer.h; .glb: gltf_writer.h;
 // metres, at the clip's fps).
 bool IsGlbPath(const std::string& path);
-absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion);
+// A skeleton file's names and unit other than the model's (--leader-rig).
+struct SkeletonOut {
+  std::vector<std::string> names;  // J joint names ("" keeps the model's)
+  double units_per_metre = 1;      // BVH only; glTF is metres
+};
+absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion,
+                            const SkeletonOut* skeleton = nullptr);
+// The leader's rig for --leader-rig: the rig's joint name of every model joint that one rig
+// joint gives (others keep the model's name), and the leader file's unit (BVH).
+SkeletonOut LeaderSkeleton(const Invocation& inv, const MotionClip& leader_file,
+                           const std::vector<std::string>& model_joints);
 absl::Status WriteMotionPicture(const std::string& path, const MotionClip& motion,
                                 const Frames* real, const std::string& label);
 

@@ -46,10 +46,42 @@ bool IsGlbPath(const std::string& path) {
   return absl::EndsWith(absl::AsciiStrToLower(path), ".glb");
 }
 
-absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion) {
+SkeletonOut LeaderSkeleton(const Invocation& inv, const MotionClip& leader_file,
+                           const std::vector<std::string>& model_joints) {
+  SkeletonOut out;
+  out.names = model_joints;
+  const JointMap* map = inv.map() != nullptr ? inv.map() : DetectJointMap(leader_file.joint_names);
+  if (map != nullptr) {
+    for (size_t j = 0; j < model_joints.size(); ++j) {
+      for (const auto& [target, sources] : map->joints) {
+        if (target == model_joints[j] && sources.size() == 1) {
+          // The file's own spelling of the source joint.
+          for (const std::string& n : leader_file.joint_names) {
+            std::string a = n.substr(n.rfind(':') == std::string::npos ? 0 : n.rfind(':') + 1);
+            if (absl::EqualsIgnoreCase(a, sources[0])) out.names[j] = n;
+          }
+        }
+      }
+    }
+  }
+  const bool bvh = MotionFormatForPath(inv.get("in")).value_or(MotionFormat::kJson) == MotionFormat::kBvh;
+  double scale = 0;
+  if (bvh && inv.has("bvh-scale")) {
+    (void)absl::SimpleAtod(inv.get("bvh-scale"), &scale);
+  } else if (bvh && map != nullptr) {
+    scale = map->metres_per_unit;
+  }
+  if (scale > 0) out.units_per_metre = 1 / scale;
+  return out;
+}
+
+absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion,
+                            const SkeletonOut* skeleton) {
+  const std::vector<std::string>& names =
+      skeleton != nullptr ? skeleton->names : motion.joint_names;
   if (IsGlbPath(path)) {
-    auto bytes = FormatGlb(motion.joint_names, motion.parents, motion.follower,
-                           motion.fps > 0 ? motion.fps : 15);
+    auto bytes = FormatGlb(names, motion.parents, motion.follower,
+                           motion.fps > 0 ? motion.fps : 15, {}, motion.joint_names);
     if (!bytes.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", bytes.status().message()));
     return WriteFileAtomic(path, *bytes);
   }
@@ -58,7 +90,9 @@ absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion) {
   if (*format != MotionFormat::kBvh) return WriteMotionFile(path, motion);
   BvhWriteOptions o;
   o.fps = motion.fps > 0 ? motion.fps : 15;
-  auto text = FormatBvh(motion.joint_names, motion.parents, motion.follower, o);
+  if (skeleton != nullptr) o.units_per_metre = skeleton->units_per_metre;
+  o.pose_names = motion.joint_names;
+  auto text = FormatBvh(names, motion.parents, motion.follower, o);
   if (!text.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", text.status().message()));
   return WriteFileAtomic(path, *text);
 }

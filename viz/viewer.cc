@@ -7,6 +7,8 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
 #include "absl/strings/string_view.h"
+#include "model/data/bvh_writer.h"
+#include "model/data/skeleton.h"
 
 // viz/web/viewer.html and the esbuild bundle of viz/web/viewer.js, linked in by assets.S
 // (the bundle is empty when the build had no node_modules).
@@ -90,6 +92,18 @@ std::string SceneJson(const Scene& scene) {
     out += absl::StrCat(k > 0 ? "," : "", "{\"name\":", Quote(f.name), ",\"color\":",
                         Quote(Hex(f.color)), ",\"frames\":");
     AppendFrames(&out, f.frames);
+    // The follower as an animated skeleton for download (rigs out), when it has bones.
+    std::vector<int> parents = scene.parents;
+    if (parents.empty() && scene.joint_names == Skeleton::Sbu15().joint_names()) {
+      parents = Skeleton::Sbu15().parents();
+    }
+    if (!parents.empty()) {
+      BvhWriteOptions o;
+      o.fps = scene.fps;
+      if (auto bvh = FormatBvh(scene.joint_names, parents, f.frames, o); bvh.ok()) {
+        out += ",\"bvh\":" + Quote(*bvh);
+      }
+    }
     out += "}";
   }
   out += "]}";

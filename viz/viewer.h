@@ -34,8 +34,9 @@ absl::StatusOr<std::string> LivePageHtml();
 
 // The scene as the page's JSON: {"title", "fps", "frames" (T), "joints" [J], "bones"
 // [[child, parent]], "leader_color" "#rrggbb", "leader" [T*3J numbers, mm precision],
-// "followers" [{"name", "color", "frames" [T*3J]}]}, with "</" written "<\/" so that it can sit
-// inside a <script> element.
+// "followers" [{"name", "color", "frames" [T*3J], "bvh" (the follower as BVH text,
+// model/data/bvh_writer.h, when the scene has bones; the page offers it for download)}]}, with
+// "</" written "<\/" so that it can sit inside a <script> element.
 std::string SceneJson(const Scene& scene);
 
 }  // namespace mixmatch::viz

@@ -43,7 +43,8 @@ std::map<std::string, Vector3d> SbuRest() {
 
 absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
                                    const std::vector<int>& parents, const Frames& positions,
-                                   const std::vector<float>& bone_lengths) {
+                                   const std::vector<float>& bone_lengths,
+                                   const std::vector<std::string>& pose_names) {
   const int J = static_cast<int>(names.size());
   const int T = static_cast<int>(positions.rows());
   if (J == 0 || static_cast<int>(parents.size()) != J || positions.cols() != 3 * J || T == 0) {
@@ -77,13 +78,14 @@ absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
       length[j] /= T;
     }
   }
-  const bool sbu = names == Skeleton::Sbu15().joint_names();
+  const std::vector<std::string>& pose = pose_names.empty() ? names : pose_names;
+  const bool sbu = pose == Skeleton::Sbu15().joint_names();
   const std::map<std::string, Vector3d> sbu_rest = SbuRest();
   std::vector<Vector3d> rest(J, Vector3d(0, 1, 0));
   for (int j = 0; j < J; ++j) {
     if (parents[j] < 0) continue;
     if (sbu) {
-      rest[j] = sbu_rest.at(names[j]);
+      rest[j] = sbu_rest.at(pose[j]);
     } else {
       const Vector3d d = Pos(positions, 0, j) - Pos(positions, 0, parents[j]);
       if (d.norm() > 1e-9) rest[j] = d.normalized();
@@ -153,7 +155,7 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
       !(options.units_per_metre > 0 && options.units_per_metre <= 1e6)) {
     return absl::InvalidArgumentError("bvh: fps and units must be in (0, 1e6]");
   }
-  auto solved = SolveRig(names, parents, positions, options.bone_lengths);
+  auto solved = SolveRig(names, parents, positions, options.bone_lengths, options.pose_names);
   if (!solved.ok()) return solved.status();
   const std::vector<RigNode>& nodes = solved->nodes;
   const int T = static_cast<int>(positions.rows());

@@ -59,14 +59,18 @@ struct SolvedRig {
   std::vector<std::vector<Eigen::Quaterniond>> local;   // (T, nodes) rotation from the parent
 };
 // InvalidArgument as FormatBvh.
+// `pose_names` (default: names) choose the rest pose: the SBU T-pose when they are SBU15's.
 absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
                                    const std::vector<int>& parents, const Frames& positions,
-                                   const std::vector<float>& bone_lengths = {});
+                                   const std::vector<float>& bone_lengths = {},
+                                   const std::vector<std::string>& pose_names = {});
 
 struct BvhWriteOptions {
   double fps = 15;                 // Frame Time = 1 / fps
   std::vector<float> bone_lengths;  // (J) joint j's bone to its parent (root: ignored); metres
   double units_per_metre = 1;      // file units per metre (default 1: metres; 100: cm)
+  // The joints' SBU names when `names` are another rig's (the rest pose is chosen by these).
+  std::vector<std::string> pose_names;
 };
 
 // The BVH text of `positions` (T, 3J metres) for joints `names` with `parents` (one root).

@@ -68,9 +68,10 @@ void PutU32(std::string* s, uint32_t v) {
 
 absl::StatusOr<std::string> FormatGlb(const std::vector<std::string>& names,
                                       const std::vector<int>& parents, const Frames& positions,
-                                      double fps, const std::vector<float>& bone_lengths) {
+                                      double fps, const std::vector<float>& bone_lengths,
+                                      const std::vector<std::string>& pose_names) {
   if (!(fps > 0 && fps <= 1e6)) return absl::InvalidArgumentError("glb: fps must be in (0, 1e6]");
-  auto rig = SolveRig(names, parents, positions, bone_lengths);
+  auto rig = SolveRig(names, parents, positions, bone_lengths, pose_names);
   if (!rig.ok()) return rig.status();
   const std::vector<RigNode>& nodes = rig->nodes;
   const int N = static_cast<int>(nodes.size()), T = static_cast<int>(positions.rows());

@@ -22,10 +22,11 @@
 namespace mixmatch {
 
 // The .glb bytes of `positions` (T, 3J metres) for joints `names` with `parents`, at `fps`.
-// InvalidArgument as FormatBvh.
+// `pose_names` as BvhWriteOptions::pose_names. InvalidArgument as FormatBvh.
 absl::StatusOr<std::string> FormatGlb(const std::vector<std::string>& names,
                                       const std::vector<int>& parents, const Frames& positions,
-                                      double fps, const std::vector<float>& bone_lengths = {});
+                                      double fps, const std::vector<float>& bone_lengths = {},
+                                      const std::vector<std::string>& pose_names = {});
 
 }  // namespace mixmatch
 

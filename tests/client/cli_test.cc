@@ -317,6 +317,26 @@ TEST_F(CliServer, RigsInAndOut) {
            WriteLeader(root_, "short.json", 12, 15), "--out", root_ + "/s.glb"});
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(Head(root_ + "/s.glb", 4), "glTF");
+  // --leader-rig: the follower in the leader's proportions, its rig's names and unit.
+  r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "hug", "--in", kCmu, "--out",
+           root_ + "/same.bvh", "--leader-rig"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  MotionReadOptions cmu_units;
+  cmu_units.bvh_scale = 0.0254 / 0.45;
+  auto same = ReadMotionFile(root_ + "/same.bvh", cmu_units);
+  ASSERT_TRUE(same.ok()) << same.status();
+  auto col = [&](const std::string& n) {
+    for (int k = 0; k < same->num_joints(); ++k) {
+      if (same->joint_names[k] == n) return k;
+    }
+    return -1;
+  };
+  const int arm = col("LeftArm"), fore = col("LeftForeArm");
+  ASSERT_GE(arm, 0);
+  ASSERT_GE(fore, 0);
+  const float upper = (same->leader.row(0).segment(3 * arm, 3) - same->leader.row(0).segment(3 * fore, 3)).norm();
+  // The leader's upper arm (LeftArm -> LeftForeArm), in metres: the CMU file's 4.983 units.
+  EXPECT_NEAR(upper, 4.983f * 0.0254f / 0.45f, 0.005f);
   // A rig no map knows: the error names what is missing and the known rigs.
   MotionClip odd;
   odd.joint_names = {"a", "b", "c"};

@@ -116,6 +116,11 @@ try {
   check(counter === `frame ${T}/${T}`, `the counter says "${counter}"`);
   if (shotPath) await page.screenshot({ path: shotPath });
 
+  // Each follower downloads as a BVH (rigs out).
+  const downloads = await page.evaluate(async () => Promise.all([...document.querySelectorAll('a.download')].map(
+    async (a) => ({ name: a.download, text: await (await fetch(a.href)).text() }))));
+  check(downloads.length === 2 && downloads.every((d) => d.text.startsWith('HIERARCHY\nROOT TORSO')),
+    `each follower downloads as BVH (${downloads.map((d) => d.name).join(', ')})`);
   await page.evaluate(() => { mixmatchViewer.setFrame(0); mixmatchViewer.play(); });
   await page.waitForTimeout(700);
   const playing = await page.evaluate(() => ({ f: mixmatchViewer.frame, p: mixmatchViewer.playing }));

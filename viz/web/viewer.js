@@ -91,6 +91,17 @@ const captionEls = captions.map(([name, color]) => {
 document.getElementById('legend').innerHTML =
   `<span class="swatch" style="background:${S.leader_color}"></span>leader` +
   S.followers.map(f => `<span class="swatch" style="background:${f.color}"></span>${f.name.replace(/</g, '&lt;')}`).join('');
+// Each follower as an animated skeleton (BVH) to take into Blender, Unity or Unreal.
+S.followers.forEach((f, k) => {
+  if (!f.bvh) return;
+  const a = document.createElement('a');
+  a.className = 'download';
+  a.textContent = ` [${f.name}.bvh]`;
+  a.download = f.name.replace(/[^A-Za-z0-9_.-]+/g, '_') + '.bvh';
+  a.href = URL.createObjectURL(new Blob([f.bvh], { type: 'text/plain' }));
+  a.dataset.follower = String(k);
+  document.getElementById('legend').appendChild(a);
+});
 
 // Playback.
 const scrub = document.getElementById('scrub'), counter = document.getElementById('counter');
