@@ -23,7 +23,7 @@ const char kAugmentUsage[] =
     "         [--upload FILE[,FILE...] | --sbu-path DIR [--split loso|pair] [--fold K]\n"
     "          [--part all|train|validation|test]] [--any-class]\n"
     "         [--label-jitter X] [--mirror P] [--time-warp W] [--noise METRES] [--seed S]\n"
-    "         [--format sbu|json] [--request-id ID] [--watch]\n"
+    "         [--format sbu|json|glb] [--request-id ID] [--watch]\n"
     "      queues a GenerateAugmentedSet job and prints its id. Leaders come from the SBU data\n"
     "      set on the server (default) or from local motion files (--upload, resampled to the\n"
     "      model's rate). The request id (default: a random one) makes retries idempotent.\n"
@@ -231,8 +231,10 @@ int Submit(Invocation& inv) {
     spec->set_format(pb::OUTPUT_FORMAT_SBU_TEXT);
   } else if (format == "json") {
     spec->set_format(pb::OUTPUT_FORMAT_JSON);
+  } else if (format == "glb") {
+    spec->set_format(pb::OUTPUT_FORMAT_GLB);
   } else {
-    return Usage(inv, "--format must be sbu or json");
+    return Usage(inv, "--format must be sbu, json or glb");
   }
   std::string request_id = inv.get("request-id");
   if (request_id.empty()) {

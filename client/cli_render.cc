@@ -81,7 +81,7 @@ absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion,
       skeleton != nullptr ? skeleton->names : motion.joint_names;
   if (IsGlbPath(path)) {
     auto bytes = FormatGlb(names, motion.parents, motion.follower,
-                           motion.fps > 0 ? motion.fps : 15, {}, motion.joint_names);
+                           motion.fps > 0 ? motion.fps : 15, motion.joint_names);
     if (!bytes.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", bytes.status().message()));
     return WriteFileAtomic(path, *bytes);
   }

@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
+#include "model/data/gltf_writer.h"
 #include "model/data/normalize.h"
 #include "model/data/splits.h"
 #include "model/gan/generator.h"
@@ -389,7 +390,7 @@ absl::StatusOr<ResolvedSpec> ResolveSpec(const pb::AugmentationSpec& spec,
           absl::StrCat("spec.format: SBU text needs a 15-joint model, this one has ",
                        m.num_joints(), " (use OUTPUT_FORMAT_JSON)"));
     }
-  } else if (spec.format() != pb::OUTPUT_FORMAT_JSON) {
+  } else if (spec.format() != pb::OUTPUT_FORMAT_JSON && spec.format() != pb::OUTPUT_FORMAT_GLB) {
     return absl::InvalidArgumentError(absl::StrCat("spec.format: unknown value ", spec.format()));
   }
 
@@ -554,9 +555,22 @@ absl::StatusOr<std::vector<pb::AugmentedSample>> GenerateSamples(const ResolvedS
     s.set_time_scale(p.time_scale);
     s.set_frames(lengths[b]);
     s.set_format(r.spec.format());
-    const bool text = r.spec.format() == pb::OUTPUT_FORMAT_SBU_TEXT;
-    s.set_file_name(absl::StrFormat("%06d_%s.%s", p.index, s.class_name(), text ? "txt" : "json"));
-    s.set_data(text ? SbuText(leaders[b], follower) : SampleJson(r, s, leaders[b], follower));
+    const pb::OutputFormat f = r.spec.format();
+    s.set_file_name(absl::StrFormat("%06d_%s.%s", p.index, s.class_name(),
+                                    f == pb::OUTPUT_FORMAT_SBU_TEXT ? "txt"
+                                    : f == pb::OUTPUT_FORMAT_GLB    ? "glb"
+                                                                    : "json"));
+    if (f == pb::OUTPUT_FORMAT_GLB) {
+      const Skeleton& skel = *m.skeleton;
+      auto glb = FormatGlbScene({{"leader", skel.joint_names(), skel.parents(), leaders[b], {}},
+                                 {"follower", skel.joint_names(), skel.parents(), follower, {}}},
+                                m.native_fps);
+      if (!glb.ok()) return glb.status();
+      s.set_data(*std::move(glb));
+    } else {
+      s.set_data(f == pb::OUTPUT_FORMAT_SBU_TEXT ? SbuText(leaders[b], follower)
+                                                 : SampleJson(r, s, leaders[b], follower));
+    }
   }
   return out;
 }

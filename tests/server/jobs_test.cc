@@ -6,6 +6,9 @@
 #include <thread>
 
 #include "absl/synchronization/notification.h"
+#include <cstring>
+#include "absl/strings/match.h"
+#include "model/util/json.h"
 #include "gtest/gtest.h"
 #include "mixmatch/v1/augment.grpc.pb.h"
 #include "server/jobs/augment_service.h"
@@ -353,6 +356,40 @@ TEST_F(JobsTest, BatchedGenerationMatchesOneAtATime) {
     }
     ASSERT_EQ(va.size(), vb.size());
     for (size_t k = 0; k < va.size(); ++k) ASSERT_NEAR(va[k], vb[k], 1e-4) << i << " " << k;
+  }
+}
+
+// OUTPUT_FORMAT_GLB: one .glb per sample with the leader and the follower as two skinned,
+// animated characters at the model's rate (the file is checked in Blender and three.js for one
+// person in tests/tools/rigs_out_test.cc and tests/web/rig_loaders_test.mjs).
+TEST_F(JobsTest, GlbOutputHoldsBothPersons) {
+  jobs::SbuCache sbu;
+  pb::AugmentationSpec spec = UploadSpec(1, 5);
+  spec.set_format(pb::OUTPUT_FORMAT_GLB);
+  auto r = jobs::ResolveSpec(spec, *registry_, {}, &sbu);
+  ASSERT_TRUE(r.ok()) << r.status();
+  auto samples = jobs::GenerateSamples(*r, 0, 2);
+  ASSERT_TRUE(samples.ok()) << samples.status();
+  for (const pb::AugmentedSample& s : *samples) {
+    EXPECT_TRUE(absl::EndsWith(s.file_name(), ".glb")) << s.file_name();
+    EXPECT_EQ(s.format(), pb::OUTPUT_FORMAT_GLB);
+    const std::string& d = s.data();
+    ASSERT_GT(d.size(), 20u);
+    EXPECT_EQ(d.substr(0, 4), "glTF");
+    uint32_t json_len;
+    std::memcpy(&json_len, d.data() + 12, 4);
+    auto j = Json::Parse(d.substr(20, json_len));
+    ASSERT_TRUE(j.ok()) << j.status();
+    EXPECT_EQ(j->find("skins")->items().size(), 2u);
+    EXPECT_EQ(j->find("meshes")->items().size(), 2u);
+    EXPECT_EQ(j->find("nodes")->items()[0].find("name")->as_string(), "leader");
+    bool follower = false;
+    for (const Json& n : j->find("nodes")->items()) follower |= n.find("name")->as_string() == "follower";
+    EXPECT_TRUE(follower);
+    // One animation keyed at every generated frame.
+    const Json& anim = j->find("animations")->items()[0];
+    const int input = static_cast<int>(anim.find("samplers")->items()[0].find("input")->as_number());
+    EXPECT_EQ(j->find("accessors")->items()[input].find("count")->as_number(), s.frames());
   }
 }
 
