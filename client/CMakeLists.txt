@@ -7,7 +7,7 @@ pkg_check_modules(NGHTTP2 REQUIRED IMPORTED_TARGET libnghttp2)  # bench's HTTP/2
 add_library(mixmatch_client STATIC client.cc bench.cc bench_http2.cc cli.cc cli_augment.cc
   cli_render.cc)
 target_include_directories(mixmatch_client PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(mixmatch_client PUBLIC mixmatch_proto mixmatch_model mixmatch_viz gRPC::grpc++
+target_link_libraries(mixmatch_client PUBLIC mixmatch_proto mixmatch_model mixmatch_scene mixmatch_viz gRPC::grpc++
   absl::synchronization absl::time PkgConfig::NGHTTP2)
 
 add_executable(mixmatch main.cc)

@@ -12,6 +12,7 @@
 #include "absl/strings/strip.h"
 #include "client/bench.h"
 #include "client/cli_internal.h"
+#include "model/data/scene_reader.h"
 #include "google/protobuf/util/json_util.h"
 #include "model/data/motion_io.h"
 #include "model/data/synthetic.h"
@@ -78,7 +79,8 @@ constexpr char kUsage[] =
     "  the model's class order (0,0,1,1,0,0). Unknown names list the valid ones.\n"
     "motion files (by extension): .txt SBU text (one or two persons, raw SBU units), .csv\n"
     "  (frame,joint,x,y,z or frame,person,joint,x,y,z; metres), .json (\"leader\" [and\n"
-    "  \"follower\"] frames, metres), .bvh (input only; --bvh-scale S, e.g. 0.01 for cm).\n"
+    "  \"follower\"] frames, metres), .bvh (--bvh-scale S, e.g. 0.01 for cm), .glb/.gltf/\n"
+    "  .fbx/.dae animated scenes (input, through assimp; --bvh-scale scales them too).\n"
     "  Two-person SBU input: --sbu-leader A|B|auto (default auto: the leader rule).\n"
     "  Rigs in: joints are matched by the model's names, else through a built-in joint map\n"
     "  (cmu, biovision, mixamo, unity, smpl, smplx; found from the names) or --joint-map\n"
@@ -703,7 +705,22 @@ bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip,
     *code = Usage(inv, "--sbu-leader must be A, B or auto");
     return false;
   }
-  auto c = ReadMotionFile(path, ro);
+  absl::StatusOr<MotionClip> c;
+  if (IsScenePath(path)) {  // glTF, FBX, COLLADA through assimp: the leader
+    auto s = ReadSceneMotion(path, inv.has("bvh-scale") ? ro.bvh_scale : 0);
+    if (!s.ok()) {
+      *code = FailFile(inv, s.status());
+      return false;
+    }
+    MotionClip clip;
+    clip.joint_names = std::move(s->joint_names);
+    clip.parents = std::move(s->parents);
+    clip.fps = s->fps;
+    clip.leader = std::move(s->positions);
+    c = std::move(clip);
+  } else {
+    c = ReadMotionFile(path, ro);
+  }
   if (!c.ok()) {
     *code = FailFile(inv, c.status());
     return false;

@@ -10,7 +10,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libgrpc++-dev libgrpc-dev protobuf-compiler protobuf-compiler-grpc libprotobuf-dev
   prometheus-cpp-dev libsqlite3-dev libnghttp2-dev
-  libgd-dev
+  libgd-dev libassimp-dev
   assimp-testmodels
   clang-format
   chromium
