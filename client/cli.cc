@@ -423,16 +423,14 @@ int Stream(Invocation& inv) {
     ++missing;
     if (t > 0) follower.row(t) = follower.row(t - 1);
   }
-  if (inv.has("out")) {
-    MotionClip out;
-    out.joint_names = Names(m->skeleton().joint_names());
-    out.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
-    out.fps = o.fps;
-    out.leader = frames;
-    out.follower = follower;
-    if (!IsPictureOut(inv.get("out"))) {
-      if (auto s = WriteMotionOut(inv.get("out"), out); !s.ok()) return FailFile(inv, s);
-    }
+  MotionClip streamed;  // what --out writes
+  streamed.joint_names = Names(m->skeleton().joint_names());
+  streamed.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
+  streamed.fps = o.fps;
+  streamed.leader = frames;
+  streamed.follower = follower;
+  if (inv.has("out") && !IsPictureOut(inv.get("out"))) {
+    if (auto s = WriteMotionOut(inv.get("out"), streamed); !s.ok()) return FailFile(inv, s);
   }
   const LatencySummary e2e = Summarize(result->end_to_end_seconds);
   const LatencySummary srv = Summarize(result->server_seconds);
@@ -452,13 +450,7 @@ int Stream(Invocation& inv) {
     if (rf.ok()) real = ResampleFrames(*rf, in_fps, o.fps), have_real = real.rows() == T;
   }
   if (inv.has("out") && IsPictureOut(inv.get("out"))) {
-    MotionClip out;
-    out.joint_names = Names(m->skeleton().joint_names());
-    out.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
-    out.fps = o.fps;
-    out.leader = frames;
-    out.follower = follower;
-    if (auto s = WriteMotionPicture(inv.get("out"), out, have_real ? &real : nullptr,
+    if (auto s = WriteMotionPicture(inv.get("out"), streamed, have_real ? &real : nullptr,
                                     inv.has("label") ? inv.get("label") : inv.get("label-vector"));
         !s.ok()) {
       return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);

@@ -24,7 +24,7 @@ function(mixmatch_bundle name out_var)
       COMMAND ${web}/node_modules/.bin/esbuild ${web}/${name}.js --bundle --minify --format=iife
               --target=es2020 --log-level=warning --outfile=${out}
       COMMAND ${CMAKE_COMMAND} -DBUNDLE=${out} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_bundle.cmake
-      DEPENDS ${web}/${name}.js ${web}/package-lock.json ${CMAKE_CURRENT_SOURCE_DIR}/check_bundle.cmake
+      DEPENDS ${web}/${name}.js ${web}/skeleton3d.js ${web}/package-lock.json ${CMAKE_CURRENT_SOURCE_DIR}/check_bundle.cmake
       COMMENT "viz: bundling ${name}.js with three.js (esbuild)")
   else()
     set(out ${CMAKE_CURRENT_BINARY_DIR}/${name}.empty.js)

@@ -15,29 +15,10 @@
 #include "model/data/gltf_writer.h"
 #include "model/data/skeleton.h"
 #include "model/util/file.h"
+#include "tests/data/test_poses.h"
 
 namespace mixmatch {
 namespace {
-
-Frames Spinning(int T) {
-  const float pose[15][3] = {{0, 1.65f, 0},     {0, 1.45f, 0},      {0, 1.2f, 0},
-                             {0.18f, 1.45f, 0}, {0.3f, 1.2f, 0.1f}, {0.35f, 0.95f, 0.2f},
-                             {-0.18f, 1.45f, 0}, {-0.3f, 1.2f, 0},  {-0.3f, 0.95f, 0},
-                             {0.1f, 0.95f, 0},  {0.1f, 0.5f, 0.05f}, {0.1f, 0.08f, 0},
-                             {-0.1f, 0.95f, 0}, {-0.1f, 0.5f, 0},   {-0.1f, 0.08f, 0}};
-  Frames f(T, 45);
-  for (int t = 0; t < T; ++t) {
-    const Eigen::Matrix3f R =
-        Eigen::AngleAxisf(static_cast<float>(2 * M_PI * t / (T - 1)), Eigen::Vector3f::UnitY())
-            .toRotationMatrix();
-    for (int j = 0; j < 15; ++j) {
-      const Eigen::Vector3f p = R * Eigen::Vector3f(pose[j][0], pose[j][1], pose[j][2]) +
-                                Eigen::Vector3f(0.5f, 0, 2);
-      f.row(t).segment(3 * j, 3) = p.transpose();
-    }
-  }
-  return f;
-}
 
 // The largest distance between the SBU joints of `m` and `truth`.
 double Error(const SceneMotion& m, const Frames& truth) {
@@ -60,7 +41,7 @@ TEST(SceneReader, GlbLeadersReadBackJointForJoint) {
   const std::string dir = ::testing::TempDir() + "/scenes";
   std::filesystem::create_directories(dir);
   const Skeleton& s = Skeleton::Sbu15();
-  const Frames truth = Spinning(40);
+  const Frames truth = testing::StandingSbu15(40, 1);
   auto glb = FormatGlb(s.joint_names(), s.parents(), truth, 20);
   ASSERT_TRUE(glb.ok());
   ASSERT_TRUE(WriteFileAtomic(dir + "/spin.glb", *glb).ok());
@@ -81,7 +62,7 @@ TEST(SceneReader, FbxFromBlenderInMetres) {
   const std::string dir = ::testing::TempDir() + "/scenes_fbx";
   std::filesystem::create_directories(dir);
   const Skeleton& s = Skeleton::Sbu15();
-  const Frames truth = Spinning(30);
+  const Frames truth = testing::StandingSbu15(30, 1);
   BvhWriteOptions o;
   o.fps = 30;
   auto bvh = FormatBvh(s.joint_names(), s.parents(), truth, o);

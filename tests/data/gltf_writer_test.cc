@@ -9,6 +9,7 @@
 #include "gtest/gtest.h"
 #include "model/data/skeleton.h"
 #include "model/util/json.h"
+#include "tests/data/test_poses.h"
 
 namespace mixmatch {
 namespace {
@@ -19,24 +20,9 @@ uint32_t U32(const std::string& s, size_t at) {
   return v;
 }
 
-Frames Standing(int T) {
-  const float pose[15][3] = {{0, 1.65f, 0},     {0, 1.45f, 0},     {0, 1.2f, 0},
-                             {0.18f, 1.45f, 0}, {0.3f, 1.2f, 0},   {0.35f, 0.95f, 0},
-                             {-0.18f, 1.45f, 0}, {-0.3f, 1.2f, 0}, {-0.3f, 0.95f, 0},
-                             {0.1f, 0.95f, 0},  {0.1f, 0.5f, 0},   {0.1f, 0.08f, 0},
-                             {-0.1f, 0.95f, 0}, {-0.1f, 0.5f, 0},  {-0.1f, 0.08f, 0}};
-  Frames f(T, 45);
-  for (int t = 0; t < T; ++t) {
-    for (int j = 0; j < 15; ++j) {
-      for (int i = 0; i < 3; ++i) f(t, 3 * j + i) = pose[j][i] + (i == 2 ? 0.01f * t : 0.f);
-    }
-  }
-  return f;
-}
-
 TEST(GltfWriter, GlbContainerAndSkinnedAnimatedScene) {
   const Skeleton& s = Skeleton::Sbu15();
-  auto glb = FormatGlb(s.joint_names(), s.parents(), Standing(10), 15);
+  auto glb = FormatGlb(s.joint_names(), s.parents(), testing::StandingSbu15(10, 0.25), 15);
   ASSERT_TRUE(glb.ok()) << glb.status();
   ASSERT_GT(glb->size(), 28u);
   EXPECT_EQ(U32(*glb, 0), 0x46546C67u);  // "glTF"
@@ -83,8 +69,8 @@ TEST(GltfWriter, GlbContainerAndSkinnedAnimatedScene) {
 
 TEST(GltfWriter, Rejects) {
   const Skeleton& s = Skeleton::Sbu15();
-  EXPECT_FALSE(FormatGlb(s.joint_names(), s.parents(), Standing(3), 0).ok());
-  EXPECT_FALSE(FormatGlb(s.joint_names(), {}, Standing(3), 15).ok());
+  EXPECT_FALSE(FormatGlb(s.joint_names(), s.parents(), testing::StandingSbu15(3), 0).ok());
+  EXPECT_FALSE(FormatGlb(s.joint_names(), {}, testing::StandingSbu15(3), 15).ok());
   EXPECT_FALSE(FormatGlb({"A"}, {-1}, Frames::Zero(2, 3), 15).ok());  // no bone to draw
 }
 

@@ -19,6 +19,7 @@
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tests/data/test_paths.h"
+#include "tests/data/test_poses.h"
 #include "tools/train/generate_command.h"
 
 namespace mixmatch {
@@ -102,22 +103,10 @@ TEST(RigsOut, BlenderImportsWrittenBvhAndGlbWithinACentimetre) {
   const std::string dir = TempDir("rigs_out");
   const Skeleton& sbu = Skeleton::Sbu15();
   // A spinning synthetic person: every heading, constant bones.
-  {
-    Frames f(60, 45);
-    const float pose[15][3] = {{0, 1.65f, 0},     {0, 1.45f, 0},     {0, 1.2f, 0},
-                               {0.18f, 1.45f, 0}, {0.3f, 1.2f, 0.1f}, {0.35f, 0.95f, 0.2f},
-                               {-0.18f, 1.45f, 0}, {-0.3f, 1.2f, 0},  {-0.3f, 0.95f, 0},
-                               {0.1f, 0.95f, 0},  {0.1f, 0.5f, 0.05f}, {0.1f, 0.08f, 0},
-                               {-0.1f, 0.95f, 0}, {-0.1f, 0.5f, 0},  {-0.1f, 0.08f, 0}};
-    for (int t = 0; t < 60; ++t) {
-      for (int j = 0; j < 15; ++j) {
-        for (int i = 0; i < 3; ++i) f(t, 3 * j + i) = pose[j][i] + (i == 0 ? 1.0f : 0.f);
-      }
-    }
-    for (const char* ext : {"bvh", "glb"}) {
-      EXPECT_LT(BlenderError(dir, "spinning", ext, sbu.joint_names(), sbu.parents(), Spin(f), 30),
-                0.01);
-    }
+  for (const char* ext : {"bvh", "glb"}) {
+    EXPECT_LT(BlenderError(dir, "spinning", ext, sbu.joint_names(), sbu.parents(),
+                           testing::StandingSbu15(60, 1), 30),
+              0.01);
   }
   // The shipped model's follower of a validation leader, turned through every heading.
   if (testing::HaveSbu()) {

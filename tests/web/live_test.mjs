@@ -12,28 +12,15 @@ import { spawn } from 'node:child_process';
 import { existsSync } from 'node:fs';
 import { join, dirname } from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { createRequire } from 'node:module';
+
+import { check, chromiumOrSkip, finish } from './harness.mjs';
 
 const here = dirname(fileURLToPath(import.meta.url));
-const web = join(here, '..', '..', 'viz', 'web');
-const [serverBin, modelsDir] = process.argv.slice(2);
-const chromium = process.env.MIXMATCH_CHROMIUM || '/usr/bin/chromium';
-const sbu = process.env.MIXMATCH_SBU_DIR || join(here, '..', '..', '..', 'shared', 'data', 'sbu');
-if (!existsSync(chromium)) { console.log(`SKIP: no chromium at ${chromium}`); process.exit(77); }
-if (!existsSync(sbu)) { console.log(`SKIP: no SBU data set at ${sbu}`); process.exit(77); }
-let playwright;
-try {
-  playwright = createRequire(join(web, 'package.json'))('playwright-core');
-} catch (e) {
-  console.log('SKIP: no playwright-core in viz/web/node_modules (npm ci --prefix viz/web)');
-  process.exit(77);
-}
 
-let failures = 0;
-function check(ok, what) {
-  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
-  if (!ok) ++failures;
-}
+const [serverBin, modelsDir] = process.argv.slice(2);
+const sbu = process.env.MIXMATCH_SBU_DIR || join(here, '..', '..', '..', 'shared', 'data', 'sbu');
+if (!existsSync(sbu)) { console.log(`SKIP: no SBU data set at ${sbu}`); process.exit(77); }
+const launch = chromiumOrSkip();
 
 // The server on free loopback ports; its log names the live page's port.
 const server = spawn(serverBin, ['--models', modelsDir, '--host', '127.0.0.1', '--port', '0',
@@ -51,8 +38,7 @@ const port = await new Promise((resolve, reject) => {
   server.on('exit', (code) => reject(new Error(`server exited ${code}:\n${log}`)));
 });
 
-const browser = await playwright.chromium.launch({ executablePath: chromium,
-  args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
+const browser = await launch();
 try {
   const page = await browser.newPage({ viewport: { width: 900, height: 520 } });
   const errors = [];
@@ -120,5 +106,4 @@ try {
   await browser.close();
   server.kill('SIGTERM');
 }
-console.log(failures === 0 ? 'PASS' : `${failures} check(s) failed`);
-process.exit(failures === 0 ? 0 : 1);
+finish();

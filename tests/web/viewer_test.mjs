@@ -9,28 +9,12 @@
 import { execFileSync, spawnSync } from 'node:child_process';
 import { existsSync, mkdtempSync, writeFileSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
-import { join, dirname } from 'node:path';
-import { fileURLToPath } from 'node:url';
-import { createRequire } from 'node:module';
+import { join } from 'node:path';
 
-const here = dirname(fileURLToPath(import.meta.url));
-const web = join(here, '..', '..', 'viz', 'web');
+import { check, chromiumOrSkip, finish } from './harness.mjs';
+
 const [bin, shotPath] = process.argv.slice(2);
-const chromium = process.env.MIXMATCH_CHROMIUM || '/usr/bin/chromium';
-if (!existsSync(chromium)) { console.log(`SKIP: no chromium at ${chromium}`); process.exit(77); }
-let playwright;
-try {
-  playwright = createRequire(join(web, 'package.json'))('playwright-core');
-} catch (e) {
-  console.log('SKIP: no playwright-core in viz/web/node_modules (npm ci --prefix viz/web)');
-  process.exit(77);
-}
-
-let failures = 0;
-function check(ok, what) {
-  console.log(`${ok ? 'ok  ' : 'FAIL'} ${what}`);
-  if (!ok) ++failures;
-}
+const launch = chromiumOrSkip();
 
 // Two people 1.4 m apart facing each other; the follower raises its right hand over 30 frames.
 const names = ['HEAD', 'NECK', 'TORSO', 'L_SHOULDER', 'L_ELBOW', 'L_HAND', 'R_SHOULDER', 'R_ELBOW',
@@ -57,8 +41,7 @@ const bad = spawnSync(bin, ['render', '--in', broken, '--out', join(dir, 'bad.ht
 check(bad.status === 4 && bad.stderr.includes('broken.json') && !existsSync(join(dir, 'bad.html')),
   `a broken motion file is refused with its name (exit ${bad.status}: ${bad.stderr.trim()})`);
 
-const browser = await playwright.chromium.launch({ executablePath: chromium,
-  args: ['--no-sandbox', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'] });
+const browser = await launch();
 try {
   const page = await browser.newPage({ viewport: { width: 900, height: 500 } });
   const requests = [];
@@ -134,5 +117,4 @@ try {
   await browser.close();
   rmSync(dir, { recursive: true, force: true });
 }
-console.log(failures === 0 ? 'PASS' : `${failures} check(s) failed`);
-process.exit(failures === 0 ? 0 : 1);
+finish();

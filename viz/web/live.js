@@ -3,6 +3,7 @@
 // StreamReaction session in protobuf's JSON mapping.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { addLights, figure } from './skeleton3d.js';
 
 const token = new URLSearchParams(location.search).get('token') || '';
 const withToken = (path) => token ? path + (path.includes('?') ? '&' : '?') + 'token=' + encodeURIComponent(token) : path;
@@ -33,46 +34,29 @@ const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffe
 renderer.setPixelRatio(window.devicePixelRatio || 1);
 view.appendChild(renderer.domElement);
 const scene = new THREE.Scene();
-scene.background = new THREE.Color(0xfafaf8);
-scene.add(new THREE.HemisphereLight(0xffffff, 0x888880, 2.0));
-const sun = new THREE.DirectionalLight(0xffffff, 1.5);
-sun.position.set(2, 5, 3);
-scene.add(sun);
+addLights(scene);
 const grid = new THREE.GridHelper(10, 20, 0x999990, 0xcfcfc8);
 scene.add(grid);
 const camera = new THREE.PerspectiveCamera(40, 1, 0.05, 100);
 const controls = new OrbitControls(camera, renderer.domElement);
-const jointGeo = new THREE.SphereGeometry(0.035, 12, 8), headGeo = new THREE.SphereGeometry(0.08, 16, 12);
-const boneGeo = new THREE.CylinderGeometry(0.022, 0.022, 1, 8);
-
-function figure(color) {
-  const mat = new THREE.MeshStandardMaterial({ color, roughness: 0.6 });
+// The two figures, rebuilt for each model's skeleton.
+function livefigure(color) {
   const group = new THREE.Group();
-  let joints = [], bones = [], parents = [];
-  const a = new THREE.Vector3(), b = new THREE.Vector3(), yAxis = new THREE.Vector3(0, 1, 0);
+  let fig = null, J = 0;
   return {
     group,
-    setSkeleton(names, ps) {
+    setSkeleton(names, parents) {
       group.clear();
-      parents = ps;
-      joints = names.map(n => { const m = new THREE.Mesh(n.toLowerCase() === 'head' ? headGeo : jointGeo, mat); group.add(m); return m; });
-      bones = ps.map(p => { if (p < 0) return null; const m = new THREE.Mesh(boneGeo, mat); group.add(m); return m; });
+      const bones = [];
+      parents.forEach((p, c) => { if (p >= 0) bones.push([c, p]); });
+      fig = figure(color, names, bones);
+      group.add(fig.group);
+      J = names.length;
     },
-    pose(p) {
-      if (!p || p.length !== 3 * joints.length) return;
-      joints.forEach((m, j) => m.position.set(p[3 * j], p[3 * j + 1], p[3 * j + 2]));
-      parents.forEach((q, c) => {
-        if (q < 0) return;
-        a.set(p[3 * c], p[3 * c + 1], p[3 * c + 2]); b.set(p[3 * q], p[3 * q + 1], p[3 * q + 2]);
-        const m = bones[c], len = a.distanceTo(b);
-        m.position.copy(a).add(b).multiplyScalar(0.5);
-        m.scale.set(1, Math.max(len, 1e-4), 1);
-        if (len > 1e-6) m.quaternion.setFromUnitVectors(yAxis, b.sub(a).normalize());
-      });
-    },
+    pose(p) { if (fig && p && p.length === 3 * J) fig.pose(p); },
   };
 }
-const leaderFig = figure(0x3b82f6), followerFig = figure(0xf97316);
+const leaderFig = livefigure(0x3b82f6), followerFig = livefigure(0xf97316);
 scene.add(leaderFig.group, followerFig.group);
 
 function frameCamera(frames) {

@@ -2,6 +2,7 @@
 // (viz/CMakeLists.txt), so that a viewer file needs no network.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { addLights, figure } from './skeleton3d.js';
 
 const S = JSON.parse(document.getElementById('scene').textContent);
 const T = S.frames, J = S.joints.length;
@@ -16,11 +17,7 @@ renderer.setScissorTest(true);
 view.appendChild(renderer.domElement);
 
 const scene = new THREE.Scene();
-scene.background = new THREE.Color(0xfafaf8);
-scene.add(new THREE.HemisphereLight(0xffffff, 0x888880, 2.0));
-const sun = new THREE.DirectionalLight(0xffffff, 1.5);
-sun.position.set(2, 5, 3);
-scene.add(sun);
+addLights(scene);
 
 // Bounds of every frame of every figure: the floor, the centre and the camera's distance.
 const all = [S.leader, ...S.followers.map(f => f.frames)];
@@ -39,36 +36,14 @@ function mean(a) {
   return m.map(v => v / (a.length / 3));
 }
 
-// A figure: a sphere per joint, a cylinder per bone, posed per frame.
-const jointGeo = new THREE.SphereGeometry(0.035, 12, 8);
-const headGeo = new THREE.SphereGeometry(0.08, 16, 12);
-const boneGeo = new THREE.CylinderGeometry(0.022, 0.022, 1, 8);
-const head = S.joints.findIndex(n => n.toLowerCase() === 'head');
-function figure(frames, color) {
-  const mat = new THREE.MeshStandardMaterial({ color, roughness: 0.6 });
-  const group = new THREE.Group();
-  const joints = S.joints.map((_, j) => { const m = new THREE.Mesh(j === head ? headGeo : jointGeo, mat); group.add(m); return m; });
-  const bones = S.bones.map(() => { const m = new THREE.Mesh(boneGeo, mat); group.add(m); return m; });
-  const a = new THREE.Vector3(), b = new THREE.Vector3(), yAxis = new THREE.Vector3(0, 1, 0);
-  return {
-    group,
-    pose(t) {
-      const o = t * 3 * J;
-      joints.forEach((m, j) => m.position.set(frames[o + 3 * j], frames[o + 3 * j + 1], frames[o + 3 * j + 2]));
-      S.bones.forEach(([c, p], i) => {
-        a.set(frames[o + 3 * c], frames[o + 3 * c + 1], frames[o + 3 * c + 2]);
-        b.set(frames[o + 3 * p], frames[o + 3 * p + 1], frames[o + 3 * p + 2]);
-        const m = bones[i], len = a.distanceTo(b);
-        m.position.copy(a).add(b).multiplyScalar(0.5);
-        m.scale.set(1, Math.max(len, 1e-4), 1);
-        if (len > 1e-6) m.quaternion.setFromUnitVectors(yAxis, b.sub(a).normalize());
-      });
-    },
-  };
-}
-const leader = figure(S.leader, S.leader_color);
+const leaderFig = figure(S.leader_color, S.joints, S.bones);
+const leader = { group: leaderFig.group, pose: (t) => leaderFig.pose(S.leader, t * 3 * J) };
 scene.add(leader.group);
-const followers = S.followers.map(f => { const g = figure(f.frames, f.color); scene.add(g.group); return g; });
+const followers = S.followers.map(f => {
+  const g = figure(f.color, S.joints, S.bones);
+  scene.add(g.group);
+  return { group: g.group, pose: (t) => g.pose(f.frames, t * 3 * J) };
+});
 
 // One orbit camera for every viewport, looking across the line between the two people.
 const camera = new THREE.PerspectiveCamera(40, 1, 0.05, 100);
