@@ -167,8 +167,9 @@ TEST_F(CliServer, GenerateErrorsAndExitCodes) {
   r = gen({"--label", "push", "--out", out});
   EXPECT_EQ(r.code, 2);
   EXPECT_TRUE(Has(r.err, "generate needs --in"));
-  r = gen({"--label", "push", "--in", in, "--out", root_ + "/f.bvh"});
+  r = gen({"--label", "push", "--in", in, "--out", root_ + "/f.xyz"});
   EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--out must end in"));
   // Input file errors (4) name the file and line.
   const std::string bad = root_ + "/bad.csv";
   ASSERT_TRUE(WriteFileAtomic(bad, "frame,joint,x,y,z\n0,HEAD,1,2,zz\n").ok());
