@@ -6,7 +6,7 @@
 // different after it), that stopping ends the stream OK, and that a bad upload shows an error
 // with the file's name and line.
 //
-//   node tests/web/live_test.mjs MIXMATCH_SERVER_BIN MODELS_DIR
+//   node tests/web/live_test.mjs MIXMATCH_SERVER_BIN MODELS_DIR [SCREENSHOT.png]
 // Exit 0 pass, 1 fail, 77 skipped (no chromium, playwright-core or SBU data set).
 import { spawn } from 'node:child_process';
 import { existsSync } from 'node:fs';
@@ -17,7 +17,7 @@ import { check, chromiumOrSkip, finish } from './harness.mjs';
 
 const here = dirname(fileURLToPath(import.meta.url));
 
-const [serverBin, modelsDir] = process.argv.slice(2);
+const [serverBin, modelsDir, shotPath] = process.argv.slice(2);
 const sbu = process.env.MIXMATCH_SBU_DIR || join(here, '..', '..', '..', 'shared', 'data', 'sbu');
 if (!existsSync(sbu)) { console.log(`SKIP: no SBU data set at ${sbu}`); process.exit(77); }
 const launch = chromiumOrSkip();
@@ -60,6 +60,7 @@ try {
       await page.evaluate(() => mixmatchLive.setLabel([0, 0, 0, 1, 0, 0]));
     }
     await page.waitForFunction(() => mixmatchLive.received >= 30, null, { timeout: 15000 });
+    if (changeAt >= 0 && shotPath) await page.screenshot({ path: shotPath });
     await page.evaluate(() => mixmatchLive.stop());
     await page.waitForFunction(() => mixmatchLive.status, null, { timeout: 10000 });
     return page.evaluate(() => ({ history: mixmatchLive.history, status: mixmatchLive.status,
