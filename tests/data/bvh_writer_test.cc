@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <iostream>
 
 #include "Eigen/Geometry"
 #include "gtest/gtest.h"
@@ -144,7 +145,10 @@ TEST(BvhWriter, CmuFilesRoundTripWithinAMillimetre) {
       ASSERT_GE(k, 0);
       joints.middleCols(3 * j, 3) = back->positions.middleCols(3 * k, 3);
     }
-    EXPECT_LT(MaxError(joints, in->positions), 1e-3f);  // 1 mm
+    const float e = MaxError(joints, in->positions);
+    std::cout << name << ": " << in->num_joints() << " joints, " << in->num_frames
+              << " frames, largest round-trip error " << 1000 * e << " mm\n";
+    EXPECT_LT(e, 1e-3f);  // 1 mm
   }
 }
 
