@@ -151,6 +151,16 @@ TEST_F(LivePage, ServesThePageAndItsApiWithNamedErrors) {
   r = Http(port, "POST", "/api/upload?name=bad.bvh&model=tiny", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n");
   EXPECT_EQ(r.status, 400);
   EXPECT_TRUE(absl::StartsWith(r.body, "bad.bvh:4: ")) << r.body;
+  // A CMU mocap BVH: mapped by the cmu rig, in metres from the rig's unit.
+  if (auto cmu = ReadFileToString("/usr/share/assimp/models/BVH/01_01.bvh"); cmu.ok()) {
+    r = Http(port, "POST", "/api/upload?name=01_01.bvh&model=tiny", *cmu);
+    ASSERT_EQ(r.status, 200) << r.body.substr(0, 300);
+    auto lead = ParseMotion(r.body, "reply", MotionFormat::kJson);
+    ASSERT_TRUE(lead.ok()) << lead.status();
+    EXPECT_EQ(lead->num_joints(), 15);
+    EXPECT_GT(lead->leader(0, 1), 1.2f);  // HEAD's height, metres
+    EXPECT_LT(lead->leader(0, 1), 2.0f);
+  }
   r = Http(port, "POST", "/api/upload?name=notes.doc&model=tiny", "x");
   EXPECT_EQ(r.status, 400);
   EXPECT_NE(r.body.find("notes.doc"), std::string::npos) << r.body;
