@@ -251,9 +251,9 @@ int LivePage::Impl::HandleUpload(mg_connection* c, const mg_request_info* ri) {
                                          options.max_upload_bytes, " bytes"));
   }
   std::string body;
-  char buf[65536];
-  for (int n; (n = mg_read(c, buf, sizeof(buf))) > 0;) {
-    body.append(buf, static_cast<size_t>(n));
+  std::vector<char> buf(65536);
+  for (int n; (n = mg_read(c, buf.data(), buf.size())) > 0;) {
+    body.append(buf.data(), static_cast<size_t>(n));
     if (body.size() > static_cast<size_t>(options.max_upload_bytes)) {
       return SendText(c, 413, absl::StrCat(name, ": larger than the page's limit of ",
                                            options.max_upload_bytes, " bytes"));
@@ -261,22 +261,34 @@ int LivePage::Impl::HandleUpload(mg_connection* c, const mg_request_info* ri) {
   }
   auto model = registry->Find(Query(ri, "model"), Query(ri, "version"));
   if (!model.ok()) return SendText(c, 404, std::string(model.status().message()));
-  auto clip = ParseMotion(body, name, *format);
-  if (!clip.ok()) return SendText(c, 400, std::string(clip.status().message()));
-  // The model's joints: by name, or through a rig's joint map (model/data/joint_map.h); a
-  // BVH file's unit from its rig where known (CMU), else metres.
-  auto mapped = MapJoints(clip->leader, clip->joint_names, (*model)->skeleton->joint_names(),
-                          nullptr, name);
-  if (!mapped.ok()) return SendText(c, 400, std::string(mapped.status().message()));
-  MotionClip out;
-  out.joint_names = (*model)->skeleton->joint_names();
-  out.parents = (*model)->skeleton->parents();
-  out.fps = clip->fps > 0 ? clip->fps : (*model)->native_fps;
-  out.leader = std::move(mapped->frames);
-  if (*format == MotionFormat::kBvh && mapped->metres_per_unit > 0) {
-    out.leader *= static_cast<float>(mapped->metres_per_unit);
-  }
-  auto text = FormatMotion(out, MotionFormat::kJson);
+  // Parsing runs on a thread of its own: civetweb's workers have small stacks (about 100 KiB),
+  // too small for the parsers under a sanitizer.
+  const LoadedModel& lm = **model;
+  absl::StatusOr<std::string> text;
+  std::thread([&] {
+    auto clip = ParseMotion(body, name, *format);
+    if (!clip.ok()) {
+      text = clip.status();
+      return;
+    }
+    // The model's joints: by name, or through a rig's joint map (model/data/joint_map.h); a
+    // BVH file's unit from its rig where known (CMU), else metres.
+    auto mapped = MapJoints(clip->leader, clip->joint_names, lm.skeleton->joint_names(), nullptr,
+                            name);
+    if (!mapped.ok()) {
+      text = mapped.status();
+      return;
+    }
+    MotionClip out;
+    out.joint_names = lm.skeleton->joint_names();
+    out.parents = lm.skeleton->parents();
+    out.fps = clip->fps > 0 ? clip->fps : lm.native_fps;
+    out.leader = std::move(mapped->frames);
+    if (*format == MotionFormat::kBvh && mapped->metres_per_unit > 0) {
+      out.leader *= static_cast<float>(mapped->metres_per_unit);
+    }
+    text = FormatMotion(out, MotionFormat::kJson);
+  }).join();
   if (!text.ok()) return SendText(c, 400, std::string(text.status().message()));
   return SendJson(c, *text);
 }
