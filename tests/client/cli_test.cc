@@ -410,8 +410,10 @@ TEST_F(CliServer, StreamResamplesAndReportsLatency) {
   EXPECT_EQ(clip->num_frames(), 12);
   EXPECT_TRUE(clip->has_follower());
   // 90 fps from a 15 fps file: 11 intervals x 6 + 1 frames, extrapolated answers, JSON out.
+  // Paced in real time: sent at once, 67 answers could overflow the stream's queue of 64 on a
+  // busy machine (the server then drops the oldest, as documented).
   r = Cli({server_flag_, "--json", "stream", "--in", in, "--model", "tiny", "--label", "push",
-           "--fps", "90", "--resample", "extrapolate"});
+           "--fps", "90", "--resample", "extrapolate", "--realtime"});
   ASSERT_EQ(r.code, 0) << r.err;
   const Json j = ParseJson(r.out);
   EXPECT_EQ(j.find("frames_sent")->as_number(), 67);
