@@ -570,10 +570,39 @@ absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt) {
   return TrainConfig::FromJson(*j);
 }
 
+namespace {
+
+// An upper bound of the generator's parameter count for config c (in double: a hostile config
+// must not overflow it): what GeneratorParams::Zeros would allocate, give or take the biases.
+double GeneratorParamsBound(const GeneratorConfig& c) {
+  const double H = c.stream_hidden, dirs = c.causal ? 1 : 2, E = dirs * H * c.num_streams();
+  const double D = c.decoder_units > 0 ? c.decoder_units : E;
+  const double A = c.attention_units > 0 ? c.attention_units : D, O = 3.0 * c.num_joints;
+  double n = 0;
+  for (int k = 0; k < c.num_streams(); ++k) {
+    const double C = c.stream_input_dim(k), P = c.stream_dense ? C + c.stream_dense_extra : C;
+    n += C * P + P + dirs * ((P + H) * 4 * H + 4 * H);
+  }
+  return n + E * A + 2 * A + D * A + D * 4 * D + E * 4 * D + 4 * D + 2 * (E * D + D) + D * O + O;
+}
+
+}  // namespace
+
 absl::Status LoadGenerator(const nn::Checkpoint& ckpt, TrainConfig* config,
                            GeneratorParams<float>* g) {
   auto cfg = ConfigFromCheckpoint(ckpt);
   if (!cfg.ok()) return cfg.status();
+  // The config must describe the tensors the file holds before anything is allocated: a
+  // checkpoint whose config asks for a huge layer is refused instead of aborting the process.
+  double held = 0;
+  for (const auto& [name, t] : ckpt.tensors) held += static_cast<double>(t.size());
+  const double asked = GeneratorParamsBound(cfg->generator);
+  if (!(asked <= 2 * held + 1e5)) {
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "checkpoint: its config describes a generator of about %.3g parameters, but the file "
+        "holds %.0f values",
+        asked, held));
+  }
   GeneratorParams<float> params = GeneratorParams<float>::Zeros(cfg->generator);
   GeneratorParams<float> grads = GeneratorParams<float>::Zeros(cfg->generator);
   nn::ParamRegistry reg;

@@ -74,6 +74,36 @@ TEST(ModelRegistry, FailedReloadKeepsThePreviousCopy) {
   std::filesystem::remove_all(root);
 }
 
+// A checkpoint whose config asks for a huge layer (it used to abort the server at start and on
+// SIGHUP): the reload reports it and keeps the previous copy in service.
+TEST(ModelRegistry, HugeConfigIsRefusedAndThePreviousCopyStays) {
+  const std::string root = TempDir("registry_huge");
+  const std::string path = WriteTinyModel(root, "tiny", "1", 1);
+  ModelRegistry reg(root);
+  ASSERT_TRUE(reg.Reload().ok());
+  auto before = reg.Find("tiny", "1");
+  ASSERT_TRUE(before.ok());
+  auto ckpt = nn::ReadCheckpoint(path);
+  ASSERT_TRUE(ckpt.ok());
+  std::string& c = ckpt->metadata["config"];
+  const size_t at = c.find("\"stream_hidden\":");
+  ASSERT_NE(at, std::string::npos) << c;
+  const size_t end = c.find_first_of(",}", at);
+  c.replace(at, end - at, "\"stream_hidden\":1000000000");
+  auto bytes = nn::EncodeSafetensors(*ckpt, nn::DType::kF32);
+  ASSERT_TRUE(bytes.ok());
+  ASSERT_TRUE(WriteFileAtomic(path, *bytes).ok());
+  auto results = reg.Reload();
+  ASSERT_TRUE(results.ok());
+  ASSERT_EQ(results->size(), 1u);
+  EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kInvalidArgument) << (*results)[0].status;
+  EXPECT_NE((*results)[0].status.message().find("config describes a generator"), std::string::npos)
+      << (*results)[0].status;
+  EXPECT_TRUE((*results)[0].kept_previous);
+  EXPECT_EQ(reg.Find("tiny", "1")->get(), before->get());
+  std::filesystem::remove_all(root);
+}
+
 TEST(ModelRegistry, MissingRootIsNotFoundAndNotLoaded) {
   ModelRegistry reg("/nonexistent/mixmatch/models");
   EXPECT_EQ(reg.Reload().status().code(), absl::StatusCode::kNotFound);
