@@ -298,6 +298,7 @@ int Generate(Invocation& inv) {
   if (!leader.ok()) return FailFile(inv, leader.status());
   const double native = m->native_fps() > 0 ? m->native_fps() : 15;
   const double in_fps = clip.fps > 0 ? clip.fps : native;
+  if (!ResampledFits(inv, leader->rows(), in_fps, native, &code)) return code;
   const Frames at_native = ResampleFrames(*leader, in_fps, native);
   pb::ModelRef ref;
   ref.set_name(m->name());
@@ -385,8 +386,9 @@ int Stream(Invocation& inv) {
     return Usage(inv, "--deadline must be a duration (seconds or e.g. 2m)");
   }
   double fps = 0;
-  if (inv.has("fps") && (!absl::SimpleAtod(inv.get("fps"), &fps) || !(fps > 0) || fps > 10000)) {
-    return Usage(inv, "--fps must be a positive number");
+  if (inv.has("fps") &&
+      (!absl::SimpleAtod(inv.get("fps"), &fps) || !(fps >= 0.1 && fps <= 10000))) {
+    return Usage(inv, "--fps must be a number in [0.1, 10000]");
   }
   MotionClip clip;
   if (!ReadInput(inv, inv.get("in"), &clip, &code)) return code;
@@ -399,6 +401,7 @@ int Stream(Invocation& inv) {
   if (!leader.ok()) return FailFile(inv, leader.status());
   const double in_fps = clip.fps > 0 ? clip.fps : (m->native_fps() > 0 ? m->native_fps() : 15);
   o.fps = fps > 0 ? fps : in_fps;
+  if (!ResampledFits(inv, leader->rows(), in_fps, o.fps, &code)) return code;
   const Frames frames = ResampleFrames(*leader, in_fps, o.fps);
   o.model = m->name();
   o.version = inv.get("version");
@@ -514,8 +517,8 @@ int Bench(Invocation& inv) {
       o.streams > 100000) {
     return Usage(inv, "--streams must be a positive integer");
   }
-  if (!absl::SimpleAtod(inv.get("fps", "90"), &o.fps) || !(o.fps > 0) || o.fps > 10000) {
-    return Usage(inv, "--fps must be a positive number");
+  if (!absl::SimpleAtod(inv.get("fps", "90"), &o.fps) || !(o.fps >= 0.1 && o.fps <= 10000)) {
+    return Usage(inv, "--fps must be a number in [0.1, 10000]");
   }
   if (!ParseSeconds(inv.get("duration", "10"), &o.duration) || o.duration <= absl::ZeroDuration()) {
     return Usage(inv, "--duration must be a positive duration (seconds or e.g. 1m)");
@@ -583,6 +586,7 @@ int Bench(Invocation& inv) {
     auto leader = MatchJoints(clip.leader, clip.joint_names, joints, inv.get("in"), inv.map());
     if (!leader.ok()) return FailFile(inv, leader.status());
     const double in_fps = clip.fps > 0 ? clip.fps : model.native_fps();
+    if (!ResampledFits(inv, leader->rows(), in_fps, o.fps, &code)) return code;
     o.leader = ResampleFrames(*leader, in_fps, o.fps);
   } else {
     // A synthetic SBU interaction (the leader steps forward and reaches), looped.
@@ -681,6 +685,17 @@ int FailFile(const Invocation& inv, const absl::Status& s) {
   return kExitFile;
 }
 
+bool ResampledFits(const Invocation& inv, int64_t rows, double from_fps, double to_fps,
+                   int* code) {
+  const double out = rows <= 1 ? 1 : (rows - 1) * (to_fps / from_fps) + 1;
+  if (out <= kMaxResampledFrames) return true;
+  *code = FailFile(inv, absl::InvalidArgumentError(absl::StrFormat(
+                            "%s: %d frames at %g fps would be %.0f frames at %g fps (the limit "
+                            "is %d)",
+                            inv.get("in"), rows, from_fps, out, to_fps, kMaxResampledFrames)));
+  return false;
+}
+
 bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code) {
   MotionReadOptions ro;
   if (inv.has("bvh-scale") &&
@@ -729,8 +744,8 @@ bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip,
     }
   }
   if (inv.has("in-fps")) {
-    if (!absl::SimpleAtod(inv.get("in-fps"), &c->fps) || !(c->fps > 0)) {
-      *code = Usage(inv, "--in-fps must be a positive number");
+    if (!absl::SimpleAtod(inv.get("in-fps"), &c->fps) || !(c->fps >= 0.1 && c->fps <= 10000)) {
+      *code = Usage(inv, "--in-fps must be a number in [0.1, 10000]");
       return false;
     }
   }

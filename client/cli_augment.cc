@@ -170,7 +170,9 @@ int Submit(Invocation& inv) {
         *inv.err << "error: " << leader.status().message() << "\n";
         return kExitFile;
       }
-      const Frames f = ResampleFrames(*leader, clip->fps > 0 ? clip->fps : native, native);
+      const double from = clip->fps > 0 ? clip->fps : native;
+      if (!ResampledFits(inv, leader->rows(), from, native, &code)) return code;
+      const Frames f = ResampleFrames(*leader, from, native);
       pb::LeaderMotion* lm = up->add_motions();
       lm->set_name(std::filesystem::path(path).filename().string());
       for (Eigen::Index t = 0; t < f.rows(); ++t) {

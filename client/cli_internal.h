@@ -63,6 +63,11 @@ std::string ProgressBar(int64_t done, int64_t total, const std::string& note);
 
 // A file error keeps its message, classed as exit 4.
 int FailFile(const Invocation& inv, const absl::Status& s);
+// The most frames a leader may have after resampling to another rate.
+inline constexpr int kMaxResampledFrames = 1000000;
+// False (and the error written, *code set) when `rows` frames at from_fps resampled to to_fps
+// would exceed kMaxResampledFrames.
+bool ResampledFits(const Invocation& inv, int64_t rows, double from_fps, double to_fps, int* code);
 // Reads a motion file with the input flags (--bvh-scale, --sbu-leader, --in-fps). On failure
 // writes the error and sets *code.
 bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code);

@@ -19,6 +19,12 @@
 namespace mixmatch {
 namespace {
 
+// Frame rates read from files: outside this range a rate is a typo or an attack (a leader at
+// 1e-6 fps resampled to 15 fps asks for billions of frames).
+constexpr double kMinFps = 0.1, kMaxFps = 10000;
+bool FpsInRange(double fps) { return fps >= kMinFps && fps <= kMaxFps; }
+std::string FpsRangeText() { return absl::StrCat("[", kMinFps, ", ", kMaxFps, "] frames per second"); }
+
 // A finite float, the whole field (surrounding blanks allowed).
 bool ParseFloat(absl::string_view s, float* out) {
   s = absl::StripAsciiWhitespace(s);
@@ -79,7 +85,7 @@ absl::StatusOr<MotionClip> ParseSbuText(absl::string_view text, absl::string_vie
       return ParseError(file, line_no,
                         absl::StrCat("frame index \"", fields[0], "\" is not an integer"));
     }
-    if (!a.empty() && index != last_index + 1) {
+    if (!a.empty() && int64_t{index} != int64_t{last_index} + 1) {  // no signed overflow
       return ParseError(file, line_no,
                         absl::StrCat("frame index ", index, " does not follow ", last_index));
     }
@@ -147,8 +153,8 @@ absl::StatusOr<MotionClip> ParseCsv(absl::string_view text, absl::string_view fi
       std::vector<absl::string_view> w = absl::StrSplit(trimmed.substr(1), ' ', absl::SkipEmpty());
       if (w.size() == 2 && w[0] == "fps") {
         double fps;
-        if (!absl::SimpleAtod(w[1], &fps) || !(fps > 0) || !std::isfinite(fps)) {
-          return ParseError(file, line_no, "\"# fps\" needs a positive number");
+        if (!absl::SimpleAtod(w[1], &fps) || !FpsInRange(fps)) {
+          return ParseError(file, line_no, "\"# fps\" needs a number in " + FpsRangeText());
         }
         clip.fps = fps;
       }
@@ -219,7 +225,7 @@ absl::StatusOr<MotionClip> ParseCsv(absl::string_view text, absl::string_view fi
       frame0 = frame;
       current = frame;
     } else if (frame != current) {
-      if (frame != current + 1) {
+      if (int64_t{frame} != int64_t{current} + 1) {  // no signed overflow
         return ParseError(file, line_no,
                           absl::StrCat("frame ", frame, " does not follow frame ", current));
       }
@@ -372,8 +378,8 @@ absl::StatusOr<MotionClip> ParseJsonMotion(absl::string_view text, absl::string_
     }
   }
   if (const Json* fps = j->find("fps"); fps != nullptr) {
-    if (!fps->is_number() || !(fps->as_number() > 0) || !std::isfinite(fps->as_number())) {
-      return bad("fps: must be a positive number");
+    if (!fps->is_number() || !FpsInRange(fps->as_number())) {
+      return bad("fps: must be a number in " + FpsRangeText());
     }
     clip.fps = fps->as_number();
   }
@@ -398,6 +404,10 @@ absl::StatusOr<MotionClip> ParseBvhMotion(absl::string_view text, absl::string_v
   MotionClip clip;
   clip.joint_names = bvh->skeleton->joint_names();
   clip.parents = bvh->skeleton->parents();
+  if (!FpsInRange(bvh->fps())) {
+    return absl::InvalidArgumentError(absl::StrCat(file, ": Frame Time ", bvh->frame_time,
+                                                   " s is a rate outside ", FpsRangeText()));
+  }
   clip.fps = bvh->fps();
   clip.leader = std::move(bvh->positions);
   return clip;

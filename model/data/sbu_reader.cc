@@ -138,7 +138,8 @@ absl::StatusOr<MotionSequence> ParseSbuSequence(absl::string_view text, absl::st
       return ParseError(file, line_no,
                         absl::StrCat("frame index '", fields[0], "' is not an integer"));
     }
-    if (!seq.frame_indices.empty() && frame_index != seq.frame_indices.back() + 1) {
+    if (!seq.frame_indices.empty() &&
+        int64_t{frame_index} != int64_t{seq.frame_indices.back()} + 1) {  // no signed overflow
       return ParseError(
           file, line_no,
           absl::StrCat("frame index ", frame_index, " does not follow ", seq.frame_indices.back()));

@@ -396,6 +396,30 @@ TEST(CliConvert, FormatsAndRigsWithoutAServer) {
   EXPECT_EQ(r.code, 2);
 }
 
+// Frame rates from files and flags are range-checked, and resampling is bounded (these used to
+// crash the client: bad_alloc for "# fps 0.000001", SIGSEGV for --in-fps 1e-300).
+TEST_F(CliServer, AbsurdFrameRatesAreRefusedNotCrashed) {
+  const std::string slow = root_ + "/slow.csv";
+  ASSERT_TRUE(WriteFileAtomic(slow, "# fps 0.000001\nframe,joint,x,y,z\n0,HEAD,0,1,0\n").ok());
+  CliRun r = Cli({server_flag_, "generate", "--model", "tiny", "--label", "push", "--in", slow,
+                  "--out", root_ + "/o.json"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "slow.csv:1: \"# fps\" needs a number in [0.1, 10000]"));
+  const std::string in = WriteLeader(root_, "leader.json", 12, 15);
+  r = Cli({server_flag_, "stream", "--model", "tiny", "--label", "push", "--in", in, "--in-fps",
+           "1e-300"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--in-fps must be a number in [0.1, 10000]"));
+  r = Cli({server_flag_, "stream", "--model", "tiny", "--label", "push", "--in", in, "--fps",
+           "1e-300"});
+  EXPECT_EQ(r.code, 2);
+  // 12 frames at 0.1 fps are 1.1 hours: at 10000 fps that is far over the limit.
+  r = Cli({server_flag_, "stream", "--model", "tiny", "--label", "push", "--in", in, "--in-fps",
+           "0.1", "--fps", "10000"});
+  EXPECT_EQ(r.code, 4);
+  EXPECT_TRUE(Has(r.err, "would be 1100001 frames at 10000 fps (the limit is 1000000)"));
+}
+
 TEST_F(CliServer, StreamResamplesAndReportsLatency) {
   const std::string in = WriteLeader(root_, "leader.json", 12, 15);
   const std::string out = root_ + "/follower.csv";

@@ -162,3 +162,57 @@ TEST(MotionIo, RealSbuFileOneAndTwoPersons) {
 
 }  // namespace
 }  // namespace mixmatch
+
+namespace mixmatch {
+namespace {
+
+// Frame rates and frame numbers from files are range-checked (a leader at 1e-6 fps used to
+// make `mixmatch generate` allocate billions of resampled frames; a frame index at INT_MAX was
+// followed by INT_MIN under signed overflow).
+TEST(MotionIo, FrameRatesAndIndicesAreRangeChecked) {
+  const std::string joints =
+      "0,HEAD,0,1,0\n0,NECK,0,1,0\n";
+  for (const char* fps : {"0.000001", "1e-300", "20000", "0"}) {
+    auto r = ParseMotion(std::string("# fps ") + fps + "\nframe,joint,x,y,z\n" + joints, "f.csv",
+                         MotionFormat::kCsv);
+    ASSERT_FALSE(r.ok()) << fps;
+    EXPECT_NE(r.status().message().find("f.csv:1: \"# fps\" needs a number in [0.1, 10000]"),
+              std::string::npos)
+        << r.status();
+  }
+  auto j = ParseMotion("{\"fps\": 1e-300, \"joints\": [\"A\"], \"leader\": [[1, 2, 3]]}", "m.json",
+                       MotionFormat::kJson);
+  ASSERT_FALSE(j.ok());
+  EXPECT_NE(j.status().message().find("fps: must be a number in [0.1, 10000]"), std::string::npos)
+      << j.status();
+  auto b = ParseMotion(
+      "HIERARCHY\nROOT A\n{\n  OFFSET 0 0 0\n  CHANNELS 3 Xposition Yposition Zposition\n"
+      "  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\nMOTION\nFrames: 1\nFrame Time: 1e30\n0 0 0\n",
+      "slow.bvh", MotionFormat::kBvh);
+  ASSERT_FALSE(b.ok());
+  EXPECT_NE(b.status().message().find("slow.bvh: Frame Time"), std::string::npos) << b.status();
+  // SBU text: frame 2147483647 then -2147483648 do not follow each other.
+  std::string row;
+  for (int i = 0; i < 45; ++i) row += ",0.5";
+  auto s = ParseMotion("2147483647" + row + "\n-2147483648" + row + "\n", "big.txt",
+                       MotionFormat::kSbuText);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.status().message().find("big.txt:2: frame index -2147483648 does not follow 2147483647"),
+            std::string::npos)
+      << s.status();
+  auto c = ParseMotion("frame,joint,x,y,z\n2147483647,HEAD,0,1,0\n-2147483648,HEAD,0,1,0\n",
+                       "big.csv", MotionFormat::kCsv);
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("big.csv:3: frame -2147483648 does not follow frame 2147483647"),
+            std::string::npos)
+      << c.status();
+  std::string two;
+  for (int i = 0; i < 90; ++i) two += ",0.5";
+  auto q = ParseSbuSequence("2147483647" + two + "\n-2147483648" + two + "\n", "big/skeleton_pos.txt",
+                            "s01s02/03/001", Units::kSbuRaw);
+  ASSERT_FALSE(q.ok());
+  EXPECT_NE(q.status().message().find("does not follow 2147483647"), std::string::npos) << q.status();
+}
+
+}  // namespace
+}  // namespace mixmatch
