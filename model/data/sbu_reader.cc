@@ -191,25 +191,44 @@ absl::StatusOr<SbuDataset> ReadSbuDataset(const std::string& root, const SbuOpti
     if (!parsed.ok()) return parsed.status();
     overrides = std::move(*parsed);
   }
-  // Collect take folders: root/pair/class/take.
+  // Collect take folders: root/pair/class/take. Entries that cannot be read are reported in
+  // `skipped` and left out (the non-throwing filesystem calls: nothing here may throw).
+  SbuDataset out;
+  auto subdirs = [&](const fs::path& dir) {
+    std::vector<fs::path> found;
+    std::error_code e;
+    fs::directory_iterator it(dir, e), end;
+    if (e) {
+      out.skipped.push_back(absl::StrCat(dir.string(), ": ", e.message()));
+      return found;
+    }
+    for (; it != end; it.increment(e)) {
+      if (e) {
+        out.skipped.push_back(absl::StrCat(dir.string(), ": ", e.message()));
+        break;
+      }
+      std::error_code d;
+      const bool is_dir = it->is_directory(d);
+      if (d) {
+        out.skipped.push_back(absl::StrCat(it->path().string(), ": ", d.message()));
+      } else if (is_dir) {
+        found.push_back(it->path());
+      }
+    }
+    return found;
+  };
   std::vector<std::string> ids;
-  for (const fs::directory_entry& pair : fs::directory_iterator(root, ec)) {
-    if (!pair.is_directory()) continue;
-    for (const fs::directory_entry& cls : fs::directory_iterator(pair.path(), ec)) {
-      if (!cls.is_directory()) continue;
-      for (const fs::directory_entry& take : fs::directory_iterator(cls.path(), ec)) {
-        if (!take.is_directory()) continue;
-        ids.push_back(absl::StrCat(pair.path().filename().string(), "/",
-                                   cls.path().filename().string(), "/",
-                                   take.path().filename().string()));
+  for (const fs::path& pair : subdirs(root)) {
+    for (const fs::path& cls : subdirs(pair)) {
+      for (const fs::path& take : subdirs(cls)) {
+        ids.push_back(absl::StrCat(pair.filename().string(), "/", cls.filename().string(), "/",
+                                   take.filename().string()));
       }
     }
   }
-  if (ec) return absl::InternalError(absl::StrCat(root, ": cannot list: ", ec.message()));
   std::sort(ids.begin(), ids.end());
   if (ids.empty()) return absl::NotFoundError(absl::StrCat(root, ": no sXXsYY/CC/NNN folders"));
 
-  SbuDataset out;
   for (const std::string& id : ids) {
     const std::string file = absl::StrCat(root, "/", id, "/skeleton_pos.txt");
     int sa, sb, cls, take;

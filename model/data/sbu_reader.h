@@ -47,6 +47,9 @@ struct SbuOptions {
 struct SbuDataset {
   std::vector<MotionSequence> sequences;  // sorted by id; role-swapped copies follow originals
   LeaderReport leader_report;             // leader choices of the original sequences
+  // Folder entries that could not be read while listing the data set ("path: reason", e.g. an
+  // unreadable folder or a symbolic-link loop); they are skipped, not fatal.
+  std::vector<std::string> skipped;
 };
 
 // Parses one skeleton_pos.txt. `id` is "sXXsYY/CC/NNN" (validated: subjects 1..7, class 1..8).

@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include "gtest/gtest.h"
@@ -92,6 +94,47 @@ TEST(DataCommand, UsageAndErrorsHaveExitCodes) {
   EXPECT_EQ(code, 1);
   RunCommand(kBin + " frobnicate", &code);
   EXPECT_EQ(code, 2);
+}
+
+}  // namespace
+}  // namespace mixmatch
+
+namespace mixmatch {
+namespace {
+
+// A data set folder with an entry that cannot be read (a symbolic-link loop): `data stats`
+// reports and skips it instead of dying of an uncaught filesystem_error.
+TEST(DataCommand, StatsSkipsAndReportsEntriesItCannotRead) {
+  const std::string root = testing::TempDir("sbu_loop");
+  const std::string take = root + "/s01s02/03/001";
+  std::filesystem::create_directories(take);
+  std::string text;
+  for (int t = 1; t <= 5; ++t) {
+    text += std::to_string(t);
+    for (int p = 0; p < 2; ++p) {
+      for (int j = 0; j < 15; ++j) {
+        // Person A on the left, B on the right, standing (x, y in [0, 1], z in metres / 1.28).
+        const double x = p == 0 ? 0.3 : 0.7, y = 0.2 + 0.04 * j, z = 2.5;
+        text += "," + std::to_string(x + 0.001 * t) + "," + std::to_string(y) + "," +
+                std::to_string(z);
+      }
+    }
+    text += "\n";
+  }
+  std::ofstream(take + "/skeleton_pos.txt") << text;
+  std::filesystem::create_directory_symlink(root + "/s01s02/03/loop2", root + "/s01s02/03/loop1");
+  std::filesystem::create_directory_symlink(root + "/s01s02/03/loop1", root + "/s01s02/03/loop2");
+  int code = -1;
+  const std::string out = RunCommand(kBin + " data stats --sbu " + root, &code);
+  EXPECT_EQ(code, 0) << out;
+  EXPECT_NE(out.find("folder entries that could not be read:"), std::string::npos) << out;
+  EXPECT_NE(out.find("loop1: Too many levels of symbolic links"), std::string::npos) << out;
+  const std::string json = RunCommand(kBin + " data stats --json --sbu " + root, &code);
+  EXPECT_EQ(code, 0);
+  auto j = Json::Parse(json);
+  ASSERT_TRUE(j.ok()) << json;
+  EXPECT_EQ(j->find("skipped")->items().size(), 2u);
+  std::filesystem::remove_all(root);
 }
 
 }  // namespace

@@ -63,6 +63,13 @@ int Stats(const Args& args, std::ostream& out, std::ostream& err) {
     unnormalised.set(HeadingName(h), std::move(list));
   }
   stats.set("cannot_normalise", std::move(unnormalised));
+  Json skipped = Json::Array();
+  std::string skipped_text;
+  for (const std::string& e : data->skipped) {
+    skipped.push_back(e);
+    absl::StrAppend(&skipped_text, "  skipped ", e, "\n");
+  }
+  stats.set("skipped", std::move(skipped));
   if (args.Has("json")) {
     out << stats.Dump(2) << "\n";
   } else {
@@ -72,6 +79,7 @@ int Stats(const Args& args, std::ostream& out, std::ostream& err) {
                 : "sequences of classes 3..8 that cannot be normalised (follower behind the "
                   "leader):\n" +
                       unnormalised_text)
+        << (skipped_text.empty() ? "" : "folder entries that could not be read:\n" + skipped_text)
         << absl::StrCat("loaded in ", load_s, " s\n");
   }
   return 0;
