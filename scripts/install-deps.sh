@@ -42,7 +42,9 @@ fi
 # npm packages pinned in viz/web/package-lock.json: three.js and esbuild (the viewer page's
 # script, bundled at build time) and playwright-core (drives chromium in tests/web).
 web="$(dirname "$0")/../viz/web"
-if [ ! -f "$web/node_modules/.package-lock.json" ] ||
+if [ ! -f "$web/package-lock.json" ]; then
+  echo "install-deps: no viz/web/package-lock.json here; skipping the npm packages"
+elif [ ! -f "$web/node_modules/.package-lock.json" ] ||
    ! cmp -s "$web/package-lock.json" "$web/node_modules/.package-lock.json.source" 2>/dev/null; then
   echo "install-deps: npm ci in viz/web"
   (cd "$web" && npm ci --no-audit --no-fund --loglevel=error)
