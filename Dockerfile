@@ -11,4 +11,8 @@ RUN MIXMATCH_CMAKE_ARGS="-DMIXMATCH_NATIVE=OFF" bash scripts/build.sh release
 ENV MIXMATCH_SBU_DIR=/data/sbu
 EXPOSE 50051 9464
 ENTRYPOINT ["/src/mixmatch/build/release/server/mixmatch-server"]
-CMD ["--models", "/src/mixmatch/models", "--port", "50051", "--metrics-port", "9464"]
+# A container must listen beyond its loopback; the server refuses that without tokens or TLS
+# unless told (--insecure yes). For anything but a trusted network, mount a tokens file and
+# replace "--insecure yes" with "--tokens-file /etc/mixmatch/tokens.txt" (server/README.md).
+CMD ["--models", "/src/mixmatch/models", "--host", "0.0.0.0", "--port", "50051", \
+     "--metrics-host", "0.0.0.0", "--metrics-port", "9464", "--insecure", "yes"]

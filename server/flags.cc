@@ -73,12 +73,16 @@ bool SetDuration(const std::string& v, absl::Duration* out) {
 
 const std::vector<Flag>& Flags() {
   static const std::vector<Flag> kFlags = {
-      MM_STR("host", host, "address to listen on"),
+      MM_STR("host", host,
+             "address to listen on (default loopback; another needs tokens or TLS, or "
+             "--insecure yes)"),
       MM_INT("port", port, 0, "gRPC port; 0 picks a free port (logged)"),
       MM_STR("models", models_dir, "models directory, laid out <name>/<version>/"),
       MM_INT("metrics-port", metrics_port, -1,
              "Prometheus /metrics port; 0 picks a free port, -1 disables"),
-      MM_STR("metrics-host", metrics_host, "address of the metrics endpoint"),
+      MM_STR("metrics-host", metrics_host, "address of the metrics endpoint (default loopback)"),
+      MM_CHOICE("insecure", allow_insecure, "no", "yes",
+                "yes: serve a non-loopback --host or --web-host without tokens or TLS"),
       MM_INT("web-port", web_port, -1,
              "live page (label sliders in a browser; server/README.md); 0 picks a free port, "
              "-1 (default) off"),

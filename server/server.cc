@@ -878,6 +878,20 @@ ReactionServer::~ReactionServer() { Shutdown(); }
 
 absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
     const ServerOptions& options) {
+  // Closed by default: an address other than loopback needs authentication or encryption.
+  auto loopback = [](const std::string& h) {
+    return h == "localhost" || h == "::1" || h == "[::1]" || absl::StartsWith(h, "127.");
+  };
+  const bool guarded = !options.tokens_file.empty() || !options.tls_cert_file.empty();
+  for (const auto& [flag, h] : {std::pair<const char*, const std::string*>{"--host", &options.host},
+                                {"--web-host", &options.web_host}}) {
+    if (flag == std::string("--web-host") && options.web_port < 0) continue;
+    if (!loopback(*h) && !guarded && !options.allow_insecure) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          flag, " ", *h, ": refusing to serve a non-loopback address without bearer tokens "
+          "(--tokens-file) or TLS (--tls-cert, --tls-key); --insecure yes serves it open"));
+    }
+  }
   auto impl = std::make_unique<Impl>(options);
   Impl* p = impl.get();
   if (!options.tokens_file.empty()) {

@@ -28,11 +28,12 @@
 namespace mixmatch::server {
 
 struct ServerOptions {
-  std::string host = "0.0.0.0";          // default all interfaces
+  // Closed by default: loopback only. Another address needs tokens or TLS, or allow_insecure.
+  std::string host = "127.0.0.1";
   int port = 50051;                      // default 50051; 0 picks a free port (see port())
   std::string models_dir = "models";     // default "models": <name>/<version>/ folders
   int metrics_port = 9464;               // default 9464; 0 picks a free port; -1 disables
-  std::string metrics_host = "0.0.0.0";  // default all interfaces
+  std::string metrics_host = "127.0.0.1";  // default loopback only
   // Default empty. A path: also listen on this Unix-domain socket (gRPC address unix:PATH, the
   // same services, credentials and tokens) for clients on the same machine, which then skip
   // the TCP/IP stack. A socket left at the path (a crashed server's) is replaced; any other file
@@ -73,6 +74,10 @@ struct ServerOptions {
   // Health is always open; reflection (schema only) too. The file is re-read on every reload
   // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens.
   std::string tokens_file;
+  // Default false: Start refuses a non-loopback `host` (or `web_host`) without tokens or TLS
+  // (FailedPrecondition naming the flags). True (--insecure yes): serve it open anyway, e.g.
+  // behind a proxy that authenticates.
+  bool allow_insecure = false;
   // The live page (server/live_page.h): -1 = off (default); 0 picks a free port (logged).
   int web_port = -1;
   std::string web_host = "127.0.0.1";  // default loopback only

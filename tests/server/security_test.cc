@@ -80,6 +80,49 @@ TEST_F(ServerFixture, TokensFileIsReReadOnReloadAndABadFileKeepsTheOldTokens) {
             grpc::StatusCode::UNAUTHENTICATED);
 }
 
+// Closed by default: loopback unless an address is given, and a non-loopback address only with
+// bearer tokens or TLS, or with --insecure yes.
+TEST(ServerSecurity, ClosedByDefault) {
+  const server::ServerOptions defaults;
+  EXPECT_EQ(defaults.host, "127.0.0.1");
+  EXPECT_EQ(defaults.metrics_host, "127.0.0.1");
+  EXPECT_EQ(defaults.web_host, "127.0.0.1");
+  EXPECT_FALSE(defaults.allow_insecure);
+  const std::string root = TempDir("security_open");
+  WriteTinyModel(root, "tiny", "1", 1);
+  server::ServerOptions o;
+  o.host = "0.0.0.0";
+  o.port = 0;
+  o.metrics_port = -1;
+  o.models_dir = root;
+  auto refused = server::ReactionServer::Start(o);
+  ASSERT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(refused.status().message().find("--host 0.0.0.0: refusing to serve a non-loopback "
+                                            "address without bearer tokens (--tokens-file) or TLS"),
+            std::string::npos)
+      << refused.status();
+  EXPECT_NE(refused.status().message().find("--insecure yes"), std::string::npos);
+  o.allow_insecure = true;  // explicitly open
+  auto open = server::ReactionServer::Start(o);
+  ASSERT_TRUE(open.ok()) << open.status();
+  (*open)->Shutdown();
+  o.allow_insecure = false;
+  ASSERT_TRUE(WriteFileAtomic(root + "/tokens.txt", "secret\n").ok());
+  o.tokens_file = root + "/tokens.txt";  // authenticated
+  auto guarded = server::ReactionServer::Start(o);
+  ASSERT_TRUE(guarded.ok()) << guarded.status();
+  (*guarded)->Shutdown();
+  // The live page's address too.
+  o.tokens_file.clear();
+  o.host = "127.0.0.1";
+  o.web_port = 0;
+  o.web_host = "0.0.0.0";
+  auto web = server::ReactionServer::Start(o);
+  ASSERT_EQ(web.status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_NE(web.status().message().find("--web-host 0.0.0.0"), std::string::npos) << web.status();
+  std::filesystem::remove_all(root);
+}
+
 TEST(ServerSecurity, BadTokensFileOrHalfTlsConfigFailsToStart) {
   const std::string root = TempDir("security_bad");
   server::ServerOptions o;
