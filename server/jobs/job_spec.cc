@@ -98,6 +98,40 @@ absl::Status CheckRange(float v, float lo, float hi, const std::string& field) {
   return absl::OkStatus();
 }
 
+// The data set a spec names, confined to the server's SBU root (DefaultSbuDir): empty is the
+// root itself; a relative path is below it; an absolute one must lie inside it once symbolic
+// links are resolved. ".." is refused outright. Errors name what the client sent, never the
+// server's own paths.
+absl::StatusOr<std::string> ConfinedSbuRoot(const std::string& requested, const JobLimits& limits) {
+  namespace fs = std::filesystem;
+  const fs::path base = DefaultSbuDir(limits);
+  std::error_code ec;
+  const fs::path canon_base = fs::canonical(base, ec);
+  if (ec) return absl::NotFoundError("spec.sbu.path: the server has no SBU data set (--sbu-dir)");
+  if (requested.empty()) return canon_base.string();
+  const fs::path asked(requested);
+  for (const fs::path& part : asked) {
+    if (part == "..") {
+      return absl::InvalidArgumentError(
+          absl::StrCat("spec.sbu.path: \"", requested, "\": \"..\" is not allowed"));
+    }
+  }
+  const fs::path canon = fs::canonical(asked.is_relative() ? canon_base / asked : asked, ec);
+  if (ec) {
+    return absl::NotFoundError(absl::StrCat("spec.sbu.path: \"", requested,
+                                            "\" is not a directory under the server's SBU root"));
+  }
+  // Inside the root, component by component (so /data/sbu2 is not inside /data/sbu).
+  auto b = canon_base.begin(), c = canon.begin();
+  for (; b != canon_base.end() && c != canon.end() && *b == *c; ++b, ++c) {
+  }
+  if (b != canon_base.end()) {
+    return absl::PermissionDeniedError(absl::StrCat(
+        "spec.sbu.path: \"", requested, "\" is outside the server's SBU root (--sbu-dir)"));
+  }
+  return canon.string();
+}
+
 absl::StatusOr<std::shared_ptr<const LeaderPool>> SbuLeaders(const pb::SbuSource& src,
                                                              const LoadedModel& model,
                                                              const JobLimits& limits,
@@ -106,8 +140,9 @@ absl::StatusOr<std::shared_ptr<const LeaderPool>> SbuLeaders(const pb::SbuSource
     return absl::InvalidArgumentError(absl::StrCat("spec.sbu: the model has ", model.num_joints(),
                                                    " joints, SBU leaders have ", kSbuNumJoints));
   }
-  const std::string root = src.path().empty() ? DefaultSbuDir(limits) : src.path();
-  auto data = sbu->Get(root, "spec.sbu.path");
+  auto root = ConfinedSbuRoot(src.path(), limits);
+  if (!root.ok()) return root.status();
+  auto data = sbu->Get(*root, "spec.sbu.path");
   if (!data.ok()) return data.status();
   const std::vector<MotionSequence>& seqs = (*data)->sequences;
   std::vector<int> chosen;
@@ -280,15 +315,21 @@ absl::StatusOr<std::shared_ptr<const SbuDataset>> SbuCache::Get(const std::strin
   if (auto it = sets_.find(root); it != sets_.end()) return it->second;
   std::error_code ec;
   if (!std::filesystem::is_directory(root, ec)) {
-    return absl::NotFoundError(absl::StrCat(field, ": \"", root, "\" is not a directory"));
+    return absl::NotFoundError(absl::StrCat(field, ": not a directory"));
   }
   SbuOptions options;
   options.units = Units::kMetres;
   auto data = ReadSbuDataset(root, options);
   if (!data.ok()) {
-    return absl::Status(data.status().code(), absl::StrCat(field, ": ", data.status().message()));
+    // The reader names files by their full path: say them relative to the data set instead.
+    return absl::Status(data.status().code(),
+                        absl::StrCat(field, ": ",
+                                     absl::StrReplaceAll(data.status().message(), {{root, "."}})));
   }
   auto shared = std::make_shared<const SbuDataset>(*std::move(data));
+  // Roots are canonical paths under one data root (ConfinedSbuRoot), so a handful at most;
+  // bounded all the same: when full, one entry (the first by path) is dropped.
+  if (sets_.size() >= kMaxCachedSets) sets_.erase(sets_.begin());
   sets_[root] = shared;
   return shared;
 }

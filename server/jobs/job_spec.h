@@ -52,6 +52,7 @@ class SbuCache {
       ABSL_LOCKS_EXCLUDED(mu_);
 
  private:
+  static constexpr size_t kMaxCachedSets = 8;
   absl::Mutex mu_;
   std::map<std::string, std::shared_ptr<const SbuDataset>> sets_ ABSL_GUARDED_BY(mu_);
 };

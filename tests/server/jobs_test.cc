@@ -276,7 +276,7 @@ TEST_F(JobsTest, BadSpecsAreRejectedWithTheField) {
   bad.clear_uploaded();
   expect(bad, absl::StatusCode::kInvalidArgument, "spec.leaders");
   bad = s;
-  bad.mutable_sbu()->set_path(root_ + "/missing");
+  bad.mutable_sbu()->set_path("missing");
   expect(bad, absl::StatusCode::kNotFound, "spec.sbu.path");
   bad = s;
   bad.mutable_uploaded()->mutable_motions(1)->mutable_frames(3)->set_positions(5, NAN);
@@ -465,6 +465,39 @@ TEST_F(JobsTest, RigPutsEveryFollowerOnItsBones) {
   EXPECT_NE(bad.message().find("spec.rig.bone_lengths[3]"), std::string::npos) << bad;
 }
 
+// spec.sbu.path is confined to the server's SBU root: no "..", no absolute path elsewhere, no
+// symbolic link out of it; the errors name what the client sent, not the server's layout.
+TEST_F(JobsTest, SbuPathsStayInsideTheServersRoot) {
+  jobs::SbuCache sbu;
+  jobs::JobLimits limits;
+  limits.default_sbu_dir = root_ + "/sbu";
+  std::filesystem::create_directories(root_ + "/sbu/subset");
+  std::filesystem::create_directories(root_ + "/sbu2");
+  std::filesystem::create_directory_symlink("/etc", root_ + "/sbu/escape");
+  pb::AugmentationSpec spec;
+  spec.mutable_model()->set_name("tiny");
+  spec.set_sequences_per_class(1);
+  auto expect = [&](const std::string& path, absl::StatusCode code, const std::string& text) {
+    spec.mutable_sbu()->set_path(path);
+    auto r = jobs::ResolveSpec(spec, *registry_, limits, &sbu);
+    ASSERT_FALSE(r.ok()) << path;
+    EXPECT_EQ(r.status().code(), code) << path << ": " << r.status();
+    EXPECT_NE(r.status().message().find(text), std::string::npos) << r.status();
+    if (path.find(root_) == std::string::npos) {  // only what the client sent is echoed
+      EXPECT_EQ(r.status().message().find(root_), std::string::npos) << "server path: " << r.status();
+    }
+    EXPECT_EQ(r.status().message().find("passwd"), std::string::npos) << r.status();
+  };
+  expect("/etc", absl::StatusCode::kPermissionDenied,
+         "spec.sbu.path: \"/etc\" is outside the server's SBU root (--sbu-dir)");
+  expect("escape", absl::StatusCode::kPermissionDenied, "is outside the server's SBU root");
+  expect("../sbu2", absl::StatusCode::kInvalidArgument, "\"..\" is not allowed");
+  expect(root_ + "/sbu2", absl::StatusCode::kPermissionDenied, "is outside");
+  expect("nope", absl::StatusCode::kNotFound, "is not a directory under the server's SBU root");
+  // Inside the root (relative or absolute) the path is accepted and read: here an empty folder.
+  expect("subset", absl::StatusCode::kNotFound, "spec.sbu.path: .: no sXXsYY/CC/NNN folders");
+}
+
 TEST_F(JobsTest, SbuLeadersOfTheLabelsClass) {
   MIXMATCH_REQUIRE_SBU();
   jobs::SbuCache sbu;
@@ -474,7 +507,9 @@ TEST_F(JobsTest, SbuLeadersOfTheLabelsClass) {
   spec.mutable_sbu()->set_path(SbuDir());
   spec.mutable_sbu()->set_part(pb::SPLIT_PART_TRAIN);
   spec.mutable_sbu()->set_fold(1);
-  auto r = jobs::ResolveSpec(spec, *registry_, {}, &sbu);
+  jobs::JobLimits limits;
+  limits.default_sbu_dir = SbuDir();
+  auto r = jobs::ResolveSpec(spec, *registry_, limits, &sbu);
   ASSERT_TRUE(r.ok()) << r.status();
   for (int i = 0; i < r->total; ++i) {
     const jobs::SamplePlan p = jobs::PlanSample(*r, i);
