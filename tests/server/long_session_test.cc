@@ -3,8 +3,8 @@
 // The follower must stay plausible: finite, exact bones, at a distance from the leader within
 // the data's range, no drift. 20 s by default; the benchmark figure of the issue is the same
 // test run for 2 minutes:
-//   MIXMATCH_LONG_SESSION_SECONDS=120 build/release/tests/server/server_tests \
-//       --gtest_filter='LongSession*'
+//   MIXMATCH_LONG_SESSION_SECONDS=120 build/release/tests/server/server_tests
+//       --gtest_filter='LongSession*'   (one command line)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
