@@ -3,7 +3,7 @@ FROM debian:bookworm
 WORKDIR /src/mixmatch
 COPY scripts/install-deps.sh scripts/install-deps.sh
 COPY viz/web/package.json viz/web/package-lock.json viz/web/
-RUN bash scripts/install-deps.sh && rm -rf /var/lib/apt/lists/*
+RUN bash scripts/install-deps.sh --build && rm -rf /var/lib/apt/lists/*
 COPY . .
 # A portable build: no -march=native inside an image that may run elsewhere.
 RUN MIXMATCH_CMAKE_ARGS="-DMIXMATCH_NATIVE=OFF" bash scripts/build.sh release

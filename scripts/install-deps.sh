@@ -2,6 +2,9 @@
 # Installs every Debian (bookworm) package that mixmatch's build, tests and tools need.
 # Idempotent: safe to rerun; does nothing when everything is already installed.
 # Run as root (or with sudo available).
+#   scripts/install-deps.sh            everything (CI, scripts/test.sh)
+#   scripts/install-deps.sh --build    what building and running need, without the tools only the
+#                                      tests use (chromium, blender: some 500 MB; the Dockerfile)
 set -euo pipefail
 
 PACKAGES=(
@@ -13,9 +16,9 @@ PACKAGES=(
   libgd-dev libassimp-dev
   assimp-testmodels
   clang-format
-  chromium
-  blender python3-numpy
 )
+# The tests' real tools: the browser (tests/web) and Blender's importers (rigs out).
+if [ "${1:-}" != "--build" ]; then PACKAGES+=(chromium blender python3-numpy); fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
