@@ -12,9 +12,9 @@
 #include "absl/strings/strip.h"
 #include "client/bench.h"
 #include "client/cli_internal.h"
-#include "model/data/scene_reader.h"
 #include "google/protobuf/util/json_util.h"
 #include "model/data/motion_io.h"
+#include "model/data/scene_reader.h"
 #include "model/data/synthetic.h"
 #include "model/eval/motion_quality.h"
 #include "model/util/file.h"
@@ -106,8 +106,9 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
   static const std::map<std::string, std::set<std::string>> k = {
       {"health", {"service"}},
       {"models", {}},
-      {"render", {"in", "out", "names", "title", "size", "columns", "bvh-scale", "sbu-leader",
-                  "in-fps", "joint-map"}},
+      {"render",
+       {"in", "out", "names", "title", "size", "columns", "bvh-scale", "sbu-leader", "in-fps",
+        "joint-map"}},
       {"convert", {"in", "out", "person", "bvh-scale", "sbu-leader", "in-fps", "joint-map"}},
       {"model", {"version"}},
       {"generate",
@@ -117,21 +118,21 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
         "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map"}},
       {"bench",
-       {"model", "version", "label", "label-vector", "in", "streams", "fps", "duration", "warmup",
-        "connections", "resample", "bvh-scale", "sbu-leader", "in-fps", "pace-tick", "threads",
-        "stagger", "trace", "engine", "joint-map"}},
+       {"model",     "version", "label",       "label-vector", "in",        "streams",    "fps",
+        "duration",  "warmup",  "connections", "resample",     "bvh-scale", "sbu-leader", "in-fps",
+        "pace-tick", "threads", "stagger",     "trace",        "engine",    "joint-map"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
                    "noise",    "watch",     "out",        "offset",       "limit",     "state",
-                   "deadline", "bvh-scale", "sbu-leader", "in-fps", "joint-map"}},
+                   "deadline", "bvh-scale", "sbu-leader", "in-fps",       "joint-map"}},
   };
   return k;
 }
 
 const std::set<std::string>& Switches() {
-  static const std::set<std::string> k = {"realtime", "help", "json", "any-class", "watch",
-                                          "leader-rig"};
+  static const std::set<std::string> k = {"realtime",  "help",  "json",
+                                          "any-class", "watch", "leader-rig"};
   return k;
 }
 
@@ -292,9 +293,8 @@ int Generate(Invocation& inv) {
   if (!m.ok()) return Fail(inv, m.status());
   pb::Label label;
   if (!LabelFor(inv, *m, &label, &code)) return code;
-  auto leader =
-      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"),
-                  inv.map());
+  auto leader = MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()),
+                            inv.get("in"), inv.map());
   if (!leader.ok()) return FailFile(inv, leader.status());
   const double native = m->native_fps() > 0 ? m->native_fps() : 15;
   const double in_fps = clip.fps > 0 ? clip.fps : native;
@@ -314,8 +314,8 @@ int Generate(Invocation& inv) {
     for (int j = 0; j < static_cast<int>(parents.size()); ++j) {
       std::vector<float> len;
       for (Eigen::Index t = 0; t < leader->rows() && parents[j] >= 0; ++t) {
-        len.push_back((leader->row(t).segment(3 * j, 3) -
-                       leader->row(t).segment(3 * parents[j], 3)).norm());
+        len.push_back(
+            (leader->row(t).segment(3 * j, 3) - leader->row(t).segment(3 * parents[j], 3)).norm());
       }
       std::nth_element(len.begin(), len.begin() + len.size() / 2, len.end());
       rig.add_bone_lengths(len.empty() ? 0.f : len[len.size() / 2]);
@@ -338,8 +338,8 @@ int Generate(Invocation& inv) {
       real = MatchJoints(clip.follower, clip.joint_names, result.joint_names, inv.get("in"),
                          inv.map());
     }
-    if (auto s = WriteMotionPicture(inv.get("out"), result, real.ok() ? &*real : nullptr,
-                                    label_text);
+    if (auto s =
+            WriteMotionPicture(inv.get("out"), result, real.ok() ? &*real : nullptr, label_text);
         !s.ok()) {
       return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
     }
@@ -395,9 +395,8 @@ int Stream(Invocation& inv) {
   auto m = inv.client->Describe(inv.get("model"), inv.get("version"));
   if (!m.ok()) return Fail(inv, m.status());
   if (!LabelFor(inv, *m, &o.label, &code)) return code;
-  auto leader =
-      MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()), inv.get("in"),
-                  inv.map());
+  auto leader = MatchJoints(clip.leader, clip.joint_names, Names(m->skeleton().joint_names()),
+                            inv.get("in"), inv.map());
   if (!leader.ok()) return FailFile(inv, leader.status());
   const double in_fps = clip.fps > 0 ? clip.fps : (m->native_fps() > 0 ? m->native_fps() : 15);
   o.fps = fps > 0 ? fps : in_fps;
@@ -685,8 +684,7 @@ int FailFile(const Invocation& inv, const absl::Status& s) {
   return kExitFile;
 }
 
-bool ResampledFits(const Invocation& inv, int64_t rows, double from_fps, double to_fps,
-                   int* code) {
+bool ResampledFits(const Invocation& inv, int64_t rows, double from_fps, double to_fps, int* code) {
   const double out = rows <= 1 ? 1 : (rows - 1) * (to_fps / from_fps) + 1;
   if (out <= kMaxResampledFrames) return true;
   *code = FailFile(inv, absl::InvalidArgumentError(absl::StrFormat(
@@ -734,7 +732,8 @@ bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip,
   }
   // A BVH file's numbers have no unit: without --bvh-scale, a rig whose unit is known (CMU's
   // 0.0564 m) gives it.
-  if (!inv.has("bvh-scale") && MotionFormatForPath(path).value_or(MotionFormat::kJson) == MotionFormat::kBvh) {
+  if (!inv.has("bvh-scale") &&
+      MotionFormatForPath(path).value_or(MotionFormat::kJson) == MotionFormat::kBvh) {
     const JointMap* rig = inv.map() != nullptr ? inv.map() : DetectJointMap(c->joint_names);
     if (rig != nullptr && rig->metres_per_unit > 0) {
       c->leader *= static_cast<float>(rig->metres_per_unit);

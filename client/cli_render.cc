@@ -56,15 +56,14 @@ SkeletonOut LeaderSkeleton(const Invocation& inv, const MotionClip& leader_file,
       for (const auto& [target, sources] : map->joints) {
         if (target == model_joints[j] && sources.size() == 1) {
           // The file's own spelling of the source joint.
-          for (const std::string& n : leader_file.joint_names) {
-            std::string a = n.substr(n.rfind(':') == std::string::npos ? 0 : n.rfind(':') + 1);
-            if (absl::EqualsIgnoreCase(a, sources[0])) out.names[j] = n;
-          }
+          const int k = FindRigJoint(leader_file.joint_names, sources[0]);
+          if (k >= 0) out.names[j] = leader_file.joint_names[k];
         }
       }
     }
   }
-  const bool bvh = MotionFormatForPath(inv.get("in")).value_or(MotionFormat::kJson) == MotionFormat::kBvh;
+  const bool bvh =
+      MotionFormatForPath(inv.get("in")).value_or(MotionFormat::kJson) == MotionFormat::kBvh;
   double scale = 0;
   if (bvh && inv.has("bvh-scale")) {
     (void)absl::SimpleAtod(inv.get("bvh-scale"), &scale);
@@ -80,9 +79,10 @@ absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion,
   const std::vector<std::string>& names =
       skeleton != nullptr ? skeleton->names : motion.joint_names;
   if (IsGlbPath(path)) {
-    auto bytes = FormatGlb(names, motion.parents, motion.follower,
-                           motion.fps > 0 ? motion.fps : 15, motion.joint_names);
-    if (!bytes.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", bytes.status().message()));
+    auto bytes = FormatGlb(names, motion.parents, motion.follower, motion.fps > 0 ? motion.fps : 15,
+                           motion.joint_names);
+    if (!bytes.ok())
+      return absl::InvalidArgumentError(absl::StrCat(path, ": ", bytes.status().message()));
     return WriteFileAtomic(path, *bytes);
   }
   auto format = MotionFormatForPath(path);
@@ -93,7 +93,8 @@ absl::Status WriteMotionOut(const std::string& path, const MotionClip& motion,
   if (skeleton != nullptr) o.units_per_metre = skeleton->units_per_metre;
   o.pose_names = motion.joint_names;
   auto text = FormatBvh(names, motion.parents, motion.follower, o);
-  if (!text.ok()) return absl::InvalidArgumentError(absl::StrCat(path, ": ", text.status().message()));
+  if (!text.ok())
+    return absl::InvalidArgumentError(absl::StrCat(path, ": ", text.status().message()));
   return WriteFileAtomic(path, *text);
 }
 
@@ -143,8 +144,8 @@ int RunRender(Invocation& inv) {
   std::vector<std::string> names;
   if (inv.has("names")) names = absl::StrSplit(inv.get("names"), ',');
   if (!names.empty() && names.size() != files.size()) {
-    return Usage(inv, absl::StrFormat("--names has %d names for %d files", names.size(),
-                                      files.size()));
+    return Usage(inv,
+                 absl::StrFormat("--names has %d names for %d files", names.size(), files.size()));
   }
   std::vector<viz::NamedClip> clips;
   for (size_t i = 0; i < files.size(); ++i) {
@@ -193,7 +194,8 @@ int RunConvert(Invocation& inv) {
     auto l = MapJoints(clip.leader, clip.joint_names, sbu.joint_names(), inv.map(), inv.get("in"));
     if (!l.ok()) return FailFile(inv, l.status());
     if (clip.has_follower()) {
-      auto f = MapJoints(clip.follower, clip.joint_names, sbu.joint_names(), inv.map(), inv.get("in"));
+      auto f =
+          MapJoints(clip.follower, clip.joint_names, sbu.joint_names(), inv.map(), inv.get("in"));
       if (!f.ok()) return FailFile(inv, f.status());
       clip.follower = std::move(f->frames);
     }
@@ -203,9 +205,10 @@ int RunConvert(Invocation& inv) {
   }
   if (glb || *format == MotionFormat::kBvh) {
     if (clip.parents.empty()) {
-      return FailFile(inv, absl::InvalidArgumentError(
-                               inv.get("in") + ": no joint hierarchy to write a skeleton from (give "
-                                               "--joint-map to use the SBU skeleton's)"));
+      return FailFile(
+          inv, absl::InvalidArgumentError(inv.get("in") +
+                                          ": no joint hierarchy to write a skeleton from (give "
+                                          "--joint-map to use the SBU skeleton's)"));
     }
     if (person == "follower" && !clip.has_follower()) {
       return FailFile(inv, absl::InvalidArgumentError(inv.get("in") + ": has no follower"));
@@ -213,8 +216,8 @@ int RunConvert(Invocation& inv) {
     if (person == "leader" || !clip.has_follower()) clip.follower = clip.leader;
   }
   if (auto s = WriteMotionOut(inv.get("out"), clip); !s.ok()) return FailFile(inv, s);
-  *inv.out << absl::StrFormat("wrote %s: %d frames, %d joints\n", inv.get("out"),
-                              clip.num_frames(), clip.num_joints());
+  *inv.out << absl::StrFormat("wrote %s: %d frames, %d joints\n", inv.get("out"), clip.num_frames(),
+                              clip.num_joints());
   return kExitOk;
 }
 

@@ -50,8 +50,8 @@ int SendJson(mg_connection* c, const std::string& json) {
 std::string Query(const mg_request_info* ri, const char* name) {
   if (ri->query_string == nullptr) return "";
   std::string buf(4096, '\0');
-  const int n = mg_get_var(ri->query_string, std::strlen(ri->query_string), name, buf.data(),
-                           buf.size());
+  const int n =
+      mg_get_var(ri->query_string, std::strlen(ri->query_string), name, buf.data(), buf.size());
   return n < 0 ? "" : buf.substr(0, static_cast<size_t>(n));
 }
 
@@ -70,17 +70,6 @@ std::string StatusJson(const std::string& code, const std::string& message) {
   Json j = Json::Object();
   j.set("status", std::move(status));
   return j.Dump();
-}
-
-const char* GrpcCodeName(grpc::StatusCode c) {
-  static const char* const kNames[] = {
-      "OK",           "CANCELLED",          "UNKNOWN",           "INVALID_ARGUMENT",
-      "DEADLINE_EXCEEDED", "NOT_FOUND",     "ALREADY_EXISTS",    "PERMISSION_DENIED",
-      "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION", "ABORTED",    "OUT_OF_RANGE",
-      "UNIMPLEMENTED", "INTERNAL",          "UNAVAILABLE",       "DATA_LOSS",
-      "UNAUTHENTICATED"};
-  const int i = static_cast<int>(c);
-  return i >= 0 && i <= 16 ? kNames[i] : "UNKNOWN";
 }
 
 }  // namespace
@@ -161,7 +150,8 @@ int LivePage::Impl::HandleHttp(mg_connection* c) {
   std::string why;
   if (!Authorized(ri, &why)) return SendText(c, 401, "unauthenticated: " + why + " (?token=)");
   if (uri == "/api/models" && method == "GET") return HandleModels(c);
-  if ((uri == "/api/leaders" || uri == "/api/leader") && method == "GET") return HandleLeaders(c, ri);
+  if ((uri == "/api/leaders" || uri == "/api/leader") && method == "GET")
+    return HandleLeaders(c, ri);
   if (uri == "/api/upload" && method == "POST") return HandleUpload(c, ri);
   return SendText(c, 404, "not found: " + method + " " + uri);
 }
@@ -247,16 +237,18 @@ int LivePage::Impl::HandleUpload(mg_connection* c, const mg_request_info* ri) {
   auto format = MotionFormatForPath(name);
   if (!format.ok()) return SendText(c, 400, std::string(format.status().message()));
   if (ri->content_length > options.max_upload_bytes) {
-    return SendText(c, 413, absl::StrCat(name, ": larger than the page's limit of ",
-                                         options.max_upload_bytes, " bytes"));
+    return SendText(c, 413,
+                    absl::StrCat(name, ": larger than the page's limit of ",
+                                 options.max_upload_bytes, " bytes"));
   }
   std::string body;
   std::vector<char> buf(65536);
   for (int n; (n = mg_read(c, buf.data(), buf.size())) > 0;) {
     body.append(buf.data(), static_cast<size_t>(n));
     if (body.size() > static_cast<size_t>(options.max_upload_bytes)) {
-      return SendText(c, 413, absl::StrCat(name, ": larger than the page's limit of ",
-                                           options.max_upload_bytes, " bytes"));
+      return SendText(c, 413,
+                      absl::StrCat(name, ": larger than the page's limit of ",
+                                   options.max_upload_bytes, " bytes"));
     }
   }
   auto model = registry->Find(Query(ri, "model"), Query(ri, "version"));
@@ -273,8 +265,8 @@ int LivePage::Impl::HandleUpload(mg_connection* c, const mg_request_info* ri) {
     }
     // The model's joints: by name, or through a rig's joint map (model/data/joint_map.h); a
     // BVH file's unit from its rig where known (CMU), else metres.
-    auto mapped = MapJoints(clip->leader, clip->joint_names, lm.skeleton->joint_names(), nullptr,
-                            name);
+    auto mapped =
+        MapJoints(clip->leader, clip->joint_names, lm.skeleton->joint_names(), nullptr, name);
     if (!mapped.ok()) {
       text = mapped.status();
       return;
@@ -331,8 +323,7 @@ int LivePage::Impl::OnData(mg_connection* c, int bits, char* data, size_t len) {
     return 1;
   }
   pb::StreamRequest req;
-  const auto parsed =
-      google::protobuf::util::JsonStringToMessage(text, &req);
+  const auto parsed = google::protobuf::util::JsonStringToMessage(text, &req);
   if (!parsed.ok()) {
     ws->SendToSocket(StatusJson("INVALID_ARGUMENT",
                                 absl::StrCat("websocket message: not a StreamRequest in JSON: ",
@@ -353,8 +344,10 @@ int LivePage::Impl::OnData(mg_connection* c, int bits, char* data, size_t len) {
         ws->ended = true;
         st = ws->call->Finish();
       }
-      ws->SendToSocket(StatusJson(GrpcCodeName(st.error_code()), st.error_message()),
-                       /*close_after=*/true);
+      ws->SendToSocket(
+          StatusJson(absl::StatusCodeToString(static_cast<absl::StatusCode>(st.error_code())),
+                     st.error_message()),
+          /*close_after=*/true);
       ws->reader_done.Notify();
     });
   }
@@ -407,8 +400,8 @@ absl::StatusOr<std::unique_ptr<LivePage>> LivePage::Start(const LivePageOptions&
 
   mg_init_library(0);
   const std::string listen = absl::StrCat(options.host, ":", options.port);
-  const char* opts[] = {"listening_ports", listen.c_str(), "num_threads", "24",
-                        "websocket_timeout_ms", "3600000", nullptr};
+  const char* opts[] = {"listening_ports",      listen.c_str(), "num_threads", "24",
+                        "websocket_timeout_ms", "3600000",      nullptr};
   mg_callbacks callbacks{};
   impl->ctx = mg_start(&callbacks, impl.get(), opts);
   if (impl->ctx == nullptr) {
@@ -417,8 +410,8 @@ absl::StatusOr<std::unique_ptr<LivePage>> LivePage::Start(const LivePageOptions&
   }
   Impl* p = impl.get();
   mg_set_request_handler(
-      p->ctx, "/",
-      [](mg_connection* c, void* d) { return static_cast<Impl*>(d)->HandleHttp(c); }, p);
+      p->ctx, "/", [](mg_connection* c, void* d) { return static_cast<Impl*>(d)->HandleHttp(c); },
+      p);
   mg_set_websocket_handler(
       p->ctx, "/ws",
       [](const mg_connection* c, void* d) { return static_cast<Impl*>(d)->OnConnect(c); },

@@ -8,9 +8,9 @@
 // same session code, limits (--max-sessions, --idle-timeout, message sizes), validation,
 // metrics, logs and drain. Messages are StreamRequest / StreamResponse in protobuf's JSON
 // mapping, plus {"writesDone": true}: the page is done sending (the call is half-closed, the
-// server answers what is in flight and ends the stream). When the call ends the bridge sends {"status": {"code": "OK" | "INVALID_ARGUMENT"
-// | ..., "message": ...}} and closes the socket. A message that is not such JSON ends it with
-// INVALID_ARGUMENT.
+// server answers what is in flight and ends the stream). When the call ends the bridge sends
+// {"status": {"code": "OK" | "INVALID_ARGUMENT" | ..., "message": ...}} and closes the socket. A
+// message that is not such JSON ends it with INVALID_ARGUMENT.
 //
 //   GET  /                  the page (viz/web/live.html with live.js and three.js inline)
 //   GET  /api/models        [{name, version, default, streamable, native_fps, class_names,

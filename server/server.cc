@@ -22,6 +22,7 @@
 #include "server/convention_proto.h"
 #include "server/coordinates.h"
 #include "server/jobs/augment_service.h"
+#include "server/jobs/job_spec.h"
 #include "server/live_page.h"
 #include "server/metrics.h"
 #include "server/session.h"
@@ -888,7 +889,8 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
     if (flag == std::string("--web-host") && options.web_port < 0) continue;
     if (!loopback(*h) && !guarded && !options.allow_insecure) {
       return absl::FailedPreconditionError(absl::StrCat(
-          flag, " ", *h, ": refusing to serve a non-loopback address without bearer tokens "
+          flag, " ", *h,
+          ": refusing to serve a non-loopback address without bearer tokens "
           "(--tokens-file) or TLS (--tls-cert, --tls-key); --insecure yes serves it open"));
     }
   }
@@ -984,11 +986,9 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
                      options.host == "[::]";
     lo.grpc_target = absl::StrCat(any ? "127.0.0.1" : options.host, ":", p->port);
     lo.tls_ca_file = options.tls_cert_file;
-    // The leaders: --sbu-dir, else $MIXMATCH_SBU_DIR, else ../shared/data/sbu (as for jobs).
-    const char* env = std::getenv("MIXMATCH_SBU_DIR");
-    lo.sbu_dir = !options.jobs.sbu_dir.empty()    ? options.jobs.sbu_dir
-                 : env != nullptr && *env != '\0' ? std::string(env)
-                                                  : std::string("../shared/data/sbu");
+    jobs::JobLimits sbu_root;  // the leaders: the same SBU root as the jobs'
+    sbu_root.default_sbu_dir = options.jobs.sbu_dir;
+    lo.sbu_dir = jobs::DefaultSbuDir(sbu_root);
     lo.authorize = [p](const std::string& token) { return p->CheckToken(token, false); };
     auto live = LivePage::Start(lo, &p->registry);
     if (!live.ok()) {

@@ -30,9 +30,9 @@ namespace mixmatch::server {
 struct ServerOptions {
   // Closed by default: loopback only. Another address needs tokens or TLS, or allow_insecure.
   std::string host = "127.0.0.1";
-  int port = 50051;                      // default 50051; 0 picks a free port (see port())
-  std::string models_dir = "models";     // default "models": <name>/<version>/ folders
-  int metrics_port = 9464;               // default 9464; 0 picks a free port; -1 disables
+  int port = 50051;                        // default 50051; 0 picks a free port (see port())
+  std::string models_dir = "models";       // default "models": <name>/<version>/ folders
+  int metrics_port = 9464;                 // default 9464; 0 picks a free port; -1 disables
   std::string metrics_host = "127.0.0.1";  // default loopback only
   // Default empty. A path: also listen on this Unix-domain socket (gRPC address unix:PATH, the
   // same services, credentials and tokens) for clients on the same machine, which then skip

@@ -80,7 +80,8 @@ void DrawFloor(gdImage* im, const PanelCamera& cam, int ox, int oy, int color) {
       p0[axis == 0 ? 2 : 0] = cam.centre[axis == 0 ? 2 : 0] - half;
       p1[axis == 0 ? 2 : 0] = cam.centre[axis == 0 ? 2 : 0] + half;
       double x0, y0, x1, y1;
-      if (cam.Project(p0[0], p0[1], p0[2], &x0, &y0) && cam.Project(p1[0], p1[1], p1[2], &x1, &y1)) {
+      if (cam.Project(p0[0], p0[1], p0[2], &x0, &y0) &&
+          cam.Project(p1[0], p1[1], p1[2], &x1, &y1)) {
         gdImageLine(im, ox + static_cast<int>(x0), oy + static_cast<int>(y0),
                     ox + static_cast<int>(x1), oy + static_cast<int>(y1), color);
       }
@@ -89,8 +90,8 @@ void DrawFloor(gdImage* im, const PanelCamera& cam, int ox, int oy, int color) {
 }
 
 void DrawFigure(gdImage* im, const PanelCamera& cam, const Frames& f, int t,
-                const std::vector<std::pair<int, int>>& bones, int head, int ox, int oy,
-                int color, int thickness) {
+                const std::vector<std::pair<int, int>>& bones, int head, int ox, int oy, int color,
+                int thickness) {
   const int J = static_cast<int>(f.cols() / 3);
   std::vector<double> px(J), py(J);
   std::vector<bool> seen(J);
@@ -134,11 +135,22 @@ int HeadJoint(const Scene& scene) {
   return -1;
 }
 
+// What every panel of a render shares: the camera, the bones and the head joint.
+struct Layout {
+  PanelCamera cam;
+  std::vector<std::pair<int, int>> bones;
+  int head = -1;
+};
+Layout LayoutFor(const Scene& scene, int w, int h) {
+  return {PanelCamera::Fit(scene, w, h), SceneBones(scene), HeadJoint(scene)};
+}
+
 // One panel at (ox, oy): floor, leader and follower k (none when k < 0), caption and counter.
-void DrawPanel(gdImage* im, const Scene& scene, const PanelCamera& cam, const Palette& pal,
-               int k, int t, int ox, int oy, int w, int h, bool captions) {
-  const auto bones = SceneBones(scene);
-  const int head = HeadJoint(scene);
+void DrawPanel(gdImage* im, const Scene& scene, const Layout& layout, const Palette& pal, int k,
+               int t, int ox, int oy, int w, int h, bool captions) {
+  const PanelCamera& cam = layout.cam;
+  const auto& bones = layout.bones;
+  const int head = layout.head;
   const int thickness = std::max(2, w / 110);
   DrawFloor(im, cam, ox, oy, pal.grid);
   struct Item {
@@ -150,7 +162,8 @@ void DrawPanel(gdImage* im, const Scene& scene, const PanelCamera& cam, const Pa
   std::sort(items.begin(), items.end(), [&](const Item& a, const Item& b) {
     return Depth(cam, *a.f, t) > Depth(cam, *b.f, t);
   });
-  for (const Item& it : items) DrawFigure(im, cam, *it.f, t, bones, head, ox, oy, it.color, thickness);
+  for (const Item& it : items)
+    DrawFigure(im, cam, *it.f, t, bones, head, ox, oy, it.color, thickness);
   gdFontPtr small = gdFontGetSmall();
   const std::string caption = k >= 0 ? scene.followers[k].name : "leader";
   const std::string counter = absl::StrFormat("frame %d/%d", t + 1, scene.num_frames());
@@ -227,7 +240,8 @@ PanelCamera PanelCamera::Fit(const Scene& scene, int width, int height) {
   const double dist = 3.0 + 2.0 * extent;
   const double world_up[3] = {0, 1, 0};
   for (int i = 0; i < 3; ++i) {
-    cam.eye[i] = cam.centre[i] + dist * (n[i] * std::cos(kElevation) + world_up[i] * std::sin(kElevation));
+    cam.eye[i] =
+        cam.centre[i] + dist * (n[i] * std::cos(kElevation) + world_up[i] * std::sin(kElevation));
     cam.forward[i] = cam.centre[i] - cam.eye[i];
   }
   Normalize(cam.forward);
@@ -271,18 +285,20 @@ absl::StatusOr<std::string> RenderContactSheet(const Scene& scene, const RenderO
   const int rows = std::max<int>(1, static_cast<int>(scene.followers.size()));
   const int T = scene.num_frames();
   const int cols = std::min(options.columns, T);
-  const PanelCamera cam = PanelCamera::Fit(scene, w, h);
+  const Layout layout = LayoutFor(scene, w, h);
   ImagePtr im(gdImageCreate(cols * w, rows * h));
   if (!im) return absl::ResourceExhaustedError("render: cannot allocate the image");
   const Palette pal = Allocate(im.get(), scene);
   for (int r = 0; r < rows; ++r) {
     for (int c = 0; c < cols; ++c) {
       const int t = cols == 1 ? 0 : static_cast<int>(std::lround(c * (T - 1.0) / (cols - 1)));
-      DrawPanel(im.get(), scene, cam, pal, scene.followers.empty() ? -1 : r, t, c * w, r * h, w, h,
+      DrawPanel(im.get(), scene, layout, pal, scene.followers.empty() ? -1 : r, t, c * w, r * h, w,
+                h,
                 /*captions=*/c == 0);
     }
     gdImageSetThickness(im.get(), 1);
-    for (int c = 1; c < cols; ++c) gdImageLine(im.get(), c * w, r * h, c * w, (r + 1) * h - 1, pal.grid);
+    for (int c = 1; c < cols; ++c)
+      gdImageLine(im.get(), c * w, r * h, c * w, (r + 1) * h - 1, pal.grid);
     if (r > 0) gdImageLine(im.get(), 0, r * h, cols * w - 1, r * h, pal.text);
   }
   int size = 0;
@@ -294,9 +310,10 @@ absl::StatusOr<std::string> RenderGif(const Scene& scene, const RenderOptions& o
   if (auto s = Check(scene, options); !s.ok()) return s;
   const int w = options.panel_width, h = options.panel_height;
   const int panels = std::max<int>(1, static_cast<int>(scene.followers.size()));
-  const int stride = std::max(1, static_cast<int>(std::ceil(scene.fps / options.gif_max_fps - 1e-9)));
+  const int stride =
+      std::max(1, static_cast<int>(std::ceil(scene.fps / options.gif_max_fps - 1e-9)));
   const int delay = std::max(2, static_cast<int>(std::lround(100.0 * stride / scene.fps)));
-  const PanelCamera cam = PanelCamera::Fit(scene, w, h);
+  const Layout layout = LayoutFor(scene, w, h);
   std::string out;
   ImagePtr prev;
   int size = 0;
@@ -305,7 +322,7 @@ absl::StatusOr<std::string> RenderGif(const Scene& scene, const RenderOptions& o
     if (!im) return absl::ResourceExhaustedError("render: cannot allocate the image");
     const Palette pal = Allocate(im.get(), scene);
     for (int k = 0; k < panels; ++k) {
-      DrawPanel(im.get(), scene, cam, pal, scene.followers.empty() ? -1 : k, t, k * w, 0, w, h,
+      DrawPanel(im.get(), scene, layout, pal, scene.followers.empty() ? -1 : k, t, k * w, 0, w, h,
                 /*captions=*/true);
       if (k > 0) gdImageLine(im.get(), k * w, 0, k * w, h - 1, pal.grid);
     }
@@ -315,8 +332,8 @@ absl::StatusOr<std::string> RenderGif(const Scene& scene, const RenderOptions& o
       if (!b.ok()) return b.status();
       out += *b;
     }
-    void* frame = gdImageGifAnimAddPtr(im.get(), &size, /*LocalCM=*/0, 0, 0, delay,
-                                       gdDisposalNone, prev.get());
+    void* frame = gdImageGifAnimAddPtr(im.get(), &size, /*LocalCM=*/0, 0, 0, delay, gdDisposalNone,
+                                       prev.get());
     auto f = Bytes(frame, size, "GIF frame");
     if (!f.ok()) return f.status();
     out += *f;

@@ -25,9 +25,9 @@
 namespace mixmatch::viz {
 
 struct RenderOptions {
-  int panel_width = 320;   // pixels of one panel (GIF) or one cell (contact sheet)
+  int panel_width = 320;  // pixels of one panel (GIF) or one cell (contact sheet)
   int panel_height = 320;
-  int columns = 8;         // contact sheet: frames per row
+  int columns = 8;          // contact sheet: frames per row
   double gif_max_fps = 25;  // GIF: frame rate cap (GIF delays are in 1/100 s)
   // InvalidArgument unless panels are 64..2048 pixels, columns 1..64, gif_max_fps in (0, 100].
   absl::Status Validate() const;

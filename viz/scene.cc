@@ -15,14 +15,14 @@ absl::Status ValidateScene(const Scene& scene) {
         "scene: the leader needs at least one frame of 3J numbers (has %d x %d)", T, C));
   }
   if (!std::isfinite(scene.fps) || scene.fps <= 0) {
-    return absl::InvalidArgumentError(absl::StrCat("scene: fps must be positive (is ", scene.fps,
-                                                   ")"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("scene: fps must be positive (is ", scene.fps, ")"));
   }
   const int J = static_cast<int>(C / 3);
   if (!scene.parents.empty()) {
     if (static_cast<int>(scene.parents.size()) != J) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "scene: %d parents for %d joints", scene.parents.size(), J));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("scene: %d parents for %d joints", scene.parents.size(), J));
     }
     for (int p : scene.parents) {
       if (p < -1 || p >= J) {
@@ -35,9 +35,9 @@ absl::Status ValidateScene(const Scene& scene) {
   }
   for (const Figure& f : scene.followers) {
     if (f.frames.rows() != T || f.frames.cols() != C) {
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "scene: follower \"%s\" has %d x %d numbers, the leader %d x %d", f.name,
-          f.frames.rows(), f.frames.cols(), T, C));
+      return absl::InvalidArgumentError(
+          absl::StrFormat("scene: follower \"%s\" has %d x %d numbers, the leader %d x %d", f.name,
+                          f.frames.rows(), f.frames.cols(), T, C));
     }
     if (!f.frames.allFinite()) {
       return absl::InvalidArgumentError(

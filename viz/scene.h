@@ -25,8 +25,8 @@ namespace mixmatch::viz {
 
 using Rgb = std::array<uint8_t, 3>;
 
-inline constexpr Rgb kLeaderColor = {59, 130, 246};     // blue
-inline constexpr Rgb kFollowerColor = {249, 115, 22};   // orange: a generated follower
+inline constexpr Rgb kLeaderColor = {59, 130, 246};       // blue
+inline constexpr Rgb kFollowerColor = {249, 115, 22};     // orange: a generated follower
 inline constexpr Rgb kRealFollowerColor = {22, 163, 74};  // green: a recorded follower
 
 struct Figure {
@@ -40,8 +40,8 @@ struct Scene {
   std::vector<std::string> joint_names;  // J
   std::vector<int> parents;              // J parents (-1: root); empty: joints without bones
   double fps = 15;
-  Frames leader;                         // (T, 3J) metres
-  std::vector<Figure> followers;         // K >= 0 (0: the leader alone), each (T, 3J)
+  Frames leader;                  // (T, 3J) metres
+  std::vector<Figure> followers;  // K >= 0 (0: the leader alone), each (T, 3J)
 
   int num_frames() const { return static_cast<int>(leader.rows()); }
   int num_joints() const { return static_cast<int>(leader.cols() / 3); }

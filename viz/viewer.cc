@@ -37,10 +37,18 @@ std::string Quote(absl::string_view s) {
   std::string out = "\"";
   for (unsigned char ch : s) {
     switch (ch) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (ch < 0x20) {
           absl::StrAppendFormat(&out, "\\u%04x", ch);
@@ -76,7 +84,7 @@ std::string SceneJson(const Scene& scene) {
   for (int j = 0; j < scene.num_joints(); ++j) {
     if (j > 0) out += ",";
     out += Quote(j < static_cast<int>(scene.joint_names.size()) ? scene.joint_names[j]
-                                                                 : absl::StrCat("J", j));
+                                                                : absl::StrCat("J", j));
   }
   out += "],\"bones\":[";
   bool first = true;
@@ -89,8 +97,8 @@ std::string SceneJson(const Scene& scene) {
   out += ",\"followers\":[";
   for (size_t k = 0; k < scene.followers.size(); ++k) {
     const Figure& f = scene.followers[k];
-    out += absl::StrCat(k > 0 ? "," : "", "{\"name\":", Quote(f.name), ",\"color\":",
-                        Quote(Hex(f.color)), ",\"frames\":");
+    out += absl::StrCat(k > 0 ? "," : "", "{\"name\":", Quote(f.name),
+                        ",\"color\":", Quote(Hex(f.color)), ",\"frames\":");
     AppendFrames(&out, f.frames);
     // The follower as an animated skeleton for download (rigs out), when it has bones.
     std::vector<int> parents = scene.parents;
@@ -138,7 +146,8 @@ absl::StatusOr<std::string> LivePageHtml() {
   }
   const absl::string_view html = Asset(mixmatch_viz_live_html, mixmatch_viz_live_html_end);
   const size_t at = html.find("@LIVE_JS@");
-  if (at == absl::string_view::npos) return absl::InternalError("live page template without @LIVE_JS@");
+  if (at == absl::string_view::npos)
+    return absl::InternalError("live page template without @LIVE_JS@");
   return absl::StrCat(html.substr(0, at), js, html.substr(at + sizeof("@LIVE_JS@") - 1));
 }
 

@@ -48,9 +48,9 @@ absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
   const int J = static_cast<int>(names.size());
   const int T = static_cast<int>(positions.rows());
   if (J == 0 || static_cast<int>(parents.size()) != J || positions.cols() != 3 * J || T == 0) {
-    return absl::InvalidArgumentError(absl::StrFormat(
-        "bvh: %d names, %d parents and %d x %d positions do not fit", J, parents.size(), T,
-        positions.cols()));
+    return absl::InvalidArgumentError(
+        absl::StrFormat("bvh: %d names, %d parents and %d x %d positions do not fit", J,
+                        parents.size(), T, positions.cols()));
   }
   if (!positions.allFinite()) return absl::InvalidArgumentError("bvh: a non-finite position");
   if (!bone_lengths.empty() && static_cast<int>(bone_lengths.size()) != J) {
@@ -74,7 +74,8 @@ absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
     if (!bone_lengths.empty()) {
       length[j] = bone_lengths[j];
     } else {
-      for (int t = 0; t < T; ++t) length[j] += (Pos(positions, t, j) - Pos(positions, t, parents[j])).norm();
+      for (int t = 0; t < T; ++t)
+        length[j] += (Pos(positions, t, j) - Pos(positions, t, parents[j])).norm();
       length[j] /= T;
     }
   }
@@ -165,7 +166,8 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
     for (const RigNode& x : nodes) {
       if (x.joint == joint && x.bone_child < 0 && x.children.empty()) n = &x;
     }
-    return n != nullptr && n->offset.norm() > 1e-12 ? Vector3d(n->offset.normalized()) : Vector3d(0, 1, 0);
+    return n != nullptr && n->offset.norm() > 1e-12 ? Vector3d(n->offset.normalized())
+                                                    : Vector3d(0, 1, 0);
   };
 
   std::string out = "HIERARCHY\n";
@@ -194,7 +196,8 @@ absl::StatusOr<std::string> FormatBvh(const std::vector<std::string>& names,
     absl::StrAppendFormat(&out, "%.6f %.6f %.6f", r.x(), r.y(), r.z());
     for (size_t i = 0; i < nodes.size(); ++i) {
       // local R = Rz Rx Ry (the channel order)
-      const Vector3d e = solved->local[t][i].toRotationMatrix().eulerAngles(2, 0, 1) * (180.0 / M_PI);
+      const Vector3d e =
+          solved->local[t][i].toRotationMatrix().eulerAngles(2, 0, 1) * (180.0 / M_PI);
       absl::StrAppendFormat(&out, " %.6f %.6f %.6f", e.x(), e.y(), e.z());
     }
     out += "\n";

@@ -66,9 +66,9 @@ absl::StatusOr<SolvedRig> SolveRig(const std::vector<std::string>& names,
                                    const std::vector<std::string>& pose_names = {});
 
 struct BvhWriteOptions {
-  double fps = 15;                 // Frame Time = 1 / fps
+  double fps = 15;                  // Frame Time = 1 / fps
   std::vector<float> bone_lengths;  // (J) joint j's bone to its parent (root: ignored); metres
-  double units_per_metre = 1;      // file units per metre (default 1: metres; 100: cm)
+  double units_per_metre = 1;       // file units per metre (default 1: metres; 100: cm)
   // The joints' SBU names when `names` are another rig's (the rest pose is chosen by these).
   std::vector<std::string> pose_names;
 };

@@ -93,7 +93,8 @@ absl::StatusOr<std::string> FormatGlbScene(const std::vector<GlbPerson>& people,
     c.set("target", std::move(target));
     channels.push_back(std::move(c));
   };
-  Json jn = Json::Array(), skins = Json::Array(), meshes = Json::Array(), scene_nodes = Json::Array();
+  Json jn = Json::Array(), skins = Json::Array(), meshes = Json::Array(),
+       scene_nodes = Json::Array();
   for (size_t k = 0; k < people.size(); ++k) {
     const GlbPerson& person = people[k];
     auto rig = SolveRig(person.joints, person.parents, person.positions, {}, person.pose_names);
@@ -148,13 +149,27 @@ absl::StatusOr<std::string> FormatGlbScene(const std::vector<GlbPerson>& people,
                               Vec({hi.x(), hi.y(), hi.z()}), 34962);
     const int a_joints = bin.Add(joints, 5123, "VEC4", nv, Json(), Json(), 34962);
     const int a_weights = bin.Add(weights, 5126, "VEC4", nv, Json(), Json(), 34962);
-    const int a_index = bin.Add(index, 5125, "SCALAR", static_cast<int>(index.size()), Json(),
-                                Json(), 34963);
+    const int a_index =
+        bin.Add(index, 5125, "SCALAR", static_cast<int>(index.size()), Json(), Json(), 34963);
     // Inverse bind matrices (column-major): translations by -rest.
     std::vector<float> ibm;
     for (int i = 0; i < N; ++i) {
-      const float m[16] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, static_cast<float>(-rest[i].x()),
-                           static_cast<float>(-rest[i].y()), static_cast<float>(-rest[i].z()), 1};
+      const float m[16] = {1,
+                           0,
+                           0,
+                           0,
+                           0,
+                           1,
+                           0,
+                           0,
+                           0,
+                           0,
+                           1,
+                           0,
+                           static_cast<float>(-rest[i].x()),
+                           static_cast<float>(-rest[i].y()),
+                           static_cast<float>(-rest[i].z()),
+                           1};
       ibm.insert(ibm.end(), m, m + 16);
     }
     const int a_ibm = bin.Add(ibm, 5126, "MAT4", N);
@@ -266,8 +281,7 @@ absl::StatusOr<std::string> FormatGlbScene(const std::vector<GlbPerson>& people,
 
 absl::StatusOr<std::string> FormatGlb(const std::vector<std::string>& names,
                                       const std::vector<int>& parents, const Frames& positions,
-                                      double fps,
-                                      const std::vector<std::string>& pose_names) {
+                                      double fps, const std::vector<std::string>& pose_names) {
   return FormatGlbScene({{"body", names, parents, positions, pose_names}}, fps);
 }
 

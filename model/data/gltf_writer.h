@@ -25,10 +25,10 @@ namespace mixmatch {
 
 // One animated person of a scene.
 struct GlbPerson {
-  std::string name;                 // the mesh node's name, e.g. "leader", "follower"
-  std::vector<std::string> joints;  // J joint names
-  std::vector<int> parents;         // J parents (one root)
-  Frames positions;                 // (T, 3J) metres
+  std::string name;                     // the mesh node's name, e.g. "leader", "follower"
+  std::vector<std::string> joints;      // J joint names
+  std::vector<int> parents;             // J parents (one root)
+  Frames positions;                     // (T, 3J) metres
   std::vector<std::string> pose_names;  // as BvhWriteOptions::pose_names (default: joints)
 };
 
@@ -41,8 +41,7 @@ absl::StatusOr<std::string> FormatGlbScene(const std::vector<GlbPerson>& people,
 // `pose_names` as BvhWriteOptions::pose_names. InvalidArgument as FormatBvh.
 absl::StatusOr<std::string> FormatGlb(const std::vector<std::string>& names,
                                       const std::vector<int>& parents, const Frames& positions,
-                                      double fps,
-                                      const std::vector<std::string>& pose_names = {});
+                                      double fps, const std::vector<std::string>& pose_names = {});
 
 }  // namespace mixmatch
 

@@ -44,11 +44,10 @@ JointMap Make(std::string name, double unit, std::vector<Entry> trunk, std::vect
 
 const std::vector<std::string>& SmplNames() {
   static const auto* k = new std::vector<std::string>{
-      "pelvis",      "left_hip",       "right_hip",      "spine1",     "left_knee",
-      "right_knee",  "spine2",         "left_ankle",     "right_ankle", "spine3",
-      "left_foot",   "right_foot",     "neck",           "left_collar", "right_collar",
-      "head",        "left_shoulder",  "right_shoulder", "left_elbow", "right_elbow",
-      "left_wrist",  "right_wrist",    "left_hand",      "right_hand"};
+      "pelvis",     "left_hip",    "right_hip",    "spine1",      "left_knee",     "right_knee",
+      "spine2",     "left_ankle",  "right_ankle",  "spine3",      "left_foot",     "right_foot",
+      "neck",       "left_collar", "right_collar", "head",        "left_shoulder", "right_shoulder",
+      "left_elbow", "right_elbow", "left_wrist",   "right_wrist", "left_hand",     "right_hand"};
   return *k;
 }
 
@@ -74,14 +73,6 @@ std::string Key(absl::string_view name) {
   return absl::AsciiStrToLower(name);
 }
 
-int Find(const std::vector<std::string>& names, absl::string_view want) {
-  const std::string k = Key(want);
-  for (int i = 0; i < static_cast<int>(names.size()); ++i) {
-    if (Key(names[i]) == k) return i;
-  }
-  return -1;
-}
-
 // The target joints `map` cannot place from `names` ("TORSO (Spine, Spine1)").
 std::vector<std::string> Unplaced(const JointMap& map, const std::vector<std::string>& names,
                                   const std::vector<std::string>& target) {
@@ -97,7 +88,7 @@ std::vector<std::string> Unplaced(const JointMap& map, const std::vector<std::st
     }
     std::vector<std::string> lacking;
     for (const std::string& s : e->second) {
-      if (Find(names, s) < 0) lacking.push_back(s);
+      if (FindRigJoint(names, s) < 0) lacking.push_back(s);
     }
     if (!lacking.empty()) out.push_back(absl::StrCat(t, " (", absl::StrJoin(lacking, ", "), ")"));
   }
@@ -108,16 +99,16 @@ absl::StatusOr<Frames> Apply(const Frames& frames, const std::vector<std::string
                              const std::vector<std::string>& target, const JointMap& map,
                              const std::string& file) {
   if (auto u = Unplaced(map, names, target); !u.empty()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        file, ": joints do not match the model's skeleton with the ", map.name,
-        " joint map; cannot place ", absl::StrJoin(u, ", ")));
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": joints do not match the model's skeleton with the ", map.name,
+                     " joint map; cannot place ", absl::StrJoin(u, ", ")));
   }
   Frames out = Frames::Zero(frames.rows(), 3 * static_cast<int>(target.size()));
   for (size_t j = 0; j < target.size(); ++j) {
     for (const Entry& e : map.joints) {
       if (!absl::EqualsIgnoreCase(e.first, target[j])) continue;
       for (const std::string& s : e.second) {
-        out.middleCols(3 * j, 3) += frames.middleCols(3 * Find(names, s), 3);
+        out.middleCols(3 * j, 3) += frames.middleCols(3 * FindRigJoint(names, s), 3);
       }
       out.middleCols(3 * j, 3) /= static_cast<float>(e.second.size());
       break;
@@ -128,6 +119,14 @@ absl::StatusOr<Frames> Apply(const Frames& frames, const std::vector<std::string
 
 }  // namespace
 
+int FindRigJoint(const std::vector<std::string>& names, absl::string_view want) {
+  const std::string k = Key(want);
+  for (int i = 0; i < static_cast<int>(names.size()); ++i) {
+    if (Key(names[i]) == k) return i;
+  }
+  return -1;
+}
+
 const std::vector<JointMap>& KnownJointMaps() {
   static const auto* k = [] {
     auto* v = new std::vector<JointMap>;
@@ -137,8 +136,7 @@ const std::vector<JointMap>& KnownJointMaps() {
     v->push_back(Make("biovision", 0,
                       {{"HEAD", {"Head"}}, {"NECK", {"Neck"}}, {"TORSO", {"Ab", "Chest"}}},
                       Limbs("Shoulder", "Elbow", "Wrist", "Hip", "Knee", "Ankle")));
-    v->push_back(Make("mixamo", 0,
-                      {{"HEAD", {"Head"}}, {"NECK", {"Neck"}}, {"TORSO", {"Spine1"}}},
+    v->push_back(Make("mixamo", 0, {{"HEAD", {"Head"}}, {"NECK", {"Neck"}}, {"TORSO", {"Spine1"}}},
                       Limbs("Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot")));
     v->push_back(Make("unity", 0,
                       {{"HEAD", {"Head"}}, {"NECK", {"Neck"}}, {"TORSO", {"Spine", "Chest"}}},
@@ -174,7 +172,8 @@ absl::StatusOr<JointMap> ParseJointMap(absl::string_view text, absl::string_view
     }
     line = absl::StripAsciiWhitespace(line);
     if (line.empty()) continue;
-    std::vector<std::string> words = absl::StrSplit(line, absl::ByAnyChar(" \t"), absl::SkipEmpty());
+    std::vector<std::string> words =
+        absl::StrSplit(line, absl::ByAnyChar(" \t"), absl::SkipEmpty());
     if (words[0] == "name" && words.size() == 2) {
       m.name = words[1];
       continue;
@@ -220,7 +219,7 @@ const JointMap* DetectJointMap(const std::vector<std::string>& names) {
   for (const JointMap& m : KnownJointMaps()) {
     bool all = true;
     for (const Entry& e : m.joints) {
-      for (const std::string& s : e.second) all = all && Find(names, s) >= 0;
+      for (const std::string& s : e.second) all = all && FindRigJoint(names, s) >= 0;
     }
     if (all) return &m;
   }
@@ -228,8 +227,8 @@ const JointMap* DetectJointMap(const std::vector<std::string>& names) {
 }
 
 absl::StatusOr<MappedJoints> MapJoints(const Frames& frames, const std::vector<std::string>& names,
-                                       const std::vector<std::string>& target,
-                                       const JointMap* map, const std::string& file) {
+                                       const std::vector<std::string>& target, const JointMap* map,
+                                       const std::string& file) {
   const int J = static_cast<int>(target.size());
   const int Jf = static_cast<int>(frames.cols() / 3);
   MappedJoints out;
@@ -257,15 +256,15 @@ absl::StatusOr<MappedJoints> MapJoints(const Frames& frames, const std::vector<s
         return MappedJoints{*std::move(f), m.name, m.metres_per_unit};
       }
     }
-    return absl::InvalidArgumentError(absl::StrCat(
-        file, ": ", Jf, " unnamed joints; the model's skeleton has ", J,
-        " (unnamed files of 22, 24, 55 or 127 joints are read as SMPL / SMPL-X)"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(file, ": ", Jf, " unnamed joints; the model's skeleton has ", J,
+                     " (unnamed files of 22, 24, 55 or 127 joints are read as SMPL / SMPL-X)"));
   }
   // The target's own names.
   std::vector<int> pick(J, -1);
   std::vector<std::string> missing;
   for (int j = 0; j < J; ++j) {
-    pick[j] = Find(names, target[j]);
+    pick[j] = FindRigJoint(names, target[j]);
     if (pick[j] < 0) missing.push_back(target[j]);
   }
   if (missing.empty()) {

@@ -67,13 +67,17 @@ absl::StatusOr<JointMap> ParseJointMap(absl::string_view text, absl::string_view
 // A built-in map by name, or a map file's path. NotFound / InvalidArgument naming it.
 absl::StatusOr<JointMap> LoadJointMap(const std::string& name_or_path);
 
+// The index of `want` in `names` as maps compare them (case-insensitive, without a namespace
+// prefix such as "mixamorig:"), or -1.
+int FindRigJoint(const std::vector<std::string>& names, absl::string_view want);
+
 // The first built-in map whose source joints are all in `names` (ignoring the target), or
 // null: what a file's rig looks like before any model is known (e.g. for its unit).
 const JointMap* DetectJointMap(const std::vector<std::string>& names);
 
 struct MappedJoints {
-  Frames frames;            // (T, 3J) in the target's joint order
-  std::string rig;          // "same names", "same order", or the map's name
+  Frames frames;               // (T, 3J) in the target's joint order
+  std::string rig;             // "same names", "same order", or the map's name
   double metres_per_unit = 0;  // the map's unit hint (0: none)
 };
 
@@ -83,8 +87,8 @@ struct MappedJoints {
 // in order) or of a standard count (SMPL, SMPL-X). InvalidArgument naming `file`, the target
 // joints it cannot place and what they would need, and the known rigs.
 absl::StatusOr<MappedJoints> MapJoints(const Frames& frames, const std::vector<std::string>& names,
-                                       const std::vector<std::string>& target,
-                                       const JointMap* map, const std::string& file);
+                                       const std::vector<std::string>& target, const JointMap* map,
+                                       const std::string& file);
 
 }  // namespace mixmatch
 

@@ -23,7 +23,9 @@ namespace {
 // 1e-6 fps resampled to 15 fps asks for billions of frames).
 constexpr double kMinFps = 0.1, kMaxFps = 10000;
 bool FpsInRange(double fps) { return fps >= kMinFps && fps <= kMaxFps; }
-std::string FpsRangeText() { return absl::StrCat("[", kMinFps, ", ", kMaxFps, "] frames per second"); }
+std::string FpsRangeText() {
+  return absl::StrCat("[", kMinFps, ", ", kMaxFps, "] frames per second");
+}
 
 // A finite float, the whole field (surrounding blanks allowed).
 bool ParseFloat(absl::string_view s, float* out) {

@@ -144,7 +144,8 @@ absl::StatusOr<SceneMotion> ReadSceneMotion(const std::string& path, double scal
       index[n] = static_cast<int>(order.size());
       order.push_back(n);
       out.joint_names.push_back(n->mName.C_Str());
-      out.parents.push_back(n->mParent != nullptr && index.count(n->mParent) ? index[n->mParent] : -1);
+      out.parents.push_back(n->mParent != nullptr && index.count(n->mParent) ? index[n->mParent]
+                                                                             : -1);
     }
     for (unsigned c = 0; c < n->mNumChildren; ++c) walk(n->mChildren[c]);
   };
@@ -165,7 +166,8 @@ absl::StatusOr<SceneMotion> ReadSceneMotion(const std::string& path, double scal
       t1 = std::max(t1, ch->mPositionKeys[ch->mNumPositionKeys - 1].mTime);
     }
   }
-  if (most == 0 || !(t1 >= t0)) return absl::InvalidArgumentError(path + ": the animation has no keys");
+  if (most == 0 || !(t1 >= t0))
+    return absl::InvalidArgumentError(path + ": the animation has no keys");
   const int T = static_cast<int>(most);
   const double step = T > 1 ? (t1 - t0) / (T - 1) : 0;
   out.fps = step > 0 ? tps / step : tps;

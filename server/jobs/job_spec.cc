@@ -49,12 +49,6 @@ class SampleRng {
 // LeaderPool::classes of a leader whose class the model lacks.
 constexpr int kNotAModelClass = -2;
 
-std::string DefaultSbuDir(const JobLimits& limits) {
-  if (!limits.default_sbu_dir.empty()) return limits.default_sbu_dir;
-  if (const char* env = std::getenv("MIXMATCH_SBU_DIR"); env != nullptr && *env != 0) return env;
-  return "../shared/data/sbu";
-}
-
 // The joint exchanged with each joint by a left-right mirror, from the names (L_/R_ prefixes,
 // Left/Right, left_/right_).
 std::vector<int> MirrorMap(const Skeleton& sk) {
@@ -309,6 +303,12 @@ std::string SampleJson(const ResolvedSpec& r, const pb::AugmentedSample& s, cons
 
 }  // namespace
 
+std::string DefaultSbuDir(const JobLimits& limits) {
+  if (!limits.default_sbu_dir.empty()) return limits.default_sbu_dir;
+  if (const char* env = std::getenv("MIXMATCH_SBU_DIR"); env != nullptr && *env != 0) return env;
+  return "../shared/data/sbu";
+}
+
 absl::StatusOr<std::shared_ptr<const SbuDataset>> SbuCache::Get(const std::string& root,
                                                                 const std::string& field) {
   absl::MutexLock lock(&mu_);  // held while reading: concurrent submits read a root once
@@ -322,9 +322,9 @@ absl::StatusOr<std::shared_ptr<const SbuDataset>> SbuCache::Get(const std::strin
   auto data = ReadSbuDataset(root, options);
   if (!data.ok()) {
     // The reader names files by their full path: say them relative to the data set instead.
-    return absl::Status(data.status().code(),
-                        absl::StrCat(field, ": ",
-                                     absl::StrReplaceAll(data.status().message(), {{root, "."}})));
+    return absl::Status(
+        data.status().code(),
+        absl::StrCat(field, ": ", absl::StrReplaceAll(data.status().message(), {{root, "."}})));
   }
   auto shared = std::make_shared<const SbuDataset>(*std::move(data));
   // Roots are canonical paths under one data root (ConfinedSbuRoot), so a handful at most;

@@ -42,6 +42,9 @@ struct JobLimits {
   std::string default_sbu_dir;
 };
 
+// The SBU root: limits.default_sbu_dir, else $MIXMATCH_SBU_DIR, else ../shared/data/sbu.
+std::string DefaultSbuDir(const JobLimits& limits);
+
 // SBU data sets read once per root directory and kept for the server's life.
 class SbuCache {
  public:

@@ -199,7 +199,8 @@ int PngHeight(const std::string& path) {
   std::string head(24, '\0');
   f.read(head.data(), 24);
   if (head.compare(1, 3, "PNG") != 0) return -1;
-  return (static_cast<unsigned char>(head[20]) << 24) | (static_cast<unsigned char>(head[21]) << 16) |
+  return (static_cast<unsigned char>(head[20]) << 24) |
+         (static_cast<unsigned char>(head[21]) << 16) |
          (static_cast<unsigned char>(head[22]) << 8) | static_cast<unsigned char>(head[23]);
 }
 
@@ -260,9 +261,9 @@ TEST(CliRender, RendersFilesWithoutAServer) {
   ASSERT_TRUE(WriteMotionFile(dir + "/a.json", c).ok());
   ASSERT_TRUE(WriteMotionFile(dir + "/b.csv", c).ok());
   // No --server and none listening: render reads local files only.
-  CliRun r = Cli({"--server=127.0.0.1:1", "--json", "render", "--in", dir + "/a.json," + dir + "/b.csv",
-                  "--names", "real,hug", "--size", "100x80", "--columns", "3", "--out",
-                  dir + "/x.png"});
+  CliRun r =
+      Cli({"--server=127.0.0.1:1", "--json", "render", "--in", dir + "/a.json," + dir + "/b.csv",
+           "--names", "real,hug", "--size", "100x80", "--columns", "3", "--out", dir + "/x.png"});
   ASSERT_EQ(r.code, 0) << r.err;
   const Json j = ParseJson(r.out);
   EXPECT_EQ(j.find("panels")->as_number(), 2);
@@ -335,7 +336,8 @@ TEST_F(CliServer, RigsInAndOut) {
   const int arm = col("LeftArm"), fore = col("LeftForeArm");
   ASSERT_GE(arm, 0);
   ASSERT_GE(fore, 0);
-  const float upper = (same->leader.row(0).segment(3 * arm, 3) - same->leader.row(0).segment(3 * fore, 3)).norm();
+  const float upper =
+      (same->leader.row(0).segment(3 * arm, 3) - same->leader.row(0).segment(3 * fore, 3)).norm();
   // The leader's upper arm (LeftArm -> LeftForeArm), in metres: the CMU file's 4.983 units.
   EXPECT_NEAR(upper, 4.983f * 0.0254f / 0.45f, 0.005f);
   // A rig no map knows: the error names what is missing and the known rigs.
@@ -389,7 +391,8 @@ TEST(CliConvert, FormatsAndRigsWithoutAServer) {
     picked.middleCols(3 * j, 3) = back->leader.middleCols(3 * k, 3);
   }
   EXPECT_EQ(picked.rows(), json->leader.rows());
-  r = Cli({"convert", "--in", dir + "/sbu15.json", "--out", dir + "/x.glb", "--person", "follower"});
+  r = Cli(
+      {"convert", "--in", dir + "/sbu15.json", "--out", dir + "/x.glb", "--person", "follower"});
   EXPECT_EQ(r.code, 4);
   EXPECT_TRUE(Has(r.err, "has no follower"));
   r = Cli({"convert", "--in", kCmu, "--out", dir + "/x.mp4"});

@@ -31,7 +31,8 @@ double Error(const SceneMotion& m, const Frames& truth) {
     }
     if (k < 0) return 1e9;
     for (int t = 0; t < truth.rows(); ++t) {
-      e = std::max<double>(e, (m.positions.row(t).segment(3 * k, 3) - truth.row(t).segment(3 * j, 3)).norm());
+      e = std::max<double>(
+          e, (m.positions.row(t).segment(3 * k, 3) - truth.row(t).segment(3 * j, 3)).norm());
     }
   }
   return e;

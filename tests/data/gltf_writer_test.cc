@@ -44,19 +44,23 @@ TEST(GltfWriter, GlbContainerAndSkinnedAnimatedScene) {
   const Json& skin = j->find("skins")->items()[0];
   EXPECT_EQ(skin.find("joints")->items().size(), 21u);
   const Json& accessors = *j->find("accessors");
-  const Json& ibm = accessors.items()[static_cast<size_t>(skin.find("inverseBindMatrices")->as_number())];
+  const Json& ibm =
+      accessors.items()[static_cast<size_t>(skin.find("inverseBindMatrices")->as_number())];
   EXPECT_EQ(ibm.find("type")->as_string(), "MAT4");
   EXPECT_EQ(ibm.find("count")->as_number(), 21);
   const Json& prim = j->find("meshes")->items()[0].find("primitives")->items()[0];
   for (const char* a : {"POSITION", "JOINTS_0", "WEIGHTS_0"}) {
     EXPECT_NE(prim.find("attributes")->find(a), nullptr) << a;
   }
-  const Json& pos = accessors.items()[static_cast<size_t>(prim.find("attributes")->find("POSITION")->as_number())];
-  EXPECT_NE(pos.find("min"), nullptr);  // required for POSITION
+  const Json& pos =
+      accessors
+          .items()[static_cast<size_t>(prim.find("attributes")->find("POSITION")->as_number())];
+  EXPECT_NE(pos.find("min"), nullptr);                // required for POSITION
   EXPECT_EQ(pos.find("count")->as_number(), 14 * 8);  // a box per bone of length > 0
   const Json& anim = j->find("animations")->items()[0];
   EXPECT_EQ(anim.find("channels")->items().size(), 1u + 21);  // root translation + rotations
-  const Json& times = accessors.items()[static_cast<size_t>(anim.find("samplers")->items()[0].find("input")->as_number())];
+  const Json& times = accessors.items()[static_cast<size_t>(
+      anim.find("samplers")->items()[0].find("input")->as_number())];
   EXPECT_EQ(times.find("count")->as_number(), 10);
   EXPECT_NEAR(times.find("max")->items()[0].as_number(), 9.0 / 15, 1e-6);
   // Every buffer view lies inside the BIN chunk, 4-byte aligned.

@@ -33,7 +33,8 @@ Eigen::Vector3f At(const Frames& f, const std::string& joint) {
 TEST(JointMap, FindsTheCmuAndBiovisionRigsOfRealBvhFiles) {
   const std::string dir = "/usr/share/assimp/models/BVH";
   if (!std::filesystem::exists(dir + "/01_01.bvh")) GTEST_SKIP() << "assimp-testmodels missing";
-  for (auto [file, rig] : {std::pair{"01_01.bvh", "cmu"}, std::pair{"Boxing_Toes.bvh", "biovision"}}) {
+  for (auto [file, rig] :
+       {std::pair{"01_01.bvh", "cmu"}, std::pair{"Boxing_Toes.bvh", "biovision"}}) {
     auto bvh = ReadBvhFile(dir + "/" + file, {});
     ASSERT_TRUE(bvh.ok()) << bvh.status();
     const std::vector<std::string>& names = bvh->skeleton->joint_names();
@@ -57,8 +58,8 @@ TEST(JointMap, FindsTheCmuAndBiovisionRigsOfRealBvhFiles) {
 }
 
 TEST(JointMap, DerivedJointsAreMeansAndNamesIgnoreCaseAndNamespaces) {
-  std::vector<std::string> names = {"mixamorig:Hips", "mixamorig:Spine", "mixamorig:Spine1",
-                                    "mixamorig:Spine2", "mixamorig:Neck", "mixamorig:Head"};
+  std::vector<std::string> names = {"mixamorig:Hips",   "mixamorig:Spine", "mixamorig:Spine1",
+                                    "mixamorig:Spine2", "mixamorig:Neck",  "mixamorig:Head"};
   for (const char* side : {"Left", "Right"}) {
     for (const char* j : {"Arm", "ForeArm", "Hand", "UpLeg", "Leg", "Foot"}) {
       names.push_back(std::string("mixamorig:") + side + j);
@@ -113,7 +114,8 @@ TEST(JointMap, ErrorsNameTheJointsTheKnownRigsAndTheNearestOne) {
   // A CMU rig without its hands.
   std::vector<std::string> names = {"Hips", "Spine", "Spine1", "Neck1", "Head"};
   for (const char* side : {"Left", "Right"}) {
-    for (const char* j : {"Arm", "ForeArm", "UpLeg", "Leg", "Foot"}) names.push_back(std::string(side) + j);
+    for (const char* j : {"Arm", "ForeArm", "UpLeg", "Leg", "Foot"})
+      names.push_back(std::string(side) + j);
   }
   auto m = MapJoints(Indexed(names.size()), names, Sbu(), nullptr, "nohands.bvh");
   ASSERT_FALSE(m.ok());
@@ -138,9 +140,9 @@ TEST(JointMap, MapFilesParseAndOverride) {
   ASSERT_TRUE(map.ok()) << map.status();
   EXPECT_EQ(map->name, "studio");
   EXPECT_EQ(map->metres_per_unit, 0.01);
-  const std::vector<std::string> names = {"waist", "chest", "head", "neck", "l_arm", "l_fore",
-                                          "l_hand", "r_arm", "r_fore", "r_hand", "l_thigh",
-                                          "l_shin", "l_foot", "r_thigh", "r_shin", "r_foot"};
+  const std::vector<std::string> names = {
+      "waist",  "chest",  "head",    "neck",   "l_arm",  "l_fore",  "l_hand", "r_arm",
+      "r_fore", "r_hand", "l_thigh", "l_shin", "l_foot", "r_thigh", "r_shin", "r_foot"};
   auto m = MapJoints(Indexed(names.size()), names, Sbu(), &*map, "take.csv");
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->rig, "studio");

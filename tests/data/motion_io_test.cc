@@ -170,8 +170,7 @@ namespace {
 // make `mixmatch generate` allocate billions of resampled frames; a frame index at INT_MAX was
 // followed by INT_MIN under signed overflow).
 TEST(MotionIo, FrameRatesAndIndicesAreRangeChecked) {
-  const std::string joints =
-      "0,HEAD,0,1,0\n0,NECK,0,1,0\n";
+  const std::string joints = "0,HEAD,0,1,0\n0,NECK,0,1,0\n";
   for (const char* fps : {"0.000001", "1e-300", "20000", "0"}) {
     auto r = ParseMotion(std::string("# fps ") + fps + "\nframe,joint,x,y,z\n" + joints, "f.csv",
                          MotionFormat::kCsv);
@@ -197,21 +196,24 @@ TEST(MotionIo, FrameRatesAndIndicesAreRangeChecked) {
   auto s = ParseMotion("2147483647" + row + "\n-2147483648" + row + "\n", "big.txt",
                        MotionFormat::kSbuText);
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.status().message().find("big.txt:2: frame index -2147483648 does not follow 2147483647"),
-            std::string::npos)
+  EXPECT_NE(
+      s.status().message().find("big.txt:2: frame index -2147483648 does not follow 2147483647"),
+      std::string::npos)
       << s.status();
   auto c = ParseMotion("frame,joint,x,y,z\n2147483647,HEAD,0,1,0\n-2147483648,HEAD,0,1,0\n",
                        "big.csv", MotionFormat::kCsv);
   ASSERT_FALSE(c.ok());
-  EXPECT_NE(c.status().message().find("big.csv:3: frame -2147483648 does not follow frame 2147483647"),
-            std::string::npos)
+  EXPECT_NE(
+      c.status().message().find("big.csv:3: frame -2147483648 does not follow frame 2147483647"),
+      std::string::npos)
       << c.status();
   std::string two;
   for (int i = 0; i < 90; ++i) two += ",0.5";
-  auto q = ParseSbuSequence("2147483647" + two + "\n-2147483648" + two + "\n", "big/skeleton_pos.txt",
-                            "s01s02/03/001", Units::kSbuRaw);
+  auto q = ParseSbuSequence("2147483647" + two + "\n-2147483648" + two + "\n",
+                            "big/skeleton_pos.txt", "s01s02/03/001", Units::kSbuRaw);
   ASSERT_FALSE(q.ok());
-  EXPECT_NE(q.status().message().find("does not follow 2147483647"), std::string::npos) << q.status();
+  EXPECT_NE(q.status().message().find("does not follow 2147483647"), std::string::npos)
+      << q.status();
 }
 
 }  // namespace

@@ -12,12 +12,13 @@ namespace mixmatch::testing {
 
 // Joint j of frame t at kStanding[j], turned about +Y by `turns` whole turns spread over the
 // frames (0: standing still) and moved by `at`.
-inline Frames StandingSbu15(int T, double turns = 0, Eigen::Vector3f at = Eigen::Vector3f(0.5f, 0, 2)) {
+inline Frames StandingSbu15(int T, double turns = 0,
+                            Eigen::Vector3f at = Eigen::Vector3f(0.5f, 0, 2)) {
   static const float kStanding[15][3] = {
-      {0, 1.65f, 0},      {0, 1.45f, 0},     {0, 1.2f, 0},       {0.18f, 1.45f, 0},
-      {0.3f, 1.2f, 0.1f}, {0.35f, 0.95f, 0.2f}, {-0.18f, 1.45f, 0}, {-0.3f, 1.2f, 0},
-      {-0.3f, 0.95f, 0},  {0.1f, 0.95f, 0},  {0.1f, 0.5f, 0.05f}, {0.1f, 0.08f, 0},
-      {-0.1f, 0.95f, 0},  {-0.1f, 0.5f, 0},  {-0.1f, 0.08f, 0}};
+      {0, 1.65f, 0},      {0, 1.45f, 0},        {0, 1.2f, 0},        {0.18f, 1.45f, 0},
+      {0.3f, 1.2f, 0.1f}, {0.35f, 0.95f, 0.2f}, {-0.18f, 1.45f, 0},  {-0.3f, 1.2f, 0},
+      {-0.3f, 0.95f, 0},  {0.1f, 0.95f, 0},     {0.1f, 0.5f, 0.05f}, {0.1f, 0.08f, 0},
+      {-0.1f, 0.95f, 0},  {-0.1f, 0.5f, 0},     {-0.1f, 0.08f, 0}};
   Frames f(T, 45);
   for (int t = 0; t < T; ++t) {
     const float a = static_cast<float>(2 * M_PI * turns * t / std::max(1, T - 1));

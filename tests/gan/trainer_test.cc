@@ -310,8 +310,7 @@ TEST(LoadGenerator, RefusesAConfigThatDescribesMoreThanTheFileHolds) {
   TrainConfig config;
   GeneratorParams<float> g;
   ASSERT_TRUE(LoadGenerator(*ckpt, &config, &g).ok());  // the shipped model itself loads
-  for (const auto& [from, to] :
-       std::vector<std::pair<std::string, std::string>>{
+  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
            {"\"stream_hidden\":80", "\"stream_hidden\":2000000000"},
            {"\"decoder_units\":0", "\"decoder_units\":100000"},
            {"\"stream_dense_extra\":50", "\"stream_dense_extra\":1500000000"}}) {

@@ -2,15 +2,15 @@
 // validation, deterministic batched generation, and the Augmentation service end to end
 // (submit, watch, read, resume, cancel) on an in-process gRPC server with a tiny model.
 #include <atomic>
+#include <cstring>
 #include <filesystem>
 #include <thread>
 
-#include "absl/synchronization/notification.h"
-#include <cstring>
 #include "absl/strings/match.h"
-#include "model/util/json.h"
+#include "absl/synchronization/notification.h"
 #include "gtest/gtest.h"
 #include "mixmatch/v1/augment.grpc.pb.h"
+#include "model/util/json.h"
 #include "server/jobs/augment_service.h"
 #include "server/jobs/job_spec.h"
 #include "server/jobs/job_store.h"
@@ -384,11 +384,13 @@ TEST_F(JobsTest, GlbOutputHoldsBothPersons) {
     EXPECT_EQ(j->find("meshes")->items().size(), 2u);
     EXPECT_EQ(j->find("nodes")->items()[0].find("name")->as_string(), "leader");
     bool follower = false;
-    for (const Json& n : j->find("nodes")->items()) follower |= n.find("name")->as_string() == "follower";
+    for (const Json& n : j->find("nodes")->items())
+      follower |= n.find("name")->as_string() == "follower";
     EXPECT_TRUE(follower);
     // One animation keyed at every generated frame.
     const Json& anim = j->find("animations")->items()[0];
-    const int input = static_cast<int>(anim.find("samplers")->items()[0].find("input")->as_number());
+    const int input =
+        static_cast<int>(anim.find("samplers")->items()[0].find("input")->as_number());
     EXPECT_EQ(j->find("accessors")->items()[input].find("count")->as_number(), s.frames());
   }
 }
@@ -484,7 +486,8 @@ TEST_F(JobsTest, SbuPathsStayInsideTheServersRoot) {
     EXPECT_EQ(r.status().code(), code) << path << ": " << r.status();
     EXPECT_NE(r.status().message().find(text), std::string::npos) << r.status();
     if (path.find(root_) == std::string::npos) {  // only what the client sent is echoed
-      EXPECT_EQ(r.status().message().find(root_), std::string::npos) << "server path: " << r.status();
+      EXPECT_EQ(r.status().message().find(root_), std::string::npos)
+          << "server path: " << r.status();
     }
     EXPECT_EQ(r.status().message().find("passwd"), std::string::npos) << r.status();
   };

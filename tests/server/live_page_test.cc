@@ -40,9 +40,9 @@ HttpReply Http(int port, const std::string& method, const std::string& target,
     close(fd);
     return r;
   }
-  const std::string req = absl::StrCat(method, " ", target, " HTTP/1.1\r\nHost: 127.0.0.1\r\n",
-                                       "Content-Length: ", body.size(),
-                                       "\r\nConnection: close\r\n\r\n", body);
+  const std::string req =
+      absl::StrCat(method, " ", target, " HTTP/1.1\r\nHost: 127.0.0.1\r\n",
+                   "Content-Length: ", body.size(), "\r\nConnection: close\r\n\r\n", body);
   (void)!write(fd, req.data(), req.size());
   std::string all;
   char buf[65536];
@@ -86,7 +86,9 @@ struct Socket {
   // The messages once the bridge closed the socket (or after 10 s).
   std::vector<std::string> WaitClosed() {
     absl::MutexLock lock(&mu);
-    mu.AwaitWithTimeout(absl::Condition(+[](bool* c) { return *c; }, &closed), absl::Seconds(10));
+    mu.AwaitWithTimeout(absl::Condition(
+                            +[](bool* c) { return *c; }, &closed),
+                        absl::Seconds(10));
     return messages;
   }
   ~Socket() {
@@ -148,7 +150,8 @@ TEST_F(LivePage, ServesThePageAndItsApiWithNamedErrors) {
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->num_frames(), 6);
   EXPECT_EQ(back->fps, 30);
-  r = Http(port, "POST", "/api/upload?name=bad.bvh&model=tiny", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n");
+  r = Http(port, "POST", "/api/upload?name=bad.bvh&model=tiny",
+           "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n");
   EXPECT_EQ(r.status, 400);
   EXPECT_TRUE(absl::StartsWith(r.body, "bad.bvh:4: ")) << r.body;
   // A CMU mocap BVH: mapped by the cmu rig, in metres from the rig's unit.
@@ -177,8 +180,9 @@ TEST_F(LivePage, WebSocketIsAStreamReactionCallOfTheServer) {
   {
     Socket s;
     ASSERT_TRUE(s.Open(port, "/ws"));
-    s.Send("{\"config\":{\"model\":{\"name\":\"tiny\"},\"label\":{\"classNames\":[\"kicking\"]},"
-           "\"fps\":15,\"clientId\":\"test\"}}");
+    s.Send(
+        "{\"config\":{\"model\":{\"name\":\"tiny\"},\"label\":{\"classNames\":[\"kicking\"]},"
+        "\"fps\":15,\"clientId\":\"test\"}}");
     for (int t = 0; t < 5; ++t) s.Send(FrameJson(t, leader));
     s.Send("{\"writesDone\":true}");
     const std::vector<std::string> m = s.WaitClosed();
@@ -230,7 +234,9 @@ TEST_F(LivePage, TokensGuardTheApiAndTheSocket) {
   EXPECT_FALSE(refused.Open(port, "/ws"));
   Socket s;
   ASSERT_TRUE(s.Open(port, "/ws?token=user-token"));
-  s.Send("{\"config\":{\"model\":{\"name\":\"tiny\"},\"label\":{\"values\":[1,0,0,0,0,0]},\"fps\":15}}");
+  s.Send(
+      "{\"config\":{\"model\":{\"name\":\"tiny\"},\"label\":{\"values\":[1,0,0,0,0,0]},\"fps\":15}"
+      "}");
   s.Send("{\"writesDone\":true}");
   const std::vector<std::string> m = s.WaitClosed();
   ASSERT_EQ(m.size(), 2u) << absl::StrJoin(m, "\n");

@@ -96,7 +96,8 @@ TEST(ModelRegistry, HugeConfigIsRefusedAndThePreviousCopyStays) {
   auto results = reg.Reload();
   ASSERT_TRUE(results.ok());
   ASSERT_EQ(results->size(), 1u);
-  EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kInvalidArgument) << (*results)[0].status;
+  EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kInvalidArgument)
+      << (*results)[0].status;
   EXPECT_NE((*results)[0].status.message().find("config describes a generator"), std::string::npos)
       << (*results)[0].status;
   EXPECT_TRUE((*results)[0].kept_previous);

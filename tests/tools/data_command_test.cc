@@ -115,8 +115,8 @@ TEST(DataCommand, StatsSkipsAndReportsEntriesItCannotRead) {
       for (int j = 0; j < 15; ++j) {
         // Person A on the left, B on the right, standing (x, y in [0, 1], z in metres / 1.28).
         const double x = p == 0 ? 0.3 : 0.7, y = 0.2 + 0.04 * j, z = 2.5;
-        text += "," + std::to_string(x + 0.001 * t) + "," + std::to_string(y) + "," +
-                std::to_string(z);
+        text +=
+            "," + std::to_string(x + 0.001 * t) + "," + std::to_string(y) + "," + std::to_string(z);
       }
     }
     text += "\n";

@@ -16,22 +16,22 @@ namespace {
 using testing::SbuDir;
 using testing::TempDir;
 
-const std::string kModel = std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/2/model.safetensors";
+const std::string kModel =
+    std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/2/model.safetensors";
 
 TEST(GalleryCommand, WritesAPicturePerClassAndTheStudiesWithAnIndex) {
   MIXMATCH_REQUIRE_SBU();
   const std::string out = TempDir("gallery");
   std::ostringstream o, e;
-  ASSERT_EQ(tools::RunGalleryCommand({"--checkpoint", kModel, "--sbu", SbuDir(), "--out", out,
-                                      "--size", "96x96"},
-                                     o, e),
+  ASSERT_EQ(tools::RunGalleryCommand(
+                {"--checkpoint", kModel, "--sbu", SbuDir(), "--out", out, "--size", "96x96"}, o, e),
             0)
       << e.str() << o.str();
   auto md = ReadFileToString(out + "/README.md");
   ASSERT_TRUE(md.ok());
-  for (const char* stem : {"kicking", "pushing", "shaking_hands", "hugging", "exchanging",
-                           "punching", "mix-shaking_hands-hugging", "negative-pushing",
-                           "classes-on-punching"}) {
+  for (const char* stem :
+       {"kicking", "pushing", "shaking_hands", "hugging", "exchanging", "punching",
+        "mix-shaking_hands-hugging", "negative-pushing", "classes-on-punching"}) {
     for (const char* ext : {".gif", ".png"}) {
       const std::string f = out + "/" + stem + ext;
       ASSERT_TRUE(std::filesystem::exists(f)) << f;
@@ -47,9 +47,8 @@ TEST(GalleryCommand, WritesAPicturePerClassAndTheStudiesWithAnIndex) {
 TEST(GalleryCommand, UsageErrors) {
   std::ostringstream o, e;
   EXPECT_EQ(tools::RunGalleryCommand({"--checkpoint", kModel}, o, e), 2);
-  EXPECT_EQ(tools::RunGalleryCommand({"--checkpoint", kModel, "--sbu", "x", "--out", "y",
-                                      "--size", "big"},
-                                     o, e),
+  EXPECT_EQ(tools::RunGalleryCommand(
+                {"--checkpoint", kModel, "--sbu", "x", "--out", "y", "--size", "big"}, o, e),
             2);
   std::ostringstream o2, e2;
   EXPECT_EQ(tools::RunGalleryCommand({"--checkpoint", "/nonexistent.safetensors", "--sbu", "x",

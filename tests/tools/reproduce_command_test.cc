@@ -99,7 +99,8 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   }
   // The strips the report shows exist, one per class and rank (each class has >= 3 test
   // sequences over the two folds).
-  for (const char* c : {"kicking", "pushing", "shaking_hands", "hugging", "exchanging", "punching"}) {
+  for (const char* c :
+       {"kicking", "pushing", "shaking_hands", "hugging", "exchanging", "punching"}) {
     for (const char* r : {"best", "median", "worst"}) {
       EXPECT_TRUE(std::filesystem::exists(out + "/strips/" + c + "-" + r + ".png")) << c << r;
     }

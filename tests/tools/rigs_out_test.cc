@@ -1,7 +1,7 @@
 // Rigs out, checked in the tools people import into: BVH and glTF binary files written by
-// model/data/bvh_writer.h and gltf_writer.h, imported by Blender (Debian's blender, headless, through
-// tests/blender/check_import.py), give back every joint's world position within 1 cm in every
-// frame: a follower of the shipped model turned through a whole turn (so it faces away and
+// model/data/bvh_writer.h and gltf_writer.h, imported by Blender (Debian's blender, headless,
+// through tests/blender/check_import.py), give back every joint's world position within 1 cm in
+// every frame: a follower of the shipped model turned through a whole turn (so it faces away and
 // sideways), a synthetic person spinning on the spot, and the CMU mocap file 01_01.bvh of
 // Debian's assimp-testmodels written back with all of its joints. Skipped without blender.
 #include <cmath>
@@ -82,10 +82,9 @@ double BlenderError(const std::string& dir, const std::string& name, const std::
   e.set("fps", fps);
   e.set("frames", std::move(frames));
   EXPECT_TRUE(WriteFileAtomic(exp, e.Dump()).ok());
-  const std::string cmd = absl::StrCat(
-      "timeout 120 ", Blender(), " -b --factory-startup --python ", MIXMATCH_SOURCE_DIR,
-      "/tests/blender/check_import.py -- ", bvh, " ", exp, " ", res, " > ", base,
-      ".blender.log 2>&1");
+  const std::string cmd = absl::StrCat("timeout 120 ", Blender(), " -b --factory-startup --python ",
+                                       MIXMATCH_SOURCE_DIR, "/tests/blender/check_import.py -- ",
+                                       bvh, " ", exp, " ", res, " > ", base, ".blender.log 2>&1");
   EXPECT_EQ(std::system(cmd.c_str()), 0) << cmd;
   auto r = ReadFileToString(res);
   EXPECT_TRUE(r.ok()) << "no result from Blender: " << cmd;
@@ -111,7 +110,8 @@ TEST(RigsOut, BlenderImportsWrittenBvhAndGlbWithinACentimetre) {
   // The shipped model's follower of a validation leader, turned through every heading.
   if (testing::HaveSbu()) {
     std::ostringstream o, e;
-    const std::string model = std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/2/model.safetensors";
+    const std::string model =
+        std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/2/model.safetensors";
     ASSERT_EQ(tools::RunGenerateCommand({"--checkpoint", model, "--sbu", SbuDir(), "--id",
                                          "s01s02/05/001", "--out", dir + "/gen.json"},
                                         o, e),

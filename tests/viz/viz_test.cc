@@ -36,7 +36,7 @@ Frames Person(int T, float x0, float raise) {
       f(t, 3 * j + 1) = pose[j][1];
       f(t, 3 * j + 2) = 3.0f + pose[j][2];
     }
-    f(t, 3 * 8 + 1) += raise * t / std::max(1, T - 1);   // R_HAND
+    f(t, 3 * 8 + 1) += raise * t / std::max(1, T - 1);  // R_HAND
     f(t, 3 * 8) += 0.3f * raise * t / std::max(1, T - 1);
   }
   return f;
@@ -222,7 +222,8 @@ TEST(Render, ContactSheetColumnsShowTheMotion) {
     int n = 0;
     for (int y = 20; y < 160; ++y) {
       for (int x = 0; x < 160; ++x) {
-        n += (Count(im.im, c, x, y, x + 1, y + 1) > 0) != (Count(im.im, c, 160 + x, y, 161 + x, y + 1) > 0);
+        n += (Count(im.im, c, x, y, x + 1, y + 1) > 0) !=
+             (Count(im.im, c, 160 + x, y, 161 + x, y + 1) > 0);
       }
     }
     return n;
@@ -292,8 +293,7 @@ TEST(Viewer, SceneJsonCarriesTheMotionAndCannotCloseItsScript) {
   const Json& f = j->find("followers")->items()[0];
   EXPECT_EQ(f.find("name")->as_string(), "</script><b>x</b>");
   EXPECT_EQ(f.find("color")->as_string(), "#16a34a");
-  EXPECT_NEAR(f.find("frames")->items()[3 * 8 + 1].as_number(), s.followers[0].frames(0, 25),
-              1e-3);
+  EXPECT_NEAR(f.find("frames")->items()[3 * 8 + 1].as_number(), s.followers[0].frames(0, 25), 1e-3);
 }
 
 TEST(Viewer, PageEmbedsItsScriptAndTheScene) {

@@ -318,8 +318,8 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
     // Best, median and worst sequence of each class by the paper-comparable AFD.
     std::vector<EvaluatedSequence> evaluated;
     for (size_t n = 0; n < idx.size(); ++n) {
-      evaluated.push_back({data->seqs[idx[n]].id, class_of[n], pe.afd[n], &leader_m[n],
-                           &truth_m[n], &pred_m[n]});
+      evaluated.push_back(
+          {data->seqs[idx[n]].id, class_of[n], pe.afd[n], &leader_m[n], &truth_m[n], &pred_m[n]});
     }
     auto strips = WriteAfdStrips(args->Get("pictures"), evaluated, config.class_ids, names, skel);
     if (!strips.ok()) return Fail(err, strips.status());

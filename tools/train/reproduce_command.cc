@@ -17,8 +17,8 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
-#include "absl/strings/str_replace.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_replace.h"
 #include "absl/strings/str_split.h"
 #include "model/data/sbu_reader.h"
 #include "model/eval/paper_tables.h"
@@ -27,9 +27,9 @@
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tools/train/args.h"
-#include "tools/train/strips.h"
 #include "tools/train/evaluate_command.h"
 #include "tools/train/reproduce_studies.h"
+#include "tools/train/strips.h"
 #include "tools/train/train_command.h"
 
 namespace mixmatch::tools {
@@ -1367,7 +1367,8 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
       const eval::PoseErrors pe = eval::ComputePoseErrors(*gen, truth, {}, {});
       for (size_t n = 0; n < d.split.test.size(); ++n) {
         const int i = d.split.test[n];
-        leader_m.push_back(eval::SbuNormalizedRawToMetres(d.seqs[i].leader_frames(), d.transforms[i]));
+        leader_m.push_back(
+            eval::SbuNormalizedRawToMetres(d.seqs[i].leader_frames(), d.transforms[i]));
         truth_m.push_back(eval::SbuNormalizedRawToMetres(truth[n], d.transforms[i]));
         pred_m.push_back(eval::SbuNormalizedRawToMetres((*gen)[n], d.transforms[i]));
         ids.emplace_back(d.seqs[i].id, d.seqs[i].class_id);
@@ -1375,11 +1376,12 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
       }
     }
     for (size_t n = 0; n < ids.size(); ++n) {
-      evaluated.push_back({ids[n].first, ids[n].second, afds[n], &leader_m[n], &truth_m[n], &pred_m[n]});
+      evaluated.push_back(
+          {ids[n].first, ids[n].second, afds[n], &leader_m[n], &truth_m[n], &pred_m[n]});
     }
     const EvalData& any = all_data.begin()->second;
-    auto strips = WriteAfdStrips(out_dir + "/strips", evaluated, base->class_ids, report.class_names,
-                                 *any.seqs[0].skeleton);
+    auto strips = WriteAfdStrips(out_dir + "/strips", evaluated, base->class_ids,
+                                 report.class_names, *any.seqs[0].skeleton);
     if (!strips.ok()) return Fail(err, strips.status());
     report.strips = absl::StrReplaceAll(strips->markdown, {{"](", "](strips/"}});
   }

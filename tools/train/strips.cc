@@ -27,9 +27,9 @@ absl::StatusOr<Strips> WriteAfdStrips(const std::string& dir,
       if (s.class_id == class_ids[k]) of.push_back(&s);
     }
     if (of.empty()) continue;
-    std::stable_sort(of.begin(), of.end(), [](const EvaluatedSequence* a, const EvaluatedSequence* b) {
-      return a->afd < b->afd;
-    });
+    std::stable_sort(
+        of.begin(), of.end(),
+        [](const EvaluatedSequence* a, const EvaluatedSequence* b) { return a->afd < b->afd; });
     struct Pick {
       const char* rank;
       size_t at;
