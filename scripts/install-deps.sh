@@ -13,9 +13,10 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libgrpc++-dev libgrpc-dev protobuf-compiler protobuf-compiler-grpc libprotobuf-dev
   prometheus-cpp-dev libsqlite3-dev libnghttp2-dev
-  libgd-dev libassimp-dev
+  libgd-dev libassimp-dev libssl-dev
   assimp-testmodels
   clang-format
+  clang libclang-rt-14-dev  # scripts/fuzz.sh: libFuzzer, ASan and UBSan runtimes
 )
 # The tests' real tools: the browser (tests/web) and Blender's importers (rigs out).
 if [ "${1:-}" != "--build" ]; then PACKAGES+=(chromium blender python3-numpy); fi

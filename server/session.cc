@@ -11,6 +11,10 @@ namespace {
 
 // Times closer than this (seconds) are the same instant: client clocks in float seconds.
 constexpr double kTimeEps = 1e-7;
+// The longest gap (seconds, client clock) between two resampled frames. A frame makes every tick
+// of the gap before it returns, so without a bound one frame could ask for ~1e307 ticks (a
+// timestamp jump, or a config.fps of 1e-300).
+constexpr double kMaxFrameGap = 60;
 
 void Lerp(const std::vector<float>& a, const std::vector<float>& b, double alpha,
           std::vector<float>* out) {
@@ -101,6 +105,13 @@ absl::Status ReactionSession::AddFrame(uint64_t seq, double timestamp, absl::Spa
                                                      " (must increase when config.fps is 0)"));
     }
     t = timestamp;
+  }
+  if (!direct_ && frames_in_ > 0 && !(t - last_t_ <= kMaxFrameGap)) {
+    return absl::InvalidArgumentError(
+        options_.client_fps > 0 ? absl::StrCat("config.fps: ", options_.client_fps,
+                                               " puts frames more than ", kMaxFrameGap, " s apart")
+                                : absl::StrCat("frame.timestamp: ", timestamp, " is more than ",
+                                               kMaxFrameGap, " s after ", last_timestamp_));
   }
   if (new_label != nullptr && (new_label->rows() != 1 || new_label->cols() != label_to_.cols())) {
     return absl::InvalidArgumentError(

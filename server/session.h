@@ -111,9 +111,10 @@ class ReactionSession {
   gan::GeneratorState* state() { return &state_; }
 
   // Validates one leader frame (fields named "frame.seq", "frame.timestamp",
-  // "frame.pose.positions", "frame.label") and appends the ticks it makes due, and the
-  // answers it completes at once (kExtrapolate only). On error nothing changes. `new_label`
-  // may be null.
+  // "frame.pose.positions", "frame.label"; when resampling, a frame more than 60 s after the
+  // previous one is refused too, naming "frame.timestamp", or "config.fps" at a fixed rate) and
+  // appends the ticks it makes due, and the answers it completes at once (kExtrapolate only).
+  // On error nothing changes. `new_label` may be null.
   absl::Status AddFrame(uint64_t seq, double timestamp, absl::Span<const float> pose,
                         const nn::Mat* new_label, int64_t arrival_ns, std::vector<Tick>* ticks,
                         std::vector<Answer>* answers);

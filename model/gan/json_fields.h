@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <set>
 #include <string>
 #include <utility>
@@ -25,15 +26,15 @@ class JsonFields {
   void Int(const char* key, int* v) {
     const Json* f = Get(key);
     if (f == nullptr) return;
-    if (!f->is_number() || f->as_number() != std::floor(f->as_number())) {
-      return Fail(key, "must be an integer");
-    }
+    if (!IsInt(*f)) return Fail(key, "must be an integer");
     *v = static_cast<int>(f->as_number());
   }
   void Uint64(const char* key, uint64_t* v) {
     const Json* f = Get(key);
     if (f == nullptr) return;
-    if (!f->is_number() || f->as_number() < 0 || f->as_number() != std::floor(f->as_number())) {
+    // 2^64 is exact in double; anything from there on does not convert (undefined behaviour).
+    if (!f->is_number() || f->as_number() < 0 || f->as_number() >= 18446744073709551616.0 ||
+        f->as_number() != std::floor(f->as_number())) {
       return Fail(key, "must be a non-negative integer");
     }
     *v = static_cast<uint64_t>(f->as_number());
@@ -110,11 +111,18 @@ class JsonFields {
     seen_.insert(key);
     return j_.find(key);
   }
+  // An integral number in int's range (a larger one does not convert: undefined behaviour).
+  static bool IsInt(const Json& x) {
+    if (!x.is_number()) return false;
+    const double d = x.as_number();
+    return d == std::floor(d) && d >= std::numeric_limits<int>::min() &&
+           d <= std::numeric_limits<int>::max();
+  }
   static bool ReadInts(const Json& f, std::vector<int>* v) {
     if (!f.is_array()) return false;
     v->clear();
     for (const Json& x : f.items()) {
-      if (!x.is_number() || x.as_number() != std::floor(x.as_number())) return false;
+      if (!IsInt(x)) return false;
       v->push_back(static_cast<int>(x.as_number()));
     }
     return true;

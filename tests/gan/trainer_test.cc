@@ -69,6 +69,25 @@ TEST(TrainerTest, ConfigJsonRoundTripAndValidation) {
   EXPECT_FALSE(TrainConfig::FromJson(*Json::Parse(R"({"epoch": 7})")).ok());
 }
 
+// Found by fuzz/generator_config_fuzz: a number beyond the integer's range was converted to
+// it (undefined behaviour; in practice a garbage value that could pass validation).
+TEST(TrainerTest, ConfigJsonRejectsIntegersOutOfRange) {
+  for (const char* text :
+       {R"({"seed": 1e30})", R"({"seed": 18446744073709551616})", R"({"epochs": 1e10})",
+        R"({"generator": {"stream_hidden": 4294967302}})",
+        R"({"generator": {"parts": [[5, 4, 3], [6, 7, 8], [11, 10, 9], [12, 1.3e120, 14],)"
+        R"( [0, 1, 2]]}})"}) {
+    auto j = Json::Parse(text);
+    ASSERT_TRUE(j.ok()) << text;
+    EXPECT_FALSE(TrainConfig::FromJson(*j).ok()) << text;
+  }
+  auto max_seed = Json::Parse(R"({"seed": 18446744073709549568})");  // 2^64 - 2048, exact
+  ASSERT_TRUE(max_seed.ok());
+  auto c = TrainConfig::FromJson(*max_seed);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->seed, 18446744073709549568u);
+}
+
 TEST(TrainerTest, SeededTinyRunLowersTheLoss) {
   const auto seqs = SyntheticData(6);
   const TrainConfig c = TinyTrainConfig();

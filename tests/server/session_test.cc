@@ -386,6 +386,34 @@ TEST_F(SessionTest, BadFramesNameTheirField) {
   EXPECT_EQ(ticks.size(), 1u);  // the failed frames changed nothing
 }
 
+// Found by fuzz/session_fuzz: a frame long after the previous one made every tick of the gap
+// at once (config.fps 5e-307 asked for 1e307 ticks: a hang). Now more than 60 s is refused.
+TEST_F(SessionTest, RefusesFramesMoreThanAMinuteApart) {
+  std::vector<Tick> ticks;
+  std::vector<Answer> answers;
+  const std::vector<float> pose(45, 0.5f);
+  auto s = ReactionSession::Create(model_, Label(0), SessionOptions());  // timestamps
+  ASSERT_TRUE(s.ok()) << s.status();
+  ASSERT_TRUE((*s)->AddFrame(1, 0, pose, nullptr, 0, &ticks, &answers).ok());
+  absl::Status st = (*s)->AddFrame(2, 1000, pose, nullptr, 0, &ticks, &answers);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
+  EXPECT_NE(st.message().find("frame.timestamp"), std::string::npos) << st;
+  EXPECT_EQ(ticks.size(), 1u);  // the refused frame made none
+  EXPECT_TRUE((*s)->AddFrame(2, 59, pose, nullptr, 0, &ticks, &answers).ok());
+  EXPECT_EQ(ticks.size(), 1u + 59 * 15);
+
+  SessionOptions slow;
+  slow.client_fps = 0.001;  // 1000 s per frame
+  s = ReactionSession::Create(model_, Label(0), slow);
+  ASSERT_TRUE(s.ok()) << s.status();
+  ticks.clear();
+  ASSERT_TRUE((*s)->AddFrame(1, 0, pose, nullptr, 0, &ticks, &answers).ok());
+  st = (*s)->AddFrame(2, 0, pose, nullptr, 0, &ticks, &answers);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
+  EXPECT_NE(st.message().find("config.fps"), std::string::npos) << st;
+  EXPECT_EQ(ticks.size(), 1u);
+}
+
 TEST_F(SessionTest, OfflineModelCannotStream) {
   WriteTinyModel(root_, "off", "1", 3, /*online=*/false);
   auto m = LoadModelVersion(root_ + "/off/1", "off", "1");
