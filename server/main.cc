@@ -1,15 +1,23 @@
-// mixmatch-server: parses flags, wires the server, handles signals (SIGHUP reloads the models,
-// SIGTERM / SIGINT drain and stop).
+// mixmatch-server: parses flags, wires the server, handles signals (SIGHUP reloads the models
+// in the background, SIGTERM / SIGINT drain and stop within --drain-timeout plus
+// kShutdownGrace, whatever is still loading or generating).
 #include <csignal>
+#include <cstdlib>
 #include <iostream>
+#include <memory>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "absl/synchronization/mutex.h"
+#include "absl/synchronization/notification.h"
 #include "server/flags.h"
 #include "server/server.h"
 #include "spdlog/spdlog.h"
+
+// After the drain, how long Shutdown may wait for a running reload or Generate before the
+// process exits without it (the jobs database is safe against that, as against kill -9).
+constexpr absl::Duration kShutdownGrace = absl::Seconds(3);
 
 int main(int argc, char** argv) {
   using mixmatch::server::ParseServerFlags;
@@ -47,12 +55,23 @@ int main(int argc, char** argv) {
       if (sigwait(&set, &sig) != 0) continue;
       if (sig == SIGHUP) {
         spdlog::info("SIGHUP: reloading models");
-        (void)s->Reload();
+        s->ReloadInBackground();
         continue;
       }
       spdlog::info("{}: draining", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+      auto stopped = std::make_shared<absl::Notification>();
+      std::thread([stopped, drain] {
+        if (stopped->WaitForNotificationWithTimeout(drain + kShutdownGrace)) return;
+        spdlog::error(
+            "shutdown: still waiting {} after the signal (a model load or Generate is "
+            "running); exiting without it",
+            absl::FormatDuration(drain + kShutdownGrace));
+        spdlog::shutdown();
+        std::_Exit(1);
+      }).detach();
       s->Drain(drain);
       s->Shutdown();
+      stopped->Notify();
       return;
     }
   });

@@ -1,5 +1,10 @@
 #include "server/metrics.h"
 
+#include <grpc/grpc.h>
+#include <grpc/support/alloc.h>
+
+#include "absl/strings/numbers.h"
+#include "model/util/json.h"
 #include "prometheus/text_serializer.h"
 
 namespace mixmatch::server {
@@ -69,6 +74,29 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                         .Help("Model versions that failed to load")
                         .Register(r)
                         .Add({});
+  generate_queued_ = &BuildGauge()
+                          .Name("mixmatch_generate_queued")
+                          .Help("Generate calls waiting for a work thread")
+                          .Register(r)
+                          .Add({});
+  generate_rejected_ = &BuildCounter()
+                            .Name("mixmatch_generate_rejected_total")
+                            .Help("Generate calls refused because the queue was full")
+                            .Register(r)
+                            .Add({});
+  grpc_calls_ = &BuildCounter()
+                     .Name("mixmatch_grpc_calls_total")
+                     .Help(
+                         "gRPC's own count of calls (channelz), also those refused before a "
+                         "handler")
+                     .Register(r);
+  for (const char* result : {"started", "succeeded", "failed"}) {
+    grpc_calls_->Add({{"result", result}});
+  }
+  load_ok_ = &BuildGauge()
+                  .Name("mixmatch_model_load_ok")
+                  .Help("1 when the last load of the version's folder succeeded, else 0")
+                  .Register(r);
   BuildGauge()
       .Name("mixmatch_build_info")
       .Help("Build information")
@@ -80,6 +108,53 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
 void Metrics::RpcDone(const std::string& method, const std::string& code, double seconds) {
   rpcs_->Add({{"method", method}, {"code", code}}).Increment();
   rpc_seconds_->Add({{"method", method}}, LatencyBuckets()).Observe(seconds);
+}
+
+void Metrics::SampleGrpcCalls() {
+  char* text = grpc_channelz_get_servers(0);
+  if (text == nullptr) return;
+  auto j = Json::Parse(text);
+  gpr_free(text);
+  if (!j.ok() || !j->is_object()) return;
+  const Json* servers = j->find("server");
+  if (servers == nullptr || !servers->is_array()) return;
+  static constexpr const char* kKeys[3] = {"callsStarted", "callsSucceeded", "callsFailed"};
+  static constexpr const char* kResults[3] = {"started", "succeeded", "failed"};
+  int64_t now[3] = {0, 0, 0};
+  for (const Json& server : servers->items()) {
+    const Json* data = server.find("data");
+    if (data == nullptr || !data->is_object()) continue;
+    for (int k = 0; k < 3; ++k) {
+      const Json* v = data->find(kKeys[k]);
+      int64_t n = 0;  // proto3 JSON writes int64 as a string; absent = 0
+      if (v != nullptr && v->is_string() && absl::SimpleAtoi(v->as_string(), &n)) now[k] += n;
+    }
+  }
+  absl::MutexLock lock(&grpc_mu_);
+  for (int k = 0; k < 3; ++k) {
+    // A server that went away takes its counts along: only growth is added.
+    if (now[k] > grpc_seen_[k]) {
+      grpc_calls_->Add({{"result", kResults[k]}})
+          .Increment(static_cast<double>(now[k] - grpc_seen_[k]));
+    }
+    grpc_seen_[k] = now[k];
+  }
+}
+
+void Metrics::SetLoadStatus(
+    const std::vector<std::pair<std::pair<std::string, std::string>, bool>>& all) {
+  absl::MutexLock lock(&load_ok_mu_);
+  std::set<std::pair<std::string, std::string>> now;
+  for (const auto& [key, ok] : all) {
+    load_ok_->Add({{"model", key.first}, {"version", key.second}}).Set(ok ? 1 : 0);
+    now.insert(key);
+  }
+  for (const auto& key : load_ok_series_) {
+    if (now.count(key) == 0) {
+      load_ok_->Remove(&load_ok_->Add({{"model", key.first}, {"version", key.second}}));
+    }
+  }
+  load_ok_series_ = std::move(now);
 }
 
 std::string Metrics::Serialize() const {

@@ -8,6 +8,17 @@
 //   mixmatch_models_loaded                        model versions serving
 //   mixmatch_model_load_duration_seconds          one version's load time
 //   mixmatch_model_load_failures_total            failed version loads
+//   mixmatch_model_load_ok{model, version}        1: the last load of the version's folder
+//                                                 succeeded; 0: it failed (an older copy may
+//                                                 serve, see ListModels' load_ok)
+//   mixmatch_grpc_calls_total{result}             gRPC's own count of calls (channelz, sampled
+//                                                 once a second): started, succeeded, failed.
+//                                                 A call gRPC refuses before any handler (a
+//                                                 unary message over --max-message-bytes) is
+//                                                 started but neither succeeded nor failed,
+//                                                 and is in no mixmatch_rpcs_total series
+//   mixmatch_generate_queued                      Generate calls waiting for a work thread
+//   mixmatch_generate_rejected_total              Generate calls refused: the queue was full
 //   mixmatch_build_info{version}                  1
 //
 // Thread safety: every member is thread-safe (prometheus-cpp metrics are atomic).
@@ -15,8 +26,12 @@
 #define MIXMATCH_SERVER_METRICS_H_
 
 #include <memory>
+#include <set>
 #include <string>
+#include <utility>
+#include <vector>
 
+#include "absl/synchronization/mutex.h"
 #include "prometheus/counter.h"
 #include "prometheus/family.h"
 #include "prometheus/gauge.h"
@@ -44,6 +59,14 @@ class Metrics {
   prometheus::Gauge& models_loaded() { return *models_loaded_; }
   prometheus::Histogram& load_seconds() { return *load_seconds_; }
   prometheus::Counter& load_failures() { return *load_failures_; }
+  prometheus::Gauge& generate_queued() { return *generate_queued_; }
+  prometheus::Counter& generate_rejected() { return *generate_rejected_; }
+  // One entry per version folder on disk after a reload: (model, version, ok). Versions no
+  // longer on disk lose their series.
+  // Adds what gRPC's channelz counted since the last call (every server of the process).
+  void SampleGrpcCalls() ABSL_LOCKS_EXCLUDED(grpc_mu_);
+  void SetLoadStatus(const std::vector<std::pair<std::pair<std::string, std::string>, bool>>& all)
+      ABSL_LOCKS_EXCLUDED(load_ok_mu_);
 
  private:
   std::shared_ptr<prometheus::Registry> registry_;
@@ -58,6 +81,14 @@ class Metrics {
   prometheus::Gauge* models_loaded_;
   prometheus::Histogram* load_seconds_;
   prometheus::Counter* load_failures_;
+  prometheus::Gauge* generate_queued_;
+  prometheus::Counter* generate_rejected_;
+  prometheus::Family<prometheus::Gauge>* load_ok_;
+  prometheus::Family<prometheus::Counter>* grpc_calls_;
+  absl::Mutex grpc_mu_;
+  int64_t grpc_seen_[3] ABSL_GUARDED_BY(grpc_mu_) = {0, 0, 0};
+  absl::Mutex load_ok_mu_;
+  std::set<std::pair<std::string, std::string>> load_ok_series_ ABSL_GUARDED_BY(load_ok_mu_);
 };
 
 }  // namespace mixmatch::server

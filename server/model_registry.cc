@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
+#include <optional>
 #include <utility>
 
 #include "absl/strings/ascii.h"
@@ -15,6 +16,7 @@
 #include "model/nn/checkpoint.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
+#include "model/util/sha256.h"
 
 namespace mixmatch::server {
 namespace fs = std::filesystem;
@@ -64,6 +66,57 @@ std::vector<std::string> DefaultClassNames(const gan::TrainConfig& config, Units
   return names;
 }
 
+// `name` (from a card) as a regular file inside `dir`: relative, no "..", and inside after
+// symlinks are resolved.
+absl::StatusOr<std::string> FileInside(const std::string& dir, const std::string& name) {
+  const fs::path rel(name);
+  if (name.empty() || rel.is_absolute()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("\"", name, "\" must be a file name relative to the version folder"));
+  }
+  for (const fs::path& part : rel) {
+    if (part == "..") {
+      return absl::InvalidArgumentError(
+          absl::StrCat("\"", name, "\" must stay inside the version folder (no \"..\")"));
+    }
+  }
+  std::error_code ec;
+  const fs::path root = fs::canonical(dir, ec);
+  const fs::path full = ec ? fs::path() : fs::canonical(root / rel, ec);
+  if (ec) return absl::NotFoundError(absl::StrCat("\"", name, "\": ", ec.message()));
+  const std::string prefix = root.string() + "/";
+  if (full.string().compare(0, prefix.size(), prefix) != 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("\"", name, "\" leads outside the version folder (a symbolic link)"));
+  }
+  if (!fs::is_regular_file(full, ec)) {
+    return absl::InvalidArgumentError(absl::StrCat("\"", name, "\" is not a regular file"));
+  }
+  return full.string();
+}
+
+// A version serves only when its answer to a probe is finite: a still leader (the zero pose,
+// which normalises to the origin) for a few frames under the first class's label.
+absl::Status Probe(const LoadedModel& m) {
+  constexpr int kFrames = 4;
+  const gan::GeneratorConfig& g = m.config.generator;
+  nn::Mat leader = nn::Mat::Zero(kFrames, 3 * g.num_joints);
+  nn::Mat label = nn::Mat::Zero(1, g.num_classes);
+  label(0, 0) = 1;
+  const std::vector<int> lengths = {kFrames};
+  nn::Mat out;
+  gan::GeneratorCache<float> cache;
+  if (auto s = gan::GeneratorForward(g, m.params, leader, label, lengths, &out, &cache); !s.ok()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(m.checkpoint, ": the probe input fails: ", s.message()));
+  }
+  if (!out.allFinite()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat(m.checkpoint, ": the answer to a probe input is not finite"));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::string& dir,
@@ -76,8 +129,40 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
   auto path = FindCheckpoint(dir);
   if (!path.ok()) return path.status();
   m->checkpoint = *path;
-  auto ckpt = nn::ReadCheckpoint(m->checkpoint);
+  // The card is read first: it records the checkpoint's hash, checked before the bytes are
+  // trusted for anything.
+  std::optional<Json> card_json;
+  if (auto text = ReadFileToString(dir + "/card.json"); text.ok()) {
+    auto j = Json::Parse(*text);
+    if (!j.ok() || !j->is_object()) {
+      return absl::InvalidArgumentError(absl::StrCat(dir, "/card.json: not a JSON object"));
+    }
+    card_json = *std::move(j);
+  }
+  auto bytes = ReadFileToString(m->checkpoint);
+  if (!bytes.ok()) return bytes.status();
+  m->checkpoint_sha256 = Sha256Hex(*bytes);
+  const Json* recorded = card_json ? card_json->find("checkpoint_sha256") : nullptr;
+  if (recorded != nullptr) {
+    if (!recorded->is_string()) {
+      return absl::InvalidArgumentError(dir + "/card.json: checkpoint_sha256 must be a string");
+    }
+    if (recorded->as_string() != m->checkpoint_sha256) {
+      return absl::DataLossError(absl::StrCat(
+          m->checkpoint, ": SHA-256 ", m->checkpoint_sha256, " differs from card.json's ",
+          recorded->as_string(), " (the file changed after export: damaged or replaced)"));
+    }
+    m->verified = true;
+  }
+  auto ckpt = nn::DecodeCheckpoint(*bytes, m->checkpoint);
+  bytes->clear();
   if (!ckpt.ok()) return ckpt.status();
+  for (const auto& [tensor, value] : ckpt->tensors) {
+    if (!value.allFinite()) {
+      return absl::DataLossError(
+          absl::StrCat(m->checkpoint, ": tensor ", tensor, " holds NaN or infinite values"));
+    }
+  }
   if (auto s = gan::LoadGenerator(*ckpt, &m->config, &m->params); !s.ok()) {
     return absl::Status(s.code(), absl::StrCat(m->checkpoint, ": ", s.message()));
   }
@@ -100,11 +185,8 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
   }
   m->class_names = DefaultClassNames(m->config, m->units);
   std::string skeleton_file;
-  if (auto text = ReadFileToString(dir + "/card.json"); text.ok()) {
-    auto j = Json::Parse(*text);
-    if (!j.ok() || !j->is_object()) {
-      return absl::InvalidArgumentError(absl::StrCat(dir, "/card.json: not a JSON object"));
-    }
+  if (card_json) {
+    const Json* j = &*card_json;
     if (const Json* names = j->find("class_names"); names != nullptr) {
       if (!names->is_array() ||
           static_cast<int>(names->items().size()) != m->config.generator.num_classes) {
@@ -127,7 +209,12 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
     }
     if (const Json* sk = j->find("skeleton"); sk != nullptr) {
       if (!sk->is_string()) return absl::InvalidArgumentError(dir + "/card.json: skeleton");
-      skeleton_file = dir + "/" + sk->as_string();
+      auto inside = FileInside(dir, sk->as_string());
+      if (!inside.ok()) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(dir, "/card.json: skeleton: ", inside.status().message()));
+      }
+      skeleton_file = *std::move(inside);
     }
   }
   if (!skeleton_file.empty()) {
@@ -161,6 +248,7 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
     if (!stepper.ok()) return stepper.status();
     m->stepper = std::make_unique<const gan::GeneratorStepper>(*std::move(stepper));
   }
+  if (auto s = Probe(*m); !s.ok()) return s;
   m->loaded_unix_ms = absl::ToUnixMillis(absl::Now());
   return std::shared_ptr<const LoadedModel>(std::move(m));
 }
@@ -184,6 +272,8 @@ absl::StatusOr<std::vector<LoadResult>> ModelRegistry::Reload() {
     if (e.is_directory() && e.path().filename().string()[0] != '.') names.push_back(e.path());
   }
   std::sort(names.begin(), names.end());
+  std::map<std::pair<std::string, std::string>, VersionLoadStatus> status;
+  const int64_t attempt_ms = absl::ToUnixMillis(absl::Now());
   for (const fs::path& ndir : names) {
     const std::string name = ndir.filename().string();
     std::vector<fs::path> versions;
@@ -199,6 +289,7 @@ absl::StatusOr<std::vector<LoadResult>> ModelRegistry::Reload() {
       auto m = LoadModelVersion(vdir.string(), r.name, r.version);
       r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       r.status = m.status();
+      status[{name, r.version}] = {m.ok(), std::string(m.status().message()), attempt_ms};
       if (m.ok()) {
         (*next)[name][r.version] = *std::move(m);
       } else if (auto on = old->find(name); on != old->end()) {
@@ -212,6 +303,7 @@ absl::StatusOr<std::vector<LoadResult>> ModelRegistry::Reload() {
   }
   absl::MutexLock lock(&mu_);
   set_ = std::move(next);
+  status_ = std::move(status);
   loaded_ = true;
   return results;
 }
@@ -235,6 +327,13 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> ModelRegistry::Find(
         absl::StrCat("model.version: model \"", name, "\" has no version \"", version, "\""));
   }
   return v->second;
+}
+
+VersionLoadStatus ModelRegistry::LoadStatus(const std::string& name,
+                                            const std::string& version) const {
+  absl::MutexLock lock(&mu_);
+  auto it = status_.find({name, version});
+  return it == status_.end() ? VersionLoadStatus{} : it->second;
 }
 
 bool ModelRegistry::loaded() const {

@@ -5,9 +5,15 @@
 //   *.safetensors   the checkpoint (exactly one, or one named model.safetensors); it stores the
 //                   training config (metadata "config") and the model's units ("units")
 //   card.md         the model card (optional text; README.md is accepted too), served verbatim
-//   card.json       optional overrides: {"class_names": [...], "fps": 15, "skeleton": "file"}
-//                   (skeleton: a skeleton text file in the folder, see model/data/skeleton.h;
-//                   default: the built-in SBU skeleton for 15-joint models)
+//   card.json       optional: {"checkpoint_sha256": "hex", "class_names": [...], "fps": 15,
+//                   "skeleton": "file"} (skeleton: a skeleton text file inside the folder, see
+//                   model/data/skeleton.h; default: the built-in SBU skeleton for 15-joint
+//                   models). `mixmatch-train export` records checkpoint_sha256.
+//
+// Checks before a version serves: the checkpoint's SHA-256 equals card.json's
+// checkpoint_sha256 when recorded (DataLoss otherwise: a flipped bit is refused); the config
+// fits the tensors present (gan::LoadGenerator); every weight is finite; the answer to a probe
+// input is finite; card paths stay inside the folder.
 //
 // Reload scans the directory again and swaps the whole set in one step: a version that fails
 // to load keeps its previous copy when there is one; versions gone from disk are dropped.
@@ -36,9 +42,11 @@ namespace mixmatch::server {
 struct LoadedModel {
   std::string name;
   std::string version;
-  std::string dir;         // the version folder
-  std::string checkpoint;  // path of the checkpoint file
-  std::string card;        // card.md text (may be empty)
+  std::string dir;                // the version folder
+  std::string checkpoint;         // path of the checkpoint file
+  std::string checkpoint_sha256;  // of the file's bytes (hex)
+  bool verified = false;          // card.json recorded the hash (and it matched)
+  std::string card;               // card.md text (may be empty)
   gan::TrainConfig config;
   gan::GeneratorParams<float> params;
   // Non-null for online (causal, windowed) models: the shared const stepper of StreamReaction.
@@ -82,6 +90,13 @@ struct LoadResult {
   double seconds = 0;          // load time
 };
 
+// The outcome of the last attempt to load one version folder.
+struct VersionLoadStatus {
+  bool ok = false;
+  std::string error;  // empty when ok
+  int64_t attempt_unix_ms = 0;
+};
+
 class ModelRegistry {
  public:
   explicit ModelRegistry(std::string root) : root_(std::move(root)) {}
@@ -99,6 +114,9 @@ class ModelRegistry {
   // True once a Reload has completed (even one that found no models).
   bool loaded() const ABSL_LOCKS_EXCLUDED(mu_);
   int num_loaded() const ABSL_LOCKS_EXCLUDED(mu_);
+  // The last load attempt of name/version's folder (ok = false, attempt 0 when never seen).
+  VersionLoadStatus LoadStatus(const std::string& name, const std::string& version) const
+      ABSL_LOCKS_EXCLUDED(mu_);
   const std::string& root() const { return root_; }
 
  private:
@@ -107,6 +125,7 @@ class ModelRegistry {
   mutable absl::Mutex mu_;
   std::shared_ptr<const ModelSet> set_ ABSL_GUARDED_BY(mu_) = std::make_shared<ModelSet>();
   bool loaded_ ABSL_GUARDED_BY(mu_) = false;
+  std::map<std::pair<std::string, std::string>, VersionLoadStatus> status_ ABSL_GUARDED_BY(mu_);
 };
 
 }  // namespace mixmatch::server

@@ -1,5 +1,7 @@
 #include "server/server.h"
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -17,6 +19,7 @@
 #include "grpcpp/health_check_service_interface.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
 #include "model/util/file.h"
+#include "model/util/sha256.h"
 #include "prometheus/exposer.h"
 #include "server/callback_threads.h"
 #include "server/convention_proto.h"
@@ -25,6 +28,7 @@
 #include "server/jobs/job_spec.h"
 #include "server/live_page.h"
 #include "server/metrics.h"
+#include "server/rpc_counter.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
 #include "server/work_queue.h"
@@ -44,6 +48,16 @@ bool ConstantTimeEquals(absl::string_view a, absl::string_view b) {
   const size_t n = std::min(a.size(), b.size());
   for (size_t i = 0; i < n; ++i) diff |= static_cast<unsigned char>(a[i] ^ b[i]);
   return diff == 0;
+}
+
+// Hands free heap memory back to the system once there is much of it. gRPC receives a message
+// whole before its size check refuses it, and glibc keeps the freed pages of such a burst in
+// its (fragmented) heap for good: ten refused 100 MiB messages left the server 140 MB larger.
+// mallinfo2 is cheap (it sums the free lists); malloc_trim only runs after such a burst, not in
+// the steady state, where little is free.
+void TrimFreeHeap() {
+  constexpr size_t kTrimAboveBytes = 16 << 20;
+  if (mallinfo2().fordblks > kTrimAboveBytes) malloc_trim(0);
 }
 
 int64_t NowNs() {
@@ -69,7 +83,12 @@ absl::StatusOr<nn::Mat> LabelFromProto(const pb::Label& label, const LoadedModel
                       model.class_names, field);
 }
 
-void FillDescription(const LoadedModel& m, const VersionMap& versions, pb::ModelDescription* d) {
+void FillDescription(const LoadedModel& m, const VersionMap& versions,
+                     const VersionLoadStatus& load, pb::ModelDescription* d) {
+  d->set_checkpoint_sha256(m.checkpoint_sha256);
+  d->set_load_ok(load.ok);
+  d->set_last_load_error(load.error);
+  d->set_last_load_attempt_unix_ms(load.attempt_unix_ms);
   d->set_name(m.name);
   d->set_version(m.version);
   for (const auto& [v, unused] : versions) d->add_versions(v);
@@ -100,8 +119,11 @@ void FillDescription(const LoadedModel& m, const VersionMap& versions, pb::Model
 }
 
 // Whole-sequence inference: the same normalisation as streaming, GeneratorForward.
+// `cancelled` is polled between the stages: a call cancelled meanwhile stops (CANCELLED); the
+// forward pass itself (at most --max-generate-frames frames) is not interrupted.
 absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
-                         const ServerOptions& options, pb::GenerateResponse* resp) {
+                         const ServerOptions& options, pb::GenerateResponse* resp,
+                         const std::function<bool()>& cancelled) {
   auto label = LabelFromProto(req.label(), m, "label");
   if (!label.ok()) return label.status();
   auto conv = ConventionFromProto(req.convention(), "convention");
@@ -132,6 +154,7 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
     tfs[t] = norm.Next(model_frame.data());
     NormalizeFrame(tfs[t], model_frame.data(), x.row(t).data(), J);
   }
+  if (cancelled()) return absl::CancelledError("cancelled");
   nn::Mat y;
   gan::GeneratorCache<float> cache;
   const std::vector<int> lengths = {T};
@@ -139,6 +162,7 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
       !s.ok()) {
     return absl::InternalError(absl::StrCat("model: ", s.message()));
   }
+  if (cancelled()) return absl::CancelledError("cancelled");
   resp->set_model_version(m.version);
   for (int t = 0; t < T; ++t) {
     DenormalizeFrame(tfs[t], y.row(t).data(), model_frame.data(), J);
@@ -165,8 +189,12 @@ class ReactionServer::Impl {
   // OK without tokens; else the call's "authorization: Bearer TOKEN" must name a known token
   // (an admin one when `admin`).
   absl::Status Authorize(const grpc::ServerContextBase* ctx, bool admin) const;
-  // OK without tokens; else `presented` must be a known token (an admin one when `admin`).
-  absl::Status CheckToken(absl::string_view presented, bool admin) const;
+  // The caller of the call (Authorize(ctx, false) plus the token's identity). Without tokens:
+  // the anonymous admin.
+  absl::StatusOr<jobs::Caller> Identify(const grpc::ServerContextBase* ctx) const;
+  // Without tokens: the anonymous admin; else `presented` must be a known token (an admin one
+  // when `admin`).
+  absl::StatusOr<jobs::Caller> CheckToken(absl::string_view presented, bool admin) const;
   void ReapIdle();
 
   // Session tracking (cap, idle timeout, drain).
@@ -184,9 +212,14 @@ class ReactionServer::Impl {
   std::unique_ptr<prometheus::Exposer> exposer;
   std::unique_ptr<LivePage> live;  // before grpc_server goes: its calls are this server's
   std::unique_ptr<grpc::Service> reaction_service, admin_service;
-  // Bearer tokens (token, admin); re-read from options.tokens_file on every Reload (a file
-  // that fails to parse keeps the previous tokens). Empty = no authentication.
-  using Tokens = std::vector<std::pair<std::string, bool>>;
+  // Bearer tokens; re-read from options.tokens_file on every Reload (a file that fails to
+  // parse keeps the previous tokens). Empty = no authentication.
+  struct Token {
+    std::string secret;
+    bool admin = false;
+    std::string identity;  // name=NAME, else "token-" and 12 hex digits of its SHA-256
+  };
+  using Tokens = std::vector<Token>;
   std::shared_ptr<const Tokens> TokensSnapshot() const ABSL_LOCKS_EXCLUDED(tokens_mu);
   void ReloadTokens() ABSL_LOCKS_EXCLUDED(tokens_mu);
   mutable absl::Mutex tokens_mu;
@@ -194,6 +227,7 @@ class ReactionServer::Impl {
   int port = 0, metrics_port = -1, web_port = -1;
   std::atomic<bool> draining{false};
   std::atomic<uint64_t> next_session{1};
+  std::atomic<int> generate_queued{0};  // Generate calls submitted and not yet started
   absl::Notification first_load_done, shutdown_done;
   std::thread loader, reaper;
   std::unique_ptr<CallbackThreadParking> parking;  // after grpc_server: destroyed before it
@@ -250,6 +284,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
         grpc::StatusCode::DEADLINE_EXCEEDED,
         absl::StrCat("session idle for more than ",
                      absl::FormatDuration(impl_->options.idle_timeout), " (--idle-timeout)")));
+  }
+
+  // Ends the stream now with `status` (the drain's deadline); no-op once finished.
+  void Cut(const grpc::Status& status) {
+    absl::MutexLock lock(&mu_);
+    if (!finished_) FinishLocked(status);
   }
 
   // gRPC reactions ------------------------------------------------------------------------
@@ -590,7 +630,9 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
     } else {
       const auto set = impl_->registry.Snapshot();
       for (const auto& [name, versions] : *set) {
-        for (const auto& [v, m] : versions) FillDescription(*m, versions, resp->add_models());
+        for (const auto& [v, m] : versions) {
+          FillDescription(*m, versions, impl_->registry.LoadStatus(name, v), resp->add_models());
+        }
       }
     }
     return Done(ctx, "ListModels", start, status);
@@ -613,7 +655,8 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
       } else {
         const auto set = impl_->registry.Snapshot();
         auto it = set->find((*m)->name);
-        FillDescription(**m, it == set->end() ? VersionMap() : it->second, resp);
+        FillDescription(**m, it == set->end() ? VersionMap() : it->second,
+                        impl_->registry.LoadStatus((*m)->name, (*m)->version), resp);
       }
     }
     return Done(ctx, "DescribeModel", start, status);
@@ -640,15 +683,49 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
     }
     auto m = impl_->registry.Find(req->model().name(), req->model().version());
     if (!m.ok()) return Done(ctx, "Generate", start, ToGrpc(m.status()));
+    // Bounded: beyond --max-generate-queue waiting calls the server answers at once instead
+    // of building a backlog that its clients have long given up on.
+    if (impl_->generate_queued.fetch_add(1) >= impl_->options.max_generate_queue) {
+      impl_->generate_queued.fetch_sub(1);
+      impl_->metrics.generate_rejected().Increment();
+      return Done(ctx, "Generate", start,
+                  grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                               absl::StrCat("Generate: ", impl_->options.max_generate_queue,
+                                            " calls are already waiting (--max-generate-queue); "
+                                            "retry later")));
+    }
+    impl_->metrics.generate_queued().Increment();
     grpc::ServerUnaryReactor* reactor = ctx->DefaultReactor();
-    // Inference runs on the work queue, never in the reaction.
-    impl_->work->Submit([this, reactor, req, resp, start, model = *std::move(m)] {
-      const absl::Status s = RunGenerate(*model, *req, impl_->options, resp);
+    auto finish = [this, reactor, resp, start](const grpc::Status& gs) {
       resp->set_server_seconds((NowNs() - start) * 1e-9);
-      const grpc::Status gs = ToGrpc(s);
       impl_->metrics.RpcDone("Generate", CodeName(gs.error_code()), (NowNs() - start) * 1e-9);
       reactor->Finish(gs);
-    });
+    };
+    auto dequeued = [this] {
+      impl_->generate_queued.fetch_sub(1);
+      impl_->metrics.generate_queued().Decrement();
+    };
+    // Inference runs on the work queue, never in the reaction.
+    impl_->work->Submit(
+        [ctx, req, resp, finish, dequeued, options = &impl_->options, model = *m] {
+          dequeued();
+          // A call its client abandoned while it waited is not run (the work would be lost).
+          if (ctx->IsCancelled()) {
+            return finish(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled while queued"));
+          }
+          if (ctx->deadline() <= std::chrono::system_clock::now()) {
+            return finish(grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED,
+                                       "the deadline passed while the call was queued"));
+          }
+          if (options->before_generate) options->before_generate();
+          finish(ToGrpc(
+              RunGenerate(*model, *req, *options, resp, [ctx] { return ctx->IsCancelled(); })));
+        },
+        [finish, dequeued] {
+          dequeued();
+          finish(grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                              "server is shutting down: the Generate call was still queued"));
+        });
     return reactor;
   }
 
@@ -685,26 +762,34 @@ class AdminServiceImpl final : public pb::Admin::CallbackService {
       reactor->Finish(ToGrpc(s));
       return reactor;
     }
-    impl_->work->Submit([this, reactor, resp, start] {  // file I/O: off the reaction
-      auto results = impl_->Reload();
-      grpc::Status status;
-      if (!results.ok()) {
-        status = ToGrpc(results.status());
-      } else {
-        for (const LoadResult& r : *results) {
-          pb::ModelLoadResult* out = resp->add_results();
-          out->set_name(r.name);
-          out->set_version(r.version);
-          out->set_ok(r.status.ok());
-          out->set_error(std::string(r.status.message()));
-          out->set_kept_previous(r.kept_previous);
-        }
-        resp->set_loaded(impl_->registry.num_loaded());
-      }
-      impl_->metrics.RpcDone("ReloadModels", CodeName(status.error_code()),
-                             (NowNs() - start) * 1e-9);
-      reactor->Finish(status);
-    });
+    impl_->work->Submit(
+        [this, reactor, resp, start] {  // file I/O: off the reaction
+          auto results = impl_->Reload();
+          grpc::Status status;
+          if (!results.ok()) {
+            status = ToGrpc(results.status());
+          } else {
+            for (const LoadResult& r : *results) {
+              pb::ModelLoadResult* out = resp->add_results();
+              out->set_name(r.name);
+              out->set_version(r.version);
+              out->set_ok(r.status.ok());
+              out->set_error(std::string(r.status.message()));
+              out->set_kept_previous(r.kept_previous);
+            }
+            resp->set_loaded(impl_->registry.num_loaded());
+          }
+          impl_->metrics.RpcDone("ReloadModels", CodeName(status.error_code()),
+                                 (NowNs() - start) * 1e-9);
+          reactor->Finish(status);
+        },
+        [this, reactor, start] {
+          const grpc::Status status(grpc::StatusCode::UNAVAILABLE,
+                                    "server is shutting down: the reload was still queued");
+          impl_->metrics.RpcDone("ReloadModels", CodeName(status.error_code()),
+                                 (NowNs() - start) * 1e-9);
+          reactor->Finish(status);
+        });
     return reactor;
   }
 
@@ -721,16 +806,23 @@ absl::StatusOr<std::vector<LoadResult>> ReactionServer::Impl::Reload() {
     spdlog::error("model reload failed: {}", results.status().ToString());
     return results;
   }
+  std::vector<std::pair<std::pair<std::string, std::string>, bool>> load_ok;
   for (const LoadResult& r : *results) {
     metrics.load_seconds().Observe(r.seconds);
+    load_ok.push_back({{r.name, r.version}, r.status.ok()});
     if (r.status.ok()) {
-      spdlog::info("model load name={} version={} ok seconds={:.3f}", r.name, r.version, r.seconds);
+      auto m = registry.Find(r.name, r.version);
+      const bool verified = m.ok() && (*m)->verified;
+      spdlog::info("model load name={} version={} ok seconds={:.3f}{}", r.name, r.version,
+                   r.seconds,
+                   verified ? "" : " (unverified: card.json records no checkpoint_sha256)");
     } else {
       metrics.load_failures().Increment();
       spdlog::error("model load name={} version={} failed{}: {}", r.name, r.version,
                     r.kept_previous ? " (previous copy kept)" : "", r.status.ToString());
     }
   }
+  metrics.SetLoadStatus(load_ok);
   const int n = registry.num_loaded();
   metrics.models_loaded().Set(n);
   spdlog::info("models serving: {}", n);
@@ -759,25 +851,33 @@ absl::Status ReactionServer::Impl::Authorize(const grpc::ServerContextBase* ctx,
   if (!absl::StartsWith(value, "Bearer ")) {
     return absl::UnauthenticatedError("authorization: not a bearer token");
   }
-  return CheckToken(value.substr(7), admin);
+  return CheckToken(value.substr(7), admin).status();
 }
 
-absl::Status ReactionServer::Impl::CheckToken(absl::string_view presented, bool admin) const {
-  if (options.tokens_file.empty()) return absl::OkStatus();
+absl::StatusOr<jobs::Caller> ReactionServer::Impl::Identify(
+    const grpc::ServerContextBase* ctx) const {
+  if (options.tokens_file.empty()) return jobs::Caller{"", true};
+  if (auto s = Authorize(ctx, false); !s.ok()) return s;
+  const auto& md = ctx->client_metadata();
+  const auto it = md.find("authorization");
+  return CheckToken(absl::string_view(it->second.data(), it->second.size()).substr(7), false);
+}
+
+absl::StatusOr<jobs::Caller> ReactionServer::Impl::CheckToken(absl::string_view presented,
+                                                              bool admin) const {
+  if (options.tokens_file.empty()) return jobs::Caller{"", true};
   // Every token is compared, each in time that depends on the lengths only, so the answer's
   // timing does not tell how much of a guess was right.
-  bool found = false, is_admin = false;
+  const Token* match = nullptr;
   const std::shared_ptr<const Tokens> known = TokensSnapshot();
-  for (const auto& [token, token_admin] : *known) {
-    const bool equal = ConstantTimeEquals(presented, token);
-    found |= equal;
-    is_admin |= equal && token_admin;
+  for (const Token& token : *known) {
+    if (ConstantTimeEquals(presented, token.secret)) match = &token;
   }
-  if (!found) return absl::UnauthenticatedError("authorization: unknown token");
-  if (admin && !is_admin) {
+  if (match == nullptr) return absl::UnauthenticatedError("authorization: unknown token");
+  if (admin && !match->admin) {
     return absl::PermissionDeniedError("authorization: this RPC needs an admin token");
   }
-  return absl::OkStatus();
+  return jobs::Caller{match->identity, match->admin};
 }
 
 std::shared_ptr<const ReactionServer::Impl::Tokens> ReactionServer::Impl::TokensSnapshot() const {
@@ -786,23 +886,42 @@ std::shared_ptr<const ReactionServer::Impl::Tokens> ReactionServer::Impl::Tokens
 }
 
 static absl::StatusOr<ReactionServer::Impl::Tokens> ReadTokens(const std::string& path) {
-  std::map<std::string, bool> tokens;
+  using Token = ReactionServer::Impl::Token;
+  std::map<std::string, Token> tokens;  // by secret
   auto text = ReadFileToString(path);
   if (!text.ok()) return text.status();
+  constexpr char kForm[] = "expected \"TOKEN [admin] [name=NAME]\"";
   int line_no = 0;
   for (absl::string_view line : absl::StrSplit(*text, '\n')) {
     ++line_no;
     line = absl::StripAsciiWhitespace(line.substr(0, line.find('#')));
     if (line.empty()) continue;
     std::vector<std::string> words = absl::StrSplit(line, ' ', absl::SkipWhitespace());
-    if (words.size() > 2 || (words.size() == 2 && words[1] != "admin")) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(path, ":", line_no, ": expected \"TOKEN\" or \"TOKEN admin\""));
+    Token token;
+    token.secret = words[0];
+    for (size_t i = 1; i < words.size(); ++i) {
+      if (words[i] == "admin" && !token.admin) {
+        token.admin = true;
+      } else if (absl::StartsWith(words[i], "name=") && token.identity.empty() &&
+                 words[i].size() > 5) {
+        token.identity = words[i].substr(5);
+      } else {
+        return absl::InvalidArgumentError(absl::StrCat(path, ":", line_no, ": ", kForm));
+      }
     }
-    tokens[words[0]] |= words.size() == 2;
+    // Without a name, the identity derives from the secret (never the secret itself, which
+    // would then show in job listings and logs).
+    if (token.identity.empty()) token.identity = "token-" + Sha256Hex(token.secret).substr(0, 12);
+    if (tokens.count(token.secret) != 0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ":", line_no, ": the token of an earlier line again"));
+    }
+    tokens[token.secret] = std::move(token);
   }
   if (tokens.empty()) return absl::InvalidArgumentError(path + ": no tokens");
-  return ReactionServer::Impl::Tokens(tokens.begin(), tokens.end());
+  ReactionServer::Impl::Tokens out;
+  for (auto& [secret, token] : tokens) out.push_back(std::move(token));
+  return out;
 }
 
 void ReactionServer::Impl::ReloadTokens() {
@@ -853,6 +972,8 @@ int ReactionServer::Impl::NumSessions() const {
 }
 
 void ReactionServer::Impl::ReapIdle() {
+  constexpr int64_t kTrimEveryNs = 1'000'000'000;
+  int64_t last_trim = NowNs();
   const absl::Duration every =
       std::min(absl::Seconds(1), std::max(absl::Milliseconds(5), options.idle_timeout / 4));
   for (;;) {
@@ -868,6 +989,11 @@ void ReactionServer::Impl::ReapIdle() {
     }
     const int64_t now = NowNs();
     for (auto& s : live) s->Expire(now);
+    if (now - last_trim >= kTrimEveryNs) {
+      TrimFreeHeap();
+      metrics.SampleGrpcCalls();
+      last_trim = now;
+    }
   }
 }
 
@@ -922,13 +1048,18 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   job_limits.max_coordinate = options.max_coordinate;
   auto job_system = jobs::JobSystem::Create(
       options.jobs, &p->registry, p->metrics.registry().get(),
-      [p](const grpc::ServerContextBase& ctx) { return p->Authorize(&ctx, false); }, job_limits);
+      [p](const grpc::ServerContextBase& ctx) { return p->Identify(&ctx); }, job_limits);
   if (!job_system.ok()) return job_system.status();
   p->jobs = *std::move(job_system);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  {
+    std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> counters;
+    counters.push_back(MakeRpcCounter(&p->metrics));
+    builder.experimental().SetInterceptorCreators(std::move(counters));
+  }
   builder.AddListeningPort(absl::StrCat(options.host, ":", options.port), *creds, &p->port);
   int unix_ok = 0;
   if (!options.unix_socket.empty()) {
@@ -989,7 +1120,7 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
     jobs::JobLimits sbu_root;  // the leaders: the same SBU root as the jobs'
     sbu_root.default_sbu_dir = options.jobs.sbu_dir;
     lo.sbu_dir = jobs::DefaultSbuDir(sbu_root);
-    lo.authorize = [p](const std::string& token) { return p->CheckToken(token, false); };
+    lo.authorize = [p](const std::string& token) { return p->CheckToken(token, false).status(); };
     auto live = LivePage::Start(lo, &p->registry);
     if (!live.ok()) {
       p->grpc_server->Shutdown();
@@ -1024,6 +1155,30 @@ void ReactionServer::Drain(absl::Duration timeout) {
                absl::FormatDuration(timeout));
   const absl::Time deadline = absl::Now() + timeout;
   while (impl_->NumSessions() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(5));
+  // Streams still running at the deadline end with a status that says why (gRPC's own
+  // shutdown would say only "Cancelling all calls").
+  std::vector<std::shared_ptr<StreamReactor>> live;
+  {
+    absl::MutexLock lock(&impl_->mu);
+    for (auto& [id, w] : impl_->sessions) {
+      if (auto s = w.lock()) live.push_back(std::move(s));
+    }
+  }
+  if (live.empty()) return;
+  spdlog::info("drain deadline: ending {} streams", live.size());
+  const grpc::Status cut(
+      grpc::StatusCode::UNAVAILABLE,
+      absl::StrCat("server is draining: the stream was still running at the drain deadline (",
+                   absl::FormatDuration(timeout), ", --drain-timeout); reconnect"));
+  for (auto& s : live) s->Cut(cut);
+  // Give their final statuses a moment to reach the clients before Shutdown cancels the calls.
+  const absl::Time grace = absl::Now() + absl::Milliseconds(500);
+  while (impl_->NumSessions() > 0 && absl::Now() < grace) absl::SleepFor(absl::Milliseconds(5));
+}
+
+void ReactionServer::ReloadInBackground() {
+  impl_->work->Submit([p = impl_.get()] { (void)p->Reload(); },
+                      [] { spdlog::info("reload skipped: the server is shutting down"); });
 }
 
 void ReactionServer::Shutdown() {
@@ -1034,6 +1189,7 @@ void ReactionServer::Shutdown() {
     p->shutdown_started = true;
   }
   p->draining = true;
+  p->work->Close();  // queued Generate calls and reloads end now (UNAVAILABLE)
   if (p->loader.joinable()) p->loader.join();
   p->SetHealth(false);
   p->jobs->Shutdown();    // ends job watchers, stops the job workers after their batch

@@ -6,8 +6,10 @@
 // model RPCs answering UNAVAILABLE until the first load completes (in the background); then
 // health is SERVING. Reload() swaps models atomically (and re-reads the tokens file).
 // Drain() turns health NOT_SERVING, refuses new streams and Generate calls with UNAVAILABLE
-// and waits (up to a deadline) for running streams to end; Shutdown() then stops everything
-// (streams still running are cancelled).
+// and waits (up to a deadline) for running streams to end, then ends the rest with UNAVAILABLE
+// "server is draining: ..."; Shutdown() then stops everything: queued Generate calls and
+// reloads end UNAVAILABLE unrun, running ones are waited for (a process bounds that wait
+// itself: server/main.cc).
 //
 // Thread safety: all public methods are thread-safe.
 #ifndef MIXMATCH_SERVER_SERVER_H_
@@ -52,8 +54,12 @@ struct ServerOptions {
   int max_sessions = 1024;          // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
   int max_message_bytes = 4 << 20;  // default 4 MiB per message (RESOURCE_EXHAUSTED)
   int max_generate_frames = 10000;  // default 10000 frames per Generate (RESOURCE_EXHAUSTED)
-  int stream_queue = 64;            // default 64 answers queued per stream (then drop oldest)
-  int max_pending_ticks = 8;        // default 8 unstepped ticks per stream (then stop reading)
+  // Default 16 Generate calls waiting for a work thread (RESOURCE_EXHAUSTED beyond). A waiting
+  // call whose client cancelled or whose deadline passed is dropped unrun; at shutdown the
+  // waiting calls end UNAVAILABLE.
+  int max_generate_queue = 16;
+  int stream_queue = 64;      // default 64 answers queued per stream (then drop oldest)
+  int max_pending_ticks = 8;  // default 8 unstepped ticks per stream (then stop reading)
   absl::Duration idle_timeout = absl::Seconds(30);  // default 30 s without a frame
   int label_blend_frames = 4;                       // default 4 model frames
   double forecast_gain = 0.5;  // RESAMPLE_FORECAST's forecast share (SessionOptions)
@@ -68,9 +74,11 @@ struct ServerOptions {
   // empty = plaintext.
   std::string tls_cert_file;
   std::string tls_key_file;
-  // Bearer tokens, one per line ("TOKEN" or "TOKEN admin"; # comments). Default empty = no
+  // Bearer tokens, one per line ("TOKEN [admin] [name=NAME]"; # comments). Default empty = no
   // authentication. With tokens, every Reaction and Admin RPC needs "authorization: Bearer
   // TOKEN" (UNAUTHENTICATED otherwise) and ReloadModels an admin token (PERMISSION_DENIED).
+  // A token's identity (NAME, else "token-" and 12 hex digits of the token's SHA-256) owns the
+  // augmentation jobs it submits: other identities get NOT_FOUND for them, admins see all.
   // Health is always open; reflection (schema only) too. The file is re-read on every reload
   // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens.
   std::string tokens_file;
@@ -86,6 +94,8 @@ struct ServerOptions {
   jobs::JobsOptions jobs;
   // Test seam: runs on the loading thread before the first load (e.g. to hold it).
   std::function<void()> before_first_load;
+  // Test seam: runs on the work thread as each Generate call starts (e.g. to hold it).
+  std::function<void()> before_generate;
 };
 
 class ReactionServer {
@@ -102,6 +112,9 @@ class ReactionServer {
   bool WaitUntilLoaded(absl::Duration timeout);
   // Reloads the models directory (blocking; file I/O). Per-version results.
   absl::StatusOr<std::vector<LoadResult>> Reload();
+  // Queues Reload() on the work threads and returns at once (SIGHUP: the signal thread must
+  // stay free for SIGTERM).
+  void ReloadInBackground();
   void Drain(absl::Duration timeout);
   void Shutdown();
   // Blocks until Shutdown() has been called and completed.

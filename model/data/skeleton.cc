@@ -2,6 +2,8 @@
 
 #include <utility>
 
+#include "absl/container/flat_hash_map.h"
+#include "absl/container/flat_hash_set.h"
 #include "absl/status/status.h"
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
@@ -10,6 +12,29 @@
 #include "model/util/file.h"
 
 namespace mixmatch {
+namespace {
+
+// A joint on a cycle of `parents` (every index valid or -1), or -1 when every chain reaches a
+// root. Linear: each joint is walked once.
+int FindParentCycle(const std::vector<int>& parents) {
+  const int n = static_cast<int>(parents.size());
+  std::vector<int> state(n, 0);  // 0 unvisited, 1 on the current walk, 2 reaches a root
+  std::vector<int> walk;
+  for (int j = 0; j < n; ++j) {
+    walk.clear();
+    int p = j;
+    while (p != -1 && state[p] == 0) {
+      state[p] = 1;
+      walk.push_back(p);
+      p = parents[p];
+    }
+    if (p != -1 && state[p] == 1) return p;  // back on this walk
+    for (int k : walk) state[k] = 2;
+  }
+  return -1;
+}
+
+}  // namespace
 
 absl::StatusOr<Skeleton> Skeleton::Create(std::string name, std::vector<std::string> joint_names,
                                           std::vector<int> parents, std::vector<BodyPart> parts) {
@@ -20,26 +45,21 @@ absl::StatusOr<Skeleton> Skeleton::Create(std::string name, std::vector<std::str
   Skeleton s;
   s.name_ = std::move(name);
   const int n = static_cast<int>(joint_names.size());
+  absl::flat_hash_set<absl::string_view> seen;
   for (int j = 0; j < n; ++j) {
     if (parents[j] < -1 || parents[j] >= n || parents[j] == j) {
       return absl::InvalidArgumentError(
           absl::StrCat("skeleton: joint ", joint_names[j], " has invalid parent ", parents[j]));
     }
-    for (int k = 0; k < j; ++k) {
-      if (joint_names[k] == joint_names[j]) {
-        return absl::InvalidArgumentError(
-            absl::StrCat("skeleton: duplicate joint ", joint_names[j]));
-      }
+    if (!seen.insert(joint_names[j]).second) {
+      return absl::InvalidArgumentError(absl::StrCat("skeleton: duplicate joint ", joint_names[j]));
     }
   }
-  // Reject cycles: every chain of parents must reach a root within n steps.
+  if (const int c = FindParentCycle(parents); c >= 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("skeleton: cycle through joint ", joint_names[c]));
+  }
   for (int j = 0; j < n; ++j) {
-    int p = j, steps = 0;
-    while (p != -1 && steps <= n) p = parents[p], ++steps;
-    if (p != -1) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("skeleton: cycle through joint ", joint_names[j]));
-    }
     if (parents[j] >= 0) s.bones_.emplace_back(j, parents[j]);
   }
   for (const BodyPart& part : parts) {
@@ -107,6 +127,7 @@ absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_
   };
   std::string name = "custom";
   std::vector<Decl> joints, parts;
+  absl::flat_hash_map<std::string, int> index;  // joint name -> position in `joints`
   int line_no = 0;
   for (absl::string_view line : absl::StrSplit(text, '\n')) {
     ++line_no;
@@ -119,10 +140,8 @@ absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_
       name = std::string(tok[1]);
     } else if (tok[0] == "joint") {
       if (tok.size() != 3) return ParseError(source, line_no, "expected: joint NAME PARENT");
-      for (const Decl& d : joints) {
-        if (d.name == tok[1]) {
-          return ParseError(source, line_no, absl::StrCat("duplicate joint ", tok[1]));
-        }
+      if (!index.emplace(std::string(tok[1]), static_cast<int>(joints.size())).second) {
+        return ParseError(source, line_no, absl::StrCat("duplicate joint ", tok[1]));
       }
       joints.push_back({std::string(tok[1]), std::string(tok[2]), {}, line_no});
     } else if (tok[0] == "part") {
@@ -135,11 +154,9 @@ absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_
     }
   }
   if (joints.empty()) return ParseError(source, LastLineNumber(text), "no joints declared");
-  auto find = [&](absl::string_view n) {
-    for (size_t j = 0; j < joints.size(); ++j) {
-      if (joints[j].name == n) return static_cast<int>(j);
-    }
-    return -1;
+  auto find = [&](const std::string& n) {
+    const auto it = index.find(n);
+    return it == index.end() ? -1 : it->second;
   };
   std::vector<std::string> names;
   std::vector<int> parents;
@@ -159,13 +176,9 @@ absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_
     names.push_back(d.name);
     parents.push_back(parent);
   }
-  for (size_t j = 0; j < joints.size(); ++j) {
-    int p = static_cast<int>(j), steps = 0;
-    while (p != -1 && steps <= static_cast<int>(joints.size())) p = parents[p], ++steps;
-    if (p != -1) {
-      return ParseError(source, joints[j].line,
-                        absl::StrCat("parent cycle through ", joints[j].name));
-    }
+  if (const int c = FindParentCycle(parents); c >= 0) {
+    return ParseError(source, joints[c].line,
+                      absl::StrCat("parent cycle through ", joints[c].name));
   }
   std::vector<BodyPart> body_parts;
   for (const Decl& d : parts) {

@@ -261,7 +261,12 @@ absl::Status WriteCheckpoint(const std::string& path, const Checkpoint& ckpt, DT
 absl::StatusOr<Checkpoint> ReadCheckpoint(const std::string& path, const DecodeOptions& options) {
   absl::StatusOr<std::string> bytes = ReadFileToString(path);
   if (!bytes.ok()) return bytes.status();
-  absl::StatusOr<Checkpoint> ckpt = DecodeSafetensors(*bytes, options);
+  return DecodeCheckpoint(*bytes, path, options);
+}
+
+absl::StatusOr<Checkpoint> DecodeCheckpoint(absl::string_view bytes, absl::string_view path,
+                                            const DecodeOptions& options) {
+  absl::StatusOr<Checkpoint> ckpt = DecodeSafetensors(bytes, options);
   if (!ckpt.ok()) {
     return absl::Status(ckpt.status().code(), absl::StrCat(path, ": ", ckpt.status().message()));
   }

@@ -92,6 +92,9 @@ absl::StatusOr<Checkpoint> DecodeSafetensors(absl::string_view bytes,
 absl::Status WriteCheckpoint(const std::string& path, const Checkpoint& ckpt, DType dtype);
 absl::StatusOr<Checkpoint> ReadCheckpoint(const std::string& path,
                                           const DecodeOptions& options = {});
+// ReadCheckpoint on bytes already read (e.g. hashed first); `path` names them in errors.
+absl::StatusOr<Checkpoint> DecodeCheckpoint(absl::string_view bytes, absl::string_view path,
+                                            const DecodeOptions& options = {});
 
 }  // namespace mixmatch::nn
 

@@ -72,9 +72,17 @@ bool JobEvents::closed() {
 
 // ---------------------------------------------------------------------------------------------
 
-grpc::Status AugmentService::Admit(const grpc::ServerContext& ctx) {
+// The jobs `caller` may see and cancel.
+static Visibility VisibleTo(const Caller& caller) {
+  return caller.admin ? Visibility::All() : Visibility::Of(caller.identity);
+}
+
+grpc::Status AugmentService::Admit(const grpc::ServerContext& ctx, Caller* caller) {
+  *caller = Caller{"", true};
   if (system_->authorize_) {
-    if (auto s = system_->authorize_(ctx); !s.ok()) return ToGrpc(s);
+    auto who = system_->authorize_(ctx);
+    if (!who.ok()) return ToGrpc(who.status());
+    *caller = *std::move(who);
   }
   if (!system_->enabled()) {
     return grpc::Status(grpc::StatusCode::UNAVAILABLE,
@@ -89,14 +97,15 @@ grpc::Status AugmentService::Admit(const grpc::ServerContext& ctx) {
 grpc::Status AugmentService::GenerateAugmentedSet(grpc::ServerContext* ctx,
                                                   const pb::GenerateAugmentedSetRequest* req,
                                                   pb::GenerateAugmentedSetResponse* resp) {
-  if (auto s = Admit(*ctx); !s.ok()) return s;
+  Caller caller;
+  if (auto s = Admit(*ctx, &caller); !s.ok()) return s;
   if (auto s = CheckRequestId(req->request_id()); !s.ok()) return ToGrpc(s);
   if (!req->has_spec()) return Invalid("spec: required");
   // Everything is validated (model, labels, data, limits) before anything is queued.
   auto resolved = ResolveSpec(req->spec(), *system_->registry_, system_->limits_, &system_->sbu_);
   if (!resolved.ok()) return ToGrpc(resolved.status());
-  auto created = system_->store_->Create(req->request_id(), req->spec(), resolved->total,
-                                         resolved->model->version);
+  auto created = system_->store_->Create(caller.identity, req->request_id(), req->spec(),
+                                         resolved->total, resolved->model->version);
   if (!created.ok()) return ToGrpc(created.status());
   *resp->mutable_job() = created->first;
   resp->set_created(created->second);
@@ -112,9 +121,10 @@ grpc::Status AugmentService::GenerateAugmentedSet(grpc::ServerContext* ctx,
 
 grpc::Status AugmentService::GetJob(grpc::ServerContext* ctx, const pb::GetJobRequest* req,
                                     pb::Job* resp) {
-  if (auto s = Admit(*ctx); !s.ok()) return s;
+  Caller caller;
+  if (auto s = Admit(*ctx, &caller); !s.ok()) return s;
   if (req->id().empty()) return Invalid("id: empty");
-  auto job = system_->store_->Get(req->id());
+  auto job = system_->store_->Get(req->id(), true, VisibleTo(caller));
   if (!job.ok()) return ToGrpc(job.status());
   *resp = *std::move(job);
   return grpc::Status::OK;
@@ -122,13 +132,14 @@ grpc::Status AugmentService::GetJob(grpc::ServerContext* ctx, const pb::GetJobRe
 
 grpc::Status AugmentService::ListJobs(grpc::ServerContext* ctx, const pb::ListJobsRequest* req,
                                       pb::ListJobsResponse* resp) {
-  if (auto s = Admit(*ctx); !s.ok()) return s;
+  Caller caller;
+  if (auto s = Admit(*ctx, &caller); !s.ok()) return s;
   if (req->limit() < 0) return Invalid(absl::StrCat("limit: ", req->limit(), " is negative"));
   if (!pb::JobState_IsValid(req->state())) {
     return Invalid(absl::StrCat("state: unknown value ", req->state()));
   }
   const int limit = req->limit() == 0 ? 100 : std::min(req->limit(), 1000);
-  auto jobs = system_->store_->List(req->state(), limit, req->before_id());
+  auto jobs = system_->store_->List(req->state(), limit, req->before_id(), VisibleTo(caller));
   if (!jobs.ok()) return ToGrpc(jobs.status());
   for (pb::Job& j : *jobs) *resp->add_jobs() = std::move(j);
   return grpc::Status::OK;
@@ -136,9 +147,10 @@ grpc::Status AugmentService::ListJobs(grpc::ServerContext* ctx, const pb::ListJo
 
 grpc::Status AugmentService::CancelJob(grpc::ServerContext* ctx, const pb::CancelJobRequest* req,
                                        pb::Job* resp) {
-  if (auto s = Admit(*ctx); !s.ok()) return s;
+  Caller caller;
+  if (auto s = Admit(*ctx, &caller); !s.ok()) return s;
   if (req->id().empty()) return Invalid("id: empty");
-  auto job = system_->store_->RequestCancel(req->id());
+  auto job = system_->store_->RequestCancel(req->id(), VisibleTo(caller));
   if (!job.ok()) return ToGrpc(job.status());
   spdlog::info("job {}: cancel requested ({})", req->id(), pb::JobState_Name(job->state()));
   system_->events_.Notify();
@@ -148,13 +160,15 @@ grpc::Status AugmentService::CancelJob(grpc::ServerContext* ctx, const pb::Cance
 
 grpc::Status AugmentService::WatchJob(grpc::ServerContext* ctx, const pb::WatchJobRequest* req,
                                       grpc::ServerWriter<pb::Job>* writer) {
-  if (auto s = Admit(*ctx); !s.ok()) return s;
+  Caller caller;
+  if (auto s = Admit(*ctx, &caller); !s.ok()) return s;
   if (req->id().empty()) return Invalid("id: empty");
+  const Visibility visible = VisibleTo(caller);
   std::string last;
   int64_t seen = system_->events_.version();
   bool first = true;
   for (;;) {
-    auto job = system_->store_->Get(req->id(), /*with_spec=*/first);
+    auto job = system_->store_->Get(req->id(), /*with_spec=*/first, visible);
     if (!job.ok()) return ToGrpc(job.status());  // NOT_FOUND (also when purged meanwhile)
     pb::Job key = *job;
     key.clear_spec();
@@ -178,9 +192,10 @@ grpc::Status AugmentService::WatchJob(grpc::ServerContext* ctx, const pb::WatchJ
 grpc::Status AugmentService::ReadResults(grpc::ServerContext* ctx,
                                          const pb::ReadResultsRequest* req,
                                          grpc::ServerWriter<pb::AugmentedSample>* writer) {
-  if (auto s = Admit(*ctx); !s.ok()) return s;
+  Caller caller;
+  if (auto s = Admit(*ctx, &caller); !s.ok()) return s;
   if (req->id().empty()) return Invalid("id: empty");
-  auto job = system_->store_->Get(req->id(), false);
+  auto job = system_->store_->Get(req->id(), false, VisibleTo(caller));
   if (!job.ok()) return ToGrpc(job.status());
   if (job->state() != pb::JOB_STATE_SUCCEEDED) {
     return grpc::Status(grpc::StatusCode::FAILED_PRECONDITION,

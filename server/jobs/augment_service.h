@@ -32,8 +32,15 @@ namespace mixmatch::server::jobs {
 
 inline constexpr char kAugmentationService[] = "mixmatch.v1.Augmentation";
 
-// OK to serve the call; else its status (UNAUTHENTICATED, PERMISSION_DENIED).
-using Authorizer = std::function<absl::Status(const grpc::ServerContextBase&)>;
+// Who calls: with --tokens-file, the identity of the presented token; without, the one anonymous
+// user (identity '', admin: every job is its own).
+struct Caller {
+  std::string identity;
+  bool admin = false;  // sees and cancels every identity's jobs
+};
+
+// The caller of an authorised call; else the call's status (UNAUTHENTICATED).
+using Authorizer = std::function<absl::StatusOr<Caller>(const grpc::ServerContextBase&)>;
 
 // A change counter that watchers wait on.
 class JobEvents {
@@ -72,8 +79,8 @@ class AugmentService final : public pb::Augmentation::Service {
                            grpc::ServerWriter<pb::AugmentedSample>* writer) override;
 
  private:
-  // OK when the call may proceed: authorised, jobs enabled.
-  grpc::Status Admit(const grpc::ServerContext& ctx);
+  // OK when the call may proceed (authorised, jobs enabled); sets *caller.
+  grpc::Status Admit(const grpc::ServerContext& ctx, Caller* caller);
   JobSystem* const system_;
 };
 

@@ -4,19 +4,25 @@
 
 #include <random>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 
 namespace mixmatch::server::jobs {
 namespace {
 
-constexpr int kSchemaVersion = 1;
+constexpr int kSchemaVersion = 2;
 
+constexpr char kMetaSchema[] =
+    "CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL)";
+
+// Version 2: jobs belong to the identity that submitted them (submitter), and a request id is
+// unique per submitter. Version 1 databases are migrated at open (their jobs keep submitter
+// '', the identity of a server without tokens; admins see them).
 constexpr char kSchema[] = R"sql(
-CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS jobs(
   id TEXT PRIMARY KEY,
-  request_id TEXT UNIQUE,
+  request_id TEXT,
   spec BLOB NOT NULL,
   state INTEGER NOT NULL,
   total INTEGER NOT NULL,
@@ -29,8 +35,10 @@ CREATE TABLE IF NOT EXISTS jobs(
   model_version TEXT NOT NULL,
   cancel_requested INTEGER NOT NULL DEFAULT 0,
   lease_owner TEXT NOT NULL DEFAULT '',
-  lease_expires_ms INTEGER NOT NULL DEFAULT 0);
+  lease_expires_ms INTEGER NOT NULL DEFAULT 0,
+  submitter TEXT NOT NULL DEFAULT '');
 CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs(state);
+CREATE UNIQUE INDEX IF NOT EXISTS jobs_by_request ON jobs(submitter, request_id);
 CREATE TABLE IF NOT EXISTS samples(
   job_id TEXT NOT NULL,
   idx INTEGER NOT NULL,
@@ -38,9 +46,26 @@ CREATE TABLE IF NOT EXISTS samples(
   PRIMARY KEY(job_id, idx)) WITHOUT ROWID;
 )sql";
 
+// Version 1 -> 2 (in one transaction): the table is rebuilt without the column-wide UNIQUE on
+// request_id, which SQLite cannot drop in place.
+constexpr char kMigrate1To2[] = R"sql(
+ALTER TABLE jobs RENAME TO jobs_v1;
+DROP INDEX IF EXISTS jobs_by_state;
+)sql";
+constexpr char kMigrate1To2Copy[] = R"sql(
+INSERT INTO jobs(rowid, id, request_id, spec, state, total, done, attempts, error, created_ms,
+                 started_ms, finished_ms, model_version, cancel_requested, lease_owner,
+                 lease_expires_ms)
+  SELECT rowid, id, request_id, spec, state, total, done, attempts, error, created_ms,
+         started_ms, finished_ms, model_version, cancel_requested, lease_owner, lease_expires_ms
+  FROM jobs_v1;
+DROP TABLE jobs_v1;
+UPDATE meta SET value = '2' WHERE key = 'schema_version';
+)sql";
+
 constexpr char kJobColumns[] =
     "id, IFNULL(request_id, ''), spec, state, total, done, attempts, error, created_ms, "
-    "started_ms, finished_ms, model_version, cancel_requested, rowid";
+    "started_ms, finished_ms, model_version, cancel_requested, submitter, rowid";
 
 // A prepared statement, finalised on destruction.
 class Stmt {
@@ -116,6 +141,7 @@ pb::Job JobFromRow(const Stmt& s, bool with_spec, int64_t retention_ms) {
   j.set_finished_unix_ms(s.Int(10));
   j.set_model_version(s.Text(11));
   j.set_cancel_requested(s.Int(12) != 0);
+  j.set_submitted_by(s.Text(13));
   if (IsFinished(j.state())) j.set_expires_unix_ms(j.finished_unix_ms() + retention_ms);
   return j;
 }
@@ -180,26 +206,41 @@ absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const JobStoreOptions& 
       return absl::UnavailableError(absl::StrCat(options.path, ": ", s.message()));
     }
   }
-  if (auto s = store->Exec(kSchema); !s.ok()) {
-    return absl::UnavailableError(absl::StrCat(options.path, ": ", s.message()));
+  if (auto s = store->MigrateLocked(); !s.ok()) {
+    return absl::Status(s.code(), absl::StrCat(options.path, ": ", s.message()));
   }
+  return store;
+}
+
+absl::Status JobStore::MigrateLocked() {
+  if (auto s = Exec(kMetaSchema); !s.ok()) return s;
+  int version = 0;  // 0: a new database
   {
-    Stmt get(store->db_, "SELECT value FROM meta WHERE key = 'schema_version'");
+    Stmt get(db_, "SELECT value FROM meta WHERE key = 'schema_version'");
     auto row = get.Step();
     if (!row.ok()) return row.status();
-    if (*row && get.Text(0) != absl::StrCat(kSchemaVersion)) {
-      return absl::FailedPreconditionError(absl::StrCat(options.path, ": jobs db schema version ",
-                                                        get.Text(0), ", this server knows ",
-                                                        kSchemaVersion));
+    if (*row &&
+        (!absl::SimpleAtoi(get.Text(0), &version) || version < 1 || version > kSchemaVersion)) {
+      return absl::FailedPreconditionError(absl::StrCat(
+          "jobs db schema version ", get.Text(0), ", this server knows 1 to ", kSchemaVersion));
     }
   }
-  if (auto s = store->Exec(absl::StrCat("INSERT OR IGNORE INTO meta VALUES('schema_version', '",
-                                        kSchemaVersion, "')")
-                               .c_str());
+  Transaction txn(db_);
+  if (auto s = txn.status(); !s.ok()) return s;
+  if (version == 1) {
+    if (auto s = Exec(kMigrate1To2); !s.ok()) return s;
+  }
+  if (auto s = Exec(kSchema); !s.ok()) return s;
+  if (version == 1) {
+    if (auto s = Exec(kMigrate1To2Copy); !s.ok()) return s;
+  }
+  if (auto s = Exec(absl::StrCat("INSERT OR IGNORE INTO meta VALUES('schema_version', '",
+                                 kSchemaVersion, "')")
+                        .c_str());
       !s.ok()) {
     return s;
   }
-  return store;
+  return txn.Commit();
 }
 
 JobStore::~JobStore() {
@@ -221,16 +262,20 @@ absl::Status JobStore::Exec(const char* sql) {
   return absl::OkStatus();
 }
 
-absl::StatusOr<pb::Job> JobStore::GetLocked(const std::string& id, bool with_spec) {
-  Stmt s(db_, absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE id = ?"));
-  s.Bind(1, id);
+absl::StatusOr<pb::Job> JobStore::GetLocked(const std::string& id, bool with_spec,
+                                            const Visibility& visible) {
+  Stmt s(db_,
+         absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE id = ? AND (? OR submitter = ?)"));
+  s.Bind(1, id).Bind(2, int64_t{visible.all}).Bind(3, visible.submitter);
   auto row = s.Step();
   if (!row.ok()) return row.status();
+  // Another identity's job answers as an unknown one: its existence is not told either.
   if (!*row) return absl::NotFoundError(absl::StrCat("id: no job \"", id, "\""));
   return JobFromRow(s, with_spec, absl::ToInt64Milliseconds(options_.retention));
 }
 
-absl::StatusOr<std::pair<pb::Job, bool>> JobStore::Create(const std::string& request_id,
+absl::StatusOr<std::pair<pb::Job, bool>> JobStore::Create(const std::string& submitter,
+                                                          const std::string& request_id,
                                                           const pb::AugmentationSpec& spec,
                                                           int64_t total,
                                                           const std::string& model_version) {
@@ -240,8 +285,8 @@ absl::StatusOr<std::pair<pb::Job, bool>> JobStore::Create(const std::string& req
   Transaction txn(db_);
   if (auto s = txn.status(); !s.ok()) return s;
   if (!request_id.empty()) {
-    Stmt find(db_, "SELECT id, spec FROM jobs WHERE request_id = ?");
-    find.Bind(1, request_id);
+    Stmt find(db_, "SELECT id, spec FROM jobs WHERE submitter = ? AND request_id = ?");
+    find.Bind(1, submitter).Bind(2, request_id);
     auto row = find.Step();
     if (!row.ok()) return row.status();
     if (*row) {
@@ -250,15 +295,15 @@ absl::StatusOr<std::pair<pb::Job, bool>> JobStore::Create(const std::string& req
                                                      "\" was used for job ", find.Text(0),
                                                      " with a different spec"));
       }
-      auto job = GetLocked(find.Text(0), true);
+      auto job = GetLocked(find.Text(0), true, Visibility::All());
       if (!job.ok()) return job.status();
       return std::make_pair(*std::move(job), false);
     }
   }
   const std::string id = NewJobId();
   Stmt ins(db_,
-           "INSERT INTO jobs(id, request_id, spec, state, total, created_ms, model_version) "
-           "VALUES(?, ?, ?, ?, ?, ?, ?)");
+           "INSERT INTO jobs(id, request_id, spec, state, total, created_ms, model_version, "
+           "submitter) VALUES(?, ?, ?, ?, ?, ?, ?, ?)");
   ins.Bind(1, id);
   if (request_id.empty()) {
     ins.BindNull(2);
@@ -269,26 +314,29 @@ absl::StatusOr<std::pair<pb::Job, bool>> JobStore::Create(const std::string& req
       .Bind(4, static_cast<int64_t>(pb::JOB_STATE_QUEUED))
       .Bind(5, total)
       .Bind(6, NowMs())
-      .Bind(7, model_version);
+      .Bind(7, model_version)
+      .Bind(8, submitter);
   if (auto s = ins.Run(); !s.ok()) return s;
-  auto job = GetLocked(id, true);
+  auto job = GetLocked(id, true, Visibility::All());
   if (!job.ok()) return job.status();
   if (auto s = txn.Commit(); !s.ok()) return s;
   return std::make_pair(*std::move(job), true);
 }
 
-absl::StatusOr<pb::Job> JobStore::Get(const std::string& id, bool with_spec) {
+absl::StatusOr<pb::Job> JobStore::Get(const std::string& id, bool with_spec,
+                                      const Visibility& visible) {
   absl::MutexLock lock(&mu_);
-  return GetLocked(id, with_spec);
+  return GetLocked(id, with_spec, visible);
 }
 
 absl::StatusOr<std::vector<pb::Job>> JobStore::List(pb::JobState state, int limit,
-                                                    const std::string& before_id) {
+                                                    const std::string& before_id,
+                                                    const Visibility& visible) {
   absl::MutexLock lock(&mu_);
   int64_t before_rowid = INT64_MAX;
   if (!before_id.empty()) {
-    Stmt r(db_, "SELECT rowid FROM jobs WHERE id = ?");
-    r.Bind(1, before_id);
+    Stmt r(db_, "SELECT rowid FROM jobs WHERE id = ? AND (? OR submitter = ?)");
+    r.Bind(1, before_id).Bind(2, int64_t{visible.all}).Bind(3, visible.submitter);
     auto row = r.Step();
     if (!row.ok()) return row.status();
     if (!*row) return absl::NotFoundError(absl::StrCat("before_id: no job \"", before_id, "\""));
@@ -296,11 +344,13 @@ absl::StatusOr<std::vector<pb::Job>> JobStore::List(pb::JobState state, int limi
   }
   Stmt s(db_, absl::StrCat("SELECT ", kJobColumns,
                            " FROM jobs WHERE rowid < ? AND (? = 0 OR state = ?) "
-                           "ORDER BY rowid DESC LIMIT ?"));
+                           "AND (? OR submitter = ?) ORDER BY rowid DESC LIMIT ?"));
   s.Bind(1, before_rowid)
       .Bind(2, static_cast<int64_t>(state))
       .Bind(3, static_cast<int64_t>(state))
-      .Bind(4, static_cast<int64_t>(limit));
+      .Bind(4, int64_t{visible.all})
+      .Bind(5, visible.submitter)
+      .Bind(6, static_cast<int64_t>(limit));
   std::vector<pb::Job> out;
   for (;;) {
     auto row = s.Step();
@@ -316,11 +366,11 @@ absl::StatusOr<std::vector<pb::Job>> JobStore::List(pb::JobState state, int limi
   return out;
 }
 
-absl::StatusOr<pb::Job> JobStore::RequestCancel(const std::string& id) {
+absl::StatusOr<pb::Job> JobStore::RequestCancel(const std::string& id, const Visibility& visible) {
   absl::MutexLock lock(&mu_);
   Transaction txn(db_);
   if (auto s = txn.status(); !s.ok()) return s;
-  auto job = GetLocked(id, false);
+  auto job = GetLocked(id, false, visible);
   if (!job.ok()) return job.status();
   if (job->state() == pb::JOB_STATE_QUEUED) {
     Stmt u(db_, "UPDATE jobs SET state = ?, finished_ms = ? WHERE id = ?");
@@ -334,7 +384,7 @@ absl::StatusOr<pb::Job> JobStore::RequestCancel(const std::string& id) {
     u.Bind(1, id);
     if (auto s = u.Run(); !s.ok()) return s;
   }
-  auto after = GetLocked(id, true);
+  auto after = GetLocked(id, true, Visibility::All());
   if (!after.ok()) return after.status();
   if (auto s = txn.Commit(); !s.ok()) return s;
   return after;
@@ -393,7 +443,7 @@ absl::StatusOr<std::optional<ClaimedJob>> JobStore::Claim(const std::string& own
       .Bind(4, now)
       .Bind(5, id);
   if (auto s = u.Run(); !s.ok()) return s;
-  auto job = GetLocked(id, true);
+  auto job = GetLocked(id, true, Visibility::All());
   if (!job.ok()) return job.status();
   // Progress is what the samples table holds (the rows of earlier attempts are kept).
   Stmt c(db_, "SELECT COUNT(*) FROM samples WHERE job_id = ?");
@@ -523,7 +573,7 @@ absl::StatusOr<std::vector<pb::AugmentedSample>> JobStore::ReadSamples(const std
                                                                        int64_t offset,
                                                                        int64_t limit) {
   absl::MutexLock lock(&mu_);
-  auto job = GetLocked(id, false);
+  auto job = GetLocked(id, false, Visibility::All());
   if (!job.ok()) return job.status();
   if (job->state() != pb::JOB_STATE_SUCCEEDED) {
     return absl::FailedPreconditionError(absl::StrCat(

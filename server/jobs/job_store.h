@@ -18,6 +18,11 @@
 // it happens once (Complete checks the state and the lease in the same transaction). Failed
 // and cancelled jobs lose their samples.
 //
+// Ownership: each job records the identity that submitted it (`submitter`; '' without
+// authentication). Get, List and RequestCancel take a Visibility: a caller sees its own jobs
+// only (another identity's job is NOT_FOUND, as an unknown one), an admin every job. Request
+// ids are unique per submitter.
+//
 // Retention: Purge removes finished jobs (and their samples) whose finished time is older
 // than `retention`.
 //
@@ -59,6 +64,14 @@ struct JobStoreOptions {
   std::function<int64_t()> now_ms;
 };
 
+// Which jobs a caller sees: those of one submitter, or (admins) all.
+struct Visibility {
+  std::string submitter;
+  bool all = true;
+  static Visibility All() { return {}; }
+  static Visibility Of(std::string submitter) { return {std::move(submitter), false}; }
+};
+
 // What a worker gets from Claim.
 struct ClaimedJob {
   pb::Job job;       // state RUNNING, attempts already incremented
@@ -74,19 +87,26 @@ class JobStore {
   JobStore(const JobStore&) = delete;
   JobStore& operator=(const JobStore&) = delete;
 
-  // Queues a new job, or returns the existing one when `request_id` is non-empty and already
-  // used with the same spec (second = false). AlreadyExists when it was used with another.
-  absl::StatusOr<std::pair<pb::Job, bool>> Create(const std::string& request_id,
+  // Queues a new job of `submitter`, or returns the existing one when `request_id` is
+  // non-empty and already used by the same submitter with the same spec (second = false).
+  // AlreadyExists when that submitter used it with another spec.
+  absl::StatusOr<std::pair<pb::Job, bool>> Create(const std::string& submitter,
+                                                  const std::string& request_id,
                                                   const pb::AugmentationSpec& spec, int64_t total,
                                                   const std::string& model_version);
-  // NotFound when unknown. with_spec = false leaves Job.spec empty (cheap polling).
-  absl::StatusOr<pb::Job> Get(const std::string& id, bool with_spec = true);
-  // Newest first; state UNSPECIFIED = all; before_id: only jobs created before that one.
-  // Uploaded leader frames are stripped from the returned specs.
+  // NotFound when unknown or not visible. with_spec = false leaves Job.spec empty (cheap
+  // polling).
+  absl::StatusOr<pb::Job> Get(const std::string& id, bool with_spec = true,
+                              const Visibility& visible = Visibility::All());
+  // Newest first; state UNSPECIFIED = all; before_id: only jobs created before that one (which
+  // must be visible). Uploaded leader frames are stripped from the returned specs.
   absl::StatusOr<std::vector<pb::Job>> List(pb::JobState state, int limit,
-                                            const std::string& before_id);
+                                            const std::string& before_id,
+                                            const Visibility& visible = Visibility::All());
   // QUEUED -> CANCELLED; RUNNING -> cancel_requested; finished: unchanged. The job after it.
-  absl::StatusOr<pb::Job> RequestCancel(const std::string& id);
+  // NotFound when unknown or not visible.
+  absl::StatusOr<pb::Job> RequestCancel(const std::string& id,
+                                        const Visibility& visible = Visibility::All());
 
   // Returns expired RUNNING jobs to QUEUED, then leases the oldest QUEUED job to `owner`
   // (nullopt when none). A job whose attempts reached max_attempts becomes FAILED instead.
@@ -127,8 +147,10 @@ class JobStore {
  private:
   explicit JobStore(JobStoreOptions options) : options_(std::move(options)) {}
   absl::Status Exec(const char* sql) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::StatusOr<pb::Job> GetLocked(const std::string& id, bool with_spec)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Creates the schema, or migrates an older one to kSchemaVersion.
+  absl::Status MigrateLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  absl::StatusOr<pb::Job> GetLocked(const std::string& id, bool with_spec,
+                                    const Visibility& visible) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // OK when `id` is RUNNING with lease_owner = owner.
   absl::Status CheckLeaseLocked(const std::string& id, const std::string& owner)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

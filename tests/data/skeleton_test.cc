@@ -143,6 +143,27 @@ TEST(SkeletonTest, TextCycleIsAParseError) {
                    "cycle");
 }
 
+// The parser and Create are linear in the joints: a 200,000-joint chain, children declared
+// before their parents (the deepest walk for the cycle check), parses in well under a second.
+// The quadratic versions (a scan per joint for duplicates, parents and cycles) took 6.8 s for
+// 40,000 joints, so this test would run for minutes and hit ctest's timeout.
+TEST(SkeletonTest, ParsingIsLinearInTheJoints) {
+  constexpr int kJoints = 200000;
+  std::string text;
+  for (int j = kJoints - 1; j >= 0; --j) {
+    absl::StrAppend(&text, "joint j", j, " ", j == 0 ? std::string("-") : absl::StrCat("j", j - 1),
+                    "\n");
+  }
+  absl::StatusOr<Skeleton> s = ParseSkeletonText(text, "chain.txt");
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->num_joints(), kJoints);
+  EXPECT_EQ(s->parents()[0], 1);  // j199999's parent j199998 is listed second
+  // A cycle closed at the far end of the chain is still found.
+  absl::StrAppend(&text, "joint x j", kJoints - 1, "\n");
+  text.replace(text.rfind("joint j0 -"), 10, "joint j0 x");
+  ExpectParseError(ParseSkeletonText(text, "chain.txt"), "chain.txt", 1, "cycle");
+}
+
 TEST(SkeletonTest, CreateRejectsCyclesAndBadInput) {
   absl::StatusOr<Skeleton> s = Skeleton::Create("c", {"a", "b", "c"}, {-1, 2, 1}, {});
   ASSERT_FALSE(s.ok());

@@ -12,6 +12,7 @@ endif()
 target_compile_definitions(server_tests PRIVATE
   MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}"
   MIXMATCH_SERVER_TESTDATA="${CMAKE_CURRENT_SOURCE_DIR}/testdata"
+  MIXMATCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   MIXMATCH_SERVER_BIN="$<TARGET_FILE:mixmatch-server>")
 add_dependencies(server_tests mixmatch-server)
 gtest_discover_tests(server_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60

@@ -5,6 +5,7 @@
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "gtest/gtest.h"
 #include "mixmatch/v1/augment.grpc.pb.h"
+#include "model/util/sha256.h"
 #include "tests/server/server_test_util.h"
 
 namespace mixmatch::testing {
@@ -117,6 +118,100 @@ TEST_F(ServerFixture, AugmentationServiceIsWiredWithHealthAndTokens) {
       << metrics;
   EXPECT_NE(metrics.find("mixmatch_job_queue_depth"), std::string::npos);
   EXPECT_NE(metrics.find("mixmatch_job_duration_seconds_count 1"), std::string::npos);
+}
+
+// Jobs belong to the identity of the token that submitted them: another identity cannot get,
+// list, watch, read or cancel them (NOT_FOUND, as for an unknown job); an admin token can.
+TEST_F(ServerFixture, JobsBelongToTheTokensIdentity) {
+  WriteTinyModel(root_, "offline", "1", 5, /*online=*/false);
+  const std::string tokens = root_ + "/tokens.txt";
+  ASSERT_TRUE(
+      WriteFileAtomic(tokens, "alice-secret name=alice\nbob-secret\nroot-secret admin\n").ok());
+  options_.tokens_file = tokens;
+  options_.jobs.db_path = root_ + "/jobs.db";
+  options_.jobs.poll = absl::Milliseconds(20);
+  StartServer();
+  auto aug = pb::Augmentation::NewStub(channel_);
+  auto call = [](grpc::ClientContext* ctx, const std::string& token) {
+    ctx->AddMetadata("authorization", "Bearer " + token);
+    return ctx;
+  };
+  pb::GenerateAugmentedSetRequest req = Request();
+  req.set_request_id("r1");
+  pb::GenerateAugmentedSetResponse alices;
+  {
+    grpc::ClientContext ctx;
+    ASSERT_TRUE(aug->GenerateAugmentedSet(call(&ctx, "alice-secret"), req, &alices).ok());
+  }
+  EXPECT_EQ(alices.job().submitted_by(), "alice");
+  const std::string id = alices.job().id();
+
+  // Bob: nothing of Alice's exists.
+  {
+    grpc::ClientContext ctx;
+    pb::GetJobRequest g;
+    g.set_id(id);
+    pb::Job j;
+    const grpc::Status s = aug->GetJob(call(&ctx, "bob-secret"), g, &j);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_EQ(s.error_message(), "id: no job \"" + id + "\"");  // as for an unknown id
+  }
+  {
+    grpc::ClientContext ctx;
+    pb::CancelJobRequest c;
+    c.set_id(id);
+    pb::Job j;
+    EXPECT_EQ(aug->CancelJob(call(&ctx, "bob-secret"), c, &j).error_code(),
+              grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    pb::WatchJobRequest w;
+    w.set_id(id);
+    auto r = aug->WatchJob(call(&ctx, "bob-secret"), w);
+    pb::Job j;
+    EXPECT_FALSE(r->Read(&j));
+    EXPECT_EQ(r->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    grpc::ClientContext ctx;
+    pb::ReadResultsRequest rr;
+    rr.set_id(id);
+    auto r = aug->ReadResults(call(&ctx, "bob-secret"), rr);
+    pb::AugmentedSample sample;
+    EXPECT_FALSE(r->Read(&sample));
+    EXPECT_EQ(r->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  pb::GenerateAugmentedSetResponse bobs;
+  {
+    grpc::ClientContext ctx;
+    req.mutable_spec()->set_seed(12);  // the same request id with another spec: his own job
+    ASSERT_TRUE(aug->GenerateAugmentedSet(call(&ctx, "bob-secret"), req, &bobs).ok());
+    EXPECT_TRUE(bobs.created());
+    EXPECT_EQ(bobs.job().submitted_by(), "token-" + Sha256Hex("bob-secret").substr(0, 12));
+  }
+  {
+    grpc::ClientContext ctx;
+    pb::ListJobsResponse list;
+    ASSERT_TRUE(aug->ListJobs(call(&ctx, "bob-secret"), {}, &list).ok());
+    ASSERT_EQ(list.jobs_size(), 1);
+    EXPECT_EQ(list.jobs(0).id(), bobs.job().id());
+  }
+  // The admin sees both and may cancel Alice's.
+  {
+    grpc::ClientContext ctx;
+    pb::ListJobsResponse list;
+    ASSERT_TRUE(aug->ListJobs(call(&ctx, "root-secret"), {}, &list).ok());
+    EXPECT_EQ(list.jobs_size(), 2);
+  }
+  {
+    grpc::ClientContext ctx;
+    pb::CancelJobRequest c;
+    c.set_id(id);
+    pb::Job j;
+    EXPECT_TRUE(aug->CancelJob(call(&ctx, "root-secret"), c, &j).ok());
+    EXPECT_EQ(j.submitted_by(), "alice");
+  }
 }
 
 TEST_F(ServerFixture, AugmentationIsUnavailableWithoutAJobsDb) {

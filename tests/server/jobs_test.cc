@@ -1,6 +1,8 @@
 // Augmentation jobs: the SQLite store (states, leases, idempotency, retention), spec
 // validation, deterministic batched generation, and the Augmentation service end to end
 // (submit, watch, read, resume, cancel) on an in-process gRPC server with a tiny model.
+#include <sqlite3.h>
+
 #include <atomic>
 #include <cstring>
 #include <filesystem>
@@ -133,7 +135,7 @@ TEST_F(JobsTest, StoreLeaseExpiryRequeuesWithAnotherAttempt) {
   so.max_attempts = 2;
   auto store = jobs::JobStore::Open(so);
   ASSERT_TRUE(store.ok()) << store.status();
-  auto created = (*store)->Create("", UploadSpec(1, 1), 6, "1");
+  auto created = (*store)->Create("", "", UploadSpec(1, 1), 6, "1");
   ASSERT_TRUE(created.ok()) << created.status();
   const std::string id = created->first.id();
   EXPECT_EQ(created->first.state(), pb::JOB_STATE_QUEUED);
@@ -176,13 +178,13 @@ TEST_F(JobsTest, StoreIdempotentCreateAndCancelQueued) {
   so.path = options_.db_path;
   auto store = jobs::JobStore::Open(so);
   ASSERT_TRUE(store.ok());
-  auto a = (*store)->Create("req-1", UploadSpec(1, 1), 6, "1");
-  auto b = (*store)->Create("req-1", UploadSpec(1, 1), 6, "1");
+  auto a = (*store)->Create("", "req-1", UploadSpec(1, 1), 6, "1");
+  auto b = (*store)->Create("", "req-1", UploadSpec(1, 1), 6, "1");
   ASSERT_TRUE(a.ok() && b.ok());
   EXPECT_TRUE(a->second);
   EXPECT_FALSE(b->second);
   EXPECT_EQ(a->first.id(), b->first.id());
-  EXPECT_EQ((*store)->Create("req-1", UploadSpec(1, 2), 6, "1").status().code(),
+  EXPECT_EQ((*store)->Create("", "req-1", UploadSpec(1, 2), 6, "1").status().code(),
             absl::StatusCode::kAlreadyExists);
   auto cancelled = (*store)->RequestCancel(a->first.id());
   ASSERT_TRUE(cancelled.ok());
@@ -204,7 +206,7 @@ TEST_F(JobsTest, StoreSurvivesReopen) {
   {
     auto store = jobs::JobStore::Open(so);
     ASSERT_TRUE(store.ok());
-    auto a = (*store)->Create("", UploadSpec(1, 1), 6, "1");
+    auto a = (*store)->Create("", "", UploadSpec(1, 1), 6, "1");
     ASSERT_TRUE(a.ok());
     id = a->first.id();
   }
@@ -214,6 +216,82 @@ TEST_F(JobsTest, StoreSurvivesReopen) {
   ASSERT_TRUE(j.ok()) << j.status();
   EXPECT_EQ(j->spec().seed(), 1u);
   EXPECT_EQ(j->total_sequences(), 6);
+}
+
+TEST_F(JobsTest, StoreJobsBelongToTheirSubmitter) {
+  jobs::JobStoreOptions so;
+  so.path = options_.db_path;
+  auto store = jobs::JobStore::Open(so);
+  ASSERT_TRUE(store.ok());
+  const auto alice = jobs::Visibility::Of("alice"), bob = jobs::Visibility::Of("bob");
+  auto a = (*store)->Create("alice", "req-1", UploadSpec(1, 1), 6, "1");
+  // The same request id by another submitter is another job, even with another spec.
+  auto b = (*store)->Create("bob", "req-1", UploadSpec(1, 2), 6, "1");
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_TRUE(a->second && b->second);
+  EXPECT_NE(a->first.id(), b->first.id());
+  EXPECT_EQ(a->first.submitted_by(), "alice");
+  const std::string id = a->first.id();
+  EXPECT_TRUE((*store)->Get(id, false, alice).ok());
+  EXPECT_EQ((*store)->Get(id, false, bob).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ((*store)->RequestCancel(id, bob).status().code(), absl::StatusCode::kNotFound);
+  EXPECT_EQ((*store)->List(pb::JOB_STATE_UNSPECIFIED, 10, id, bob).status().code(),
+            absl::StatusCode::kNotFound);  // not even as a page marker
+  auto bobs = (*store)->List(pb::JOB_STATE_UNSPECIFIED, 10, "", bob);
+  ASSERT_TRUE(bobs.ok());
+  ASSERT_EQ(bobs->size(), 1u);
+  EXPECT_EQ((*bobs)[0].id(), b->first.id());
+  auto all = (*store)->List(pb::JOB_STATE_UNSPECIFIED, 10, "", jobs::Visibility::All());
+  ASSERT_TRUE(all.ok());
+  EXPECT_EQ(all->size(), 2u);
+  EXPECT_EQ((*store)->Get(id, false, alice)->state(),
+            pb::JOB_STATE_QUEUED);  // bob cancelled nothing
+}
+
+// A database written by the version-1 schema (no submitter, request ids unique over all jobs)
+// opens, migrated: its jobs are kept (submitter '') and request ids become per submitter.
+TEST_F(JobsTest, StoreMigratesAVersion1Database) {
+  {
+    sqlite3* db = nullptr;
+    ASSERT_EQ(sqlite3_open(options_.db_path.c_str(), &db), SQLITE_OK);
+    const char* v1 = R"sql(
+CREATE TABLE meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
+INSERT INTO meta VALUES('schema_version', '1');
+CREATE TABLE jobs(id TEXT PRIMARY KEY, request_id TEXT UNIQUE, spec BLOB NOT NULL,
+  state INTEGER NOT NULL, total INTEGER NOT NULL, done INTEGER NOT NULL DEFAULT 0,
+  attempts INTEGER NOT NULL DEFAULT 0, error TEXT NOT NULL DEFAULT '',
+  created_ms INTEGER NOT NULL, started_ms INTEGER NOT NULL DEFAULT 0,
+  finished_ms INTEGER NOT NULL DEFAULT 0, model_version TEXT NOT NULL,
+  cancel_requested INTEGER NOT NULL DEFAULT 0, lease_owner TEXT NOT NULL DEFAULT '',
+  lease_expires_ms INTEGER NOT NULL DEFAULT 0);
+CREATE INDEX jobs_by_state ON jobs(state);
+CREATE TABLE samples(job_id TEXT NOT NULL, idx INTEGER NOT NULL, sample BLOB NOT NULL,
+  PRIMARY KEY(job_id, idx)) WITHOUT ROWID;
+INSERT INTO jobs(id, request_id, spec, state, total, created_ms, model_version)
+  VALUES('job-0000000000000001', 'old-req', x'', 1, 6, 1000, '1');
+)sql";
+    ASSERT_EQ(sqlite3_exec(db, v1, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(db);
+    sqlite3_close(db);
+  }
+  jobs::JobStoreOptions so;
+  so.path = options_.db_path;
+  auto store = jobs::JobStore::Open(so);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto old = (*store)->Get("job-0000000000000001", false, jobs::Visibility::Of(""));
+  ASSERT_TRUE(old.ok()) << old.status();
+  EXPECT_EQ(old->request_id(), "old-req");
+  EXPECT_EQ(old->state(), pb::JOB_STATE_QUEUED);
+  EXPECT_EQ(old->submitted_by(), "");
+  auto mine = (*store)->Create("carol", "old-req", UploadSpec(1, 1), 6, "1");
+  ASSERT_TRUE(mine.ok()) << mine.status();
+  EXPECT_TRUE(mine->second);
+  // New jobs come after the old ones (rowids kept).
+  auto list = (*store)->List(pb::JOB_STATE_UNSPECIFIED, 10, "");
+  ASSERT_TRUE(list.ok());
+  ASSERT_EQ(list->size(), 2u);
+  EXPECT_EQ((*list)[1].id(), "job-0000000000000001");
+  store->reset();
+  EXPECT_TRUE(jobs::JobStore::Open(so).ok());  // version 2 now: opens again without migrating
 }
 
 TEST_F(JobsTest, StoreOpenFailsOnAnUnwritablePath) {

@@ -1,8 +1,12 @@
 #include "server/model_registry.h"
 
+#include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "gtest/gtest.h"
+#include "model/nn/checkpoint.h"
+#include "model/util/file.h"
 #include "tests/server/server_test_util.h"
 
 namespace mixmatch::server {
@@ -102,6 +106,101 @@ TEST(ModelRegistry, HugeConfigIsRefusedAndThePreviousCopyStays) {
       << (*results)[0].status;
   EXPECT_TRUE((*results)[0].kept_previous);
   EXPECT_EQ(reg.Find("tiny", "1")->get(), before->get());
+  std::filesystem::remove_all(root);
+}
+
+// The shipped default model copied into a fresh root (its card records the checkpoint's hash).
+std::string CopyShippedModel(const std::string& name) {
+  const std::string root = TempDir(name);
+  std::filesystem::create_directories(root + "/sbu-online");
+  std::filesystem::copy(std::string(MIXMATCH_SOURCE_DIR) + "/models/sbu-online/2",
+                        root + "/sbu-online/2", std::filesystem::copy_options::recursive);
+  return root;
+}
+
+TEST(ModelRegistry, ShippedModelIsVerifiedAndEveryFlippedBitIsRefused) {
+  const std::string root = CopyShippedModel("registry_flips");
+  const std::string path = root + "/sbu-online/2/model.safetensors";
+  ModelRegistry reg(root);
+  auto first = reg.Reload();
+  ASSERT_TRUE(first.ok());
+  ASSERT_TRUE((*first)[0].status.ok()) << (*first)[0].status;
+  auto good = reg.Find("sbu-online", "2");
+  ASSERT_TRUE(good.ok());
+  EXPECT_TRUE((*good)->verified);
+  EXPECT_EQ((*good)->checkpoint_sha256.size(), 64u);
+  EXPECT_TRUE(reg.LoadStatus("sbu-online", "2").ok);
+  auto bytes = ReadFileToString(path);
+  ASSERT_TRUE(bytes.ok());
+  // 54 single-bit flips spread over the header and the weights (every one used to load).
+  for (int k = 0; k < 54; ++k) {
+    std::string flipped = *bytes;
+    const size_t at = k < 27 ? static_cast<size_t>(k) * 37 % 2000               // header
+                             : 2000 + (flipped.size() - 2000) / 27 * (k - 27);  // weights
+    flipped[at] ^= static_cast<char>(1 << (k % 8));
+    ASSERT_TRUE(WriteFileAtomic(path, flipped).ok());
+    auto results = reg.Reload();
+    ASSERT_TRUE(results.ok());
+    EXPECT_FALSE((*results)[0].status.ok()) << "flip at byte " << at;
+    EXPECT_TRUE((*results)[0].kept_previous);
+    EXPECT_EQ(reg.Find("sbu-online", "2")->get(), good->get());  // the good copy serves on
+    const VersionLoadStatus st = reg.LoadStatus("sbu-online", "2");
+    EXPECT_FALSE(st.ok);
+    EXPECT_NE(st.error.find("SHA-256"), std::string::npos) << st.error;
+  }
+  std::filesystem::remove_all(root);
+}
+
+// Weights that are NaN, or finite but so large that the answer overflows, never serve.
+TEST(ModelRegistry, NonFiniteWeightsOrAnswersAreRefused) {
+  const std::string root = TempDir("registry_nan");
+  const std::string path = WriteTinyModel(root, "tiny", "1", 1);
+  auto ckpt = nn::ReadCheckpoint(path);
+  ASSERT_TRUE(ckpt.ok());
+  for (const float poison : {std::numeric_limits<float>::quiet_NaN(), 3e38f}) {
+    nn::Checkpoint bad = *ckpt;
+    for (auto& [name, value] : bad.tensors) {
+      if (std::isnan(poison)) {
+        value(0, 0) = poison;  // one weight of every tensor
+      } else {
+        value.setConstant(poison);
+      }
+    }
+    auto bytes = nn::EncodeSafetensors(bad, nn::DType::kF32);
+    ASSERT_TRUE(bytes.ok());
+    ASSERT_TRUE(WriteFileAtomic(path, *bytes).ok());
+    ModelRegistry reg(root);
+    auto results = reg.Reload();
+    ASSERT_TRUE(results.ok());
+    const absl::Status& s = (*results)[0].status;
+    EXPECT_FALSE(s.ok());
+    EXPECT_NE(s.message().find(std::isnan(poison) ? "NaN or infinite" : "probe"), std::string::npos)
+        << s;
+    EXPECT_EQ(reg.num_loaded(), 0);
+  }
+  std::filesystem::remove_all(root);
+}
+
+// card.json's skeleton names a file inside the version folder: no absolute path, no "..", no
+// symbolic link out; nothing of the file outside is read into the error.
+TEST(ModelRegistry, CardPathsStayInsideTheVersionFolder) {
+  const std::string root = TempDir("registry_card_paths");
+  WriteTinyModel(root, "tiny", "1", 1);
+  const std::string dir = root + "/tiny/1";
+  const std::string outside = root + "/secret.txt";
+  ASSERT_TRUE(WriteFileAtomic(outside, "joint SECRET-LINE -\n").ok());
+  std::filesystem::create_symlink(outside, dir + "/link.txt");
+  for (const std::string& sk : {std::string("../../secret.txt"), outside, std::string("link.txt"),
+                                std::string("../../../../../../etc/passwd")}) {
+    ASSERT_TRUE(WriteFileAtomic(dir + "/card.json", "{\"skeleton\": \"" + sk + "\"}").ok());
+    ModelRegistry reg(root);
+    auto results = reg.Reload();
+    ASSERT_TRUE(results.ok());
+    const absl::Status& s = (*results)[0].status;
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << sk << ": " << s;
+    EXPECT_EQ(s.message().find("SECRET-LINE"), std::string::npos) << s;
+    EXPECT_EQ(s.message().find("root:"), std::string::npos) << s;
+  }
   std::filesystem::remove_all(root);
 }
 

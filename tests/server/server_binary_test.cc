@@ -1,15 +1,18 @@
 // The mixmatch-server binary as a subprocess: --help, --port 0, SIGHUP and SIGTERM.
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
 #include <fstream>
+#include <iostream>
 #include <regex>
 #include <sstream>
 
 #include "gtest/gtest.h"
+#include "model/util/file.h"
 #include "tests/server/server_test_util.h"
 
 namespace mixmatch::testing {
@@ -92,6 +95,140 @@ TEST(ServerBinary, PortZeroIsLoggedAndSigtermDrains) {
   EXPECT_NE(text.find("SIGHUP: reloading"), std::string::npos);
   EXPECT_NE(text.find("SIGTERM: draining"), std::string::npos);
   EXPECT_NE(text.find("server stopped"), std::string::npos);
+  std::filesystem::remove_all(root);
+}
+
+// The resident set of process `pid` in bytes (VmRSS).
+int64_t RssBytes(pid_t pid) {
+  std::ifstream f("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stoll(line.substr(6)) * 1024;
+  }
+  return -1;
+}
+
+// Oversized messages are refused without keeping their memory: ten rejected 100 MiB requests
+// leave the server within a few MB of its size before them (it used to keep 35-76 MB per
+// message).
+TEST(ServerBinary, RejectedHugeMessagesDoNotKeepTheirMemory) {
+  const std::string root = TempDir("binary_rss");
+  WriteTinyModel(root, "tiny", "1", 1);
+  const std::string log = root + "/server.log";
+  const std::string models = "--models=" + root;
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(fd, 1);
+    dup2(fd, 2);
+    execl(MIXMATCH_SERVER_BIN, MIXMATCH_SERVER_BIN, "--port=0", "--metrics-port=-1", models.c_str(),
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  int port = 0;
+  std::smatch m;
+  for (int i = 0; i < 400 && port == 0; ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+    const std::string text = Slurp(log);
+    if (std::regex_search(text, m, std::regex("listening on 127.0.0.1:([0-9]+)")) &&
+        text.find("models serving: 1") != std::string::npos) {
+      port = std::stoi(m[1]);
+    }
+  }
+  ASSERT_GT(port, 0) << Slurp(log);
+  auto stub = pb::Reaction::NewStub(
+      grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
+  auto generate = [&](int floats) {
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name("tiny");
+    req.mutable_label()->add_class_names("pushing");
+    req.add_leader()->mutable_positions()->Resize(floats, 0.5f);
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    pb::GenerateResponse resp;
+    return stub->Generate(&ctx, req, &resp);
+  };
+  // Warm up: the first calls allocate the server's steady buffers.
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(generate(45).error_code(), grpc::StatusCode::OK);
+  EXPECT_EQ(generate(2 << 20).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);  // 8 MiB
+  absl::SleepFor(absl::Milliseconds(200));
+  const int64_t before = RssBytes(pid);
+  for (int i = 0; i < 10; ++i) {
+    const grpc::Status s = generate(25 << 20);  // 100 MiB
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
+  }
+  EXPECT_EQ(generate(45).error_code(), grpc::StatusCode::OK);
+  absl::SleepFor(absl::Milliseconds(2500));  // the server trims its free heap once a second
+  const int64_t after = RssBytes(pid);
+
+  ASSERT_GT(before, 0);
+  EXPECT_LT(after - before, 8 << 20) << "RSS before " << before << " after " << after;
+  std::cout << "server RSS before " << before / 1024 << " KiB, after ten rejected 100 MiB "
+            << "messages " << after / 1024 << " KiB\n";
+  kill(pid, SIGTERM);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  std::filesystem::remove_all(root);
+}
+
+// SIGHUP's reload runs off the signal thread, and SIGTERM ends the process within
+// --drain-timeout plus a small constant even while that reload hangs: here on a tokens file
+// that became a FIFO nobody writes to (the same as a stalled network file system).
+TEST(ServerBinary, SigtermIsBoundedWhileAReloadHangs) {
+  const std::string root = TempDir("binary_hang");
+  WriteTinyModel(root, "tiny", "1", 1);
+  const std::string log = root + "/server.log";
+  const std::string tokens = root + "/tokens.txt";
+  ASSERT_TRUE(WriteFileAtomic(tokens, "t0\n").ok());
+  const std::string models = "--models=" + root;
+  const std::string tokens_flag = "--tokens-file=" + tokens;
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(fd, 1);
+    dup2(fd, 2);
+    execl(MIXMATCH_SERVER_BIN, MIXMATCH_SERVER_BIN, "--port=0", "--metrics-port=-1", models.c_str(),
+          tokens_flag.c_str(), "--drain-timeout=1s", static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  for (int i = 0; i < 400 && Slurp(log).find("models serving: 1") == std::string::npos; ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  ASSERT_NE(Slurp(log).find("models serving: 1"), std::string::npos) << Slurp(log);
+  ASSERT_EQ(unlink(tokens.c_str()), 0);
+  ASSERT_EQ(mkfifo(tokens.c_str(), 0600), 0);
+  ASSERT_EQ(kill(pid, SIGHUP), 0);  // the reload blocks opening the FIFO
+  for (int i = 0; i < 200 && Slurp(log).find("SIGHUP") == std::string::npos; ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  ASSERT_EQ(kill(pid, SIGHUP), 0);  // the signal thread is free: a second one is logged too
+  for (int i = 0; i < 200; ++i) {
+    const std::string text = Slurp(log);
+    if (text.find("SIGHUP") != text.rfind("SIGHUP")) break;
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  const std::string text = Slurp(log);
+  EXPECT_NE(text.find("SIGHUP"), text.rfind("SIGHUP")) << text;
+  const absl::Time sent = absl::Now();
+  ASSERT_EQ(kill(pid, SIGTERM), 0);
+  int status = 0;
+  pid_t done = 0;
+  while ((done = waitpid(pid, &status, WNOHANG)) == 0 && absl::Now() - sent < absl::Seconds(20)) {
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  const absl::Duration took = absl::Now() - sent;
+  if (done == 0) {
+    kill(pid, SIGKILL);
+    waitpid(pid, &status, 0);
+  }
+  ASSERT_EQ(done, pid) << "still running 20 s after SIGTERM\n" << Slurp(log);
+  // Drain 1 s (nothing running) + the 3 s grace of server/main.cc, with room for a slow machine.
+  EXPECT_LT(took, absl::Seconds(7)) << Slurp(log);
+  EXPECT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 1);
+  EXPECT_NE(Slurp(log).find("exiting without it"), std::string::npos) << Slurp(log);
   std::filesystem::remove_all(root);
 }
 

@@ -5,14 +5,17 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <fstream>
 #include <regex>
 #include <thread>
 
 #include "absl/strings/match.h"
+#include "absl/synchronization/mutex.h"
 #include "absl/synchronization/notification.h"
 #include "grpc/health/v1/health.grpc.pb.h"
 #include "gtest/gtest.h"
+#include "mixmatch/v1/augment.grpc.pb.h"
 #include "tests/server/server_test_util.h"
 
 namespace mixmatch::testing {
@@ -654,6 +657,195 @@ TEST_F(ServerFixture, ReloadUnderRunningStreams) {
   for (int t = 0; t < 12; ++t) {
     for (int i = 0; i < 45; ++i) ASSERT_NEAR(frames[t].pose().positions(i), want1(t, i), 1e-4);
   }
+}
+
+// Generate's queue is bounded (RESOURCE_EXHAUSTED beyond, counted), calls abandoned while they
+// wait are not run, and at shutdown the waiting calls end UNAVAILABLE at once.
+TEST_F(ServerFixture, GenerateQueueIsBoundedAndAbandonedCallsAreNotRun) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  absl::Mutex mu;
+  bool hold = true;
+  std::atomic<int> runs{0};
+  absl::Notification first_running, third_running;
+  options_.max_generate_queue = 3;
+  options_.before_generate = [&] {
+    const int n = ++runs;
+    if (n == 1) first_running.Notify();
+    if (n == 3) third_running.Notify();
+    absl::MutexLock lock(&mu);
+    mu.Await(absl::Condition(
+        +[](bool* h) { return !*h; }, &hold));
+  };
+  StartServer();
+  pb::GenerateRequest req;
+  req.mutable_model()->set_name("tiny");
+  req.mutable_label()->add_class_names("pushing");
+  *req.add_leader() = ToPose(SyntheticLeader(1), 0);
+  auto call = [&](absl::Duration deadline) {
+    grpc::ClientContext ctx;
+    if (deadline != absl::InfiniteDuration()) {
+      ctx.set_deadline(absl::ToChronoTime(absl::Now() + deadline));
+    }
+    pb::GenerateResponse resp;
+    return stub_->Generate(&ctx, req, &resp);
+  };
+  grpc::Status held;
+  std::thread holder([&] { held = call(absl::InfiniteDuration()); });
+  ASSERT_TRUE(first_running.WaitForNotificationWithTimeout(absl::Seconds(30)));
+  // Three calls wait (their clients give up after 300 ms); a fourth is refused at once.
+  std::vector<grpc::Status> waited(3);
+  std::vector<std::thread> waiters;
+  for (int i = 0; i < 3; ++i) {
+    waiters.emplace_back([&, i] { waited[i] = call(absl::Milliseconds(300)); });
+  }
+  for (int i = 0;
+       i < 500 && server_->MetricsText().find("mixmatch_generate_queued 3") == std::string::npos;
+       ++i) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  const grpc::Status refused = call(absl::InfiniteDuration());
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(refused.error_message().find("--max-generate-queue"), std::string::npos);
+  for (auto& t : waiters) t.join();
+  for (const grpc::Status& w : waited)
+    EXPECT_EQ(w.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  {
+    absl::MutexLock lock(&mu);
+    hold = false;
+  }
+  holder.join();
+  EXPECT_TRUE(held.ok()) << held.error_message();
+  EXPECT_TRUE(call(absl::Seconds(30)).ok());  // the next call runs at once
+  EXPECT_EQ(runs.load(), 2);                  // the three abandoned ones never ran
+  const std::string metrics = server_->MetricsText();
+  EXPECT_NE(metrics.find("mixmatch_generate_rejected_total 1"), std::string::npos) << metrics;
+  // Abandoned: CANCELLED or DEADLINE_EXCEEDED, as the server saw the passed deadline first.
+  auto count = [&](const std::string& code) {
+    std::smatch m;
+    const std::regex re("mixmatch_rpcs_total\\{code=\"" + code +
+                        "\",method=\"Generate\"\\} ([0-9]+)");
+    return std::regex_search(metrics, m, re) ? std::stoi(m[1]) : 0;
+  };
+  EXPECT_EQ(count("CANCELLED") + count("DEADLINE_EXCEEDED"), 3) << metrics;
+
+  // Shutdown: a waiting call ends UNAVAILABLE without waiting for the running one's turn.
+  {
+    absl::MutexLock lock(&mu);
+    hold = true;
+  }
+  std::thread holder2([&] { held = call(absl::InfiniteDuration()); });
+  ASSERT_TRUE(third_running.WaitForNotificationWithTimeout(absl::Seconds(30)));
+  grpc::Status queued;
+  std::thread waiter([&] { queued = call(absl::InfiniteDuration()); });
+  for (int i = 0;
+       i < 500 && server_->MetricsText().find("mixmatch_generate_queued 1") == std::string::npos;
+       ++i) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  std::thread stopper([&] { server_->Shutdown(); });
+  waiter.join();  // answered while the running call still holds the work thread
+  EXPECT_EQ(queued.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_NE(queued.error_message().find("shutting down"), std::string::npos)
+      << queued.error_message();
+  {
+    absl::MutexLock lock(&mu);
+    hold = false;
+  }
+  holder2.join();
+  stopper.join();
+  EXPECT_EQ(runs.load(), 3);
+}
+
+// Every RPC is counted with its status: the handlers' own (Generate), health checks, the
+// Augmentation service's, and a call gRPC refuses for its size before any handler runs.
+TEST_F(ServerFixture, EveryRpcIsCountedWithItsCode) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  options_.max_message_bytes = 64 << 10;
+  StartServer();
+  EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::SERVING);
+  {
+    auto aug = pb::Augmentation::NewStub(channel_);
+    grpc::ClientContext ctx;
+    pb::ListJobsResponse resp;
+    EXPECT_EQ(aug->ListJobs(&ctx, {}, &resp).error_code(), grpc::StatusCode::UNAVAILABLE);
+  }
+  {
+    pb::GenerateRequest req;
+    req.mutable_model()->set_name("tiny");
+    req.mutable_label()->add_class_names("pushing");
+    req.add_leader()->mutable_positions()->Resize(1 << 18, 0.5f);  // 1 MiB
+    grpc::ClientContext ctx;
+    pb::GenerateResponse resp;
+    EXPECT_EQ(stub_->Generate(&ctx, req, &resp).error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  }
+  std::string m = server_->MetricsText();
+  for (const char* series : {"mixmatch_rpcs_total{code=\"OK\",method=\"Check\"} 1",
+                             "mixmatch_rpcs_total{code=\"UNAVAILABLE\",method=\"ListJobs\"} 1"}) {
+    EXPECT_NE(m.find(series), std::string::npos) << series << "\n" << m;
+  }
+  // gRPC refuses the oversized Generate before any handler or interceptor sees it: only its
+  // own count (channelz, sampled once a second) has it, as a call started that neither
+  // succeeded nor failed through a handler.
+  for (int i = 0;
+       i < 300 && m.find("mixmatch_grpc_calls_total{result=\"started\"} 3") == std::string::npos;
+       ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+    m = server_->MetricsText();
+  }
+  EXPECT_NE(m.find("mixmatch_grpc_calls_total{result=\"started\"} 3"), std::string::npos) << m;
+  EXPECT_NE(m.find("mixmatch_grpc_calls_total{result=\"succeeded\"} 1"), std::string::npos) << m;
+  EXPECT_NE(m.find("mixmatch_grpc_calls_total{result=\"failed\"} 1"), std::string::npos) << m;
+}
+
+// A failed reload of a version that serves on is visible: ListModels and DescribeModel say
+// load_ok = false with the error, and mixmatch_model_load_ok is 0 for it.
+TEST_F(ServerFixture, AFailedReloadShowsInTheDescriptionAndAMetric) {
+  const std::string path = WriteTinyModel(root_, "tiny", "1", 1);
+  StartServer();
+  {
+    grpc::ClientContext ctx;
+    pb::ListModelsResponse list;
+    ASSERT_TRUE(stub_->ListModels(&ctx, {}, &list).ok());
+    ASSERT_EQ(list.models_size(), 1);
+    EXPECT_TRUE(list.models(0).load_ok());
+    EXPECT_EQ(list.models(0).checkpoint_sha256().size(), 64u);
+    EXPECT_GT(list.models(0).last_load_attempt_unix_ms(), 0);
+  }
+  EXPECT_NE(server_->MetricsText().find("mixmatch_model_load_ok{model=\"tiny\",version=\"1\"} 1"),
+            std::string::npos);
+  ASSERT_TRUE(WriteFileAtomic(path, "garbage").ok());
+  ASSERT_TRUE(server_->Reload().ok());
+  grpc::ClientContext ctx;
+  pb::DescribeModelRequest req;
+  req.mutable_model()->set_name("tiny");
+  pb::ModelDescription d;
+  ASSERT_TRUE(stub_->DescribeModel(&ctx, req, &d).ok());  // the old copy still serves
+  EXPECT_FALSE(d.load_ok());
+  EXPECT_NE(d.last_load_error().find("model.safetensors"), std::string::npos)
+      << d.last_load_error();
+  EXPECT_NE(server_->MetricsText().find("mixmatch_model_load_ok{model=\"tiny\",version=\"1\"} 0"),
+            std::string::npos)
+      << server_->MetricsText();
+}
+
+// Streams still running at the drain deadline end with UNAVAILABLE naming the drain (not
+// gRPC's "Cancelling all calls").
+TEST_F(ServerFixture, StreamsCutByTheDrainDeadlineAreToldWhy) {
+  WriteTinyModel(root_, "tiny", "1", 1);
+  StartServer();
+  OpenStream running;
+  running.Open(stub_.get());
+  ASSERT_TRUE(running.SendConfig(Config("tiny", OneHot(6, 0))));
+  pb::StreamResponse resp;
+  ASSERT_TRUE(running.rw->Read(&resp));
+  server_->Drain(absl::Milliseconds(200));
+  while (running.rw->Read(&resp)) {
+  }
+  const grpc::Status s = running.rw->Finish();
+  EXPECT_EQ(s.error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_NE(s.error_message().find("server is draining"), std::string::npos) << s.error_message();
+  EXPECT_NE(s.error_message().find("--drain-timeout"), std::string::npos) << s.error_message();
+  server_->Shutdown();
 }
 
 TEST_F(ServerFixture, DrainRefusesNewStreamsAndLetsRunningOnesFinish) {

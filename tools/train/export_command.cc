@@ -15,6 +15,8 @@
 #include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
+#include "model/util/file.h"
+#include "model/util/sha256.h"
 #include "tools/train/args.h"
 #include "tools/train/geometry.h"
 
@@ -334,6 +336,12 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   card.set("epochs_trained", epoch);
   card.set("parameters", static_cast<int64_t>(num_params));
   card.set("weights", "float16 (model.safetensors)");
+  {
+    // The server refuses the checkpoint when its bytes no longer hash to this (a flipped bit).
+    auto bytes = ReadFileToString(dir + "/model.safetensors");
+    if (!bytes.ok()) return Fail(err, bytes.status());
+    card.set("checkpoint_sha256", Sha256Hex(*bytes));
+  }
   card.set("config", config.ToJson());
   Json data = Json::Object();
   data.set("dataset", "SBU Kinect Interaction (clean skeletons), classes 3..8");
