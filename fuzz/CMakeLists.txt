@@ -3,11 +3,12 @@
 # prepares the seed corpora and runs them.
 
 # The server sources the targets exercise, without gRPC's service layer, the metrics, the live
-# page (viz) or the job store: sessions, coordinates, conventions, the registry and job specs.
+# page (viz) or the job store: sessions, coordinates, conventions, requests, the registry and job specs.
 add_library(mixmatch_fuzz_server STATIC
   ${PROJECT_SOURCE_DIR}/server/convention_proto.cc
   ${PROJECT_SOURCE_DIR}/server/coordinates.cc
   ${PROJECT_SOURCE_DIR}/server/model_registry.cc
+  ${PROJECT_SOURCE_DIR}/server/requests.cc
   ${PROJECT_SOURCE_DIR}/server/session.cc
   ${PROJECT_SOURCE_DIR}/server/jobs/job_spec.cc
   fuzz_util.cc)

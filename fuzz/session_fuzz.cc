@@ -1,10 +1,10 @@
 // A streaming session fed arbitrary messages: the input is up to 64 length-prefixed
 // mixmatch.v1.StreamRequest messages (fuzz_util.h SplitMessages) pushed in order into one
-// stream, as the StreamReaction reactor does: the config (validated as server.cc's
-// ConfigureLocked does it: label, convention, resample mode, rig, then ReactionSession::Create
-// on a tiny model named "metric", "raw" or "offline"), then frames (label, AddFrame), each tick
-// stepped at once like the batcher (GeneratorStepper::Push), and at the end Flush and Finish.
-// The first error ends the stream, as it does the RPC; so does a message that does not parse.
+// stream, as the StreamReaction reactor does: the config (server/requests.h SessionFromConfig,
+// the server's own code, on a tiny model named "metric", "raw" or "offline"), then frames (label,
+// AddFrame), each tick stepped at once like the batcher (GeneratorStepper::Push), and at the end
+// Flush and Finish. The first error ends the stream, as it does the RPC; so does a message that
+// does not parse.
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -16,6 +16,7 @@
 #include "mixmatch/v1/reaction.pb.h"
 #include "server/convention_proto.h"
 #include "server/coordinates.h"
+#include "server/requests.h"
 #include "server/session.h"
 
 namespace {
@@ -26,16 +27,6 @@ namespace nn = mixmatch::nn;
 namespace gan = mixmatch::gan;
 
 constexpr size_t kMaxMessages = 64;
-constexpr int kLabelBlendFrames = 4;  // ServerOptions' defaults
-constexpr double kForecastGain = 0.5;
-constexpr float kMaxCoordinate = 100;
-
-absl::StatusOr<nn::Mat> LabelFromProto(const pb::Label& label, const LoadedModel& model,
-                                       absl::string_view field) {
-  std::vector<std::string> names(label.class_names().begin(), label.class_names().end());
-  return ResolveLabel(absl::MakeConstSpan(label.values().data(), label.values().size()), names,
-                      model.class_names, field);
-}
 
 absl::StatusOr<std::unique_ptr<ReactionSession>> Configure(const pb::SessionConfig& c) {
   using mixmatch::fuzz::TinyKind;
@@ -49,36 +40,10 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> Configure(const pb::SessionConf
   } else {
     return absl::NotFoundError("config.model");
   }
-  auto label = LabelFromProto(c.label(), *model, "config.label");
-  if (!label.ok()) return label.status();
-  auto conv = ConventionFromProto(c.convention(), "config.convention");
-  if (!conv.ok()) return conv.status();
-  SessionOptions so;
-  switch (c.resample()) {
-    case pb::RESAMPLE_DEFAULT:
-    case pb::RESAMPLE_FORECAST:
-      so.resample = Resample::kForecast;
-      break;
-    case pb::RESAMPLE_EXTRAPOLATE:
-      so.resample = Resample::kExtrapolate;
-      break;
-    case pb::RESAMPLE_INTERPOLATE:
-      so.resample = Resample::kInterpolate;
-      break;
-    default:
-      return absl::InvalidArgumentError("config.resample");
-  }
-  auto rig = RigFromProto(c.rig(), model->skeleton->parents(), *conv, "config.rig");
-  if (!rig.ok()) return rig.status();
-  so.rig = *std::move(rig);
-  so.client_fps = c.fps();
-  so.label_blend_frames = c.label_blend_frames() == 0 ? kLabelBlendFrames : c.label_blend_frames();
-  so.convention = *conv;
-  so.forecast_gain = kForecastGain;
-  so.max_abs_coordinate = kMaxCoordinate;
+  mixmatch::server::SessionDefaults defaults;
   // --tick-phase spread: the client id's length stands in for the session number.
-  so.tick_phase = SpreadTickPhase(c.client_id().size());
-  return ReactionSession::Create(model, *label, so);
+  defaults.tick_phase = SpreadTickPhase(c.client_id().size());
+  return mixmatch::server::SessionFromConfig(c, std::move(model), defaults);
 }
 
 // Runs one stream; returns at its first error.

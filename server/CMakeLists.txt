@@ -13,6 +13,7 @@ add_library(mixmatch_server STATIC
   live_page.cc
   metrics.cc
   model_registry.cc
+  requests.cc
   rpc_counter.cc
   server.cc
   session.cc

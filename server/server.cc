@@ -28,6 +28,7 @@
 #include "server/jobs/job_spec.h"
 #include "server/live_page.h"
 #include "server/metrics.h"
+#include "server/requests.h"
 #include "server/rpc_counter.h"
 #include "server/session.h"
 #include "server/step_batcher.h"
@@ -76,13 +77,6 @@ std::string CodeName(grpc::StatusCode code) {
   return absl::StatusCodeToString(static_cast<absl::StatusCode>(code));
 }
 
-absl::StatusOr<nn::Mat> LabelFromProto(const pb::Label& label, const LoadedModel& model,
-                                       absl::string_view field) {
-  std::vector<std::string> names(label.class_names().begin(), label.class_names().end());
-  return ResolveLabel(absl::MakeConstSpan(label.values().data(), label.values().size()), names,
-                      model.class_names, field);
-}
-
 void FillDescription(const LoadedModel& m, const VersionMap& versions,
                      const VersionLoadStatus& load, pb::ModelDescription* d) {
   d->set_checkpoint_sha256(m.checkpoint_sha256);
@@ -116,62 +110,6 @@ void FillDescription(const LoadedModel& m, const VersionMap& versions,
   d->set_streamable(m.streamable());
   // Exact bones need metric units (TrainConfig::Validate), so rest_bones are metres.
   for (float v : m.config.generator.rest_bones) d->add_rest_bone_lengths(v);
-}
-
-// Whole-sequence inference: the same normalisation as streaming, GeneratorForward.
-// `cancelled` is polled between the stages: a call cancelled meanwhile stops (CANCELLED); the
-// forward pass itself (at most --max-generate-frames frames) is not interrupted.
-absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
-                         const ServerOptions& options, pb::GenerateResponse* resp,
-                         const std::function<bool()>& cancelled) {
-  auto label = LabelFromProto(req.label(), m, "label");
-  if (!label.ok()) return label.status();
-  auto conv = ConventionFromProto(req.convention(), "convention");
-  if (!conv.ok()) return conv.status();
-  const int T = req.leader_size();
-  const int J = m.num_joints();
-  if (T == 0) return absl::InvalidArgumentError("leader: needs at least one frame");
-  if (T > options.max_generate_frames) {
-    return absl::ResourceExhaustedError(
-        absl::StrCat("leader: ", T, " frames, the limit is ", options.max_generate_frames));
-  }
-  auto rig = RigFromProto(req.rig(), m.skeleton->parents(), *conv, "rig");
-  if (!rig.ok()) return rig.status();
-  const CoordinateMap map(*conv, m.units, J);
-  StreamNormalizer norm(m.spec);
-  std::vector<FrameTransform> tfs(T);
-  nn::Mat x(T, 3 * J);
-  std::vector<float> model_frame(3 * J);
-  for (int t = 0; t < T; ++t) {
-    const auto& pos = req.leader(t).positions();
-    if (auto s = ValidatePose(absl::MakeConstSpan(pos.data(), pos.size()), J,
-                              static_cast<float>(options.max_coordinate / conv->metres_per_unit),
-                              absl::StrCat("leader[", t, "].positions"));
-        !s.ok()) {
-      return s;
-    }
-    map.ToModel(pos.data(), model_frame.data());
-    tfs[t] = norm.Next(model_frame.data());
-    NormalizeFrame(tfs[t], model_frame.data(), x.row(t).data(), J);
-  }
-  if (cancelled()) return absl::CancelledError("cancelled");
-  nn::Mat y;
-  gan::GeneratorCache<float> cache;
-  const std::vector<int> lengths = {T};
-  if (auto s = gan::GeneratorForward(m.config.generator, m.params, x, *label, lengths, &y, &cache);
-      !s.ok()) {
-    return absl::InternalError(absl::StrCat("model: ", s.message()));
-  }
-  if (cancelled()) return absl::CancelledError("cancelled");
-  resp->set_model_version(m.version);
-  for (int t = 0; t < T; ++t) {
-    DenormalizeFrame(tfs[t], y.row(t).data(), model_frame.data(), J);
-    auto* pose = resp->add_follower()->mutable_positions();
-    pose->Resize(3 * J, 0.f);
-    map.ToClient(model_frame.data(), pose->mutable_data());
-    m.ApplyRig(*rig, pose->mutable_data());
-  }
-  return absl::OkStatus();
 }
 
 }  // namespace
@@ -457,37 +395,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     if (!model.ok()) {
       return absl::Status(model.status().code(), absl::StrCat("config.", model.status().message()));
     }
-    auto label = LabelFromProto(c.label(), **model, "config.label");
-    if (!label.ok()) return label.status();
-    auto conv = ConventionFromProto(c.convention(), "config.convention");
-    if (!conv.ok()) return conv.status();
-    SessionOptions so;
-    switch (c.resample()) {
-      case pb::RESAMPLE_DEFAULT:
-      case pb::RESAMPLE_FORECAST:
-        so.resample = Resample::kForecast;
-        break;
-      case pb::RESAMPLE_EXTRAPOLATE:
-        so.resample = Resample::kExtrapolate;
-        break;
-      case pb::RESAMPLE_INTERPOLATE:
-        so.resample = Resample::kInterpolate;
-        break;
-      default:
-        return absl::InvalidArgumentError(
-            absl::StrCat("config.resample: unknown value ", c.resample()));
-    }
-    auto rig = RigFromProto(c.rig(), (*model)->skeleton->parents(), *conv, "config.rig");
-    if (!rig.ok()) return rig.status();
-    so.rig = *std::move(rig);
-    so.client_fps = c.fps();
-    so.label_blend_frames =
-        c.label_blend_frames() == 0 ? impl_->options.label_blend_frames : c.label_blend_frames();
-    so.convention = *conv;
-    so.forecast_gain = impl_->options.forecast_gain;
-    so.max_abs_coordinate = impl_->options.max_coordinate;
-    if (impl_->options.spread_tick_phase) so.tick_phase = SpreadTickPhase(id_);
-    auto session = ReactionSession::Create(*model, *label, so);
+    SessionDefaults defaults;
+    defaults.label_blend_frames = impl_->options.label_blend_frames;
+    defaults.forecast_gain = impl_->options.forecast_gain;
+    defaults.max_coordinate = impl_->options.max_coordinate;
+    if (impl_->options.spread_tick_phase) defaults.tick_phase = SpreadTickPhase(id_);
+    auto session = SessionFromConfig(c, *model, defaults);
     if (!session.ok()) return session.status();
     session_ = *std::move(session);
     stepper_ = session_->model().stepper.get();
@@ -718,8 +631,9 @@ class ReactionServiceImpl final : public pb::Reaction::CallbackService {
                                        "the deadline passed while the call was queued"));
           }
           if (options->before_generate) options->before_generate();
-          finish(ToGrpc(
-              RunGenerate(*model, *req, *options, resp, [ctx] { return ctx->IsCancelled(); })));
+          finish(ToGrpc(RunGenerate(
+              *model, *req, GenerateLimits{options->max_generate_frames, options->max_coordinate},
+              resp, [ctx] { return ctx->IsCancelled(); })));
         },
         [finish, dequeued] {
           dequeued();
