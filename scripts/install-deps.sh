@@ -18,6 +18,7 @@ PACKAGES=(
   clang-format
   clang libclang-rt-14-dev  # scripts/fuzz.sh: libFuzzer, ASan and UBSan runtimes
   curl patch                # scripts/tsan-absl.sh: Debian's abseil source
+  prometheus                # promtool: deploy/monitoring's rules and their unit tests
 )
 # The tests' real tools: the browser (tests/web) and Blender's importers (rigs out).
 if [ "${1:-}" != "--build" ]; then PACKAGES+=(chromium blender python3-numpy); fi

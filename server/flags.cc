@@ -105,7 +105,7 @@ const std::vector<Flag>& Flags() {
       MM_INT("max-message-bytes", max_message_bytes, 1024,
              "largest request or response message (RESOURCE_EXHAUSTED beyond)"),
       MM_INT("max-generate-frames", max_generate_frames, 1, "most frames in one Generate"),
-      MM_INT("max-generate-queue", max_generate_queue, 0,
+      MM_INT("max-generate-queue", max_generate_queue, 1,
              "Generate calls waiting for a work thread (RESOURCE_EXHAUSTED beyond)"),
       MM_INT("stream-queue", stream_queue, 1,
              "answers queued per stream for a slow reader; then the oldest is dropped"),

@@ -44,6 +44,20 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                           .Help("Running StreamReaction sessions")
                           .Register(r)
                           .Add({});
+  session_limit_ = &BuildGauge()
+                        .Name("mixmatch_session_limit")
+                        .Help("Most concurrent StreamReaction sessions (--max-sessions)")
+                        .Register(r)
+                        .Add({});
+  // Around the 90 fps frame budget (11.1 ms), which has a bucket of its own so that the share
+  // of late answers is exact.
+  frame_latency_ = &BuildHistogram()
+                        .Name("mixmatch_frame_latency_seconds")
+                        .Help("Leader frame arrival to its answer queued (server side)")
+                        .Register(r)
+                        .Add({}, prometheus::Histogram::BucketBoundaries{
+                                     2.5e-4, 5e-4, 1e-3, 2e-3, 3e-3, 5e-3, 7.5e-3, 0.0111, 0.015,
+                                     0.025, 0.05, 0.1, 0.25, 1});
   frames_in_ = &BuildCounter()
                     .Name("mixmatch_frames_in_total")
                     .Help("Leader frames received")

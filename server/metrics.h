@@ -4,6 +4,10 @@
 //   mixmatch_step_duration_seconds                one batched model step
 //   mixmatch_step_batch_size                      sessions per batched step
 //   mixmatch_active_sessions                      running StreamReaction sessions
+//   mixmatch_session_limit                        --max-sessions
+//   mixmatch_frame_latency_seconds                leader frame arrival to its answer queued
+//                                                 (FollowerFrame.server_latency_seconds); a
+//                                                 bucket at 11.1 ms, the 90 fps budget
 //   mixmatch_frames_in_total / _out_total / _dropped_total   leader frames, answers, drops
 //   mixmatch_models_loaded                        model versions serving
 //   mixmatch_model_load_duration_seconds          one version's load time
@@ -53,6 +57,8 @@ class Metrics {
   prometheus::Histogram& step_seconds() { return *step_seconds_; }
   prometheus::Histogram& batch_size() { return *batch_size_; }
   prometheus::Gauge& active_sessions() { return *active_sessions_; }
+  prometheus::Gauge& session_limit() { return *session_limit_; }
+  prometheus::Histogram& frame_latency() { return *frame_latency_; }
   prometheus::Counter& frames_in() { return *frames_in_; }
   prometheus::Counter& frames_out() { return *frames_out_; }
   prometheus::Counter& frames_dropped() { return *frames_dropped_; }
@@ -75,6 +81,8 @@ class Metrics {
   prometheus::Histogram* step_seconds_;
   prometheus::Histogram* batch_size_;
   prometheus::Gauge* active_sessions_;
+  prometheus::Gauge* session_limit_;
+  prometheus::Histogram* frame_latency_;
   prometheus::Counter* frames_in_;
   prometheus::Counter* frames_out_;
   prometheus::Counter* frames_dropped_;

@@ -446,7 +446,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     f->set_seq(a.seq);
     f->set_timestamp(a.timestamp);
     f->mutable_pose()->mutable_positions()->Add(a.pose.begin(), a.pose.end());
-    f->set_server_latency_seconds((NowNs() - a.arrival_ns) * 1e-9);
+    const double latency = (NowNs() - a.arrival_ns) * 1e-9;
+    f->set_server_latency_seconds(latency);
+    impl_->metrics.frame_latency().Observe(latency);
     f->set_dropped_total(dropped_);
     f->set_extrapolated(a.extrapolated);
     outq_.push_back(std::move(r));
@@ -950,6 +952,7 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   bo.max_batch = options.max_batch;
   bo.max_wait = options.max_batch_wait;
   bo.realtime = options.step_realtime;
+  p->metrics.session_limit().Set(options.max_sessions);
   p->batcher = std::make_unique<StepBatcher>(bo, &p->metrics);
   if (!p->batcher->priority_status().ok()) {
     spdlog::warn("--step-priority realtime: {}; the step workers run at normal priority",

@@ -152,7 +152,6 @@ class ReactionSession {
   int J_ = 0;
 
   // Input side.
-  bool have_frame_ = false;
   uint64_t last_seq_ = 0;
   double last_timestamp_ = 0;
   double t0_ = 0, last_t_ = 0;

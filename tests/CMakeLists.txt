@@ -71,3 +71,20 @@ if(TARGET host_check)
   add_test(NAME host_check.RejectsBadArguments COMMAND host_check --seconds 0)
   set_tests_properties(host_check.RejectsBadArguments PROPERTIES WILL_FAIL TRUE)
 endif()
+
+# deploy/monitoring: the Prometheus rules' unit tests (promtool, Debian's prometheus package)
+# and every metric the rules and the Grafana dashboard query exposed by a running server.
+find_program(MIXMATCH_PROMTOOL promtool)
+if(MIXMATCH_PROMTOOL)
+  add_test(NAME deploy.prometheus_config COMMAND ${MIXMATCH_PROMTOOL} check config
+    ${PROJECT_SOURCE_DIR}/deploy/monitoring/prometheus.yml)
+  add_test(NAME deploy.rules COMMAND ${MIXMATCH_PROMTOOL} test rules
+    ${PROJECT_SOURCE_DIR}/deploy/monitoring/tests/mixmatch.rules.test.yml)
+endif()
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND AND TARGET mixmatch-server AND TARGET mixmatch)
+  add_test(NAME deploy.metrics_used COMMAND ${Python3_EXECUTABLE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/deploy/metrics_used_test.py $<TARGET_FILE:mixmatch-server>
+    $<TARGET_FILE:mixmatch> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(deploy.metrics_used PROPERTIES TIMEOUT 120)
+endif()

@@ -64,6 +64,10 @@ JobMetrics::JobMetrics(prometheus::Registry* registry) {
                    .Name("mixmatch_jobs_finished_total")
                    .Help("Augmentation jobs finished by this process, by final state")
                    .Register(*registry);
+  // Every final state from zero, so that rate() and increase() see the first job end.
+  for (pb::JobState s : {pb::JOB_STATE_SUCCEEDED, pb::JOB_STATE_FAILED, pb::JOB_STATE_CANCELLED}) {
+    finished_->Add({{"state", StateLabel(s)}});
+  }
   SetCounts({});
 }
 

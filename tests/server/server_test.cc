@@ -925,6 +925,10 @@ TEST_F(ServerFixture, MetricsEndpointServesValidExposition) {
   }
   EXPECT_NE(body.find("mixmatch_frames_in_total 5"), std::string::npos);
   EXPECT_NE(body.find("mixmatch_models_loaded 1"), std::string::npos);
+  // One latency sample per answer, a bucket at the 90 fps budget, and the session limit.
+  EXPECT_NE(body.find("mixmatch_frame_latency_seconds_count 5"), std::string::npos) << body;
+  EXPECT_NE(body.find("mixmatch_frame_latency_seconds_bucket{le=\"0.0111\"}"), std::string::npos);
+  EXPECT_NE(body.find("mixmatch_session_limit 1024"), std::string::npos);
   // Text exposition format: comments, or `name{labels} value`.
   // Values: floats, or Inf / NaN, which Prometheus parses case-insensitively (Go's ParseFloat).
   const std::regex sample(
