@@ -10,6 +10,7 @@
 #include <iostream>
 #include <regex>
 #include <sstream>
+#include <vector>
 
 #include "gtest/gtest.h"
 #include "model/util/file.h"
@@ -23,6 +24,35 @@ std::string Slurp(const std::string& path) {
   std::stringstream s;
   s << f.rdbuf();
   return s.str();
+}
+
+// Starts the server binary with `flags` (its output to `log`) and returns its pid; *port gets
+// the gRPC port once the log says it listens and serves its models (0 if it did not within
+// 4 s).
+pid_t StartServerBinary(const std::string& log, const std::vector<std::string>& flags, int* port) {
+  // Everything the child needs is prepared before fork (only exec-safe calls after it).
+  std::vector<const char*> argv = {MIXMATCH_SERVER_BIN};
+  for (const std::string& f : flags) argv.push_back(f.c_str());
+  argv.push_back(nullptr);
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    dup2(fd, 1);
+    dup2(fd, 2);
+    execv(MIXMATCH_SERVER_BIN, const_cast<char* const*>(argv.data()));
+    _exit(127);
+  }
+  *port = 0;
+  std::smatch m;
+  for (int i = 0; i < 400 && *port == 0 && pid > 0; ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+    const std::string text = Slurp(log);
+    if (std::regex_search(text, m, std::regex("listening on 127.0.0.1:([0-9]+)")) &&
+        text.find("models serving: 1") != std::string::npos) {
+      *port = std::stoi(m[1]);
+    }
+  }
+  return pid;
 }
 
 TEST(ServerBinary, HelpListsEveryFlagWithItsDefault) {
@@ -51,28 +81,12 @@ TEST(ServerBinary, PortZeroIsLoggedAndSigtermDrains) {
   const std::string root = TempDir("binary");
   WriteTinyModel(root, "tiny", "1", 1);
   const std::string log = root + "/server.log";
-  // Everything the child needs is prepared before fork (only exec-safe calls after it).
-  const std::string models = "--models=" + root;
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, 1);
-    dup2(fd, 2);
-    execl(MIXMATCH_SERVER_BIN, MIXMATCH_SERVER_BIN, "--port=0", "--host=127.0.0.1",
-          "--metrics-port=-1", models.c_str(), "--drain-timeout=2s", static_cast<char*>(nullptr));
-    _exit(127);
-  }
   int port = 0;
-  std::smatch m;
-  for (int i = 0; i < 400 && port == 0; ++i) {
-    absl::SleepFor(absl::Milliseconds(10));
-    const std::string text = Slurp(log);
-    if (std::regex_search(text, m, std::regex("listening on 127.0.0.1:([0-9]+)")) &&
-        text.find("models serving: 1") != std::string::npos) {
-      port = std::stoi(m[1]);
-    }
-  }
+  const pid_t pid = StartServerBinary(log,
+                                      {"--port=0", "--host=127.0.0.1", "--metrics-port=-1",
+                                       "--models=" + root, "--drain-timeout=2s"},
+                                      &port);
+  ASSERT_GT(pid, 0);
   ASSERT_GT(port, 0) << Slurp(log);
   auto stub = pb::Reaction::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
@@ -115,27 +129,10 @@ TEST(ServerBinary, RejectedHugeMessagesDoNotKeepTheirMemory) {
   const std::string root = TempDir("binary_rss");
   WriteTinyModel(root, "tiny", "1", 1);
   const std::string log = root + "/server.log";
-  const std::string models = "--models=" + root;
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, 1);
-    dup2(fd, 2);
-    execl(MIXMATCH_SERVER_BIN, MIXMATCH_SERVER_BIN, "--port=0", "--metrics-port=-1", models.c_str(),
-          static_cast<char*>(nullptr));
-    _exit(127);
-  }
   int port = 0;
-  std::smatch m;
-  for (int i = 0; i < 400 && port == 0; ++i) {
-    absl::SleepFor(absl::Milliseconds(10));
-    const std::string text = Slurp(log);
-    if (std::regex_search(text, m, std::regex("listening on 127.0.0.1:([0-9]+)")) &&
-        text.find("models serving: 1") != std::string::npos) {
-      port = std::stoi(m[1]);
-    }
-  }
+  const pid_t pid =
+      StartServerBinary(log, {"--port=0", "--metrics-port=-1", "--models=" + root}, &port);
+  ASSERT_GT(pid, 0);
   ASSERT_GT(port, 0) << Slurp(log);
   auto stub = pb::Reaction::NewStub(
       grpc::CreateChannel("127.0.0.1:" + std::to_string(port), grpc::InsecureChannelCredentials()));
@@ -181,22 +178,13 @@ TEST(ServerBinary, SigtermIsBoundedWhileAReloadHangs) {
   const std::string log = root + "/server.log";
   const std::string tokens = root + "/tokens.txt";
   ASSERT_TRUE(WriteFileAtomic(tokens, "t0\n").ok());
-  const std::string models = "--models=" + root;
-  const std::string tokens_flag = "--tokens-file=" + tokens;
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    dup2(fd, 1);
-    dup2(fd, 2);
-    execl(MIXMATCH_SERVER_BIN, MIXMATCH_SERVER_BIN, "--port=0", "--metrics-port=-1", models.c_str(),
-          tokens_flag.c_str(), "--drain-timeout=1s", static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  for (int i = 0; i < 400 && Slurp(log).find("models serving: 1") == std::string::npos; ++i) {
-    absl::SleepFor(absl::Milliseconds(10));
-  }
-  ASSERT_NE(Slurp(log).find("models serving: 1"), std::string::npos) << Slurp(log);
+  int port = 0;
+  const pid_t pid = StartServerBinary(log,
+                                      {"--port=0", "--metrics-port=-1", "--models=" + root,
+                                       "--tokens-file=" + tokens, "--drain-timeout=1s"},
+                                      &port);
+  ASSERT_GT(pid, 0);
+  ASSERT_GT(port, 0) << Slurp(log);
   ASSERT_EQ(unlink(tokens.c_str()), 0);
   ASSERT_EQ(mkfifo(tokens.c_str(), 0600), 0);
   ASSERT_EQ(kill(pid, SIGHUP), 0);  // the reload blocks opening the FIFO
