@@ -4,7 +4,8 @@
 # Run as root (or with sudo available).
 #   scripts/install-deps.sh            everything (CI, scripts/test.sh)
 #   scripts/install-deps.sh --build    what building and running need, without the tools only the
-#                                      tests use (chromium, blender: some 500 MB; the Dockerfile)
+#                                      tests and CI use (chromium, blender, clang, prometheus:
+#                                      some 700 MB; the Dockerfile)
 set -euo pipefail
 
 PACKAGES=(
@@ -16,12 +17,13 @@ PACKAGES=(
   libgd-dev libassimp-dev libssl-dev
   assimp-testmodels
   clang-format
-  clang libclang-rt-14-dev  # scripts/fuzz.sh: libFuzzer, ASan and UBSan runtimes
-  curl patch                # scripts/tsan-absl.sh: Debian's abseil source
-  prometheus                # promtool: deploy/monitoring's rules and their unit tests
 )
-# The tests' real tools: the browser (tests/web) and Blender's importers (rigs out).
-if [ "${1:-}" != "--build" ]; then PACKAGES+=(chromium blender python3-numpy); fi
+# What only the tests and CI use: the browser (tests/web), Blender's importers (rigs out),
+# clang's libFuzzer and sanitizer runtimes (scripts/fuzz.sh), curl and patch for Debian's
+# abseil source (scripts/tsan-absl.sh), promtool (deploy/monitoring's rules).
+if [ "${1:-}" != "--build" ]; then
+  PACKAGES+=(chromium blender python3-numpy clang libclang-rt-14-dev curl patch prometheus)
+fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do
