@@ -126,6 +126,11 @@ int64_t RssBytes(pid_t pid) {
 // leave the server within a few MB of its size before them (it used to keep 35-76 MB per
 // message).
 TEST(ServerBinary, RejectedHugeMessagesDoNotKeepTheirMemory) {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  // The sanitizers' allocators keep freed memory (ASan's quarantine, TSan's shadow): the
+  // server's RSS measures them, not glibc's heap, in this flavour.
+  GTEST_SKIP() << "RSS is not the server's own under a sanitizer";
+#endif
   const std::string root = TempDir("binary_rss");
   WriteTinyModel(root, "tiny", "1", 1);
   const std::string log = root + "/server.log";
