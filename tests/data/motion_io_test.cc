@@ -148,7 +148,7 @@ TEST(MotionIo, ReadsBvhAsLeader) {
 }
 
 TEST(MotionIo, RealSbuFileOneAndTwoPersons) {
-  if (!testing::HaveSbu()) GTEST_SKIP() << "SBU data set not found at " << testing::SbuDir();
+  MIXMATCH_REQUIRE_SBU();
   const std::string path = testing::SbuDir() + "/s01s02/04/001/skeleton_pos.txt";
   auto text = ReadFileToString(path);
   ASSERT_TRUE(text.ok());

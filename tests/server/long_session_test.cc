@@ -43,7 +43,7 @@ Frames Resample90(const Frames& f) {
 }
 
 TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
-  if (!testing::HaveSbu()) GTEST_SKIP() << "SBU data set not found at " << testing::SbuDir();
+  MIXMATCH_REQUIRE_SBU();
   const std::string dir = std::string(MIXMATCH_SERVER_TESTDATA) + "/../../../models/sbu-online/2";
   auto model = LoadModelVersion(dir, "sbu-online", "2");
   ASSERT_TRUE(model.ok()) << model.status();
