@@ -113,15 +113,31 @@ TEST_F(StepBatcherTest, DetachedClientIsNotWaitedFor) {
   EXPECT_TRUE(a->WaitDone(absl::Seconds(60)));
 }
 
+// An attached session that never submits holds a batch for max_wait, not longer: with 20 ms
+// the step comes well within 2 s (a margin for a loaded machine); with 10 s it has not come
+// after 500 ms, and comes as soon as the silent session detaches. Together: max_wait is what
+// bounds the wait.
 TEST_F(StepBatcherTest, WaitIsBoundedByMaxWait) {
+  {
+    BatcherOptions o;
+    o.max_wait = absl::Milliseconds(20);
+    StepBatcher batcher(o, nullptr);
+    batcher.Attach();
+    batcher.Attach();  // never submits
+    auto a = std::make_shared<FakeClient>(stepper_.get());
+    batcher.Submit(a);
+    EXPECT_TRUE(a->WaitDone(absl::Seconds(2)));
+  }
   BatcherOptions o;
-  o.max_wait = absl::Milliseconds(20);
+  o.max_wait = absl::Seconds(10);
   StepBatcher batcher(o, nullptr);
   batcher.Attach();
   batcher.Attach();  // never submits
   auto a = std::make_shared<FakeClient>(stepper_.get());
   batcher.Submit(a);
-  EXPECT_TRUE(a->WaitDone(absl::Seconds(60)));
+  EXPECT_FALSE(a->WaitDone(absl::Milliseconds(500)));
+  batcher.Detach();  // the silent one goes: nothing is left to wait for
+  EXPECT_TRUE(a->WaitDone(absl::Seconds(2)));
 }
 
 TEST_F(StepBatcherTest, RealtimeWorkersRunUnderFifoOrSayWhyNot) {
