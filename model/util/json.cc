@@ -75,12 +75,17 @@ void AppendNumber(std::string* out, double d) {
     out->append("null");
     return;
   }
-  if (d == std::floor(d) && std::fabs(d) < 1e15) {
-    absl::StrAppend(out, static_cast<int64_t>(d));
-    return;
-  }
+  // Nine significant digits (every float32 exactly). The integer form is decided on the value
+  // those digits stand for, so that writing what was read back gives the same text: 9999999999.92
+  // becomes 1e+10 at nine digits, which reads back integral and would then be written
+  // 10000000000 (found by fuzz/json_fuzz.cc).
   char buf[32];
   std::snprintf(buf, sizeof(buf), "%.9g", d);
+  const double shown = std::strtod(buf, nullptr);
+  if (shown == std::floor(shown) && std::fabs(shown) < 1e15) {
+    absl::StrAppend(out, static_cast<int64_t>(shown));
+    return;
+  }
   out->append(buf);
 }
 

@@ -59,7 +59,9 @@ class Json {
   // Object lookup: nullptr when absent or not an object.
   const Json* find(absl::string_view key) const;
 
-  // indent < 0: compact one line; otherwise pretty-printed with that many spaces.
+  // indent < 0: compact one line; otherwise pretty-printed with that many spaces. Numbers are
+  // written with nine significant digits (integral ones below 1e15 as integers); writing what
+  // Parse read from a Dump gives the same text.
   std::string Dump(int indent = -1) const;
   // Linear in the input size (duplicate keys are found through a hash set).
   static absl::StatusOr<Json> Parse(absl::string_view text, int max_depth = 64);

@@ -28,6 +28,22 @@ TEST(Json, RoundTrip) {
   EXPECT_EQ(Json::Parse("\"\\u00e9\"")->as_string(), "\xc3\xa9");
 }
 
+// Dump of what Parse read from a Dump gives the same text, also where nine significant digits
+// round a fraction to an integer (fuzz/json_fuzz.cc found 9999999999.9196: "1e+10", then
+// "10000000000").
+TEST(Json, DumpIsStableUnderParse) {
+  for (const char* text : {"{\"__metadata__\":9999999999.9196}", "[0.1,123456789.5,-2.5e-7,1e300]",
+                           "[99999999999999.99,0.30000000000000004,4294967296.4]"}) {
+    absl::StatusOr<Json> j = Json::Parse(text);
+    ASSERT_TRUE(j.ok()) << j.status();
+    const std::string once = j->Dump();
+    absl::StatusOr<Json> again = Json::Parse(once);
+    ASSERT_TRUE(again.ok()) << again.status();
+    EXPECT_EQ(again->Dump(), once) << text;
+  }
+  EXPECT_EQ(Json::Parse("[9999999999.9196]")->Dump(), "[10000000000]");
+}
+
 TEST(Json, MalformedInputIsAnError) {
   for (const char* bad :
        {"", "{", "[1,", "{\"a\" 1}", "{\"a\":1,}", "tru", "\"abc", "1 2", "[1]]",
