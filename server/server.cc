@@ -127,9 +127,9 @@ class ReactionServer::Impl {
   // OK without tokens; else the call's "authorization: Bearer TOKEN" must name a known token
   // (an admin one when `admin`).
   absl::Status Authorize(const grpc::ServerContextBase* ctx, bool admin) const;
-  // The caller of the call (Authorize(ctx, false) plus the token's identity). Without tokens:
-  // the anonymous admin.
-  absl::StatusOr<jobs::Caller> Identify(const grpc::ServerContextBase* ctx) const;
+  // Authorize, and the caller it found: the token's identity (without tokens: the anonymous
+  // admin).
+  absl::StatusOr<jobs::Caller> Identify(const grpc::ServerContextBase* ctx, bool admin) const;
   // Without tokens: the anonymous admin; else `presented` must be a known token (an admin one
   // when `admin`).
   absl::StatusOr<jobs::Caller> CheckToken(absl::string_view presented, bool admin) const;
@@ -139,6 +139,9 @@ class ReactionServer::Impl {
   bool AddSession(uint64_t id, const std::shared_ptr<StreamReactor>& r) ABSL_LOCKS_EXCLUDED(mu);
   void RemoveSession(uint64_t id) ABSL_LOCKS_EXCLUDED(mu);
   int NumSessions() const ABSL_LOCKS_EXCLUDED(mu);
+  // The sessions still alive (the reaper's and the drain's snapshot).
+  std::vector<std::shared_ptr<StreamReactor>> LiveSessionsLocked() const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu);
 
   const ServerOptions options;
   Metrics metrics;
@@ -756,7 +759,12 @@ void ReactionServer::Impl::SetHealth(bool serving) {
 }
 
 absl::Status ReactionServer::Impl::Authorize(const grpc::ServerContextBase* ctx, bool admin) const {
-  if (options.tokens_file.empty()) return absl::OkStatus();
+  return Identify(ctx, admin).status();
+}
+
+absl::StatusOr<jobs::Caller> ReactionServer::Impl::Identify(const grpc::ServerContextBase* ctx,
+                                                            bool admin) const {
+  if (options.tokens_file.empty()) return jobs::Caller{"", true};
   const auto& md = ctx->client_metadata();
   const auto it = md.find("authorization");
   if (it == md.end()) {
@@ -767,16 +775,7 @@ absl::Status ReactionServer::Impl::Authorize(const grpc::ServerContextBase* ctx,
   if (!absl::StartsWith(value, "Bearer ")) {
     return absl::UnauthenticatedError("authorization: not a bearer token");
   }
-  return CheckToken(value.substr(7), admin).status();
-}
-
-absl::StatusOr<jobs::Caller> ReactionServer::Impl::Identify(
-    const grpc::ServerContextBase* ctx) const {
-  if (options.tokens_file.empty()) return jobs::Caller{"", true};
-  if (auto s = Authorize(ctx, false); !s.ok()) return s;
-  const auto& md = ctx->client_metadata();
-  const auto it = md.find("authorization");
-  return CheckToken(absl::string_view(it->second.data(), it->second.size()).substr(7), false);
+  return CheckToken(value.substr(7), admin);
 }
 
 absl::StatusOr<jobs::Caller> ReactionServer::Impl::CheckToken(absl::string_view presented,
@@ -887,6 +886,14 @@ int ReactionServer::Impl::NumSessions() const {
   return static_cast<int>(sessions.size());
 }
 
+std::vector<std::shared_ptr<StreamReactor>> ReactionServer::Impl::LiveSessionsLocked() const {
+  std::vector<std::shared_ptr<StreamReactor>> live;
+  for (const auto& [id, w] : sessions) {
+    if (auto s = w.lock()) live.push_back(std::move(s));
+  }
+  return live;
+}
+
 void ReactionServer::Impl::ReapIdle() {
   constexpr int64_t kTrimEveryNs = 1'000'000'000;
   int64_t last_trim = NowNs();
@@ -899,9 +906,7 @@ void ReactionServer::Impl::ReapIdle() {
       auto stop = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu) { return stop_reaper; };
       mu.AwaitWithTimeout(absl::Condition(&stop), every);
       if (stop_reaper) return;
-      for (auto& [id, w] : sessions) {
-        if (auto s = w.lock()) live.push_back(std::move(s));
-      }
+      live = LiveSessionsLocked();
     }
     const int64_t now = NowNs();
     for (auto& s : live) s->Expire(now);
@@ -965,7 +970,7 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
   job_limits.max_coordinate = options.max_coordinate;
   auto job_system = jobs::JobSystem::Create(
       options.jobs, &p->registry, p->metrics.registry().get(),
-      [p](const grpc::ServerContextBase& ctx) { return p->Identify(&ctx); }, job_limits);
+      [p](const grpc::ServerContextBase& ctx) { return p->Identify(&ctx, false); }, job_limits);
   if (!job_system.ok()) return job_system.status();
   p->jobs = *std::move(job_system);
 
@@ -1077,9 +1082,7 @@ void ReactionServer::Drain(absl::Duration timeout) {
   std::vector<std::shared_ptr<StreamReactor>> live;
   {
     absl::MutexLock lock(&impl_->mu);
-    for (auto& [id, w] : impl_->sessions) {
-      if (auto s = w.lock()) live.push_back(std::move(s));
-    }
+    live = impl_->LiveSessionsLocked();
   }
   if (live.empty()) return;
   spdlog::info("drain deadline: ending {} streams", live.size());
