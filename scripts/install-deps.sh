@@ -20,9 +20,11 @@ PACKAGES=(
 )
 # What only the tests and CI use: the browser (tests/web), Blender's importers (rigs out),
 # clang's libFuzzer and sanitizer runtimes (scripts/fuzz.sh), curl and patch for Debian's
-# abseil source (scripts/tsan-absl.sh), promtool (deploy/monitoring's rules).
+# abseil source (scripts/tsan-absl.sh), promtool (deploy/monitoring's rules), PyYAML
+# (tests/deploy/k8s_test.py).
 if [ "${1:-}" != "--build" ]; then
-  PACKAGES+=(chromium blender python3-numpy clang libclang-rt-14-dev curl patch prometheus)
+  PACKAGES+=(chromium blender python3-numpy python3-yaml clang libclang-rt-14-dev curl patch
+             prometheus)
 fi
 
 missing=()
@@ -47,16 +49,22 @@ else
   $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-# npm packages pinned in viz/web/package-lock.json: three.js and esbuild (the viewer page's
-# script, bundled at build time) and playwright-core (drives chromium in tests/web).
-web="$(dirname "$0")/../viz/web"
-if [ ! -f "$web/package-lock.json" ]; then
-  echo "install-deps: no viz/web/package-lock.json here; skipping the npm packages"
-elif [ ! -f "$web/node_modules/.package-lock.json" ] ||
-   ! cmp -s "$web/package-lock.json" "$web/node_modules/.package-lock.json.source" 2>/dev/null; then
-  echo "install-deps: npm ci in viz/web"
-  (cd "$web" && npm ci --no-audit --no-fund --loglevel=error)
-  cp "$web/package-lock.json" "$web/node_modules/.package-lock.json.source"
-else
-  echo "install-deps: viz/web npm packages present"
-fi
+# npm packages pinned by package-lock.json files: in viz/web three.js and esbuild (the viewer
+# page's script, bundled at build time) and playwright-core (drives chromium in tests/web); in
+# tests/deploy/k8s-schema (tests only) kubernetes-models (deploy/k8s's schema check).
+npm_ci() {
+  local dir=$1
+  if [ ! -f "$dir/package-lock.json" ]; then
+    echo "install-deps: no $dir/package-lock.json here; skipping its npm packages"
+  elif [ ! -f "$dir/node_modules/.package-lock.json" ] ||
+     ! cmp -s "$dir/package-lock.json" "$dir/node_modules/.package-lock.json.source" 2>/dev/null; then
+    echo "install-deps: npm ci in $dir"
+    (cd "$dir" && npm ci --no-audit --no-fund --loglevel=error)
+    cp "$dir/package-lock.json" "$dir/node_modules/.package-lock.json.source"
+  else
+    echo "install-deps: $dir npm packages present"
+  fi
+}
+root="$(cd "$(dirname "$0")/.." && pwd)"
+npm_ci "$root/viz/web"
+if [ "${1:-}" != "--build" ]; then npm_ci "$root/tests/deploy/k8s-schema"; fi

@@ -88,3 +88,11 @@ if(Python3_Interpreter_FOUND AND TARGET mixmatch-server AND TARGET mixmatch)
     $<TARGET_FILE:mixmatch> ${PROJECT_SOURCE_DIR})
   set_tests_properties(deploy.metrics_used PROPERTIES TIMEOUT 120)
 endif()
+# deploy/k8s rendered by kubectl's kustomize and checked offline (tests/deploy/k8s_test.py);
+# exit 77 = skipped without kubectl or tests/deploy/k8s-schema/node_modules (not under CI).
+if(Python3_Interpreter_FOUND AND MIXMATCH_NODE AND TARGET mixmatch-server)
+  add_test(NAME deploy.k8s COMMAND ${Python3_EXECUTABLE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/deploy/k8s_test.py $<TARGET_FILE:mixmatch-server>
+    ${MIXMATCH_NODE} ${PROJECT_SOURCE_DIR})
+  set_tests_properties(deploy.k8s PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+endif()

@@ -1,6 +1,6 @@
 # Prometheus scrape configuration for mixmatch-server (--metrics-port, default 9464, on
-# loopback unless --metrics-host says otherwise). On Kubernetes, use the pod annotations or
-# ServiceMonitor of deploy/ instead of the static target; the rules are the same.
+# loopback unless --metrics-host says otherwise), one machine. On Kubernetes:
+# prometheus-kubernetes.yml (the pods' scrape annotations); the rules are the same.
 global:
   scrape_interval: 15s
   evaluation_interval: 15s

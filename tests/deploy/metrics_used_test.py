@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Every metric that deploy/monitoring's rules and dashboard query is exposed by a running
+"""Every metric that deploy/monitoring's rules and dashboard query, and deploy/k8s's autoscaler
+scales on, is exposed by a running
 mixmatch-server (so that a renamed metric cannot leave an alert silently empty).
 
 Usage: metrics_used_test.py MIXMATCH_SERVER_BINARY MIXMATCH_CLIENT_BINARY REPOSITORY_ROOT
@@ -24,6 +25,9 @@ def used_names(root):
     for panel in json.loads((mon / "grafana-dashboard.json").read_text())["panels"]:
         text += "\n".join(t["expr"] for t in panel["targets"])
     text += json.dumps(json.loads((mon / "grafana-dashboard.json").read_text())["templating"])
+    # The autoscaler's custom metric and the adapter rule that serves it.
+    for f in sorted((root / "deploy" / "k8s").rglob("*.yaml")):
+        text += f.read_text()
     # Recording rules are named "mixmatch:...": only raw metric names match here.
     return set(re.findall(r"\bmixmatch_[a-z0-9_]+\b", text))
 
