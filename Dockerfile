@@ -22,7 +22,11 @@ FROM debian:bookworm
 # The runtime libraries the binaries link (the build stage's list) and tini as PID 1: it hands
 # SIGTERM to the server (which drains, then exits 0) and reaps the health checks' processes.
 COPY --from=build /stage/runtime-packages.txt /tmp/runtime-packages.txt
-RUN apt-get update -qq \
+# Without the documentation, manual pages and translations of what it installs.
+RUN printf '%s\n' 'path-exclude /usr/share/doc/*' 'path-include /usr/share/doc/*/copyright' \
+      'path-exclude /usr/share/man/*' 'path-exclude /usr/share/locale/*' \
+      >/etc/dpkg/dpkg.cfg.d/01-mixmatch-nodoc \
+ && apt-get update -qq \
  && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
       tini $(cat /tmp/runtime-packages.txt) \
  && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin /tmp/runtime-packages.txt \

@@ -31,7 +31,7 @@ if docker info >/dev/null 2>&1; then
   engine=docker
   build_cmd=(docker build)
   run_cmd=(docker)
-  run_flags=()
+  run_flags=(--pull never)
 else
   for tool in buildah podman debootstrap; do
     if ! command -v "$tool" >/dev/null; then
@@ -43,7 +43,7 @@ else
   build_cmd=(buildah --storage-driver vfs build --isolation chroot --pull-never --format docker
              --layers)
   run_cmd=(podman --storage-driver vfs)
-  run_flags=()
+  run_flags=(--pull never)
 fi
 
 make_base() {
@@ -109,7 +109,7 @@ if [ "$engine" = buildah ] && ! "${run_cmd[@]}" run --rm "$base" true >"$work/po
   echo "== podman cannot start a container here as it is ($(tail -1 "$work/podman-probe.log"));"
   echo "   running containers through scripts/lib/crun-shim/crun, without cgroups"
   run_cmd=(podman --storage-driver vfs --runtime "$(pwd)/scripts/lib/crun-shim/crun")
-  run_flags=(--cgroups=disabled)
+  run_flags=(--pull never --cgroups=disabled)
   "${run_cmd[@]}" run --rm "${run_flags[@]}" "$base" true || { echo "build-image: podman cannot run containers here" >&2; exit 1; }
 fi
 client=build/release/client/mixmatch

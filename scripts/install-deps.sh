@@ -13,7 +13,7 @@ PACKAGES=(
   libeigen3-dev libabsl-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libgrpc++-dev libgrpc-dev protobuf-compiler protobuf-compiler-grpc libprotobuf-dev
-  prometheus-cpp-dev libsqlite3-dev libnghttp2-dev
+  prometheus-cpp-dev libsqlite3-dev libpq-dev libnghttp2-dev
   libgd-dev libassimp-dev libssl-dev
   assimp-testmodels
   clang-format
@@ -21,10 +21,10 @@ PACKAGES=(
 # What only the tests and CI use: the browser (tests/web), Blender's importers (rigs out),
 # clang's libFuzzer and sanitizer runtimes (scripts/fuzz.sh), curl and patch for Debian's
 # abseil source (scripts/tsan-absl.sh), promtool (deploy/monitoring's rules), PyYAML
-# (tests/deploy/k8s_test.py).
+# (tests/deploy/k8s_test.py), a PostgreSQL server (the shared job queue's tests start their own).
 if [ "${1:-}" != "--build" ]; then
   PACKAGES+=(chromium blender python3-numpy python3-yaml clang libclang-rt-14-dev curl patch
-             prometheus)
+             prometheus postgresql)
 fi
 
 missing=()

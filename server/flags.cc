@@ -146,7 +146,8 @@ const std::vector<Flag>& Flags() {
       MM_PATH("tokens-file", tokens_file,
               "bearer tokens file (\"TOKEN [admin]\" per line, re-read on reload); empty: no auth"),
       MM_PATH("jobs-db", jobs.db_path,
-              "SQLite database of augmentation jobs (created if absent); empty: no jobs"),
+              "augmentation job queue: an SQLite file (created if absent; one server) or a "
+              "postgresql:// URL (servers sharing it share the queue); empty: no jobs"),
       MM_INT("job-workers", jobs.workers, 0,
              "augmentation job worker threads (niced, separate from streaming)"),
       MM_DUR("job-retention", jobs.retention,

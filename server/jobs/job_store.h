@@ -1,13 +1,19 @@
-// The durable queue of augmentation jobs: one SQLite database in WAL mode (--jobs-db).
+// The durable queue of augmentation jobs (--jobs-db), behind one interface with two
+// implementations: SQLite (a file; the embedded default, one server per file:
+// sqlite_job_store.h) and PostgreSQL (a postgresql:// URL; any number of servers share one
+// queue: pg_job_store.h). The contract below holds for both.
 //
-// Tables: jobs (one row per job: spec, state, progress, attempts, lease, timestamps) and
-// samples (job_id, idx, AugmentedSample bytes). Every change is one transaction, so a process
+// Data: jobs (one row per job: spec, state, progress, attempts, lease, timestamps) and
+// samples (job id, index, AugmentedSample bytes). Every change is one transaction, so a process
 // killed at any point (kill -9) leaves either the old or the new state.
 //
 // States: QUEUED -> RUNNING (Claim: a lease of `lease` held by an owner id, renewed by
 // Heartbeat and AppendSamples) -> SUCCEEDED (Complete) | FAILED (Fail) | CANCELLED (Cancel).
 // A RUNNING job whose lease expired (its server died or hung) returns to QUEUED at the next
-// Claim and is claimed again with attempts + 1; after `max_attempts` starts it is FAILED.
+// Claim and is claimed again with attempts + 1; after `max_attempts` starts it is FAILED. A job
+// is leased to one owner at a time: Claim takes it in the same transaction that checks it is
+// free (PostgreSQL: SELECT ... FOR UPDATE SKIP LOCKED, so concurrent claims from several
+// servers take different jobs without waiting on each other).
 //
 // Exactly once: samples of a running job are stored as they are generated (each batch with the
 // job's progress, in one transaction, only while the caller still holds the lease), and a
@@ -26,11 +32,13 @@
 // Retention: Purge removes finished jobs (and their samples) whose finished time is older
 // than `retention`.
 //
-// One server process per database is the intended deployment; several would still not run a
-// job twice at once (a claim takes the lease in a transaction), but an owner whose lease was
-// taken over learns it only at its next heartbeat.
+// Time: leases and timestamps are the calling server's clock (options.now_ms), so servers that
+// share a PostgreSQL queue need clocks agreeing to well within a lease (NTP does).
 //
-// Thread safety: all methods are thread-safe (one connection, serialised by a mutex).
+// Errors: Unavailable when the database cannot be reached (PostgreSQL: after reconnecting and
+// retrying for `options.unavailable_retry`), Internal for other database failures.
+//
+// Thread safety: all methods of both implementations are thread-safe.
 #ifndef MIXMATCH_SERVER_JOBS_JOB_STORE_H_
 #define MIXMATCH_SERVER_JOBS_JOB_STORE_H_
 
@@ -43,23 +51,25 @@
 #include <utility>
 #include <vector>
 
-#include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "mixmatch/v1/augment.pb.h"
-
-struct sqlite3;
 
 namespace mixmatch::server::jobs {
 
 namespace pb = ::mixmatch::v1;
 
 struct JobStoreOptions {
-  std::string path;                                // the database file; required
+  // Required: a PostgreSQL connection URL ("postgresql://..." or "postgres://...", libpq's
+  // syntax, e.g. postgresql://user@host/db or postgresql:///db?host=/run/postgresql), or
+  // else the SQLite database file.
+  std::string path;
   absl::Duration retention = absl::Hours(24 * 7);  // default 7 days after finishing
   int max_attempts = 3;                            // default 3 starts, then FAILED
+  // PostgreSQL: how long a call keeps reconnecting and retrying while the database is
+  // unreachable (a restart, a failover) before it answers Unavailable.
+  absl::Duration unavailable_retry = absl::Seconds(30);
   // Test seam: the wall clock in Unix milliseconds (default: absl::Now()).
   std::function<int64_t()> now_ms;
 };
@@ -80,90 +90,92 @@ struct ClaimedJob {
 
 class JobStore {
  public:
-  // Opens (creating when absent) the database, sets WAL mode and creates the schema.
-  // Unavailable naming the path when it cannot be opened.
+  // Opens the store `options.path` names, creating or migrating its schema (see
+  // JobStoreOptions::path). Unavailable naming the database when it cannot be opened;
+  // FailedPrecondition for a schema newer than this server knows.
   static absl::StatusOr<std::unique_ptr<JobStore>> Open(const JobStoreOptions& options);
-  ~JobStore();
+  // True when `path` names a PostgreSQL database rather than an SQLite file.
+  static bool IsPostgresUrl(const std::string& path);
+  virtual ~JobStore() = default;
   JobStore(const JobStore&) = delete;
   JobStore& operator=(const JobStore&) = delete;
 
   // Queues a new job of `submitter`, or returns the existing one when `request_id` is
   // non-empty and already used by the same submitter with the same spec (second = false).
   // AlreadyExists when that submitter used it with another spec.
-  absl::StatusOr<std::pair<pb::Job, bool>> Create(const std::string& submitter,
-                                                  const std::string& request_id,
-                                                  const pb::AugmentationSpec& spec, int64_t total,
-                                                  const std::string& model_version);
+  virtual absl::StatusOr<std::pair<pb::Job, bool>> Create(const std::string& submitter,
+                                                          const std::string& request_id,
+                                                          const pb::AugmentationSpec& spec,
+                                                          int64_t total,
+                                                          const std::string& model_version) = 0;
   // NotFound when unknown or not visible. with_spec = false leaves Job.spec empty (cheap
   // polling).
-  absl::StatusOr<pb::Job> Get(const std::string& id, bool with_spec = true,
-                              const Visibility& visible = Visibility::All());
+  virtual absl::StatusOr<pb::Job> Get(const std::string& id, bool with_spec = true,
+                                      const Visibility& visible = Visibility::All()) = 0;
   // Newest first; state UNSPECIFIED = all; before_id: only jobs created before that one (which
   // must be visible). Uploaded leader frames are stripped from the returned specs.
-  absl::StatusOr<std::vector<pb::Job>> List(pb::JobState state, int limit,
-                                            const std::string& before_id,
-                                            const Visibility& visible = Visibility::All());
+  virtual absl::StatusOr<std::vector<pb::Job>> List(
+      pb::JobState state, int limit, const std::string& before_id,
+      const Visibility& visible = Visibility::All()) = 0;
   // QUEUED -> CANCELLED; RUNNING -> cancel_requested; finished: unchanged. The job after it.
   // NotFound when unknown or not visible.
-  absl::StatusOr<pb::Job> RequestCancel(const std::string& id,
-                                        const Visibility& visible = Visibility::All());
+  virtual absl::StatusOr<pb::Job> RequestCancel(const std::string& id,
+                                                const Visibility& visible = Visibility::All()) = 0;
 
   // Returns expired RUNNING jobs to QUEUED, then leases the oldest QUEUED job to `owner`
   // (nullopt when none). A job whose attempts reached max_attempts becomes FAILED instead.
-  absl::StatusOr<std::optional<ClaimedJob>> Claim(const std::string& owner, absl::Duration lease);
+  virtual absl::StatusOr<std::optional<ClaimedJob>> Claim(const std::string& owner,
+                                                          absl::Duration lease) = 0;
   // Renews the lease. Returns whether cancellation was requested; Aborted ("lease lost") when
   // the job is no longer RUNNING under `owner`.
-  absl::StatusOr<bool> Heartbeat(const std::string& id, const std::string& owner,
-                                 absl::Duration lease);
+  virtual absl::StatusOr<bool> Heartbeat(const std::string& id, const std::string& owner,
+                                         absl::Duration lease) = 0;
   // Stores samples first_index.. (serialised AugmentedSample) and sets done_sequences to
   // first_index + samples.size(), renewing the lease, in one transaction. Returns whether
-  // cancellation was requested; Aborted when the lease is lost.
-  absl::StatusOr<bool> AppendSamples(const std::string& id, const std::string& owner,
-                                     absl::Duration lease, int64_t first_index,
-                                     const std::vector<std::string>& samples);
+  // cancellation was requested; Aborted when the lease is lost. Storing the same samples again
+  // (a retry) is harmless.
+  virtual absl::StatusOr<bool> AppendSamples(const std::string& id, const std::string& owner,
+                                             absl::Duration lease, int64_t first_index,
+                                             const std::vector<std::string>& samples) = 0;
   // RUNNING under owner -> SUCCEEDED (REQUIRES: every sample stored; FailedPrecondition if
   // not). Aborted when the lease is lost.
-  absl::Status Complete(const std::string& id, const std::string& owner);
+  virtual absl::Status Complete(const std::string& id, const std::string& owner) = 0;
   // RUNNING under owner -> FAILED with `error` (samples removed).
-  absl::Status Fail(const std::string& id, const std::string& owner, const std::string& error);
+  virtual absl::Status Fail(const std::string& id, const std::string& owner,
+                            const std::string& error) = 0;
   // RUNNING under owner -> CANCELLED (samples removed).
-  absl::Status FinishCancelled(const std::string& id, const std::string& owner);
+  virtual absl::Status FinishCancelled(const std::string& id, const std::string& owner) = 0;
   // RUNNING under owner -> QUEUED at once, keeping the samples; the start is not counted
   // (attempts - 1). For a worker that stops cleanly between batches (server shutdown).
-  absl::Status Release(const std::string& id, const std::string& owner);
+  virtual absl::Status Release(const std::string& id, const std::string& owner) = 0;
 
   // Samples [offset, offset + limit) of a SUCCEEDED job in index order (limit <= 0: all).
   // NotFound for an unknown job, FailedPrecondition unless SUCCEEDED.
-  absl::StatusOr<std::vector<pb::AugmentedSample>> ReadSamples(const std::string& id,
-                                                               int64_t offset, int64_t limit);
+  virtual absl::StatusOr<std::vector<pb::AugmentedSample>> ReadSamples(const std::string& id,
+                                                                       int64_t offset,
+                                                                       int64_t limit) = 0;
   // Removes finished jobs older than the retention. Returns how many.
-  absl::StatusOr<int> Purge();
+  virtual absl::StatusOr<int> Purge() = 0;
   // Jobs per state (every state present, zeros included).
-  absl::StatusOr<std::map<pb::JobState, int64_t>> CountByState();
+  virtual absl::StatusOr<std::map<pb::JobState, int64_t>> CountByState() = 0;
 
   int64_t NowMs() const;
   const JobStoreOptions& options() const { return options_; }
 
- private:
+ protected:
   explicit JobStore(JobStoreOptions options) : options_(std::move(options)) {}
-  absl::Status Exec(const char* sql) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // Creates the schema, or migrates an older one to kSchemaVersion.
-  absl::Status MigrateLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::StatusOr<pb::Job> GetLocked(const std::string& id, bool with_spec,
-                                    const Visibility& visible) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  // OK when `id` is RUNNING with lease_owner = owner.
-  absl::Status CheckLeaseLocked(const std::string& id, const std::string& owner)
-      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
-  absl::Status FinishLocked(const std::string& id, const std::string& owner, pb::JobState state,
-                            const std::string& error) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
+ private:
   const JobStoreOptions options_;
-  absl::Mutex mu_;
-  sqlite3* db_ ABSL_GUARDED_BY(mu_) = nullptr;
 };
 
 // True for SUCCEEDED, FAILED and CANCELLED.
 bool IsFinished(pb::JobState state);
+
+// For the implementations: a new random job id ("job-" and 16 hex digits), and the message
+// of a job that failed for good after max_attempts lost workers.
+std::string NewJobId();
+std::string GaveUpError(int max_attempts);
 
 }  // namespace mixmatch::server::jobs
 

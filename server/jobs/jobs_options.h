@@ -12,8 +12,9 @@
 namespace mixmatch::server::jobs {
 
 struct JobsOptions {
-  // The SQLite job database (created when absent). Default empty: no jobs; the Augmentation
-  // service answers UNAVAILABLE.
+  // The job queue: an SQLite file (created when absent; one server) or a postgresql:// URL
+  // (any number of servers share the queue). Default empty: no jobs; the Augmentation service
+  // answers UNAVAILABLE.
   std::string db_path;
   int workers = 1;                                 // default 1 batch worker thread
   absl::Duration retention = absl::Hours(24 * 7);  // default 7 days: finished jobs, then removed

@@ -2,7 +2,7 @@
 # generated stubs; plus the session logic, registry and client library without a server.
 find_package(civetweb CONFIG REQUIRED)  # live_page_test: HTTP and WebSocket client
 file(GLOB MIXMATCH_SERVER_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
-add_executable(server_tests ${MIXMATCH_SERVER_TEST_SOURCES})
+add_executable(server_tests ${MIXMATCH_SERVER_TEST_SOURCES} test_postgres.cc)
 target_link_libraries(server_tests PRIVATE mixmatch_server civetweb::civetweb GTest::gtest
   GTest::gtest_main)
 if(TARGET mixmatch_client)

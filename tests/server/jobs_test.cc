@@ -1,14 +1,17 @@
-// Augmentation jobs: the SQLite store (states, leases, idempotency, retention), spec
+// Augmentation jobs: the store (states, leases, idempotency, retention) on both backends
+// (SQLite, and PostgreSQL when a server can be started: tests/server/test_postgres.h), spec
 // validation, deterministic batched generation, and the Augmentation service end to end
 // (submit, watch, read, resume, cancel) on an in-process gRPC server with a tiny model.
 #include <sqlite3.h>
 
 #include <atomic>
+#include <cctype>
 #include <cstring>
 #include <filesystem>
 #include <thread>
 
 #include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
 #include "absl/synchronization/notification.h"
 #include "gtest/gtest.h"
 #include "mixmatch/v1/augment.grpc.pb.h"
@@ -17,6 +20,7 @@
 #include "server/jobs/job_spec.h"
 #include "server/jobs/job_store.h"
 #include "tests/server/server_test_util.h"
+#include "tests/server/test_postgres.h"
 
 namespace mixmatch::testing {
 namespace {
@@ -125,10 +129,29 @@ class JobsTest : public ::testing::Test {
   std::unique_ptr<pb::Augmentation::Stub> stub_;
 };
 
+// The tests of the store's contract and of the service run on each backend: "sqlite" (a file
+// in the test's folder) and "postgresql" (a fresh database on the shared test server).
+class JobsBackendTest : public JobsTest, public ::testing::WithParamInterface<std::string> {
+ protected:
+  void SetUp() override {
+    JobsTest::SetUp();
+    if (GetParam() != "postgresql") return;
+    MIXMATCH_REQUIRE_POSTGRES(pg);
+    std::string name =
+        absl::StrCat("jobs_", ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    for (char& c : name) c = std::isalnum(static_cast<unsigned char>(c)) ? std::tolower(c) : '_';
+    auto url = pg->CreateDatabase(name);
+    ASSERT_TRUE(url.ok()) << url.status();
+    options_.db_path = *url;
+  }
+};
+INSTANTIATE_TEST_SUITE_P(Backends, JobsBackendTest, ::testing::Values("sqlite", "postgresql"),
+                         [](const auto& info) { return info.param; });
+
 // ---------------------------------------------------------------------------------------------
 // Store.
 
-TEST_F(JobsTest, StoreLeaseExpiryRequeuesWithAnotherAttempt) {
+TEST_P(JobsBackendTest, StoreLeaseExpiryRequeuesWithAnotherAttempt) {
   jobs::JobStoreOptions so;
   so.path = options_.db_path;
   so.now_ms = options_.now_ms;
@@ -173,7 +196,7 @@ TEST_F(JobsTest, StoreLeaseExpiryRequeuesWithAnotherAttempt) {
   EXPECT_NE(j->error().find("gave up after 2 attempts"), std::string::npos) << j->error();
 }
 
-TEST_F(JobsTest, StoreIdempotentCreateAndCancelQueued) {
+TEST_P(JobsBackendTest, StoreIdempotentCreateAndCancelQueued) {
   jobs::JobStoreOptions so;
   so.path = options_.db_path;
   auto store = jobs::JobStore::Open(so);
@@ -199,7 +222,7 @@ TEST_F(JobsTest, StoreIdempotentCreateAndCancelQueued) {
   EXPECT_EQ((*counts)[pb::JOB_STATE_QUEUED], 0);
 }
 
-TEST_F(JobsTest, StoreSurvivesReopen) {
+TEST_P(JobsBackendTest, StoreSurvivesReopen) {
   jobs::JobStoreOptions so;
   so.path = options_.db_path;
   std::string id;
@@ -218,7 +241,7 @@ TEST_F(JobsTest, StoreSurvivesReopen) {
   EXPECT_EQ(j->total_sequences(), 6);
 }
 
-TEST_F(JobsTest, StoreJobsBelongToTheirSubmitter) {
+TEST_P(JobsBackendTest, StoreJobsBelongToTheirSubmitter) {
   jobs::JobStoreOptions so;
   so.path = options_.db_path;
   auto store = jobs::JobStore::Open(so);
@@ -607,7 +630,7 @@ TEST_F(JobsTest, SbuLeadersOfTheLabelsClass) {
 // ---------------------------------------------------------------------------------------------
 // The service.
 
-TEST_F(JobsTest, SubmitWatchReadAndResume) {
+TEST_P(JobsBackendTest, SubmitWatchReadAndResume) {
   Start();
   pb::GenerateAugmentedSetResponse resp;
   ASSERT_TRUE(Submit(UploadSpec(6, 9), &resp, "client-1").ok());
@@ -680,7 +703,7 @@ TEST_F(JobsTest, SubmitWatchReadAndResume) {
   EXPECT_EQ((*counts)[pb::JOB_STATE_SUCCEEDED], 2);
 }
 
-TEST_F(JobsTest, BadSubmissionQueuesNothing) {
+TEST_P(JobsBackendTest, BadSubmissionQueuesNothing) {
   Start();
   pb::AugmentationSpec spec = UploadSpec(1, 1);
   spec.mutable_model()->set_name("nope");
@@ -697,7 +720,7 @@ TEST_F(JobsTest, BadSubmissionQueuesNothing) {
   EXPECT_TRUE(list->empty());
 }
 
-TEST_F(JobsTest, CancelWhileRunning) {
+TEST_P(JobsBackendTest, CancelWhileRunning) {
   absl::Notification first_batch, release;
   options_.after_batch = [&](int64_t first, int64_t) {
     if (first == 0) {
@@ -727,7 +750,7 @@ TEST_F(JobsTest, CancelWhileRunning) {
   EXPECT_TRUE(out.empty());
 }
 
-TEST_F(JobsTest, ShutdownReleasesARunningJobAndARestartContinuesIt) {
+TEST_P(JobsBackendTest, ShutdownReleasesARunningJobAndARestartContinuesIt) {
   absl::Notification first_batch;
   options_.after_batch = [&](int64_t first, int64_t) {
     if (first != 0) return;
@@ -757,7 +780,7 @@ TEST_F(JobsTest, ShutdownReleasesARunningJobAndARestartContinuesIt) {
   EXPECT_EQ(out.size(), 60u);
 }
 
-TEST_F(JobsTest, RetentionRemovesOldJobs) {
+TEST_P(JobsBackendTest, RetentionRemovesOldJobs) {
   options_.retention = absl::Hours(1);
   options_.purge_every = absl::Milliseconds(10);
   Start();
