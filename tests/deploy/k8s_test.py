@@ -13,7 +13,8 @@ Usage: k8s_test.py MIXMATCH_SERVER_BINARY NODE REPOSITORY_ROOT
    gRPC probe, or the image's CLI `health` with TLS); terminationGracePeriodSeconds covers
    preStop + --drain-timeout + the server's 3 s shutdown grace; the Services, the PDB and the
    HPA select and name the pods and metrics that exist; file flags point into mounted volumes;
-   the SQLite job queue has exactly one replica; the streaming Service is headless;
+   the SQLite job queue has exactly one replica and a PostgreSQL URL no password; the
+   streaming Service is headless;
    deploy/monitoring/prometheus-kubernetes.yml keeps the pods (their annotations and labels).
 
 Exit 77 (skipped) without kubectl or the npm packages, unless $CI is "true" or
@@ -128,9 +129,15 @@ def check_workload(obj, flags, services, pdbs):
             fail(cw, "a non-loopback --host needs tokens or TLS (the server refuses otherwise)")
         for probe in ("startupProbe", "readinessProbe", "livenessProbe"):
             check_probe("%s %s" % (cw, probe), c.get(probe), port, tls)
+        db = args.get("jobs-db", "")
+        postgres = db.startswith(("postgresql://", "postgres://"))
+        if postgres and re.search(r"^postgres(ql)?://[^/@]*:[^/@]*@|[?&]password=", db):
+            fail(cw, "the --jobs-db URL holds a password: give it as PGPASSWORD from a Secret")
         for name in ("tokens-file", "tls-cert", "tls-key", "jobs-db", "sbu-dir", "models"):
             if name in args:
                 path = args[name]
+                if name == "jobs-db" and postgres:
+                    continue
                 if name == "models" and path.startswith("/opt/mixmatch/"):
                     continue  # the image's bundled models
                 if mounted(path + ("/" if name in ("models", "sbu-dir") else ""), c, obj) is None:
@@ -149,7 +156,7 @@ def check_workload(obj, flags, services, pdbs):
         if grace < pre_s + drain + SHUTDOWN_GRACE_S:
             fail(cw, "terminationGracePeriodSeconds %s < preStop %s + --drain-timeout %s + %s"
                  % (grace, pre_s, drain, SHUTDOWN_GRACE_S))
-        if "jobs-db" in args and obj["kind"] != "StatefulSet" or "jobs-db" in args and obj["spec"].get("replicas", 1) != 1:
+        if db and not postgres and (obj["kind"] != "StatefulSet" or obj["spec"].get("replicas", 1) != 1):
             fail(cw, "the SQLite job queue must have exactly one replica (a StatefulSet of 1)")
         sc = c.get("securityContext", {})
         if not pod.get("securityContext", {}).get("runAsNonRoot"):
@@ -202,9 +209,13 @@ def check_render(name, docs, flags, keeps):
     for d in docs:
         kinds.setdefault(d["kind"], []).append(d)
     services = kinds.get("Service", [])
-    for k in ("Deployment", "StatefulSet", "Service", "PodDisruptionBudget", "HorizontalPodAutoscaler"):
+    for k in ("Deployment", "Service", "HorizontalPodAutoscaler"):
         if k not in kinds:
             fail(name, "no %s" % k)
+    workloads = {w["metadata"]["name"] for k in ("Deployment", "StatefulSet") for w in kinds.get(k, [])}
+    for w in ("mixmatch-server", "mixmatch-jobs"):
+        if w not in workloads:
+            fail(name, "no workload %s" % w)
     for w in kinds.get("Deployment", []) + kinds.get("StatefulSet", []):
         check_workload(w, flags, services, kinds.get("PodDisruptionBudget", []))
         check_scraped("%s/%s" % (w["kind"], w["metadata"]["name"]), w["spec"]["template"], keeps)
@@ -212,9 +223,11 @@ def check_render(name, docs, flags, keeps):
     if streams is None or streams["spec"].get("clusterIP") != "None":
         fail(name, "the streaming Service mixmatch-server must be headless (clusterIP: None)")
     deployments = {d["metadata"]["name"]: d for d in kinds.get("Deployment", [])}
+    pods = [w["spec"]["template"]["metadata"]["labels"]
+            for k in ("Deployment", "StatefulSet") for w in kinds.get(k, [])]
     for pdb in kinds.get("PodDisruptionBudget", []):
         sel = pdb["spec"]["selector"]["matchLabels"]
-        if not any(sel.items() <= d["spec"]["template"]["metadata"]["labels"].items() for d in deployments.values()):
+        if not any(sel.items() <= labels.items() for labels in pods):
             fail(name, "PodDisruptionBudget %s selects no pods" % pdb["metadata"]["name"])
     for hpa in kinds.get("HorizontalPodAutoscaler", []):
         if hpa["spec"]["scaleTargetRef"]["name"] not in deployments:

@@ -1,6 +1,7 @@
 # mixmatch on Kubernetes: the streaming replicas (Deployment, headless Service, PDB, HPA) and
-# the augmentation jobs (one StatefulSet: the job queue is an SQLite file, so one replica owns
-# it). deploy/README.md says how to use it; overlays/example shows what a site sets.
+# the augmentation job replicas (Deployment, Service, PDB) sharing a job queue in PostgreSQL.
+# deploy/README.md says how to use it; overlays/example shows what a site sets;
+# components/jobs-sqlite swaps the jobs for one pod with an SQLite queue.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 labels:
@@ -13,5 +14,6 @@ resources:
   - server-service.yaml
   - server-pdb.yaml
   - server-hpa.yaml
-  - jobs-statefulset.yaml
+  - jobs-deployment.yaml
+  - jobs-pdb.yaml
   - jobs-service.yaml

@@ -6,10 +6,6 @@ apiVersion: kustomize.config.k8s.io/v1alpha1
 kind: Component
 patches:
   - target:
-      kind: Deployment
-      name: mixmatch-server
-    path: tls-patch.yaml
-  - target:
-      kind: StatefulSet
-      name: mixmatch-jobs
+      kind: Deployment|StatefulSet
+      labelSelector: app.kubernetes.io/part-of=mixmatch
     path: tls-patch.yaml

@@ -15,7 +15,7 @@ spec:
             readOnly: true
 ---
 apiVersion: apps/v1
-kind: StatefulSet
+kind: Deployment
 metadata:
   name: mixmatch-jobs
 spec:

@@ -1,6 +1,6 @@
-# Augmentation jobs (GenerateAugmentedSet) on their own replica: the job queue is an SQLite
-# file on this pod's volume, so exactly one replica (a StatefulSet of 1: never two pods on the
-# file, even during an update) runs the job workers. Jobs survive a restart (leases resume
+# Augmentation jobs (GenerateAugmentedSet) on one pod with the job queue in an SQLite file on
+# its volume, for a site without PostgreSQL: exactly one replica (a StatefulSet of 1: never two
+# pods on the file, even during an update) runs the job workers. Jobs survive a restart (leases resume
 # them). Streams stay on mixmatch-server; this pod takes none (--max-sessions=1 is the
 # smallest the server accepts).
 apiVersion: apps/v1
