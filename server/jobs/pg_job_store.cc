@@ -311,7 +311,8 @@ absl::Status PgJobStore::Transact(const std::function<absl::Status(PgConnection&
       }
     }
     if (s.ok() || !retry) return s;
-    if (absl::Now() + backoff > give_up) {
+    const absl::Duration left = give_up - absl::Now();
+    if (left <= absl::ZeroDuration()) {
       return absl::UnavailableError(absl::StrCat(
           "jobs db ", Redacted(options().path), " unavailable after ", attempt, " attempts: ",
           s.message()));
@@ -319,7 +320,7 @@ absl::Status PgJobStore::Transact(const std::function<absl::Status(PgConnection&
     if (attempt == 1 || attempt % 10 == 0) {
       spdlog::warn("jobs db: {} (attempt {}; retrying)", std::string(s.message()), attempt);
     }
-    absl::SleepFor(backoff);
+    absl::SleepFor(std::min(backoff, left));
     backoff = std::min(backoff * 2, absl::Seconds(1));
   }
 }
@@ -605,14 +606,18 @@ absl::StatusOr<bool> PgJobStore::AppendSamples(const std::string& id, const std:
   bool cancel = false;
   const absl::Status s = Transact([&](PgConnection& c) -> absl::Status {
     if (auto s = CheckLease(c, id, owner); !s.ok()) return s;
-    for (size_t i = 0; i < samples.size(); ++i) {
-      if (auto s = c.Exec(
-              "INSERT INTO mixmatch_samples(job_id, idx, sample) VALUES($1, $2, $3) "
-              "ON CONFLICT (job_id, idx) DO UPDATE SET sample = EXCLUDED.sample",
-              Params().Text(id).Int(first_index + static_cast<int64_t>(i)).Bytes(samples[i]));
-          !s.ok()) {
-        return s;
+    if (!samples.empty()) {
+      // One statement for the batch: ($1, $2, $3), ($1, $4, $5), ...
+      Params p;
+      p.Text(id);
+      std::string sql = "INSERT INTO mixmatch_samples(job_id, idx, sample) VALUES";
+      for (size_t i = 0; i < samples.size(); ++i) {
+        absl::StrAppend(&sql, i == 0 ? " " : ", ", "($1, $", 2 + 2 * i, "::bigint, $", 3 + 2 * i,
+                        ")");
+        p.Int(first_index + static_cast<int64_t>(i)).Bytes(samples[i]);
       }
+      sql += " ON CONFLICT (job_id, idx) DO UPDATE SET sample = EXCLUDED.sample";
+      if (auto s = c.Exec(sql.c_str(), p); !s.ok()) return s;
     }
     const int64_t expires = NowMs() + absl::ToInt64Milliseconds(lease);
     auto r = first_index >= 0

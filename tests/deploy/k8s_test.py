@@ -17,7 +17,7 @@ Usage: k8s_test.py MIXMATCH_SERVER_BINARY NODE REPOSITORY_ROOT
    streaming Service is headless;
    deploy/monitoring/prometheus-kubernetes.yml keeps the pods (their annotations and labels).
 
-Exit 77 (skipped) without kubectl or the npm packages, unless $CI is "true" or
+Exit 77 (skipped) without kubectl; without the npm packages too, unless $CI is "true" or
 $MIXMATCH_REQUIRE_SBU is 1 (.ci/run), where that is a failure.
 """
 import json
@@ -239,7 +239,10 @@ def main():
     server, node, root = sys.argv[1], sys.argv[2], pathlib.Path(sys.argv[3])
     kubectl = shutil.which("kubectl")
     if kubectl is None:
-        skip_or_fail("kubectl (with its built-in kustomize) is not installed")
+        # Not a Debian package (bookworm's kubernetes-client is 1.20, its kustomize too old
+        # for components): a skip everywhere, CI included.
+        print("SKIP: kubectl (with its built-in kustomize, v1.21 or later) is not installed")
+        sys.exit(77)
     schema = root / "tests" / "deploy" / "k8s-schema"
     if not (schema / "node_modules" / "kubernetes-models").is_dir():
         skip_or_fail("no %s/node_modules (scripts/install-deps.sh runs npm ci there)" % schema)

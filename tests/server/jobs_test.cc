@@ -19,6 +19,7 @@
 #include "server/jobs/augment_service.h"
 #include "server/jobs/job_spec.h"
 #include "server/jobs/job_store.h"
+#include "server/jobs/pg_job_store.h"
 #include "tests/server/server_test_util.h"
 #include "tests/server/test_postgres.h"
 
@@ -327,6 +328,27 @@ TEST_F(JobsTest, StoreOpenFailsOnAnUnwritablePath) {
 
 // ---------------------------------------------------------------------------------------------
 // Specs and generation.
+
+// An unreachable PostgreSQL answers Unavailable after the retry window, naming the database
+// without its password (no server needed).
+TEST_F(JobsTest, StorePostgresUnreachableIsUnavailableWithoutThePassword) {
+  jobs::JobStoreOptions so;
+  so.path = "postgresql://alice:s3cret@/mixmatch?host=/nonexistent-mixmatch&port=1";
+  so.unavailable_retry = absl::Milliseconds(300);
+  const absl::Time start = absl::Now();
+  auto store = jobs::JobStore::Open(so);
+  ASSERT_FALSE(store.ok());
+  EXPECT_EQ(store.status().code(), absl::StatusCode::kUnavailable) << store.status();
+  EXPECT_EQ(std::string(store.status().message()).find("s3cret"), std::string::npos)
+      << store.status();
+  EXPECT_NE(std::string(store.status().message()).find("alice:***@"), std::string::npos)
+      << store.status();
+  EXPECT_GE(absl::Now() - start, absl::Milliseconds(300));  // it retried for the whole window
+  EXPECT_EQ(jobs::PgJobStore::Redacted("postgres://u@h/db?sslmode=require&password=pw&x=1"),
+            "postgres://u@h/db?sslmode=require&password=***&x=1");
+  EXPECT_TRUE(jobs::JobStore::IsPostgresUrl("postgresql:///db"));
+  EXPECT_FALSE(jobs::JobStore::IsPostgresUrl("/var/lib/mixmatch/postgresql.db"));
+}
 
 TEST_F(JobsTest, BadSpecsAreRejectedWithTheField) {
   jobs::SbuCache sbu;
