@@ -22,11 +22,12 @@ PACKAGES=(
 # clang's libFuzzer and sanitizer runtimes (scripts/fuzz.sh), curl and patch for Debian's
 # abseil source (scripts/tsan-absl.sh), promtool (deploy/monitoring's rules), PyYAML
 # (tests/deploy/k8s_test.py), a PostgreSQL server (the shared job queue's tests start their own),
+# HAProxy (deploy/proxy's gRPC proxy in tests/deploy/haproxy_test.py),
 # buildah, podman and debootstrap (scripts/build-image.sh builds and runs the image without a
 # daemon).
 if [ "${1:-}" != "--build" ]; then
   PACKAGES+=(chromium blender python3-numpy python3-yaml clang libclang-rt-14-dev curl patch
-             prometheus postgresql buildah podman debootstrap)
+             prometheus postgresql haproxy buildah podman debootstrap)
 fi
 
 missing=()

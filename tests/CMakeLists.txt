@@ -96,3 +96,10 @@ if(Python3_Interpreter_FOUND AND MIXMATCH_NODE AND TARGET mixmatch-server)
     ${MIXMATCH_NODE} ${PROJECT_SOURCE_DIR})
   set_tests_properties(deploy.k8s PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
 endif()
+# deploy/proxy/haproxy.cfg in front of three servers spreads one connection's streams.
+if(Python3_Interpreter_FOUND AND TARGET mixmatch-server AND TARGET mixmatch)
+  add_test(NAME deploy.haproxy COMMAND ${Python3_EXECUTABLE}
+    ${CMAKE_CURRENT_SOURCE_DIR}/deploy/haproxy_test.py $<TARGET_FILE:mixmatch-server>
+    $<TARGET_FILE:mixmatch> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(deploy.haproxy PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)
+endif()

@@ -204,6 +204,15 @@ TEST(ServerBinary, SigtermIsBoundedWhileAReloadHangs) {
   }
   const std::string text = Slurp(log);
   EXPECT_NE(text.find("SIGHUP"), text.rfind("SIGHUP")) << text;
+  // The reload runs on a work thread: wait until it has the FIFO open for reading (a writer's
+  // non-blocking open succeeds only then), and hold that writer open without writing, so the
+  // reload's read blocks until the end of the test.
+  int writer = -1;
+  for (int i = 0; i < 1000 && writer < 0; ++i) {
+    writer = ::open(tokens.c_str(), O_WRONLY | O_NONBLOCK);
+    if (writer < 0) absl::SleepFor(absl::Milliseconds(10));
+  }
+  ASSERT_GE(writer, 0) << "the reload never opened the tokens FIFO\n" << Slurp(log);
   const absl::Time sent = absl::Now();
   ASSERT_EQ(kill(pid, SIGTERM), 0);
   int status = 0;
@@ -222,6 +231,7 @@ TEST(ServerBinary, SigtermIsBoundedWhileAReloadHangs) {
   EXPECT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 1);
   EXPECT_NE(Slurp(log).find("exiting without it"), std::string::npos) << Slurp(log);
+  close(writer);
   std::filesystem::remove_all(root);
 }
 

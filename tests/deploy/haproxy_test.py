@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""Streams across replicas behind a real proxy: deploy/proxy/haproxy.cfg in front of three
+mixmatch-server processes spreads the streams of one client connection over all three.
+
+Usage: haproxy_test.py MIXMATCH_SERVER_BINARY MIXMATCH_CLIENT_BINARY REPOSITORY_ROOT
+Starts the servers on free loopback ports with the repository's models, HAProxy on another,
+runs `mixmatch bench` (9 streams at 90 fps for 2 s over one connection) through HAProxy, and
+requires every frame answered and every replica to have served streams. Exit 77 (skipped)
+without haproxy, unless $CI is "true" or $MIXMATCH_REQUIRE_SBU is 1 (.ci/run).
+"""
+import os
+import pathlib
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(path, pattern, proc, seconds=60):
+    deadline = time.time() + seconds
+    while time.time() < deadline:
+        m = re.search(pattern, path.read_text())
+        if m:
+            return m
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    raise RuntimeError("%s: no %r\n%s" % (path, pattern, path.read_text()))
+
+
+def main():
+    server, client, root = sys.argv[1], sys.argv[2], pathlib.Path(sys.argv[3])
+    haproxy = shutil.which("haproxy")
+    if haproxy is None:
+        required = os.environ.get("CI") == "true" or os.environ.get("MIXMATCH_REQUIRE_SBU") == "1"
+        print(("FAIL: " if required else "SKIP: ") + "haproxy is not installed")
+        sys.exit(1 if required else 77)
+    procs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        try:
+            env = dict(os.environ)
+            for i in (1, 2, 3):
+                log = tmp / ("server%d.log" % i)
+                p = subprocess.Popen([server, "--port=0", "--metrics-port=-1",
+                                      "--models=%s" % (root / "models"), "--drain-timeout=2s"],
+                                     stdout=open(log, "w"), stderr=subprocess.STDOUT)
+                procs.append(p)
+                m = wait_for(log, r"listening on (127\.0\.0\.1:\d+)", p)
+                wait_for(log, r"models serving: [1-9]", p)
+                env["MIXMATCH_REPLICA_%d" % i] = m.group(1)
+            proxy = "127.0.0.1:%d" % free_port()
+            env["MIXMATCH_PROXY_BIND"] = proxy
+            check = subprocess.run([haproxy, "-c", "-f", str(root / "deploy/proxy/haproxy.cfg")],
+                                   env=env, capture_output=True, text=True)
+            if check.returncode != 0:
+                print("FAIL: haproxy -c:\n" + check.stdout + check.stderr)
+                return 1
+            hlog = tmp / "haproxy.log"
+            h = subprocess.Popen([haproxy, "-f", str(root / "deploy/proxy/haproxy.cfg")], env=env,
+                                 stdout=open(hlog, "w"), stderr=subprocess.STDOUT)
+            procs.append(h)
+            deadline = time.time() + 20
+            while subprocess.run([client, "--server", proxy, "--retries", "1", "--timeout", "1",
+                                  "health"], capture_output=True).returncode != 0:
+                if time.time() > deadline or h.poll() is not None:
+                    print("FAIL: no health through haproxy\n" + hlog.read_text())
+                    return 1
+                time.sleep(0.1)
+            bench = subprocess.run([client, "--server", proxy, "bench", "--streams", "9", "--fps",
+                                    "90", "--duration", "2s", "--warmup", "0.5s", "--model",
+                                    "sbu-online", "--label", "pushing"],
+                                   capture_output=True, text=True, timeout=60)
+            print(bench.stdout + bench.stderr)
+            failures = []
+            if bench.returncode != 0:
+                failures.append("bench through haproxy exited %d" % bench.returncode)
+            if "dropped 0, unanswered 0" not in bench.stdout:
+                failures.append("frames dropped or unanswered")
+            sessions = [(tmp / ("server%d.log" % i)).read_text().count("session start")
+                        for i in (1, 2, 3)]
+            print("streams per replica:", sessions)
+            if sum(sessions) != 9:
+                failures.append("9 streams, the replicas logged %d" % sum(sessions))
+            if min(sessions) < 2:
+                failures.append("round robin over one connection should give each replica 3 "
+                                "streams, got %s" % sessions)
+            for f in failures:
+                print("FAIL: " + f)
+            return 1 if failures else 0
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+            for p in procs:
+                try:
+                    p.wait(timeout=15)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
