@@ -469,15 +469,29 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     }
   }
   if (o.engine == BenchEngine::kHttp2) return internal::RunBenchHttp2(o, plan);
-  auto creds = MakeCredentials(o.connect);
-  if (!creds.ok()) return creds.status();
   std::vector<std::shared_ptr<grpc::Channel>> channels;
   std::vector<std::unique_ptr<pb::Reaction::Stub>> stubs;
   for (int c = 0; c < plan.connections; ++c) {
     grpc::ChannelArguments args;
     args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // a connection per channel
-    channels.push_back(grpc::CreateCustomChannel(o.target, *creds, args));
+    auto channel = MakeChannel(o.target, o.connect, args);
+    if (!channel.ok()) return channel.status();
+    channels.push_back(*std::move(channel));
     stubs.push_back(pb::Reaction::NewStub(channels.back()));
+  }
+  if (!o.connect.lb_policy.empty()) {
+    // Round robin picks among the connections already up, and every stream of the bench
+    // starts at once: let each channel connect to all its addresses first (the first up, then
+    // 200 ms for the others; loopback and LAN connections take milliseconds). The waits poll
+    // the channel, which is what moves its other connections' handshakes on (a plain sleep
+    // would leave them pending).
+    for (auto& channel : channels) {
+      const auto now = std::chrono::system_clock::now();
+      channel->WaitForConnected(
+          now + std::chrono::milliseconds(absl::ToInt64Milliseconds(o.setup_timeout)));
+      channel->WaitForStateChange(
+          GRPC_CHANNEL_READY, std::chrono::system_clock::now() + std::chrono::milliseconds(200));
+    }
   }
   BenchShared shared;
   std::vector<std::unique_ptr<Worker>> workers;

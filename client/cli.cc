@@ -72,6 +72,8 @@ constexpr char kUsage[] =
     "                       exponential backoff from 100 ms (default 5; 1 = no retry)\n"
     "  --token T            bearer token (authorization metadata)\n"
     "  --tls-ca FILE        TLS, trusting this CA (PEM); default plaintext\n"
+    "  --lb round_robin     spread calls (streams) over every address the server name\n"
+    "                       resolves to (dns:///NAME:PORT, ipv4:A:P,B:P); default pick_first\n"
     "  --json               machine-readable output on stdout (one JSON object)\n"
     "\n"
     "labels: --label takes class names of the model, case-insensitive, a unique prefix is\n"
@@ -98,7 +100,7 @@ constexpr char kUsage[] =
 
 const std::set<std::string>& GlobalFlags() {
   static const std::set<std::string> k = {"server", "timeout", "retries", "token",
-                                          "tls-ca", "json",    "help"};
+                                          "tls-ca", "lb",      "json",    "help"};
   return k;
 }
 
@@ -548,6 +550,9 @@ int Bench(Invocation& inv) {
     if (!inv.connect.tls_ca_file.empty()) {
       return Usage(inv, "--engine http2 speaks plaintext only (no --tls-ca)");
     }
+    if (!inv.connect.lb_policy.empty()) {
+      return Usage(inv, "--engine http2 connects to one address (no --lb)");
+    }
   } else {
     return Usage(inv, "--engine must be grpc or http2");
   }
@@ -831,6 +836,11 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   }
   inv.connect.token = inv.get("token");
   inv.connect.tls_ca_file = inv.get("tls-ca");
+  inv.connect.lb_policy = inv.get("lb");
+  if (inv.connect.lb_policy == "pick_first") inv.connect.lb_policy.clear();
+  if (!inv.connect.lb_policy.empty() && inv.connect.lb_policy != "round_robin") {
+    return Usage(inv, "--lb must be round_robin or pick_first");
+  }
   if (inv.command == "render") return RunRender(inv);  // local files only
   if (inv.command == "convert") return RunConvert(inv);
   inv.target = inv.get("server", "localhost:50051");

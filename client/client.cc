@@ -140,11 +140,24 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeCredentials(
   return grpc::SslCredentials(ssl);
 }
 
-absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const std::string& target,
-                                                        const ConnectOptions& options) {
+absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(const std::string& target,
+                                                           const ConnectOptions& options,
+                                                           grpc::ChannelArguments args) {
   auto creds = MakeCredentials(options);
   if (!creds.ok()) return creds.status();
-  return std::make_unique<Client>(grpc::CreateChannel(target, *creds), options);
+  if (!options.lb_policy.empty()) {
+    // As a default service config (the resolver's own, if any, takes precedence).
+    args.SetServiceConfigJSON(
+        absl::StrCat(R"({"loadBalancingConfig": [{")", options.lb_policy, R"(": {}}]})"));
+  }
+  return grpc::CreateCustomChannel(target, *creds, args);
+}
+
+absl::StatusOr<std::unique_ptr<Client>> Client::Connect(const std::string& target,
+                                                        const ConnectOptions& options) {
+  auto channel = MakeChannel(target, options);
+  if (!channel.ok()) return channel.status();
+  return std::make_unique<Client>(*std::move(channel), options);
 }
 
 Client::Client(std::shared_ptr<grpc::Channel> channel, ConnectOptions options)

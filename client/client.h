@@ -67,9 +67,20 @@ struct RetryPolicy {
 struct ConnectOptions {
   std::string token;        // default empty: no "authorization: Bearer" metadata
   std::string tls_ca_file;  // default empty: plaintext; else TLS trusting this CA (PEM)
+  // gRPC load-balancing policy. Default empty: gRPC's pick_first (one connection to the first
+  // address that answers); "round_robin": a connection to every address the target resolves
+  // to (e.g. dns:///a headless Service, or ipv4:10.0.0.1:50051,10.0.0.2:50051), the calls
+  // (each stream) taking them in turn.
+  std::string lb_policy;
   absl::Duration timeout = absl::Seconds(10);  // deadline of each unary attempt
   RetryPolicy retry;                           // unary calls on UNAVAILABLE
 };
+
+// A channel to `target` with the options' credentials and load-balancing policy, plus `args`
+// (NotFound / Internal for an unreadable CA file).
+absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(
+    const std::string& target, const ConnectOptions& options,
+    grpc::ChannelArguments args = grpc::ChannelArguments());
 
 // Channel credentials for `options` (NotFound / Internal for an unreadable CA file).
 absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeCredentials(

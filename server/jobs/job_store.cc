@@ -25,8 +25,7 @@ std::string NewJobId() {
 }
 
 std::string GaveUpError(int max_attempts) {
-  return absl::StrCat("gave up after ", max_attempts,
-                      " attempts (the worker was lost each time)");
+  return absl::StrCat("gave up after ", max_attempts, " attempts (the worker was lost each time)");
 }
 
 bool JobStore::IsPostgresUrl(const std::string& path) {

@@ -128,8 +128,11 @@ class JobStore {
                                                           absl::Duration lease) = 0;
   // Renews the lease. Returns whether cancellation was requested; Aborted ("lease lost") when
   // the job is no longer RUNNING under `owner`.
-  virtual absl::StatusOr<bool> Heartbeat(const std::string& id, const std::string& owner,
-                                         absl::Duration lease) = 0;
+  // (AppendSamples without samples.)
+  absl::StatusOr<bool> Heartbeat(const std::string& id, const std::string& owner,
+                                 absl::Duration lease) {
+    return AppendSamples(id, owner, lease, -1, {});
+  }
   // Stores samples first_index.. (serialised AugmentedSample) and sets done_sequences to
   // first_index + samples.size(), renewing the lease, in one transaction. Returns whether
   // cancellation was requested; Aborted when the lease is lost. Storing the same samples again

@@ -265,7 +265,8 @@ absl::Status CheckLease(PgConnection& c, const std::string& id, const std::strin
   auto r = c.Run("SELECT state, lease_owner FROM mixmatch_jobs WHERE id = $1 FOR UPDATE",
                  Params().Text(id));
   if (!r.ok()) return r.status();
-  if (r->rows() == 0) return absl::AbortedError(absl::StrCat("lease lost: job ", id, " was removed"));
+  if (r->rows() == 0)
+    return absl::AbortedError(absl::StrCat("lease lost: job ", id, " was removed"));
   if (r->Int(0, 0) != pb::JOB_STATE_RUNNING || r->Text(0, 1) != owner) {
     return absl::AbortedError(absl::StrCat("lease lost: job ", id, " is no longer ours"));
   }
@@ -294,8 +295,8 @@ absl::Status PgJobStore::Transact(const std::function<absl::Status(PgConnection&
     absl::Status s;
     bool retry = false;
     if (!conn_->Ensure()) {
-      s = absl::UnavailableError(absl::StrCat(Redacted(options().path), ": ",
-                                              conn_->error().message));
+      s = absl::UnavailableError(
+          absl::StrCat(Redacted(options().path), ": ", conn_->error().message));
       retry = true;
     } else {
       s = conn_->Exec("BEGIN");
@@ -305,17 +306,16 @@ absl::Status PgJobStore::Transact(const std::function<absl::Status(PgConnection&
         // A status the body made itself (NotFound, Aborted, ...) is its answer; a failed
         // statement (Internal) is retried when the connection or a concurrent transaction
         // caused it.
-        retry = s.code() == absl::StatusCode::kInternal &&
-                Retryable(conn_->error(), conn_->bad());
+        retry = s.code() == absl::StatusCode::kInternal && Retryable(conn_->error(), conn_->bad());
         conn_->RollbackQuietly();
       }
     }
     if (s.ok() || !retry) return s;
     const absl::Duration left = give_up - absl::Now();
     if (left <= absl::ZeroDuration()) {
-      return absl::UnavailableError(absl::StrCat(
-          "jobs db ", Redacted(options().path), " unavailable after ", attempt, " attempts: ",
-          s.message()));
+      return absl::UnavailableError(absl::StrCat("jobs db ", Redacted(options().path),
+                                                 " unavailable after ", attempt,
+                                                 " attempts: ", s.message()));
     }
     if (attempt == 1 || attempt % 10 == 0) {
       spdlog::warn("jobs db: {} (attempt {}; retrying)", std::string(s.message()), attempt);
@@ -343,9 +343,8 @@ absl::StatusOr<std::unique_ptr<JobStore>> PgJobStore::Open(const JobStoreOptions
     }
     int version = 0;
     if (!absl::SimpleAtoi(v->Text(0, 0), &version) || version < 1 || version > kSchemaVersion) {
-      return absl::FailedPreconditionError(absl::StrCat("jobs db schema version ", v->Text(0, 0),
-                                                        ", this server knows 1 to ",
-                                                        kSchemaVersion));
+      return absl::FailedPreconditionError(absl::StrCat(
+          "jobs db schema version ", v->Text(0, 0), ", this server knows 1 to ", kSchemaVersion));
     }
     return absl::OkStatus();
   });
@@ -375,9 +374,9 @@ absl::StatusOr<std::pair<pb::Job, bool>> PgJobStore::Create(const std::string& s
       return mine.status();
     }
     if (!request_id.empty()) {
-      auto found = c.Run(
-          "SELECT id, spec FROM mixmatch_jobs WHERE submitter = $1 AND request_id = $2",
-          Params().Text(submitter).Text(request_id));
+      auto found =
+          c.Run("SELECT id, spec FROM mixmatch_jobs WHERE submitter = $1 AND request_id = $2",
+                Params().Text(submitter).Text(request_id));
       if (!found.ok()) return found.status();
       if (found->rows() > 0) {
         if (found->Bytes(0, 1) != spec_bytes) {
@@ -449,8 +448,9 @@ absl::StatusOr<std::vector<pb::Job>> PgJobStore::List(pb::JobState state, int li
     out.clear();
     int64_t before_seq = INT64_MAX;
     if (!before_id.empty()) {
-      auto r = c.Run("SELECT seq FROM mixmatch_jobs WHERE id = $1 AND ($2::boolean OR submitter = $3)",
-                     Params().Text(before_id).Bool(visible.all).Text(visible.submitter));
+      auto r =
+          c.Run("SELECT seq FROM mixmatch_jobs WHERE id = $1 AND ($2::boolean OR submitter = $3)",
+                Params().Text(before_id).Bool(visible.all).Text(visible.submitter));
       if (!r.ok()) return r.status();
       if (r->rows() == 0) {
         return absl::NotFoundError(absl::StrCat("before_id: no job \"", before_id, "\""));
@@ -461,12 +461,9 @@ absl::StatusOr<std::vector<pb::Job>> PgJobStore::List(pb::JobState state, int li
         "SELECT ", kJobColumns,
         " FROM mixmatch_jobs WHERE seq < $1::bigint AND ($2::int = 0 OR state = $2::int) AND "
         "($3::boolean OR submitter = $4) ORDER BY seq DESC LIMIT $5::bigint");
-    auto r = c.Run(sql.c_str(), Params()
-                                    .Int(before_seq)
-                                    .Int(state)
-                                    .Bool(visible.all)
-                                    .Text(visible.submitter)
-                                    .Int(limit));
+    auto r = c.Run(
+        sql.c_str(),
+        Params().Int(before_seq).Int(state).Bool(visible.all).Text(visible.submitter).Int(limit));
     if (!r.ok()) return r.status();
     for (int i = 0; i < r->rows(); ++i) {
       out.push_back(JobFromRow(*r, i, true, retention_ms));
@@ -582,7 +579,8 @@ absl::StatusOr<std::optional<ClaimedJob>> PgJobStore::Claim(const std::string& o
     auto job = GetJob(c, id, true, Visibility::All(), retention_ms);
     if (!job.ok()) return job.status();
     // Progress is what the samples table holds (the rows of earlier attempts are kept).
-    auto count = c.Run("SELECT COUNT(*) FROM mixmatch_samples WHERE job_id = $1", Params().Text(id));
+    auto count =
+        c.Run("SELECT COUNT(*) FROM mixmatch_samples WHERE job_id = $1", Params().Text(id));
     if (!count.ok()) return count.status();
     ClaimedJob claimed;
     claimed.done = count->Int(0, 0);
@@ -593,11 +591,6 @@ absl::StatusOr<std::optional<ClaimedJob>> PgJobStore::Claim(const std::string& o
   });
   if (!s.ok()) return s;
   return out;
-}
-
-absl::StatusOr<bool> PgJobStore::Heartbeat(const std::string& id, const std::string& owner,
-                                           absl::Duration lease) {
-  return AppendSamples(id, owner, lease, -1, {});
 }
 
 absl::StatusOr<bool> PgJobStore::AppendSamples(const std::string& id, const std::string& owner,
@@ -621,15 +614,17 @@ absl::StatusOr<bool> PgJobStore::AppendSamples(const std::string& id, const std:
     }
     const int64_t expires = NowMs() + absl::ToInt64Milliseconds(lease);
     auto r = first_index >= 0
-                 ? c.Run("UPDATE mixmatch_jobs SET done = $1, lease_expires_ms = $2 WHERE id = $3 "
-                         "RETURNING cancel_requested",
-                         Params()
-                             .Int(first_index + static_cast<int64_t>(samples.size()))
-                             .Int(expires)
-                             .Text(id))
-                 : c.Run("UPDATE mixmatch_jobs SET lease_expires_ms = $1 WHERE id = $2 "
-                         "RETURNING cancel_requested",
-                         Params().Int(expires).Text(id));
+                 ? c.Run(
+                       "UPDATE mixmatch_jobs SET done = $1, lease_expires_ms = $2 WHERE id = $3 "
+                       "RETURNING cancel_requested",
+                       Params()
+                           .Int(first_index + static_cast<int64_t>(samples.size()))
+                           .Int(expires)
+                           .Text(id))
+                 : c.Run(
+                       "UPDATE mixmatch_jobs SET lease_expires_ms = $1 WHERE id = $2 "
+                       "RETURNING cancel_requested",
+                       Params().Int(expires).Text(id));
     if (!r.ok()) return r.status();
     cancel = r->rows() > 0 && r->Bool(0, 0);
     return absl::OkStatus();
@@ -649,9 +644,9 @@ absl::Status PgJobStore::FinishJob(const std::string& id, const std::string& own
           Params().Text(id));
       if (!r.ok()) return r.status();
       if (r->rows() == 0 || r->Int(0, 0) != r->Int(0, 1)) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "job ", id, ": ", r->rows() ? r->Int(0, 0) : 0, " of ", r->rows() ? r->Int(0, 1) : 0,
-            " samples stored"));
+        return absl::FailedPreconditionError(
+            absl::StrCat("job ", id, ": ", r->rows() ? r->Int(0, 0) : 0, " of ",
+                         r->rows() ? r->Int(0, 1) : 0, " samples stored"));
       }
     } else if (auto s = c.Exec("DELETE FROM mixmatch_samples WHERE job_id = $1", Params().Text(id));
                !s.ok()) {

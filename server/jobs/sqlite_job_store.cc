@@ -244,7 +244,7 @@ absl::Status SqliteJobStore::Exec(const char* sql) {
 }
 
 absl::StatusOr<pb::Job> SqliteJobStore::GetLocked(const std::string& id, bool with_spec,
-                                            const Visibility& visible) {
+                                                  const Visibility& visible) {
   Stmt s(db_,
          absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE id = ? AND (? OR submitter = ?)"));
   s.Bind(1, id).Bind(2, int64_t{visible.all}).Bind(3, visible.submitter);
@@ -256,10 +256,10 @@ absl::StatusOr<pb::Job> SqliteJobStore::GetLocked(const std::string& id, bool wi
 }
 
 absl::StatusOr<std::pair<pb::Job, bool>> SqliteJobStore::Create(const std::string& submitter,
-                                                          const std::string& request_id,
-                                                          const pb::AugmentationSpec& spec,
-                                                          int64_t total,
-                                                          const std::string& model_version) {
+                                                                const std::string& request_id,
+                                                                const pb::AugmentationSpec& spec,
+                                                                int64_t total,
+                                                                const std::string& model_version) {
   std::string spec_bytes;
   spec.SerializeToString(&spec_bytes);
   absl::MutexLock lock(&mu_);
@@ -305,14 +305,14 @@ absl::StatusOr<std::pair<pb::Job, bool>> SqliteJobStore::Create(const std::strin
 }
 
 absl::StatusOr<pb::Job> SqliteJobStore::Get(const std::string& id, bool with_spec,
-                                      const Visibility& visible) {
+                                            const Visibility& visible) {
   absl::MutexLock lock(&mu_);
   return GetLocked(id, with_spec, visible);
 }
 
 absl::StatusOr<std::vector<pb::Job>> SqliteJobStore::List(pb::JobState state, int limit,
-                                                    const std::string& before_id,
-                                                    const Visibility& visible) {
+                                                          const std::string& before_id,
+                                                          const Visibility& visible) {
   absl::MutexLock lock(&mu_);
   int64_t before_rowid = INT64_MAX;
   if (!before_id.empty()) {
@@ -347,7 +347,8 @@ absl::StatusOr<std::vector<pb::Job>> SqliteJobStore::List(pb::JobState state, in
   return out;
 }
 
-absl::StatusOr<pb::Job> SqliteJobStore::RequestCancel(const std::string& id, const Visibility& visible) {
+absl::StatusOr<pb::Job> SqliteJobStore::RequestCancel(const std::string& id,
+                                                      const Visibility& visible) {
   absl::MutexLock lock(&mu_);
   Transaction txn(db_);
   if (auto s = txn.status(); !s.ok()) return s;
@@ -372,7 +373,7 @@ absl::StatusOr<pb::Job> SqliteJobStore::RequestCancel(const std::string& id, con
 }
 
 absl::StatusOr<std::optional<ClaimedJob>> SqliteJobStore::Claim(const std::string& owner,
-                                                          absl::Duration lease) {
+                                                                absl::Duration lease) {
   absl::MutexLock lock(&mu_);
   Transaction txn(db_);
   if (auto s = txn.status(); !s.ok()) return s;
@@ -450,14 +451,9 @@ absl::Status SqliteJobStore::CheckLeaseLocked(const std::string& id, const std::
   return absl::OkStatus();
 }
 
-absl::StatusOr<bool> SqliteJobStore::Heartbeat(const std::string& id, const std::string& owner,
-                                         absl::Duration lease) {
-  return AppendSamples(id, owner, lease, -1, {});
-}
-
 absl::StatusOr<bool> SqliteJobStore::AppendSamples(const std::string& id, const std::string& owner,
-                                             absl::Duration lease, int64_t first_index,
-                                             const std::vector<std::string>& samples) {
+                                                   absl::Duration lease, int64_t first_index,
+                                                   const std::vector<std::string>& samples) {
   absl::MutexLock lock(&mu_);
   Transaction txn(db_);
   if (auto s = txn.status(); !s.ok()) return s;
@@ -488,7 +484,7 @@ absl::StatusOr<bool> SqliteJobStore::AppendSamples(const std::string& id, const 
 }
 
 absl::Status SqliteJobStore::FinishLocked(const std::string& id, const std::string& owner,
-                                    pb::JobState state, const std::string& error) {
+                                          pb::JobState state, const std::string& error) {
   Transaction txn(db_);
   if (auto s = txn.status(); !s.ok()) return s;
   if (auto s = CheckLeaseLocked(id, owner); !s.ok()) return s;
@@ -526,7 +522,7 @@ absl::Status SqliteJobStore::Complete(const std::string& id, const std::string& 
 }
 
 absl::Status SqliteJobStore::Fail(const std::string& id, const std::string& owner,
-                            const std::string& error) {
+                                  const std::string& error) {
   absl::MutexLock lock(&mu_);
   return FinishLocked(id, owner, pb::JOB_STATE_FAILED, error);
 }
@@ -550,8 +546,8 @@ absl::Status SqliteJobStore::Release(const std::string& id, const std::string& o
 }
 
 absl::StatusOr<std::vector<pb::AugmentedSample>> SqliteJobStore::ReadSamples(const std::string& id,
-                                                                       int64_t offset,
-                                                                       int64_t limit) {
+                                                                             int64_t offset,
+                                                                             int64_t limit) {
   absl::MutexLock lock(&mu_);
   auto job = GetLocked(id, false, Visibility::All());
   if (!job.ok()) return job.status();

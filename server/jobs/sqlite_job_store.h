@@ -42,8 +42,6 @@ class SqliteJobStore final : public JobStore {
   absl::StatusOr<pb::Job> RequestCancel(const std::string& id, const Visibility& visible) override;
   absl::StatusOr<std::optional<ClaimedJob>> Claim(const std::string& owner,
                                                   absl::Duration lease) override;
-  absl::StatusOr<bool> Heartbeat(const std::string& id, const std::string& owner,
-                                 absl::Duration lease) override;
   absl::StatusOr<bool> AppendSamples(const std::string& id, const std::string& owner,
                                      absl::Duration lease, int64_t first_index,
                                      const std::vector<std::string>& samples) override;

@@ -674,6 +674,13 @@ TEST(CliUsage, ExitCodesAndHelp) {
   EXPECT_EQ(Cli({"health", "--service"}).code, 2);  // needs a value
   EXPECT_EQ(Cli({"--timeout", "-1", "health"}).code, 2);
   EXPECT_EQ(Cli({"--retries", "0", "health"}).code, 2);
+  r = Cli({"--lb", "random", "health"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--lb must be round_robin or pick_first")) << r.err;
+  r = Cli({"--lb", "round_robin", "bench", "--engine", "http2", "--streams", "1", "--fps", "15",
+           "--duration", "1s"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "no --lb")) << r.err;
   EXPECT_EQ(Cli({"models", "extra"}).code, 2);
   EXPECT_EQ(Cli({"model"}).code, 2);
   EXPECT_EQ(Cli({"augment"}).code, 2);

@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
-"""Streams across replicas behind a real proxy: deploy/proxy/haproxy.cfg in front of three
-mixmatch-server processes spreads the streams of one client connection over all three.
+"""Streams across replicas: deploy/proxy/haproxy.cfg in front of three mixmatch-server
+processes spreads the streams of one client connection over all three, and so does the
+client's own round robin (`mixmatch --lb round_robin`) over the three addresses.
 
 Usage: haproxy_test.py MIXMATCH_SERVER_BINARY MIXMATCH_CLIENT_BINARY REPOSITORY_ROOT
 Starts the servers on free loopback ports with the repository's models, HAProxy on another,
-runs `mixmatch bench` (9 streams at 90 fps for 2 s over one connection) through HAProxy, and
-requires every frame answered and every replica to have served streams. Exit 77 (skipped)
+runs `mixmatch bench` (9 streams at 90 fps for 2 s over one connection) through HAProxy, then
+with `--lb round_robin` against `ipv4:A,B,C`, and requires every frame answered and every
+replica to have served streams both times. Exit 77 (skipped)
 without haproxy, unless $CI is "true" or $MIXMATCH_REQUIRE_SBU is 1 (.ci/run).
 """
 import os
@@ -77,24 +79,32 @@ def main():
                     print("FAIL: no health through haproxy\n" + hlog.read_text())
                     return 1
                 time.sleep(0.1)
-            bench = subprocess.run([client, "--server", proxy, "bench", "--streams", "9", "--fps",
-                                    "90", "--duration", "2s", "--warmup", "0.5s", "--model",
-                                    "sbu-online", "--label", "pushing"],
-                                   capture_output=True, text=True, timeout=60)
-            print(bench.stdout + bench.stderr)
             failures = []
-            if bench.returncode != 0:
-                failures.append("bench through haproxy exited %d" % bench.returncode)
-            if "dropped 0, unanswered 0" not in bench.stdout:
-                failures.append("frames dropped or unanswered")
-            sessions = [(tmp / ("server%d.log" % i)).read_text().count("session start")
-                        for i in (1, 2, 3)]
-            print("streams per replica:", sessions)
-            if sum(sessions) != 9:
-                failures.append("9 streams, the replicas logged %d" % sum(sessions))
-            if min(sessions) < 2:
-                failures.append("round robin over one connection should give each replica 3 "
-                                "streams, got %s" % sessions)
+            before = [0, 0, 0]
+            direct = "ipv4:" + ",".join(env["MIXMATCH_REPLICA_%d" % i] for i in (1, 2, 3))
+            for name, target in (("through haproxy", ["--server", proxy]),
+                                 ("client round robin",
+                                  ["--lb", "round_robin", "--server", direct])):
+                bench = subprocess.run([client] + target +
+                                       ["bench", "--streams", "9", "--fps", "90", "--duration",
+                                        "2s", "--warmup", "0.5s", "--model", "sbu-online",
+                                        "--label", "pushing"],
+                                       capture_output=True, text=True, timeout=60)
+                print("== %s\n%s%s" % (name, bench.stdout, bench.stderr))
+                if bench.returncode != 0:
+                    failures.append("%s: bench exited %d" % (name, bench.returncode))
+                if "dropped 0, unanswered 0" not in bench.stdout:
+                    failures.append("%s: frames dropped or unanswered" % name)
+                total = [(tmp / ("server%d.log" % i)).read_text().count("session start")
+                         for i in (1, 2, 3)]
+                sessions = [t - b for t, b in zip(total, before)]
+                before = total
+                print("%s: streams per replica %s" % (name, sessions))
+                if sum(sessions) != 9:
+                    failures.append("%s: 9 streams, the replicas logged %d" % (name, sum(sessions)))
+                if min(sessions) < 2:
+                    failures.append("%s: round robin should give each replica 3 streams, got %s"
+                                    % (name, sessions))
             for f in failures:
                 print("FAIL: " + f)
             return 1 if failures else 0

@@ -241,6 +241,18 @@ struct Replicas {
     stubs[i] = Stub(port);
     return true;
   }
+  // A folder with the tiny model and a fresh database `name` on the test PostgreSQL.
+  bool Prepare(TestPostgres* pg, const std::string& name) {
+    root = TempDir(name);
+    WriteTinyModel(root + "/models", "tiny", "1", 3, /*online=*/false);
+    auto created = pg->CreateDatabase(name);
+    if (!created.ok()) {
+      ADD_FAILURE() << created.status();
+      return false;
+    }
+    url = *created;
+    return true;
+  }
   std::string AllLogs() const {
     std::string all;
     for (const std::string& l : logs) all += ReadLog(l);
@@ -251,11 +263,7 @@ struct Replicas {
 TEST(JobsBinaryPostgres, ThreeServersSplitTwentyJobsAndRunEachOnce) {
   MIXMATCH_REQUIRE_POSTGRES(pg);
   Replicas r;
-  r.root = TempDir("jobs_pg_split");
-  WriteTinyModel(r.root + "/models", "tiny", "1", 3, /*online=*/false);
-  auto url = pg->CreateDatabase("jobs_pg_split");
-  ASSERT_TRUE(url.ok()) << url.status();
-  r.url = *url;
+  ASSERT_TRUE(r.Prepare(pg, "jobs_pg_split"));
   // 50 ms after each batch: a job lasts long enough for all three to be busy at once.
   for (size_t i = 0; i < 3; ++i) {
     ASSERT_TRUE(r.Start(i, {"--job-batch-delay=50ms", "--job-lease=2s"})) << r.AllLogs();
@@ -293,11 +301,7 @@ TEST(JobsBinaryPostgres, ThreeServersSplitTwentyJobsAndRunEachOnce) {
 TEST(JobsBinaryPostgres, AnotherReplicaFinishesAKilledReplicasJobWithTheSameResult) {
   MIXMATCH_REQUIRE_POSTGRES(pg);
   Replicas r;
-  r.root = TempDir("jobs_pg_kill");
-  WriteTinyModel(r.root + "/models", "tiny", "1", 3, /*online=*/false);
-  auto url = pg->CreateDatabase("jobs_pg_kill");
-  ASSERT_TRUE(url.ok()) << url.status();
-  r.url = *url;
+  ASSERT_TRUE(r.Prepare(pg, "jobs_pg_kill"));
   // Replica 0 alone first, slow, so that it holds the job when it is killed.
   ASSERT_TRUE(r.Start(0, {"--job-batch-delay=150ms"})) << r.AllLogs();
   const pb::Job job = Submit(r.stubs[0].get(), "kill-test");
@@ -335,11 +339,7 @@ TEST(JobsBinaryPostgres, AnotherReplicaFinishesAKilledReplicasJobWithTheSameResu
 TEST(JobsBinaryPostgres, DatabaseRestartUnderLoadLosesNothing) {
   MIXMATCH_REQUIRE_POSTGRES(pg);
   Replicas r;
-  r.root = TempDir("jobs_pg_restart");
-  WriteTinyModel(r.root + "/models", "tiny", "1", 3, /*online=*/false);
-  auto url = pg->CreateDatabase("jobs_pg_restart");
-  ASSERT_TRUE(url.ok()) << url.status();
-  r.url = *url;
+  ASSERT_TRUE(r.Prepare(pg, "jobs_pg_restart"));
   for (size_t i = 0; i < 2; ++i) {
     ASSERT_TRUE(r.Start(i, {"--job-batch-delay=100ms", "--job-lease=5s"})) << r.AllLogs();
   }

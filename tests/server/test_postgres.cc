@@ -36,7 +36,8 @@ int FreePortGuess() {
 bool PostgresRequired() {
   const char* ci = std::getenv("CI");
   const char* req = std::getenv("MIXMATCH_REQUIRE_SBU");
-  return (ci != nullptr && std::string(ci) == "true") || (req != nullptr && std::string(req) == "1");
+  return (ci != nullptr && std::string(ci) == "true") ||
+         (req != nullptr && std::string(req) == "1");
 }
 
 TestPostgres* TestPostgres::Shared(std::string* why) {
@@ -131,9 +132,10 @@ absl::StatusOr<std::string> TestPostgres::CreateDatabase(const std::string& name
     PQfinish(c);
     return absl::UnavailableError(why);
   }
-  PQsetNoticeProcessor(c, [](void*, const char*) {}, nullptr);  // "does not exist, skipping"
+  PQsetNoticeProcessor(
+      c, [](void*, const char*) {}, nullptr);  // "does not exist, skipping"
   for (const std::string& sql : {absl::StrCat("DROP DATABASE IF EXISTS \"", name, "\""),
-                                absl::StrCat("CREATE DATABASE \"", name, "\"")}) {
+                                 absl::StrCat("CREATE DATABASE \"", name, "\"")}) {
     PGresult* r = PQexec(c, sql.c_str());
     const bool ok = PQresultStatus(r) == PGRES_COMMAND_OK;
     const std::string why = PQresultErrorMessage(r);

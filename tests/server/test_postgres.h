@@ -45,17 +45,17 @@ bool PostgresRequired();
 
 }  // namespace mixmatch::testing
 
-#define MIXMATCH_REQUIRE_POSTGRES(pg)                                                   \
-  std::string pg##_why;                                                                 \
+#define MIXMATCH_REQUIRE_POSTGRES(pg)                                                           \
+  std::string pg##_why;                                                                         \
   ::mixmatch::testing::TestPostgres* pg = ::mixmatch::testing::TestPostgres::Shared(&pg##_why); \
-  do {                                                                                  \
-    if (pg == nullptr) {                                                                \
-      if (::mixmatch::testing::PostgresRequired()) {                                    \
-        FAIL() << "PostgreSQL is required here ($CI or $MIXMATCH_REQUIRE_SBU): " << pg##_why; \
-      } else {                                                                          \
-        GTEST_SKIP() << "no PostgreSQL: " << pg##_why;                                  \
-      }                                                                                 \
-    }                                                                                   \
+  do {                                                                                          \
+    if (pg == nullptr) {                                                                        \
+      if (::mixmatch::testing::PostgresRequired()) {                                            \
+        FAIL() << "PostgreSQL is required here ($CI or $MIXMATCH_REQUIRE_SBU): " << pg##_why;   \
+      } else {                                                                                  \
+        GTEST_SKIP() << "no PostgreSQL: " << pg##_why;                                          \
+      }                                                                                         \
+    }                                                                                           \
   } while (0)
 
 #endif  // MIXMATCH_TESTS_SERVER_TEST_POSTGRES_H_
