@@ -709,6 +709,11 @@ TEST_F(ServerFixture, GenerateQueueIsBoundedAndAbandonedCallsAreNotRun) {
   for (auto& t : waiters) t.join();
   for (const grpc::Status& w : waited)
     EXPECT_EQ(w.error_code(), grpc::StatusCode::DEADLINE_EXCEEDED);
+  // The server's deadline of a call is its arrival plus the client's 300 ms, so it passes
+  // later than the client's by the time the request took to arrive (and the client's cancel
+  // arrives later too): under load that is tens of ms. Release the running call only once
+  // the server has surely seen all three abandoned.
+  absl::SleepFor(absl::Milliseconds(300));
   {
     absl::MutexLock lock(&mu);
     hold = false;
