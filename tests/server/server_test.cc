@@ -720,6 +720,12 @@ TEST_F(ServerFixture, GenerateQueueIsBoundedAndAbandonedCallsAreNotRun) {
   }
   holder.join();
   EXPECT_TRUE(held.ok()) << held.error_message();
+  // The work thread drops the abandoned calls as it reaches them; then the queue is free.
+  for (int i = 0;
+       i < 2000 && server_->MetricsText().find("mixmatch_generate_queued 0") == std::string::npos;
+       ++i) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
   EXPECT_TRUE(call(absl::Seconds(30)).ok());  // the next call runs at once
   EXPECT_EQ(runs.load(), 2);                  // the three abandoned ones never ran
   const std::string metrics = server_->MetricsText();
