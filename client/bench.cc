@@ -486,9 +486,9 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     // the channel, which is what moves its other connections' handshakes on (a plain sleep
     // would leave them pending).
     for (auto& channel : channels) {
-      const auto now = std::chrono::system_clock::now();
       channel->WaitForConnected(
-          now + std::chrono::milliseconds(absl::ToInt64Milliseconds(o.setup_timeout)));
+          std::chrono::system_clock::now() +
+          std::chrono::milliseconds(absl::ToInt64Milliseconds(o.setup_timeout)));
       channel->WaitForStateChange(
           GRPC_CHANNEL_READY, std::chrono::system_clock::now() + std::chrono::milliseconds(200));
     }

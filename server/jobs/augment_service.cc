@@ -2,7 +2,6 @@
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
-#include "server/jobs/pg_job_store.h"
 #include "spdlog/spdlog.h"
 
 namespace mixmatch::server::jobs {
@@ -272,10 +271,8 @@ void JobSystem::Start() {
   if (runner_ == nullptr) return;
   runner_->Start();
   spdlog::info("augmentation jobs: {} (workers {}, lease {}, retention {})",
-               JobStore::IsPostgresUrl(options_.db_path) ? PgJobStore::Redacted(options_.db_path)
-                                                         : options_.db_path,
-               options_.workers, absl::FormatDuration(options_.lease),
-               absl::FormatDuration(options_.retention));
+               JobStore::Redacted(options_.db_path), options_.workers,
+               absl::FormatDuration(options_.lease), absl::FormatDuration(options_.retention));
 }
 
 void JobSystem::Shutdown() {

@@ -1,6 +1,7 @@
 #include "server/jobs/job_store.h"
 
 #include <random>
+#include <regex>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -30,6 +31,12 @@ std::string GaveUpError(int max_attempts) {
 
 bool JobStore::IsPostgresUrl(const std::string& path) {
   return absl::StartsWith(path, "postgresql://") || absl::StartsWith(path, "postgres://");
+}
+
+std::string JobStore::Redacted(const std::string& path) {
+  static const std::regex userinfo(R"(^(postgres(?:ql)?://[^:/@]*):[^@/]*@)");
+  static const std::regex param(R"(([?&]password=)[^&]*)");
+  return std::regex_replace(std::regex_replace(path, userinfo, "$1:***@"), param, "$1***");
 }
 
 absl::StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const JobStoreOptions& options) {

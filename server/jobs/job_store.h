@@ -96,6 +96,9 @@ class JobStore {
   static absl::StatusOr<std::unique_ptr<JobStore>> Open(const JobStoreOptions& options);
   // True when `path` names a PostgreSQL database rather than an SQLite file.
   static bool IsPostgresUrl(const std::string& path);
+  // `path` as logs and errors show it: a PostgreSQL URL without its password (in the user
+  // part or a password= parameter), anything else unchanged.
+  static std::string Redacted(const std::string& path);
   virtual ~JobStore() = default;
   JobStore(const JobStore&) = delete;
   JobStore& operator=(const JobStore&) = delete;

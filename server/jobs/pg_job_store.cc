@@ -3,12 +3,9 @@
 #include <libpq-fe.h>
 
 #include <algorithm>
-#include <cstdlib>
-#include <regex>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_join.h"
 #include "spdlog/spdlog.h"
 
 namespace mixmatch::server::jobs {
@@ -49,7 +46,7 @@ CREATE TABLE IF NOT EXISTS mixmatch_samples(
 
 constexpr char kJobColumns[] =
     "id, COALESCE(request_id, ''), spec, state, total, done, attempts, error, created_ms, "
-    "started_ms, finished_ms, model_version, cancel_requested, submitter, seq";
+    "started_ms, finished_ms, model_version, cancel_requested, submitter";
 
 // A failure of one statement: its SQLSTATE (empty when the connection itself failed) and text.
 struct PgError {
@@ -275,13 +272,6 @@ absl::Status CheckLease(PgConnection& c, const std::string& id, const std::strin
 
 }  // namespace
 
-std::string PgJobStore::Redacted(const std::string& url) {
-  // postgresql://user:password@host/... and password=... parameters.
-  static const std::regex userinfo(R"(^(postgres(?:ql)?://[^:/@]*):[^@/]*@)");
-  static const std::regex param(R"(([?&]password=)[^&]*)");
-  return std::regex_replace(std::regex_replace(url, userinfo, "$1:***@"), param, "$1***");
-}
-
 PgJobStore::PgJobStore(JobStoreOptions options)
     : JobStore(std::move(options)), conn_(std::make_unique<PgConnection>(this->options().path)) {}
 
@@ -295,8 +285,7 @@ absl::Status PgJobStore::Transact(const std::function<absl::Status(PgConnection&
     absl::Status s;
     bool retry = false;
     if (!conn_->Ensure()) {
-      s = absl::UnavailableError(
-          absl::StrCat(Redacted(options().path), ": ", conn_->error().message));
+      s = absl::UnavailableError(conn_->error().message);
       retry = true;
     } else {
       s = conn_->Exec("BEGIN");
@@ -373,22 +362,27 @@ absl::StatusOr<std::pair<pb::Job, bool>> PgJobStore::Create(const std::string& s
     } else if (mine.status().code() != absl::StatusCode::kNotFound) {
       return mine.status();
     }
-    if (!request_id.empty()) {
+    // The job of this submitter's request id, if there is one (then `out` holds it).
+    auto by_request = [&]() -> absl::StatusOr<bool> {
       auto found =
           c.Run("SELECT id, spec FROM mixmatch_jobs WHERE submitter = $1 AND request_id = $2",
                 Params().Text(submitter).Text(request_id));
       if (!found.ok()) return found.status();
-      if (found->rows() > 0) {
-        if (found->Bytes(0, 1) != spec_bytes) {
-          return absl::AlreadyExistsError(absl::StrCat("request_id: \"", request_id,
-                                                       "\" was used for job ", found->Text(0, 0),
-                                                       " with a different spec"));
-        }
-        auto job = GetJob(c, found->Text(0, 0), true, Visibility::All(), retention_ms);
-        if (!job.ok()) return job.status();
-        out = {*std::move(job), false};
-        return absl::OkStatus();
+      if (found->rows() == 0) return false;
+      if (found->Bytes(0, 1) != spec_bytes) {
+        return absl::AlreadyExistsError(absl::StrCat("request_id: \"", request_id,
+                                                     "\" was used for job ", found->Text(0, 0),
+                                                     " with a different spec"));
       }
+      auto job = GetJob(c, found->Text(0, 0), true, Visibility::All(), retention_ms);
+      if (!job.ok()) return job.status();
+      out = {*std::move(job), false};
+      return true;
+    };
+    if (!request_id.empty()) {
+      auto found = by_request();
+      if (!found.ok()) return found.status();
+      if (*found) return absl::OkStatus();
     }
     Params p;
     p.Text(id);
@@ -404,7 +398,8 @@ absl::StatusOr<std::pair<pb::Job, bool>> PgJobStore::Create(const std::string& s
         .Text(model_version)
         .Text(submitter);
     // ON CONFLICT DO NOTHING: another server inserted the same (submitter, request_id) since
-    // the check above; the rerun of this transaction then finds that job.
+    // the check above. The INSERT waited for that transaction to commit, and the next
+    // statement's snapshot (READ COMMITTED) sees its job.
     auto ins = c.Run(
         "INSERT INTO mixmatch_jobs(id, request_id, spec, state, total, created_ms, "
         "model_version, submitter) VALUES($1, $2, $3, $4, $5, $6, $7, $8) "
@@ -412,16 +407,16 @@ absl::StatusOr<std::pair<pb::Job, bool>> PgJobStore::Create(const std::string& s
         p);
     if (!ins.ok()) return ins.status();
     if (ins->changed() == 0) {
-      return absl::AbortedError("jobs db: a concurrent submit took the request id; look again");
+      auto found = by_request();
+      if (!found.ok()) return found.status();
+      if (*found) return absl::OkStatus();
+      return absl::InternalError("jobs db: a concurrent submit of the request id vanished");
     }
     auto job = GetJob(c, id, true, Visibility::All(), retention_ms);
     if (!job.ok()) return job.status();
     out = {*std::move(job), true};
     return absl::OkStatus();
   });
-  if (s.code() == absl::StatusCode::kAborted) {  // the concurrent submit committed: return it
-    return Create(submitter, request_id, spec, total, model_version);
-  }
   if (!s.ok()) return s;
   return out;
 }
@@ -612,19 +607,18 @@ absl::StatusOr<bool> PgJobStore::AppendSamples(const std::string& id, const std:
       sql += " ON CONFLICT (job_id, idx) DO UPDATE SET sample = EXCLUDED.sample";
       if (auto s = c.Exec(sql.c_str(), p); !s.ok()) return s;
     }
-    const int64_t expires = NowMs() + absl::ToInt64Milliseconds(lease);
-    auto r = first_index >= 0
-                 ? c.Run(
-                       "UPDATE mixmatch_jobs SET done = $1, lease_expires_ms = $2 WHERE id = $3 "
-                       "RETURNING cancel_requested",
-                       Params()
-                           .Int(first_index + static_cast<int64_t>(samples.size()))
-                           .Int(expires)
-                           .Text(id))
-                 : c.Run(
-                       "UPDATE mixmatch_jobs SET lease_expires_ms = $1 WHERE id = $2 "
-                       "RETURNING cancel_requested",
-                       Params().Int(expires).Text(id));
+    // The progress moves only when samples came (a heartbeat passes NULL).
+    Params p;
+    if (first_index >= 0) {
+      p.Int(first_index + static_cast<int64_t>(samples.size()));
+    } else {
+      p.Null();
+    }
+    p.Int(NowMs() + absl::ToInt64Milliseconds(lease)).Text(id);
+    auto r = c.Run(
+        "UPDATE mixmatch_jobs SET done = COALESCE($1::bigint, done), lease_expires_ms = $2 "
+        "WHERE id = $3 RETURNING cancel_requested",
+        p);
     if (!r.ok()) return r.status();
     cancel = r->rows() > 0 && r->Bool(0, 0);
     return absl::OkStatus();

@@ -35,7 +35,7 @@ class PgConnection;  // pg_job_store.cc: one libpq connection and its statements
 class PgJobStore final : public JobStore {
  public:
   // Connects to options.path (a postgresql:// URL) and creates or migrates the schema.
-  // Unavailable naming the database (without its password) when it cannot be reached within
+  // Unavailable naming the database (JobStore::Redacted) when it cannot be reached within
   // options.unavailable_retry.
   static absl::StatusOr<std::unique_ptr<JobStore>> Open(const JobStoreOptions& options);
   ~PgJobStore() override;
@@ -65,9 +65,6 @@ class PgJobStore final : public JobStore {
                                                                int64_t limit) override;
   absl::StatusOr<int> Purge() override;
   absl::StatusOr<std::map<pb::JobState, int64_t>> CountByState() override;
-
-  // The URL without its password (for logs and errors).
-  static std::string Redacted(const std::string& url);
 
  private:
   explicit PgJobStore(JobStoreOptions options);

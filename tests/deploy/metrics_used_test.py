@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Every metric that deploy/monitoring's rules and dashboard query, and deploy/k8s's autoscaler
-scales on, is exposed by a running
-mixmatch-server (so that a renamed metric cannot leave an alert silently empty).
+scales on, is exposed by a running mixmatch-server (so that a renamed metric cannot leave an
+alert silently empty).
 
 Usage: metrics_used_test.py MIXMATCH_SERVER_BINARY MIXMATCH_CLIENT_BINARY REPOSITORY_ROOT
 Starts the server on free loopback ports with the repository's models and a fresh jobs

@@ -19,7 +19,6 @@
 #include "server/jobs/augment_service.h"
 #include "server/jobs/job_spec.h"
 #include "server/jobs/job_store.h"
-#include "server/jobs/pg_job_store.h"
 #include "tests/server/server_test_util.h"
 #include "tests/server/test_postgres.h"
 
@@ -344,7 +343,7 @@ TEST_F(JobsTest, StorePostgresUnreachableIsUnavailableWithoutThePassword) {
   EXPECT_NE(std::string(store.status().message()).find("alice:***@"), std::string::npos)
       << store.status();
   EXPECT_GE(absl::Now() - start, absl::Milliseconds(300));  // it retried for the whole window
-  EXPECT_EQ(jobs::PgJobStore::Redacted("postgres://u@h/db?sslmode=require&password=pw&x=1"),
+  EXPECT_EQ(jobs::JobStore::Redacted("postgres://u@h/db?sslmode=require&password=pw&x=1"),
             "postgres://u@h/db?sslmode=require&password=***&x=1");
   EXPECT_TRUE(jobs::JobStore::IsPostgresUrl("postgresql:///db"));
   EXPECT_FALSE(jobs::JobStore::IsPostgresUrl("/var/lib/mixmatch/postgresql.db"));

@@ -33,13 +33,6 @@ int FreePortGuess() {
 
 }  // namespace
 
-bool PostgresRequired() {
-  const char* ci = std::getenv("CI");
-  const char* req = std::getenv("MIXMATCH_REQUIRE_SBU");
-  return (ci != nullptr && std::string(ci) == "true") ||
-         (req != nullptr && std::string(req) == "1");
-}
-
 TestPostgres* TestPostgres::Shared(std::string* why) {
   static absl::Mutex mu;
   static TestPostgres* shared = nullptr;

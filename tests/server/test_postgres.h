@@ -5,7 +5,7 @@
 //
 // Found through MIXMATCH_PG_BIN, else the newest /usr/lib/postgresql/*/bin with initdb.
 // Tests call MIXMATCH_REQUIRE_POSTGRES(pg) to skip without PostgreSQL, or fail where it is
-// required ($CI = "true" or MIXMATCH_REQUIRE_SBU=1, as in .ci/run).
+// required: where the SBU data is (SbuRequired: $CI = "true" or MIXMATCH_REQUIRE_SBU=1).
 #ifndef MIXMATCH_TESTS_SERVER_TEST_POSTGRES_H_
 #define MIXMATCH_TESTS_SERVER_TEST_POSTGRES_H_
 
@@ -14,6 +14,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "tests/data/test_paths.h"
 
 namespace mixmatch::testing {
 
@@ -40,9 +41,6 @@ class TestPostgres {
   int port_ = 0;
 };
 
-// True when tests must not skip for a missing PostgreSQL.
-bool PostgresRequired();
-
 }  // namespace mixmatch::testing
 
 #define MIXMATCH_REQUIRE_POSTGRES(pg)                                                           \
@@ -50,7 +48,7 @@ bool PostgresRequired();
   ::mixmatch::testing::TestPostgres* pg = ::mixmatch::testing::TestPostgres::Shared(&pg##_why); \
   do {                                                                                          \
     if (pg == nullptr) {                                                                        \
-      if (::mixmatch::testing::PostgresRequired()) {                                            \
+      if (::mixmatch::testing::SbuRequired()) {                                                 \
         FAIL() << "PostgreSQL is required here ($CI or $MIXMATCH_REQUIRE_SBU): " << pg##_why;   \
       } else {                                                                                  \
         GTEST_SKIP() << "no PostgreSQL: " << pg##_why;                                          \
