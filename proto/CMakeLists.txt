@@ -6,6 +6,7 @@ find_program(MIXMATCH_GRPC_CPP_PLUGIN grpc_cpp_plugin REQUIRED)
 set(MIXMATCH_PROTOS
   ${CMAKE_CURRENT_SOURCE_DIR}/mixmatch/v1/reaction.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/mixmatch/v1/augment.proto
+  ${CMAKE_CURRENT_SOURCE_DIR}/mixmatch/internal/session_snapshot.proto
   ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto)
 set(MIXMATCH_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${MIXMATCH_PROTO_OUT})

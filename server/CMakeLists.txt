@@ -19,6 +19,7 @@ add_library(mixmatch_server STATIC
   rpc_counter.cc
   server.cc
   session.cc
+  session_snapshot.cc
   step_batcher.cc
   jobs/augment_service.cc
   jobs/job_runner.cc

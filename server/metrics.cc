@@ -73,6 +73,16 @@ Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
                          .Help("Follower frames dropped because a client read too slowly")
                          .Register(r)
                          .Add({});
+  resume_points_ = &BuildCounter()
+                        .Name("mixmatch_resume_points_total")
+                        .Help("Resume points sent to streams (SessionConfig.resume_every)")
+                        .Register(r)
+                        .Add({});
+  sessions_resumed_ = &BuildCounter()
+                           .Name("mixmatch_sessions_resumed_total")
+                           .Help("Streams that continued a session from a resume token")
+                           .Register(r)
+                           .Add({});
   models_loaded_ = &BuildGauge()
                         .Name("mixmatch_models_loaded")
                         .Help("Model versions serving")

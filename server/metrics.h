@@ -62,6 +62,8 @@ class Metrics {
   prometheus::Counter& frames_in() { return *frames_in_; }
   prometheus::Counter& frames_out() { return *frames_out_; }
   prometheus::Counter& frames_dropped() { return *frames_dropped_; }
+  prometheus::Counter& resume_points() { return *resume_points_; }
+  prometheus::Counter& sessions_resumed() { return *sessions_resumed_; }
   prometheus::Gauge& models_loaded() { return *models_loaded_; }
   prometheus::Histogram& load_seconds() { return *load_seconds_; }
   prometheus::Counter& load_failures() { return *load_failures_; }
@@ -86,6 +88,8 @@ class Metrics {
   prometheus::Counter* frames_in_;
   prometheus::Counter* frames_out_;
   prometheus::Counter* frames_dropped_;
+  prometheus::Counter* resume_points_;
+  prometheus::Counter* sessions_resumed_;
   prometheus::Gauge* models_loaded_;
   prometheus::Histogram* load_seconds_;
   prometheus::Counter* load_failures_;

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "mixmatch/internal/session_snapshot.pb.h"
 #include "model/data/normalize.h"
 #include "model/gan/generator.h"
 #include "server/convention_proto.h"
@@ -54,6 +55,40 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> SessionFromConfig(
   so.max_abs_coordinate = defaults.max_coordinate;
   so.tick_phase = defaults.tick_phase;
   return ReactionSession::Create(std::move(model), *label, so);
+}
+
+absl::StatusOr<std::unique_ptr<ReactionSession>> ResumeSession(const ModelRegistry& registry,
+                                                               const pb::SessionConfig& c,
+                                                               int64_t now_ns) {
+  const char* set = c.has_label()                 ? "label"
+                    : c.fps() != 0                ? "fps"
+                    : c.has_convention()          ? "convention"
+                    : c.label_blend_frames() != 0 ? "label_blend_frames"
+                    : c.resample() != 0           ? "resample"
+                    : c.has_rig()                 ? "rig"
+                                                  : nullptr;
+  if (set != nullptr) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "config.", set,
+        ": must be unset with config.resume (the token holds the session's settings)"));
+  }
+  internal::SessionSnapshot snap;
+  if (!snap.ParseFromString(c.resume())) {
+    return absl::InvalidArgumentError("config.resume: not a resume token (unparsable)");
+  }
+  if (snap.model_name() != c.model().name() ||
+      (!c.model().version().empty() && snap.model_version() != c.model().version())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "config.resume: the token is of model ", snap.model_name(), "/", snap.model_version(),
+        ", config.model asks for ", c.model().name(), "/", c.model().version()));
+  }
+  auto model = registry.Find(snap.model_name(), snap.model_version());
+  if (!model.ok()) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "config.resume: the token is of model ", snap.model_name(), "/", snap.model_version(),
+        ", which this server does not hold (", model.status().message(), ")"));
+  }
+  return ReactionSession::Restore(*std::move(model), snap, now_ns);
 }
 
 absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,

@@ -41,6 +41,16 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> SessionFromConfig(
     const ::mixmatch::v1::SessionConfig& c, std::shared_ptr<const LoadedModel> model,
     const SessionDefaults& defaults);
 
+// SessionConfig.resume_every's largest value.
+constexpr uint32_t kMaxResumeEvery = 100000;
+
+// The session a config with `resume` continues (ReactionSession::Restore, its errors): the
+// token parsed (InvalidArgument "config.resume" if it is not one), the settings the token
+// holds checked unset in the config (InvalidArgument naming the field), the model version it
+// names looked up in `registry` (FailedPrecondition when this server does not hold it).
+absl::StatusOr<std::unique_ptr<ReactionSession>> ResumeSession(
+    const ModelRegistry& registry, const ::mixmatch::v1::SessionConfig& c, int64_t now_ns);
+
 struct GenerateLimits {
   int max_frames = 10000;      // ServerOptions::max_generate_frames
   float max_coordinate = 100;  // ServerOptions::max_coordinate, metres

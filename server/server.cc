@@ -17,6 +17,7 @@
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
+#include "mixmatch/internal/session_snapshot.pb.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
 #include "model/util/file.h"
 #include "model/util/sha256.h"
@@ -233,6 +234,23 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     if (!finished_) FinishLocked(status);
   }
 
+  // The drain's start: a stream that asked for resume points gets a final one (as soon as no
+  // step of it is in flight) and then ends with UNAVAILABLE; one without a frame yet ends at
+  // once. Returns false for a stream that did not ask (it runs on to the drain's deadline).
+  bool EndWithResumePoint() {
+    absl::MutexLock lock(&mu_);
+    if (finished_ || session_ == nullptr || resume_every_ == 0) return false;
+    if (session_->frames_in() == 0) {
+      FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                                "server is draining: start the stream again on another server"));
+      return true;
+    }
+    final_point_requested_ = true;
+    MaybeResumePointLocked();
+    MaybeWriteLocked();
+    return true;
+  }
+
   // gRPC reactions ------------------------------------------------------------------------
 
   void OnReadDone(bool ok) override {
@@ -278,6 +296,9 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
         s = session_->AddFrame(f.seq(), f.timestamp(), absl::MakeConstSpan(pos.data(), pos.size()),
                                f.has_label() ? &label : nullptr, last_activity_ns_, &ticks,
                                &answers);
+        if (s.ok() && resume_every_ > 0 && session_->frames_in() % resume_every_ == 0) {
+          point_due_ = true;  // one point for the frames up to the next quiescent moment
+        }
         break;
       }
       default:
@@ -287,6 +308,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     for (Tick& t : ticks) ticks_.push_back(std::move(t));
     if (!ticks_.empty()) SubmitLocked();
     for (Answer& a : answers) EnqueueAnswerLocked(std::move(a));
+    MaybeResumePointLocked();
     // Write before the next read: gRPC 1.51 answers a read posted while the window of the
     // message just read is unannounced with a WINDOW_UPDATE in a system call of its own; a
     // write first carries that update (one sendmsg per frame instead of two).
@@ -384,7 +406,11 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     MaybeReadLocked();
     MaybeEndLocked();
     const bool more = !finished_ && (!ticks_.empty() || (flush_requested_ && !flush_taken_));
-    if (!more) in_batcher_ = false;
+    if (!more) {
+      in_batcher_ = false;
+      MaybeResumePointLocked();
+      MaybeWriteLocked();
+    }
     return more;
   }
 
@@ -394,18 +420,32 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
       return absl::FailedPreconditionError("config: sent twice (only the first message)");
     }
     if (c.model().name().empty()) return absl::InvalidArgumentError("config.model.name: empty");
-    auto model = impl_->registry.Find(c.model().name(), c.model().version());
-    if (!model.ok()) {
-      return absl::Status(model.status().code(), absl::StrCat("config.", model.status().message()));
+    if (impl_->draining) return absl::UnavailableError("server is draining");
+    if (c.resume_every() > kMaxResumeEvery) {
+      return absl::InvalidArgumentError(absl::StrCat("config.resume_every: ", c.resume_every(),
+                                                     " (at most ", kMaxResumeEvery, ")"));
     }
-    SessionDefaults defaults;
-    defaults.label_blend_frames = impl_->options.label_blend_frames;
-    defaults.forecast_gain = impl_->options.forecast_gain;
-    defaults.max_coordinate = impl_->options.max_coordinate;
-    if (impl_->options.spread_tick_phase) defaults.tick_phase = SpreadTickPhase(id_);
-    auto session = SessionFromConfig(c, *model, defaults);
-    if (!session.ok()) return session.status();
-    session_ = *std::move(session);
+    if (!c.resume().empty()) {
+      auto session = ResumeSession(impl_->registry, c, NowNs());
+      if (!session.ok()) return session.status();
+      session_ = *std::move(session);
+      impl_->metrics.sessions_resumed().Increment();
+    } else {
+      auto model = impl_->registry.Find(c.model().name(), c.model().version());
+      if (!model.ok()) {
+        return absl::Status(model.status().code(),
+                            absl::StrCat("config.", model.status().message()));
+      }
+      SessionDefaults defaults;
+      defaults.label_blend_frames = impl_->options.label_blend_frames;
+      defaults.forecast_gain = impl_->options.forecast_gain;
+      defaults.max_coordinate = impl_->options.max_coordinate;
+      if (impl_->options.spread_tick_phase) defaults.tick_phase = SpreadTickPhase(id_);
+      auto session = SessionFromConfig(c, *model, defaults);
+      if (!session.ok()) return session.status();
+      session_ = *std::move(session);
+    }
+    resume_every_ = c.resume_every();
     stepper_ = session_->model().stepper.get();
     impl_->batcher->Attach();  // the batcher waits for attached sessions only
     attached_ = true;
@@ -420,10 +460,16 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     st->set_lookahead(session_->model().config.generator.lookahead);
     for (const std::string& n : session_->model().class_names) st->add_class_names(n);
     st->set_resampling(!session_->direct());
+    if (!c.resume().empty()) {
+      st->set_resumed(true);
+      st->set_resumed_after_seq(session_->last_seq());
+    }
     outq_.push_back(std::move(r));
-    spdlog::info("session start id=s{} client=\"{}\" peer={} model={}/{} fps={} resampling={}", id_,
-                 c.client_id(), ctx_->peer(), model_name_, model_version_, c.fps(),
-                 !session_->direct());
+    spdlog::info(
+        "session start id=s{} client=\"{}\" peer={} model={}/{} fps={} resampling={}{}", id_,
+        c.client_id(), ctx_->peer(), model_name_, model_version_, session_->client_fps(),
+        !session_->direct(),
+        c.resume().empty() ? "" : absl::StrCat(" resumed_after_seq=", session_->last_seq()));
     return absl::OkStatus();
   }
 
@@ -457,8 +503,35 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     outq_.push_back(std::move(r));
   }
 
+  // Queues a ResumePoint when one is due (or the drain's final one was asked for) and no tick
+  // of this stream waits or steps: the snapshot is then the whole session. After the final
+  // point the stream reads no more and ends with UNAVAILABLE once its queue is written.
+  void MaybeResumePointLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    if (finished_ || session_ == nullptr || final_point_sent_ || flush_requested_) return;
+    if (!point_due_ && !final_point_requested_) return;
+    if (in_batcher_ || !ticks_.empty() || session_->frames_in() == 0) return;
+    internal::SessionSnapshot snap;
+    session_->Snapshot(&snap);
+    pb::StreamResponse r;
+    pb::ResumePoint* p = r.mutable_resume_point();
+    snap.SerializeToString(p->mutable_token());
+    p->set_seq(session_->last_seq());
+    point_due_ = false;
+    impl_->metrics.resume_points().Increment();
+    if (final_point_requested_) {
+      p->set_final(true);
+      final_point_sent_ = true;
+      end_status_ = grpc::Status(
+          grpc::StatusCode::UNAVAILABLE,
+          "server is draining: resume the stream on another server from its final ResumePoint");
+      end_after_drain_ = true;
+    }
+    // Never dropped by the answer queue's policy (it drops frames only).
+    outq_.push_back(std::move(r));
+  }
+
   void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_ || read_in_flight_ || client_done_) return;
+    if (finished_ || read_in_flight_ || client_done_ || final_point_sent_) return;
     // Backpressure: stop reading while too many ticks wait for the model; HTTP/2 flow control
     // then slows the client down.
     if (static_cast<int>(ticks_.size()) >= std::max(1, impl_->options.max_pending_ticks)) return;
@@ -476,7 +549,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
 
   void MaybeEndLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
     if (!finished_ && end_after_drain_ && outq_.empty() && !write_in_flight_) {
-      FinishLocked(grpc::Status::OK);
+      FinishLocked(end_status_);
     }
   }
 
@@ -528,7 +601,13 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   bool flush_requested_ ABSL_GUARDED_BY(mu_) = false;
   bool flush_taken_ ABSL_GUARDED_BY(mu_) = false;
   bool end_after_drain_ ABSL_GUARDED_BY(mu_) = false;
+  grpc::Status end_status_ ABSL_GUARDED_BY(mu_);  // how the stream ends after its queue (OK)
   bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  // Resume points (SessionConfig.resume_every; 0 = none).
+  uint32_t resume_every_ ABSL_GUARDED_BY(mu_) = 0;
+  bool point_due_ ABSL_GUARDED_BY(mu_) = false;
+  bool final_point_requested_ ABSL_GUARDED_BY(mu_) = false;  // the drain began
+  bool final_point_sent_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -1076,6 +1155,16 @@ void ReactionServer::Drain(absl::Duration timeout) {
   spdlog::info("draining: {} running streams, up to {}", impl_->NumSessions(),
                absl::FormatDuration(timeout));
   const absl::Time deadline = absl::Now() + timeout;
+  {
+    std::vector<std::shared_ptr<StreamReactor>> live;
+    {
+      absl::MutexLock lock(&impl_->mu);
+      live = impl_->LiveSessionsLocked();
+    }
+    int resumable = 0;
+    for (auto& s : live) resumable += s->EndWithResumePoint();
+    if (resumable > 0) spdlog::info("draining: {} streams end with a resume point", resumable);
+  }
   while (impl_->NumSessions() > 0 && absl::Now() < deadline) absl::SleepFor(absl::Milliseconds(5));
   // Streams still running at the deadline end with a status that says why (gRPC's own
   // shutdown would say only "Cancelling all calls").

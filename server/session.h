@@ -58,6 +58,10 @@
 #include "server/coordinates.h"
 #include "server/model_registry.h"
 
+namespace mixmatch::internal {
+class SessionSnapshot;  // proto/mixmatch/internal/session_snapshot.proto
+}  // namespace mixmatch::internal
+
 namespace mixmatch::server {
 
 enum class Resample { kForecast, kInterpolate, kExtrapolate };
@@ -108,6 +112,7 @@ class ReactionSession {
   const LoadedModel& model() const { return *model_; }
   const std::shared_ptr<const LoadedModel>& model_ptr() const { return model_; }
   bool direct() const { return direct_; }
+  double client_fps() const { return options_.client_fps; }
   gan::GeneratorState* state() { return &state_; }
 
   // Validates one leader frame (fields named "frame.seq", "frame.timestamp",
@@ -127,6 +132,23 @@ class ReactionSession {
 
   int64_t frames_in() const { return frames_in_; }
   int64_t ticks_out() const { return ticks_made_; }
+  uint64_t last_seq() const { return last_seq_; }
+
+  // Resuming (session_snapshot.cc). Snapshot writes the session's whole state: the settings,
+  // the normaliser, the generator's state, both resampling sides and the leader frames not
+  // answered yet. REQUIRES: no tick in flight (every tick AddFrame made has been stepped and
+  // its follower, if the stepper gave one, passed to OnFollower), or the restored session
+  // loses those ticks.
+  void Snapshot(internal::SessionSnapshot* out) const;
+  // The session continuing from `snapshot` on `model`, which must be the version it names
+  // (name, version and checkpoint hash; FailedPrecondition otherwise). It answers every later
+  // frame as the snapshotted session would have, and first the frames that were still waiting
+  // (their answers may already have reached the client once: same seq, same pose). Their
+  // latency counts from `now_ns`. InvalidArgument naming "config.resume" for a snapshot of
+  // another format or one whose shapes or values do not fit the model.
+  static absl::StatusOr<std::unique_ptr<ReactionSession>> Restore(
+      std::shared_ptr<const LoadedModel> model, const internal::SessionSnapshot& snapshot,
+      int64_t now_ns);
 
  private:
   ReactionSession() = default;

@@ -117,6 +117,28 @@ FrameTransform StreamNormalizer::Next(const float* leader_frame) {
   return tf;
 }
 
+StreamNormalizer::State StreamNormalizer::state() const {
+  State s;
+  s.frames = frames_;
+  s.cos_yaw = cos_yaw_;
+  s.sin_yaw = sin_yaw_;
+  s.mirrored = mirrored_;
+  s.right[0] = right_[0];
+  s.right[1] = right_[1];
+  s.arms = arms_;
+  return s;
+}
+
+void StreamNormalizer::set_state(const State& s) {
+  frames_ = s.frames;
+  cos_yaw_ = s.cos_yaw;
+  sin_yaw_ = s.sin_yaw;
+  mirrored_ = s.mirrored;
+  right_[0] = s.right[0];
+  right_[1] = s.right[1];
+  arms_ = s.arms;
+}
+
 NormalizedSequence Normalize(const MotionSequence& seq, const NormalizationSpec& spec) {
   NormalizedSequence out;
   out.motion = seq;

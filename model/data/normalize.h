@@ -81,6 +81,18 @@ class StreamNormalizer {
   // kRobust: the facing check turned the labels' heading by 180 degrees.
   bool mirrored() const { return mirrored_; }
 
+  // Everything Next depends on, to save a stream and continue it elsewhere (a resumed
+  // session): a normaliser set to another's state() returns the same transforms from there.
+  struct State {
+    int frames = 0;
+    float cos_yaw = 1, sin_yaw = 0;
+    bool mirrored = false;
+    double right[2] = {0, 0};
+    std::vector<float> arms;
+  };
+  State state() const;
+  void set_state(const State& s);
+
  private:
   void UpdateYaw(const float* leader_frame);
   NormalizationSpec spec_;

@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <functional>
+#include <random>
 
 #include "gtest/gtest.h"
+#include "mixmatch/internal/session_snapshot.pb.h"
 #include "server/coordinates.h"
 #include "tests/server/server_test_util.h"
 
@@ -412,6 +415,192 @@ TEST_F(SessionTest, RefusesFramesMoreThanAMinuteApart) {
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
   EXPECT_NE(st.message().find("config.fps"), std::string::npos) << st;
   EXPECT_EQ(ticks.size(), 1u);
+}
+
+// Resuming: a session snapshotted after frame k and restored (through the token's bytes) answers
+// every frame exactly as the uninterrupted session does, at every rate and resampling mode,
+// with a label blend running across the cut and a label change after it.
+class ResumeTest : public SessionTest {
+ protected:
+  // Steps frames [from, to) of `leader` through *s (ticks stepped inline, as Run does);
+  // `flush` ends the stream as Run does.
+  void Feed(ReactionSession* s, const Frames& leader, double fps, int from, int to, bool flush,
+            std::vector<Answer>* answers) {
+    gan::GeneratorScratch scratch;
+    nn::Mat f;
+    for (int t = from; t < to; ++t) {
+      std::vector<Tick> ticks;
+      const nn::Mat* change = t == change_at_ ? &change_ : nullptr;
+      ASSERT_TRUE(s->AddFrame(10 + t, 0.5 + t / fps,
+                              absl::MakeConstSpan(leader.row(t).data(), leader.cols()), change, 0,
+                              &ticks, answers)
+                      .ok());
+      for (Tick& tick : ticks) {
+        s->state()->label = tick.label;
+        auto ready = model_->stepper->Push(tick.frame, s->state(), &scratch, &f);
+        ASSERT_TRUE(ready.ok());
+        if (*ready) s->OnFollower(f.data(), answers);
+      }
+    }
+    if (!flush) return;
+    for (;;) {
+      auto more = model_->stepper->Flush(s->state(), &scratch, &f);
+      ASSERT_TRUE(more.ok());
+      if (!*more) break;
+      s->OnFollower(f.data(), answers);
+    }
+    s->Finish(0, answers);
+  }
+
+  // The token a server would hand out after frame `at`.
+  std::string TokenAfter(const SessionOptions& o, const Frames& leader, double fps, int at,
+                         std::vector<Answer>* answers) {
+    auto s = ReactionSession::Create(model_, Label(1), o);
+    EXPECT_TRUE(s.ok()) << s.status();
+    Feed(s->get(), leader, fps, 0, at, false, answers);
+    internal::SessionSnapshot snap;
+    (*s)->Snapshot(&snap);
+    return snap.SerializeAsString();
+  }
+
+  absl::StatusOr<std::unique_ptr<ReactionSession>> FromToken(const std::string& token) {
+    internal::SessionSnapshot snap;
+    if (!snap.ParseFromString(token)) return absl::InvalidArgumentError("unparsable");
+    return ReactionSession::Restore(model_, snap, 0);
+  }
+
+  int change_at_ = -1;
+  nn::Mat change_;
+};
+
+TEST_F(ResumeTest, RestoredSessionAnswersExactlyAsTheUninterruptedOne) {
+  const Frames leader = SyntheticLeader(70);
+  change_ = Label(4);
+  struct Case {
+    const char* name;
+    double fps;
+    Resample mode;
+  };
+  for (const Case& c :
+       {Case{"direct", 15, Resample::kForecast}, Case{"forecast", 90, Resample::kForecast},
+        Case{"interpolate", 90, Resample::kInterpolate},
+        Case{"extrapolate", 40, Resample::kExtrapolate},
+        Case{"timestamps", 0, Resample::kForecast}}) {
+    SCOPED_TRACE(c.name);
+    SessionOptions o;
+    o.client_fps = c.fps;
+    o.resample = c.mode;
+    o.label_blend_frames = 6;
+    o.tick_phase = c.fps == 90 ? 0.3 : 0;
+    const double rate = c.fps > 0 ? c.fps : 33;  // the timestamps' rate
+    for (const int cut : {1, 7, 31}) {
+      change_at_ = cut - 1;  // a blend over 6 ticks runs across the cut
+      std::vector<Answer> want;
+      auto whole = ReactionSession::Create(model_, Label(1), o);
+      ASSERT_TRUE(whole.ok());
+      Feed(whole->get(), leader, rate, 0, leader.rows(), true, &want);
+      ASSERT_EQ(want.size(), static_cast<size_t>(leader.rows()));
+
+      std::vector<Answer> got;
+      const std::string token = TokenAfter(o, leader, rate, cut, &got);
+      auto resumed = FromToken(token);
+      ASSERT_TRUE(resumed.ok()) << resumed.status();
+      EXPECT_EQ((*resumed)->last_seq(), static_cast<uint64_t>(10 + cut - 1));
+      Feed(resumed->get(), leader, rate, cut, leader.rows(), true, &got);
+      ASSERT_EQ(got.size(), want.size()) << "cut " << cut;
+      for (size_t i = 0; i < want.size(); ++i) {
+        ASSERT_EQ(got[i].seq, want[i].seq);
+        ASSERT_EQ(got[i].extrapolated, want[i].extrapolated);
+        ASSERT_EQ(got[i].pose, want[i].pose) << "cut " << cut << " answer " << i;  // bit for bit
+      }
+    }
+  }
+}
+
+TEST_F(ResumeTest, RefusesTokensThatDoNotFitTheModel) {
+  const Frames leader = SyntheticLeader(20);
+  SessionOptions o;
+  o.client_fps = 90;
+  std::vector<Answer> ignored;
+  const std::string token = TokenAfter(o, leader, 90, 13, &ignored);
+  ASSERT_TRUE(FromToken(token).ok());
+  internal::SessionSnapshot good;
+  ASSERT_TRUE(good.ParseFromString(token));
+  auto refused = [&](const std::function<void(internal::SessionSnapshot*)>& edit,
+                     absl::StatusCode code, const std::string& says) {
+    internal::SessionSnapshot bad = good;
+    edit(&bad);
+    auto r = ReactionSession::Restore(model_, bad, 0);
+    EXPECT_EQ(r.status().code(), code) << r.status();
+    EXPECT_NE(r.status().message().find("config.resume"), std::string::npos) << r.status();
+    EXPECT_NE(r.status().message().find(says), std::string::npos) << r.status();
+  };
+  refused([](auto* s) { s->set_format(2); }, absl::StatusCode::kInvalidArgument, "format 2");
+  refused([](auto* s) { s->set_checkpoint_sha256("00"); }, absl::StatusCode::kFailedPrecondition,
+          "does not hold");
+  refused([](auto* s) { s->set_model_version("9"); }, absl::StatusCode::kFailedPrecondition,
+          "tiny/9");
+  refused([](auto* s) { s->mutable_lstm_h(0)->set_cols(3); }, absl::StatusCode::kInvalidArgument,
+          "lstm_h");
+  refused([](auto* s) { s->mutable_lstm_c()->RemoveLast(); }, absl::StatusCode::kInvalidArgument,
+          "encoder states");
+  refused([](auto* s) { s->set_f_last(0, std::nanf("")); }, absl::StatusCode::kInvalidArgument,
+          "f_last not finite");
+  refused([](auto* s) { s->set_generator_produced(s->generator_produced() - 5); },
+          absl::StatusCode::kInvalidArgument, "generator counters");
+  refused([](auto* s) { s->set_followers(s->ticks_made() + 1); },
+          absl::StatusCode::kInvalidArgument, "follower counters");
+  refused([](auto* s) { s->set_resample(7); }, absl::StatusCode::kInvalidArgument, "resample");
+  refused([](auto* s) { s->set_forecast_gain(3); }, absl::StatusCode::kInvalidArgument, "gain");
+  refused([](auto* s) { s->mutable_label_to()->set_cols(2); }, absl::StatusCode::kInvalidArgument,
+          "label_to");
+}
+
+// A token comes back from the client: flipped bytes must never crash a session or make it read
+// out of bounds (run under ASan), whatever Restore lets through.
+TEST_F(ResumeTest, CorruptedTokensNeverCrash) {
+  const Frames leader = SyntheticLeader(30);
+  SessionOptions o;
+  o.client_fps = 90;
+  std::vector<Answer> ignored;
+  const std::string token = TokenAfter(o, leader, 90, 17, &ignored);
+  std::mt19937 rng(7);
+  int parsed = 0, restored = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    std::string t = token;
+    const int flips = 1 + static_cast<int>(rng() % 4);
+    for (int k = 0; k < flips; ++k) t[rng() % t.size()] ^= static_cast<char>(1 + rng() % 255);
+    internal::SessionSnapshot snap;
+    if (!snap.ParseFromString(t)) continue;
+    ++parsed;
+    auto s = ReactionSession::Restore(model_, snap, 0);
+    if (!s.ok()) {
+      EXPECT_TRUE(s.status().code() == absl::StatusCode::kInvalidArgument ||
+                  s.status().code() == absl::StatusCode::kFailedPrecondition)
+          << s.status();
+      continue;
+    }
+    ++restored;
+    std::vector<Answer> answers;
+    gan::GeneratorScratch scratch;
+    nn::Mat f;
+    const uint64_t next = (*s)->last_seq() + 1;
+    for (int i = 0; i < 12; ++i) {
+      std::vector<Tick> ticks;
+      if (!(*s)->AddFrame(next + i, 100.0 + i, absl::MakeConstSpan(leader.row(i).data(), 45),
+                          nullptr, 0, &ticks, &answers)
+               .ok()) {
+        break;
+      }
+      for (Tick& tick : ticks) {
+        (*s)->state()->label = tick.label;
+        auto ready = model_->stepper->Push(tick.frame, (*s)->state(), &scratch, &f);
+        if (ready.ok() && *ready) (*s)->OnFollower(f.data(), &answers);
+      }
+    }
+  }
+  EXPECT_GT(parsed, 100);   // the trials reach Restore
+  EXPECT_GT(restored, 10);  // and some get past it (flips in float payloads)
 }
 
 TEST_F(SessionTest, OfflineModelCannotStream) {
