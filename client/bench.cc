@@ -53,41 +53,58 @@ double BucketMid(int b) {
 }
 
 struct BenchStream;
+struct Call;
 
-// A completion queue tag: which stream, which operation.
+// A completion queue tag: which stream, which of its calls, which operation.
 struct Tag {
   enum Kind { kStart, kWrite, kRead, kWritesDone, kFinish };
   BenchStream* stream;
+  Call* call;
   Kind kind;
 };
 
-// One session; touched only by the thread of the worker that owns it.
-struct BenchStream {
-  explicit BenchStream(int i)
-      : t(i),
-        start_tag{this, Tag::kStart},
-        write_tag{this, Tag::kWrite},
-        read_tag{this, Tag::kRead},
-        writes_done_tag{this, Tag::kWritesDone},
-        finish_tag{this, Tag::kFinish} {}
-
-  StreamTally t;
+// One StreamReaction call of a stream; a resumed stream makes a new one per resume (a
+// ClientContext serves one call). Retired calls stay allocated until the worker ends, since
+// the completion queue may still hold their tags.
+struct Call {
+  Call(BenchStream* s)
+      : start_tag{s, this, Tag::kStart},
+        write_tag{s, this, Tag::kWrite},
+        read_tag{s, this, Tag::kRead},
+        writes_done_tag{s, this, Tag::kWritesDone},
+        finish_tag{s, this, Tag::kFinish} {}
   grpc::ClientContext ctx;
   std::unique_ptr<grpc::ClientAsyncReaderWriter<pb::StreamRequest, pb::StreamResponse>> rw;
-  pb::StreamRequest config;
-  pb::StreamRequest frame;  // reused; written only while no write is in flight
-  pb::StreamResponse resp;  // reused; one read in flight
   Tag start_tag, write_tag, read_tag, writes_done_tag, finish_tag;
-
   bool call_started = false;  // StartCall completed
+  bool got_started = false;   // SessionStarted read
   bool write_in_flight = false;
   bool read_in_flight = false;
   bool writes_closed = false;  // WritesDone sent, or a write failed
   bool finishing = false;      // Finish requested
+  grpc::Status status;
+};
+
+// One session; touched only by the thread of the worker that owns it.
+struct BenchStream {
+  explicit BenchStream(int i) : t(i) {}
+
+  StreamTally t;
+  pb::Reaction::Stub* stub = nullptr;
+  std::unique_ptr<Call> call;  // null while a resume waits (restart_at_ns)
+  std::vector<std::unique_ptr<Call>> retired;
+  pb::StreamRequest config;
+  pb::StreamRequest frame;  // reused; written only while no write is in flight
+  pb::StreamResponse resp;  // reused; one read in flight
   bool finished = false;
   int64_t due = 0;   // frames [0, due) are due
   int64_t next = 0;  // the next frame to write (from BenchPlan::FirstFrame)
   grpc::Status status;
+  // Resuming (BenchOptions::resume_every).
+  std::string token;  // the last ResumePoint's
+  int64_t point_seq = -1;
+  int64_t restart_at_ns = 0;  // > 0: open the next call then
+  int failed_attempts = 0;    // resumes in a row that got no SessionStarted
 };
 
 // A thread with its own completion queue, connections and streams: it starts their writes at
@@ -99,27 +116,39 @@ class Worker {
       : o_(o), plan_(plan), pacer_(o, plan, w), shared_(shared) {}
 
   void AddStream(pb::Reaction::Stub* stub, std::unique_ptr<BenchStream> s) {
-    stubs_.push_back(stub);
+    s->stub = stub;
     streams_.push_back(std::move(s));
   }
   const std::vector<std::unique_ptr<BenchStream>>& streams() const { return streams_; }
 
   void Run() {
-    for (size_t k = 0; k < streams_.size(); ++k) Start(stubs_[k], streams_[k].get());
+    run_end_ns_ = NowNs() + absl::ToInt64Nanoseconds(o_.setup_timeout + o_.warmup + o_.duration +
+                                                     absl::Seconds(60));
+    for (auto& s : streams_) {
+      FillConfig(o_, s->t.index, &s->config);
+      s->frame.mutable_frame()->mutable_pose()->mutable_positions()->Resize(
+          static_cast<int>(o_.leader.cols()), 0.f);
+      StartCall(s.get());
+    }
     std::vector<BenchStream*> by_index(plan_.streams, nullptr);  // this worker's streams
     for (auto& s : streams_) by_index[s->t.index] = s.get();
-    bool cancelled = false;
     auto cancel_all = [&] {
-      if (cancelled) return;
-      cancelled = true;
+      if (cancelled_) return;
+      cancelled_ = true;
       for (auto& s : streams_) {
-        if (!s->finished) s->ctx.TryCancel();
+        if (s->finished) continue;
+        if (s->call != nullptr) {
+          s->call->ctx.TryCancel();
+        } else {  // a resume waiting: it ends here
+          s->restart_at_ns = 0;
+          End(s.get(), grpc::Status(grpc::StatusCode::CANCELLED, "bench cancelled"));
+        }
       }
     };
     while (finished_ < static_cast<int>(streams_.size())) {
-      const int64_t now = NowNs();
+      int64_t now = NowNs();
       bool cancel = false;
-      const int64_t wake = pacer_.Turn(
+      int64_t wake = pacer_.Turn(
           *shared_, now, /*drain_poll_ns=*/100000000, &cancel,
           [&](int i, int64_t due) {
             by_index[i]->due = due;
@@ -129,6 +158,15 @@ class Worker {
             for (auto& s : streams_) TrySend(s.get());
           });
       if (cancel) cancel_all();
+      for (auto& s : streams_) {  // resumes that are due
+        if (s->restart_at_ns == 0) continue;
+        if (s->restart_at_ns <= now) {
+          s->restart_at_ns = 0;
+          StartCall(s.get());
+        } else {
+          wake = std::min(wake, s->restart_at_ns);
+        }
+      }
       void* tag;
       bool ok;
       // gRPC's monotonic clock has its own epoch: the deadline goes in relative to it.
@@ -150,33 +188,49 @@ class Worker {
   }
 
  private:
-  void Start(pb::Reaction::Stub* stub, BenchStream* s) {
-    s->ctx.set_deadline(std::chrono::system_clock::now() +
-                        std::chrono::microseconds(absl::ToInt64Microseconds(
-                            o_.setup_timeout + o_.warmup + o_.duration + absl::Seconds(60))));
+  // Opens the stream's next call: its first, or a resume from the last point (from the first
+  // frame again when no point came yet).
+  void StartCall(BenchStream* s) {
+    if (s->call != nullptr) s->retired.push_back(std::move(s->call));
+    s->call = std::make_unique<Call>(s);
+    Call* c = s->call.get();
+    c->ctx.set_deadline(std::chrono::system_clock::now() +
+                        std::chrono::nanoseconds(std::max<int64_t>(0, run_end_ns_ - NowNs())));
     if (!o_.connect.token.empty()) {
-      s->ctx.AddMetadata("authorization", "Bearer " + o_.connect.token);
+      c->ctx.AddMetadata("authorization", "Bearer " + o_.connect.token);
     }
-    FillConfig(o_, s->t.index, &s->config);
-    s->frame.mutable_frame()->mutable_pose()->mutable_positions()->Resize(
-        static_cast<int>(o_.leader.cols()), 0.f);
-    s->rw = stub->PrepareAsyncStreamReaction(&s->ctx, &cq_);
-    s->rw->StartCall(&s->start_tag);
+    if (s->point_seq >= 0) {
+      pb::SessionConfig* r = s->config.mutable_config();
+      r->Clear();
+      r->mutable_model()->set_name(o_.model);
+      r->set_resume(s->token);
+      r->set_resume_every(static_cast<uint32_t>(o_.resume_every));
+      r->set_client_id(absl::StrCat("mixmatch-bench-", s->t.index));
+      s->next = s->point_seq + 1;
+    } else if (s->t.resumes > 0) {
+      s->next = plan_.FirstFrame(s->t.index);
+    }
+    c->rw = s->stub->PrepareAsyncStreamReaction(&c->ctx, &cq_);
+    c->rw->StartCall(&c->start_tag);
   }
 
   void TrySend(BenchStream* s) {
-    if (!s->call_started || s->write_in_flight || s->writes_closed || s->finishing) return;
+    Call* c = s->call.get();
+    if (c == nullptr || !c->call_started || c->write_in_flight || c->writes_closed ||
+        c->finishing) {
+      return;
+    }
     if (s->next < s->due) {
       FillFrame(o_, s->next, &s->frame);
       TallySend(NowNs(), s->next, pacer_, plan_, &s->t);
       ++s->next;
-      s->write_in_flight = true;
-      s->rw->Write(s->frame, &s->write_tag);
+      c->write_in_flight = true;
+      c->rw->Write(s->frame, &c->write_tag);
       Read(s);
     } else if (s->next >= plan_.total()) {
-      s->writes_closed = true;
-      s->write_in_flight = true;
-      s->rw->WritesDone(&s->writes_done_tag);
+      c->writes_closed = true;
+      c->write_in_flight = true;
+      c->rw->WritesDone(&c->writes_done_tag);
       Read(s);
     }
   }
@@ -187,55 +241,86 @@ class Worker {
   // unannounced, but folds it into the next data write when the write comes first (one
   // system call less per frame on each side; the server does the same).
   void Read(BenchStream* s) {
-    if (s->read_in_flight) return;
-    s->read_in_flight = true;
-    s->rw->Read(&s->resp, &s->read_tag);
+    Call* c = s->call.get();
+    if (c->read_in_flight) return;
+    c->read_in_flight = true;
+    c->rw->Read(&s->resp, &c->read_tag);
   }
 
   void Finish(BenchStream* s) {
-    if (s->finishing) return;
-    s->finishing = true;
-    s->rw->Finish(&s->status, &s->finish_tag);
+    Call* c = s->call.get();
+    if (c->finishing) return;
+    c->finishing = true;
+    c->rw->Finish(&c->status, &c->finish_tag);
+  }
+
+  void End(BenchStream* s, const grpc::Status& status) {
+    s->finished = true;
+    s->status = status;
+    ++finished_;
+    s->t.status =
+        absl::Status(static_cast<absl::StatusCode>(status.error_code()), status.error_message());
+    if (!status.ok()) {
+      absl::MutexLock lock(&shared_->mu);
+      ++shared_->failed;
+    }
   }
 
   void Handle(Tag* tag, bool ok) {
     BenchStream* s = tag->stream;
+    Call* c = tag->call;
+    if (c != s->call.get()) return;  // a retired call's last completions
     switch (tag->kind) {
       case Tag::kStart:
         if (!ok) return Finish(s);  // the call failed: Finish has its status
-        s->call_started = true;
-        s->write_in_flight = true;
-        s->rw->Write(s->config, &s->write_tag);
+        c->call_started = true;
+        c->write_in_flight = true;
+        c->rw->Write(s->config, &c->write_tag);
         Read(s);
         return;
       case Tag::kWrite:
-        s->write_in_flight = false;
+        c->write_in_flight = false;
         if (!ok) {  // the stream is broken; the read side sees its end
-          s->writes_closed = true;
+          c->writes_closed = true;
           return;
         }
         return TrySend(s);
       case Tag::kWritesDone:
-        s->write_in_flight = false;
+        c->write_in_flight = false;
         return;
       case Tag::kRead:
-        s->read_in_flight = false;
+        c->read_in_flight = false;
         if (!ok) return Finish(s);  // the server ended the stream
-        TallyResponse(s->resp, NowNs(), pacer_, plan_, shared_, &s->t);
+        if (s->resp.has_resume_point()) {
+          s->token.swap(*s->resp.mutable_resume_point()->mutable_token());
+          s->point_seq = static_cast<int64_t>(s->resp.resume_point().seq());
+        } else {
+          if (s->resp.has_started()) {
+            c->got_started = true;
+            s->failed_attempts = 0;
+          }
+          TallyResponse(s->resp, NowNs(), pacer_, plan_, shared_, &s->t);
+        }
         // Answers still owed (frames written and neither answered nor reported dropped), or
         // the end of the stream after WritesDone: read on now; else the next write reads.
-        if (s->t.sent > s->t.received + s->t.dropped || s->writes_closed) Read(s);
+        if (s->t.sent > s->t.received + s->t.dropped || c->writes_closed) Read(s);
         return;
       case Tag::kFinish: {
-        s->finished = true;
-        ++finished_;
-        s->t.status = absl::Status(static_cast<absl::StatusCode>(s->status.error_code()),
-                                   s->status.error_message());
-        if (!s->status.ok()) {
-          absl::MutexLock lock(&shared_->mu);
-          ++shared_->failed;
+        const grpc::Status st = c->status;
+        // A server that drained, died or could not be reached: resume elsewhere, at once
+        // after a stream that had started, else after a backoff (20 ms doubling to 1 s).
+        if (!st.ok() && o_.resume_every > 0 && st.error_code() == grpc::StatusCode::UNAVAILABLE &&
+            s->t.resumes < o_.max_resumes && !cancelled_ && NowNs() < run_end_ns_) {
+          ++s->t.resumes;
+          s->t.seam_pending = true;
+          const int64_t backoff =
+              c->got_started ? 0 : std::min<int64_t>(1000000000, 20000000LL << std::min(
+                                                                     s->failed_attempts++, 6));
+          s->retired.push_back(std::move(s->call));
+          s->restart_at_ns = NowNs() + std::max<int64_t>(1, backoff);
+          return;
         }
-        return;
+        return End(s, st);
       }
     }
   }
@@ -245,9 +330,10 @@ class Worker {
   Pacer pacer_;
   BenchShared* const shared_;
   grpc::CompletionQueue cq_;
-  std::vector<pb::Reaction::Stub*> stubs_;  // per stream
   std::vector<std::unique_ptr<BenchStream>> streams_;
   int finished_ = 0;
+  bool cancelled_ = false;
+  int64_t run_end_ns_ = 0;  // every call's deadline
 };
 
 }  // namespace
@@ -351,6 +437,7 @@ void FillConfig(const BenchOptions& o, int stream, pb::StreamRequest* config) {
   c->set_fps(o.fps);
   c->set_resample(o.resample);
   c->set_client_id(absl::StrCat("mixmatch-bench-", stream));
+  c->set_resume_every(static_cast<uint32_t>(std::max(0, o.resume_every)));
 }
 
 void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame) {
@@ -364,6 +451,11 @@ void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame) {
 
 void TallySend(int64_t now_ns, int64_t k, const Pacer& pacer, const BenchPlan& plan,
                StreamTally* t) {
+  if (k <= t->max_sent) {  // sent again after a resume: counted once, timed from its due time
+    ++t->resent;
+    return;
+  }
+  t->max_sent = k;
   const int64_t due_ns = pacer.DueNs(t->index, k);
   ++t->sent;
   if (now_ns > due_ns + pacer.period_ns()) ++t->late;
@@ -380,14 +472,43 @@ void TallySend(int64_t now_ns, int64_t k, const Pacer& pacer, const BenchPlan& p
 void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& pacer,
                    const BenchPlan& plan, BenchShared* shared, StreamTally* t) {
   if (resp.has_started()) {
+    if (t->started_once) return;  // a resumed call's
+    t->started_once = true;
     absl::MutexLock lock(&shared->mu);
     ++shared->started;
   } else if (resp.has_frame()) {
     const pb::FollowerFrame& f = resp.frame();
+    const int64_t seq = static_cast<int64_t>(f.seq());
+    if (seq <= t->last_seq) {  // answered before a resume: the same pose again
+      ++t->duplicates;
+      return;
+    }
     ++t->received;
     t->dropped = static_cast<int64_t>(f.dropped_total());
-    const int64_t seq = static_cast<int64_t>(f.seq());
+    // The largest joint step from the previous answer: at a resume's seam, and elsewhere.
+    const auto& p = f.pose().positions();
+    if (t->last_pose.size() == static_cast<size_t>(p.size()) && seq == t->last_seq + 1) {
+      double step = 0;
+      for (int j = 0; j + 2 < p.size(); j += 3) {
+        const double dx = p[j] - t->last_pose[j], dy = p[j + 1] - t->last_pose[j + 1],
+                     dz = p[j + 2] - t->last_pose[j + 2];
+        step = std::max(step, dx * dx + dy * dy + dz * dz);
+      }
+      step = std::sqrt(step);
+      if (t->seam_pending) {
+        t->seam_jump = std::max(t->seam_jump, step);
+      } else {
+        t->step_max = std::max(t->step_max, step);
+      }
+    }
+    t->seam_pending = false;
+    t->last_pose.assign(p.begin(), p.end());
+    t->last_seq = seq;
     if (seq >= plan.warm && seq < plan.total()) {
+      if (t->last_answer_ns > 0) {
+        t->longest_gap_ns = std::max(t->longest_gap_ns, now_ns - t->last_answer_ns);
+      }
+      t->last_answer_ns = now_ns;
       const int64_t e2e_ns = now_ns - pacer.DueNs(t->index, seq);
       t->e2e.Add(static_cast<double>(e2e_ns) * 1e-9);
       t->server.Add(f.server_latency_seconds());
@@ -425,6 +546,12 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
     r.received += t->received;
     r.dropped += t->dropped;
     r.late_sends += t->late;
+    r.resumes += t->resumes;
+    r.resent += t->resent;
+    r.duplicates += t->duplicates;
+    r.longest_gap_seconds = std::max(r.longest_gap_seconds, t->longest_gap_ns * 1e-9);
+    r.seam_jump_m = std::max(r.seam_jump_m, t->seam_jump);
+    r.step_max_m = std::max(r.step_max_m, t->step_max);
     e2e.Merge(t->e2e);
     server.Merge(t->server);
     send_lag.Merge(t->send_lag);
@@ -468,7 +595,12 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
       return absl::InvalidArgumentError(absl::StrCat("--trace: ", s.message()));
     }
   }
-  if (o.engine == BenchEngine::kHttp2) return internal::RunBenchHttp2(o, plan);
+  if (o.engine == BenchEngine::kHttp2) {
+    if (o.resume_every > 0) {
+      return absl::InvalidArgumentError("--resume-every needs --engine grpc");
+    }
+    return internal::RunBenchHttp2(o, plan);
+  }
   std::vector<std::shared_ptr<grpc::Channel>> channels;
   std::vector<std::unique_ptr<pb::Reaction::Stub>> stubs;
   for (int c = 0; c < plan.connections; ++c) {
@@ -501,6 +633,7 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
   for (int i = 0; i < plan.streams; ++i) {
     auto s = std::make_unique<BenchStream>(i);
     s->next = plan.FirstFrame(i);
+    s->t.max_sent = s->next - 1;
     workers[plan.WorkerOf(i)]->AddStream(stubs[i % plan.connections].get(), std::move(s));
   }
   std::vector<std::thread> threads;
@@ -546,6 +679,16 @@ Json BenchResultToJson(const BenchResult& r) {
   j.set("latency_ms", LatencyJson(r.end_to_end));
   j.set("server_latency_ms", LatencyJson(r.server));
   j.set("send_lag_ms", LatencyJson(r.send_lag));
+  if (r.resumes > 0 || r.resent > 0) {
+    Json rj = Json::Object();
+    rj.set("resumes", r.resumes);
+    rj.set("frames_resent", r.resent);
+    rj.set("answers_repeated", r.duplicates);
+    rj.set("longest_gap_ms", 1e3 * r.longest_gap_seconds);
+    rj.set("seam_joint_jump_max_m", r.seam_jump_m);
+    rj.set("other_joint_step_max_m", r.step_max_m);
+    j.set("resume", std::move(rj));
+  }
   return j;
 }
 
@@ -563,6 +706,14 @@ std::string FormatBenchResult(const BenchResult& r) {
   absl::StrAppend(&out, "latency end-to-end: ", FormatLatency(r.end_to_end), "\n");
   absl::StrAppend(&out, "latency in server:  ", FormatLatency(r.server), "\n");
   absl::StrAppend(&out, "send lag (pacing):  ", FormatLatency(r.send_lag), "\n");
+  if (r.resumes > 0) {
+    absl::StrAppend(
+        &out, absl::StrFormat("resumed %d times (%d frames sent again, %d answers repeated); "
+                              "longest gap between answers %.1f ms; joint jump at the seams "
+                              "%.2f cm, elsewhere up to %.2f cm\n",
+                              r.resumes, r.resent, r.duplicates, 1e3 * r.longest_gap_seconds,
+                              100 * r.seam_jump_m, 100 * r.step_max_m));
+  }
   if (!r.first_error.empty()) absl::StrAppend(&out, "first error: ", r.first_error, "\n");
   return out;
 }

@@ -96,6 +96,12 @@ struct BenchOptions {
   // window (stream, seq, send lag, end-to-end and in-server latency in microseconds), for
   // looking into a tail (e.g. scripts/lib/trace-by-phase.awk groups it by seq modulo a period).
   std::string trace_path;
+  // Default 0: a stream that breaks fails. N > 0: streams ask for a resume point every N
+  // frames and resume a stream broken with UNAVAILABLE (Client::Stream's rule: from the last
+  // point, the frames after it sent again, at most max_resumes times); latency still counts
+  // from each frame's first due time, so an outage shows in the tail. kGrpc only.
+  int resume_every = 0;
+  int max_resumes = 10;
 };
 
 struct BenchResult {
@@ -117,6 +123,12 @@ struct BenchResult {
   LatencySummary end_to_end;  // measured window: frame due -> answer read
   LatencySummary server;      // measured window: FollowerFrame.server_latency_seconds
   LatencySummary send_lag;    // measured window: frame due -> its write started (pacing)
+  // Resuming (BenchOptions::resume_every): see StreamTally. `sent` and `received` count each
+  // frame once.
+  int64_t resumes = 0, resent = 0, duplicates = 0;
+  double longest_gap_seconds = 0;  // measured window, any stream
+  double seam_jump_m = 0;          // the largest joint step into a resume's first answer
+  double step_max_m = 0;           // the largest between other consecutive answers
 };
 
 // Runs the benchmark. InvalidArgument for bad options; the RPC status when no stream could be

@@ -57,6 +57,18 @@ struct StreamTally {
   int64_t dropped = 0;  // the last FollowerFrame.dropped_total
   LatencyHistogram e2e, server, send_lag;
   absl::Status status;  // how the stream ended
+  // Resuming: calls opened again, frames sent again (not in `sent`), answers that came twice
+  // (not in `received`); the last answer's seq, pose and arrival; the longest time between
+  // two answers in the measured window; the largest joint step into the first answer after a
+  // resume (seam_jump) and between any other two consecutive answers (step_max), metres.
+  int64_t resumes = 0, resent = 0, duplicates = 0;
+  int64_t max_sent = -1;
+  bool started_once = false;
+  bool seam_pending = false;
+  int64_t last_seq = -1;
+  std::vector<float> last_pose;
+  int64_t last_answer_ns = 0, longest_gap_ns = 0;
+  double seam_jump = 0, step_max = 0;
   // With BenchPlan::trace: the measured frames' send lags (ns, by seq - warm; -1 = not sent)
   // and one row per measured answer: seq, end-to-end ns, in-server ns.
   std::vector<int64_t> trace_lag_ns;

@@ -38,14 +38,17 @@ constexpr char kUsage[] =
     "                                 follower back to the file's\n"
     "  stream --model M [--version V] (--label L | --label-vector V) --in FILE [--out FILE]\n"
     "         [--fps F] [--realtime] [--resample forecast|interpolate|extrapolate]\n"
-    "         [--rig LENGTHS] [--deadline D]\n"
+    "         [--rig LENGTHS] [--deadline D] [--resume-every N]\n"
     "                                 replays the leader through StreamReaction at F frames/s\n"
     "                                 (default: the file's rate; the file is resampled to F),\n"
     "                                 paced in real time with --realtime; prints frames,\n"
-    "                                 dropped frames and latency p50/p95/p99/max\n"
+    "                                 dropped frames and latency p50/p95/p99/max; a stream\n"
+    "                                 broken by a draining or lost server is resumed from the\n"
+    "                                 server's resume point every N frames (default 90; 0: off)\n"
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
     "        [--in FILE] [--connections C] [--resample forecast|interpolate|extrapolate]\n"
     "        [--pace-tick D] [--threads T] [--engine grpc|http2] [--stagger D] [--trace F]\n"
+    "        [--resume-every N]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
     "                                 --stagger: the streams start over D (default 1s, cut\n"
@@ -58,7 +61,10 @@ constexpr char kUsage[] =
     "                                 --threads: worker threads (default 2); --engine: gRPC's\n"
     "                                 C++ async API (grpc, default) or a lean HTTP/2 client\n"
     "                                 speaking the same protocol, cheaper per frame (half\n"
-    "                                 with --pace-tick 250us; http2: plaintext host:port only)\n"
+    "                                 with --pace-tick 250us; http2: plaintext host:port only);\n"
+    "                                 --resume-every N: streams resume as stream's do (default\n"
+    "                                 0: off; grpc engine), counting resumes, frames lost, the\n"
+    "                                 longest gap and the joint jump at the seams\n"
     "  augment submit|status|watch|cancel|fetch ...   augmentation jobs (mixmatch augment --help)\n"
     "  render --in FILE[,FILE...] --out OUT.png|.gif|.html   pictures and the 3D viewer page of\n"
     "                                 motion files, no server needed (mixmatch render --help)\n"
@@ -118,11 +124,12 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
         "in-fps", "rig", "joint-map", "leader-rig"}},
       {"stream",
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
-        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map"}},
+        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map", "resume-every"}},
       {"bench",
        {"model",     "version", "label",       "label-vector", "in",        "streams",    "fps",
         "duration",  "warmup",  "connections", "resample",     "bvh-scale", "sbu-leader", "in-fps",
-        "pace-tick", "threads", "stagger",     "trace",        "engine",    "joint-map"}},
+        "pace-tick", "threads", "stagger",     "trace",        "engine",    "joint-map",
+        "resume-every"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
@@ -387,6 +394,10 @@ int Stream(Invocation& inv) {
   if (inv.has("deadline") && !ParseSeconds(inv.get("deadline"), &o.deadline)) {
     return Usage(inv, "--deadline must be a duration (seconds or e.g. 2m)");
   }
+  if (!absl::SimpleAtoi(inv.get("resume-every", "90"), &o.resume_every) || o.resume_every < 0 ||
+      o.resume_every > 100000) {
+    return Usage(inv, "--resume-every must be an integer in [0, 100000]");
+  }
   double fps = 0;
   if (inv.has("fps") &&
       (!absl::SimpleAtod(inv.get("fps"), &fps) || !(fps >= 0.1 && fps <= 10000))) {
@@ -464,6 +475,12 @@ int Stream(Invocation& inv) {
   const eval::Spread bone = eval::Summarize(eval::BoneChanges(follower, bones));
   const eval::Spread real_jump = eval::Summarize(eval::MaxJointSteps(real));
   const eval::Spread real_bone = eval::Summarize(eval::BoneChanges(real, bones));
+  // The joint jump into the first new answer after each resume (steps[t - 1] is t-1 -> t).
+  const std::vector<double> steps = eval::MaxJointSteps(follower);
+  double seam_jump = 0;
+  for (uint64_t seq : result->seams) {
+    if (seq >= 1 && seq <= steps.size()) seam_jump = std::max(seam_jump, steps[seq - 1]);
+  }
   if (inv.json) {
     Json j = Json::Object();
     j.set("model", result->started.model_name());
@@ -474,6 +491,12 @@ int Stream(Invocation& inv) {
     j.set("frames_received", static_cast<int64_t>(result->frames.size()));
     j.set("frames_dropped", static_cast<int64_t>(result->dropped));
     j.set("frames_unanswered", unanswered);
+    Json rj = Json::Object();
+    rj.set("resumes", result->resumes);
+    rj.set("frames_resent", result->resent);
+    rj.set("longest_gap_ms", 1e3 * result->longest_gap_seconds);
+    rj.set("seam_joint_jump_max_m", seam_jump);
+    j.set("resume", std::move(rj));
     j.set("latency_ms", LatencyJson(e2e));
     j.set("server_latency_ms", LatencyJson(srv));
     Json sm = Json::Object();
@@ -499,6 +522,12 @@ int Stream(Invocation& inv) {
                            inv.has("out") ? "; wrote " + inv.get("out") : "");
     out << "latency end-to-end: " << FormatLatency(e2e) << "\n";
     out << "latency in server:  " << FormatLatency(srv) << "\n";
+    if (result->resumes > 0) {
+      out << absl::StrFormat(
+          "resumed %d times (%d frames sent again); longest gap between answers %.1f ms; joint "
+          "jump at the seams %.1f cm\n",
+          result->resumes, result->resent, 1e3 * result->longest_gap_seconds, 100 * seam_jump);
+    }
     out << absl::StrFormat(
         "smoothness per frame (p99 / max): joint jump %.1f / %.1f cm, bone change %.2f / %.2f cm; "
         "real motion resampled alike: %.1f / %.1f cm, %.2f / %.2f cm\n",
@@ -520,6 +549,10 @@ int Bench(Invocation& inv) {
   }
   if (!absl::SimpleAtod(inv.get("fps", "90"), &o.fps) || !(o.fps >= 0.1 && o.fps <= 10000)) {
     return Usage(inv, "--fps must be a number in [0.1, 10000]");
+  }
+  if (!absl::SimpleAtoi(inv.get("resume-every", "0"), &o.resume_every) || o.resume_every < 0 ||
+      o.resume_every > 100000) {
+    return Usage(inv, "--resume-every must be an integer in [0, 100000]");
   }
   if (!ParseSeconds(inv.get("duration", "10"), &o.duration) || o.duration <= absl::ZeroDuration()) {
     return Usage(inv, "--duration must be a positive duration (seconds or e.g. 1m)");

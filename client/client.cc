@@ -269,9 +269,7 @@ absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const
 
 absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const Frames& leader) {
   using Clock = std::chrono::steady_clock;
-  grpc::ClientContext ctx;
-  Prepare(&ctx, options.deadline);
-  auto rw = reaction_->StreamReaction(&ctx);
+  const absl::Time deadline = absl::Now() + options.deadline;
   pb::StreamRequest first;
   pb::SessionConfig* c = first.mutable_config();
   c->mutable_model()->set_name(options.model);
@@ -281,57 +279,114 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   c->set_resample(options.resample);
   c->set_client_id(options.client_id);
   *c->mutable_rig() = options.rig;
+  c->set_resume_every(static_cast<uint32_t>(std::max(0, options.resume_every)));
   StreamResult result;
   const int T = static_cast<int>(leader.rows());
-  // Send times per frame, written by the sender before the frame goes out.
+  // First send time per frame (a frame sent again after a resume keeps its first time, so
+  // the outage counts in its latency).
   std::vector<Clock::time_point> sent_at(T);
-  absl::Mutex mu;
-  std::thread sender([&] {
-    if (!rw->Write(first)) return;
-    const Clock::time_point start = Clock::now();
-    pb::StreamRequest r;
-    pb::LeaderFrame* f = r.mutable_frame();
-    f->mutable_pose()->mutable_positions()->Resize(static_cast<int>(leader.cols()), 0.f);
-    for (int t = 0; t < T; ++t) {
-      if (options.realtime) {
-        std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
-                                                  1e6 * t / std::max(1e-3, options.fps))));
-      }
-      f->set_seq(t);
-      f->set_timestamp(t / options.fps);
-      std::copy(leader.row(t).data(), leader.row(t).data() + leader.cols(),
-                f->mutable_pose()->mutable_positions()->mutable_data());
-      {
+  std::vector<bool> was_sent(T, false);
+  const Clock::time_point start = Clock::now();
+  int64_t next_new = 0;  // answers with seq < next_new are in result.frames
+  Clock::time_point last_new = start;
+  pb::ResumePoint point;  // the last one received
+  bool have_point = false;
+  int failed_attempts = 0;
+  bool seam_pending = false;
+  for (;;) {
+    grpc::ClientContext ctx;
+    Prepare(&ctx, std::max(absl::ZeroDuration(), deadline - absl::Now()));
+    auto rw = reaction_->StreamReaction(&ctx);
+    pb::StreamRequest hello = first;
+    int from = 0;
+    if (have_point) {  // resume: the token holds the settings
+      pb::SessionConfig* r = hello.mutable_config();
+      r->Clear();
+      r->mutable_model()->set_name(options.model);
+      r->set_resume(point.token());
+      r->set_resume_every(first.config().resume_every());
+      r->set_client_id(options.client_id);
+      from = static_cast<int>(point.seq()) + 1;
+    }
+    absl::Mutex mu;
+    std::thread sender([&] {
+      if (!rw->Write(hello)) return;
+      pb::StreamRequest r;
+      pb::LeaderFrame* f = r.mutable_frame();
+      f->mutable_pose()->mutable_positions()->Resize(static_cast<int>(leader.cols()), 0.f);
+      for (int t = from; t < T; ++t) {
+        if (options.realtime) {
+          std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
+                                                    1e6 * t / std::max(1e-3, options.fps))));
+        }
+        f->set_seq(t);
+        f->set_timestamp(t / options.fps);
+        std::copy(leader.row(t).data(), leader.row(t).data() + leader.cols(),
+                  f->mutable_pose()->mutable_positions()->mutable_data());
+        {
+          absl::MutexLock lock(&mu);
+          if (!was_sent[t]) sent_at[t] = Clock::now();
+        }
+        if (!rw->Write(r)) return;
         absl::MutexLock lock(&mu);
-        sent_at[t] = Clock::now();
+        if (was_sent[t]) {
+          ++result.resent;
+        } else {
+          was_sent[t] = true;
+          result.sent = t + 1;
+        }
       }
-      if (!rw->Write(r)) return;
-      absl::MutexLock lock(&mu);
-      result.sent = t + 1;
+      rw->WritesDone();
+    });
+    pb::StreamResponse resp;
+    bool started = false;
+    while (rw->Read(&resp)) {
+      const Clock::time_point now = Clock::now();
+      if (resp.has_started()) {
+        if (!started && result.resumes == 0) result.started = resp.started();
+        started = true;
+        failed_attempts = 0;
+        continue;
+      }
+      if (resp.has_resume_point()) {
+        point.Swap(resp.mutable_resume_point());
+        have_point = true;
+        continue;
+      }
+      if (!resp.has_frame()) continue;
+      const pb::FollowerFrame& f = resp.frame();
+      if (static_cast<int64_t>(f.seq()) < next_new) continue;  // answered before a resume
+      if (f.seq() < static_cast<uint64_t>(T)) {
+        absl::MutexLock lock(&mu);
+        result.end_to_end_seconds.push_back(
+            std::chrono::duration<double>(now - sent_at[f.seq()]).count());
+      }
+      if (seam_pending) {  // the first new answer after a resume
+        result.seams.push_back(f.seq());
+        seam_pending = false;
+      }
+      if (!result.frames.empty()) {
+        result.longest_gap_seconds = std::max(
+            result.longest_gap_seconds, std::chrono::duration<double>(now - last_new).count());
+      }
+      last_new = now;
+      next_new = static_cast<int64_t>(f.seq()) + 1;
+      result.server_seconds.push_back(f.server_latency_seconds());
+      result.dropped = f.dropped_total();
+      result.frames.push_back(f);
     }
-    rw->WritesDone();
-  });
-  pb::StreamResponse resp;
-  while (rw->Read(&resp)) {
-    const Clock::time_point now = Clock::now();
-    if (resp.has_started()) {
-      result.started = resp.started();
-      continue;
+    sender.join();
+    const absl::Status status = FromGrpc(rw->Finish());
+    if (status.ok()) return result;
+    // Resume what a server's drain, death or unreachability broke, while time is left.
+    if (options.resume_every <= 0 || status.code() != absl::StatusCode::kUnavailable ||
+        result.resumes >= options.max_resumes || absl::Now() >= deadline) {
+      return status;
     }
-    if (!resp.has_frame()) continue;
-    const pb::FollowerFrame& f = resp.frame();
-    if (f.seq() < static_cast<uint64_t>(T)) {
-      absl::MutexLock lock(&mu);
-      result.end_to_end_seconds.push_back(
-          std::chrono::duration<double>(now - sent_at[f.seq()]).count());
-    }
-    result.server_seconds.push_back(f.server_latency_seconds());
-    result.dropped = f.dropped_total();
-    result.frames.push_back(f);
+    ++result.resumes;
+    seam_pending = true;
+    if (!started) Backoff(++failed_attempts);
   }
-  sender.join();
-  if (auto s = FromGrpc(rw->Finish()); !s.ok()) return s;
-  return result;
 }
 
 absl::StatusOr<pb::GenerateAugmentedSetResponse> Client::Submit(

@@ -7,8 +7,8 @@
 //
 // Unary calls run with a per-attempt deadline (ConnectOptions::timeout) and are retried with
 // exponential backoff while the server answers UNAVAILABLE (it is loading models, draining or
-// not reachable yet); streams are not retried (Stream) or resume where they stopped
-// (ReadResults).
+// not reachable yet); streams resume where they stopped (Stream with resume_every,
+// ReadResults, WatchJob).
 //
 // Thread safety: a Client may be used from several threads (gRPC stubs are thread-safe; the
 // Client holds no mutable state).
@@ -96,6 +96,14 @@ struct StreamOptions {
   absl::Duration deadline = absl::Seconds(120);      // for the whole stream
   std::string client_id;                             // echoed in the server's logs
   pb::Rig rig;                                       // default empty: the model's bones
+  // Resuming (reaction.proto ResumePoint). Default 0: a broken stream fails with its status.
+  // N > 0: the server sends a resume point every N leader frames, and a stream that ends with
+  // UNAVAILABLE (its server drained, died or was unreachable) is opened again, continuing from
+  // the last point and sending the frames after it again (from the first frame when no point
+  // had come), at most max_resumes times within the deadline; attempts that do not get as far
+  // as SessionStarted back off as unary retries do. An answer that comes twice is kept once.
+  int resume_every = 0;
+  int max_resumes = 10;
 };
 
 struct StreamResult {
@@ -104,7 +112,13 @@ struct StreamResult {
   std::vector<double> end_to_end_seconds;  // per answer: its leader frame sent -> answer read
   std::vector<double> server_seconds;      // per answer: FollowerFrame.server_latency_seconds
   uint64_t dropped = 0;                    // the last dropped_total seen
-  int sent = 0;
+  int sent = 0;                            // distinct leader frames sent
+  // Resuming: streams opened again, frames sent again, the seq of the first new answer after
+  // each resume (where a jump would show), and the longest time between two new answers.
+  int resumes = 0;
+  int resent = 0;
+  std::vector<uint64_t> seams;
+  double longest_gap_seconds = 0;
 };
 
 struct GenerateResult {

@@ -18,10 +18,17 @@ prometheus::Histogram::BucketBoundaries LatencyBuckets() {
 
 }  // namespace
 
-Metrics::Metrics() : registry_(std::make_shared<prometheus::Registry>()) {
+Metrics::Metrics()
+    : registry_(std::make_shared<prometheus::Registry>()),
+      ready_registry_(std::make_shared<prometheus::Registry>()) {
   using prometheus::BuildCounter;
   using prometheus::BuildGauge;
   using prometheus::BuildHistogram;
+  serving_ = &BuildGauge()
+                  .Name("mixmatch_serving")
+                  .Help("Whether the server is SERVING: 1 (models loaded, not draining) or 0")
+                  .Register(*ready_registry_)
+                  .Add({});
   auto& r = *registry_;
   rpcs_ = &BuildCounter().Name("mixmatch_rpcs_total").Help("RPCs finished").Register(r);
   rpc_seconds_ = &BuildHistogram()
@@ -183,7 +190,9 @@ void Metrics::SetLoadStatus(
 
 std::string Metrics::Serialize() const {
   prometheus::TextSerializer s;
-  return s.Serialize(registry_->Collect());
+  std::vector<prometheus::MetricFamily> all = registry_->Collect();
+  for (auto& f : ready_registry_->Collect()) all.push_back(std::move(f));
+  return s.Serialize(all);
 }
 
 }  // namespace mixmatch::server

@@ -50,6 +50,12 @@ class Metrics {
  public:
   Metrics();
   const std::shared_ptr<prometheus::Registry>& registry() const { return registry_; }
+  // The readiness registry: mixmatch_serving alone, served at /ready as well as in /metrics,
+  // for proxies whose HTTP checks cannot speak gRPC's health protocol (HAProxy: `http-check
+  // expect string "mixmatch_serving 1"`; the help text must not hold that string). 1 while the
+  // health service says SERVING.
+  const std::shared_ptr<prometheus::Registry>& ready_registry() const { return ready_registry_; }
+  prometheus::Gauge& serving() { return *serving_; }
   // The text exposition of every metric (what /metrics serves).
   std::string Serialize() const;
 
@@ -88,6 +94,8 @@ class Metrics {
   prometheus::Counter* frames_in_;
   prometheus::Counter* frames_out_;
   prometheus::Counter* frames_dropped_;
+  std::shared_ptr<prometheus::Registry> ready_registry_;
+  prometheus::Gauge* serving_;
   prometheus::Counter* resume_points_;
   prometheus::Counter* sessions_resumed_;
   prometheus::Gauge* models_loaded_;

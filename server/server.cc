@@ -829,6 +829,7 @@ absl::StatusOr<std::vector<LoadResult>> ReactionServer::Impl::Reload() {
 }
 
 void ReactionServer::Impl::SetHealth(bool serving) {
+  metrics.serving().Set(serving ? 1 : 0);
   grpc::HealthCheckServiceInterface* h = grpc_server->GetHealthCheckService();
   if (h == nullptr) return;
   h->SetServingStatus("", serving);
@@ -1101,6 +1102,8 @@ absl::StatusOr<std::unique_ptr<ReactionServer>> ReactionServer::Start(
       p->exposer = std::make_unique<prometheus::Exposer>(
           absl::StrCat(options.metrics_host, ":", options.metrics_port));
       p->exposer->RegisterCollectable(p->metrics.registry());
+      p->exposer->RegisterCollectable(p->metrics.ready_registry());
+      p->exposer->RegisterCollectable(p->metrics.ready_registry(), "/ready");
       const std::vector<int> ports = p->exposer->GetListeningPorts();
       p->metrics_port = ports.empty() ? options.metrics_port : ports[0];
       spdlog::info("metrics on http://{}:{}/metrics", options.metrics_host, p->metrics_port);
