@@ -309,7 +309,7 @@ class Worker {
         const grpc::Status st = c->status;
         // A server that drained, died or could not be reached: resume elsewhere, at once
         // after a stream that had started, else after a backoff (20 ms doubling to 1 s).
-        if (!st.ok() && o_.resume_every > 0 && st.error_code() == grpc::StatusCode::UNAVAILABLE &&
+        if (!st.ok() && o_.resume_every > 0 && Resumable(FromGrpc(st).code()) &&
             s->t.resumes < o_.max_resumes && !cancelled_ && NowNs() < run_end_ns_) {
           ++s->t.resumes;
           s->t.seam_pending = true;
@@ -497,9 +497,18 @@ void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& 
       step = std::sqrt(step);
       if (t->seam_pending) {
         t->seam_jump = std::max(t->seam_jump, step);
+        t->seam_step = step;
+        t->seam_before = t->last_step;
       } else {
         t->step_max = std::max(t->step_max, step);
+        t->steps.Add(step);
+        if (t->seam_step >= 0) {  // the step after a seam: how far the seam's exceeds both
+          t->seam_excess =
+              std::max(t->seam_excess, t->seam_step - std::max(t->seam_before, step));
+          t->seam_step = -1;
+        }
       }
+      t->last_step = step;
     }
     t->seam_pending = false;
     t->last_pose.assign(p.begin(), p.end());
@@ -529,7 +538,7 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
   r.stagger_frames = plan.stagger;
   r.fps = o.fps;
   r.seconds = static_cast<double>(plan.measured) / o.fps;
-  LatencyHistogram e2e, server, send_lag;
+  LatencyHistogram e2e, server, send_lag, steps;
   {
     absl::MutexLock lock(&shared->mu);
     r.streams_started = shared->started;
@@ -551,7 +560,9 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
     r.duplicates += t->duplicates;
     r.longest_gap_seconds = std::max(r.longest_gap_seconds, t->longest_gap_ns * 1e-9);
     r.seam_jump_m = std::max(r.seam_jump_m, t->seam_jump);
+    r.seam_excess_m = std::max(r.seam_excess_m, t->seam_excess);
     r.step_max_m = std::max(r.step_max_m, t->step_max);
+    steps.Merge(t->steps);
     e2e.Merge(t->e2e);
     server.Merge(t->server);
     send_lag.Merge(t->send_lag);
@@ -576,6 +587,7 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
   r.end_to_end = e2e.Summary();
   r.server = server.Summary();
   r.send_lag = send_lag.Summary();
+  r.step_p99_m = steps.Summary().p99;
   if (r.streams_started == 0) {
     if (!r.first_error.empty())
       return absl::UnavailableError("bench: no stream started: " + r.first_error);
@@ -679,14 +691,16 @@ Json BenchResultToJson(const BenchResult& r) {
   j.set("latency_ms", LatencyJson(r.end_to_end));
   j.set("server_latency_ms", LatencyJson(r.server));
   j.set("send_lag_ms", LatencyJson(r.send_lag));
-  if (r.resumes > 0 || r.resent > 0) {
+  {
     Json rj = Json::Object();
     rj.set("resumes", r.resumes);
     rj.set("frames_resent", r.resent);
     rj.set("answers_repeated", r.duplicates);
     rj.set("longest_gap_ms", 1e3 * r.longest_gap_seconds);
     rj.set("seam_joint_jump_max_m", r.seam_jump_m);
+    rj.set("seam_excess_max_m", r.seam_excess_m);
     rj.set("other_joint_step_max_m", r.step_max_m);
+    rj.set("other_joint_step_p99_m", r.step_p99_m);
     j.set("resume", std::move(rj));
   }
   return j;
@@ -709,10 +723,12 @@ std::string FormatBenchResult(const BenchResult& r) {
   if (r.resumes > 0) {
     absl::StrAppend(
         &out, absl::StrFormat("resumed %d times (%d frames sent again, %d answers repeated); "
-                              "longest gap between answers %.1f ms; joint jump at the seams "
-                              "%.2f cm, elsewhere up to %.2f cm\n",
+                              "longest gap between answers %.1f ms; joint step at the seams "
+                              "up to %.2f cm (beyond both neighbouring steps: %.2f cm), "
+                              "elsewhere p99 %.2f / max %.2f cm\n",
                               r.resumes, r.resent, r.duplicates, 1e3 * r.longest_gap_seconds,
-                              100 * r.seam_jump_m, 100 * r.step_max_m));
+                              100 * r.seam_jump_m, 100 * r.seam_excess_m, 100 * r.step_p99_m,
+                              100 * r.step_max_m));
   }
   if (!r.first_error.empty()) absl::StrAppend(&out, "first error: ", r.first_error, "\n");
   return out;

@@ -97,7 +97,7 @@ struct BenchOptions {
   // looking into a tail (e.g. scripts/lib/trace-by-phase.awk groups it by seq modulo a period).
   std::string trace_path;
   // Default 0: a stream that breaks fails. N > 0: streams ask for a resume point every N
-  // frames and resume a stream broken with UNAVAILABLE (Client::Stream's rule: from the last
+  // frames and resume a broken stream (Client::Stream's rule, Resumable codes: from the last
   // point, the frames after it sent again, at most max_resumes times); latency still counts
   // from each frame's first due time, so an outage shows in the tail. kGrpc only.
   int resume_every = 0;
@@ -128,7 +128,9 @@ struct BenchResult {
   int64_t resumes = 0, resent = 0, duplicates = 0;
   double longest_gap_seconds = 0;  // measured window, any stream
   double seam_jump_m = 0;          // the largest joint step into a resume's first answer
+  double seam_excess_m = 0;        // how far a seam's step exceeds both neighbouring steps
   double step_max_m = 0;           // the largest between other consecutive answers
+  double step_p99_m = 0;           // and their 99th percentile
 };
 
 // Runs the benchmark. InvalidArgument for bad options; the RPC status when no stream could be

@@ -69,6 +69,10 @@ struct StreamTally {
   std::vector<float> last_pose;
   int64_t last_answer_ns = 0, longest_gap_ns = 0;
   double seam_jump = 0, step_max = 0;
+  // A seam's step beyond the larger of the steps just before and after it (a jump stands out
+  // from its neighbours; a seamless resume does not): the largest such excess, metres.
+  double last_step = 0, seam_step = -1, seam_before = 0, seam_excess = 0;
+  LatencyHistogram steps;  // the other steps, metres (the histogram is unit-free)
   // With BenchPlan::trace: the measured frames' send lags (ns, by seq - warm; -1 = not sent)
   // and one row per measured answer: seq, end-to-end ns, in-server ns.
   std::vector<int64_t> trace_lag_ns;

@@ -477,9 +477,12 @@ int Stream(Invocation& inv) {
   const eval::Spread real_bone = eval::Summarize(eval::BoneChanges(real, bones));
   // The joint jump into the first new answer after each resume (steps[t - 1] is t-1 -> t).
   const std::vector<double> steps = eval::MaxJointSteps(follower);
-  double seam_jump = 0;
+  double seam_jump = 0, seam_excess = 0;  // and beyond the larger of its neighbouring steps
   for (uint64_t seq : result->seams) {
-    if (seq >= 1 && seq <= steps.size()) seam_jump = std::max(seam_jump, steps[seq - 1]);
+    if (seq < 1 || seq > steps.size()) continue;
+    seam_jump = std::max(seam_jump, steps[seq - 1]);
+    const double before = seq >= 2 ? steps[seq - 2] : 0, after = seq < steps.size() ? steps[seq] : 0;
+    seam_excess = std::max(seam_excess, steps[seq - 1] - std::max(before, after));
   }
   if (inv.json) {
     Json j = Json::Object();
@@ -496,6 +499,7 @@ int Stream(Invocation& inv) {
     rj.set("frames_resent", result->resent);
     rj.set("longest_gap_ms", 1e3 * result->longest_gap_seconds);
     rj.set("seam_joint_jump_max_m", seam_jump);
+    rj.set("seam_excess_max_m", seam_excess);
     j.set("resume", std::move(rj));
     j.set("latency_ms", LatencyJson(e2e));
     j.set("server_latency_ms", LatencyJson(srv));
@@ -525,8 +529,9 @@ int Stream(Invocation& inv) {
     if (result->resumes > 0) {
       out << absl::StrFormat(
           "resumed %d times (%d frames sent again); longest gap between answers %.1f ms; joint "
-          "jump at the seams %.1f cm\n",
-          result->resumes, result->resent, 1e3 * result->longest_gap_seconds, 100 * seam_jump);
+          "step at the seams up to %.2f cm (beyond both neighbouring steps: %.2f cm)\n",
+          result->resumes, result->resent, 1e3 * result->longest_gap_seconds, 100 * seam_jump,
+          100 * seam_excess);
     }
     out << absl::StrFormat(
         "smoothness per frame (p99 / max): joint jump %.1f / %.1f cm, bone change %.2f / %.2f cm; "

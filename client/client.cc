@@ -267,6 +267,19 @@ absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const
   return r;
 }
 
+bool Resumable(absl::StatusCode code) {
+  switch (code) {
+    case absl::StatusCode::kUnavailable:
+    case absl::StatusCode::kUnknown:
+    case absl::StatusCode::kInternal:
+    case absl::StatusCode::kCancelled:
+    case absl::StatusCode::kAborted:
+      return true;
+    default:
+      return false;
+  }
+}
+
 absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const Frames& leader) {
   using Clock = std::chrono::steady_clock;
   const absl::Time deadline = absl::Now() + options.deadline;
@@ -379,7 +392,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
     const absl::Status status = FromGrpc(rw->Finish());
     if (status.ok()) return result;
     // Resume what a server's drain, death or unreachability broke, while time is left.
-    if (options.resume_every <= 0 || status.code() != absl::StatusCode::kUnavailable ||
+    if (options.resume_every <= 0 || !Resumable(status.code()) ||
         result.resumes >= options.max_resumes || absl::Now() >= deadline) {
       return status;
     }

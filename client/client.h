@@ -86,6 +86,12 @@ absl::StatusOr<std::shared_ptr<grpc::Channel>> MakeChannel(
 absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeCredentials(
     const ConnectOptions& options);
 
+// The codes a broken stream ends with when resuming it may help: UNAVAILABLE (a drain, a server
+// that is gone or unreachable), and what a proxy or transport reports for a backend that went
+// away mid-stream (UNKNOWN "No status received", INTERNAL "RST_STREAM", CANCELLED, ABORTED).
+// Client errors (INVALID_ARGUMENT, FAILED_PRECONDITION, ...) would fail again: never.
+bool Resumable(absl::StatusCode code);
+
 struct StreamOptions {
   std::string model;      // required
   std::string version;    // default "" = the model's default version
@@ -98,7 +104,7 @@ struct StreamOptions {
   pb::Rig rig;                                       // default empty: the model's bones
   // Resuming (reaction.proto ResumePoint). Default 0: a broken stream fails with its status.
   // N > 0: the server sends a resume point every N leader frames, and a stream that ends with
-  // UNAVAILABLE (its server drained, died or was unreachable) is opened again, continuing from
+  // a Resumable code (its server drained, died or was unreachable) is opened again, continuing from
   // the last point and sending the frames after it again (from the first frame when no point
   // had come), at most max_resumes times within the deadline; attempts that do not get as far
   // as SessionStarted back off as unary retries do. An answer that comes twice is kept once.

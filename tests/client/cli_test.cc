@@ -599,6 +599,90 @@ TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
   }
 }
 
+// Resuming across servers: A and B on the same models behind the client's round robin; the one
+// holding the stream drains mid-stream; Client::Stream resumes on the other from the final
+// point. Every frame is answered once, exactly as one uninterrupted stream answers it.
+TEST_F(ServerFixture, StreamResumesOnAnotherServerWhenItsServerDrains) {
+  WriteTinyModel(root_, "tiny", "1", 4, true, 1);
+  StartServer();
+  auto b = server::ReactionServer::Start(options_);
+  ASSERT_TRUE(b.ok()) << b.status();
+  ASSERT_TRUE((*b)->WaitUntilLoaded(absl::Seconds(10)));
+  const std::string a_addr = "127.0.0.1:" + std::to_string(server_->port());
+  const std::string b_addr = "127.0.0.1:" + std::to_string((*b)->port());
+  const Frames leader = SyntheticLeader(120);
+  client::StreamOptions so;
+  so.model = "tiny";
+  so.label.add_class_names("hugging");
+  so.fps = 90;
+  auto direct = client::Client::Connect(b_addr);
+  ASSERT_TRUE(direct.ok());
+  auto want = (*direct)->Stream(so, leader);
+  ASSERT_TRUE(want.ok()) << want.status();
+  ASSERT_EQ(want->frames.size(), 120u);
+
+  client::ConnectOptions co;
+  co.lb_policy = "round_robin";
+  auto both = client::Client::Connect("ipv4:" + a_addr + "," + b_addr, co);
+  ASSERT_TRUE(both.ok());
+  so.realtime = true;  // 1.3 s, drained after 0.5 s
+  so.resume_every = 20;
+  std::thread drain([&] {
+    absl::SleepFor(absl::Milliseconds(500));
+    (server_->active_sessions() > 0 ? server_.get() : b->get())->Drain(absl::Seconds(5));
+  });
+  auto got = (*both)->Stream(so, leader);
+  drain.join();
+  ASSERT_TRUE(got.ok()) << got.status();
+  // One resume, or a few when round robin first offers the draining server again (it refuses).
+  EXPECT_GE(got->resumes, 1);
+  EXPECT_LE(got->resumes, 4);
+  ASSERT_EQ(got->seams.size(), 1u);
+  EXPECT_GT(got->seams[0], 30u);  // ~45 frames had gone out
+  EXPECT_EQ(got->sent, 120);
+  ASSERT_EQ(got->frames.size(), 120u);
+  for (int t = 0; t < 120; ++t) {
+    ASSERT_EQ(got->frames[t].seq(), static_cast<uint64_t>(t));
+    const auto& g = got->frames[t].pose().positions();
+    const auto& w = want->frames[t].pose().positions();
+    ASSERT_TRUE(std::equal(g.begin(), g.end(), w.begin(), w.end())) << "frame " << t;
+  }
+  EXPECT_LT(got->longest_gap_seconds, 2.0);
+  (*b)->Shutdown();
+}
+
+// The load generator resumes the same way: a drained server's streams continue on the other,
+// nothing lost, every stream to its end.
+TEST_F(ServerFixture, BenchResumesTheStreamsOfADrainedServer) {
+  WriteTinyModel(root_, "tiny", "1", 4, true, 0);
+  StartServer();
+  auto b = server::ReactionServer::Start(options_);
+  ASSERT_TRUE(b.ok()) << b.status();
+  ASSERT_TRUE((*b)->WaitUntilLoaded(absl::Seconds(10)));
+  client::BenchOptions o = TinyBench(server_->port(), "pushing", 4, absl::Seconds(2));
+  o.target = "ipv4:127.0.0.1:" + std::to_string(server_->port()) + ",127.0.0.1:" +
+             std::to_string((*b)->port());
+  o.connect.lb_policy = "round_robin";
+  o.resume_every = 10;
+  std::thread drain([&] {
+    absl::SleepFor(absl::Seconds(1));
+    server_->Drain(absl::Seconds(5));
+  });
+  auto r = client::RunBench(o);
+  drain.join();
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->streams_failed, 0) << r->first_error;
+  EXPECT_GE(r->resumes, 1);  // round robin put about half the streams on A
+  EXPECT_EQ(r->sent, 4 * 60);
+  EXPECT_EQ(r->received, r->sent);
+  EXPECT_EQ(r->unanswered, 0);
+  EXPECT_EQ(r->dropped, 0);
+  EXPECT_GT(r->seam_jump_m, 0);
+  o.engine = client::BenchEngine::kHttp2;  // which cannot resume, and says so
+  EXPECT_EQ(client::RunBench(o).status().code(), absl::StatusCode::kInvalidArgument);
+  (*b)->Shutdown();
+}
+
 // The tiny model under `root`, and a tokens file with one token, "user-token", for the server.
 void WriteTinyModelAndToken(const std::string& root, server::ServerOptions* options) {
   WriteTinyModel(root, "tiny", "1", 4, true, 0);
