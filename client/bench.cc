@@ -293,6 +293,7 @@ class Worker {
         if (!ok) return Finish(s);  // the server ended the stream
         if (s->resp.has_resume_point()) {
           s->token.swap(*s->resp.mutable_resume_point()->mutable_token());
+          s->t.token_bytes = static_cast<int64_t>(s->token.size());
           s->point_seq = static_cast<int64_t>(s->resp.resume_point().seq());
         } else {
           if (s->resp.has_started()) {
@@ -308,14 +309,13 @@ class Worker {
       case Tag::kFinish: {
         const grpc::Status st = c->status;
         // A server that drained, died or could not be reached: resume elsewhere, at once
-        // after a stream that had started, else after a backoff (20 ms doubling to 1 s).
+        // after a stream that had started, else after ResumeBackoff.
         if (!st.ok() && o_.resume_every > 0 && Resumable(FromGrpc(st).code()) &&
             s->t.resumes < o_.max_resumes && !cancelled_ && NowNs() < run_end_ns_) {
           ++s->t.resumes;
           s->t.seam_pending = true;
           const int64_t backoff =
-              c->got_started ? 0 : std::min<int64_t>(1000000000, 20000000LL << std::min(
-                                                                     s->failed_attempts++, 6));
+              c->got_started ? 0 : absl::ToInt64Nanoseconds(ResumeBackoff(++s->failed_attempts));
           s->retired.push_back(std::move(s->call));
           s->restart_at_ns = NowNs() + std::max<int64_t>(1, backoff);
           return;
@@ -503,8 +503,7 @@ void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& 
         t->step_max = std::max(t->step_max, step);
         t->steps.Add(step);
         if (t->seam_step >= 0) {  // the step after a seam: how far the seam's exceeds both
-          t->seam_excess =
-              std::max(t->seam_excess, t->seam_step - std::max(t->seam_before, step));
+          t->seam_excess = std::max(t->seam_excess, t->seam_step - std::max(t->seam_before, step));
           t->seam_step = -1;
         }
       }
@@ -557,6 +556,7 @@ absl::StatusOr<BenchResult> Summarize(const BenchOptions& o, const BenchPlan& pl
     r.late_sends += t->late;
     r.resumes += t->resumes;
     r.resent += t->resent;
+    r.token_bytes = std::max(r.token_bytes, t->token_bytes);
     r.duplicates += t->duplicates;
     r.longest_gap_seconds = std::max(r.longest_gap_seconds, t->longest_gap_ns * 1e-9);
     r.seam_jump_m = std::max(r.seam_jump_m, t->seam_jump);
@@ -695,6 +695,7 @@ Json BenchResultToJson(const BenchResult& r) {
     Json rj = Json::Object();
     rj.set("resumes", r.resumes);
     rj.set("frames_resent", r.resent);
+    rj.set("token_bytes", r.token_bytes);
     rj.set("answers_repeated", r.duplicates);
     rj.set("longest_gap_ms", 1e3 * r.longest_gap_seconds);
     rj.set("seam_joint_jump_max_m", r.seam_jump_m);
@@ -721,14 +722,14 @@ std::string FormatBenchResult(const BenchResult& r) {
   absl::StrAppend(&out, "latency in server:  ", FormatLatency(r.server), "\n");
   absl::StrAppend(&out, "send lag (pacing):  ", FormatLatency(r.send_lag), "\n");
   if (r.resumes > 0) {
-    absl::StrAppend(
-        &out, absl::StrFormat("resumed %d times (%d frames sent again, %d answers repeated); "
-                              "longest gap between answers %.1f ms; joint step at the seams "
-                              "up to %.2f cm (beyond both neighbouring steps: %.2f cm), "
-                              "elsewhere p99 %.2f / max %.2f cm\n",
-                              r.resumes, r.resent, r.duplicates, 1e3 * r.longest_gap_seconds,
-                              100 * r.seam_jump_m, 100 * r.seam_excess_m, 100 * r.step_p99_m,
-                              100 * r.step_max_m));
+    absl::StrAppend(&out,
+                    absl::StrFormat("resumed %d times (%d frames sent again, %d answers repeated); "
+                                    "longest gap between answers %.1f ms; joint step at the seams "
+                                    "up to %.2f cm (beyond both neighbouring steps: %.2f cm), "
+                                    "elsewhere p99 %.2f / max %.2f cm\n",
+                                    r.resumes, r.resent, r.duplicates, 1e3 * r.longest_gap_seconds,
+                                    100 * r.seam_jump_m, 100 * r.seam_excess_m, 100 * r.step_p99_m,
+                                    100 * r.step_max_m));
   }
   if (!r.first_error.empty()) absl::StrAppend(&out, "first error: ", r.first_error, "\n");
   return out;

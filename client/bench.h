@@ -126,6 +126,7 @@ struct BenchResult {
   // Resuming (BenchOptions::resume_every): see StreamTally. `sent` and `received` count each
   // frame once.
   int64_t resumes = 0, resent = 0, duplicates = 0;
+  int64_t token_bytes = 0;         // the largest resume token seen
   double longest_gap_seconds = 0;  // measured window, any stream
   double seam_jump_m = 0;          // the largest joint step into a resume's first answer
   double seam_excess_m = 0;        // how far a seam's step exceeds both neighbouring steps

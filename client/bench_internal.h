@@ -62,6 +62,7 @@ struct StreamTally {
   // two answers in the measured window; the largest joint step into the first answer after a
   // resume (seam_jump) and between any other two consecutive answers (step_max), metres.
   int64_t resumes = 0, resent = 0, duplicates = 0;
+  int64_t token_bytes = 0;  // the last resume point's token
   int64_t max_sent = -1;
   bool started_once = false;
   bool seam_pending = false;

@@ -125,11 +125,10 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"stream",
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
         "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map", "resume-every"}},
-      {"bench",
-       {"model",     "version", "label",       "label-vector", "in",        "streams",    "fps",
-        "duration",  "warmup",  "connections", "resample",     "bvh-scale", "sbu-leader", "in-fps",
-        "pace-tick", "threads", "stagger",     "trace",        "engine",    "joint-map",
-        "resume-every"}},
+      {"bench", {"model",      "version",   "label",       "label-vector", "in",       "streams",
+                 "fps",        "duration",  "warmup",      "connections",  "resample", "bvh-scale",
+                 "sbu-leader", "in-fps",    "pace-tick",   "threads",      "stagger",  "trace",
+                 "engine",     "joint-map", "resume-every"}},
       {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
                    "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
                    "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
@@ -481,7 +480,8 @@ int Stream(Invocation& inv) {
   for (uint64_t seq : result->seams) {
     if (seq < 1 || seq > steps.size()) continue;
     seam_jump = std::max(seam_jump, steps[seq - 1]);
-    const double before = seq >= 2 ? steps[seq - 2] : 0, after = seq < steps.size() ? steps[seq] : 0;
+    const double before = seq >= 2 ? steps[seq - 2] : 0,
+                 after = seq < steps.size() ? steps[seq] : 0;
     seam_excess = std::max(seam_excess, steps[seq - 1] - std::max(before, after));
   }
   if (inv.json) {
@@ -497,6 +497,7 @@ int Stream(Invocation& inv) {
     Json rj = Json::Object();
     rj.set("resumes", result->resumes);
     rj.set("frames_resent", result->resent);
+    rj.set("token_bytes", static_cast<int64_t>(result->token_bytes));
     rj.set("longest_gap_ms", 1e3 * result->longest_gap_seconds);
     rj.set("seam_joint_jump_max_m", seam_jump);
     rj.set("seam_excess_max_m", seam_excess);

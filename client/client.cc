@@ -280,6 +280,12 @@ bool Resumable(absl::StatusCode code) {
   }
 }
 
+absl::Duration ResumeBackoff(int failures) {
+  if (failures <= 1) return absl::ZeroDuration();
+  return std::min(absl::Seconds(1),
+                  absl::Milliseconds(5) * (int64_t{1} << std::min(failures - 2, 8)));
+}
+
 absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const Frames& leader) {
   using Clock = std::chrono::steady_clock;
   const absl::Time deadline = absl::Now() + options.deadline;
@@ -364,6 +370,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
       if (resp.has_resume_point()) {
         point.Swap(resp.mutable_resume_point());
         have_point = true;
+        result.token_bytes = point.token().size();
         continue;
       }
       if (!resp.has_frame()) continue;
@@ -398,7 +405,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
     }
     ++result.resumes;
     seam_pending = true;
-    if (!started) Backoff(++failed_attempts);
+    if (!started) absl::SleepFor(ResumeBackoff(++failed_attempts));
   }
 }
 

@@ -91,6 +91,10 @@ absl::StatusOr<std::shared_ptr<grpc::ChannelCredentials>> MakeCredentials(
 // away mid-stream (UNKNOWN "No status received", INTERNAL "RST_STREAM", CANCELLED, ABORTED).
 // Client errors (INVALID_ARGUMENT, FAILED_PRECONDITION, ...) would fail again: never.
 bool Resumable(absl::StatusCode code);
+// The wait before a resume attempt after `failures` attempts in a row that got no
+// SessionStarted: none after the first (round robin or a proxy offers another server), then
+// 5 ms doubling to 1 s. A stream that had started resumes at once.
+absl::Duration ResumeBackoff(int failures);
 
 struct StreamOptions {
   std::string model;      // required
@@ -106,8 +110,8 @@ struct StreamOptions {
   // N > 0: the server sends a resume point every N leader frames, and a stream that ends with
   // a Resumable code (its server drained, died or was unreachable) is opened again, continuing from
   // the last point and sending the frames after it again (from the first frame when no point
-  // had come), at most max_resumes times within the deadline; attempts that do not get as far
-  // as SessionStarted back off as unary retries do. An answer that comes twice is kept once.
+  // had come), at most max_resumes times within the deadline, waiting ResumeBackoff between
+  // attempts that do not get as far as SessionStarted. An answer that comes twice is kept once.
   int resume_every = 0;
   int max_resumes = 10;
 };
@@ -125,6 +129,7 @@ struct StreamResult {
   int resent = 0;
   std::vector<uint64_t> seams;
   double longest_gap_seconds = 0;
+  size_t token_bytes = 0;  // the last resume point's token
 };
 
 struct GenerateResult {

@@ -660,8 +660,8 @@ TEST_F(ServerFixture, BenchResumesTheStreamsOfADrainedServer) {
   ASSERT_TRUE(b.ok()) << b.status();
   ASSERT_TRUE((*b)->WaitUntilLoaded(absl::Seconds(10)));
   client::BenchOptions o = TinyBench(server_->port(), "pushing", 4, absl::Seconds(2));
-  o.target = "ipv4:127.0.0.1:" + std::to_string(server_->port()) + ",127.0.0.1:" +
-             std::to_string((*b)->port());
+  o.target = "ipv4:127.0.0.1:" + std::to_string(server_->port()) +
+             ",127.0.0.1:" + std::to_string((*b)->port());
   o.connect.lb_policy = "round_robin";
   o.resume_every = 10;
   std::thread drain([&] {

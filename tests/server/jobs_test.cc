@@ -222,6 +222,44 @@ TEST_P(JobsBackendTest, StoreIdempotentCreateAndCancelQueued) {
   EXPECT_EQ((*counts)[pb::JOB_STATE_QUEUED], 0);
 }
 
+// Idempotent submit under real concurrency: 8 threads over 4 stores (as 4 replicas) submit the
+// same request id at once, 5 rounds with fresh ids; each round makes exactly one job, and every
+// caller gets its id (one of them told it was created).
+TEST_P(JobsBackendTest, StoreConcurrentSubmitsOfOneRequestIdMakeOneJob) {
+  jobs::JobStoreOptions so;
+  so.path = options_.db_path;
+  std::vector<std::unique_ptr<jobs::JobStore>> stores;
+  for (int k = 0; k < 4; ++k) {
+    auto st = jobs::JobStore::Open(so);
+    ASSERT_TRUE(st.ok()) << st.status();
+    stores.push_back(*std::move(st));
+  }
+  for (int round = 0; round < 5; ++round) {
+    const std::string request = absl::StrCat("same-", round);
+    std::vector<absl::StatusOr<std::pair<pb::Job, bool>>> got(8, absl::UnknownError("unset"));
+    std::atomic<int> ready{0};
+    std::vector<std::thread> threads;
+    for (int t = 0; t < 8; ++t) {
+      threads.emplace_back([&, t] {
+        ++ready;
+        while (ready.load() < 8) std::this_thread::yield();  // all at once
+        got[t] = stores[t % 4]->Create("", request, UploadSpec(1, 1), 6, "1");
+      });
+    }
+    for (auto& th : threads) th.join();
+    int created = 0;
+    for (int t = 0; t < 8; ++t) {
+      ASSERT_TRUE(got[t].ok()) << "round " << round << " thread " << t << ": " << got[t].status();
+      EXPECT_EQ(got[t]->first.id(), got[0]->first.id()) << "round " << round;
+      created += got[t]->second;
+    }
+    EXPECT_EQ(created, 1) << "round " << round;
+  }
+  auto counts = stores[0]->CountByState();
+  ASSERT_TRUE(counts.ok());
+  EXPECT_EQ((*counts)[pb::JOB_STATE_QUEUED], 5);
+}
+
 TEST_P(JobsBackendTest, StoreSurvivesReopen) {
   jobs::JobStoreOptions so;
   so.path = options_.db_path;
