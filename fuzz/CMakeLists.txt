@@ -10,6 +10,7 @@ add_library(mixmatch_fuzz_server STATIC
   ${PROJECT_SOURCE_DIR}/server/model_registry.cc
   ${PROJECT_SOURCE_DIR}/server/requests.cc
   ${PROJECT_SOURCE_DIR}/server/session.cc
+  ${PROJECT_SOURCE_DIR}/server/session_snapshot.cc
   ${PROJECT_SOURCE_DIR}/server/jobs/job_spec.cc
   fuzz_util.cc)
 target_include_directories(mixmatch_fuzz_server PUBLIC ${PROJECT_SOURCE_DIR})

@@ -185,6 +185,20 @@ class ReactionServer::Impl {
 // and the batcher's while the stream is queued or stepping. Everything mutable is guarded by
 // mu_; gRPC operations are started under mu_ (reactions never run inline in gRPC's callback
 // API, as in its route_guide example) and never after Finish.
+//
+// Its lifecycle is `Phase`; beside it run independent flags: one read and one write at most in
+// flight, in_batcher_ while the batcher holds the stream (queued or stepping), point_due_ /
+// final_point_requested_ for resume points.
+//
+//   kConfiguring --valid config---------------------------> kStreaming
+//   kConfiguring --client closes---------------------------> kFinished (OK)
+//   kStreaming   --client closes---------------------------> kFlushing (lookahead frames queued)
+//   kFlushing    --the flush stepped, every frame answered--> kEnding (OK)
+//   kStreaming   --final resume point queued (drain)-------> kEnding (UNAVAILABLE)
+//   kEnding      --answer queue written--------------------> kFinished (end_status_)
+//   any          --error, cancel, idle, drain deadline-----> kFinished (that status)
+// Reads are posted only in kConfiguring and kStreaming; Finish is called exactly once, on the
+// way into kFinished.
 
 class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb::StreamResponse>,
                             public StepClient,
@@ -221,7 +235,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   void Expire(int64_t now_ns) {
     const int64_t idle = absl::ToInt64Nanoseconds(impl_->options.idle_timeout);
     absl::MutexLock lock(&mu_);
-    if (finished_ || now_ns - last_activity_ns_ <= idle) return;
+    if (phase_ == Phase::kFinished || now_ns - last_activity_ns_ <= idle) return;
     FinishLocked(grpc::Status(
         grpc::StatusCode::DEADLINE_EXCEEDED,
         absl::StrCat("session idle for more than ",
@@ -231,7 +245,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   // Ends the stream now with `status` (the drain's deadline); no-op once finished.
   void Cut(const grpc::Status& status) {
     absl::MutexLock lock(&mu_);
-    if (!finished_) FinishLocked(status);
+    FinishLocked(status);
   }
 
   // The drain's start: a stream that asked for resume points gets a final one (as soon as no
@@ -239,7 +253,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   // once. Returns false for a stream that did not ask (it runs on to the drain's deadline).
   bool EndWithResumePoint() {
     absl::MutexLock lock(&mu_);
-    if (finished_ || session_ == nullptr || resume_every_ == 0) return false;
+    if (phase_ != Phase::kStreaming || resume_every_ == 0) return false;
     if (session_->frames_in() == 0) {
       FinishLocked(grpc::Status(grpc::StatusCode::UNAVAILABLE,
                                 "server is draining: start the stream again on another server"));
@@ -256,15 +270,15 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   void OnReadDone(bool ok) override {
     absl::MutexLock lock(&mu_);
     read_in_flight_ = false;
-    if (finished_) return;
+    // kEnding after a final resume point: a frame still read is the client's to send again.
+    if (phase_ == Phase::kFinished || phase_ == Phase::kEnding) return;
     last_activity_ns_ = NowNs();
     if (!ok) {  // the client closed its side (or went away)
-      client_done_ = true;
       if (ctx_->IsCancelled()) {
         return FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "client cancelled"));
       }
-      if (session_ == nullptr) return FinishLocked(grpc::Status::OK);
-      flush_requested_ = true;
+      if (phase_ == Phase::kConfiguring) return FinishLocked(grpc::Status::OK);
+      phase_ = Phase::kFlushing;
       SubmitLocked();
       return;
     }
@@ -277,7 +291,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
         break;
       case pb::StreamRequest::kFrame: {
         impl_->metrics.frames_in().Increment();
-        if (session_ == nullptr) {
+        if (phase_ == Phase::kConfiguring) {
           s = absl::FailedPreconditionError(
               "frame: received before the session config (send StreamRequest.config first)");
           break;
@@ -319,7 +333,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   void OnWriteDone(bool ok) override {
     absl::MutexLock lock(&mu_);
     write_in_flight_ = false;
-    if (finished_) return;
+    if (phase_ == Phase::kFinished) return;
     if (!ok) return FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "write failed"));
     last_activity_ns_ = NowNs();
     if (writing_.has_frame()) {
@@ -332,7 +346,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
 
   void OnCancel() override {
     absl::MutexLock lock(&mu_);
-    if (!finished_) FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
+    FinishLocked(grpc::Status(grpc::StatusCode::CANCELLED, "cancelled"));
   }
 
   // Runs once, after Finish; frees the call. May run before the batcher lets go of us.
@@ -357,7 +371,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
 
   bool TakeStep(float* frame, gan::GeneratorState** state, bool* flush) override {
     absl::MutexLock lock(&mu_);
-    if (finished_) {
+    if (phase_ == Phase::kFinished) {
       in_batcher_ = false;
       ticks_.clear();
       return false;
@@ -371,7 +385,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
       *flush = false;
       return true;
     }
-    if (flush_requested_ && !flush_taken_) {
+    if (phase_ == Phase::kFlushing && !flush_taken_) {
       flush_taken_ = true;
       *state = session_->state();
       *flush = true;
@@ -384,7 +398,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   bool StepDone(const absl::Status& status, const std::vector<const float*>& followers,
                 bool flush) override {
     absl::MutexLock lock(&mu_);
-    if (finished_) {
+    if (phase_ == Phase::kFinished) {
       in_batcher_ = false;
       return false;
     }
@@ -399,13 +413,14 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     for (const float* f : followers) session_->OnFollower(f, &answers);
     if (flush) {
       session_->Finish(NowNs(), &answers);
-      end_after_drain_ = true;
+      phase_ = Phase::kEnding;  // end_status_ is OK
     }
     for (Answer& a : answers) EnqueueAnswerLocked(std::move(a));
     MaybeWriteLocked();
     MaybeReadLocked();
     MaybeEndLocked();
-    const bool more = !finished_ && (!ticks_.empty() || (flush_requested_ && !flush_taken_));
+    const bool more = phase_ != Phase::kFinished &&
+                      (!ticks_.empty() || (phase_ == Phase::kFlushing && !flush_taken_));
     if (!more) {
       in_batcher_ = false;
       MaybeResumePointLocked();
@@ -416,7 +431,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
 
  private:
   absl::Status ConfigureLocked(const pb::SessionConfig& c) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (session_ != nullptr) {
+    if (phase_ != Phase::kConfiguring) {
       return absl::FailedPreconditionError("config: sent twice (only the first message)");
     }
     if (c.model().name().empty()) return absl::InvalidArgumentError("config.model.name: empty");
@@ -446,6 +461,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
       session_ = *std::move(session);
     }
     resume_every_ = c.resume_every();
+    phase_ = Phase::kStreaming;
     stepper_ = session_->model().stepper.get();
     impl_->batcher->Attach();  // the batcher waits for attached sessions only
     attached_ = true;
@@ -507,7 +523,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   // of this stream waits or steps: the snapshot is then the whole session. After the final
   // point the stream reads no more and ends with UNAVAILABLE once its queue is written.
   void MaybeResumePointLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_ || session_ == nullptr || final_point_sent_ || flush_requested_) return;
+    if (phase_ != Phase::kStreaming) return;
     if (!point_due_ && !final_point_requested_) return;
     if (in_batcher_ || !ticks_.empty() || session_->frames_in() == 0) return;
     internal::SessionSnapshot snap;
@@ -520,18 +536,21 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
     impl_->metrics.resume_points().Increment();
     if (final_point_requested_) {
       p->set_final(true);
-      final_point_sent_ = true;
+      phase_ = Phase::kEnding;
       end_status_ = grpc::Status(
           grpc::StatusCode::UNAVAILABLE,
           "server is draining: resume the stream on another server from its final ResumePoint");
-      end_after_drain_ = true;
     }
-    // Never dropped by the answer queue's policy (it drops frames only).
+    // The answer queue's policy drops frames only; a newer point supersedes one still queued,
+    // so a client that does not read holds at most one token here.
+    outq_.erase(std::remove_if(outq_.begin(), outq_.end(),
+                               [](const pb::StreamResponse& q) { return q.has_resume_point(); }),
+                outq_.end());
     outq_.push_back(std::move(r));
   }
 
   void MaybeReadLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_ || read_in_flight_ || client_done_ || final_point_sent_) return;
+    if ((phase_ != Phase::kConfiguring && phase_ != Phase::kStreaming) || read_in_flight_) return;
     // Backpressure: stop reading while too many ticks wait for the model; HTTP/2 flow control
     // then slows the client down.
     if (static_cast<int>(ticks_.size()) >= std::max(1, impl_->options.max_pending_ticks)) return;
@@ -540,7 +559,7 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   }
 
   void MaybeWriteLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_ || write_in_flight_ || outq_.empty()) return;
+    if (phase_ == Phase::kFinished || write_in_flight_ || outq_.empty()) return;
     writing_ = std::move(outq_.front());
     outq_.pop_front();
     write_in_flight_ = true;
@@ -548,14 +567,12 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   }
 
   void MaybeEndLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (!finished_ && end_after_drain_ && outq_.empty() && !write_in_flight_) {
-      FinishLocked(end_status_);
-    }
+    if (phase_ == Phase::kEnding && outq_.empty() && !write_in_flight_) FinishLocked(end_status_);
   }
 
   void FinishLocked(const grpc::Status& status) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    if (finished_) return;
-    finished_ = true;
+    if (phase_ == Phase::kFinished) return;
+    phase_ = Phase::kFinished;
     if (attached_) {
       attached_ = false;
       impl_->batcher->Detach();
@@ -597,17 +614,14 @@ class StreamReactor final : public grpc::ServerBidiReactor<pb::StreamRequest, pb
   bool attached_ ABSL_GUARDED_BY(mu_) = false;  // counted by the batcher (Attach)
   bool read_in_flight_ ABSL_GUARDED_BY(mu_) = false;
   bool write_in_flight_ ABSL_GUARDED_BY(mu_) = false;
-  bool client_done_ ABSL_GUARDED_BY(mu_) = false;
-  bool flush_requested_ ABSL_GUARDED_BY(mu_) = false;
-  bool flush_taken_ ABSL_GUARDED_BY(mu_) = false;
-  bool end_after_drain_ ABSL_GUARDED_BY(mu_) = false;
-  grpc::Status end_status_ ABSL_GUARDED_BY(mu_);  // how the stream ends after its queue (OK)
-  bool finished_ ABSL_GUARDED_BY(mu_) = false;
+  enum class Phase { kConfiguring, kStreaming, kFlushing, kEnding, kFinished };
+  Phase phase_ ABSL_GUARDED_BY(mu_) = Phase::kConfiguring;  // see the class comment
+  bool flush_taken_ ABSL_GUARDED_BY(mu_) = false;           // kFlushing: the batcher has the flush
+  grpc::Status end_status_ ABSL_GUARDED_BY(mu_);            // kEnding: how the stream ends (OK)
   // Resume points (SessionConfig.resume_every; 0 = none).
   uint32_t resume_every_ ABSL_GUARDED_BY(mu_) = 0;
   bool point_due_ ABSL_GUARDED_BY(mu_) = false;
   bool final_point_requested_ ABSL_GUARDED_BY(mu_) = false;  // the drain began
-  bool final_point_sent_ ABSL_GUARDED_BY(mu_) = false;
 };
 
 // ---------------------------------------------------------------------------------------------

@@ -278,6 +278,15 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
     return e;
   }
   if (s->frames_in_ > 0 && s->last_model_frame_.empty()) return Bad("last_model_frame missing");
+  // When resampling, every tick up to the last frame's time has been made and the next one is
+  // due within a period after it; AddFrame's tick loop relies on that (a far earlier next tick
+  // would make it step through an unbounded backlog).
+  if (!s->direct_ && s->frames_in_ > 0) {
+    const double next_tick = s->t0_ + static_cast<double>(s->ticks_made_) * s->period_;
+    if (!(next_tick > s->last_t_ - 1e-6 && next_tick <= s->last_t_ + s->period_ + 1e-6)) {
+      return Bad("resampling clock (the next tick is not within a period of the last frame)");
+    }
+  }
   if (auto e = GetMat(snap.label_from(), label_to, "label_from", &s->label_from_); !e.ok()) {
     return e;
   }

@@ -81,7 +81,7 @@ absl::StatusOr<Skeleton> Skeleton::Create(std::string name, std::vector<std::str
 
 const Skeleton& Skeleton::Sbu15() {
   static const Skeleton* sbu = [] {
-    // Joint order of the SBU files; 1-based ids in NOTES.md are index + 1.
+    // Joint order of the SBU files; 1-based ids in docs/reference.md are index + 1.
     std::vector<std::string> names = {"HEAD",   "NECK",       "TORSO",   "L_SHOULDER", "L_ELBOW",
                                       "L_HAND", "R_SHOULDER", "R_ELBOW", "R_HAND",     "L_HIP",
                                       "L_KNEE", "L_FOOT",     "R_HIP",   "R_KNEE",     "R_FOOT"};

@@ -1,4 +1,4 @@
-// Diversity and multimodality of generated motion (the Action2Motion protocol, NOTES.md).
+// Diversity and multimodality of generated motion (the Action2Motion protocol, docs/reference.md).
 //
 // M = samples, F = feature dimensions; features (M, F), one row per generated sequence, from the
 // recognition network's feature layer (recognizer.h).

@@ -4,7 +4,7 @@
 // T = frames, J = joints. Poses are (T, 3J) row-major Frames (model/data/motion.h); a sequence's
 // frames are all valid (padding never reaches these functions).
 //
-// AFD (NOTES.md "Metrics", the reference's computation): for one sequence,
+// AFD (docs/reference.md "Metrics", the reference's computation): for one sequence,
 //   AFD = (1 / T) * sum_t |pred(t) - truth(t)|^2
 // with |.|^2 the SQUARED Euclidean norm of the whole 3J pose vector (sum over joints and axes, no
 // square root), and T the number of valid frames of the sequence. The paper reports it per class

@@ -1,4 +1,4 @@
-// The action-recognition network whose hidden layer gives the FID features (NOTES.md: the
+// The action-recognition network whose hidden layer gives the FID features (docs/reference.md: the
 // field's convention, as Action2Motion, ACTOR and ReGenNet), and recognition accuracy.
 //
 // Dimensions: T = frames, B = batch, J = joints (C = 3J channels), H = hidden units per

@@ -1,4 +1,4 @@
-// The multi-class discriminator (NOTES.md "Discriminator"): the follower's motion only in,
+// The multi-class discriminator (docs/reference.md "Discriminator"): the follower's motion only in,
 // N + 1 class logits out (N interaction classes and one "fake" class, index N).
 //
 // Dimensions: T = frames (T <= T_max), B = batch, J = joints, H = hidden units per direction,

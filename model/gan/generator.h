@@ -1,5 +1,5 @@
-// The generator of the conditional hierarchical GAN (NOTES.md "Generator"): the leader's motion
-// and a multi-hot label in, the follower's motion out.
+// The generator of the conditional hierarchical GAN (docs/reference.md "Generator"): the leader's
+// motion and a multi-hot label in, the follower's motion out.
 //
 // Dimensions: T = frames, B = batch, J = joints (3J pose channels), N = label classes,
 // K = encoder streams, C_k = input channels of stream k, H = hidden units per direction,

@@ -1,4 +1,4 @@
-// The GAN's objectives (paper eq. 4 and 5, NOTES.md "Losses") and the ablation switches.
+// The GAN's objectives (paper eq. 4 and 5, docs/reference.md "Losses") and the ablation switches.
 //
 // Dimensions: T = frames, B = batch, J = joints (C = 3J), N = classes.
 // Sequences are (T*B, C) time-major with a (T, B) 0/1 mask (model/nn/tensor.h).
@@ -32,7 +32,7 @@ struct LossConfig {
   bool use_discriminator = true;  // default on; off = "without D" (no adversarial term)
   bool use_bone = true;           // default on; off = "without bone loss"
   bool use_continuity = true;     // default on; off = "without continuity loss"
-  // Default: the reference's velocity-magnitude penalty (NOTES.md).
+  // Default: the reference's velocity-magnitude penalty (docs/reference.md).
   nn::ContinuityMode continuity = nn::ContinuityMode::kVelocityMagnitude;
 
   absl::Status Validate() const;

@@ -109,8 +109,9 @@ struct EpochStats {
 };
 
 struct Evaluation {
-  // AFD per label index (NOTES.md: squared distance of the whole pose vector, summed over valid
-  // frames, divided by frames, averaged over the sequences of the class); NaN without sequences.
+  // AFD per label index (docs/reference.md: squared distance of the whole pose vector, summed over
+  // valid frames, divided by frames, averaged over the sequences of the class); NaN without
+  // sequences.
   std::vector<double> afd;
   std::vector<int> count;  // sequences per label index
   double mean_afd = 0;     // mean over the sequences

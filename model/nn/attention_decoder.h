@@ -1,5 +1,5 @@
-// The attention LSTM decoder of the generator (NOTES.md), its backward pass, and a step API for
-// the causal (local-attention) variant.
+// The attention LSTM decoder of the generator (docs/reference.md), its backward pass, and a step
+// API for the causal (local-attention) variant.
 //
 // Dimensions: T = frames (encoder and decoder run over the same T frames and lengths),
 // B = batch, E = encoder channels, D = decoder units, A = attention units (D in the reference),

@@ -6,7 +6,7 @@
 //   dec = local-attention decoder(enc), window W, no lookahead, zero initial state  (T*B, D)
 //   y   = Dense(D -> O)(dec), zero on padded frames           (T*B, O)
 //
-// This is the streaming variant the paper calls feasible for online use (NOTES.md): the
+// This is the streaming variant the paper calls feasible for online use (docs/reference.md): the
 // reference's BiLSTM encoders and global attention become causal LSTMs and a window over the
 // last W encoder frames, and the decoder cannot start from the encoder's final states (they are
 // not known while streaming), so it starts from zeros. Reference sizes: S = 6 (5 body parts +

@@ -1,4 +1,4 @@
-// Losses of the GAN (NOTES.md eq. 4 and 5) with their gradients.
+// Losses of the GAN (docs/reference.md, Losses) with their gradients.
 //
 // Dimensions: T = frames, B = batch, C = channels (3J for poses: joint j is columns 3j..3j+2),
 // K = classes. Sequences are (T*B, C) time-major (tensor.h) with a (T, B) 0/1 mask whose valid
@@ -25,7 +25,8 @@ S SoftmaxCrossEntropy(const MatT<S>& logits, const MatT<S>& targets,
                       absl::Span<const S> class_weights, NoDeduce<MatT<S>>* grad);
 
 enum class Reduction {
-  kSumPerSequence,  // sum over valid frames and channels, divided by B (NOTES.md's L1)
+  kSumPerSequence,  // sum over valid frames and channels, divided by B (docs/reference.md, Losses:
+                    // L1)
   kMean,            // divided by (valid frames * C), 0 when nothing is valid
 };
 

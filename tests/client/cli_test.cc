@@ -604,6 +604,7 @@ TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
 // point. Every frame is answered once, exactly as one uninterrupted stream answers it.
 TEST_F(ServerFixture, StreamResumesOnAnotherServerWhenItsServerDrains) {
   WriteTinyModel(root_, "tiny", "1", 4, true, 1);
+  options_.stream_queue = 4096;  // the reference stream sends as fast as it can
   StartServer();
   auto b = server::ReactionServer::Start(options_);
   ASSERT_TRUE(b.ok()) << b.status();

@@ -12,7 +12,7 @@
 namespace mixmatch {
 namespace {
 
-// 1-based joint ids (as the reference and NOTES.md write them) of a part.
+// 1-based joint ids (as the reference and docs/reference.md write them) of a part.
 std::vector<int> OneBased(const BodyPart& part) {
   std::vector<int> ids;
   for (int j : part.joints) ids.push_back(j + 1);

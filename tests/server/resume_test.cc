@@ -189,6 +189,39 @@ TEST_F(ResumeFixture, StreamOfAServerThatVanishedContinuesFromItsLastPeriodicPoi
   ExpectSameAs(want, got);
 }
 
+// A client that asks for a point after every frame and does not read: a newer point replaces
+// one still queued, so the server holds one token per stream, not one per frame.
+TEST_F(ResumeFixture, AClientThatDoesNotReadHoldsOnePointInTheQueue) {
+  constexpr int kMany = 1500;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  auto rw = stub_->StreamReaction(&ctx);
+  pb::StreamRequest first;
+  *first.mutable_config() = Config("tiny", OneHot(6, 3), kFps);
+  first.mutable_config()->set_resume_every(1);
+  ASSERT_TRUE(rw->Write(first));
+  const Frames leader = SyntheticLeader(kMany);
+  for (int t = 0; t < kMany; ++t) ASSERT_TRUE(rw->Write(Frame(leader, t)));
+  rw->WritesDone();
+  pb::StreamResponse resp;
+  int points = 0, frames = 0;
+  uint64_t last = 0;
+  while (rw->Read(&resp)) {
+    frames += resp.has_frame();
+    if (resp.has_resume_point()) {
+      ++points;
+      last = resp.resume_point().seq();
+    }
+  }
+  EXPECT_TRUE(rw->Finish().ok());
+  EXPECT_EQ(frames, kMany);
+  // What HTTP/2's window took before the client read, plus the one queued: far fewer than one
+  // per frame (a tiny model's token is about 2 KB).
+  EXPECT_LT(points, kMany / 3) << points;
+  EXPECT_GT(points, 0);
+  EXPECT_GE(last, kSeq0 + kMany / 2);  // the points that came are recent ones
+}
+
 TEST_F(ResumeFixture, BadResumeConfigsAreRefusedPrecisely) {
   // A real token to edit.
   std::map<uint64_t, pb::FollowerFrame> got;

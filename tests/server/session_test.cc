@@ -554,6 +554,9 @@ TEST_F(ResumeTest, RefusesTokensThatDoNotFitTheModel) {
   refused([](auto* s) { s->set_forecast_gain(3); }, absl::StatusCode::kInvalidArgument, "gain");
   refused([](auto* s) { s->mutable_label_to()->set_cols(2); }, absl::StatusCode::kInvalidArgument,
           "label_to");
+  // A clock far behind its frames would make the next frame step through an endless backlog.
+  refused([](auto* s) { s->set_t0(-1e300); }, absl::StatusCode::kInvalidArgument,
+          "resampling clock");
 }
 
 // A token comes back from the client: flipped bytes must never crash a session or make it read

@@ -558,7 +558,8 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                         "%d, sizes %s; wall time of the runs: %s.\n\n",
                         in.epochs, in.validate_every, in.patience, in.sizes,
                         Duration(in.wall_seconds));
-  s += "AFD as the reference computes it (NOTES.md): squared distance of the 45-dim pose vector "
+  s += "AFD as the reference computes it (docs/reference.md): squared distance of the 45-dim pose "
+       "vector "
        "per frame, raw SBU units after the reference normalisation, averaged over frames and "
        "then over the test sequences of a class, pooled over the leave-one-subject-out folds "
        "run. Two protocols, labelled in every row: **honest** = the checkpoint with the best "
@@ -704,7 +705,7 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
          "sequence's lowest foot height); interpenetration of the follower with its leader "
          "(share of frames in which limb capsules overlap, mean depth of those frames); "
          "diversity and multimodality of the recognizer's features (Action2Motion protocol, "
-         "NOTES.md). The last row is the real followers of the same test sequences.\n\n"
+         "docs/reference.md). The last row is the real followers of the same test sequences.\n\n"
          "| method | MPJPE mm | AFD m^2 | bone error mm | bone jitter mm | foot sliding m/s | "
          "interpenetration frames | depth mm | diversity | multimodality |\n"
          "|---|---|---|---|---|---|---|---|---|---|\n";

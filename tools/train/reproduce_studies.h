@@ -38,7 +38,7 @@ struct FidResult {
   // Beyond the paper, over the same generated sequences, and for reference over the real
   // followers of the same test sequences (real_*): MPJPE (mm) and AFD (m^2) in metres, the
   // physical metrics against each sequence's own leader (metres), and the Action2Motion
-  // diversity and multimodality of the recognizer's features (NOTES.md).
+  // diversity and multimodality of the recognizer's features (docs/reference.md).
   double mpjpe_mm = 0, afd_m2 = 0;  // means over the sequences
   eval::PhysicalSummary physical, real_physical;
   double diversity = 0, multimodality = 0, real_diversity = 0, real_multimodality = 0;
