@@ -487,7 +487,8 @@ void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& 
     t->dropped = static_cast<int64_t>(f.dropped_total());
     // The largest joint step from the previous answer: at a resume's seam, and elsewhere.
     const auto& p = f.pose().positions();
-    if (t->last_pose.size() == static_cast<size_t>(p.size()) && seq == t->last_seq + 1) {
+    if (t->track_steps && t->last_pose.size() == static_cast<size_t>(p.size()) &&
+        seq == t->last_seq + 1) {
       double step = 0;
       for (int j = 0; j + 2 < p.size(); j += 3) {
         const double dx = p[j] - t->last_pose[j], dy = p[j + 1] - t->last_pose[j + 1],
@@ -510,7 +511,7 @@ void TallyResponse(const pb::StreamResponse& resp, int64_t now_ns, const Pacer& 
       t->last_step = step;
     }
     t->seam_pending = false;
-    t->last_pose.assign(p.begin(), p.end());
+    if (t->track_steps) t->last_pose.assign(p.begin(), p.end());
     t->last_seq = seq;
     if (seq >= plan.warm && seq < plan.total()) {
       if (t->last_answer_ns > 0) {
@@ -646,6 +647,7 @@ absl::StatusOr<BenchResult> RunBench(const BenchOptions& o) {
     auto s = std::make_unique<BenchStream>(i);
     s->next = plan.FirstFrame(i);
     s->t.max_sent = s->next - 1;
+    s->t.track_steps = o.resume_every > 0;
     workers[plan.WorkerOf(i)]->AddStream(stubs[i % plan.connections].get(), std::move(s));
   }
   std::vector<std::thread> threads;

@@ -61,6 +61,7 @@ struct StreamTally {
   // (not in `received`); the last answer's seq, pose and arrival; the longest time between
   // two answers in the measured window; the largest joint step into the first answer after a
   // resume (seam_jump) and between any other two consecutive answers (step_max), metres.
+  bool track_steps = false;  // the joint steps below (only when resuming: 45 floats a frame)
   int64_t resumes = 0, resent = 0, duplicates = 0;
   int64_t token_bytes = 0;  // the last resume point's token
   int64_t max_sent = -1;
