@@ -5,6 +5,7 @@
 // spec that validates must generate: its first sample's plan, perturbed leader and output.
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <string>
 
@@ -90,6 +91,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const mixmatch::server::jobs::SamplePlan plan = mixmatch::server::jobs::PlanSample(*r, 0);
   (void)mixmatch::server::jobs::PerturbedLeader(*r, plan);
   auto samples = mixmatch::server::jobs::GenerateSamples(*r, 0, 1);
-  if (!samples.ok()) __builtin_trap();  // validation must catch what generation cannot do
+  if (!samples.ok()) {  // validation must catch what generation cannot do
+    std::fprintf(stderr, "GenerateSamples: %s\n", samples.status().ToString().c_str());
+    __builtin_trap();
+  }
   return 0;
 }

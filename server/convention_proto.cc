@@ -47,14 +47,18 @@ absl::StatusOr<std::vector<float>> RigFromProto(const pb::Rig& rig, const std::v
                                                    " joints, got ", rig.bone_lengths_size()));
   }
   std::vector<float> out(J, 0.0f);
-  const double max_len = 10.0 / convention.metres_per_unit;  // 10 m in client units
+  // 1 mm to 10 m in client units: no character has a bone outside that, and a bone far shorter
+  // than its float coordinates' resolution has no direction (the GLB writer skips bones under
+  // 1 um, so a rig of such bones could not be written).
+  const double min_len = 1e-3 / convention.metres_per_unit,
+               max_len = 10.0 / convention.metres_per_unit;
   for (int j = 0; j < J; ++j) {
     if (parents[j] < 0) continue;
     const float v = rig.bone_lengths(j);
-    if (!std::isfinite(v) || !(v > 0) || v > max_len) {
-      return absl::InvalidArgumentError(absl::StrCat(field, ".bone_lengths[", j, "] = ", v,
-                                                     ": must be finite and in (0, ", max_len,
-                                                     "] (10 m in the request's unit)"));
+    if (!std::isfinite(v) || !(v >= min_len) || v > max_len) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ".bone_lengths[", j, "] = ", v, ": must be finite and in [", min_len,
+                       ", ", max_len, "] (1 mm to 10 m in the request's unit)"));
     }
     out[j] = v;
   }

@@ -19,7 +19,7 @@ absl::StatusOr<ClientConvention> ConventionFromProto(const mixmatch::v1::Convent
 // The follower's bone lengths in client units (J entries, 0 at roots) from a Rig, or empty
 // when the rig is unset (the model's own bones). InvalidArgument naming `field`
 // (".bone_lengths" / ".bone_lengths[j]") for a wrong count or a non-root length that is not
-// finite or not in (0, 10 m]. `parents`: the model skeleton's (J).
+// finite or not in [1 mm, 10 m]. `parents`: the model skeleton's (J).
 absl::StatusOr<std::vector<float>> RigFromProto(const mixmatch::v1::Rig& rig,
                                                 const std::vector<int>& parents,
                                                 const ClientConvention& convention,

@@ -625,6 +625,13 @@ TEST_F(JobsTest, RigPutsEveryFollowerOnItsBones) {
   const absl::Status bad = jobs::ResolveSpec(spec, *registry_, {}, &sbu).status();
   EXPECT_EQ(bad.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(bad.message().find("spec.rig.bone_lengths[3]"), std::string::npos) << bad;
+  // Bones of 1e-38 m passed "> 0" once, and a GLB job then failed in generation (job_spec_fuzz
+  // found it): below 1 mm is refused at submission.
+  spec.mutable_rig()->set_bone_lengths(3, 1e-38f);
+  const absl::Status tiny = jobs::ResolveSpec(spec, *registry_, {}, &sbu).status();
+  EXPECT_EQ(tiny.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(tiny.message().find("spec.rig.bone_lengths[3]"), std::string::npos) << tiny;
+  EXPECT_NE(tiny.message().find("1 mm"), std::string::npos) << tiny;
 }
 
 // spec.sbu.path is confined to the server's SBU root: no "..", no absolute path elsewhere, no
