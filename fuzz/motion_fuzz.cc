@@ -2,6 +2,7 @@
 // the last byte), then FormatMotion of what parsed, whose output must parse again.
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
 
 #include "absl/strings/string_view.h"
 #include "fuzz/fuzz_util.h"
@@ -62,6 +63,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!out.ok()) return 0;
   // What the writer wrote, the reader reads.
   auto again = mixmatch::ParseMotion(*out, "fuzz-again", format, options);
-  if (!again.ok()) __builtin_trap();
+  if (!again.ok()) {
+    std::fprintf(stderr, "written, then refused: %s\n", again.status().ToString().c_str());
+    __builtin_trap();
+  }
   return 0;
 }

@@ -574,8 +574,9 @@ absl::StatusOr<std::string> FormatMotion(const MotionClip& clip, MotionFormat fo
       Json names = Json::Array(), parents = Json::Array();
       for (const std::string& n : clip.joint_names) names.push_back(n);
       for (int p : clip.parents) parents.push_back(p);
-      absl::StrAppend(&out, "{\"fps\": ", absl::StrFormat("%.17g", clip.fps),
-                      ", \"units\": \"metres\",\n \"joints\": ", names.Dump(), ",\n");
+      // A clip of unknown rate (fps 0: a JSON file without "fps") is written without one.
+      absl::StrAppend(&out, "{", clip.fps > 0 ? absl::StrFormat("\"fps\": %.17g, ", clip.fps) : "",
+                      "\"units\": \"metres\",\n \"joints\": ", names.Dump(), ",\n");
       if (!clip.parents.empty()) absl::StrAppend(&out, " \"parents\": ", parents.Dump(), ",\n");
       auto frames = [&](const char* key, const Frames& f) {
         absl::StrAppend(&out, " \"", key, "\": [");

@@ -60,6 +60,23 @@ TEST(MotionIo, RoundTripsEveryWritableFormat) {
   }
 }
 
+// A clip of unknown rate (fps 0) is written without one and reads back as unknown (a JSON file
+// without "fps" once came back written as "fps": 0, which the reader refuses; motion_fuzz).
+TEST(MotionIo, UnknownRateRoundTrips) {
+  MotionClip c = SyntheticClip(false);
+  c.fps = 0;
+  for (const MotionFormat f : {MotionFormat::kSbuText, MotionFormat::kJson}) {
+    SCOPED_TRACE(MotionFormatName(f));
+    auto text = FormatMotion(c, f);
+    ASSERT_TRUE(text.ok()) << text.status();
+    MotionReadOptions ro;
+    ro.sbu_leader = 0;
+    auto back = ParseMotion(*text, "clip", f, ro);
+    ASSERT_TRUE(back.ok()) << back.status() << "\n" << *text;
+    ExpectNear(back->leader, c.leader);
+  }
+}
+
 TEST(MotionIo, FilesByExtension) {
   const std::string dir = testing::TempDir("motion_io");
   const MotionClip c = SyntheticClip(true);
