@@ -311,7 +311,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   pb::ResumePoint point;  // the last one received
   bool have_point = false;
   int failed_attempts = 0;
-  bool seam_pending = false;
+  bool seam_pending = false, started_once = false;
   for (;;) {
     grpc::ClientContext ctx;
     Prepare(&ctx, std::max(absl::ZeroDuration(), deadline - absl::Now()));
@@ -362,8 +362,9 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
     while (rw->Read(&resp)) {
       const Clock::time_point now = Clock::now();
       if (resp.has_started()) {
-        if (!started && result.resumes == 0) result.started = resp.started();
-        started = true;
+        // The session's first start (an attempt that failed before it does not count).
+        if (!started_once) result.started = resp.started();
+        started = started_once = true;
         failed_attempts = 0;
         continue;
       }

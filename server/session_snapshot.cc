@@ -6,6 +6,7 @@
 // stepper and the resampler index with), every value must be finite; otherwise
 // InvalidArgument names "config.resume" and what is wrong. A snapshot that passes can make a
 // session answer oddly (a client may edit its own state) but not crash or read out of bounds.
+#include <algorithm>
 #include <cmath>
 #include <tuple>
 #include <utility>
@@ -21,13 +22,10 @@ namespace ipb = ::mixmatch::internal;
 
 constexpr uint32_t kFormat = 1;
 
-void PutMat(const nn::Mat& m, ipb::SnapshotMat* out) {
+void PutMat(const nn::Mat& m, ipb::SnapshotMat* out) {  // nn::Mat is row-major
   out->set_rows(static_cast<int32_t>(m.rows()));
   out->set_cols(static_cast<int32_t>(m.cols()));
-  out->mutable_data()->Reserve(static_cast<int>(m.size()));
-  for (int64_t r = 0; r < m.rows(); ++r) {
-    for (int64_t c = 0; c < m.cols(); ++c) out->add_data(m(r, c));
-  }
+  out->mutable_data()->Add(m.data(), m.data() + m.size());
 }
 
 template <typename Field>
@@ -57,9 +55,7 @@ absl::Status GetMat(const ipb::SnapshotMat& in, const nn::Mat& like, absl::strin
   }
   if (!AllFinite(in.data().data(), in.data_size())) return Bad(absl::StrCat(what, " not finite"));
   m->resize(like.rows(), like.cols());
-  for (int64_t r = 0, i = 0; r < like.rows(); ++r) {
-    for (int64_t c = 0; c < like.cols(); ++c) (*m)(r, c) = in.data(static_cast<int>(i++));
-  }
+  std::copy(in.data().begin(), in.data().end(), m->data());
   return absl::OkStatus();
 }
 
@@ -127,7 +123,6 @@ void ReactionSession::Snapshot(internal::SessionSnapshot* out) const {
   PutMat(label_from_, out->mutable_label_from());
   PutMat(label_to_, out->mutable_label_to());
   out->set_blend_step(blend_step_);
-  out->set_blend_len(blend_len_);
 
   for (const FrameTransform& tf : transforms_) {
     ipb::SnapshotTransform* t = out->add_transforms();
@@ -149,7 +144,6 @@ void ReactionSession::Snapshot(internal::SessionSnapshot* out) const {
   PutVec(f_last_, out->mutable_f_last());
   PutVec(seg_from_, out->mutable_seg_from());
   PutVec(seg_to_, out->mutable_seg_to());
-  PutVec(rig_, out->mutable_answer_rig());
 }
 
 absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
@@ -290,9 +284,8 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
   if (auto e = GetMat(snap.label_from(), label_to, "label_from", &s->label_from_); !e.ok()) {
     return e;
   }
-  s->blend_len_ = snap.blend_len();
-  s->blend_step_ = snap.blend_step();
-  if (s->blend_len_ < 1 || s->blend_step_ < 0 || s->blend_step_ > s->blend_len_) {
+  s->blend_step_ = snap.blend_step();  // blend_len_ comes from the settings (Create)
+  if (s->blend_step_ < 0 || s->blend_step_ > s->blend_len_) {
     return Bad("label blend counters");
   }
 
@@ -335,7 +328,6 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
                              (s->seg_from_.empty() || s->seg_to_.empty())))) {
     return Bad("follower history missing");
   }
-  if (auto e = GetVec(snap.answer_rig(), J, "answer_rig", &s->rig_); !e.ok()) return e;
   return s;
 }
 
