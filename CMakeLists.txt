@@ -65,7 +65,10 @@ enable_testing()
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# Layers look down only: model <- viz <- tools, proto <- server <- client (client uses viz).
+# Layers look down only, and the build enforces it (cmake/layers.cmake; the layers are drawn in
+# model/, server/ and client/ CMakeLists.txt): model <- viz <- tools, proto <- server <- client,
+# cli (which uses viz).
+include(cmake/layers.cmake)
 add_subdirectory(model)
 if(MIXMATCH_FUZZ)
   # The fuzz targets need the model and the protos, and compile the server sources they use

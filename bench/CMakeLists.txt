@@ -1,7 +1,7 @@
 # Benchmarks of the neural-network engine (figures, not pass/fail). Run: build/bench/nn_bench
 find_package(benchmark REQUIRED)
 add_executable(nn_bench nn_bench.cc)
-target_link_libraries(nn_bench PRIVATE mixmatch_model benchmark::benchmark)
+target_link_libraries(nn_bench PRIVATE mixmatch_gan benchmark::benchmark)
 
 # One augmentation job's throughput on a running server. Run: build/bench/jobs_bench --help
 add_executable(jobs_bench jobs_bench.cc)

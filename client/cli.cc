@@ -330,14 +330,14 @@ int Generate(Invocation& inv) {
     }
     as_leader = LeaderSkeleton(inv, clip, Names(m->skeleton().joint_names()));
   }
-  auto g = inv.client->Generate(ref, label, at_native, rig);
+  auto g = inv.client->Generate(ref, label, ToPoseFrames(at_native), rig);
   if (!g.ok()) return Fail(inv, g.status());
   MotionClip result;
   result.joint_names = Names(m->skeleton().joint_names());
   result.parents.assign(m->skeleton().parents().begin(), m->skeleton().parents().end());
   result.fps = in_fps;
   result.leader = *leader;
-  result.follower = ToRows(ResampleFrames(g->follower, native, in_fps), leader->rows());
+  result.follower = ToRows(ResampleFrames(ToFrames(g->follower), native, in_fps), leader->rows());
   const std::string label_text = inv.has("label") ? inv.get("label") : inv.get("label-vector");
   if (IsPictureOut(inv.get("out"))) {
     // The file's own follower, when it has one, as the real panel beside the generated one.
@@ -418,7 +418,7 @@ int Stream(Invocation& inv) {
   o.version = inv.get("version");
   o.realtime = inv.has("realtime");
   o.client_id = "mixmatch-cli";
-  auto result = inv.client->Stream(o, frames);
+  auto result = inv.client->Stream(o, ToPoseFrames(frames));
   if (!result.ok()) return Fail(inv, result.status());
   // The follower aligned with the leader frames by seq; an unanswered frame holds the last pose.
   const Eigen::Index T = frames.rows();

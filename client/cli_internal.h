@@ -12,6 +12,7 @@
 #include "absl/status/status.h"
 #include "absl/time/time.h"
 #include "client/client.h"
+#include "client/frames.h"
 #include "model/data/motion_io.h"
 
 namespace mixmatch::client::cli {

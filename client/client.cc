@@ -234,14 +234,13 @@ absl::StatusOr<pb::ModelDescription> Client::Describe(const std::string& name,
 }
 
 absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const pb::Label& label,
-                                                const Frames& leader, const pb::Rig& rig) {
+                                                const PoseFrames& leader, const pb::Rig& rig) {
   pb::GenerateRequest req;
   *req.mutable_model() = model;
   *req.mutable_label() = label;
   *req.mutable_rig() = rig;
-  for (Eigen::Index t = 0; t < leader.rows(); ++t) {
-    req.add_leader()->mutable_positions()->Add(leader.row(t).data(),
-                                               leader.row(t).data() + leader.cols());
+  for (int t = 0; t < leader.frames(); ++t) {
+    req.add_leader()->mutable_positions()->Add(leader.frame(t), leader.frame(t) + leader.width);
   }
   pb::GenerateResponse resp;
   if (auto s = Unary([&](grpc::ClientContext* c) { return reaction_->Generate(c, req, &resp); });
@@ -251,18 +250,18 @@ absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const
   GenerateResult r;
   r.model_version = resp.model_version();
   r.server_seconds = resp.server_seconds();
-  if (resp.follower_size() != leader.rows()) {
+  if (resp.follower_size() != leader.frames()) {
     return absl::InternalError(
-        absl::StrCat("Generate answered ", resp.follower_size(), " frames for ", leader.rows()));
+        absl::StrCat("Generate answered ", resp.follower_size(), " frames for ", leader.frames()));
   }
-  r.follower.resize(leader.rows(), leader.cols());
+  r.follower = PoseFrames(leader.frames(), leader.width);
   for (int t = 0; t < resp.follower_size(); ++t) {
-    if (resp.follower(t).positions_size() != leader.cols()) {
+    if (resp.follower(t).positions_size() != leader.width) {
       return absl::InternalError(absl::StrCat("Generate answered frame ", t, " with ",
                                               resp.follower(t).positions_size(), " values"));
     }
     std::copy(resp.follower(t).positions().begin(), resp.follower(t).positions().end(),
-              r.follower.row(t).data());
+              r.follower.frame(t));
   }
   return r;
 }
@@ -286,7 +285,8 @@ absl::Duration ResumeBackoff(int failures) {
                   absl::Milliseconds(5) * (int64_t{1} << std::min(failures - 2, 8)));
 }
 
-absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const Frames& leader) {
+absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options,
+                                            const PoseFrames& leader) {
   using Clock = std::chrono::steady_clock;
   const absl::Time deadline = absl::Now() + options.deadline;
   pb::StreamRequest first;
@@ -300,7 +300,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
   *c->mutable_rig() = options.rig;
   c->set_resume_every(static_cast<uint32_t>(std::max(0, options.resume_every)));
   StreamResult result;
-  const int T = static_cast<int>(leader.rows());
+  const int T = leader.frames();
   // First send time per frame (a frame sent again after a resume keeps its first time, so
   // the outage counts in its latency).
   std::vector<Clock::time_point> sent_at(T);
@@ -332,7 +332,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
       if (!rw->Write(hello)) return;
       pb::StreamRequest r;
       pb::LeaderFrame* f = r.mutable_frame();
-      f->mutable_pose()->mutable_positions()->Resize(static_cast<int>(leader.cols()), 0.f);
+      f->mutable_pose()->mutable_positions()->Resize(leader.width, 0.f);
       for (int t = from; t < T; ++t) {
         if (options.realtime) {
           std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<int64_t>(
@@ -340,7 +340,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options, const 
         }
         f->set_seq(t);
         f->set_timestamp(t / options.fps);
-        std::copy(leader.row(t).data(), leader.row(t).data() + leader.cols(),
+        std::copy(leader.frame(t), leader.frame(t) + leader.width,
                   f->mutable_pose()->mutable_positions()->mutable_data());
         {
           absl::MutexLock lock(&mu);
@@ -537,31 +537,6 @@ absl::Status Client::ReadResults(
     if (progressed) attempt = 0;
     Backoff(std::max(attempt, 1));
   }
-}
-
-Frames ResampleFrames(const Frames& frames, double from_fps, double to_fps) {
-  const Eigen::Index T = frames.rows();
-  if (T <= 1 || std::abs(from_fps - to_fps) < 1e-9 * to_fps) return frames;
-  const double span = static_cast<double>(T - 1) / from_fps;
-  const Eigen::Index K = static_cast<Eigen::Index>(std::floor(span * to_fps + 1e-9)) + 1;
-  Frames out(K, frames.cols());
-  for (Eigen::Index k = 0; k < K; ++k) {
-    const double x = static_cast<double>(k) / to_fps * from_fps;
-    const Eigen::Index i = std::min<Eigen::Index>(static_cast<Eigen::Index>(x), T - 1);
-    const Eigen::Index j = std::min<Eigen::Index>(i + 1, T - 1);
-    const float a = static_cast<float>(x - static_cast<double>(i));
-    out.row(k) = (1.f - a) * frames.row(i) + a * frames.row(j);
-  }
-  return out;
-}
-
-absl::StatusOr<Frames> MatchJoints(const Frames& frames,
-                                   const std::vector<std::string>& file_joints,
-                                   const std::vector<std::string>& model_joints,
-                                   const std::string& file, const JointMap* map) {
-  auto m = MapJoints(frames, file_joints, model_joints, map, file);
-  if (!m.ok()) return m.status();
-  return std::move(m->frames);
 }
 
 }  // namespace mixmatch::client

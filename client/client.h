@@ -28,13 +28,25 @@
 #include "grpcpp/grpcpp.h"
 #include "mixmatch/v1/augment.grpc.pb.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
-#include "model/data/joint_map.h"
-#include "model/data/motion.h"
 
 namespace mixmatch::client {
 
 namespace pb = ::mixmatch::v1;
 using HealthStatus = grpc::health::v1::HealthCheckResponse::ServingStatus;
+
+// Pose frames as plain floats, row-major: frames() frames of `width` values each (x, y, z per
+// joint in the model's joint order, so width = 3J), as the wire carries them. The library's
+// own type, so that a client needs no linear-algebra library.
+struct PoseFrames {
+  int width = 0;
+  std::vector<float> values;  // frames() * width
+
+  PoseFrames() = default;
+  PoseFrames(int frames, int width) : width(width), values(static_cast<size_t>(frames) * width) {}
+  int frames() const { return width > 0 ? static_cast<int>(values.size() / width) : 0; }
+  const float* frame(int t) const { return values.data() + static_cast<size_t>(t) * width; }
+  float* frame(int t) { return values.data() + static_cast<size_t>(t) * width; }
+};
 
 // gRPC and absl share status codes.
 absl::Status FromGrpc(const grpc::Status& s);
@@ -134,7 +146,7 @@ struct StreamResult {
 
 struct GenerateResult {
   std::string model_version;
-  Frames follower;  // (T, 3J)
+  PoseFrames follower;  // as many frames as the leader, of its width
   double server_seconds = 0;
 };
 
@@ -149,13 +161,13 @@ class Client {
   absl::StatusOr<pb::ListModelsResponse> ListModels();
   absl::StatusOr<pb::ModelDescription> Describe(const std::string& name,
                                                 const std::string& version);
-  // Unary Generate of the whole leader (T, 3J), at the model's native rate.
+  // Unary Generate of the whole leader, at the model's native rate.
   // `rig`: the follower's bone lengths (empty: the model's).
   absl::StatusOr<GenerateResult> Generate(const pb::ModelRef& model, const pb::Label& label,
-                                          const Frames& leader, const pb::Rig& rig = pb::Rig());
+                                          const PoseFrames& leader, const pb::Rig& rig = pb::Rig());
   // Streams every frame of `leader` (seq = frame index, timestamp = index / fps) through
   // StreamReaction, reading answers concurrently. The stream's final status on failure.
-  absl::StatusOr<StreamResult> Stream(const StreamOptions& options, const Frames& leader);
+  absl::StatusOr<StreamResult> Stream(const StreamOptions& options, const PoseFrames& leader);
 
   // Augmentation jobs (augment.proto).
   absl::StatusOr<pb::GenerateAugmentedSetResponse> Submit(
@@ -189,22 +201,6 @@ class Client {
   std::unique_ptr<pb::Augmentation::Stub> augment_;
   std::unique_ptr<grpc::health::v1::Health::Stub> health_;
 };
-
-// Linear resampling of (T, C) frames from `from_fps` to `to_fps`: frame k of the result is at
-// time k / to_fps, for every such time within the input's span [0, (T - 1) / from_fps].
-// REQUIRES: from_fps > 0, to_fps > 0, frames.rows() >= 1.
-Frames ResampleFrames(const Frames& frames, double from_fps, double to_fps);
-
-// The columns of `frames` (J' joints named `file_joints`, may be empty) in the order of
-// `model_joints` (J), through the joint map `map` or, when null, the one MapJoints finds
-// (model/data/joint_map.h: the model's own names, a built-in rig such as CMU BVH, Mixamo,
-// Unity or SMPL, or an unnamed file of J joints). The client maps rigs before sending: the
-// server sees the model's joints only. InvalidArgument naming `file`, the joints it cannot
-// place and the known rigs otherwise.
-absl::StatusOr<Frames> MatchJoints(const Frames& frames,
-                                   const std::vector<std::string>& file_joints,
-                                   const std::vector<std::string>& model_joints,
-                                   const std::string& file, const JointMap* map = nullptr);
 
 }  // namespace mixmatch::client
 

@@ -13,9 +13,14 @@ add_library(mixmatch_fuzz_server STATIC
   ${PROJECT_SOURCE_DIR}/server/session_snapshot.cc
   ${PROJECT_SOURCE_DIR}/server/jobs/job_spec.cc
   fuzz_util.cc)
-target_include_directories(mixmatch_fuzz_server PUBLIC ${PROJECT_SOURCE_DIR})
+# The headers of what it compiles, staged as the layers stage theirs (cmake/layers.cmake).
+mixmatch_stage_headers(mixmatch_fuzz_server PUBLIC
+  ${PROJECT_SOURCE_DIR}/server/convention_proto.h ${PROJECT_SOURCE_DIR}/server/coordinates.h
+  ${PROJECT_SOURCE_DIR}/server/model_registry.h
+  ${PROJECT_SOURCE_DIR}/server/requests.h ${PROJECT_SOURCE_DIR}/server/session.h
+  ${PROJECT_SOURCE_DIR}/server/jobs/job_spec.h ${PROJECT_SOURCE_DIR}/fuzz/fuzz_util.h)
 target_link_libraries(mixmatch_fuzz_server PUBLIC
-  mixmatch_model mixmatch_proto absl::synchronization absl::time)
+  mixmatch_serving mixmatch_proto absl::synchronization absl::time)
 target_compile_definitions(mixmatch_fuzz_server PUBLIC
   MIXMATCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

@@ -1,6 +1,6 @@
 // Safetensors checkpoints (model/nn/checkpoint.h: DecodeSafetensors, documented to never crash
 // on hostile input), and the generator a decoded checkpoint describes (the config in its
-// metadata against its tensors: gan::LoadGenerator, then inference, see ExerciseGenerator).
+// metadata against its tensors: serving::LoadGenerator, then inference, see ExerciseGenerator).
 #include <cstddef>
 #include <cstdint>
 

@@ -11,6 +11,7 @@
 #include "google/protobuf/stubs/logging.h"
 #include "model/data/skeleton.h"
 #include "model/gan/trainer.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 
 namespace mixmatch::fuzz {
@@ -108,9 +109,10 @@ std::shared_ptr<const server::LoadedModel> TinyModel(TinyKind kind) {
 }
 
 void ExerciseGenerator(const nn::Checkpoint& ckpt) {
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (!gan::LoadGenerator(ckpt, &config, &g).ok()) return;
+  auto loaded = serving::LoadGenerator(ckpt);
+  if (!loaded.ok()) return;
+  const gan::TrainConfig& config = loaded->config;
+  const gan::GeneratorParams<float>& g = loaded->params;
   const gan::GeneratorConfig& gc = config.generator;
   constexpr int kFrames = 3;
   const int J = gc.num_joints;

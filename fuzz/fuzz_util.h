@@ -35,7 +35,7 @@ std::string WriteTinyModel(const std::string& root, const std::string& name,
 // LoadModelVersion of a tiny model written once per process and kind.
 std::shared_ptr<const server::LoadedModel> TinyModel(TinyKind kind);
 
-// Loads the generator of `ckpt` as the server does (gan::LoadGenerator, a GeneratorStepper for
+// Loads the generator of `ckpt` as the server does (serving::LoadGenerator, a GeneratorStepper for
 // an online model) and runs three frames through GeneratorForward and the stepper. Errors
 // return quietly; memory errors, undefined behaviour and hangs are the findings.
 void ExerciseGenerator(const nn::Checkpoint& ckpt);

@@ -1,5 +1,5 @@
 // The generator config inside a checkpoint (metadata "config", gan::TrainConfig::FromJson and
-// its validation in gan::LoadGenerator) against the tensors of a real tiny checkpoint: the last
+// its validation in serving::LoadGenerator) against the tensors of a real tiny checkpoint: the last
 // byte picks which (online metric, online raw with lookahead, offline); the rest is the config's
 // JSON text. What loads runs three frames (ExerciseGenerator).
 #include <cstddef>

@@ -73,49 +73,51 @@ bool SetDuration(const std::string& v, absl::Duration* out) {
 
 const std::vector<Flag>& Flags() {
   static const std::vector<Flag> kFlags = {
-      MM_STR("host", host,
+      MM_STR("host", listen.host,
              "address to listen on (default loopback; another needs tokens or TLS, or "
              "--insecure yes)"),
-      MM_INT("port", port, 0, "gRPC port; 0 picks a free port (logged)"),
+      MM_INT("port", listen.port, 0, "gRPC port; 0 picks a free port (logged)"),
       MM_STR("models", models_dir, "models directory, laid out <name>/<version>/"),
-      MM_INT("metrics-port", metrics_port, -1,
+      MM_INT("metrics-port", listen.metrics_port, -1,
              "Prometheus /metrics port; 0 picks a free port, -1 disables"),
-      MM_STR("metrics-host", metrics_host, "address of the metrics endpoint (default loopback)"),
-      MM_CHOICE("insecure", allow_insecure, "no", "yes",
+      MM_STR("metrics-host", listen.metrics_host,
+             "address of the metrics endpoint (default loopback)"),
+      MM_CHOICE("insecure", security.allow_insecure, "no", "yes",
                 "yes: serve a non-loopback --host or --web-host without tokens or TLS"),
-      MM_INT("web-port", web_port, -1,
+      MM_INT("web-port", listen.web_port, -1,
              "live page (label sliders in a browser; server/README.md); 0 picks a free port, "
              "-1 (default) off"),
-      MM_STR("web-host", web_host, "address of the live page (default loopback only)"),
-      MM_PATH("unix-socket", unix_socket,
+      MM_STR("web-host", listen.web_host, "address of the live page (default loopback only)"),
+      MM_PATH("unix-socket", listen.unix_socket,
               "also listen on this Unix-domain socket (clients use --server unix:PATH); empty: no"),
-      MM_INT("step-threads", step_threads, 1, "worker threads of the step batcher"),
-      MM_INT("max-batch", max_batch, 1, "most sessions in one batched model step"),
-      MM_DUR("max-batch-wait", max_batch_wait,
+      MM_INT("step-threads", batching.step_threads, 1, "worker threads of the step batcher"),
+      MM_INT("max-batch", batching.max_batch, 1, "most sessions in one batched model step"),
+      MM_DUR("max-batch-wait", batching.max_batch_wait,
              "longest wait for a batch to fill after its first session (e.g. 500us; "
              "server/README.md, Performance)"),
-      MM_CHOICE("step-priority", step_realtime, "normal", "realtime",
+      MM_CHOICE("step-priority", batching.step_realtime, "normal", "realtime",
                 "normal, or realtime: the step workers run under SCHED_FIFO (needs CAP_SYS_NICE; "
                 "see server/README.md)"),
-      MM_INT("work-threads", work_threads, 1, "threads for Generate and model reloads"),
-      MM_INT("callback-threads", callback_threads, 0,
+      MM_INT("work-threads", generate.work_threads, 1, "threads for Generate and model reloads"),
+      MM_INT("callback-threads", listen.callback_threads, 0,
              "gRPC callback threads serving RPCs, the others parked (1: a third less CPU per "
              "frame, worse tails near capacity; server/README.md); 0: all gRPC starts"),
-      MM_INT("max-sessions", max_sessions, 1, "concurrent streams (RESOURCE_EXHAUSTED beyond)"),
-      MM_INT("max-message-bytes", max_message_bytes, 1024,
+      MM_INT("max-sessions", streams.max_sessions, 1,
+             "concurrent streams (RESOURCE_EXHAUSTED beyond)"),
+      MM_INT("max-message-bytes", listen.max_message_bytes, 1024,
              "largest request or response message (RESOURCE_EXHAUSTED beyond)"),
-      MM_INT("max-generate-frames", max_generate_frames, 1, "most frames in one Generate"),
-      MM_INT("max-generate-queue", max_generate_queue, 1,
+      MM_INT("max-generate-frames", generate.max_generate_frames, 1, "most frames in one Generate"),
+      MM_INT("max-generate-queue", generate.max_generate_queue, 1,
              "Generate calls waiting for a work thread (RESOURCE_EXHAUSTED beyond)"),
-      MM_INT("stream-queue", stream_queue, 1,
+      MM_INT("stream-queue", streams.stream_queue, 1,
              "answers queued per stream for a slow reader; then the oldest is dropped"),
-      MM_INT("max-pending-ticks", max_pending_ticks, 1,
+      MM_INT("max-pending-ticks", streams.max_pending_ticks, 1,
              "model steps queued per stream before the server stops reading it"),
-      MM_DUR("idle-timeout", idle_timeout,
+      MM_DUR("idle-timeout", streams.idle_timeout,
              "a stream without frames for this long ends with DEADLINE_EXCEEDED"),
-      MM_INT("label-blend-frames", label_blend_frames, 0,
+      MM_INT("label-blend-frames", streams.label_blend_frames, 0,
              "model frames over which a label change is blended"),
-      MM_CHOICE("tick-phase", spread_tick_phase, "first-frame", "spread",
+      MM_CHOICE("tick-phase", streams.spread_tick_phase, "first-frame", "spread",
                 "first-frame: a session's model steps start at its first frame (streams equal "
                 "offline inference), or spread: each session's start is offset by a part of the "
                 "model period, spreading the steps of clients that send in lockstep "
@@ -132,18 +134,19 @@ const std::vector<Flag>& Flags() {
            "RESAMPLE_FORECAST: the share of the last model step a forecast adds, in [0, 1] (0: "
            "the model's own path one model period late, smoothest; 1: a constant-velocity "
            "forecast, least lag; server/README.md)",
-           [](const ServerFlags& f) { return absl::StrCat(f.options.forecast_gain); },
+           [](const ServerFlags& f) { return absl::StrCat(f.options.streams.forecast_gain); },
            [](const std::string& v, ServerFlags* f) {
              double x;
              if (!absl::SimpleAtod(v, &x) || !(x >= 0 && x <= 1)) return false;
-             f->options.forecast_gain = x;
+             f->options.streams.forecast_gain = x;
              return true;
            }},
-      MM_DUR("drain-timeout", drain_timeout,
+      MM_DUR("drain-timeout", streams.drain_timeout,
              "on SIGTERM, how long running streams may finish before shutdown"),
-      MM_PATH("tls-cert", tls_cert_file, "TLS certificate chain (PEM); with --tls-key enables TLS"),
-      MM_PATH("tls-key", tls_key_file, "TLS private key (PEM)"),
-      MM_PATH("tokens-file", tokens_file,
+      MM_PATH("tls-cert", security.tls_cert_file,
+              "TLS certificate chain (PEM); with --tls-key enables TLS"),
+      MM_PATH("tls-key", security.tls_key_file, "TLS private key (PEM)"),
+      MM_PATH("tokens-file", security.tokens_file,
               "bearer tokens file (\"TOKEN [admin]\" per line, re-read on reload); empty: no auth"),
       MM_PATH("jobs-db", jobs.db_path,
               "augmentation job queue: an SQLite file (created if absent; one server) or a "

@@ -48,7 +48,7 @@ int main(int argc, char** argv) {
     return 1;
   }
   mixmatch::server::ReactionServer* s = server->get();
-  const absl::Duration drain = flags->options.drain_timeout;
+  const absl::Duration drain = flags->options.streams.drain_timeout;
   std::thread signals([s, set, drain] {
     for (;;) {
       int sig = 0;

@@ -14,6 +14,7 @@
 #include "model/data/synthetic.h"
 #include "model/nn/bone_fk.h"
 #include "model/nn/checkpoint.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "model/util/sha256.h"
@@ -163,11 +164,14 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
           absl::StrCat(m->checkpoint, ": tensor ", tensor, " holds NaN or infinite values"));
     }
   }
-  if (auto s = gan::LoadGenerator(*ckpt, &m->config, &m->params); !s.ok()) {
-    return absl::Status(s.code(), absl::StrCat(m->checkpoint, ": ", s.message()));
+  auto loaded = serving::LoadGenerator(*ckpt);
+  if (!loaded.ok()) {
+    return absl::Status(loaded.status().code(),
+                        absl::StrCat(m->checkpoint, ": ", loaded.status().message()));
   }
-  const auto units = ckpt->metadata.find("units");
-  const std::string unit_name = units == ckpt->metadata.end() ? "sbu_raw" : units->second;
+  m->config = std::move(loaded->config);
+  m->params = std::move(loaded->params);
+  const std::string& unit_name = m->config.units;
   if (unit_name == "sbu_raw") {
     m->units = Units::kSbuRaw;
   } else if (unit_name == "metres") {

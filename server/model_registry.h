@@ -12,7 +12,7 @@
 //
 // Checks before a version serves: the checkpoint's SHA-256 equals card.json's
 // checkpoint_sha256 when recorded (DataLoss otherwise: a flipped bit is refused); the config
-// fits the tensors present (gan::LoadGenerator); every weight is finite; the answer to a probe
+// fits the tensors present (serving::LoadGenerator); every weight is finite; the answer to a probe
 // input is finite; card paths stay inside the folder.
 //
 // Reload scans the directory again and swaps the whole set in one step: a version that fails
@@ -35,7 +35,7 @@
 #include "model/data/normalize.h"
 #include "model/data/skeleton.h"
 #include "model/gan/generator.h"
-#include "model/gan/trainer.h"
+#include "model/gan/train_config.h"
 
 namespace mixmatch::server {
 

@@ -29,47 +29,64 @@
 
 namespace mixmatch::server {
 
-struct ServerOptions {
-  // Closed by default: loopback only. Another address needs tokens or TLS, or allow_insecure.
-  std::string host = "127.0.0.1";
-  int port = 50051;                        // default 50051; 0 picks a free port (see port())
-  std::string models_dir = "models";       // default "models": <name>/<version>/ folders
-  int metrics_port = 9464;                 // default 9464; 0 picks a free port; -1 disables
-  std::string metrics_host = "127.0.0.1";  // default loopback only
+// Where the server listens. Closed by default: loopback only; another address needs tokens or
+// TLS, or SecurityOptions::allow_insecure.
+struct ListenOptions {
+  std::string host = "127.0.0.1";  // default loopback
+  int port = 50051;                // default 50051; 0 picks a free port (see port())
   // Default empty. A path: also listen on this Unix-domain socket (gRPC address unix:PATH, the
   // same services, credentials and tokens) for clients on the same machine, which then skip
   // the TCP/IP stack. A socket left at the path (a crashed server's) is replaced; any other file
   // there fails the start.
   std::string unix_socket;
+  int metrics_port = 9464;                 // default 9464; 0 picks a free port; -1 disables
+  std::string metrics_host = "127.0.0.1";  // default loopback only
+  int web_port = -1;                   // the live page (server/live_page.h): -1 = off (default);
+                                       // 0 picks a free port (logged)
+  std::string web_host = "127.0.0.1";  // default loopback only
+  int max_message_bytes = 4 << 20;     // default 4 MiB per message (RESOURCE_EXHAUSTED)
+  // gRPC's callback threads that serve RPCs (server/callback_threads.h); the rest are parked.
+  // Default 0: all that gRPC starts (1.51: max(2, min(16, cores / 2))).
+  int callback_threads = 0;
+};
+
+// The step batcher (server/step_batcher.h): streams' model steps batched across sessions.
+struct BatchingOptions {
   int step_threads = 2;  // default 2 batcher workers (server/README.md)
   int max_batch = 64;    // default 64 sessions per batched step
   absl::Duration max_batch_wait = absl::Milliseconds(1);  // default 1 ms
   // Default false. True: the batcher's workers run under SCHED_FIFO (BatcherOptions::realtime);
   // without the privilege the server logs a warning and runs them at normal priority.
   bool step_realtime = false;
-  int work_threads = 1;  // default 1 thread for Generate and reloads
-  // gRPC's callback threads that serve RPCs (server/callback_threads.h); the rest are parked.
-  // Default 0: all that gRPC starts (1.51: max(2, min(16, cores / 2))).
-  int callback_threads = 0;
-  int max_sessions = 1024;          // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
-  int max_message_bytes = 4 << 20;  // default 4 MiB per message (RESOURCE_EXHAUSTED)
-  int max_generate_frames = 10000;  // default 10000 frames per Generate (RESOURCE_EXHAUSTED)
-  // Default 16 Generate calls waiting for a work thread (RESOURCE_EXHAUSTED beyond). A waiting
-  // call whose client cancelled or whose deadline passed is dropped unrun; at shutdown the
-  // waiting calls end UNAVAILABLE.
-  int max_generate_queue = 16;
+};
+
+// Streams (StreamReaction) and their sessions.
+struct StreamLimits {
+  int max_sessions = 1024;    // default 1024 concurrent streams (RESOURCE_EXHAUSTED)
   int stream_queue = 64;      // default 64 answers queued per stream (then drop oldest)
   int max_pending_ticks = 8;  // default 8 unstepped ticks per stream (then stop reading)
   absl::Duration idle_timeout = absl::Seconds(30);  // default 30 s without a frame
   int label_blend_frames = 4;                       // default 4 model frames
-  double forecast_gain = 0.5;  // RESAMPLE_FORECAST's forecast share (SessionOptions)
+  double forecast_gain = 0.5;  // default 0.5: RESAMPLE_FORECAST's forecast share (SessionOptions)
   // Default false: each session's model grid starts at its first frame (streams equal offline
   // inference). True (--tick-phase spread): session k's grid starts frac(k * 0.618...) of a
   // model period later (SessionOptions::tick_phase), so that the model steps of clients that
   // send in lockstep are spread over the period instead of falling due in the same frame.
   bool spread_tick_phase = false;
-  float max_coordinate = 100;                        // default 100 metres: the largest |coordinate|
   absl::Duration drain_timeout = absl::Seconds(10);  // default 10 s for Drain
+};
+
+// Unary Generate calls, and model reloads, run on a work queue of their own.
+struct GenerateOptions {
+  int work_threads = 1;             // default 1 thread for Generate and reloads
+  int max_generate_frames = 10000;  // default 10000 frames per Generate (RESOURCE_EXHAUSTED)
+  // Default 16 Generate calls waiting for a work thread (RESOURCE_EXHAUSTED beyond). A waiting
+  // call whose client cancelled or whose deadline passed is dropped unrun; at shutdown the
+  // waiting calls end UNAVAILABLE.
+  int max_generate_queue = 16;
+};
+
+struct SecurityOptions {
   // TLS: both files set = TLS with this certificate chain and private key (PEM); default
   // empty = plaintext.
   std::string tls_cert_file;
@@ -80,15 +97,26 @@ struct ServerOptions {
   // A token's identity (NAME, else "token-" and 12 hex digits of the token's SHA-256) owns the
   // augmentation jobs it submits: other identities get NOT_FOUND for them, admins see all.
   // Health is always open; reflection (schema only) too. The file is re-read on every reload
-  // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens.
+  // (SIGHUP or ReloadModels); a file that fails to parse keeps the previous tokens
+  // (server/auth.h).
   std::string tokens_file;
   // Default false: Start refuses a non-loopback `host` (or `web_host`) without tokens or TLS
   // (FailedPrecondition naming the flags). True (--insecure yes): serve it open anyway, e.g.
   // behind a proxy that authenticates.
   bool allow_insecure = false;
-  // The live page (server/live_page.h): -1 = off (default); 0 picks a free port (logged).
-  int web_port = -1;
-  std::string web_host = "127.0.0.1";  // default loopback only
+};
+
+// Every setting of a server, grouped as the flags are (server/flags.cc, `--help`).
+struct ServerOptions {
+  std::string models_dir = "models";  // default "models": <name>/<version>/ folders
+  ListenOptions listen;
+  BatchingOptions batching;
+  StreamLimits streams;
+  GenerateOptions generate;
+  SecurityOptions security;
+  // Default 100 metres: the largest |coordinate| any request (stream frame, Generate, job
+  // leader, rig) may carry.
+  float max_coordinate = 100;
   // Augmentation jobs (mixmatch.v1.Augmentation, server/jobs/): the --jobs-db, --job-* flags.
   // Default no database: the service answers UNAVAILABLE. Tokens apply to it as to Reaction.
   jobs::JobsOptions jobs;

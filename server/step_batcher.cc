@@ -115,23 +115,27 @@ void StepBatcher::Run(std::vector<std::shared_ptr<StepClient>>* batch,
   };
   std::map<const gan::GeneratorStepper*, Group> groups;
   std::vector<std::pair<size_t, gan::GeneratorState*>> flushes;
-  std::vector<float> frame;
   for (size_t b = 0; b < batch->size(); ++b) {
     StepClient* c = (*batch)[b].get();
     const gan::GeneratorStepper& stepper = c->stepper();
-    frame.resize(3 * stepper.config().num_joints);
-    gan::GeneratorState* state = nullptr;
-    bool flush = false;
-    if (!c->TakeStep(frame.data(), &state, &flush)) continue;
-    if (flush) {
-      flushes.emplace_back(b, state);
+    StepWork work = c->TakeStep();
+    if (work.kind == StepWork::Kind::kNone) continue;
+    if (work.kind == StepWork::Kind::kFlush) {
+      flushes.emplace_back(b, work.state);
+      continue;
+    }
+    const int width = 3 * stepper.config().num_joints;
+    if (static_cast<int>(work.frame.size()) != width) {  // a client's bug, not a crash
+      c->StepDone(absl::InternalError(absl::StrCat("step: a frame of ", work.frame.size(),
+                                                   " values for a model of ", width)),
+                  {}, StepWork::Kind::kTick);
       continue;
     }
     Group& g = groups[&stepper];
     g.clients.push_back(b);
-    g.states.push_back(state);
-    g.frames.conservativeResize(static_cast<int>(g.clients.size()), frame.size());
-    g.frames.row(g.frames.rows() - 1) = Eigen::Map<const nn::Mat>(frame.data(), 1, frame.size());
+    g.states.push_back(work.state);
+    g.frames.conservativeResize(static_cast<int>(g.clients.size()), width);
+    g.frames.row(g.frames.rows() - 1) = Eigen::Map<const nn::Mat>(work.frame.data(), 1, width);
   }
   std::vector<size_t> again;
   nn::Mat followers;
@@ -143,7 +147,9 @@ void StepBatcher::Run(std::vector<std::shared_ptr<StepClient>>* batch,
     for (size_t i = 0; i < g.clients.size(); ++i) {
       std::vector<const float*> out;
       if (s.ok() && ready[i]) out.push_back(followers.row(static_cast<int>(i)).data());
-      if ((*batch)[g.clients[i]]->StepDone(s, out, false)) again.push_back(g.clients[i]);
+      if ((*batch)[g.clients[i]]->StepDone(s, out, StepWork::Kind::kTick)) {
+        again.push_back(g.clients[i]);
+      }
     }
   }
   for (auto& [b, state] : flushes) {
@@ -162,7 +168,7 @@ void StepBatcher::Run(std::vector<std::shared_ptr<StepClient>>* batch,
     }
     std::vector<const float*> out;
     for (const nn::Mat& f : frames) out.push_back(f.data());
-    if (client->StepDone(status, out, true)) again.push_back(b);
+    if (client->StepDone(status, out, StepWork::Kind::kFlush)) again.push_back(b);
   }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -31,18 +31,33 @@
 
 namespace mixmatch::server {
 
+// One work item of a client (StepClient::TakeStep).
+struct StepWork {
+  enum class Kind {
+    kNone,   // nothing to do (the client finished or was cancelled)
+    kTick,   // one model step of `frame`
+    kFlush,  // the end of the stream: the lookahead's last followers
+  };
+  Kind kind = Kind::kNone;
+  // kTick and kFlush: the client's model state, its label already set. The client keeps it
+  // alive and untouched until its StepDone for this item returns.
+  gan::GeneratorState* state = nullptr;
+  std::vector<float> frame;  // kTick: the normalised leader frame, 3J values
+};
+
 class StepClient {
  public:
   virtual ~StepClient() = default;
   // The model stepper (fixed for the client's life).
   virtual const gan::GeneratorStepper& stepper() const = 0;
-  // Takes the next work item: either a tick (frame (3J) into `frame`, label already set in
-  // *state) or a flush (*flush = true). False when there is nothing to do (cancelled).
-  virtual bool TakeStep(float* frame, gan::GeneratorState** state, bool* flush) = 0;
-  // The step's followers (3J each, normalised): 0 or 1 for a tick, the lookahead's for a
-  // flush; or an error. Returns true when more work is queued (the batcher queues it again).
+  // The next work item; kNone when there is nothing to do.
+  virtual StepWork TakeStep() = 0;
+  // The result of the item TakeStep gave: its followers (3J values each, normalised; 0 or 1
+  // for a tick, the lookahead's for a flush) or an error. The pointers are the batcher's and
+  // valid only during the call. Returns true when more work is queued (the batcher queues the
+  // client again).
   virtual bool StepDone(const absl::Status& status, const std::vector<const float*>& followers,
-                        bool flush) = 0;
+                        StepWork::Kind kind) = 0;
 };
 
 struct BatcherOptions {

@@ -1,34 +1,46 @@
-# One test binary per layer; each *_test.cc sits beside the name of what it tests.
+# One test binary per layer; the test tree mirrors the source tree (tests/<layer>/<file>_test.cc).
 # Tests that read the real SBU data find it through MIXMATCH_SBU_DIR (default ../shared/data/sbu
-# next to the checkout); they skip with a message when it is absent.
+# next to the checkout); they skip with a message when it is absent, and fail instead where it
+# is required (CI=true or MIXMATCH_REQUIRE_SBU=1: tests/data/test_paths.h).
 get_filename_component(MIXMATCH_DEFAULT_SBU "${PROJECT_SOURCE_DIR}/../shared/data/sbu" ABSOLUTE)
 set(MIXMATCH_SBU_DIR "${MIXMATCH_DEFAULT_SBU}" CACHE PATH "SBU Kinect Interaction data set")
 
-function(mixmatch_test_binary name)
-  file(GLOB srcs CONFIGURE_DEPENDS ${ARGN})
-  if(NOT srcs)
-    return()
-  endif()
-  add_executable(${name} ${srcs})
-  target_link_libraries(${name} PRIVATE mixmatch_tools GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE
-    MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}"
-    MIXMATCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    MIXMATCH_TRAIN_BIN="$<TARGET_FILE:mixmatch-train>")
-  add_dependencies(${name} mixmatch-train)
-  gtest_discover_tests(${name} DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "MIXMATCH_SBU_DIR=${MIXMATCH_SBU_DIR}")
-endfunction()
+# Each binary links its own layer only (and so sees only the headers of that layer and the
+# layers under it: cmake/layers.cmake), plus the test helpers of those layers.
+set(data_helpers tests/data/test_paths.h tests/data/test_poses.h)
+mixmatch_add_test_binary(util_tests SOURCES tests/util/*_test.cc DEPS mixmatch_util)
+mixmatch_add_test_binary(data_tests SOURCES tests/data/*_test.cc DEPS mixmatch_data
+  HELPERS ${data_helpers})
+mixmatch_add_test_binary(nn_tests SOURCES tests/nn/*_test.cc DEPS mixmatch_nn
+  HELPERS tests/nn/grad_check.h tests/data/test_paths.h)
+mixmatch_add_test_binary(gan_tests SOURCES tests/gan/*_test.cc DEPS mixmatch_gan
+  HELPERS tests/nn/grad_check.h ${data_helpers})
+mixmatch_add_test_binary(eval_tests SOURCES tests/eval/*_test.cc DEPS mixmatch_eval
+  HELPERS ${data_helpers})
+mixmatch_add_test_binary(serving_tests SOURCES tests/serving/*_test.cc DEPS mixmatch_serving
+  HELPERS ${data_helpers})
+mixmatch_add_test_binary(viz_tests SOURCES tests/viz/*_test.cc DEPS mixmatch_viz PkgConfig::GD
+  HELPERS ${data_helpers})  # decodes what it renders
+# The tools' tests run mixmatch-train itself too.
+mixmatch_add_test_binary(tools_tests SOURCES tests/tools/*_test.cc DEPS mixmatch_tools
+  HELPERS ${data_helpers})
+target_compile_definitions(tools_tests PRIVATE MIXMATCH_TRAIN_BIN="$<TARGET_FILE:mixmatch-train>")
+add_dependencies(tools_tests mixmatch-train)
 
-mixmatch_test_binary(data_tests ${CMAKE_CURRENT_SOURCE_DIR}/data/*_test.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/util/*_test.cc)
-mixmatch_test_binary(nn_tests ${CMAKE_CURRENT_SOURCE_DIR}/nn/*_test.cc)
-mixmatch_test_binary(gan_tests ${CMAKE_CURRENT_SOURCE_DIR}/gan/*_test.cc)
-mixmatch_test_binary(eval_tests ${CMAKE_CURRENT_SOURCE_DIR}/eval/*_test.cc)
-mixmatch_test_binary(tools_tests ${CMAKE_CURRENT_SOURCE_DIR}/tools/*_test.cc)
-mixmatch_test_binary(viz_tests ${CMAKE_CURRENT_SOURCE_DIR}/viz/*_test.cc)
-if(TARGET viz_tests)
-  target_link_libraries(viz_tests PRIVATE mixmatch_viz PkgConfig::GD)  # decodes what it renders
+# The wall between the layers holds: a file of the gan layer that includes an eval header does
+# not compile with the gan layer's include path (and does with the eval layer's, so the test
+# fails for the right reason).
+add_test(NAME layers.GanCannotIncludeEval COMMAND ${CMAKE_COMMAND}
+  -DCXX=${CMAKE_CXX_COMPILER} -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/layers/gan_includes_eval.cc
+  -DALLOWED=$<JOIN:$<TARGET_PROPERTY:mixmatch_eval,INCLUDE_DIRECTORIES>,|>
+  -DDENIED=$<JOIN:$<TARGET_PROPERTY:mixmatch_gan,INCLUDE_DIRECTORIES>,|>
+  -P ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_wall.cmake)
+if(TARGET mixmatch_client)
+  add_test(NAME layers.ClientLibraryHasNoEigen COMMAND ${CMAKE_COMMAND}
+    -DCXX=${CMAKE_CXX_COMPILER} -DSOURCE=${CMAKE_CURRENT_SOURCE_DIR}/layers/client_includes_eigen.cc
+    -DALLOWED=$<JOIN:$<TARGET_PROPERTY:mixmatch_cli,INCLUDE_DIRECTORIES>,|>
+    -DDENIED=$<JOIN:$<TARGET_PROPERTY:mixmatch_client,INCLUDE_DIRECTORIES>,|>
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/layers/check_wall.cmake)
 endif()
 
 # Service tests (gRPC) live with their own CMake file, built only with the service.

@@ -1,7 +1,7 @@
-# Offline tools: mixmatch-train (data, train, generate, evaluate).
-file(GLOB MIXMATCH_TRAIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/train/*.cc)
-list(FILTER MIXMATCH_TRAIN_SOURCES EXCLUDE REGEX ".*/main\\.cc$")
-add_library(mixmatch_tools STATIC ${MIXMATCH_TRAIN_SOURCES})
-target_link_libraries(mixmatch_tools PUBLIC mixmatch_model mixmatch_viz)
+# Offline tools: mixmatch-train (data, train, generate, evaluate, export, reproduce, pictures).
+# The top layer of the model side: it may use every model layer and viz.
+mixmatch_add_layer(mixmatch_tools STATIC
+  HEADERS tools/train/*.h SOURCES tools/train/*.cc
+  DEPS mixmatch_eval mixmatch_serving mixmatch_viz)
 add_executable(mixmatch-train train/main.cc)
 target_link_libraries(mixmatch-train PRIVATE mixmatch_tools)

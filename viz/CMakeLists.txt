@@ -1,6 +1,6 @@
 # mixmatch_viz: pictures of motion (render.h: PNG contact sheets and GIFs through libgd) and the
 # viewer page (viewer.h: viz/web/viewer.html with viewer.js bundled with three.js by esbuild,
-# both linked in through assets.S). Looks down on model/ only.
+# both linked in through assets.S). Looks down on the model's data layer only.
 enable_language(ASM)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(GD REQUIRED IMPORTED_TARGET GLOBAL gdlib)
@@ -43,5 +43,6 @@ set_source_files_properties(${CMAKE_CURRENT_BINARY_DIR}/assets.S PROPERTIES
 
 add_library(mixmatch_viz STATIC scene.cc render.cc viewer.cc write.cc
   ${CMAKE_CURRENT_BINARY_DIR}/assets.S ${MIXMATCH_VIEWER_JS} ${MIXMATCH_LIVE_JS})
-target_include_directories(mixmatch_viz PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(mixmatch_viz PUBLIC mixmatch_model PRIVATE PkgConfig::GD)
+file(GLOB viz_headers CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.h)
+mixmatch_stage_headers(mixmatch_viz PUBLIC ${viz_headers})
+target_link_libraries(mixmatch_viz PUBLIC mixmatch_data PRIVATE PkgConfig::GD)

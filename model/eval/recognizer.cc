@@ -8,9 +8,9 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "model/data/batch.h"
-#include "model/gan/json_fields.h"
 #include "model/nn/loss.h"
 #include "model/nn/params.h"
+#include "model/util/json_fields.h"
 
 namespace mixmatch::eval {
 namespace {
@@ -115,25 +115,10 @@ absl::Status RecognizerConfig::Validate() const {
   return absl::OkStatus();
 }
 
-Json RecognizerConfig::ToJson() const {
-  Json j = Json::Object();
-  j.set("num_joints", num_joints);
-  Json ids = Json::Array();
-  for (int id : class_ids) ids.push_back(id);
-  j.set("class_ids", ids);
-  j.set("hidden", hidden);
-  j.set("feature_dim", feature_dim);
-  j.set("epochs", epochs);
-  j.set("batch_size", batch_size);
-  j.set("learning_rate", static_cast<double>(learning_rate));
-  j.set("clip_norm", clip_norm);
-  j.set("seed", static_cast<int64_t>(seed));
-  return j;
-}
+namespace {
 
-absl::StatusOr<RecognizerConfig> RecognizerConfig::FromJson(const Json& j) {
-  RecognizerConfig c;
-  gan::JsonFields f(j, "recognizer");
+template <typename F, typename C>
+void Fields(F& f, C& c) {
   f.Int("num_joints", &c.num_joints);
   f.Ints("class_ids", &c.class_ids);
   f.Int("hidden", &c.hidden);
@@ -143,6 +128,20 @@ absl::StatusOr<RecognizerConfig> RecognizerConfig::FromJson(const Json& j) {
   f.Number("learning_rate", &c.learning_rate);
   f.Number("clip_norm", &c.clip_norm);
   f.Uint64("seed", &c.seed);
+}
+
+}  // namespace
+
+Json RecognizerConfig::ToJson() const {
+  JsonWriter w;
+  Fields(w, *this);
+  return w.Take();
+}
+
+absl::StatusOr<RecognizerConfig> RecognizerConfig::FromJson(const Json& j) {
+  RecognizerConfig c;
+  JsonFields f(j, "recognizer");
+  Fields(f, c);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (auto s = c.Validate(); !s.ok()) return s;
   return c;

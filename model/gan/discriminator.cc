@@ -7,7 +7,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
-#include "model/gan/json_fields.h"
+#include "model/util/json_fields.h"
 
 namespace mixmatch::gan {
 
@@ -24,23 +24,10 @@ absl::Status DiscriminatorConfig::Validate() const {
   return absl::OkStatus();
 }
 
-Json DiscriminatorConfig::ToJson() const {
-  Json j = Json::Object();
-  j.set("num_joints", num_joints);
-  j.set("num_classes", num_classes);
-  j.set("hidden", hidden);
-  j.set("layers", layers);
-  j.set("max_frames", max_frames);
-  j.set("fake_target", static_cast<double>(fake_target));
-  j.set("fake_weight", static_cast<double>(fake_weight));
-  j.set("binary_head", binary_head);
-  j.set("binary_weight", static_cast<double>(binary_weight));
-  return j;
-}
+namespace {
 
-absl::StatusOr<DiscriminatorConfig> DiscriminatorConfig::FromJson(const Json& j) {
-  DiscriminatorConfig c;
-  JsonFields f(j, "discriminator");
+template <typename F, typename C>
+void Fields(F& f, C& c) {
   f.Int("num_joints", &c.num_joints);
   f.Int("num_classes", &c.num_classes);
   f.Int("hidden", &c.hidden);
@@ -50,6 +37,20 @@ absl::StatusOr<DiscriminatorConfig> DiscriminatorConfig::FromJson(const Json& j)
   f.Number("fake_weight", &c.fake_weight);
   f.Bool("binary_head", &c.binary_head);
   f.Number("binary_weight", &c.binary_weight);
+}
+
+}  // namespace
+
+Json DiscriminatorConfig::ToJson() const {
+  JsonWriter w;
+  Fields(w, *this);
+  return w.Take();
+}
+
+absl::StatusOr<DiscriminatorConfig> DiscriminatorConfig::FromJson(const Json& j) {
+  DiscriminatorConfig c;
+  JsonFields f(j, "discriminator");
+  Fields(f, c);
   if (auto s = f.Finish(); !s.ok()) return s;
   if (auto s = c.Validate(); !s.ok()) return s;
   return c;

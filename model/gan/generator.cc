@@ -7,8 +7,8 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
-#include "model/gan/json_fields.h"
 #include "model/nn/parallel.h"
+#include "model/util/json_fields.h"
 
 namespace mixmatch::gan {
 
@@ -107,46 +107,14 @@ absl::Status GeneratorConfig::Validate() const {
   return absl::OkStatus();
 }
 
-Json GeneratorConfig::ToJson() const {
-  Json j = Json::Object();
-  j.set("num_joints", num_joints);
-  Json ps = Json::Array();
-  for (const auto& part : parts) {
-    Json p = Json::Array();
-    for (int v : part) p.push_back(v);
-    ps.push_back(std::move(p));
-  }
-  j.set("parts", std::move(ps));
-  j.set("num_classes", num_classes);
-  j.set("label", LabelPlacementName(label));
-  j.set("stream_dense", stream_dense);
-  j.set("stream_dense_extra", stream_dense_extra);
-  j.set("stream_hidden", stream_hidden);
-  j.set("causal", causal);
-  j.set("decoder_units", decoder_units);
-  j.set("attention_units", attention_units);
-  j.set("window", window);
-  j.set("lookahead", lookahead);
-  j.set("init_decoder_from_encoder", init_decoder_from_encoder);
-  if (preroll > 0) j.set("preroll", preroll);
-  if (exact_bones()) {
-    Json parents = Json::Array(), rest = Json::Array();
-    for (int v : bone_parents) parents.push_back(v);
-    for (float v : rest_bones) rest.push_back(static_cast<double>(v));
-    j.set("bone_parents", std::move(parents));
-    j.set("rest_bones", std::move(rest));
-  }
-  return j;
-}
+namespace {
 
-absl::StatusOr<GeneratorConfig> GeneratorConfig::FromJson(const Json& j) {
-  GeneratorConfig c;
-  JsonFields f(j, "generator");
+template <typename F, typename C>
+void Fields(F& f, C& c) {
   f.Int("num_joints", &c.num_joints);
   f.IntLists("parts", &c.parts);
   f.Int("num_classes", &c.num_classes);
-  std::string label = LabelPlacementName(c.label);
-  f.String("label", &label);
+  f.Enum("label", &c.label, LabelPlacementName, ParseLabelPlacement);
   f.Bool("stream_dense", &c.stream_dense);
   f.Int("stream_dense_extra", &c.stream_dense_extra);
   f.Int("stream_hidden", &c.stream_hidden);
@@ -156,13 +124,24 @@ absl::StatusOr<GeneratorConfig> GeneratorConfig::FromJson(const Json& j) {
   f.Int("window", &c.window);
   f.Int("lookahead", &c.lookahead);
   f.Bool("init_decoder_from_encoder", &c.init_decoder_from_encoder);
-  f.Int("preroll", &c.preroll);
-  f.Ints("bone_parents", &c.bone_parents);
-  f.Floats("rest_bones", &c.rest_bones);
+  f.Int("preroll", &c.preroll, /*write=*/c.preroll > 0);
+  f.Ints("bone_parents", &c.bone_parents, /*write=*/c.exact_bones());
+  f.Floats("rest_bones", &c.rest_bones, /*write=*/c.exact_bones());
+}
+
+}  // namespace
+
+Json GeneratorConfig::ToJson() const {
+  JsonWriter w;
+  Fields(w, *this);
+  return w.Take();
+}
+
+absl::StatusOr<GeneratorConfig> GeneratorConfig::FromJson(const Json& j) {
+  GeneratorConfig c;
+  JsonFields f(j, "generator");
+  Fields(f, c);
   if (auto s = f.Finish(); !s.ok()) return s;
-  auto lp = ParseLabelPlacement(label);
-  if (!lp.ok()) return lp.status();
-  c.label = *lp;
   if (auto s = c.Validate(); !s.ok()) return s;
   return c;
 }

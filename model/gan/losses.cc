@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "model/gan/json_fields.h"
+#include "model/util/json_fields.h"
 
 namespace mixmatch::gan {
 
@@ -20,23 +20,21 @@ absl::Status LossConfig::Validate() const {
   return absl::OkStatus();
 }
 
-Json LossConfig::ToJson() const {
-  Json j = Json::Object();
-  j.set("lambda_adv", lambda_adv);
-  j.set("lambda_b", lambda_b);
-  j.set("lambda_c", lambda_c);
-  j.set("lambda_1", lambda_1);
-  j.set("use_discriminator", use_discriminator);
-  j.set("use_bone", use_bone);
-  j.set("use_continuity", use_continuity);
-  j.set("continuity", continuity == nn::ContinuityMode::kVelocityMagnitude ? "velocity_magnitude"
-                                                                           : "velocity_difference");
-  return j;
+namespace {
+
+const char* ContinuityName(nn::ContinuityMode m) {
+  return m == nn::ContinuityMode::kVelocityMagnitude ? "velocity_magnitude" : "velocity_difference";
 }
 
-absl::StatusOr<LossConfig> LossConfig::FromJson(const Json& j) {
-  LossConfig c;
-  JsonFields f(j, "loss");
+absl::StatusOr<nn::ContinuityMode> ParseContinuity(const std::string& name) {
+  if (name == "velocity_magnitude") return nn::ContinuityMode::kVelocityMagnitude;
+  if (name == "velocity_difference") return nn::ContinuityMode::kVelocityDifference;
+  return absl::InvalidArgumentError(
+      "loss.continuity must be velocity_magnitude or velocity_difference");
+}
+
+template <typename F, typename C>
+void Fields(F& f, C& c) {
   f.Number("lambda_adv", &c.lambda_adv);
   f.Number("lambda_b", &c.lambda_b);
   f.Number("lambda_c", &c.lambda_c);
@@ -44,17 +42,22 @@ absl::StatusOr<LossConfig> LossConfig::FromJson(const Json& j) {
   f.Bool("use_discriminator", &c.use_discriminator);
   f.Bool("use_bone", &c.use_bone);
   f.Bool("use_continuity", &c.use_continuity);
-  std::string mode = "velocity_magnitude";
-  f.String("continuity", &mode);
+  f.Enum("continuity", &c.continuity, ContinuityName, ParseContinuity);
+}
+
+}  // namespace
+
+Json LossConfig::ToJson() const {
+  JsonWriter w;
+  Fields(w, *this);
+  return w.Take();
+}
+
+absl::StatusOr<LossConfig> LossConfig::FromJson(const Json& j) {
+  LossConfig c;
+  JsonFields f(j, "loss");
+  Fields(f, c);
   if (auto s = f.Finish(); !s.ok()) return s;
-  if (mode == "velocity_magnitude") {
-    c.continuity = nn::ContinuityMode::kVelocityMagnitude;
-  } else if (mode == "velocity_difference") {
-    c.continuity = nn::ContinuityMode::kVelocityDifference;
-  } else {
-    return absl::InvalidArgumentError(
-        "loss.continuity must be velocity_magnitude or velocity_difference");
-  }
   if (auto s = c.Validate(); !s.ok()) return s;
   return c;
 }

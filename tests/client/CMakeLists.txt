@@ -3,8 +3,10 @@
 # and the scene reader (assimp) the CLI reads glTF and FBX leaders with.
 file(GLOB MIXMATCH_CLIENT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 add_executable(client_tests ${MIXMATCH_CLIENT_TEST_SOURCES})
-target_link_libraries(client_tests PRIVATE mixmatch_client mixmatch_server GTest::gtest
+target_link_libraries(client_tests PRIVATE mixmatch_cli mixmatch_server GTest::gtest
   GTest::gtest_main)
+mixmatch_stage_headers(client_tests PRIVATE ${PROJECT_SOURCE_DIR}/tests/server/server_test_util.h
+  ${PROJECT_SOURCE_DIR}/tests/data/test_paths.h ${PROJECT_SOURCE_DIR}/tests/data/test_poses.h)
 target_compile_definitions(client_tests PRIVATE
   MIXMATCH_SBU_DIR="${MIXMATCH_SBU_DIR}"
   MIXMATCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

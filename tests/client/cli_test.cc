@@ -14,6 +14,7 @@
 #include "absl/synchronization/mutex.h"
 #include "client/bench.h"
 #include "client/client.h"
+#include "client/frames.h"
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
 #include "model/util/file.h"
@@ -561,7 +562,7 @@ client::BenchOptions TinyBench(int port, const std::string& label, int streams,
 // the others run to the end; with no stream started, RunBench says why, without hanging.
 TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
   WriteTinyModel(root_, "tiny", "1", 4, true, 0);
-  options_.max_sessions = 2;
+  options_.streams.max_sessions = 2;
   StartServer();
   client::BenchOptions o = TinyBench(server_->port(), "pushing", 5, absl::Seconds(0.3));
   o.connections = 2;
@@ -604,7 +605,7 @@ TEST_F(ServerFixture, BenchCountsRefusedStreamsAndFailsWhenNoneStarts) {
 // point. Every frame is answered once, exactly as one uninterrupted stream answers it.
 TEST_F(ServerFixture, StreamResumesOnAnotherServerWhenItsServerDrains) {
   WriteTinyModel(root_, "tiny", "1", 4, true, 1);
-  options_.stream_queue = 4096;  // the reference stream sends as fast as it can
+  options_.streams.stream_queue = 4096;  // the reference stream sends as fast as it can
   StartServer();
   auto b = server::ReactionServer::Start(options_);
   ASSERT_TRUE(b.ok()) << b.status();
@@ -618,7 +619,7 @@ TEST_F(ServerFixture, StreamResumesOnAnotherServerWhenItsServerDrains) {
   so.fps = 90;
   auto direct = client::Client::Connect(b_addr);
   ASSERT_TRUE(direct.ok());
-  auto want = (*direct)->Stream(so, leader);
+  auto want = (*direct)->Stream(so, client::ToPoseFrames(leader));
   ASSERT_TRUE(want.ok()) << want.status();
   ASSERT_EQ(want->frames.size(), 120u);
 
@@ -632,7 +633,7 @@ TEST_F(ServerFixture, StreamResumesOnAnotherServerWhenItsServerDrains) {
     absl::SleepFor(absl::Milliseconds(500));
     (server_->active_sessions() > 0 ? server_.get() : b->get())->Drain(absl::Seconds(5));
   });
-  auto got = (*both)->Stream(so, leader);
+  auto got = (*both)->Stream(so, client::ToPoseFrames(leader));
   drain.join();
   ASSERT_TRUE(got.ok()) << got.status();
   // One resume, or a few when round robin first offers the draining server again (it refuses).
@@ -689,7 +690,7 @@ void WriteTinyModelAndToken(const std::string& root, server::ServerOptions* opti
   WriteTinyModel(root, "tiny", "1", 4, true, 0);
   const std::string tokens = root + "/tokens.txt";
   ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
-  options->tokens_file = tokens;
+  options->security.tokens_file = tokens;
 }
 
 // The HTTP/2 engine sends the bearer token, and reports the server's status and message
@@ -721,8 +722,8 @@ TEST_F(ServerFixture, BenchHttp2SendsTokenAndReportsRefusals) {
 
 TEST_F(ServerFixture, CliTlsAndToken) {
   WriteTinyModelAndToken(root_, &options_);
-  options_.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
-  options_.tls_key_file = MIXMATCH_SERVER_TESTDATA "/server.key";
+  options_.security.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
+  options_.security.tls_key_file = MIXMATCH_SERVER_TESTDATA "/server.key";
   auto s = server::ReactionServer::Start(options_);
   ASSERT_TRUE(s.ok()) << s.status();
   server_ = *std::move(s);

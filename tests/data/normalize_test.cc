@@ -2,11 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "gtest/gtest.h"
 #include "model/data/sbu_reader.h"
 #include "model/data/synthetic.h"
-#include "model/nn/tensor.h"
 #include "tests/data/test_paths.h"
 
 namespace mixmatch {
@@ -174,9 +174,10 @@ TEST(Normalize, RobustHeadingSurvivesSwappedLabelsAndANoisyFirstFrame) {
     }
     // A noisy first frame (5 cm on every joint of the leader): the heading moves little.
     MotionSequence noisy = seq;
-    nn::Rng rng(static_cast<uint64_t>(seq.id.size() + seq.num_frames()));
+    std::mt19937_64 rng(static_cast<uint64_t>(seq.id.size() + seq.num_frames()));
+    std::uniform_real_distribution<double> noise(-0.05, 0.05);
     for (int i = 0; i < noisy.persons[noisy.leader].cols(); ++i) {
-      noisy.persons[noisy.leader](0, i) += static_cast<float>(rng.Uniform(-0.05, 0.05));
+      noisy.persons[noisy.leader](0, i) += static_cast<float>(noise(rng));
     }
     const NormalizedSequence nn_ = Normalize(noisy, *spec);
     const double dot = nn_.transforms.back().cos_yaw * robust.transforms.back().cos_yaw +

@@ -233,11 +233,6 @@ TEST(TrainerTest, ResumeIsBitIdentical) {
     EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
     EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
   }
-  // The generator alone loads from the same checkpoint.
-  TrainConfig loaded;
-  GeneratorParams<float> g;
-  ASSERT_TRUE(LoadGenerator(ca, &loaded, &g).ok());
-  EXPECT_TRUE(g.out.w == (*a)->generator().out.w);
 }
 
 TEST(TrainerTest, EarlyStoppingTracksTheBestValidationAndRoundTrips) {
@@ -312,37 +307,6 @@ TEST(TrainerTest, TwoThreadsAreDeterministicAndMatchOneThread) {
   TrainConfig bad = c1;
   bad.threads = 3;
   EXPECT_FALSE(bad.Validate().ok());
-}
-
-}  // namespace
-}  // namespace mixmatch::gan
-
-namespace mixmatch::gan {
-namespace {
-
-// A checkpoint whose embedded config asks for a huge layer is refused with a clear error before
-// anything is allocated (it used to abort the process: terminate / bad_alloc).
-TEST(LoadGenerator, RefusesAConfigThatDescribesMoreThanTheFileHolds) {
-  auto ckpt = nn::ReadCheckpoint(std::string(MIXMATCH_SOURCE_DIR) +
-                                 "/models/sbu-online/2/model.safetensors");
-  ASSERT_TRUE(ckpt.ok()) << ckpt.status();
-  TrainConfig config;
-  GeneratorParams<float> g;
-  ASSERT_TRUE(LoadGenerator(*ckpt, &config, &g).ok());  // the shipped model itself loads
-  for (const auto& [from, to] : std::vector<std::pair<std::string, std::string>>{
-           {"\"stream_hidden\":80", "\"stream_hidden\":2000000000"},
-           {"\"decoder_units\":0", "\"decoder_units\":100000"},
-           {"\"stream_dense_extra\":50", "\"stream_dense_extra\":1500000000"}}) {
-    SCOPED_TRACE(to);
-    nn::Checkpoint bad = *ckpt;
-    std::string& c = bad.metadata["config"];
-    const size_t at = c.find(from);
-    ASSERT_NE(at, std::string::npos) << from;
-    c.replace(at, from.size(), to);
-    const absl::Status s = LoadGenerator(bad, &config, &g);
-    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << s;
-    EXPECT_NE(s.message().find("but the file holds 2599707 values"), std::string::npos) << s;
-  }
 }
 
 }  // namespace

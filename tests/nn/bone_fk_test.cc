@@ -29,7 +29,9 @@ TEST(BoneFkTest, OrderPutsParentsFirstAndRejectsCycles) {
   std::vector<int> pos(order.size());
   for (size_t i = 0; i < order.size(); ++i) pos[order[i]] = static_cast<int>(i);
   for (size_t j = 0; j < kParents.size(); ++j) {
-    if (kParents[j] >= 0) EXPECT_LT(pos[kParents[j]], pos[j]) << j;
+    if (kParents[j] >= 0) {
+      EXPECT_LT(pos[kParents[j]], pos[j]) << j;
+    }
   }
   EXPECT_FALSE(BoneFkOrder(std::vector<int>{1, 0}, &order).ok());
   EXPECT_FALSE(BoneFkOrder(std::vector<int>{-1, 7}, &order).ok());

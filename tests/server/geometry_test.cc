@@ -99,7 +99,7 @@ class GeometryTest : public ServerFixture {
   void SetUp() override {
     ServerFixture::SetUp();
     // StreamAll writes every frame before it reads: room for all answers, so none is dropped.
-    options_.stream_queue = 4096;
+    options_.streams.stream_queue = 4096;
   }
   Frames Generate(const std::string& model, const Frames& leader, const pb::Convention& conv,
                   const pb::Rig& rig = pb::Rig()) {

@@ -108,7 +108,7 @@ class LivePage : public ServerFixture {
     ServerFixture::SetUp();
     if (!viz::ViewerAvailable()) GTEST_SKIP() << "this build has no page scripts (viz/web)";
     WriteTinyModel(root_, "tiny", "1", 4, true, 0);
-    options_.web_port = 0;
+    options_.listen.web_port = 0;
     options_.jobs.sbu_dir = root_ + "/no-sbu-here";
   }
 };
@@ -221,7 +221,7 @@ TEST_F(LivePage, WebSocketIsAStreamReactionCallOfTheServer) {
 TEST_F(LivePage, TokensGuardTheApiAndTheSocket) {
   const std::string tokens = root_ + "/tokens.txt";
   ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
-  options_.tokens_file = tokens;
+  options_.security.tokens_file = tokens;
   StartServer();
   const int port = server_->web_port();
   EXPECT_EQ(Http(port, "GET", "/").status, 200);  // the page itself asks for the token

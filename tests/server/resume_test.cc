@@ -29,7 +29,7 @@ class ResumeFixture : public ServerFixture {
  protected:
   void SetUp() override {
     ServerFixture::SetUp();
-    options_.stream_queue = 4096;  // these clients write every frame before they read
+    options_.streams.stream_queue = 4096;  // these clients write every frame before they read
     WriteTinyModel(root_, "tiny", "1", 5, /*online=*/true, /*lookahead=*/1);
     StartServer();  // server A (server_)
     auto b = server::ReactionServer::Start(options_);

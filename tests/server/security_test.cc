@@ -20,7 +20,7 @@ TEST_F(ServerFixture, BearerTokensGuardEveryRpcButHealth) {
   WriteTinyModel(root_, "tiny", "1", 1);
   const std::string tokens = root_ + "/tokens.txt";
   ASSERT_TRUE(WriteFileAtomic(tokens, "# clients\nuser-token\nadmin-token admin\n").ok());
-  options_.tokens_file = tokens;
+  options_.security.tokens_file = tokens;
   StartServer();
   EXPECT_EQ(ListWithToken(stub_.get(), "").error_code(), grpc::StatusCode::UNAUTHENTICATED);
   const grpc::Status bad = ListWithToken(stub_.get(), "nope");
@@ -60,7 +60,7 @@ TEST_F(ServerFixture, TokensFileIsReReadOnReloadAndABadFileKeepsTheOldTokens) {
   WriteTinyModel(root_, "tiny", "1", 1);
   const std::string tokens = root_ + "/tokens.txt";
   ASSERT_TRUE(WriteFileAtomic(tokens, "old-token\n").ok());
-  options_.tokens_file = tokens;
+  options_.security.tokens_file = tokens;
   StartServer();
   EXPECT_TRUE(ListWithToken(stub_.get(), "old-token").ok());
   // Rotate: the new token works after a reload, the old one no longer does.
@@ -84,16 +84,16 @@ TEST_F(ServerFixture, TokensFileIsReReadOnReloadAndABadFileKeepsTheOldTokens) {
 // bearer tokens or TLS, or with --insecure yes.
 TEST(ServerSecurity, ClosedByDefault) {
   const server::ServerOptions defaults;
-  EXPECT_EQ(defaults.host, "127.0.0.1");
-  EXPECT_EQ(defaults.metrics_host, "127.0.0.1");
-  EXPECT_EQ(defaults.web_host, "127.0.0.1");
-  EXPECT_FALSE(defaults.allow_insecure);
+  EXPECT_EQ(defaults.listen.host, "127.0.0.1");
+  EXPECT_EQ(defaults.listen.metrics_host, "127.0.0.1");
+  EXPECT_EQ(defaults.listen.web_host, "127.0.0.1");
+  EXPECT_FALSE(defaults.security.allow_insecure);
   const std::string root = TempDir("security_open");
   WriteTinyModel(root, "tiny", "1", 1);
   server::ServerOptions o;
-  o.host = "0.0.0.0";
-  o.port = 0;
-  o.metrics_port = -1;
+  o.listen.host = "0.0.0.0";
+  o.listen.port = 0;
+  o.listen.metrics_port = -1;
   o.models_dir = root;
   auto refused = server::ReactionServer::Start(o);
   ASSERT_EQ(refused.status().code(), absl::StatusCode::kFailedPrecondition);
@@ -102,21 +102,21 @@ TEST(ServerSecurity, ClosedByDefault) {
             std::string::npos)
       << refused.status();
   EXPECT_NE(refused.status().message().find("--insecure yes"), std::string::npos);
-  o.allow_insecure = true;  // explicitly open
+  o.security.allow_insecure = true;  // explicitly open
   auto open = server::ReactionServer::Start(o);
   ASSERT_TRUE(open.ok()) << open.status();
   (*open)->Shutdown();
-  o.allow_insecure = false;
+  o.security.allow_insecure = false;
   ASSERT_TRUE(WriteFileAtomic(root + "/tokens.txt", "secret\n").ok());
-  o.tokens_file = root + "/tokens.txt";  // authenticated
+  o.security.tokens_file = root + "/tokens.txt";  // authenticated
   auto guarded = server::ReactionServer::Start(o);
   ASSERT_TRUE(guarded.ok()) << guarded.status();
   (*guarded)->Shutdown();
   // The live page's address too.
-  o.tokens_file.clear();
-  o.host = "127.0.0.1";
-  o.web_port = 0;
-  o.web_host = "0.0.0.0";
+  o.security.tokens_file.clear();
+  o.listen.host = "127.0.0.1";
+  o.listen.web_port = 0;
+  o.listen.web_host = "0.0.0.0";
   auto web = server::ReactionServer::Start(o);
   ASSERT_EQ(web.status().code(), absl::StatusCode::kFailedPrecondition);
   EXPECT_NE(web.status().message().find("--web-host 0.0.0.0"), std::string::npos) << web.status();
@@ -126,25 +126,25 @@ TEST(ServerSecurity, ClosedByDefault) {
 TEST(ServerSecurity, BadTokensFileOrHalfTlsConfigFailsToStart) {
   const std::string root = TempDir("security_bad");
   server::ServerOptions o;
-  o.host = "127.0.0.1";
-  o.port = 0;
-  o.metrics_port = -1;
+  o.listen.host = "127.0.0.1";
+  o.listen.port = 0;
+  o.listen.metrics_port = -1;
   o.models_dir = root;
-  o.tokens_file = root + "/missing.txt";
+  o.security.tokens_file = root + "/missing.txt";
   EXPECT_EQ(server::ReactionServer::Start(o).status().code(), absl::StatusCode::kNotFound);
   ASSERT_TRUE(WriteFileAtomic(root + "/bad.txt", "a b c\n").ok());
-  o.tokens_file = root + "/bad.txt";
+  o.security.tokens_file = root + "/bad.txt";
   EXPECT_EQ(server::ReactionServer::Start(o).status().code(), absl::StatusCode::kInvalidArgument);
-  o.tokens_file = "";
-  o.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
+  o.security.tokens_file = "";
+  o.security.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
   EXPECT_EQ(server::ReactionServer::Start(o).status().code(), absl::StatusCode::kInvalidArgument);
   std::filesystem::remove_all(root);
 }
 
 TEST_F(ServerFixture, TlsServesClientsThatTrustTheCertificate) {
   WriteTinyModel(root_, "tiny", "1", 1);
-  options_.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
-  options_.tls_key_file = MIXMATCH_SERVER_TESTDATA "/server.key";
+  options_.security.tls_cert_file = MIXMATCH_SERVER_TESTDATA "/server.crt";
+  options_.security.tls_key_file = MIXMATCH_SERVER_TESTDATA "/server.key";
   auto s = server::ReactionServer::Start(options_);
   ASSERT_TRUE(s.ok()) << s.status();
   server_ = *std::move(s);

@@ -234,7 +234,7 @@ TEST_F(ServerFixture, SbuSequenceStreamedFrameByFrameEqualsOfflineInference) {
 // (which releases the parked thread first) returns.
 TEST_F(ServerFixture, OneCallbackThreadServesConcurrentStreamsAndShutsDown) {
   WriteTinyModel(root_, "tiny", "1", 5, true, 0);
-  options_.callback_threads = 1;
+  options_.listen.callback_threads = 1;
   StartServer();
   EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::SERVING);
   const Frames leader = SyntheticLeader(20);
@@ -274,7 +274,7 @@ TEST_F(ServerFixture, OneCallbackThreadServesConcurrentStreamsAndShutsDown) {
 TEST_F(ServerFixture, UnixSocketServesTheSameStreams) {
   WriteTinyModel(root_, "tiny", "1", 5, true, 0);
   const std::string path = root_ + "/mixmatch.sock";
-  options_.unix_socket = path;
+  options_.listen.unix_socket = path;
   StartServer();
   auto unix_channel = grpc::CreateChannel("unix:" + path, grpc::InsecureChannelCredentials());
   auto unix_stub = pb::Reaction::NewStub(unix_channel);
@@ -304,7 +304,7 @@ TEST_F(ServerFixture, UnixSocketServesTheSameStreams) {
   const std::string plain = root_ + "/plain-file";
   { std::ofstream(plain) << "not a socket"; }
   for (const std::string& bad_path : {root_ + "/no/such/dir/mixmatch.sock", plain}) {
-    options_.unix_socket = bad_path;
+    options_.listen.unix_socket = bad_path;
     auto bad = server::ReactionServer::Start(options_);
     ASSERT_FALSE(bad.ok()) << bad_path;
     EXPECT_EQ(bad.status().code(), absl::StatusCode::kUnavailable);
@@ -354,7 +354,7 @@ TEST_F(ServerFixture, StreamAtTwiceTheModelRateResamples) {
 // still answered once, in order, and a direct-rate stream still equals offline inference.
 TEST_F(ServerFixture, SpreadTickPhaseAnswersEveryFrame) {
   const std::string ckpt = WriteTinyModel(root_, "tiny", "1", 5);
-  options_.spread_tick_phase = true;
+  options_.streams.spread_tick_phase = true;
   StartServer();
   const Frames leader = SyntheticLeader(30);
   std::vector<StreamResult> runs;
@@ -498,8 +498,8 @@ TEST_F(ServerFixture, BadInputsGiveTheirCodesAndNameTheField) {
 
 TEST_F(ServerFixture, ConcurrentStreamsAreBatchedAndIndependent) {
   const std::string ckpt = WriteTinyModel(root_, "tiny", "1", 9);
-  options_.max_batch_wait = absl::Milliseconds(2);
-  options_.max_batch = 16;
+  options_.batching.max_batch_wait = absl::Milliseconds(2);
+  options_.batching.max_batch = 16;
   StartServer();
   const Frames leader = SyntheticLeader(30);
   const Frames want = OfflineFollower(ckpt, leader, OneHot(6, 3));
@@ -531,7 +531,7 @@ TEST_F(ServerFixture, ConcurrentStreamsAreBatchedAndIndependent) {
 
 TEST_F(ServerFixture, DisconnectAndIdleTimeoutFreeTheSession) {
   WriteTinyModel(root_, "tiny", "1", 1);
-  options_.idle_timeout = absl::Milliseconds(200);
+  options_.streams.idle_timeout = absl::Milliseconds(200);
   StartServer();
   const pb::Pose pose = ToPose(SyntheticLeader(1), 0);
   {
@@ -563,8 +563,8 @@ TEST_F(ServerFixture, DisconnectAndIdleTimeoutFreeTheSession) {
 
 TEST_F(ServerFixture, LimitsGiveResourceExhausted) {
   WriteTinyModel(root_, "tiny", "1", 1);
-  options_.max_sessions = 1;
-  options_.max_message_bytes = 2048;
+  options_.streams.max_sessions = 1;
+  options_.listen.max_message_bytes = 2048;
   StartServer();
   OpenStream first;
   first.Open(stub_.get());
@@ -586,7 +586,7 @@ TEST_F(ServerFixture, LimitsGiveResourceExhausted) {
 
 TEST_F(ServerFixture, SlowReaderDropsOldestAndCountsThem) {
   WriteTinyModel(root_, "tiny", "1", 1);
-  options_.stream_queue = 4;
+  options_.streams.stream_queue = 4;
   StartServer();
   const Frames leader = SyntheticLeader(1);
   OpenStream s;
@@ -667,7 +667,7 @@ TEST_F(ServerFixture, GenerateQueueIsBoundedAndAbandonedCallsAreNotRun) {
   bool hold = true;
   std::atomic<int> runs{0};
   absl::Notification first_running, third_running;
-  options_.max_generate_queue = 3;
+  options_.generate.max_generate_queue = 3;
   options_.before_generate = [&] {
     const int n = ++runs;
     if (n == 1) first_running.Notify();
@@ -771,7 +771,7 @@ TEST_F(ServerFixture, GenerateQueueIsBoundedAndAbandonedCallsAreNotRun) {
 // Augmentation service's, and a call gRPC refuses for its size before any handler runs.
 TEST_F(ServerFixture, EveryRpcIsCountedWithItsCode) {
   WriteTinyModel(root_, "tiny", "1", 1);
-  options_.max_message_bytes = 64 << 10;
+  options_.listen.max_message_bytes = 64 << 10;
   StartServer();
   EXPECT_EQ(Health(channel_.get(), ""), HealthStatus::SERVING);
   {
@@ -918,8 +918,8 @@ std::string HttpGet(int port, const std::string& path) {
 
 TEST_F(ServerFixture, MetricsEndpointServesValidExposition) {
   WriteTinyModel(root_, "tiny", "1", 1);
-  options_.metrics_port = 0;
-  options_.metrics_host = "127.0.0.1";
+  options_.listen.metrics_port = 0;
+  options_.listen.metrics_host = "127.0.0.1";
   StartServer();
   ASSERT_GT(server_->metrics_port(), 0);
   StreamAll(stub_.get(), Config("tiny", OneHot(6, 0)), SyntheticLeader(5));

@@ -17,6 +17,7 @@
 #include "model/data/sbu_reader.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "server/server.h"
 #include "tests/data/test_paths.h"
@@ -104,11 +105,11 @@ inline Frames SyntheticLeader(int T) {
 // normalisation, GeneratorForward on the whole sequence, back to metres.
 inline Frames OfflineFollower(const std::string& checkpoint, const Frames& leader_metres,
                               const std::vector<float>& label) {
-  auto ckpt = nn::ReadCheckpoint(checkpoint);
-  EXPECT_TRUE(ckpt.ok());
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  EXPECT_TRUE(gan::LoadGenerator(*ckpt, &config, &g).ok());
+  auto loaded = serving::ReadGenerator(checkpoint);
+  EXPECT_TRUE(loaded.ok()) << loaded.status();
+  if (!loaded.ok()) return Frames();
+  const gan::TrainConfig& config = loaded->config;
+  const gan::GeneratorParams<float>& g = loaded->params;
   MotionSequence seq;
   seq.skeleton = std::make_shared<Skeleton>(Skeleton::Sbu15());
   seq.persons[0] = leader_metres;
@@ -147,11 +148,11 @@ class ServerFixture : public ::testing::Test {
   void SetUp() override {
     root_ = TempDir(std::string("srv_") +
                     ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    options_.host = "127.0.0.1";
-    options_.port = 0;
-    options_.metrics_port = -1;
+    options_.listen.host = "127.0.0.1";
+    options_.listen.port = 0;
+    options_.listen.metrics_port = -1;
     options_.models_dir = root_;
-    options_.max_batch_wait = absl::ZeroDuration();
+    options_.batching.max_batch_wait = absl::ZeroDuration();
   }
   void TearDown() override {
     if (server_ != nullptr) server_->Shutdown();

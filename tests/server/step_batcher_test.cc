@@ -24,14 +24,15 @@ class FakeClient final : public StepClient {
   explicit FakeClient(const gan::GeneratorStepper* stepper)
       : stepper_(stepper), state_(stepper->InitialState(nn::Mat::Zero(1, 6))) {}
   const gan::GeneratorStepper& stepper() const override { return *stepper_; }
-  bool TakeStep(float* frame, gan::GeneratorState** state, bool* flush) override {
-    std::fill(frame, frame + 3 * stepper_->config().num_joints, 0.1f);
-    *state = &state_;
-    *flush = false;
-    return true;
+  server::StepWork TakeStep() override {
+    server::StepWork w;
+    w.kind = server::StepWork::Kind::kTick;
+    w.state = &state_;
+    w.frame.assign(3 * stepper_->config().num_joints, 0.1f);
+    return w;
   }
   bool StepDone(const absl::Status& status, const std::vector<const float*>& /*followers*/,
-                bool /*flush*/) override {
+                server::StepWork::Kind /*kind*/) override {
     EXPECT_TRUE(status.ok()) << status;
     policy_ = sched_getscheduler(0);  // the worker thread's
     done_.Notify();

@@ -9,6 +9,7 @@
 #include "model/nn/allocator.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/train_command.h"
 
 namespace mixmatch::tools {
@@ -17,11 +18,6 @@ namespace {
 constexpr char kUsage[] =
     "usage: mixmatch-train bench (--sbu DIR [--fold K] | --synthetic) [--config FILE]\n"
     "                            [--epochs N] [--threads T] [--default-malloc]\n";
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
 
 std::string Profile(const gan::EpochStats& s) {
   const double t = s.seconds > 0 ? s.seconds : 1;
@@ -35,16 +31,10 @@ std::string Profile(const gan::EpochStats& s) {
 }  // namespace
 
 int RunBenchCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"sbu", "fold", "config", "epochs", "threads"},
-                          {"synthetic", "help", "default-malloc"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv, {"sbu", "fold", "config", "epochs", "threads"},
+                             {"synthetic", "help", "default-malloc"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   // As train does, unless --default-malloc (to measure what the tuning buys).
   const bool tuned = !args->Has("default-malloc") && nn::TuneAllocatorForTraining();
   const bool synthetic = args->Has("synthetic");

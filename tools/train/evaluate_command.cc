@@ -14,8 +14,10 @@
 #include "model/eval/pose_metrics.h"
 #include "model/eval/recognizer.h"
 #include "model/gan/trainer.h"
+#include "model/serving/generator_file.h"
 #include "model/util/json.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/geometry.h"
 #include "tools/train/strips.h"
 
@@ -38,11 +40,6 @@ const std::map<int, double>& PaperAfd() {
     return afd;
   }();
   return *m;
-}
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
 }
 
 Json Num(double v) { return std::isnan(v) ? Json() : Json(v); }
@@ -120,16 +117,10 @@ absl::StatusOr<EvalData> LoadEvalData(const std::string& sbu_dir, bool synthetic
 }
 
 int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"checkpoint", "sbu", "fold", "split", "recognizer", "pictures"},
-                          {"synthetic", "json", "help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv, {"checkpoint", "sbu", "fold", "split", "recognizer", "pictures"},
+                             {"synthetic", "json", "help"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   const bool synthetic = args->Has("synthetic");
   const std::string split_name = args->Get("split", "test");
   if (args->Get("checkpoint").empty() || (!synthetic && args->Get("sbu").empty()) ||
@@ -144,16 +135,15 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   }
   auto ckpt = nn::ReadCheckpoint(args->Get("checkpoint"));
   if (!ckpt.ok()) return Fail(err, ckpt.status());
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return Fail(err, s);
-  auto ck_units = ckpt->metadata.find("units");
-  const bool metric_sbu =
-      !synthetic && ck_units != ckpt->metadata.end() && ck_units->second == "metres";
+  auto loaded = serving::LoadGenerator(*ckpt);
+  if (!loaded.ok()) return Fail(err, loaded.status());
+  const gan::TrainConfig& config = loaded->config;
+  const gan::GeneratorParams<float>& g = loaded->params;
+  const bool metric_sbu = !synthetic && config.units == "metres";
+  const auto ck_units = ckpt->metadata.find("units");  // absent: any data goes
   absl::StatusOr<EvalData> data;
   ModelData geo;  // metric SBU models: the model's geometry and the paper's frame
   if (metric_sbu) {
-    config.units = "metres";
     auto g2 = LoadModelData(args->Get("sbu"), config);
     if (!g2.ok()) return Fail(err, g2.status());
     geo = *std::move(g2);

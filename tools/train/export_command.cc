@@ -15,9 +15,11 @@
 #include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "model/util/sha256.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/geometry.h"
 
 namespace mixmatch::tools {
@@ -31,11 +33,6 @@ constexpr char kUsage[] =
     "  subject, in its own geometry, beside this one in the card.\n";
 using nn::Mat;
 constexpr int kTorso = 2;  // SBU joint TORSO (0-based); the leader's is the origin after Normalize
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
 
 // The follower for one leader (T, 3J) and label (N values).
 absl::StatusOr<Frames> Generate(const gan::TrainConfig& c, const gan::GeneratorParams<float>& g,
@@ -152,18 +149,12 @@ std::string LabelText(const std::vector<float>& label) {
 }  // namespace
 
 int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv,
-                          {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate",
-                           "compare", "compare-name"},
-                          {"help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv,
+                             {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate",
+                              "compare", "compare-name"},
+                             {"help"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   auto holdout = args->GetInt("holdout", 0);
   if (args->Get("checkpoint").empty() || args->Get("sbu").empty() || args->Get("out").empty() ||
       !holdout.ok() || *holdout < 1 || *holdout > kSbuSubjects) {
@@ -174,9 +165,10 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   const std::string version = args->Get("version", "1");
   auto train_ckpt = nn::ReadCheckpoint(args->Get("checkpoint"));
   if (!train_ckpt.ok()) return Fail(err, train_ckpt.status());
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (auto s = gan::LoadGenerator(*train_ckpt, &config, &g); !s.ok()) return Fail(err, s);
+  auto trained = serving::LoadGenerator(*train_ckpt);
+  if (!trained.ok()) return Fail(err, trained.status());
+  gan::TrainConfig config = trained->config;
+  gan::GeneratorParams<float> g = std::move(trained->params);
 
   // The generator alone, float16.
   nn::Checkpoint model;
@@ -197,9 +189,10 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   const std::string path = dir + "/model.safetensors";
   if (auto s = nn::WriteCheckpoint(path, model, nn::DType::kF16); !s.ok()) return Fail(err, s);
   // Everything below measures the model as shipped: the float16 weights read back.
-  auto shipped = nn::ReadCheckpoint(path);
+  auto shipped = serving::ReadGenerator(path);
   if (!shipped.ok()) return Fail(err, shipped.status());
-  if (auto s = gan::LoadGenerator(*shipped, &config, &g); !s.ok()) return Fail(err, s);
+  config = shipped->config;
+  g = std::move(shipped->params);
 
   auto geo = LoadModelData(args->Get("sbu"), config);
   if (!geo.ok()) return Fail(err, geo.status());
@@ -238,11 +231,10 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   Json compare = Json::Object();
   std::vector<QualityRow> card_quality_rows;
   if (args->Has("compare")) {
-    gan::TrainConfig c2;
-    gan::GeneratorParams<float> g2;
-    if (auto s = LoadCheckpointGenerator(args->Get("compare"), &c2, &g2); !s.ok()) {
-      return Fail(err, s);
-    }
+    auto other = serving::ReadGenerator(args->Get("compare"));
+    if (!other.ok()) return Fail(err, other.status());
+    const gan::TrainConfig& c2 = other->config;
+    const gan::GeneratorParams<float>& g2 = other->params;
     auto geo2 = LoadModelData(args->Get("sbu"), c2);
     if (!geo2.ok()) return Fail(err, geo2.status());
     auto ev2 = PaperAfd(c2, g2, *geo2, val);

@@ -10,8 +10,10 @@
 #include "absl/strings/str_split.h"
 #include "model/data/sbu_reader.h"
 #include "model/gan/trainer.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/geometry.h"
 #include "viz/render.h"
 #include "viz/write.h"
@@ -25,11 +27,6 @@ constexpr char kUsage[] =
     "  GIFs and PNG strips of the model's followers on the leaders of subject K (default 1):\n"
     "  one per class (recorded follower beside the generated one), a mix, a negative label\n"
     "  and other classes on one leader; DIR/README.md lists them.\n";
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
 
 struct Panel {
   std::string caption;
@@ -45,15 +42,10 @@ struct Entry {
 }  // namespace
 
 int RunGalleryCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"checkpoint", "sbu", "out", "subject", "size"}, {"help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv, {"checkpoint", "sbu", "out", "subject", "size"}, {"help"},
+                             kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   if (args->Get("checkpoint").empty() || args->Get("sbu").empty() || args->Get("out").empty()) {
     err << kUsage;
     return 2;
@@ -73,11 +65,10 @@ int RunGalleryCommand(const std::vector<std::string>& argv, std::ostream& out, s
   }
   if (auto s = ro.Validate(); !s.ok()) return Fail(err, s);
 
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (auto s = LoadCheckpointGenerator(args->Get("checkpoint"), &config, &g); !s.ok()) {
-    return Fail(err, s);
-  }
+  auto loaded = serving::ReadGenerator(args->Get("checkpoint"));
+  if (!loaded.ok()) return Fail(err, loaded.status());
+  const gan::TrainConfig& config = loaded->config;
+  const gan::GeneratorParams<float>& g = loaded->params;
   auto data = LoadModelData(args->Get("sbu"), config);
   if (!data.ok()) return Fail(err, data.status());
   const std::vector<std::string>& names = SbuClassNames();

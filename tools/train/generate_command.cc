@@ -9,8 +9,10 @@
 #include "model/data/normalize.h"
 #include "model/data/sbu_reader.h"
 #include "model/gan/trainer.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -20,11 +22,6 @@ using nn::Mat;
 constexpr char kUsage[] =
     "usage: mixmatch-train generate --checkpoint FILE (--in LEADER.json | --sbu DIR --id ID)\n"
     "                               [--label 1,0,-1,...] [--out FILE]\n";
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
 
 absl::StatusOr<Frames> LeaderFromJson(const std::string& path, int joints) {
   auto text = ReadFileToString(path);
@@ -55,15 +52,10 @@ absl::StatusOr<Frames> LeaderFromJson(const std::string& path, int joints) {
 }  // namespace
 
 int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"checkpoint", "in", "sbu", "id", "label", "out"}, {"help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv, {"checkpoint", "in", "sbu", "id", "label", "out"}, {"help"},
+                             kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   const bool from_sbu = args->Has("sbu") && args->Has("id");
   if (args->Get("checkpoint").empty() || (!from_sbu && !args->Has("in"))) {
     err << kUsage;
@@ -71,11 +63,11 @@ int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   }
   auto ckpt = nn::ReadCheckpoint(args->Get("checkpoint"));
   if (!ckpt.ok()) return Fail(err, ckpt.status());
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return Fail(err, s);
-  const auto units_it = ckpt->metadata.find("units");
-  const std::string units = units_it == ckpt->metadata.end() ? "sbu_raw" : units_it->second;
+  auto loaded = serving::LoadGenerator(*ckpt);
+  if (!loaded.ok()) return Fail(err, loaded.status());
+  const gan::TrainConfig& config = loaded->config;
+  const gan::GeneratorParams<float>& g = loaded->params;
+  const std::string& units = config.units;
   const int J = config.generator.num_joints;
   const int N = static_cast<int>(config.class_ids.size());
 

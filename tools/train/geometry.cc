@@ -53,16 +53,6 @@ absl::StatusOr<ModelData> LoadModelData(const std::string& sbu_dir,
   return NormalizeForModel(ds->sequences, config);
 }
 
-absl::Status LoadCheckpointGenerator(const std::string& path, gan::TrainConfig* config,
-                                     gan::GeneratorParams<float>* g) {
-  auto ckpt = nn::ReadCheckpoint(path);
-  if (!ckpt.ok()) return ckpt.status();
-  if (auto s = gan::LoadGenerator(*ckpt, config, g); !s.ok()) return s;
-  const auto u = ckpt->metadata.find("units");
-  config->units = u == ckpt->metadata.end() ? "sbu_raw" : u->second;
-  return absl::OkStatus();
-}
-
 void SetDefaultBones(const ModelData& data, const std::vector<int>& train,
                      gan::TrainConfig* config) {
   if (!config->exact_bones || config->generator.exact_bones() || data.seqs.empty()) return;

@@ -41,11 +41,6 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
 // it for the model: ReadSbuDataset + NormalizeForModel.
 absl::StatusOr<ModelData> LoadModelData(const std::string& sbu_dir, const gan::TrainConfig& config);
 
-// A checkpoint's generator and config, with config.units from the checkpoint's "units"
-// metadata (what the weights were fit in; "sbu_raw" when absent, as model version 1).
-absl::Status LoadCheckpointGenerator(const std::string& path, gan::TrainConfig* config,
-                                     gan::GeneratorParams<float>* g);
-
 // With exact bones on and no bone_parents yet: sets generator.bone_parents from the skeleton
 // and rest_bones to the median follower bones of data.seqs[train].
 void SetDefaultBones(const ModelData& data, const std::vector<int>& train,

@@ -9,7 +9,9 @@
 #include "model/data/sbu_reader.h"
 #include "model/data/splits.h"
 #include "model/gan/nearest_neighbour.h"
+#include "model/serving/generator_file.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/geometry.h"
 
 namespace mixmatch::tools {
@@ -24,11 +26,6 @@ constexpr char kUsage[] =
     "  --headings: the nearest-neighbour baseline (no model) over the 7 leave-one-subject-out\n"
     "  folds under each normalisation, and how far the follower's bearing from the leader\n"
     "  spreads: how much of the AFD a heading costs before any model.\n";
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
 
 int Headings(const Args& args, std::ostream& out, std::ostream& err) {
   struct Variant {
@@ -92,15 +89,10 @@ std::string SpreadCm(const eval::Spread& s) {
 }  // namespace
 
 int RunMotionCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args = Args::Parse(argv, {"checkpoint", "sbu", "holdout", "preroll"}, {"headings", "help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv, {"checkpoint", "sbu", "holdout", "preroll"},
+                             {"headings", "help"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   if (args->Get("sbu").empty()) {
     err << kUsage;
     return 2;
@@ -111,11 +103,10 @@ int RunMotionCommand(const std::vector<std::string>& argv, std::ostream& out, st
     err << kUsage;
     return 2;
   }
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (auto s = LoadCheckpointGenerator(args->Get("checkpoint"), &config, &g); !s.ok()) {
-    return Fail(err, s);
-  }
+  auto loaded = serving::ReadGenerator(args->Get("checkpoint"));
+  if (!loaded.ok()) return Fail(err, loaded.status());
+  const gan::TrainConfig& config = loaded->config;
+  const gan::GeneratorParams<float>& g = loaded->params;
   auto geo = LoadModelData(args->Get("sbu"), config);
   if (!geo.ok()) return Fail(err, geo.status());
   auto split = LeaveOneSubjectOut(geo->seqs, *holdout, /*validation_subject=*/-1);

@@ -8,6 +8,7 @@
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/evaluate_command.h"
 
 namespace mixmatch::tools {
@@ -16,11 +17,6 @@ namespace {
 constexpr char kUsage[] =
     "usage: mixmatch-train recognizer (--sbu DIR | --synthetic) --out FILE [--fold K]\n"
     "                                 [--config FILE] [--epochs N] [--json]\n";
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
 
 absl::StatusOr<eval::ClassMeans> Accuracy(const eval::Recognizer& r, const EvalData& d,
                                           const std::vector<int>& idx) {
@@ -37,16 +33,10 @@ absl::StatusOr<eval::ClassMeans> Accuracy(const eval::Recognizer& r, const EvalD
 
 int RunRecognizerCommand(const std::vector<std::string>& argv, std::ostream& out,
                          std::ostream& err) {
-  auto args =
-      Args::Parse(argv, {"sbu", "out", "fold", "config", "epochs"}, {"synthetic", "json", "help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(argv, {"sbu", "out", "fold", "config", "epochs"},
+                             {"synthetic", "json", "help"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   const bool synthetic = args->Has("synthetic");
   if (args->Get("out").empty() || (!synthetic && args->Get("sbu").empty())) {
     err << kUsage;

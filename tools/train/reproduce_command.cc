@@ -24,9 +24,11 @@
 #include "model/eval/paper_tables.h"
 #include "model/eval/svg_chart.h"
 #include "model/gan/nearest_neighbour.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/evaluate_command.h"
 #include "tools/train/reproduce_studies.h"
 #include "tools/train/strips.h"
@@ -76,11 +78,6 @@ const VariantInfo* FindInfo(const std::string& name) {
     if (name == i.name) return &i;
   }
   return nullptr;
-}
-
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
 }
 
 std::string Duration(double s) {
@@ -359,10 +356,9 @@ std::pair<int, std::string> NewestCheckpoint(const std::string& dir) {
 absl::StatusOr<gan::Evaluation> TestAfdOf(const std::string& checkpoint, const EvalData& data) {
   auto ckpt = nn::ReadCheckpoint(checkpoint);
   if (!ckpt.ok()) return ckpt.status();
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> g;
-  if (auto s = gan::LoadGenerator(*ckpt, &config, &g); !s.ok()) return s;
-  return gan::EvaluateAfd(config, g, data.seqs, data.split.test);
+  auto g = serving::LoadGenerator(*ckpt);
+  if (!g.ok()) return g.status();
+  return gan::EvaluateAfd(g->config, g->params, data.seqs, data.split.test);
 }
 
 // Evaluates a trained run directory under both protocols and removes the intermediate
@@ -548,9 +544,27 @@ std::optional<Pooled> FullOnAblationFolds(const ReportInput& in,
   return Pool(subset);
 }
 
-std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
-  using eval::paper::FindRow;
-  std::string s = "# mixmatch: the paper's SBU tables, reproduced\n\n";
+// One variant's row of a table: the honest protocol, or (paper_protocol) the per-class test
+// minimum; empty when the variant did not run.
+std::string VariantRow(const std::map<std::string, Pooled>& pooled, const std::string& variant,
+                       bool paper_protocol) {
+  auto it = pooled.find(variant);
+  if (it == pooled.end()) return "";
+  const VariantInfo* info = FindInfo(variant);
+  const Pooled& p = it->second;
+  if (paper_protocol) {
+    if (p.paper_afd.empty()) return "";
+    return Row(std::string(info->label) + " [paper protocol]", p.paper_afd, p.paper_mean,
+               "selected on the test fold; " + FoldsNote(p));
+  }
+  return Row(std::string(info->label) + (info->trains ? " [honest]" : ""), p.afd, p.mean,
+             FoldsNote(p));
+}
+
+// The report's title, provenance and the definition of AFD and of the two protocols.
+std::string ReportIntro(const ReportInput& in) {
+  std::string s;
+  s += "# mixmatch: the paper's SBU tables, reproduced\n\n";
   absl::StrAppend(&s, "Command: `", in.command, "`  \n");
   if (!in.commit.empty()) absl::StrAppend(&s, "Commit: ", in.commit, "  \n");
   absl::StrAppendFormat(&s,
@@ -566,33 +580,30 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
        "mean validation AFD on held-out training subjects (the test fold is never looked at); "
        "**paper** = per class the lowest test AFD over the run's checkpoints (the reference "
        "code's selection on the test fold; only for comparison with the paper).\n\n";
+  return s;
+}
 
-  auto row = [&](const std::string& variant, bool paper_protocol) -> std::string {
-    auto it = pooled.find(variant);
-    if (it == pooled.end()) return "";
-    const VariantInfo* info = FindInfo(variant);
-    const Pooled& p = it->second;
-    if (paper_protocol) {
-      if (p.paper_afd.empty()) return "";
-      return Row(std::string(info->label) + " [paper protocol]", p.paper_afd, p.paper_mean,
-                 "selected on the test fold; " + FoldsNote(p));
-    }
-    return Row(std::string(info->label) + (info->trains ? " [honest]" : ""), p.afd, p.mean,
-               FoldsNote(p));
-  };
-
+// Table 1: AFD per class, the paper's rows beside ours under both protocols.
+std::string Table1Section(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
+  std::string s;
   s += "## Table 1: AFD per class\n\n" + Header(in);
-  s += PaperRow(*FindRow(eval::paper::Table1Afd(), "OURS"), "paper OURS");
-  s += PaperRow(*FindRow(eval::paper::Table1Afd(), "[MSHL22]"), "paper [MSHL22]");
-  s += PaperRow(*FindRow(eval::paper::Table1Afd(), "NN"), "paper NN");
-  for (const char* v : {"full", "online", "men2022"}) s += row(v, false);
-  for (const char* v : {"full", "online", "men2022"}) s += row(v, true);
-  s += row("nn", false) + row("untrained", false) + "\n";
+  s += PaperRow(*eval::paper::FindRow(eval::paper::Table1Afd(), "OURS"), "paper OURS");
+  s += PaperRow(*eval::paper::FindRow(eval::paper::Table1Afd(), "[MSHL22]"), "paper [MSHL22]");
+  s += PaperRow(*eval::paper::FindRow(eval::paper::Table1Afd(), "NN"), "paper NN");
+  for (const char* v : {"full", "online", "men2022"}) s += VariantRow(pooled, v, false);
+  for (const char* v : {"full", "online", "men2022"}) s += VariantRow(pooled, v, true);
+  s += VariantRow(pooled, "nn", false) + VariantRow(pooled, "untrained", false) + "\n";
 
+  return s;
+}
+
+// Table 4: the ablations, with the full model on the ablations' folds first.
+std::string Table4Section(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
+  std::string s;
   s += "## Table 4: ablations (AFD)\n\n" + Header(in);
   for (const VariantInfo& info : Infos()) {
     if (info.paper_row == nullptr) continue;
-    s += PaperRow(*FindRow(eval::paper::Table4Ablations(), info.paper_row),
+    s += PaperRow(*eval::paper::FindRow(eval::paper::Table4Ablations(), info.paper_row),
                   std::string("paper ") + info.paper_row);
   }
   // The ablations may have run on fewer folds than the full model: then the full model's row
@@ -608,17 +619,23 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
   }
   s += same_folds_honest;
   for (const VariantInfo& info : Infos()) {
-    if (info.paper_row != nullptr) s += row(info.name, false);
+    if (info.paper_row != nullptr) s += VariantRow(pooled, info.name, false);
   }
   s += same_folds_paper;
   for (const VariantInfo& info : Infos()) {
-    if (info.paper_row != nullptr) s += row(info.name, true);
+    if (info.paper_row != nullptr) s += VariantRow(pooled, info.name, true);
   }
   s += "\n";
 
+  return s;
+}
+
+// The targets the report is held to, each met or missed.
+std::string TargetsSection(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
+  std::string s;
   s += "## Targets\n\n";
   if (auto f = pooled.find("full"); f != pooled.end()) {
-    const auto& paper = FindRow(eval::paper::Table1Afd(), "OURS")->values;
+    const auto& paper = eval::paper::FindRow(eval::paper::Table1Afd(), "OURS")->values;
     std::vector<std::string> missed;
     for (int k = 0; k < kNumClasses; ++k) {
       const double ours = f->second.afd[k];
@@ -679,6 +696,12 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
   }
   s += "\n";
 
+  return s;
+}
+
+// Table 2 (FID and recognition accuracy) and the motion-quality table.
+std::string FidSection(const ReportInput& in) {
+  std::string s;
   if (!in.fid.empty()) {
     s += "## Table 2: FID per class, and recognition accuracy of generated motion\n\n" +
          in.recognizer_note + "\n\n" + Header(in);
@@ -728,6 +751,12 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                  ref.real_multimodality);
     s += "\n";
   }
+  return s;
+}
+
+// Figures 6 and 7: class purity of the encoder's embedding and of its t-SNE map.
+std::string EmbeddingSection(const ReportInput& in) {
+  std::string s;
   if (!in.maps.empty()) {
     s += "## Embedding space (Figures 6 and 7)\n\nThe generator's encoder output (the "
          "concatenated hierarchical BiLSTM states) averaged over each sequence's frames, for "
@@ -746,6 +775,12 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     }
     s += "\n";
   }
+  return s;
+}
+
+// Table 6: recognition trained with augmented data.
+std::string AugmentationSection(const ReportInput& in) {
+  std::string s;
   if (in.augmentation) {
     const AugmentationStudy& a = *in.augmentation;
     absl::StrAppendFormat(
@@ -780,6 +815,12 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
                  a.augmented_on_real, a.augmented_on_real_all);
     s += "\n";
   }
+  return s;
+}
+
+// Interaction Mix: class probabilities of mixed and negative labels, and label scale.
+std::string MixSection(const ReportInput& in) {
+  std::string s;
   if (in.mix) {
     s += "## Interaction Mix (full model, honest checkpoints, test leaders of both classes)\n\n"
          "Mean class probabilities of the recognizer for label e_a + e_b (mix) and e_a - e_b "
@@ -803,6 +844,12 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
     absl::StrAppendFormat(&s, "| real followers | %.3f | - |\n\n", in.mix->real_diversity);
   }
 
+  return s;
+}
+
+// Per fold: the mean of the class AFDs, honest protocol, and epochs trained.
+std::string PerFoldSection(const ReportInput& in) {
+  std::string s;
   s += "## Per fold (mean of the class AFDs on the test fold, honest protocol; epochs trained)"
        "\n\n| variant |";
   std::set<int> folds;
@@ -836,12 +883,24 @@ std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& p
          "follower green, generated follower orange; six frames from first to last):\n\n";
     s += in.strips;
   }
+  return s;
+}
+
+// The pictures written beside the report.
+std::string PicturesNote(const ReportInput& in) {
+  std::string s;
   s += "\nPictures: `afd_per_class.svg` (Table 1), `ablations.svg` (Table 4), `curves.svg` "
        "(validation AFD while training)";
   if (in.mix) s += ", `mix_scale.svg` (diversity and accuracy against the label scale)";
   for (const auto& [variant, m] : in.maps) s += ", `tsne_" + variant + ".svg`";
   s += ".\n";
   return s;
+}
+
+std::string Report(const ReportInput& in, const std::map<std::string, Pooled>& pooled) {
+  return ReportIntro(in) + Table1Section(in, pooled) + Table4Section(in, pooled) +
+         TargetsSection(in, pooled) + FidSection(in) + EmbeddingSection(in) +
+         AugmentationSection(in) + MixSection(in) + PerFoldSection(in) + PicturesNote(in);
 }
 
 absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
@@ -1076,21 +1135,234 @@ absl::StatusOr<gan::TrainConfig> VariantConfig(const gan::TrainConfig& base,
   return c;
 }
 
+// What every run of one reproduce invocation shares.
+struct RunSettings {
+  std::string sbu_dir;
+  gan::TrainConfig base;
+  int epochs = 0, window = 0, lookahead = 0;
+};
+
+// One variant on one fold, in `dir`: the result written there earlier; else, for a variant that
+// does not train, its evaluation; else its training (resumed from the newest checkpoint there)
+// and then the evaluation under both protocols. Progress lines go to `progress`.
+absl::StatusOr<RunResult> RunVariantOnFold(const RunSettings& rs, const std::string& variant,
+                                           int fold, const std::string& dir, const EvalData& data,
+                                           Progress* progress) {
+  const VariantInfo* info = FindInfo(variant);
+  const std::string name = absl::StrFormat("%s fold %d", variant, fold);
+  std::error_code ec;
+  absl::StatusOr<RunResult> result = absl::NotFoundError("");
+  if (auto text = ReadFileToString(dir + "/result.json"); text.ok()) {
+    auto j = Json::Parse(*text);
+    if (!j.ok()) {
+      return absl::InvalidArgumentError(dir + "/result.json: " + std::string(j.status().message()));
+    }
+    result = RunResult::FromJson(*j);
+    if (!result.ok()) return result.status();
+    if (info->trains) {
+      progress->StartRun(name, rs.epochs);
+      progress->EndRun();
+    }
+    progress->Line(absl::StrFormat("%-22s done before: mean test AFD %.3f (honest)", name,
+                                   result->honest_mean));
+  } else if (!info->trains) {
+    RunResult r;
+    r.variant = variant;
+    r.fold = fold;
+    absl::StatusOr<gan::Evaluation> ev;
+    if (variant == "nn") {
+      // The label is known to every method: the neighbour is searched within the class.
+      const std::vector<int> nb =
+          gan::NearestLeaders(data.seqs, data.split.train, data.split.test, true);
+      std::vector<Frames> followers;
+      for (size_t i = 0; i < nb.size(); ++i) {
+        followers.push_back(
+            gan::NeighbourFollower(data.seqs[nb[i]], data.seqs[data.split.test[i]].num_frames()));
+      }
+      ev = gan::AfdOfFollowers(rs.base, data.seqs, data.split.test, followers);
+    } else {  // untrained
+      auto t = gan::Trainer::Create(rs.base);
+      if (!t.ok()) return t.status();
+      ev = gan::EvaluateAfd(rs.base, (*t)->generator(), data.seqs, data.split.test);
+    }
+    if (!ev.ok()) return ev.status();
+    SetHonest(*ev, &r);
+    if (auto s = WriteFileAtomic(dir + "/result.json", r.ToJson().Dump(2) + "\n"); !s.ok()) {
+      return s;
+    }
+    result = r;
+    progress->Line(absl::StrFormat("%-22s mean test AFD %.3f", name, r.honest_mean));
+  } else {
+    auto config = VariantConfig(rs.base, variant, rs.window, rs.lookahead);
+    if (!config.ok()) return config.status();
+    if (auto s = WriteFileAtomic(dir + "/config.json", config->ToJson().Dump(2) + "\n"); !s.ok()) {
+      return s;
+    }
+    std::vector<std::string> targv = {"--sbu", rs.sbu_dir, "--fold",   absl::StrCat(fold),
+                                      "--out", dir,        "--config", dir + "/config.json"};
+    const auto [resume_epoch, resume] = NewestCheckpoint(dir);
+    if (!resume.empty()) {
+      targv.push_back("--resume");
+      targv.push_back(resume);
+    } else {
+      fs::remove(dir + "/log.jsonl", ec);  // a run that never reached a checkpoint restarts
+      fs::remove(dir + "/best.safetensors", ec);
+    }
+    std::ofstream file(dir + "/train.out", std::ios::app);
+    progress->StartRun(name, rs.epochs);
+    TeeBuf tee(&file, progress, !resume.empty());
+    std::ostream tee_out(&tee);
+    std::ostringstream train_err;
+    const int rc = RunTrainCommand(targv, tee_out, train_err);
+    file << train_err.str();
+    if (rc != 0) {
+      progress->Line("");
+      return absl::InternalError(absl::StrCat(
+          name, ": train failed (exit ", rc, "): ", train_err.str(), "(log: ", dir, "/train.out)"));
+    }
+    progress->EndRun();
+    result = EvaluateRun(variant, fold, dir, data);
+    if (!result.ok()) return result.status();
+    progress->Line(
+        absl::StrFormat("%-22s %d epochs%s, %s: mean test AFD %.3f (honest, epoch %d), %.3f (paper "
+                        "protocol)",
+                        name, result->epochs, result->converged ? " (converged)" : "",
+                        Duration(result->wall_seconds), result->honest_mean, result->honest_epoch,
+                        Pool({*result}).paper_mean));
+  }
+  return result;
+}
+
+// Runs finished earlier in `out_dir` for folds or variants not asked for now (for example the
+// ablations on fewer folds) join the report; each row names the folds it pools.
+absl::Status AddEarlierRuns(const std::string& out_dir, const std::vector<std::string>& variants,
+                            const std::vector<int>& folds, Progress* progress,
+                            ReportInput* report) {
+  for (const VariantInfo& info : Infos()) {
+    for (int fold = 1; fold <= kSbuSubjects; ++fold) {
+      if (std::find(variants.begin(), variants.end(), info.name) != variants.end() &&
+          std::find(folds.begin(), folds.end(), fold) != folds.end()) {
+        continue;
+      }
+      const std::string path =
+          absl::StrFormat("%s/runs/%s/fold%d/result.json", out_dir, info.name, fold);
+      auto text = ReadFileToString(path);
+      if (!text.ok()) continue;
+      auto j = Json::Parse(*text);
+      if (!j.ok()) {
+        return absl::InvalidArgumentError(path + ": " + std::string(j.status().message()));
+      }
+      auto r = RunResult::FromJson(*j);
+      if (!r.ok()) return r.status();
+      progress->Line(absl::StrFormat("%-22s from an earlier run: mean test AFD %.3f (honest)",
+                                     absl::StrFormat("%s fold %d", info.name, fold),
+                                     r->honest_mean));
+      report->wall_seconds += r->wall_seconds;
+      auto& runs = report->runs[info.name];
+      runs.push_back(*std::move(r));
+      std::sort(runs.begin(), runs.end(),
+                [](const RunResult& a, const RunResult& b) { return a.fold < b.fold; });
+    }
+  }
+  return absl::OkStatus();
+}
+
+// The studies beyond AFD, on the requested runs of the full model and the baselines: FID and
+// recognition accuracy, the mix study, the embedding maps and the augmentation study.
+// REQUIRES: models holds "full".
+absl::Status RunStudies(const std::string& out_dir, const std::string& sizes,
+                        const std::map<int, EvalData>& all_data,
+                        const std::map<std::string, FoldModels>& models, Progress* progress,
+                        ReportInput* report, std::ostream* out) {
+  auto recognizer = StudyRecognizer(out_dir, sizes, all_data.begin()->second, report, out);
+  if (!recognizer.ok()) return recognizer.status();
+  for (const char* v : {"full", "online", "men2022"}) {
+    if (!models.count(v)) continue;
+    auto fid = ComputeFid(*recognizer, all_data, models.at(v));
+    if (!fid.ok()) return fid.status();
+    progress->Line(absl::StrFormat("%-22s FID (all classes) %.2f, recognition accuracy %.3f", v,
+                                   fid->fid_all, fid->accuracy_all));
+    report->fid[v] = *std::move(fid);
+  }
+  auto mix = RunMixStudy(*recognizer, all_data, models.at("full"), {0.5, 0.75, 1.0, 1.25, 1.5});
+  if (!mix.ok()) return mix.status();
+  progress->Line("interaction mix study done");
+  report->mix = *std::move(mix);
+  for (const char* v : {"full", "men2022"}) {
+    if (!models.count(v)) continue;
+    const auto& [fold, checkpoint] = *models.at(v).checkpoint.begin();
+    auto map = EmbeddingTsne(all_data.at(fold), fold, checkpoint);
+    if (!map.ok()) return map.status();
+    progress->Line(absl::StrFormat("%-22s embedding class purity %.3f (t-SNE map %.3f)", v,
+                                   map->purity_embedding, map->purity_map));
+    report->maps[v] = *std::move(map);
+  }
+  ClassifierOptions co;
+  if (sizes == "tiny") {
+    co.hidden = 4;
+    co.layers = 1;
+    co.epochs = 2;
+  }
+  const auto& [fold, checkpoint] = *models.at("full").checkpoint.begin();
+  auto aug = RunAugmentationStudy(all_data.at(fold), fold, checkpoint, co);
+  if (!aug.ok()) return aug.status();
+  progress->Line(
+      absl::StrFormat("augmentation study: accuracy original %.3f, augmented %.3f, "
+                      "augmented train on real test %.3f",
+                      aug->original_all, aug->augmented_all, aug->augmented_on_real_all));
+  report->augmentation = *std::move(aug);
+  return absl::OkStatus();
+}
+
+// Strips of the full model's best, median and worst test sequence per class, pooled over its
+// folds, written under out_dir/strips; the markdown that shows them.
+absl::StatusOr<std::string> FullModelStrips(const std::string& out_dir, const FoldModels& full,
+                                            const std::map<int, EvalData>& all_data,
+                                            const std::vector<int>& class_ids,
+                                            const std::vector<std::string>& class_names) {
+  std::vector<Frames> leader_m, truth_m, pred_m;
+  std::vector<EvaluatedSequence> evaluated;
+  std::vector<std::pair<std::string, int>> ids;
+  std::vector<double> afds;
+  for (const auto& [fold, checkpoint] : full.checkpoint) {
+    const EvalData& d = all_data.at(fold);
+    auto g = serving::ReadGenerator(checkpoint);
+    if (!g.ok()) return g.status();
+    auto gen = gan::GenerateFollowers(g->config, g->params, d.seqs, d.split.test);
+    if (!gen.ok()) return gen.status();
+    std::vector<Frames> truth;
+    for (int i : d.split.test) truth.push_back(d.seqs[i].follower_frames());
+    const eval::PoseErrors pe = eval::ComputePoseErrors(*gen, truth, {}, {});
+    for (size_t n = 0; n < d.split.test.size(); ++n) {
+      const int i = d.split.test[n];
+      leader_m.push_back(
+          eval::SbuNormalizedRawToMetres(d.seqs[i].leader_frames(), d.transforms[i]));
+      truth_m.push_back(eval::SbuNormalizedRawToMetres(truth[n], d.transforms[i]));
+      pred_m.push_back(eval::SbuNormalizedRawToMetres((*gen)[n], d.transforms[i]));
+      ids.emplace_back(d.seqs[i].id, d.seqs[i].class_id);
+      afds.push_back(pe.afd[n]);
+    }
+  }
+  for (size_t n = 0; n < ids.size(); ++n) {
+    evaluated.push_back(
+        {ids[n].first, ids[n].second, afds[n], &leader_m[n], &truth_m[n], &pred_m[n]});
+  }
+  const EvalData& any = all_data.begin()->second;
+  auto strips =
+      WriteAfdStrips(out_dir + "/strips", evaluated, class_ids, class_names, *any.seqs[0].skeleton);
+  if (!strips.ok()) return strips.status();
+  return absl::StrReplaceAll(strips->markdown, {{"](", "](strips/"}});
+}
+
 int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
                         std::ostream& err) {
-  auto args =
-      Args::Parse(argv,
-                  {"sbu", "out", "folds", "variants", "epochs", "validate-every", "patience",
-                   "sizes", "config", "window", "lookahead", "threads", "commit"},
-                  {"no-report", "no-studies", "help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl =
+      ParseCommandLine(argv,
+                       {"sbu", "out", "folds", "variants", "epochs", "validate-every", "patience",
+                        "sizes", "config", "window", "lookahead", "threads", "commit"},
+                       {"no-report", "no-studies", "help"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   if (!args->Has("sbu") || !args->Has("out")) {
     err << "error: --sbu and --out are required\n" << kUsage;
     return 2;
@@ -1178,6 +1450,12 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
   report.patience = *patience;
   report.sizes = sizes;
 
+  RunSettings settings;
+  settings.sbu_dir = args->Get("sbu");
+  settings.base = *base;
+  settings.epochs = *epochs;
+  settings.window = *window;
+  settings.lookahead = *lookahead;
   std::map<int, EvalData> all_data;          // fold -> data
   std::map<std::string, FoldModels> models;  // trained variant -> honest checkpoints
   for (int fold : *folds) {
@@ -1186,91 +1464,10 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
     for (const std::string& variant : variants) {
       const VariantInfo* info = FindInfo(variant);
       const std::string dir = absl::StrFormat("%s/runs/%s/fold%d", out_dir, variant, fold);
-      const std::string name = absl::StrFormat("%s fold %d", variant, fold);
       fs::create_directories(dir, ec);
       if (ec) return Fail(err, absl::InternalError("cannot create " + dir + ": " + ec.message()));
-      absl::StatusOr<RunResult> result = absl::NotFoundError("");
-      if (auto text = ReadFileToString(dir + "/result.json"); text.ok()) {
-        auto j = Json::Parse(*text);
-        if (!j.ok())
-          return Fail(err, absl::InvalidArgumentError(
-                               dir + "/result.json: " + std::string(j.status().message())));
-        result = RunResult::FromJson(*j);
-        if (!result.ok()) return Fail(err, result.status());
-        if (info->trains) {
-          progress.StartRun(name, *epochs);
-          progress.EndRun();
-        }
-        progress.Line(absl::StrFormat("%-22s done before: mean test AFD %.3f (honest)", name,
-                                      result->honest_mean));
-      } else if (!info->trains) {
-        RunResult r;
-        r.variant = variant;
-        r.fold = fold;
-        absl::StatusOr<gan::Evaluation> ev;
-        if (variant == "nn") {
-          // The label is known to every method: the neighbour is searched within the class.
-          const std::vector<int> nb =
-              gan::NearestLeaders(data->seqs, data->split.train, data->split.test, true);
-          std::vector<Frames> followers;
-          for (size_t i = 0; i < nb.size(); ++i) {
-            followers.push_back(gan::NeighbourFollower(
-                data->seqs[nb[i]], data->seqs[data->split.test[i]].num_frames()));
-          }
-          ev = gan::AfdOfFollowers(*base, data->seqs, data->split.test, followers);
-        } else {  // untrained
-          auto t = gan::Trainer::Create(*base);
-          if (!t.ok()) return Fail(err, t.status());
-          ev = gan::EvaluateAfd(*base, (*t)->generator(), data->seqs, data->split.test);
-        }
-        if (!ev.ok()) return Fail(err, ev.status());
-        SetHonest(*ev, &r);
-        if (auto s = WriteFileAtomic(dir + "/result.json", r.ToJson().Dump(2) + "\n"); !s.ok()) {
-          return Fail(err, s);
-        }
-        result = r;
-        progress.Line(absl::StrFormat("%-22s mean test AFD %.3f", name, r.honest_mean));
-      } else {
-        auto config = VariantConfig(*base, variant, *window, *lookahead);
-        if (!config.ok()) return Fail(err, config.status());
-        if (auto s = WriteFileAtomic(dir + "/config.json", config->ToJson().Dump(2) + "\n");
-            !s.ok()) {
-          return Fail(err, s);
-        }
-        std::vector<std::string> targv = {
-            "--sbu",    args->Get("sbu"),    "--fold", absl::StrCat(fold), "--out", dir,
-            "--config", dir + "/config.json"};
-        const auto [resume_epoch, resume] = NewestCheckpoint(dir);
-        if (!resume.empty()) {
-          targv.push_back("--resume");
-          targv.push_back(resume);
-        } else {
-          fs::remove(dir + "/log.jsonl", ec);  // a run that never reached a checkpoint restarts
-          fs::remove(dir + "/best.safetensors", ec);
-        }
-        std::ofstream file(dir + "/train.out", std::ios::app);
-        progress.StartRun(name, *epochs);
-        TeeBuf tee(&file, &progress, !resume.empty());
-        std::ostream tee_out(&tee);
-        std::ostringstream train_err;
-        const int rc = RunTrainCommand(targv, tee_out, train_err);
-        file << train_err.str();
-        if (rc != 0) {
-          progress.Line("");
-          err << "error: " << name << ": train failed (exit " << rc << "): " << train_err.str()
-              << "(log: " << dir << "/train.out)\n";
-          return 1;
-        }
-        progress.EndRun();
-        result = EvaluateRun(variant, fold, dir, *data);
-        if (!result.ok()) return Fail(err, result.status());
-        progress.Line(absl::StrFormat(
-            "%-22s %d epochs%s, %s: mean test AFD %.3f (honest, epoch %d), %.3f (paper "
-            "protocol)",
-            name, result->epochs, result->converged ? " (converged)" : "",
-            Duration(result->wall_seconds), result->honest_mean, result->honest_epoch,
-            Pool({*result}).paper_mean));
-      }
+      auto result = RunVariantOnFold(settings, variant, fold, dir, *data, &progress);
+      if (!result.ok()) return Fail(err, result.status());
       report.wall_seconds += result->wall_seconds;
       if (info->trains) {
         models[variant].checkpoint[fold] = dir + "/" + result->honest_checkpoint;
@@ -1280,111 +1477,20 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
     all_data.emplace(fold, *std::move(data));
   }
   if (args->Has("no-report")) return 0;
-  // Runs finished earlier in this output directory for other folds or variants (for example
-  // the ablations on fewer folds) are reported too; each row names the folds it pools. The
-  // studies use the requested runs only.
-  for (const VariantInfo& info : Infos()) {
-    for (int fold = 1; fold <= kSbuSubjects; ++fold) {
-      if (std::find(variants.begin(), variants.end(), info.name) != variants.end() &&
-          std::find(folds->begin(), folds->end(), fold) != folds->end()) {
-        continue;
-      }
-      const std::string path =
-          absl::StrFormat("%s/runs/%s/fold%d/result.json", out_dir, info.name, fold);
-      auto text = ReadFileToString(path);
-      if (!text.ok()) continue;
-      auto j = Json::Parse(*text);
-      if (!j.ok())
-        return Fail(err,
-                    absl::InvalidArgumentError(path + ": " + std::string(j.status().message())));
-      auto r = RunResult::FromJson(*j);
-      if (!r.ok()) return Fail(err, r.status());
-      progress.Line(absl::StrFormat("%-22s from an earlier run: mean test AFD %.3f (honest)",
-                                    absl::StrFormat("%s fold %d", info.name, fold),
-                                    r->honest_mean));
-      report.wall_seconds += r->wall_seconds;
-      auto& runs = report.runs[info.name];
-      runs.push_back(*std::move(r));
-      std::sort(runs.begin(), runs.end(),
-                [](const RunResult& a, const RunResult& b) { return a.fold < b.fold; });
-    }
+  // The studies use the requested runs only.
+  if (auto s = AddEarlierRuns(out_dir, variants, *folds, &progress, &report); !s.ok()) {
+    return Fail(err, s);
   }
   if (!args->Has("no-studies") && models.count("full")) {
-    auto recognizer = StudyRecognizer(out_dir, sizes, all_data.begin()->second, &report, &out);
-    if (!recognizer.ok()) return Fail(err, recognizer.status());
-    for (const char* v : {"full", "online", "men2022"}) {
-      if (!models.count(v)) continue;
-      auto fid = ComputeFid(*recognizer, all_data, models[v]);
-      if (!fid.ok()) return Fail(err, fid.status());
-      progress.Line(absl::StrFormat("%-22s FID (all classes) %.2f, recognition accuracy %.3f", v,
-                                    fid->fid_all, fid->accuracy_all));
-      report.fid[v] = *std::move(fid);
+    if (auto s = RunStudies(out_dir, sizes, all_data, models, &progress, &report, &out); !s.ok()) {
+      return Fail(err, s);
     }
-    auto mix = RunMixStudy(*recognizer, all_data, models["full"], {0.5, 0.75, 1.0, 1.25, 1.5});
-    if (!mix.ok()) return Fail(err, mix.status());
-    progress.Line("interaction mix study done");
-    report.mix = *std::move(mix);
-    for (const char* v : {"full", "men2022"}) {
-      if (!models.count(v)) continue;
-      const auto& [fold, checkpoint] = *models[v].checkpoint.begin();
-      auto map = EmbeddingTsne(all_data.at(fold), fold, checkpoint);
-      if (!map.ok()) return Fail(err, map.status());
-      progress.Line(absl::StrFormat("%-22s embedding class purity %.3f (t-SNE map %.3f)", v,
-                                    map->purity_embedding, map->purity_map));
-      report.maps[v] = *std::move(map);
-    }
-    ClassifierOptions co;
-    if (sizes == "tiny") {
-      co.hidden = 4;
-      co.layers = 1;
-      co.epochs = 2;
-    }
-    const auto& [fold, checkpoint] = *models["full"].checkpoint.begin();
-    auto aug = RunAugmentationStudy(all_data.at(fold), fold, checkpoint, co);
-    if (!aug.ok()) return Fail(err, aug.status());
-    progress.Line(
-        absl::StrFormat("augmentation study: accuracy original %.3f, augmented %.3f, "
-                        "augmented train on real test %.3f",
-                        aug->original_all, aug->augmented_all, aug->augmented_on_real_all));
-    report.augmentation = *std::move(aug);
   }
   if (models.count("full") > 0) {
-    // Strips of the full model's test sequences, pooled over its folds.
-    std::vector<Frames> leader_m, truth_m, pred_m;
-    std::vector<EvaluatedSequence> evaluated;
-    std::vector<std::pair<std::string, int>> ids;
-    std::vector<double> afds;
-    for (const auto& [fold, checkpoint] : models["full"].checkpoint) {
-      const EvalData& d = all_data.at(fold);
-      auto ckpt = nn::ReadCheckpoint(checkpoint);
-      if (!ckpt.ok()) return Fail(err, ckpt.status());
-      gan::TrainConfig config;
-      gan::GeneratorParams<float> g;
-      if (auto st = gan::LoadGenerator(*ckpt, &config, &g); !st.ok()) return Fail(err, st);
-      auto gen = gan::GenerateFollowers(config, g, d.seqs, d.split.test);
-      if (!gen.ok()) return Fail(err, gen.status());
-      std::vector<Frames> truth;
-      for (int i : d.split.test) truth.push_back(d.seqs[i].follower_frames());
-      const eval::PoseErrors pe = eval::ComputePoseErrors(*gen, truth, {}, {});
-      for (size_t n = 0; n < d.split.test.size(); ++n) {
-        const int i = d.split.test[n];
-        leader_m.push_back(
-            eval::SbuNormalizedRawToMetres(d.seqs[i].leader_frames(), d.transforms[i]));
-        truth_m.push_back(eval::SbuNormalizedRawToMetres(truth[n], d.transforms[i]));
-        pred_m.push_back(eval::SbuNormalizedRawToMetres((*gen)[n], d.transforms[i]));
-        ids.emplace_back(d.seqs[i].id, d.seqs[i].class_id);
-        afds.push_back(pe.afd[n]);
-      }
-    }
-    for (size_t n = 0; n < ids.size(); ++n) {
-      evaluated.push_back(
-          {ids[n].first, ids[n].second, afds[n], &leader_m[n], &truth_m[n], &pred_m[n]});
-    }
-    const EvalData& any = all_data.begin()->second;
-    auto strips = WriteAfdStrips(out_dir + "/strips", evaluated, base->class_ids,
-                                 report.class_names, *any.seqs[0].skeleton);
+    auto strips =
+        FullModelStrips(out_dir, models["full"], all_data, base->class_ids, report.class_names);
     if (!strips.ok()) return Fail(err, strips.status());
-    report.strips = absl::StrReplaceAll(strips->markdown, {{"](", "](strips/"}});
+    report.strips = *std::move(strips);
   }
   if (auto s = WriteOutputs(out_dir, report); !s.ok()) return Fail(err, s);
   out << "wrote " << out_dir << "/report.md, results.json, afd_per_class.svg, ablations.svg, "

@@ -15,22 +15,14 @@
 #include "model/nn/checkpoint.h"
 #include "model/nn/loss.h"
 #include "model/nn/params.h"
+#include "model/serving/generator_file.h"
 
 namespace mixmatch::tools {
 namespace {
 
-struct Generator {
-  gan::TrainConfig config;
-  gan::GeneratorParams<float> params;
-};
+using Generator = serving::LoadedGenerator;
 
-absl::StatusOr<Generator> Load(const std::string& path) {
-  auto ckpt = nn::ReadCheckpoint(path);
-  if (!ckpt.ok()) return ckpt.status();
-  Generator g;
-  if (auto s = gan::LoadGenerator(*ckpt, &g.config, &g.params); !s.ok()) return s;
-  return g;
-}
+absl::StatusOr<Generator> Load(const std::string& path) { return serving::ReadGenerator(path); }
 
 // Rows of `features` whose class_of equals `id`.
 nn::MatD RowsOf(const nn::MatD& features, const std::vector<int>& class_of, int id) {

@@ -16,8 +16,10 @@
 #include "model/gan/nearest_neighbour.h"
 #include "model/gan/trainer.h"
 #include "model/nn/allocator.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "tools/train/args.h"
+#include "tools/train/command.h"
 #include "tools/train/geometry.h"
 
 namespace mixmatch::tools {
@@ -121,11 +123,6 @@ absl::StatusOr<gan::Evaluation> TestAfd(const gan::TrainConfig& config,
   return PaperAfd(config, g, d.geo, d.split.test);
 }
 
-int Fail(std::ostream& err, const absl::Status& s) {
-  err << "error: " << s.message() << "\n";
-  return 1;
-}
-
 }  // namespace
 
 absl::StatusOr<gan::TrainConfig> TrainConfigFromArgs(const Args& args, bool synthetic) {
@@ -147,17 +144,11 @@ absl::StatusOr<gan::TrainConfig> TrainConfigFromArgs(const Args& args, bool synt
 }
 
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto args =
-      Args::Parse(argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "patience", "resume"},
-                  {"synthetic", "quiet", "help"});
-  if (!args.ok()) {
-    err << "error: " << args.status().message() << "\n" << kUsage;
-    return 2;
-  }
-  if (args->Has("help")) {
-    out << kUsage;
-    return 0;
-  }
+  auto cl = ParseCommandLine(
+      argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "patience", "resume"},
+      {"synthetic", "quiet", "help"}, kUsage, out, err);
+  if (!cl.args) return cl.exit_code;
+  auto& args = cl.args;
   nn::TuneAllocatorForTraining();  // keeps freed matrices in the process (model/nn/allocator.h)
   const bool synthetic = args->Has("synthetic");
   if (args->Get("out").empty() || (!synthetic && args->Get("sbu").empty())) {
@@ -315,9 +306,10 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   gan::GeneratorParams<float> best_g;
   bool have_best = false;
   if (es.best_epoch > 0 && std::filesystem::exists(best_path)) {
-    auto ckpt = nn::ReadCheckpoint(best_path);
-    if (!ckpt.ok()) return Fail(err, ckpt.status());
-    if (auto s = gan::LoadGenerator(*ckpt, &best_config, &best_g); !s.ok()) return Fail(err, s);
+    auto best = serving::ReadGenerator(best_path);
+    if (!best.ok()) return Fail(err, best.status());
+    best_config = std::move(best->config);
+    best_g = std::move(best->params);
     have_best = true;
     auto ev = PaperAfd(config, best_g, data->geo, data->split.validation);
     if (!ev.ok()) return Fail(err, ev.status());

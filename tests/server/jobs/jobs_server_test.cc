@@ -41,7 +41,7 @@ TEST_F(ServerFixture, AugmentationServiceIsWiredWithHealthAndTokens) {
   WriteTinyModel(root_, "offline", "1", 5, /*online=*/false);
   const std::string tokens = root_ + "/tokens.txt";
   ASSERT_TRUE(WriteFileAtomic(tokens, "user-token\n").ok());
-  options_.tokens_file = tokens;
+  options_.security.tokens_file = tokens;
   options_.jobs.db_path = root_ + "/jobs.db";
   options_.jobs.poll = absl::Milliseconds(20);
   StartServer();
@@ -127,7 +127,7 @@ TEST_F(ServerFixture, JobsBelongToTheTokensIdentity) {
   const std::string tokens = root_ + "/tokens.txt";
   ASSERT_TRUE(
       WriteFileAtomic(tokens, "alice-secret name=alice\nbob-secret\nroot-secret admin\n").ok());
-  options_.tokens_file = tokens;
+  options_.security.tokens_file = tokens;
   options_.jobs.db_path = root_ + "/jobs.db";
   options_.jobs.poll = absl::Milliseconds(20);
   StartServer();

@@ -17,6 +17,7 @@
 #include "model/gan/generator.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
+#include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tests/data/test_paths.h"
@@ -44,11 +45,11 @@ struct Shipped {
 
 Shipped Load(const std::string& version) {
   Shipped s;
-  auto ckpt = nn::ReadCheckpoint(Dir(version) + "/model.safetensors");
-  EXPECT_TRUE(ckpt.ok()) << ckpt.status();
-  if (!ckpt.ok()) return s;
-  EXPECT_TRUE(LoadGenerator(*ckpt, &s.config, &s.g).ok());
-  if (auto u = ckpt->metadata.find("units"); u != ckpt->metadata.end()) s.config.units = u->second;
+  auto loaded = serving::ReadGenerator(Dir(version) + "/model.safetensors");
+  EXPECT_TRUE(loaded.ok()) << loaded.status();
+  if (!loaded.ok()) return s;
+  s.config = loaded->config;
+  s.g = std::move(loaded->params);
   auto text = ReadFileToString(Dir(version) + "/card.json");
   EXPECT_TRUE(text.ok()) << text.status();
   auto j = Json::Parse(text.ok() ? *text : "{}");

@@ -1,0 +1,115 @@
+#include "model/gan/train_config.h"
+
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "model/util/json_fields.h"
+
+namespace mixmatch::gan {
+
+int TrainConfig::LabelIndex(int class_id) const {
+  for (size_t k = 0; k < class_ids.size(); ++k) {
+    if (class_ids[k] == class_id) return static_cast<int>(k);
+  }
+  return -1;
+}
+
+absl::Status TrainConfig::Validate() const {
+  if (auto s = generator.Validate(); !s.ok()) return s;
+  if (auto s = discriminator.Validate(); !s.ok()) return s;
+  if (auto s = loss.Validate(); !s.ok()) return s;
+  auto bad = [](const std::string& m) { return absl::InvalidArgumentError("train: " + m); };
+  const int n = static_cast<int>(class_ids.size());
+  if (n == 0) return bad("class_ids must not be empty");
+  if ((generator.label != LabelPlacement::kNone && generator.num_classes != n) ||
+      discriminator.num_classes != n) {
+    return bad(absl::StrCat("generator.num_classes and discriminator.num_classes must equal the ",
+                            n, " class_ids"));
+  }
+  if (generator.num_joints != discriminator.num_joints) {
+    return bad("generator and discriminator num_joints differ");
+  }
+  if (batch_size <= 0) return bad("batch_size must be positive");
+  if (epochs < 0) return bad("epochs must be >= 0");
+  if (optimizer != "rmsprop" && optimizer != "adam")
+    return bad("optimizer must be rmsprop or adam");
+  if (!(learning_rate > 0)) return bad("learning_rate must be positive");
+  if (clip_norm < 0) return bad("clip_norm must be >= 0");
+  if (pad_to < 0 || validate_every < 0 || checkpoint_every < 0) {
+    return bad("pad_to, validate_every and checkpoint_every must be >= 0");
+  }
+  if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
+  if (patience < 0) return bad("patience must be >= 0");
+  if (patience > 0 && validate_every == 0) return bad("patience needs validate_every > 0");
+  if (units != "sbu_raw" && units != "metres") return bad("units must be sbu_raw or metres");
+  if (heading != "reference" && heading != "robust") {
+    return bad("heading must be reference or robust");
+  }
+  if (heading == "robust" && units != "metres") return bad("heading robust needs units metres");
+  if (heading_frames < 1 || heading_frames > 64) return bad("heading_frames must be in [1, 64]");
+  if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
+  return absl::OkStatus();
+}
+
+namespace {
+
+// "version" (kTrainConfigVersion) comes first, outside: a reader checks it after the rest.
+template <typename F, typename C>
+void Fields(F& f, C& c) {
+  f.Config("generator", &c.generator);
+  f.Config("discriminator", &c.discriminator);
+  f.Config("loss", &c.loss);
+  f.Ints("class_ids", &c.class_ids);
+  f.Int("batch_size", &c.batch_size);
+  f.Int("epochs", &c.epochs);
+  f.Uint64("seed", &c.seed);
+  f.String("optimizer", &c.optimizer);
+  f.Number("learning_rate", &c.learning_rate);
+  f.Number("clip_norm", &c.clip_norm);
+  f.Int("pad_to", &c.pad_to);
+  f.Int("validate_every", &c.validate_every);
+  f.Int("checkpoint_every", &c.checkpoint_every);
+  f.Int("threads", &c.threads);
+  f.Int("patience", &c.patience);
+  f.String("units", &c.units);
+  f.String("heading", &c.heading);
+  f.Int("heading_frames", &c.heading_frames);
+  f.Bool("exact_bones", &c.exact_bones);
+}
+
+}  // namespace
+
+Json TrainConfig::ToJson() const {
+  JsonWriter w;
+  const int version = kTrainConfigVersion;
+  w.Int("version", &version);
+  Fields(w, *this);
+  return w.Take();
+}
+
+absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
+  TrainConfig c;
+  JsonFields f(j, "train");
+  int version = kTrainConfigVersion;
+  f.Int("version", &version);
+  Fields(f, c);
+  if (auto s = f.Finish(); !s.ok()) return s;
+  if (version > kTrainConfigVersion) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("train config version ", version, " is newer than ", kTrainConfigVersion));
+  }
+  if (auto s = c.Validate(); !s.ok()) return s;
+  return c;
+}
+
+absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt) {
+  auto it = ckpt.metadata.find("config");
+  if (it == ckpt.metadata.end()) {
+    return absl::InvalidArgumentError("checkpoint has no \"config\" metadata");
+  }
+  auto j = Json::Parse(it->second);
+  if (!j.ok()) return j.status();
+  return TrainConfig::FromJson(*j);
+}
+
+}  // namespace mixmatch::gan

@@ -1,0 +1,77 @@
+// The configuration of a training run, stored in every checkpoint (metadata "config", JSON):
+// the generator, discriminator and loss configs, the data set's classes, the optimiser and the
+// geometry of the data the model sees. Serving reads it back with the generator
+// (model/serving/generator_file.h); training is in trainer.h.
+#ifndef MIXMATCH_MODEL_GAN_TRAIN_CONFIG_H_
+#define MIXMATCH_MODEL_GAN_TRAIN_CONFIG_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "model/gan/discriminator.h"
+#include "model/gan/generator.h"
+#include "model/gan/losses.h"
+#include "model/nn/checkpoint.h"
+#include "model/util/json.h"
+
+namespace mixmatch::gan {
+
+inline constexpr int kTrainConfigVersion = 1;
+
+struct TrainConfig {
+  GeneratorConfig generator;          // default GeneratorConfig::Offline() (reference SBU sizes)
+  DiscriminatorConfig discriminator;  // default reference sizes
+  LossConfig loss;                    // default eq. 5 weights
+  // Data-set class ids in label order (label index k = class_ids[k]). Default: the paper's six
+  // SBU classes 3..8. Its size must equal generator.num_classes and discriminator.num_classes.
+  std::vector<int> class_ids = {3, 4, 5, 6, 7, 8};
+  int batch_size = 16;                // default 16 (the reference)
+  int epochs = 1600;                  // default 1600 (the paper trains 1600-2000)
+  uint64_t seed = 1;                  // default 1: parameter init and batch order
+  std::string optimizer = "rmsprop";  // default "rmsprop" (the reference); or "adam"
+  float learning_rate = 1e-3f;        // default 1e-3 (the reference code; the paper says 1e-2)
+  double clip_norm = 0;               // default 0 = no gradient clipping
+  int pad_to = 0;                     // default 0: pad each batch to its longest sequence
+  int validate_every = 10;            // default 10 epochs between validation AFDs (0 = never)
+  int checkpoint_every = 100;  // default 100 epochs between checkpoints (0 = only at the end)
+  int threads = 1;             // default 1; 2 overlaps the D step's real pass (see above)
+  // Convergence (early stopping on the validation set, held-out TRAINING subjects, never the
+  // test fold): default 0 = off, train all `epochs`. P > 0: stop once P validations in a row
+  // (P * validate_every epochs) have not lowered the best mean validation AFD; `epochs` is then
+  // the upper bound. The train command keeps the best-validation checkpoint (best.safetensors).
+  // Requires validate_every > 0.
+  int patience = 0;
+  // Geometry of the data the model sees (the server and tools rebuild it from the checkpoint).
+  // units: "sbu_raw" (default, the reference and model version 1: raw SBU units, whose axes
+  // have different scales, so a yaw of the world is a shear for the model) or "metres"
+  // (isotropic: a rigid motion of the world moves the follower by exactly that motion).
+  std::string units = "sbu_raw";
+  // heading: "reference" (default: frame 0's hip line) or "robust" (normalize.h; metres only).
+  std::string heading = "reference";
+  // heading "robust": frames averaged for the heading (NormalizationSpec::heading_frames).
+  // Default 1: frame 0 alone fixes the frame; more frames rotate the model's frame over the
+  // first frames, which the follower shows as a start jump (measured on SBU: 3 frames gave no
+  // better nearest-neighbour AFD than 1 and a larger frame 0 -> 1 jump).
+  int heading_frames = 1;
+  // exact_bones: default off. On, the train command sets generator.bone_parents from the data's
+  // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
+  // training sequence is generated with its true follower's bone lengths.
+  bool exact_bones = false;
+
+  // The label index of a data-set class id, or -1.
+  int LabelIndex(int class_id) const;
+  absl::Status Validate() const;
+  Json ToJson() const;
+  // Missing fields keep their defaults; unknown fields are an error.
+  static absl::StatusOr<TrainConfig> FromJson(const Json& j);
+};
+
+// The config stored in a checkpoint's metadata.
+absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt);
+
+}  // namespace mixmatch::gan
+
+#endif  // MIXMATCH_MODEL_GAN_TRAIN_CONFIG_H_
