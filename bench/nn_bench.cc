@@ -17,6 +17,7 @@
 #include "Eigen/Core"
 #include "benchmark/benchmark.h"
 #include "model/gan/generator.h"
+#include "model/gan/generator_stepper.h"
 #include "model/nn/attention_decoder.h"
 #include "model/nn/causal_core.h"
 #include "model/nn/lstm.h"

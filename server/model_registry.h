@@ -34,7 +34,7 @@
 #include "absl/synchronization/mutex.h"
 #include "model/data/normalize.h"
 #include "model/data/skeleton.h"
-#include "model/gan/generator.h"
+#include "model/gan/generator_stepper.h"
 #include "model/gan/train_config.h"
 
 namespace mixmatch::server {

@@ -54,7 +54,7 @@
 #include "absl/status/statusor.h"
 #include "absl/types/span.h"
 #include "model/data/normalize.h"
-#include "model/gan/generator.h"
+#include "model/gan/generator_stepper.h"
 #include "server/coordinates.h"
 #include "server/model_registry.h"
 

@@ -26,7 +26,7 @@
 #include "absl/status/status.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
-#include "model/gan/generator.h"
+#include "model/gan/generator_stepper.h"
 #include "server/metrics.h"
 
 namespace mixmatch::server {

@@ -7,6 +7,7 @@
 
 #include "gtest/gtest.h"
 #include "model/data/skeleton.h"
+#include "model/gan/generator_stepper.h"
 #include "tests/nn/grad_check.h"
 
 namespace mixmatch::gan {

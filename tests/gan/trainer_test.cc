@@ -11,6 +11,7 @@
 #include "gtest/gtest.h"
 #include "model/data/normalize.h"
 #include "model/data/synthetic.h"
+#include "model/gan/generator_stepper.h"
 
 namespace mixmatch::gan {
 namespace {

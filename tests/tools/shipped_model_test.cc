@@ -15,6 +15,7 @@
 #include "model/data/sbu_reader.h"
 #include "model/eval/pose_metrics.h"
 #include "model/gan/generator.h"
+#include "model/gan/generator_stepper.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
 #include "model/serving/generator_file.h"
