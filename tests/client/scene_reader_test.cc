@@ -50,6 +50,8 @@ TEST(SceneReader, GlbLeadersReadBackJointForJoint) {
   auto m = ReadSceneMotion(dir + "/spin.glb");
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->positions.rows(), 40);
+  // Tolerance: glTF stores keyframe times as float32: the rate read back is 20 to ~1e-6; 1e-3 fps
+  // is far below any other rate
   EXPECT_NEAR(m->fps, 20, 1e-3);
   EXPECT_LT(Error(*m, truth), 1e-4);
   // The hierarchy: TORSO is the root, NECK under it (through the connector).
@@ -76,6 +78,7 @@ TEST(SceneReader, FbxFromBlenderInMetres) {
   auto m = ReadSceneMotion(dir + "/spin.fbx");
   ASSERT_TRUE(m.ok()) << m.status();
   ASSERT_EQ(m->positions.rows(), 30);
+  // Tolerance: keyframe times in float32 (as above): 1e-3 fps
   EXPECT_NEAR(m->fps, 30, 1e-3);
   EXPECT_LT(Error(*m, truth), 1e-3);  // 1 mm, from the file's centimetres
 }

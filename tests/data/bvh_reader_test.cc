@@ -359,6 +359,8 @@ TEST(BvhReaderTest, DeepNestingNeitherCrashesNorHangs) {
   absl::StatusOr<BvhMotion> m = Parse(chain(5000));
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->num_joints(), 5000);
+  // Tolerance: a float32 sum of 5000 unit offsets: exact integers up to 2^24, 1e-3 allows any
+  // summation order
   EXPECT_NEAR(m->positions(0, 3 * 4999), 4999.0f, 1e-3);
   absl::StatusOr<BvhMotion> too_deep = Parse(chain(kBvhMaxJoints + 1));
   ASSERT_FALSE(too_deep.ok());
@@ -716,6 +718,7 @@ TEST_P(BvhRealFileTest, SkeletonFileAndTwoPersonSequence) {
   ASSERT_TRUE(seq.ok()) << seq.status();
   EXPECT_EQ(seq->num_frames(), m->num_frames);
   EXPECT_EQ(seq->num_joints(), m->num_joints());
+  // Tolerance: the same double division both ways: equal to rounding
   EXPECT_NEAR(seq->fps, 1.0 / m->frame_time, 1e-9);
 }
 

@@ -89,6 +89,8 @@ TEST(BvhWriter, SbuPositionsComeBackInEveryHeading) {
     BvhOptions ro;
     auto back = ParseBvh(*text, "written.bvh", ro);
     ASSERT_TRUE(back.ok()) << back.status();
+    // Tolerance: Frame Time is written with 10 decimals, so 30 fps reads back to ~1e-8; 1e-4 only
+    // guards against a rounded frame time
     EXPECT_NEAR(back->fps(), 30, 1e-4);
     // The connectors and the SBU joints: pick the SBU joints by name.
     Frames joints(40, 45);

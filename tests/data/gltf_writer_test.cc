@@ -62,6 +62,7 @@ TEST(GltfWriter, GlbContainerAndSkinnedAnimatedScene) {
   const Json& times = accessors.items()[static_cast<size_t>(
       anim.find("samplers")->items()[0].find("input")->as_number())];
   EXPECT_EQ(times.find("count")->as_number(), 10);
+  // Tolerance: keyframe times are float32: 0.6 to ~6e-8
   EXPECT_NEAR(times.find("max")->items()[0].as_number(), 9.0 / 15, 1e-6);
   // Every buffer view lies inside the BIN chunk, 4-byte aligned.
   for (const Json& v : j->find("bufferViews")->items()) {

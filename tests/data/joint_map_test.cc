@@ -50,6 +50,7 @@ TEST(JointMap, FindsTheCmuAndBiovisionRigsOfRealBvhFiles) {
     EXPECT_GT(At(f, "HEAD").y(), At(f, "TORSO").y());
     EXPECT_GT(At(f, "TORSO").y(), At(f, "L_FOOT").y());
   }
+  // Tolerance: a ratio of two bone lengths in double, exact in the test's numbers
   EXPECT_NEAR(DetectJointMap({"Hips", "Spine", "Spine1", "Neck1", "Head", "LeftArm", "LeftForeArm",
                               "LeftHand", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightArm",
                               "RightForeArm", "RightHand", "RightUpLeg", "RightLeg", "RightFoot"})

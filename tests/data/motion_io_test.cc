@@ -159,6 +159,7 @@ TEST(MotionIo, ReadsBvhAsLeader) {
   auto c = ParseMotion(bvh, "b.bvh", MotionFormat::kBvh, ro);
   ASSERT_TRUE(c.ok()) << c.status();
   EXPECT_EQ(c->joint_names, (std::vector<std::string>{"hip", "head"}));
+  // Tolerance: Frame Time 0.01 parsed as double: 100 to rounding
   EXPECT_NEAR(c->fps, 100, 1e-9);
   EXPECT_NEAR(c->leader(1, 0), 0.1f, 1e-6);  // hip x at frame 1
   EXPECT_NEAR(c->leader(0, 4), 1.5f, 1e-6);  // head y

@@ -52,6 +52,7 @@ TEST(FidTest, CommutingRotatedCovariances) {
                            Stats(zero, q * b.asDiagonal() * q.transpose()));
   ASSERT_TRUE(d.ok());
   const double expected = (a.cwiseSqrt() - b.cwiseSqrt()).squaredNorm();
+  // Tolerance: double eigen-decomposition of a 3x3 matrix: ~1e-15 relative; 1e-9 leaves room
   EXPECT_NEAR(*d, expected, 1e-9);
 }
 
@@ -63,7 +64,9 @@ TEST(FidTest, NonCommuting2x2MatchesTheTraceFormula) {
   b << 0.5, -0.3, -0.3, 3.0;
   const double expected_trace =
       std::sqrt((a * b).trace() + 2 * std::sqrt(a.determinant() * b.determinant()));
+  // Tolerance: double matrix square roots of 3x3 matrices: rounding only
   EXPECT_NEAR(TraceSqrtProduct(a, b), expected_trace, 1e-12);
+  // Tolerance: double matrix square roots of 3x3 matrices: rounding only
   EXPECT_NEAR(TraceSqrtProduct(b, a), expected_trace, 1e-12);
 }
 
@@ -108,6 +111,7 @@ TEST(FidTest, SampleEstimateApproachesTheClosedForm) {
   y.col(0).array() += 1.0;
   auto d = Fid(x, y);
   ASSERT_TRUE(d.ok());
+  // Tolerance: three times that sampling error.
   EXPECT_NEAR(*d, 4.0, 0.15);
 }
 

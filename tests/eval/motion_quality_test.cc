@@ -17,12 +17,16 @@ TEST(MotionQuality, StepsBoneChangesAndErrors) {
   EXPECT_NEAR(steps[1], 0.25, 1e-6);
   const std::vector<double> jumps = MaxJointSteps(f);
   EXPECT_NEAR(jumps[0], 0.3, 1e-6);
+  // Tolerance: float32 frames: a few ulps of values near 1
   EXPECT_NEAR(jumps[1], 0.5, 1e-6);
   const std::vector<std::pair<int, int>> bones = {{1, 0}};
   const std::vector<double> change = BoneChanges(f, bones);
+  // Tolerance: float32 frames: a few ulps of values near 1
   EXPECT_NEAR(change[0], std::sqrt(1.09) - 1, 1e-6);
+  // Tolerance: float32 frames: a few ulps of values near 1
   EXPECT_NEAR(change[1], std::sqrt(0.09 + 2.25) - std::sqrt(1.09), 1e-6);
   const std::vector<float> want = {0, 1};
+  // Tolerance: float32 frames: a few ulps of values near 1
   EXPECT_NEAR(MaxBoneError(f, bones, want), std::sqrt(2.34) - 1, 1e-6);
 }
 

@@ -48,6 +48,7 @@ TEST(FootSlidingTest, SpeedOfFeetOnTheGround) {
   const FootSliding s = ComputeFootSliding(m, std::vector<int>{0, 1});
   EXPECT_EQ(s.steps, 2 * (T - 1));
   EXPECT_EQ(s.contact_steps, T - 1);
+  // Tolerance: float32 positions, speeds averaged in double: a few float ulps
   EXPECT_NEAR(s.mean_speed, 0.15, 1e-6);
   EXPECT_DOUBLE_EQ(s.contact_share(), 0.5);
   // Lifting the foot above the threshold at frame 3 removes the steps (2, 3) and (3, 4).

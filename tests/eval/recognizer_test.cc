@@ -70,6 +70,7 @@ TEST(RecognizerTest, LearnsTheSyntheticClassesAndGeneralises) {
   ASSERT_TRUE(out.ok());
   EXPECT_EQ(out->features.rows(), 20);
   EXPECT_EQ(out->features.cols(), 4);
+  // Tolerance: a float32 softmax of 2 classes sums to 1 within a few ulps
   for (int i = 0; i < 20; ++i) EXPECT_NEAR(out->probs.row(i).sum(), 1.0, 1e-5);
   std::vector<int> c1, c2;
   for (int i = 0; i < 20; ++i) (classes[i] == 1 ? c1 : c2).push_back(i);

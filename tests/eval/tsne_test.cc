@@ -42,6 +42,7 @@ TEST(Tsne, KeepsSeparatedClustersSeparatedAndIsDeterministic) {
 TEST(Tsne, PurityOfShuffledLabelsIsLowAndErrorsAreReported) {
   std::vector<int> cls;
   const nn::MatD x = Clusters(&cls, 4);
+  // Tolerance: a share of integer counts: exact in double
   EXPECT_NEAR(KnnClassPurity(x, cls, 5), 1.0, 1e-12);
   std::vector<int> mixed(cls.size());
   for (size_t i = 0; i < cls.size(); ++i) mixed[i] = static_cast<int>(i % 3);

@@ -107,6 +107,7 @@ TEST(DiscriminatorTest, DiscriminatorLossGradients) {
   DiscriminatorParams<double> g = DiscriminatorParams<double>::Zeros(c);
   auto l = DiscriminatorLoss<double>(c, p, real, fake, kLengths, kClasses, &g);
   ASSERT_TRUE(l.ok()) << l.status();
+  // Tolerance: double: the total is the sum of the same two terms
   EXPECT_NEAR(l->total, l->real + l->fake, 1e-12);
   auto ps = p.Tensors();
   auto gs = g.Tensors();
@@ -173,6 +174,7 @@ TEST(DiscriminatorTest, TargetsAndClassWeightsFollowTheReference) {
   const Mat fake = FakeTargets<float>(c, 4);
   EXPECT_FLOAT_EQ(fake(1, 6), 0.9f);
   EXPECT_FLOAT_EQ(fake(1, 2), 0.1f / 6);
+  // Tolerance: a float32 sum of 7 targets: a few ulps
   EXPECT_NEAR(fake.row(1).sum(), 1.0f, 1e-6);
   const std::vector<float> w = ClassWeights<float>(c, classes);
   ASSERT_EQ(w.size(), 7u);

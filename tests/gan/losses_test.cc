@@ -40,6 +40,7 @@ TEST(LossesTest, ReconstructionGradientAndSwitches) {
   c.continuity = nn::ContinuityMode::kVelocityDifference;
   MatD grad;
   const LossTerms all = ReconstructionLoss(c, pred, target, mask, kBones, &grad);
+  // Tolerance: double: the total is computed from the same terms
   EXPECT_NEAR(all.total, all.l1 + 0.3 * all.bone + all.continuity, 1e-12);
   EXPECT_GT(all.bone, 0);
   EXPECT_GT(all.continuity, 0);
@@ -53,6 +54,7 @@ TEST(LossesTest, ReconstructionGradientAndSwitches) {
   const LossTerms l1 = ReconstructionLoss<double>(ablated, pred, target, mask, kBones, nullptr);
   EXPECT_EQ(l1.bone, 0);
   EXPECT_EQ(l1.continuity, 0);
+  // Tolerance: double: the total is computed from the same terms
   EXPECT_NEAR(l1.total, all.l1, 1e-12);
 }
 

@@ -59,6 +59,7 @@ TEST(BoneFkTest, LengthsAreExactAndRootStays) {
   for (int i = 0; i < 15; ++i) pose[i] = static_cast<float>(x(0, i));
   for (int j = 0; j < 5; ++j) lengths[j] = static_cast<float>(len(0, j));
   BoneFkPose(kParents, order, lengths, pose.data());
+  // Tolerance: float32 pose against the double reference: ~1e-7 relative on values up to ~2
   for (int i = 0; i < 15; ++i) EXPECT_NEAR(pose[i], y(0, i), 1e-5) << i;
 }
 
@@ -105,8 +106,11 @@ TEST(BoneFkTest, CommutesWithRigidMotion) {
   for (int r = 0; r < 2; ++r) {
     for (int j = 0; j < 5; ++j) {
       const double px = y(r, 3 * j), pz = y(r, 3 * j + 2);
+      // Tolerance: double rotation of a double pose: rounding only
       EXPECT_NEAR(yr(r, 3 * j), c * px + s * pz + 1.5, 1e-12);
+      // Tolerance: double rotation of a double pose: rounding only
       EXPECT_NEAR(yr(r, 3 * j + 1), y(r, 3 * j + 1) - 0.25, 1e-12);
+      // Tolerance: double rotation of a double pose: rounding only
       EXPECT_NEAR(yr(r, 3 * j + 2), -s * px + c * pz + 2.0, 1e-12);
     }
   }

@@ -112,6 +112,7 @@ TEST(LossTest, BoneLengthValueAndGradient) {
     }
     expect += per / kLengths[b];
   }
+  // Tolerance: double loss against the same sum written out: rounding only
   EXPECT_NEAR(loss, expect / kB, 1e-12);
   ExpectGradMatches("bone", &d.pred, g, [&] {
     return BoneLengthLoss<double>(d.pred, d.target, d.mask, kBones, nullptr);
@@ -140,6 +141,7 @@ TEST(LossTest, ContinuityBothModes) {
         }
       }
     }
+    // Tolerance: double loss against the same sum written out: rounding only
     EXPECT_NEAR(loss, expect / kB, 1e-12);
     ExpectGradMatches("continuity", &d.pred, g, [&] {
       return ContinuityLoss<double>(d.pred, d.target, d.mask, mode, nullptr);

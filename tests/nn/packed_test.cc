@@ -20,6 +20,8 @@ Mat Random(int64_t r, int64_t c, Rng* rng) {
 void ExpectNear(const Mat& want, const Mat& got, int64_t K) {
   ASSERT_EQ(want.rows(), got.rows());
   ASSERT_EQ(want.cols(), got.cols());
+  // Tolerance: float32 dot products of K terms in another order: error grows with K (~1e-7 per term
+  // on unit-size values); 1e-5 per term leaves room
   const float tol = 1e-5f * static_cast<float>(K + 1);
   for (int64_t r = 0; r < want.rows(); ++r) {
     for (int64_t c = 0; c < want.cols(); ++c) {

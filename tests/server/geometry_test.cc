@@ -228,6 +228,8 @@ TEST_F(GeometryTest, BonesAreExactWithTheModelsOrTheClientsRig) {
       const std::vector<double> got = BoneLengths(f, t);
       for (int j = 0; j < 15; ++j) {
         if (want[j] == 0) continue;
+        // Tolerance: bone lengths of float32 poses in metres (or cm, scaled): 1 mm, far below the
+        // 1-10 cm a wrong rig shows
         ASSERT_NEAR(got[j] * scale, want[j], 1e-3) << what << " frame " << t << " joint " << j;
       }
     }

@@ -381,6 +381,9 @@ TEST_F(ServerFixture, SpreadTickPhaseAnswersEveryFrame) {
   ASSERT_EQ(direct.frames.size(), 30u);
   for (int t = 0; t < 30; ++t) {
     for (int i = 0; i < 45; ++i) {
+      // Tolerance: streaming (GeneratorStepper, batched) against GeneratorForward on the whole
+      // sequence: the same float32 math in another summation order, far below the 1e-2 a wrong
+      // frame or label shows
       ASSERT_NEAR(direct.frames[t].pose().positions(i), want(t, i), 1e-4) << t;
     }
   }
@@ -639,6 +642,7 @@ TEST_F(ServerFixture, ReloadUnderRunningStreams) {
   ASSERT_TRUE(fresh.status.ok());
   EXPECT_EQ(fresh.started.model_version(), "2");
   const Frames want2 = OfflineFollower(v2, leader, OneHot(6, 2));
+  // Tolerance: streaming against whole-sequence inference, float32 (as above)
   EXPECT_NEAR(fresh.frames[11].pose().positions(0), want2(11, 0), 1e-4);
 
   for (int t = 6; t < 12; ++t) ASSERT_TRUE(old_stream.SendFrame(t + 1, ToPose(leader, t)));
@@ -655,6 +659,7 @@ TEST_F(ServerFixture, ReloadUnderRunningStreams) {
   ASSERT_EQ(frames.size(), 12u);
   const Frames want1 = OfflineFollower(v1, leader, OneHot(6, 2));
   for (int t = 0; t < 12; ++t) {
+    // Tolerance: streaming against whole-sequence inference, float32 (as above)
     for (int i = 0; i < 45; ++i) ASSERT_NEAR(frames[t].pose().positions(i), want1(t, i), 1e-4);
   }
 }

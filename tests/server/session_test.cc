@@ -151,6 +151,7 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
   const std::vector<Answer> answers = Run(s->get(), fast, 30, &ticks);
   ASSERT_EQ(ticks.size(), 11u);
   for (size_t m = 0; m < ticks.size(); ++m) {
+    // Tolerance: normalisation of the same frames along two paths: float32 rounding only
     for (int i = 0; i < 45; ++i) ASSERT_NEAR(ticks[m].frame[i], direct_ticks[m].frame[i], 1e-5);
   }
   ASSERT_EQ(answers.size(), 23u);
@@ -168,6 +169,8 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
       } else {
         want = 0.5f * (slow[m - 1].pose[i] + slow[m].pose[i]);
       }
+      // Tolerance: an average of two float32 answers that themselves differ by rounding (model
+      // steps in another order)
       ASSERT_NEAR(answers[t].pose[i], want, 1e-4) << "frame " << t << " value " << i;
     }
   }
@@ -181,6 +184,7 @@ TEST_F(SessionTest, TickPhaseShiftsTheModelGrid) {
   EXPECT_EQ(e_ticks.size(), 11u);
   ASSERT_EQ(e_answers.size(), 23u);
   for (int t = 0; t < 23; ++t) EXPECT_EQ(e_answers[t].seq, static_cast<uint64_t>(t));
+  // Tolerance: streaming against whole-sequence inference, float32 (as above)
   for (int i = 0; i < 45; ++i) ASSERT_NEAR(e_answers[0].pose[i], slow[0].pose[i], 1e-4);
   o.resample = Resample::kInterpolate;
 
@@ -634,6 +638,7 @@ TEST(CoordinateMap, SbuRawMatchesTheReaderAndConventionsRoundTrip) {
     cm[3 * j + 2] = leader(1, 3 * j + 1) * 100;
   }
   m2.ToModel(cm.data(), out.data());
+  // Tolerance: a convention round trip (axes, cm) in float32: a few ulps of values up to ~3 m
   for (int i = 0; i < 45; ++i) EXPECT_NEAR(out[i], raw(1, i), 1e-5);
   m2.ToClient(out.data(), back.data());
   for (int i = 0; i < 45; ++i) EXPECT_NEAR(back[i], cm[i], 1e-3);  // 1e-5 m in centimetres

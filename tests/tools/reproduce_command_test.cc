@@ -131,6 +131,8 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
   for (const Json& p : Get(Get(mix, "mixes").items()[0], "probabilities").items()) {
     sum += p.as_number();
   }
+  // Tolerance: float32 softmax probabilities (JSON keeps nine digits): they sum to 1 within a
+  // few float32 ulps of six terms, ~1e-6
   EXPECT_NEAR(sum, 1.0, 1e-5);
   EXPECT_EQ(Get(mix, "scales").items().size(), 5u);
   const Json& aug = Get(*results, "augmentation");

@@ -125,6 +125,7 @@ TEST_P(ShippedModelTest, ReproducesTheCardsValidationAfd) {
     const double want = Num(*afd, names->items()[k].as_string());
     EXPECT_NEAR(ev->afd[k], want, kRelTol * want) << names->items()[k].as_string();
   }
+  // Tolerance: kRelTol: see its definition
   EXPECT_NEAR(ev->mean_afd, Num(*afd, "mean"), kRelTol * Num(*afd, "mean"));
 }
 
@@ -176,7 +177,9 @@ TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   ASSERT_TRUE(mj != nullptr && nj != nullptr);
   const double want_mix = Num(*mj, "distance_to_one_hot_shake");
   const double want_neg = Num(*nj, "distance_to_one_hot_hug");
+  // Tolerance: kRelTol as above; + 1e-6 for values near 0
   EXPECT_NEAR(dist(mix, shake1), want_mix, kRelTol * want_mix + 1e-6);
+  // Tolerance: kRelTol as above; + 1e-6 for values near 0
   EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
 }
 

@@ -293,6 +293,7 @@ TEST(Viewer, SceneJsonCarriesTheMotionAndCannotCloseItsScript) {
   const Json& f = j->find("followers")->items()[0];
   EXPECT_EQ(f.find("name")->as_string(), "</script><b>x</b>");
   EXPECT_EQ(f.find("color")->as_string(), "#16a34a");
+  // Tolerance: the page holds positions with 3 decimals (viz/viewer.h): 1e-3
   EXPECT_NEAR(f.find("frames")->items()[3 * 8 + 1].as_number(), s.followers[0].frames(0, 25), 1e-3);
 }
 

@@ -515,6 +515,8 @@ TEST_F(JobsTest, BatchedGenerationMatchesOneAtATime) {
       }
     }
     ASSERT_EQ(va.size(), vb.size());
+    // Tolerance: the same model on the same leader in two jobs: float32 sums that may run in
+    // another order (batched steps), a few ulps of values up to ~1 m
     for (size_t k = 0; k < va.size(); ++k) ASSERT_NEAR(va[k], vb[k], 1e-4) << i << " " << k;
   }
 }
