@@ -17,6 +17,7 @@
 #include "model/data/scene_reader.h"
 #include "model/data/synthetic.h"
 #include "model/eval/motion_quality.h"
+#include "model/util/command_line.h"
 #include "model/util/file.h"
 
 namespace mixmatch::client {
@@ -803,28 +804,15 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   Invocation inv;
   inv.out = &out;
   inv.err = &err;
-  std::vector<std::string> words;
-  for (size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a == "-h") {
-      inv.flags["help"] = "1";
-      continue;
-    }
-    if (a.rfind("--", 0) != 0 || a == "--") {
-      words.push_back(a);
-      continue;
-    }
-    std::string name = a.substr(2);
-    if (const size_t eq = name.find('='); eq != std::string::npos) {
-      inv.flags[name.substr(0, eq)] = name.substr(eq + 1);
-    } else if (Switches().count(name) > 0) {
-      inv.flags[name] = "1";
-    } else if (i + 1 < args.size()) {
-      inv.flags[name] = args[++i];
-    } else {
-      return Usage(inv, "--" + name + " needs a value");
-    }
-  }
+  // The grammar all mixmatch programs share (model/util/command_line.h); which flags a command
+  // takes is checked below, once the command is known.
+  FlagSpec spec;
+  spec.switches = Switches();
+  spec.any_value = true;
+  auto parsed = ParsedArgs::Parse(args, spec);
+  if (!parsed.ok()) return Usage(inv, std::string(parsed.status().message()));
+  inv.flags = parsed->values();
+  const std::vector<std::string>& words = parsed->positional();
   if (inv.has("help")) {
     if (!words.empty() && words[0] == "augment") {
       out << kAugmentUsage;

@@ -6,6 +6,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/time.h"
+#include "model/util/command_line.h"
 
 namespace mixmatch::server {
 namespace {
@@ -189,33 +190,26 @@ const std::vector<Flag>& Flags() {
 }  // namespace
 
 absl::StatusOr<ServerFlags> ParseServerFlags(const std::vector<std::string>& args) {
+  // The grammar all mixmatch programs share (model/util/command_line.h); every flag of the table
+  // takes a value (booleans are spelled as two words).
+  FlagSpec spec;
+  spec.switches = {"help"};
+  for (const Flag& fl : Flags()) spec.values.insert(fl.name);
+  auto parsed = ParsedArgs::Parse(args, spec);
+  if (!parsed.ok()) return parsed.status();
+  if (!parsed->positional().empty()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("unexpected argument \"", parsed->positional()[0], "\""));
+  }
   ServerFlags f;
-  for (size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a == "--help" || a == "-h") {
+  for (const auto& [name, value] : parsed->in_order()) {
+    if (name == "help") {
       f.help = true;
       continue;
-    }
-    if (a.rfind("--", 0) != 0) {
-      return absl::InvalidArgumentError(absl::StrCat("unexpected argument \"", a, "\""));
-    }
-    std::string name = a.substr(2), value;
-    bool has_value = false;
-    if (const size_t eq = name.find('='); eq != std::string::npos) {
-      value = name.substr(eq + 1);
-      name = name.substr(0, eq);
-      has_value = true;
     }
     const Flag* flag = nullptr;
     for (const Flag& fl : Flags()) {
       if (name == fl.name) flag = &fl;
-    }
-    if (flag == nullptr) return absl::InvalidArgumentError(absl::StrCat("unknown flag --", name));
-    if (!has_value) {
-      if (i + 1 >= args.size()) {
-        return absl::InvalidArgumentError(absl::StrCat("--", name, " needs a value"));
-      }
-      value = args[++i];
     }
     if (!flag->set(value, &f)) {
       return absl::InvalidArgumentError(

@@ -8,7 +8,6 @@
 #include "model/gan/trainer.h"
 #include "model/nn/allocator.h"
 #include "model/util/file.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/train_command.h"
 

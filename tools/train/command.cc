@@ -22,12 +22,14 @@ int Fail(std::ostream& err, const absl::Status& s) {
 }
 
 CommandLine ParseCommandLine(const std::vector<std::string>& argv,
-                             const std::set<std::string>& value_options,
-                             std::set<std::string> flags, const char* usage, std::ostream& out,
-                             std::ostream& err) {
+                             std::set<std::string> value_options, std::set<std::string> flags,
+                             const char* usage, std::ostream& out, std::ostream& err) {
   flags.insert("help");
   CommandLine cl;
-  auto args = Args::Parse(argv, value_options, flags);
+  FlagSpec spec;
+  spec.values = std::move(value_options);
+  spec.switches = std::move(flags);
+  auto args = ParsedArgs::Parse(argv, spec);
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << usage;
     cl.exit_code = kExitUsage;

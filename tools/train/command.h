@@ -12,9 +12,12 @@
 #include <vector>
 
 #include "absl/status/status.h"
-#include "tools/train/args.h"
+#include "model/util/command_line.h"
 
 namespace mixmatch::tools {
+
+// A command's parsed arguments (model/util/command_line.h: the grammar all programs share).
+using Args = ParsedArgs;
 
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailure = 1;
@@ -28,12 +31,11 @@ struct CommandLine {
   int exit_code = kExitOk;
 };
 
-// Parses a command's argv (Args::Parse; "help" is always a flag). --help prints `usage` on `out`
-// (exit 0); a bad command line prints "error: ..." and `usage` on `err` (exit 2).
+// Parses a command's argv (ParsedArgs::Parse; "help" is always a switch). --help prints `usage` on
+// `out` (exit 0); a bad command line prints "error: ..." and `usage` on `err` (exit 2).
 CommandLine ParseCommandLine(const std::vector<std::string>& argv,
-                             const std::set<std::string>& value_options,
-                             std::set<std::string> flags, const char* usage, std::ostream& out,
-                             std::ostream& err);
+                             std::set<std::string> value_options, std::set<std::string> flags,
+                             const char* usage, std::ostream& out, std::ostream& err);
 
 // One command of mixmatch-train: `run` gets the words after the command's name.
 struct Command {

@@ -9,7 +9,7 @@
 #include "model/data/sbu_reader.h"
 #include "model/data/stats.h"
 #include "model/util/file.h"
-#include "tools/train/args.h"
+#include "tools/train/command.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -124,9 +124,10 @@ int RunDataCommand(const std::vector<std::string>& argv, std::ostream& out, std:
     return argv.empty() ? 2 : 0;
   }
   const std::vector<std::string> rest(argv.begin() + 1, argv.end());
-  absl::StatusOr<Args> args =
-      Args::Parse(rest, {"sbu", "leader-overrides", "id", "format", "units", "out"},
-                  {"json", "role-swap", "normalized"});
+  FlagSpec spec;
+  spec.values = {"sbu", "leader-overrides", "id", "format", "units", "out"};
+  spec.switches = {"json", "role-swap", "normalized"};
+  absl::StatusOr<Args> args = ParsedArgs::Parse(rest, spec);
   if (!args.ok()) {
     err << "error: " << args.status().message() << "\n" << kUsage;
     return 2;

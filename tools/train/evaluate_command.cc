@@ -16,7 +16,6 @@
 #include "model/gan/trainer.h"
 #include "model/serving/generator_file.h"
 #include "model/util/json.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/geometry.h"
 #include "tools/train/strips.h"

@@ -18,7 +18,6 @@
 #include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "model/util/sha256.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/geometry.h"
 

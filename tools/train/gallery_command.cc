@@ -12,7 +12,6 @@
 #include "model/gan/trainer.h"
 #include "model/serving/generator_file.h"
 #include "model/util/file.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/geometry.h"
 #include "viz/render.h"

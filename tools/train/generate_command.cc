@@ -11,7 +11,6 @@
 #include "model/gan/trainer.h"
 #include "model/serving/generator_file.h"
 #include "model/util/file.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 
 namespace mixmatch::tools {

@@ -10,7 +10,6 @@
 #include "model/data/splits.h"
 #include "model/gan/nearest_neighbour.h"
 #include "model/serving/generator_file.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/geometry.h"
 

@@ -7,7 +7,6 @@
 #include "model/nn/checkpoint.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/evaluate_command.h"
 

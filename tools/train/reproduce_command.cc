@@ -27,7 +27,6 @@
 #include "model/serving/generator_file.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/evaluate_command.h"
 #include "tools/train/reproduce_studies.h"

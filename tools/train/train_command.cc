@@ -18,7 +18,6 @@
 #include "model/nn/allocator.h"
 #include "model/serving/generator_file.h"
 #include "model/util/file.h"
-#include "tools/train/args.h"
 #include "tools/train/command.h"
 #include "tools/train/geometry.h"
 

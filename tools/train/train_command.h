@@ -22,7 +22,7 @@
 
 #include "absl/status/statusor.h"
 #include "model/gan/trainer.h"
-#include "tools/train/args.h"
+#include "tools/train/command.h"
 
 namespace mixmatch::tools {
 
