@@ -418,7 +418,7 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
                         "\n## Recreate\n\n```\n%s\n```\n\nthen\n\n```\nmixmatch-train export "
                         "--checkpoint OUT/last.safetensors --sbu DIR --holdout %d --out "
                         "models/%s/%s --recreate \"...\"\n```\n\nThe test "
-                        "`tests/gan/shipped_model_test.cc` reproduces the validation AFD above.\n",
+                        "`tests/tools/shipped_model_test.cc` reproduces the validation AFD above.\n",
                         args->Get("recreate"), *holdout, name, version);
   {
     std::ofstream f(dir + "/README.md");
