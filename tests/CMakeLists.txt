@@ -14,11 +14,11 @@ mixmatch_add_test_binary(data_tests SOURCES tests/data/*_test.cc DEPS mixmatch_d
 mixmatch_add_test_binary(nn_tests SOURCES tests/nn/*_test.cc DEPS mixmatch_nn
   HELPERS tests/nn/grad_check.h tests/data/test_paths.h)
 mixmatch_add_test_binary(gan_tests SOURCES tests/gan/*_test.cc DEPS mixmatch_gan
-  HELPERS tests/nn/grad_check.h ${data_helpers})
+  HELPERS tests/nn/grad_check.h tests/gan/tiny_config.h ${data_helpers})
 mixmatch_add_test_binary(eval_tests SOURCES tests/eval/*_test.cc DEPS mixmatch_eval
   HELPERS ${data_helpers})
 mixmatch_add_test_binary(serving_tests SOURCES tests/serving/*_test.cc DEPS mixmatch_serving
-  HELPERS ${data_helpers})
+  HELPERS tests/gan/tiny_config.h ${data_helpers})
 mixmatch_add_test_binary(viz_tests SOURCES tests/viz/*_test.cc DEPS mixmatch_viz PkgConfig::GD
   HELPERS ${data_helpers})  # decodes what it renders
 # The tools' tests run mixmatch-train itself too.

@@ -12,6 +12,7 @@
 #include "model/data/normalize.h"
 #include "model/data/synthetic.h"
 #include "model/gan/generator_stepper.h"
+#include "tests/gan/tiny_config.h"
 
 namespace mixmatch::gan {
 namespace {
@@ -29,22 +30,7 @@ std::vector<MotionSequence> SyntheticData(int per_class) {
   return seqs;
 }
 
-// A model small enough to train a few epochs in well under a second.
-TrainConfig TinyTrainConfig() {
-  TrainConfig c;
-  c.class_ids = {1, 2};
-  c.generator.num_classes = 2;
-  c.generator.stream_hidden = 4;
-  c.generator.stream_dense_extra = 4;
-  c.generator.attention_units = 8;
-  c.discriminator.num_classes = 2;
-  c.discriminator.hidden = 6;
-  c.discriminator.max_frames = 24;
-  c.batch_size = 8;
-  c.learning_rate = 3e-3f;
-  c.seed = 5;
-  return c;
-}
+using testing::TinyTrainConfig;
 
 std::vector<int> All(const std::vector<MotionSequence>& seqs) {
   std::vector<int> idx(seqs.size());

@@ -8,6 +8,7 @@
 #include "model/data/synthetic.h"
 #include "model/gan/trainer.h"
 #include "model/util/file.h"
+#include "tests/gan/tiny_config.h"
 
 namespace mixmatch::serving {
 namespace {
@@ -19,15 +20,7 @@ std::string ShippedModel() {
 // A training checkpoint gives the generator the trainer holds, bit for bit, and its config;
 // the units come from the "units" metadata (sbu_raw when absent, as model version 1).
 TEST(GeneratorFile, LoadsTheTrainersGeneratorWithTheCheckpointsUnits) {
-  gan::TrainConfig c;
-  c.class_ids = {1, 2};
-  c.generator.num_classes = 2;
-  c.generator.stream_hidden = 4;
-  c.generator.stream_dense_extra = 4;
-  c.generator.attention_units = 8;
-  c.discriminator.num_classes = 2;
-  c.discriminator.hidden = 6;
-  c.seed = 5;
+  const gan::TrainConfig c = testing::TinyTrainConfig();
   auto trainer = gan::Trainer::Create(c);
   ASSERT_TRUE(trainer.ok()) << trainer.status();
   nn::Checkpoint ckpt = (*trainer)->ToCheckpoint();
