@@ -21,19 +21,6 @@
 namespace mixmatch::testing {
 namespace {
 
-using HealthStatus = grpc::health::v1::HealthCheckResponse;
-
-HealthStatus::ServingStatus Health(grpc::Channel* ch, const std::string& service) {
-  auto stub = grpc::health::v1::Health::NewStub(
-      std::shared_ptr<grpc::Channel>(std::shared_ptr<grpc::Channel>{}, ch));
-  grpc::ClientContext ctx;
-  grpc::health::v1::HealthCheckRequest req;
-  req.set_service(service);
-  HealthStatus resp;
-  const grpc::Status s = stub->Check(&ctx, req, &resp);
-  return s.ok() ? resp.status() : HealthStatus::UNKNOWN;
-}
-
 // A stream opened by hand, for tests that interleave.
 struct OpenStream {
   grpc::ClientContext ctx;

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "grpcpp/grpcpp.h"
 #include "gtest/gtest.h"
 #include "mixmatch/v1/reaction.grpc.pb.h"
@@ -128,6 +129,20 @@ inline Frames OfflineFollower(const std::string& checkpoint, const Frames& leade
   Frames out = Denormalize(y, n.transforms);
   SbuRawToMetres(&out);
   return out;
+}
+
+using HealthStatus = grpc::health::v1::HealthCheckResponse;
+
+// The health service's answer for `service` on `ch` (UNKNOWN when the call fails).
+inline HealthStatus::ServingStatus Health(grpc::Channel* ch, const std::string& service) {
+  auto stub = grpc::health::v1::Health::NewStub(
+      std::shared_ptr<grpc::Channel>(std::shared_ptr<grpc::Channel>{}, ch));  // non-owning
+  grpc::ClientContext ctx;
+  grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
+  HealthStatus resp;
+  const grpc::Status s = stub->Check(&ctx, req, &resp);
+  return s.ok() ? resp.status() : HealthStatus::UNKNOWN;
 }
 
 inline pb::Pose ToPose(const Frames& f, int t) {

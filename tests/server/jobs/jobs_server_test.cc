@@ -11,19 +11,6 @@
 namespace mixmatch::testing {
 namespace {
 
-using HealthStatus = grpc::health::v1::HealthCheckResponse;
-
-HealthStatus::ServingStatus HealthOf(grpc::Channel* ch, const std::string& service) {
-  auto stub = grpc::health::v1::Health::NewStub(
-      std::shared_ptr<grpc::Channel>(ch, [](grpc::Channel*) {}));  // non-owning
-  grpc::ClientContext ctx;
-  grpc::health::v1::HealthCheckRequest req;
-  req.set_service(service);
-  HealthStatus resp;
-  const grpc::Status s = stub->Check(&ctx, req, &resp);
-  return s.ok() ? resp.status() : HealthStatus::UNKNOWN;
-}
-
 pb::GenerateAugmentedSetRequest Request() {
   pb::GenerateAugmentedSetRequest req;
   pb::AugmentationSpec* spec = req.mutable_spec();
@@ -45,7 +32,7 @@ TEST_F(ServerFixture, AugmentationServiceIsWiredWithHealthAndTokens) {
   options_.jobs.db_path = root_ + "/jobs.db";
   options_.jobs.poll = absl::Milliseconds(20);
   StartServer();
-  EXPECT_EQ(HealthOf(channel_.get(), "mixmatch.v1.Augmentation"), HealthStatus::SERVING);
+  EXPECT_EQ(Health(channel_.get(), "mixmatch.v1.Augmentation"), HealthStatus::SERVING);
   auto aug = pb::Augmentation::NewStub(channel_);
 
   // Every job RPC needs the token.
@@ -217,7 +204,7 @@ TEST_F(ServerFixture, JobsBelongToTheTokensIdentity) {
 TEST_F(ServerFixture, AugmentationIsUnavailableWithoutAJobsDb) {
   WriteTinyModel(root_, "offline", "1", 5, /*online=*/false);
   StartServer();
-  EXPECT_EQ(HealthOf(channel_.get(), "mixmatch.v1.Augmentation"), HealthStatus::NOT_SERVING);
+  EXPECT_EQ(Health(channel_.get(), "mixmatch.v1.Augmentation"), HealthStatus::NOT_SERVING);
   auto aug = pb::Augmentation::NewStub(channel_);
   grpc::ClientContext ctx;
   pb::GenerateAugmentedSetResponse resp;
