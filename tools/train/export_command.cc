@@ -145,6 +145,89 @@ std::string LabelText(const std::vector<float>& label) {
   return s;
 }
 
+// The card's mix and negative-label examples: the first validation sequence of shaking hands
+// (class 5) generated with one-hot shake and hug, the mix shake + hug, and shake with hug
+// negated; distances in the paper's frame. Empty when the model lacks those classes.
+struct MixExamples {
+  Json json = Json::Object();
+  std::string markdown;
+};
+
+absl::StatusOr<MixExamples> ShakeAndHugExamples(const gan::TrainConfig& config,
+                                                const gan::GeneratorParams<float>& g,
+                                                const ModelData& geo, const std::vector<int>& val,
+                                                const std::vector<std::string>& names) {
+  const int shake = config.LabelIndex(5), hug = config.LabelIndex(6);
+  MixExamples out;
+  Json& examples = out.json;
+  std::string& examples_md = out.markdown;
+  const std::vector<MotionSequence>& seqs = geo.seqs;
+  // The paper's frame (raw units, reference normalisation) of a follower of sequence i.
+  auto paper = [&](int i, const Frames& f) {
+    return geo.reference.empty() ? f
+                                 : eval::MetricNormalizedToReferenceRaw(
+                                       f, geo.transforms[i], geo.reference_transforms[i]);
+  };
+  int ex = -1;
+  for (int i : val) {
+    if (seqs[i].class_id == 5) {
+      ex = i;
+      break;
+    }
+  }
+  if (ex >= 0 && shake >= 0 && hug >= 0) {
+    const int n = static_cast<int>(config.class_ids.size());
+    auto label = [&](float s, float h) {
+      std::vector<float> l(n, 0.f);
+      l[shake] = s;
+      l[hug] = h;
+      return l;
+    };
+    const Frames& leader = seqs[ex].leader_frames();
+    const Frames truth = paper(ex, seqs[ex].follower_frames());
+    auto f_shake = Generate(config, g, leader, label(1, 0));
+    auto f_hug = Generate(config, g, leader, label(0, 1));
+    if (!f_shake.ok() || !f_hug.ok()) return f_shake.status();
+    *f_shake = paper(ex, *f_shake);
+    *f_hug = paper(ex, *f_hug);
+    examples.set("sequence", seqs[ex].id);
+    examples.set("summary_units",
+                 "distance: squared pose distance per frame (AFD units, sbu_raw); torso: mean "
+                 "distance of the follower's torso from the leader's (sbu_raw)");
+    absl::StrAppendFormat(&examples_md,
+                          "Leader of validation sequence `%s` (shaking hands), follower generated "
+                          "with each label. Distances are AFD-style (squared pose distance per "
+                          "frame, sbu_raw units); torso = mean leader-follower torso distance.\n\n"
+                          "| example | label (%s) | distance to one-hot shake | distance to "
+                          "one-hot hug | distance to the true follower | torso |\n"
+                          "|---|---|---|---|---|---|\n",
+                          seqs[ex].id, absl::StrJoin(names, ","));
+    struct Case {
+      const char* key;
+      std::vector<float> l;
+    };
+    for (const Case& c : {Case{"one_hot_shake", label(1, 0)}, Case{"one_hot_hug", label(0, 1)},
+                          Case{"mix", label(1, 1)}, Case{"negative", label(1, -1)}}) {
+      auto f = Generate(config, g, leader, c.l);
+      if (!f.ok()) return f.status();
+      *f = paper(ex, *f);
+      Json e = Json::Object();
+      e.set("label", LabelText(c.l));
+      e.set("distance_to_one_hot_shake", Distance(*f, *f_shake));
+      e.set("distance_to_one_hot_hug", Distance(*f, *f_hug));
+      e.set("distance_to_true_follower", Distance(*f, truth));
+      e.set("torso_distance", TorsoDistance(*f));
+      examples.set(c.key, std::move(e));
+      absl::StrAppendFormat(&examples_md, "| %s | %s | %.4f | %.4f | %.4f | %.4f |\n", c.key,
+                            LabelText(c.l), Distance(*f, *f_shake), Distance(*f, *f_hug),
+                            Distance(*f, truth), TorsoDistance(*f));
+    }
+    absl::StrAppendFormat(&examples_md, "| true follower | | | | 0 | %.4f |\n",
+                          TorsoDistance(truth));
+  }
+  return out;
+}
+
 }  // namespace
 
 int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
@@ -196,12 +279,6 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   auto geo = LoadModelData(args->Get("sbu"), config);
   if (!geo.ok()) return Fail(err, geo.status());
   const std::vector<MotionSequence>& seqs = geo->seqs;
-  // The paper's frame (raw units, reference normalisation) of a follower of sequence i.
-  auto paper = [&](int i, const Frames& f) {
-    return geo->reference.empty() ? f
-                                  : eval::MetricNormalizedToReferenceRaw(
-                                        f, geo->transforms[i], geo->reference_transforms[i]);
-  };
   auto split = LeaveOneSubjectOut(seqs, *holdout, /*validation_subject=*/-1);
   if (!split.ok()) return Fail(err, split.status());
   const std::vector<int>& train = split->train;
@@ -251,68 +328,10 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   }
   card_quality_rows.insert(card_quality_rows.begin(), {"this model", *q_val, *q_all});
 
-  // Examples on the first validation sequence of shaking hands (5): one-hot shake and hug, the
-  // mix shake + hug, and shake with hug negated.
-  const int shake = config.LabelIndex(5), hug = config.LabelIndex(6);
-  Json examples = Json::Object();
-  std::string examples_md;
-  int ex = -1;
-  for (int i : val) {
-    if (seqs[i].class_id == 5) {
-      ex = i;
-      break;
-    }
-  }
-  if (ex >= 0 && shake >= 0 && hug >= 0) {
-    const int n = static_cast<int>(config.class_ids.size());
-    auto label = [&](float s, float h) {
-      std::vector<float> l(n, 0.f);
-      l[shake] = s;
-      l[hug] = h;
-      return l;
-    };
-    const Frames& leader = seqs[ex].leader_frames();
-    const Frames truth = paper(ex, seqs[ex].follower_frames());
-    auto f_shake = Generate(config, g, leader, label(1, 0));
-    auto f_hug = Generate(config, g, leader, label(0, 1));
-    if (!f_shake.ok() || !f_hug.ok()) return Fail(err, f_shake.status());
-    *f_shake = paper(ex, *f_shake);
-    *f_hug = paper(ex, *f_hug);
-    examples.set("sequence", seqs[ex].id);
-    examples.set("summary_units",
-                 "distance: squared pose distance per frame (AFD units, sbu_raw); torso: mean "
-                 "distance of the follower's torso from the leader's (sbu_raw)");
-    absl::StrAppendFormat(&examples_md,
-                          "Leader of validation sequence `%s` (shaking hands), follower generated "
-                          "with each label. Distances are AFD-style (squared pose distance per "
-                          "frame, sbu_raw units); torso = mean leader-follower torso distance.\n\n"
-                          "| example | label (%s) | distance to one-hot shake | distance to "
-                          "one-hot hug | distance to the true follower | torso |\n"
-                          "|---|---|---|---|---|---|\n",
-                          seqs[ex].id, absl::StrJoin(names, ","));
-    struct Case {
-      const char* key;
-      std::vector<float> l;
-    };
-    for (const Case& c : {Case{"one_hot_shake", label(1, 0)}, Case{"one_hot_hug", label(0, 1)},
-                          Case{"mix", label(1, 1)}, Case{"negative", label(1, -1)}}) {
-      auto f = Generate(config, g, leader, c.l);
-      if (!f.ok()) return Fail(err, f.status());
-      *f = paper(ex, *f);
-      Json e = Json::Object();
-      e.set("label", LabelText(c.l));
-      e.set("distance_to_one_hot_shake", Distance(*f, *f_shake));
-      e.set("distance_to_one_hot_hug", Distance(*f, *f_hug));
-      e.set("distance_to_true_follower", Distance(*f, truth));
-      e.set("torso_distance", TorsoDistance(*f));
-      examples.set(c.key, std::move(e));
-      absl::StrAppendFormat(&examples_md, "| %s | %s | %.4f | %.4f | %.4f | %.4f |\n", c.key,
-                            LabelText(c.l), Distance(*f, *f_shake), Distance(*f, *f_hug),
-                            Distance(*f, truth), TorsoDistance(*f));
-    }
-    absl::StrAppendFormat(&examples_md, "| true follower | | | | 0 | %.4f |\n",
-                          TorsoDistance(truth));
-  }
+  auto mix_examples = ShakeAndHugExamples(config, g, *geo, val, names);
+  if (!mix_examples.ok()) return Fail(err, mix_examples.status());
+  Json examples = std::move(mix_examples->json);
+  const std::string examples_md = std::move(mix_examples->markdown);
 
   const std::string epoch =
       model.metadata.count("epoch") ? model.metadata.at("epoch") : std::string("?");
@@ -414,12 +433,13 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   md += QualityTable(card_quality_rows);
   md += "\n## Mix and negative labels\n\n";
   md += examples_md;
-  absl::StrAppendFormat(&md,
-                        "\n## Recreate\n\n```\n%s\n```\n\nthen\n\n```\nmixmatch-train export "
-                        "--checkpoint OUT/last.safetensors --sbu DIR --holdout %d --out "
-                        "models/%s/%s --recreate \"...\"\n```\n\nThe test "
-                        "`tests/tools/shipped_model_test.cc` reproduces the validation AFD above.\n",
-                        args->Get("recreate"), *holdout, name, version);
+  absl::StrAppendFormat(
+      &md,
+      "\n## Recreate\n\n```\n%s\n```\n\nthen\n\n```\nmixmatch-train export "
+      "--checkpoint OUT/last.safetensors --sbu DIR --holdout %d --out "
+      "models/%s/%s --recreate \"...\"\n```\n\nThe test "
+      "`tests/tools/shipped_model_test.cc` reproduces the validation AFD above.\n",
+      args->Get("recreate"), *holdout, name, version);
   {
     std::ofstream f(dir + "/README.md");
     f << md;

@@ -142,6 +142,145 @@ absl::StatusOr<gan::TrainConfig> TrainConfigFromArgs(const Args& args, bool synt
   return config;
 }
 
+namespace {
+
+// What the epoch loop measured.
+struct TrainTimes {
+  int trained = 0;         // epochs trained by this run (after a resume: the new ones)
+  double cpu_seconds = 0;  // CPU time in those epochs
+};
+
+// Trains until config.epochs or convergence: a log.jsonl record and a line per epoch (every
+// epoch unless `quiet`), the validation AFD and the best checkpoint every validate_every epochs,
+// a checkpoint every checkpoint_every.
+absl::Status TrainEpochs(const gan::TrainConfig& config, const Data& data, const std::string& dir,
+                         bool quiet, gan::Trainer* t, gan::EarlyStopping* es, std::ostream& log,
+                         std::ostream& out, TrainTimes* times) {
+  const std::string best_path = dir + "/best.safetensors";
+  double elapsed = 0;
+  while (t->epoch() < config.epochs && !es->Converged(config.patience)) {
+    auto st = t->TrainEpoch(data.geo.seqs, data.split.train);
+    if (!st.ok()) return st.status();
+    elapsed += st->seconds;
+    times->cpu_seconds += st->cpu_seconds;
+    ++times->trained;
+    const double sps = st->seconds > 0 ? st->sequences / st->seconds : 0;
+    const double cpu_sps = st->cpu_seconds > 0 ? st->sequences / st->cpu_seconds : 0;
+    const double eta = elapsed / times->trained * (config.epochs - t->epoch());
+    Json rec = Json::Object();
+    rec.set("epoch", st->epoch);
+    rec.set("d_loss", st->d_loss);
+    rec.set("g_loss", st->g_loss);
+    rec.set("adv", st->g_terms.adv);
+    rec.set("l1", st->g_terms.l1);
+    rec.set("bone", st->g_terms.bone);
+    rec.set("continuity", st->g_terms.continuity);
+    rec.set("sequences_per_second", sps);
+    rec.set("seconds", st->seconds);
+    rec.set("cpu_seconds", st->cpu_seconds);
+    std::string line = absl::StrFormat(
+        "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s (%.1f per "
+        "CPU s)  ETA %s",
+        st->epoch, config.epochs, st->d_loss, st->g_loss, st->g_terms.adv, st->g_terms.l1,
+        st->g_terms.bone, st->g_terms.continuity, sps, cpu_sps, Duration(eta));
+    const bool validate = config.validate_every > 0 && !data.split.validation.empty() &&
+                          (st->epoch % config.validate_every == 0 || st->epoch == config.epochs);
+    if (validate) {
+      auto ev = PaperAfd(config, t->generator(), data.geo, data.split.validation);
+      if (!ev.ok()) return ev.status();
+      rec.set("validation_afd", AfdJson(*ev, data.class_names));
+      line += "\n  validation AFD: " + AfdLine(*ev, data.class_names);
+      if (es->Update(st->epoch, ev->mean_afd)) {
+        if (auto s = Save(*t, *es, best_path, data.geo.units); !s.ok()) return s;
+        line += "  (best)";
+      } else {
+        line += absl::StrFormat("  (best %.3f at epoch %d, %d without improvement)", es->best_afd,
+                                es->best_epoch, es->stale);
+      }
+      if (es->Converged(config.patience)) {
+        line += absl::StrFormat("\nconverged: %d validations (%d epochs) without improvement",
+                                es->stale, es->stale * config.validate_every);
+      }
+    }
+    log << rec.Dump() << "\n" << std::flush;
+    if (!quiet || validate || st->epoch == config.epochs) out << line << "\n" << std::flush;
+    if (config.checkpoint_every > 0 && st->epoch % config.checkpoint_every == 0) {
+      const std::string path = absl::StrFormat("%s/ckpt-%06d.safetensors", dir, st->epoch);
+      if (auto s = Save(*t, *es, path, data.geo.units); !s.ok()) return s;
+    }
+  }
+  return absl::OkStatus();
+}
+
+// After training: the best-validation checkpoint's validation AFD, and on a fold with a test
+// split the test AFD of the last and the best checkpoint (neither chosen on the test fold) and
+// of the nearest-neighbour baseline; the final log record.
+absl::Status ReportAfterTraining(const gan::TrainConfig& config, const Data& data,
+                                 const gan::Trainer& t, const gan::EarlyStopping& es,
+                                 const std::string& dir, double wall, const TrainTimes& times,
+                                 std::ostream& log, std::ostream& out) {
+  const std::string best_path = dir + "/best.safetensors";
+  Json rec = Json::Object();
+  rec.set("epoch", t.epoch());
+  rec.set("converged", es.Converged(config.patience));
+  rec.set("wall_seconds", wall);
+  rec.set("cpu_seconds_in_epochs", times.cpu_seconds);
+  // The best-validation checkpoint (selected on held-out training subjects only).
+  gan::TrainConfig best_config;
+  gan::GeneratorParams<float> best_g;
+  bool have_best = false;
+  if (es.best_epoch > 0 && std::filesystem::exists(best_path)) {
+    auto best = serving::ReadGenerator(best_path);
+    if (!best.ok()) return best.status();
+    best_config = std::move(best->config);
+    best_g = std::move(best->params);
+    have_best = true;
+    auto ev = PaperAfd(config, best_g, data.geo, data.split.validation);
+    if (!ev.ok()) return ev.status();
+    rec.set("best_epoch", es.best_epoch);
+    rec.set("best_validation_afd", AfdJson(*ev, data.class_names));
+    out << "validation AFD (best checkpoint, epoch " << es.best_epoch
+        << "): " << AfdLine(*ev, data.class_names) << "\n";
+  }
+  if (data.split.test.empty()) {
+    log << rec.Dump() << "\n";
+    out << "wrote " << dir << "/last.safetensors" << (have_best ? " and best.safetensors" : "")
+        << "\n";
+    return absl::OkStatus();
+  }
+  // The honest protocol: checkpoints chosen without looking at the test fold (the last one, and
+  // the best on validation).
+  auto test = TestAfd(config, t.generator(), data);
+  if (!test.ok()) return test.status();
+  rec.set("test_afd", AfdJson(*test, data.class_names));
+  if (have_best) {
+    auto best_test = TestAfd(config, best_g, data);
+    if (!best_test.ok()) return best_test.status();
+    rec.set("best_test_afd", AfdJson(*best_test, data.class_names));
+    out << "test AFD (best-validation checkpoint, epoch " << es.best_epoch << ", "
+        << data.split.name << "): " << AfdLine(*best_test, data.class_names) << "\n";
+  }
+  // The paper's nearest-neighbour baseline on the same test sequences.
+  const std::vector<int> nn_idx =
+      gan::NearestLeaders(data.geo.seqs, data.split.train, data.split.test, /*same_class=*/false);
+  std::vector<Frames> nn_followers;
+  for (size_t i = 0; i < nn_idx.size(); ++i) {
+    nn_followers.push_back(gan::NeighbourFollower(data.geo.seqs[nn_idx[i]],
+                                                  data.geo.seqs[data.split.test[i]].num_frames()));
+  }
+  const gan::Evaluation nn_eval =
+      PaperAfdOfFollowers(config, data.geo, data.split.test, nn_followers);
+  rec.set("nearest_neighbour_test_afd", AfdJson(nn_eval, data.class_names));
+  log << rec.Dump() << "\n";
+  out << "test AFD (last checkpoint, " << data.split.name
+      << "): " << AfdLine(*test, data.class_names) << "\n"
+      << "test AFD (nearest-neighbour baseline): " << AfdLine(nn_eval, data.class_names) << "\n"
+      << "wrote " << dir << "/last.safetensors\n";
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
   auto cl = ParseCommandLine(
       argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "patience", "resume"},
@@ -231,126 +370,24 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   std::ofstream log(dir + "/log.jsonl", std::ios::app);
   if (!log) return Fail(err, absl::InternalError("cannot open " + dir + "/log.jsonl"));
 
-  const bool quiet = args->Has("quiet");
-  double elapsed = 0, cpu_elapsed = 0;
-  int trained = 0;
+  TrainTimes times;
   const auto wall_start = std::chrono::steady_clock::now();
-  while (t.epoch() < config.epochs && !es.Converged(config.patience)) {
-    auto st = t.TrainEpoch(data->geo.seqs, data->split.train);
-    if (!st.ok()) return Fail(err, st.status());
-    elapsed += st->seconds;
-    cpu_elapsed += st->cpu_seconds;
-    ++trained;
-    const double sps = st->seconds > 0 ? st->sequences / st->seconds : 0;
-    const double cpu_sps = st->cpu_seconds > 0 ? st->sequences / st->cpu_seconds : 0;
-    const double eta = elapsed / trained * (config.epochs - t.epoch());
-    Json rec = Json::Object();
-    rec.set("epoch", st->epoch);
-    rec.set("d_loss", st->d_loss);
-    rec.set("g_loss", st->g_loss);
-    rec.set("adv", st->g_terms.adv);
-    rec.set("l1", st->g_terms.l1);
-    rec.set("bone", st->g_terms.bone);
-    rec.set("continuity", st->g_terms.continuity);
-    rec.set("sequences_per_second", sps);
-    rec.set("seconds", st->seconds);
-    rec.set("cpu_seconds", st->cpu_seconds);
-    std::string line = absl::StrFormat(
-        "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s (%.1f per "
-        "CPU s)  ETA %s",
-        st->epoch, config.epochs, st->d_loss, st->g_loss, st->g_terms.adv, st->g_terms.l1,
-        st->g_terms.bone, st->g_terms.continuity, sps, cpu_sps, Duration(eta));
-    const bool validate = config.validate_every > 0 && !data->split.validation.empty() &&
-                          (st->epoch % config.validate_every == 0 || st->epoch == config.epochs);
-    if (validate) {
-      auto ev = PaperAfd(config, t.generator(), data->geo, data->split.validation);
-      if (!ev.ok()) return Fail(err, ev.status());
-      rec.set("validation_afd", AfdJson(*ev, data->class_names));
-      line += "\n  validation AFD: " + AfdLine(*ev, data->class_names);
-      if (es.Update(st->epoch, ev->mean_afd)) {
-        if (auto s = Save(t, es, best_path, data->geo.units); !s.ok()) return Fail(err, s);
-        line += "  (best)";
-      } else {
-        line += absl::StrFormat("  (best %.3f at epoch %d, %d without improvement)", es.best_afd,
-                                es.best_epoch, es.stale);
-      }
-      if (es.Converged(config.patience)) {
-        line += absl::StrFormat("\nconverged: %d validations (%d epochs) without improvement",
-                                es.stale, es.stale * config.validate_every);
-      }
-    }
-    log << rec.Dump() << "\n" << std::flush;
-    if (!quiet || validate || st->epoch == config.epochs) out << line << "\n" << std::flush;
-    if (config.checkpoint_every > 0 && st->epoch % config.checkpoint_every == 0) {
-      const std::string path = absl::StrFormat("%s/ckpt-%06d.safetensors", dir, st->epoch);
-      if (auto s = Save(t, es, path, data->geo.units); !s.ok()) return Fail(err, s);
-    }
+  if (auto s = TrainEpochs(config, *data, dir, args->Has("quiet"), &t, &es, log, out, &times);
+      !s.ok()) {
+    return Fail(err, s);
   }
   if (auto s = Save(t, es, dir + "/last.safetensors", data->geo.units); !s.ok())
     return Fail(err, s);
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   out << absl::StrFormat(
-      "trained %d epochs (to epoch %d, %s) in %.0f s wall, %.0f s CPU in the epochs\n", trained,
-      t.epoch(),
+      "trained %d epochs (to epoch %d, %s) in %.0f s wall, %.0f s CPU in the epochs\n",
+      times.trained, t.epoch(),
       es.Converged(config.patience) ? "converged" : (config.patience > 0 ? "epoch limit" : "fixed"),
-      wall, cpu_elapsed);
-  Json rec = Json::Object();
-  rec.set("epoch", t.epoch());
-  rec.set("converged", es.Converged(config.patience));
-  rec.set("wall_seconds", wall);
-  rec.set("cpu_seconds_in_epochs", cpu_elapsed);
-  // The best-validation checkpoint (selected on held-out training subjects only).
-  gan::TrainConfig best_config;
-  gan::GeneratorParams<float> best_g;
-  bool have_best = false;
-  if (es.best_epoch > 0 && std::filesystem::exists(best_path)) {
-    auto best = serving::ReadGenerator(best_path);
-    if (!best.ok()) return Fail(err, best.status());
-    best_config = std::move(best->config);
-    best_g = std::move(best->params);
-    have_best = true;
-    auto ev = PaperAfd(config, best_g, data->geo, data->split.validation);
-    if (!ev.ok()) return Fail(err, ev.status());
-    rec.set("best_epoch", es.best_epoch);
-    rec.set("best_validation_afd", AfdJson(*ev, data->class_names));
-    out << "validation AFD (best checkpoint, epoch " << es.best_epoch
-        << "): " << AfdLine(*ev, data->class_names) << "\n";
+      wall, times.cpu_seconds);
+  if (auto s = ReportAfterTraining(config, *data, t, es, dir, wall, times, log, out); !s.ok()) {
+    return Fail(err, s);
   }
-  if (data->split.test.empty()) {
-    log << rec.Dump() << "\n";
-    out << "wrote " << dir << "/last.safetensors" << (have_best ? " and best.safetensors" : "")
-        << "\n";
-    return 0;
-  }
-  // The honest protocol: checkpoints chosen without looking at the test fold (the last one, and
-  // the best on validation).
-  auto test = TestAfd(config, t.generator(), *data);
-  if (!test.ok()) return Fail(err, test.status());
-  rec.set("test_afd", AfdJson(*test, data->class_names));
-  if (have_best) {
-    auto best_test = TestAfd(config, best_g, *data);
-    if (!best_test.ok()) return Fail(err, best_test.status());
-    rec.set("best_test_afd", AfdJson(*best_test, data->class_names));
-    out << "test AFD (best-validation checkpoint, epoch " << es.best_epoch << ", "
-        << data->split.name << "): " << AfdLine(*best_test, data->class_names) << "\n";
-  }
-  // The paper's nearest-neighbour baseline on the same test sequences.
-  const std::vector<int> nn_idx = gan::NearestLeaders(data->geo.seqs, data->split.train,
-                                                      data->split.test, /*same_class=*/false);
-  std::vector<Frames> nn_followers;
-  for (size_t i = 0; i < nn_idx.size(); ++i) {
-    nn_followers.push_back(gan::NeighbourFollower(
-        data->geo.seqs[nn_idx[i]], data->geo.seqs[data->split.test[i]].num_frames()));
-  }
-  const gan::Evaluation nn_eval =
-      PaperAfdOfFollowers(config, data->geo, data->split.test, nn_followers);
-  rec.set("nearest_neighbour_test_afd", AfdJson(nn_eval, data->class_names));
-  log << rec.Dump() << "\n";
-  out << "test AFD (last checkpoint, " << data->split.name
-      << "): " << AfdLine(*test, data->class_names) << "\n"
-      << "test AFD (nearest-neighbour baseline): " << AfdLine(nn_eval, data->class_names) << "\n"
-      << "wrote " << dir << "/last.safetensors\n";
   return 0;
 }
 
