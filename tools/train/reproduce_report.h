@@ -4,6 +4,7 @@
 #ifndef MIXMATCH_TOOLS_TRAIN_REPRODUCE_REPORT_H_
 #define MIXMATCH_TOOLS_TRAIN_REPRODUCE_REPORT_H_
 
+#include <limits>
 #include <map>
 #include <optional>
 #include <string>
