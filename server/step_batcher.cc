@@ -115,6 +115,7 @@ void StepBatcher::Run(std::vector<std::shared_ptr<StepClient>>* batch,
   };
   std::map<const gan::GeneratorStepper*, Group> groups;
   std::vector<std::pair<size_t, gan::GeneratorState*>> flushes;
+  std::vector<size_t> again;
   for (size_t b = 0; b < batch->size(); ++b) {
     StepClient* c = (*batch)[b].get();
     const gan::GeneratorStepper& stepper = c->stepper();
@@ -126,9 +127,9 @@ void StepBatcher::Run(std::vector<std::shared_ptr<StepClient>>* batch,
     }
     const int width = 3 * stepper.config().num_joints;
     if (static_cast<int>(work.frame.size()) != width) {  // a client's bug, not a crash
-      c->StepDone(absl::InternalError(absl::StrCat("step: a frame of ", work.frame.size(),
-                                                   " values for a model of ", width)),
-                  {}, StepWork::Kind::kTick);
+      const absl::Status bad = absl::InternalError(
+          absl::StrCat("step: a frame of ", work.frame.size(), " values for a model of ", width));
+      if (c->StepDone(bad, {}, StepWork::Kind::kTick)) again.push_back(b);
       continue;
     }
     Group& g = groups[&stepper];
@@ -137,7 +138,6 @@ void StepBatcher::Run(std::vector<std::shared_ptr<StepClient>>* batch,
     g.frames.conservativeResize(static_cast<int>(g.clients.size()), width);
     g.frames.row(g.frames.rows() - 1) = Eigen::Map<const nn::Mat>(work.frame.data(), 1, width);
   }
-  std::vector<size_t> again;
   nn::Mat followers;
   std::vector<uint8_t> ready;
   int64_t stepped = 0;

@@ -21,31 +21,38 @@ using server::StepClient;
 // One tick per Submit; Done() tells when its step ran.
 class FakeClient final : public StepClient {
  public:
-  explicit FakeClient(const gan::GeneratorStepper* stepper)
-      : stepper_(stepper), state_(stepper->InitialState(nn::Mat::Zero(1, 6))) {}
+  // extra_values > 0: each tick's frame is that much wider than the model's (a client's bug).
+  explicit FakeClient(const gan::GeneratorStepper* stepper, int extra_values = 0)
+      : stepper_(stepper),
+        state_(stepper->InitialState(nn::Mat::Zero(1, 6))),
+        extra_(extra_values) {}
   const gan::GeneratorStepper& stepper() const override { return *stepper_; }
   server::StepWork TakeStep() override {
     server::StepWork w;
     w.kind = server::StepWork::Kind::kTick;
     w.state = &state_;
-    w.frame.assign(3 * stepper_->config().num_joints, 0.1f);
+    w.frame.assign(3 * stepper_->config().num_joints + extra_, 0.1f);
     return w;
   }
   bool StepDone(const absl::Status& status, const std::vector<const float*>& /*followers*/,
                 server::StepWork::Kind /*kind*/) override {
-    EXPECT_TRUE(status.ok()) << status;
+    if (extra_ == 0) EXPECT_TRUE(status.ok()) << status;
+    status_ = status;
     policy_ = sched_getscheduler(0);  // the worker thread's
     done_.Notify();
     return false;
   }
   bool WaitDone(absl::Duration timeout) { return done_.WaitForNotificationWithTimeout(timeout); }
   bool HasRun() const { return done_.HasBeenNotified(); }
-  int policy() const { return policy_; }  // after WaitDone
+  int policy() const { return policy_; }                  // after WaitDone
+  const absl::Status& status() const { return status_; }  // after WaitDone
 
  private:
   const gan::GeneratorStepper* stepper_;
   gan::GeneratorState state_;
+  const int extra_;
   int policy_ = -1;
+  absl::Status status_;
   absl::Notification done_;
 };
 
@@ -100,6 +107,22 @@ TEST_F(StepBatcherTest, WaitsForEveryAttachedClientThenStepsThemTogether) {
   EXPECT_TRUE(b->WaitDone(absl::Seconds(60)));
   EXPECT_EQ(SettledSteps(batcher, 1), 1);
   EXPECT_EQ(batcher.max_batch_seen(), 2);
+}
+
+// A frame of the wrong width is that client's error, not a read past the batch's row; the
+// other client of the same step is stepped as usual.
+TEST_F(StepBatcherTest, AFrameOfTheWrongWidthFailsItsClientOnly) {
+  StepBatcher batcher(BatcherOptions(), nullptr);
+  auto bad = std::make_shared<FakeClient>(stepper_.get(), /*extra_values=*/3);
+  auto good = std::make_shared<FakeClient>(stepper_.get());
+  batcher.Submit(bad);
+  batcher.Submit(good);
+  ASSERT_TRUE(bad->WaitDone(absl::Seconds(60)));
+  ASSERT_TRUE(good->WaitDone(absl::Seconds(60)));
+  EXPECT_EQ(bad->status().code(), absl::StatusCode::kInternal);
+  EXPECT_NE(bad->status().message().find("a frame of 48 values"), std::string::npos)
+      << bad->status();
+  EXPECT_TRUE(good->status().ok()) << good->status();
 }
 
 TEST_F(StepBatcherTest, DetachedClientIsNotWaitedFor) {

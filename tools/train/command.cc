@@ -21,6 +21,12 @@ int Fail(std::ostream& err, const absl::Status& s) {
   return kExitFailure;
 }
 
+std::string Duration(double s) {
+  const int64_t t = static_cast<int64_t>(s + 0.5);
+  if (t >= 3600) return absl::StrFormat("%dh%02dm", t / 3600, (t / 60) % 60);
+  return absl::StrFormat("%dm%02ds", t / 60, t % 60);
+}
+
 CommandLine ParseCommandLine(const std::vector<std::string>& argv,
                              std::set<std::string> value_options, std::set<std::string> flags,
                              const char* usage, std::ostream& out, std::ostream& err) {

@@ -26,6 +26,9 @@ inline constexpr int kExitUsage = 2;
 // "error: MESSAGE" on `err`; returns kExitFailure.
 int Fail(std::ostream& err, const absl::Status& s);
 
+// A wall time for progress lines: "1h05m" or "3m20s".
+std::string Duration(double seconds);
+
 struct CommandLine {
   std::optional<Args> args;  // absent: return exit_code at once
   int exit_code = kExitOk;

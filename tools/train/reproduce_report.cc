@@ -12,6 +12,7 @@
 #include "model/eval/paper_tables.h"
 #include "model/eval/svg_chart.h"
 #include "model/util/file.h"
+#include "tools/train/command.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -55,12 +56,6 @@ const VariantInfo* FindInfo(const std::string& name) {
     if (name == i.name) return &i;
   }
   return nullptr;
-}
-
-std::string Duration(double s) {
-  const int64_t t = static_cast<int64_t>(s + 0.5);
-  if (t >= 3600) return absl::StrFormat("%dh%02dm", t / 3600, (t / 60) % 60);
-  return absl::StrFormat("%dm%02ds", t / 60, t % 60);
 }
 
 double NumOr(const Json* j, double def) {

@@ -32,8 +32,6 @@ struct VariantInfo {
 const std::vector<VariantInfo>& Infos();
 const VariantInfo* FindInfo(const std::string& name);
 
-// "1h05m" or "3m20s".
-std::string Duration(double s);
 // The number at j, or `def` when j is absent or not a number.
 double NumOr(const Json* j, double def);
 

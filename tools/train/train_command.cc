@@ -102,12 +102,6 @@ std::string AfdLine(const gan::Evaluation& e, const std::vector<std::string>& na
   return s;
 }
 
-std::string Duration(double s) {
-  const int64_t t = static_cast<int64_t>(s + 0.5);
-  if (t >= 3600) return absl::StrFormat("%dh%02dm", t / 3600, (t / 60) % 60);
-  return absl::StrFormat("%dm%02ds", t / 60, t % 60);
-}
-
 absl::Status Save(const gan::Trainer& t, const gan::EarlyStopping& es, const std::string& path,
                   const std::string& units) {
   nn::Checkpoint ckpt = t.ToCheckpoint();
@@ -226,13 +220,11 @@ absl::Status ReportAfterTraining(const gan::TrainConfig& config, const Data& dat
   rec.set("wall_seconds", wall);
   rec.set("cpu_seconds_in_epochs", times.cpu_seconds);
   // The best-validation checkpoint (selected on held-out training subjects only).
-  gan::TrainConfig best_config;
   gan::GeneratorParams<float> best_g;
   bool have_best = false;
   if (es.best_epoch > 0 && std::filesystem::exists(best_path)) {
     auto best = serving::ReadGenerator(best_path);
     if (!best.ok()) return best.status();
-    best_config = std::move(best->config);
     best_g = std::move(best->params);
     have_best = true;
     auto ev = PaperAfd(config, best_g, data.geo, data.split.validation);
