@@ -40,6 +40,7 @@ absl::Status TrainConfig::Validate() const {
   }
   if (threads != 1 && threads != 2) return bad("threads must be 1 or 2");
   if (patience < 0) return bad("patience must be >= 0");
+  if (!(ema_decay >= 0 && ema_decay < 1)) return bad("ema_decay must be in [0, 1)");
   if (patience > 0 && validate_every == 0) return bad("patience needs validate_every > 0");
   if (units != "sbu_raw" && units != "metres") return bad("units must be sbu_raw or metres");
   if (heading != "reference" && heading != "robust") {
@@ -66,6 +67,7 @@ void Fields(F& f, C& c) {
   f.String("optimizer", &c.optimizer);
   f.Number("learning_rate", &c.learning_rate);
   f.Number("clip_norm", &c.clip_norm);
+  f.Number("ema_decay", &c.ema_decay, /*write=*/c.ema_decay > 0);
   f.Int("pad_to", &c.pad_to);
   f.Int("validate_every", &c.validate_every);
   f.Int("checkpoint_every", &c.checkpoint_every);

@@ -34,8 +34,15 @@ struct TrainConfig {
   std::string optimizer = "rmsprop";  // default "rmsprop" (the reference); or "adam"
   float learning_rate = 1e-3f;        // default 1e-3 (the reference code; the paper says 1e-2)
   double clip_norm = 0;               // default 0 = no gradient clipping
-  int pad_to = 0;                     // default 0: pad each batch to its longest sequence
-  int validate_every = 10;            // default 10 epochs between validation AFDs (0 = never)
+  // Weight averaging of the generator: default 0 = off. In (0, 1): the trainer keeps the
+  // exponential moving average of the generator's weights, ema = ema_decay ema + (1 - ema_decay)
+  // w after every generator step (started at the initial weights), and reports it: validation,
+  // best.safetensors and the generator tensors of every checkpoint (what serving loads) are the
+  // average; the trained weights travel beside it for resuming ("train/" tensors). 0.99 averages
+  // over about 100 steps (about 10 epochs of the 147 SBU training sequences in batches of 16).
+  double ema_decay = 0;
+  int pad_to = 0;              // default 0: pad each batch to its longest sequence
+  int validate_every = 10;     // default 10 epochs between validation AFDs (0 = never)
   int checkpoint_every = 100;  // default 100 epochs between checkpoints (0 = only at the end)
   int threads = 1;             // default 1; 2 overlaps the D step's real pass (see above)
   // Convergence (early stopping on the validation set, held-out TRAINING subjects, never the

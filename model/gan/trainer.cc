@@ -195,7 +195,6 @@ Evaluation AfdOfFollowers(const TrainConfig& c, const std::vector<MotionSequence
   Evaluation e;
   e.afd.assign(n, 0.0);
   e.count.assign(n, 0);
-  double total = 0;
   for (size_t i = 0; i < indices.size(); ++i) {
     const MotionSequence& s = seqs[indices[i]];
     const Frames& truth = s.follower_frames();
@@ -210,12 +209,13 @@ Evaluation AfdOfFollowers(const TrainConfig& c, const std::vector<MotionSequence
       e.afd[k] += afd;
       e.count[k] += 1;
     }
-    total += afd;
   }
+  int classes = 0;
   for (int k = 0; k < n; ++k) {
     e.afd[k] = e.count[k] > 0 ? e.afd[k] / e.count[k] : std::numeric_limits<double>::quiet_NaN();
+    if (e.count[k] > 0) e.mean_afd += e.afd[k], ++classes;
   }
-  e.mean_afd = indices.empty() ? 0.0 : total / indices.size();
+  e.mean_afd = classes > 0 ? e.mean_afd / classes : 0.0;
   return e;
 }
 
@@ -292,7 +292,17 @@ absl::Status Trainer::Setup() {
   }
   g_opt_ = MakeOptimizer(config_);
   d_opt_ = MakeOptimizer(config_);
+  if (ema_on()) g_ema_ = g_;
   return absl::OkStatus();
+}
+
+void Trainer::UpdateAverage() {
+  const auto w = g_.Tensors(config_.generator);
+  const auto a = g_ema_.Tensors(config_.generator);
+  const float decay = static_cast<float>(config_.ema_decay);
+  for (size_t i = 0; i < w.size(); ++i) {
+    *a[i].tensor = decay * *a[i].tensor + (1.0f - decay) * *w[i].tensor;
+  }
 }
 
 absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>& seqs,
@@ -390,6 +400,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     GeneratorBackward(config_.generator, g_, gcache, d_fake, &g_grad_);
     if (config_.clip_norm > 0) g_reg_.ClipGradNorm(config_.clip_norm);
     if (auto s = g_opt_->Step(g_reg_); !s.ok()) return s;
+    if (ema_on()) UpdateAverage();
     st.g_backward_seconds += seconds_since(t0);
     st.g_loss += terms.total;
     st.g_terms.adv += terms.adv;
@@ -414,7 +425,15 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
 }
 
 nn::Checkpoint Trainer::ToCheckpoint() const {
-  nn::Checkpoint ckpt = g_reg_.ToCheckpoint();
+  nn::Checkpoint ckpt;
+  if (ema_on()) {
+    // Tensors() hands out mutable pointers; they are only read here.
+    auto& average = const_cast<GeneratorParams<float>&>(g_ema_);
+    for (const auto& t : average.Tensors(config_.generator)) ckpt.Add(t.name, *t.tensor);
+    for (const auto& e : g_reg_.entries()) ckpt.Add("train/" + e.name, *e.value);
+  } else {
+    ckpt = g_reg_.ToCheckpoint();
+  }
   nn::Checkpoint d = d_reg_.ToCheckpoint();
   for (auto& [name, m] : d.tensors) ckpt.Add(name, m);
   ExportOptimizer(*g_opt_, "g", &ckpt);
@@ -436,7 +455,27 @@ absl::Status Trainer::Restore(const nn::Checkpoint& ckpt) {
   if (it == ckpt.metadata.end() || !absl::SimpleAtoi(it->second, &epoch) || epoch < 0) {
     return absl::InvalidArgumentError("Restore: checkpoint has no valid epoch");
   }
-  if (auto s = g_reg_.LoadFrom(ckpt); !s.ok()) return s;
+  if (ema_on() && ckpt.Find("train/" + g_reg_.entries().front().name) != nullptr) {
+    // The average under the generator's names, the trained weights under "train/".
+    nn::Checkpoint trained;
+    for (const auto& e : g_reg_.entries()) {
+      const Mat* m = ckpt.Find("train/" + e.name);
+      if (m == nullptr)
+        return absl::NotFoundError("checkpoint has no tensor \"train/" + e.name + "\"");
+      trained.Add(e.name, *m);
+    }
+    if (auto s = g_reg_.LoadFrom(trained); !s.ok()) return s;
+    nn::ParamRegistry average;
+    std::vector<Mat> unused(g_reg_.entries().size());
+    size_t i = 0;
+    for (const auto& t : g_ema_.Tensors(config_.generator)) {
+      if (auto s = average.Add(t.name, t.tensor, &unused[i++]); !s.ok()) return s;
+    }
+    if (auto s = average.LoadFrom(ckpt); !s.ok()) return s;
+  } else {
+    if (auto s = g_reg_.LoadFrom(ckpt); !s.ok()) return s;
+    if (ema_on()) g_ema_ = g_;  // a checkpoint written without the average starts it here
+  }
   if (auto s = d_reg_.LoadFrom(ckpt); !s.ok()) return s;
   if (auto s = ImportOptimizer(ckpt, "g", g_reg_, g_opt_.get()); !s.ok()) return s;
   if (auto s = ImportOptimizer(ckpt, "d", d_reg_, d_opt_.get()); !s.ok()) return s;

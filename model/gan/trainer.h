@@ -65,7 +65,10 @@ struct Evaluation {
   // sequences.
   std::vector<double> afd;
   std::vector<int> count;  // sequences per label index
-  double mean_afd = 0;     // mean over the sequences
+  // The mean of the class AFDs (classes without sequences left out; 0 when none): the one mean
+  // of every table, of early stopping and of results.json, so that a class with many test
+  // sequences counts as much as one with few.
+  double mean_afd = 0;
 };
 
 // Bone lengths of a person's frames (T, 3J): (J) the mean over the first `frames` frames (all
@@ -128,11 +131,18 @@ class Trainer {
 
   const TrainConfig& config() const { return config_; }
   int epoch() const { return epoch_; }  // epochs finished
-  const GeneratorParams<float>& generator() const { return g_; }
+  // The generator the training reports: the weight average with ema_decay > 0, else the trained
+  // weights.
+  const GeneratorParams<float>& generator() const { return ema_on() ? g_ema_ : g_; }
+  // The weights the optimiser updates.
+  const GeneratorParams<float>& trained_generator() const { return g_; }
+  bool ema_on() const { return config_.ema_decay > 0; }
   const DiscriminatorParams<float>& discriminator() const { return d_; }
 
   // Everything needed to resume: parameters of G and D, both optimisers' state, the epoch
-  // and the config (metadata "config", JSON), format version kTrainConfigVersion.
+  // and the config (metadata "config", JSON), format version kTrainConfigVersion. With
+  // ema_decay > 0 the generator's tensors hold the average and "train/<name>" the trained
+  // weights.
   nn::Checkpoint ToCheckpoint() const;
   // Restores a checkpoint written by ToCheckpoint with the same architecture.
   absl::Status Restore(const nn::Checkpoint& ckpt);
@@ -140,10 +150,12 @@ class Trainer {
  private:
   explicit Trainer(const TrainConfig& config);
   absl::Status Setup();
+  void UpdateAverage();
 
   TrainConfig config_;
   int epoch_ = 0;
   GeneratorParams<float> g_, g_grad_;
+  GeneratorParams<float> g_ema_;  // ema_decay > 0: the weight average
   DiscriminatorParams<float> d_, d_grad_;
   DiscriminatorParams<float> d_grad_real_;  // threads = 2: the real pass's gradients
   nn::ParamRegistry g_reg_, d_reg_;

@@ -52,7 +52,7 @@ TEST(SequenceAfdTest, AgreesWithTheTrainersAfd) {
   // Same sums in double, different order of accumulation only.
   EXPECT_NEAR(m.mean[0], ref.afd[0], 1e-12);
   EXPECT_NEAR(m.mean[1], ref.afd[1], 1e-12);
-  EXPECT_NEAR(m.mean_all, ref.mean_afd, 1e-12);
+  EXPECT_NEAR(m.mean_of_classes, ref.mean_afd, 1e-12);
   EXPECT_TRUE(e.afd_m.empty());
 }
 

@@ -222,6 +222,68 @@ TEST(TrainerTest, ResumeIsBitIdentical) {
   }
 }
 
+// The weight average: the trained weights are the same with and without it (it only reads
+// them), the reported generator is the average, a checkpoint carries both (serving's tensors
+// are the average) and a resumed run continues both bit for bit.
+TEST(TrainerTest, WeightAverageFollowsTheTrainedWeightsAndResumes) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig plain = TinyTrainConfig();
+  plain.batch_size = 64;  // every sequence in one batch: one generator step per epoch
+  TrainConfig c = plain;
+  c.ema_decay = 0.9;
+  auto p = Trainer::Create(plain);
+  auto a = Trainer::Create(c);
+  ASSERT_TRUE(p.ok() && a.ok());
+  const nn::Checkpoint initial = (*a)->ToCheckpoint();  // before any step: average = weights
+  ASSERT_TRUE((*p)->TrainEpoch(seqs, idx).ok());
+  ASSERT_TRUE((*a)->TrainEpoch(seqs, idx).ok());
+  auto tensors = [&](const GeneratorParams<float>& g) {
+    return const_cast<GeneratorParams<float>&>(g).Tensors(c.generator);  // read only
+  };
+  const auto without = tensors((*p)->generator());
+  const auto trained = tensors((*a)->trained_generator());
+  const auto average = tensors((*a)->generator());
+  ASSERT_EQ(trained.size(), without.size());
+  for (size_t i = 0; i < trained.size(); ++i) {
+    // Training is unchanged by the average, which reads the weights only.
+    EXPECT_TRUE(*trained[i].tensor == *without[i].tensor) << trained[i].name;
+    // One step: average = 0.9 w0 + 0.1 w1, the same float expression as the trainer's.
+    const nn::Mat& w0 = *initial.Find(trained[i].name);
+    const nn::Mat expect = 0.9f * w0 + (1.0f - 0.9f) * *trained[i].tensor;
+    EXPECT_TRUE(*average[i].tensor == expect) << trained[i].name;
+  }
+  EXPECT_FALSE(*average[0].tensor == *trained[0].tensor);
+  // The checkpoint: the average under the generator's names, the trained weights under train/.
+  const nn::Checkpoint ck = (*a)->ToCheckpoint();
+  for (size_t i = 0; i < trained.size(); ++i) {
+    ASSERT_NE(ck.Find(trained[i].name), nullptr);
+    EXPECT_TRUE(*ck.Find(trained[i].name) == *average[i].tensor) << trained[i].name;
+    ASSERT_NE(ck.Find("train/" + trained[i].name), nullptr);
+    EXPECT_TRUE(*ck.Find("train/" + trained[i].name) == *trained[i].tensor) << trained[i].name;
+  }
+  auto bytes = nn::EncodeSafetensors(ck, nn::DType::kF32);
+  ASSERT_TRUE(bytes.ok());
+  auto decoded = nn::DecodeSafetensors(*bytes);
+  ASSERT_TRUE(decoded.ok());
+  auto b = Trainer::Create(c);
+  ASSERT_TRUE(b.ok());
+  ASSERT_TRUE((*b)->Restore(*decoded).ok());
+  ASSERT_TRUE((*a)->TrainEpoch(seqs, idx).ok());
+  ASSERT_TRUE((*b)->TrainEpoch(seqs, idx).ok());
+  const nn::Checkpoint ca = (*a)->ToCheckpoint(), cb = (*b)->ToCheckpoint();
+  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
+  for (size_t i = 0; i < ca.tensors.size(); ++i) {
+    EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
+    EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
+  }
+  // ema_decay outside [0, 1) is rejected.
+  c.ema_decay = 1;
+  EXPECT_FALSE(c.Validate().ok());
+  c.ema_decay = -0.1;
+  EXPECT_FALSE(c.Validate().ok());
+}
+
 TEST(TrainerTest, EarlyStoppingTracksTheBestValidationAndRoundTrips) {
   EarlyStopping e;
   EXPECT_FALSE(e.Converged(2));

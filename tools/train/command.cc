@@ -10,6 +10,7 @@
 #include "tools/train/gallery_command.h"
 #include "tools/train/generate_command.h"
 #include "tools/train/motion_command.h"
+#include "tools/train/protocol_command.h"
 #include "tools/train/recognizer_command.h"
 #include "tools/train/reproduce_command.h"
 #include "tools/train/train_command.h"
@@ -70,6 +71,9 @@ const std::vector<Command>& Commands() {
        RunRecognizerCommand},
       {"reproduce", "reproduce",
        "the paper's SBU tables over the folds, resumable (reproduce --help)", RunReproduceCommand},
+      {"protocol", "protocol",
+       "honest and test-selected test AFD, 7 folds x seeds, 95% CI (protocol --help)",
+       RunProtocolCommand},
   };
   return kCommands;
 }

@@ -289,12 +289,9 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   }
   auto ev = PaperAfd(config, g, *geo, val);
   if (!ev.ok()) return Fail(err, ev.status());
-  const std::vector<int> nn_idx = gan::NearestLeaders(seqs, train, val, /*same_class=*/false);
-  std::vector<Frames> nn_followers;
-  for (size_t i = 0; i < nn_idx.size(); ++i) {
-    nn_followers.push_back(gan::NeighbourFollower(seqs[nn_idx[i]], seqs[val[i]].num_frames()));
-  }
-  const gan::Evaluation nn_eval = PaperAfdOfFollowers(config, *geo, val, nn_followers);
+  auto nn_followers = gan::NeighbourFollowers(seqs, train, val);
+  if (!nn_followers.ok()) return Fail(err, nn_followers.status());
+  const gan::Evaluation nn_eval = PaperAfdOfFollowers(config, *geo, val, *nn_followers);
   // Motion quality: the validation sequences, and all of them as the geometry issue measured.
   std::vector<int> all(seqs.size());
   for (size_t i = 0; i < seqs.size(); ++i) all[i] = static_cast<int>(i);

@@ -26,6 +26,7 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
     MotionSequence in = s;
     if (sbu) ConvertSbuUnits(&in, raw_model ? Units::kSbuRaw : Units::kMetres);
     NormalizedSequence n = Normalize(in, *spec);
+    if (n.mirrored) d.mirrored.push_back(s.id);
     if (const std::string why = CheckNormalized(n.motion, *spec); !why.empty()) {
       d.unnormalised.push_back(absl::StrCat(s.id, ": ", why));
     }

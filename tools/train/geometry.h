@@ -29,6 +29,8 @@ struct ModelData {
   std::vector<std::vector<FrameTransform>> reference_transforms;
   // Sequences whose normalisation still puts the follower behind the leader ("id: reason").
   std::vector<std::string> unnormalised;
+  // Robust heading: sequences whose left/right labels the facing check took as mirrored (ids).
+  std::vector<std::string> mirrored;
 };
 
 // `metres`: SBU sequences in either unit (MotionSequence::units; converted as needed, so a raw

@@ -54,14 +54,9 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
     for (int fold = 1; fold <= kSbuSubjects; ++fold) {
       auto split = LeaveOneSubjectOut(geo->seqs, fold, /*validation_subject=*/-1);
       if (!split.ok()) return Fail(err, split.status());
-      const std::vector<int> nn =
-          gan::NearestLeaders(geo->seqs, split->train, split->test, /*same_class=*/false);
-      std::vector<Frames> f;
-      for (size_t i = 0; i < nn.size(); ++i) {
-        f.push_back(
-            gan::NeighbourFollower(geo->seqs[nn[i]], geo->seqs[split->test[i]].num_frames()));
-      }
-      afd += PaperAfdOfFollowers(c, *geo, split->test, f).mean_afd / kSbuSubjects;
+      auto f = gan::NeighbourFollowers(geo->seqs, split->train, split->test);
+      if (!f.ok()) return Fail(err, f.status());
+      afd += PaperAfdOfFollowers(c, *geo, split->test, *f).mean_afd / kSbuSubjects;
     }
     // Bearing in the normalised frame; raw units have y down, so forward is +z there.
     double sum = 0, sum2 = 0;

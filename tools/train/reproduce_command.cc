@@ -29,6 +29,7 @@
 #include "tools/train/reproduce_studies.h"
 #include "tools/train/strips.h"
 #include "tools/train/train_command.h"
+#include "tools/train/train_runs.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -43,115 +44,6 @@ constexpr char kUsage[] =
     "variants: full online no_d no_bone no_cont no_fc no_multihot men2022 nn untrained\n"
     "defaults: folds 1-7, every variant, 300 epochs, validation every 10, patience 0 (all\n"
     "          epochs), reference sizes, window 8, lookahead 0, threads 1\n";
-
-// ------------------------------------------------------------------------------------------
-// Progress: one status line (runs, epochs, ETA) redrawn as the train command reports epochs.
-
-class Progress {
- public:
-  // tty: redraw one status line; otherwise (a log file) print the status at run ends only.
-  Progress(std::ostream* out, int64_t total_epochs, bool tty)
-      : out_(out), total_(total_epochs), tty_(tty) {}
-  void StartRun(const std::string& name, int epochs) {
-    name_ = name;
-    run_epochs_ = epochs;
-    run_done_ = 0;
-  }
-  // The train command finished epoch `e` of the current run (or resumed at it).
-  void Epoch(int e, bool resumed) {
-    const int64_t delta = std::max(0, e - run_done_);
-    run_done_ = std::max(run_done_, e);
-    if (resumed) {
-      skipped_ += delta;
-    } else {
-      done_ += delta;
-    }
-    Draw();
-  }
-  // The run ended early (converged) or was already done: its remaining epochs are not due.
-  void EndRun() {
-    skipped_ += std::max(0, run_epochs_ - run_done_);
-    run_done_ = run_epochs_;
-    Draw();
-  }
-  void Line(const std::string& s) {
-    if (!tty_) {
-      *out_ << s << "  [" << Status() << "]\n" << std::flush;
-      return;
-    }
-    *out_ << "\r\033[K" << s << "\n" << std::flush;
-  }
-
- private:
-  std::string Status() const {
-    const int64_t due = std::max<int64_t>(1, total_ - skipped_);
-    const double secs =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    if (total_ - skipped_ <= 0) {  // every run was done before (or ended early)
-      return absl::StrFormat("100%% of the epochs, elapsed %s, ETA %s", Duration(secs),
-                             Duration(0));
-    }
-    return absl::StrFormat("%.0f%% of the epochs, elapsed %s, ETA %s",
-                           100.0 * std::min<int64_t>(done_, due) / due, Duration(secs),
-                           done_ > 0 ? Duration(secs / done_ * (due - done_)) : "?");
-  }
-  void Draw() {
-    if (!tty_) return;
-    const int64_t due = std::max<int64_t>(1, total_ - skipped_);
-    const double frac =
-        total_ - skipped_ <= 0 ? 1.0 : std::min(1.0, static_cast<double>(done_) / due);
-    const double secs =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    const std::string eta = frac >= 1.0 ? Duration(0)
-                            : done_ > 0 ? Duration(secs / done_ * (due - done_))
-                                        : "?";
-    const int width = 30, fill = static_cast<int>(frac * width);
-    *out_ << "\r\033[K[" << std::string(fill, '#') << std::string(width - fill, '.') << "] "
-          << absl::StrFormat("%3.0f%%  %s epoch %d/%d  elapsed %s  ETA %s", 100 * frac, name_,
-                             run_done_, run_epochs_, Duration(secs), eta)
-          << std::flush;
-  }
-  std::ostream* out_;
-  const int64_t total_;
-  const bool tty_;
-  int64_t done_ = 0, skipped_ = 0;
-  std::string name_;
-  int run_epochs_ = 0, run_done_ = 0;
-  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
-};
-
-// The train command's output: to the run's train.out, and "epoch N/M" lines to the progress.
-class TeeBuf : public std::streambuf {
- public:
-  TeeBuf(std::ostream* file, Progress* progress, bool resumed)
-      : file_(file), progress_(progress), resumed_(resumed) {}
-
- protected:
-  int overflow(int c) override {
-    if (c == EOF) return 0;
-    file_->put(static_cast<char>(c));
-    if (c == '\n') {
-      int e = 0;
-      if (line_.rfind("epoch ", 0) == 0 &&
-          absl::SimpleAtoi(line_.substr(6, line_.find('/') - 6), &e)) {
-        progress_->Epoch(e, false);
-      } else if (line_.rfind("resumed at epoch ", 0) == 0 &&
-                 absl::SimpleAtoi(line_.substr(17), &e) && resumed_) {
-        progress_->Epoch(e, true);
-      }
-      line_.clear();
-    } else {
-      line_ += static_cast<char>(c);
-    }
-    return c;
-  }
-
- private:
-  std::ostream* file_;
-  Progress* progress_;
-  const bool resumed_;
-  std::string line_;
-};
 
 // log.jsonl: validation curve (the last record per epoch wins: a resumed run repeats epochs)
 // and the final record's fields.
@@ -178,21 +70,6 @@ void ReadLog(const std::string& path, RunResult* r) {
   r->curve.assign(curve.begin(), curve.end());
   r->wall_seconds = 0;  // training time: the epochs' wall time over every session
   for (const auto& [e, sec] : seconds) r->wall_seconds += sec;
-}
-
-// The newest ckpt-EEEEEE.safetensors of a run directory (epoch, path), or (0, "").
-std::pair<int, std::string> NewestCheckpoint(const std::string& dir) {
-  std::pair<int, std::string> best{0, ""};
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    const std::string name = e.path().filename().string();
-    int epoch = 0;
-    if (name.rfind("ckpt-", 0) == 0 && name.size() > 17 &&
-        absl::SimpleAtoi(name.substr(5, name.size() - 5 - 12), &epoch) && epoch > best.first) {
-      best = {epoch, e.path().string()};
-    }
-  }
-  return best;
 }
 
 absl::StatusOr<gan::Evaluation> TestAfdOf(const std::string& checkpoint, const EvalData& data) {
@@ -376,14 +253,9 @@ absl::StatusOr<RunResult> RunVariantOnFold(const RunSettings& rs, const std::str
     absl::StatusOr<gan::Evaluation> ev;
     if (variant == "nn") {
       // The label is known to every method: the neighbour is searched within the class.
-      const std::vector<int> nb =
-          gan::NearestLeaders(data.seqs, data.split.train, data.split.test, true);
-      std::vector<Frames> followers;
-      for (size_t i = 0; i < nb.size(); ++i) {
-        followers.push_back(
-            gan::NeighbourFollower(data.seqs[nb[i]], data.seqs[data.split.test[i]].num_frames()));
-      }
-      ev = gan::AfdOfFollowers(rs.base, data.seqs, data.split.test, followers);
+      auto followers = gan::NeighbourFollowers(data.seqs, data.split.train, data.split.test);
+      if (!followers.ok()) return followers.status();
+      ev = gan::AfdOfFollowers(rs.base, data.seqs, data.split.test, *followers);
     } else {  // untrained
       auto t = gan::Trainer::Create(rs.base);
       if (!t.ok()) return t.status();
@@ -404,26 +276,7 @@ absl::StatusOr<RunResult> RunVariantOnFold(const RunSettings& rs, const std::str
     }
     std::vector<std::string> targv = {"--sbu", rs.sbu_dir, "--fold",   absl::StrCat(fold),
                                       "--out", dir,        "--config", dir + "/config.json"};
-    const auto [resume_epoch, resume] = NewestCheckpoint(dir);
-    if (!resume.empty()) {
-      targv.push_back("--resume");
-      targv.push_back(resume);
-    } else {
-      fs::remove(dir + "/log.jsonl", ec);  // a run that never reached a checkpoint restarts
-      fs::remove(dir + "/best.safetensors", ec);
-    }
-    std::ofstream file(dir + "/train.out", std::ios::app);
-    progress->StartRun(name, rs.epochs);
-    TeeBuf tee(&file, progress, !resume.empty());
-    std::ostream tee_out(&tee);
-    std::ostringstream train_err;
-    const int rc = RunTrainCommand(targv, tee_out, train_err);
-    file << train_err.str();
-    if (rc != 0) {
-      progress->Line("");
-      return absl::InternalError(absl::StrCat(
-          name, ": train failed (exit ", rc, "): ", train_err.str(), "(log: ", dir, "/train.out)"));
-    }
+    if (auto s = TrainInDir(dir, std::move(targv), name, rs.epochs, progress); !s.ok()) return s;
     progress->EndRun();
     result = EvaluateRun(variant, fold, dir, data);
     if (!result.ok()) return result.status();

@@ -27,6 +27,7 @@ namespace {
 constexpr char kUsage[] =
     "usage: mixmatch-train train --sbu DIR --fold K --out DIR [--config FILE] [--epochs N]\n"
     "                            [--patience P] [--resume CHECKPOINT] [--synthetic] [--quiet]\n"
+    "                            [--validation-subject V]  (default: K mod 7 + 1)\n"
     "       mixmatch-train train --sbu DIR --holdout K --out DIR ...  (train on every sequence\n"
     "                            without subject K, validate on those with K; no test fold)\n";
 
@@ -36,7 +37,8 @@ struct Data {
   std::vector<std::string> class_names;  // per label index
 };
 
-absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, int fold) {
+absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, int fold,
+                              int validation_subject) {
   Data d;
   std::vector<MotionSequence> raw;
   if (args.Has("synthetic")) {
@@ -77,7 +79,7 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     d.split.train = split->train;
     d.split.validation = split->test;
   } else {
-    auto split = LeaveOneSubjectOut(d.geo.seqs, fold);
+    auto split = LeaveOneSubjectOut(d.geo.seqs, fold, validation_subject);
     if (!split.ok()) return split.status();
     d.split = *split;
   }
@@ -145,8 +147,9 @@ struct TrainTimes {
 };
 
 // Trains until config.epochs or convergence: a log.jsonl record and a line per epoch (every
-// epoch unless `quiet`), the validation AFD and the best checkpoint every validate_every epochs,
-// a checkpoint every checkpoint_every.
+// epoch unless `quiet`), the validation AFD (of the weight average with ema_decay, and then also
+// "validation_afd_trained" of the trained weights) and the best checkpoint every validate_every
+// epochs, a checkpoint every checkpoint_every.
 absl::Status TrainEpochs(const gan::TrainConfig& config, const Data& data, const std::string& dir,
                          bool quiet, gan::Trainer* t, gan::EarlyStopping* es, std::ostream& log,
                          std::ostream& out, TrainTimes* times) {
@@ -184,6 +187,11 @@ absl::Status TrainEpochs(const gan::TrainConfig& config, const Data& data, const
       if (!ev.ok()) return ev.status();
       rec.set("validation_afd", AfdJson(*ev, data.class_names));
       line += "\n  validation AFD: " + AfdLine(*ev, data.class_names);
+      if (t->ema_on()) {  // the trained weights beside their average, for comparison
+        auto trained = PaperAfd(config, t->trained_generator(), data.geo, data.split.validation);
+        if (!trained.ok()) return trained.status();
+        rec.set("validation_afd_trained", AfdJson(*trained, data.class_names));
+      }
       if (es->Update(st->epoch, ev->mean_afd)) {
         if (auto s = Save(*t, *es, best_path, data.geo.units); !s.ok()) return s;
         line += "  (best)";
@@ -252,16 +260,12 @@ absl::Status ReportAfterTraining(const gan::TrainConfig& config, const Data& dat
     out << "test AFD (best-validation checkpoint, epoch " << es.best_epoch << ", "
         << data.split.name << "): " << AfdLine(*best_test, data.class_names) << "\n";
   }
-  // The paper's nearest-neighbour baseline on the same test sequences.
-  const std::vector<int> nn_idx =
-      gan::NearestLeaders(data.geo.seqs, data.split.train, data.split.test, /*same_class=*/false);
-  std::vector<Frames> nn_followers;
-  for (size_t i = 0; i < nn_idx.size(); ++i) {
-    nn_followers.push_back(gan::NeighbourFollower(data.geo.seqs[nn_idx[i]],
-                                                  data.geo.seqs[data.split.test[i]].num_frames()));
-  }
+  // The nearest-neighbour baseline (within the class, the training pool) on the same test
+  // sequences.
+  auto nn_followers = gan::NeighbourFollowers(data.geo.seqs, data.split.train, data.split.test);
+  if (!nn_followers.ok()) return nn_followers.status();
   const gan::Evaluation nn_eval =
-      PaperAfdOfFollowers(config, data.geo, data.split.test, nn_followers);
+      PaperAfdOfFollowers(config, data.geo, data.split.test, *nn_followers);
   rec.set("nearest_neighbour_test_afd", AfdJson(nn_eval, data.class_names));
   log << rec.Dump() << "\n";
   out << "test AFD (last checkpoint, " << data.split.name
@@ -274,9 +278,10 @@ absl::Status ReportAfterTraining(const gan::TrainConfig& config, const Data& dat
 }  // namespace
 
 int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto cl = ParseCommandLine(
-      argv, {"sbu", "fold", "holdout", "out", "config", "epochs", "patience", "resume"},
-      {"synthetic", "quiet", "help"}, kUsage, out, err);
+  auto cl = ParseCommandLine(argv,
+                             {"sbu", "fold", "holdout", "validation-subject", "out", "config",
+                              "epochs", "patience", "resume"},
+                             {"synthetic", "quiet", "help"}, kUsage, out, err);
   if (!cl.args) return cl.exit_code;
   auto& args = cl.args;
   nn::TuneAllocatorForTraining();  // keeps freed matrices in the process (model/nn/allocator.h)
@@ -289,6 +294,14 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
       args->Has("holdout") ? args->GetInt("holdout", 0) : args->GetInt("fold", synthetic ? 1 : 0);
   if (!fold.ok() || (!synthetic && (*fold < 1 || *fold > kSbuSubjects))) {
     err << "error: --fold must be 1.." << kSbuSubjects << "\n" << kUsage;
+    return 2;
+  }
+  auto validation_subject = args->GetInt("validation-subject", 0);
+  if (!validation_subject.ok() || *validation_subject < 0 || *validation_subject > kSbuSubjects ||
+      (*validation_subject > 0 && (*validation_subject == *fold || args->Has("holdout")))) {
+    err << "error: --validation-subject must be a subject 1.." << kSbuSubjects
+        << " other than --fold (and not with --holdout)\n"
+        << kUsage;
     return 2;
   }
   // The config: from the checkpoint when resuming, else the file (or the defaults).
@@ -322,7 +335,7 @@ int RunTrainCommand(const std::vector<std::string>& argv, std::ostream& out, std
   if (auto s = config.Validate(); !s.ok()) return Fail(err, s);
   out << "config: " << config.ToJson().Dump(2) << "\n";
 
-  auto data = LoadData(*args, config, *fold);
+  auto data = LoadData(*args, config, *fold, *validation_subject);
   if (!data.ok()) return Fail(err, data.status());
   if (!args->Has("resume") && config.exact_bones) {
     SetDefaultBones(data->geo, data->split.train, &config);

@@ -1,0 +1,182 @@
+// `mixmatch-train protocol` at a small budget on a real SBU fold (tiny networks, a few epochs):
+// both protocols from the same runs, the budget from the inner runs only, the weight average
+// and the trained weights read from the same runs, resumption, and usage errors; and the two
+// statistics it rests on.
+#include "tools/train/protocol_command.h"
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "absl/strings/str_format.h"
+#include "gtest/gtest.h"
+#include "model/util/file.h"
+#include "model/util/json.h"
+#include "tests/data/test_paths.h"
+
+namespace mixmatch {
+namespace {
+
+using testing::SbuDir;
+using testing::TempDir;
+using tools::ChooseBudget;
+using tools::MeanWithCi;
+using tools::RunProtocolCommand;
+
+const Json& Get(const Json& j, const std::string& key) {
+  const Json* v = j.find(key);
+  EXPECT_NE(v, nullptr) << key;
+  static const Json kNull;
+  return v == nullptr ? kNull : *v;
+}
+
+std::vector<std::string> SmallRun(const std::string& out) {
+  return {"--sbu",         SbuDir(), "--out",    out,    "--folds",     "1",
+          "--seeds",       "1,2",    "--epochs", "4",    "--inner",     "2",
+          "--inner-every", "1",      "--grid",   "2",    "--ema-decay", "0.9",
+          "--variants",    "full",   "--sizes",  "tiny", "--commit",    "test"};
+}
+
+// The class mean of a log.jsonl record's key at `epoch`.
+double LoggedMean(const std::string& log_path, const std::string& key, int epoch) {
+  auto text = ReadFileToString(log_path);
+  EXPECT_TRUE(text.ok());
+  double mean = NAN;
+  std::istringstream in(*text);
+  for (std::string line; std::getline(in, line);) {
+    auto j = Json::Parse(line);
+    if (!j.ok() || j->find("epoch") == nullptr || j->find("epoch")->as_number() != epoch) continue;
+    const Json* v = j->find(key);
+    if (v == nullptr) continue;
+    double sum = 0;
+    int n = 0;
+    for (const auto& [name, x] : v->members()) {
+      if (name != "mean" && x.is_number()) sum += x.as_number(), ++n;
+    }
+    mean = sum / n;
+  }
+  return mean;
+}
+
+TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string out = TempDir("protocol");
+  std::ostringstream o, e;
+  ASSERT_EQ(RunProtocolCommand(SmallRun(out), o, e), 0) << e.str() << o.str();
+  for (const char* f : {"report.md", "results.json", "afd_per_class.svg", "budget.svg"}) {
+    EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
+  }
+  auto text = ReadFileToString(out + "/results.json");
+  ASSERT_TRUE(text.ok());
+  auto results = Json::Parse(*text);
+  ASSERT_TRUE(results.ok()) << results.status();
+  const Json& variants = Get(*results, "variants");
+  for (const char* key : {"full", "full-trained"}) {
+    SCOPED_TRACE(key);
+    const bool trained = std::string(key) == "full-trained";
+    const Json& folds = Get(Get(variants, key), "folds");
+    ASSERT_EQ(folds.items().size(), 1u);
+    const Json& fold = folds.items()[0];
+    const int budget = static_cast<int>(Get(fold, "budget").as_number());
+    EXPECT_TRUE(budget == 2 || budget == 4) << budget;  // on the grid, within the epochs
+    ASSERT_EQ(Get(fold, "inner").items().size(), 2u);   // subjects 2 and 3
+    EXPECT_EQ(Get(Get(fold, "inner").items()[0], "subject").as_number(), 2);
+    const Json& runs = Get(fold, "runs");
+    ASSERT_EQ(runs.items().size(), 2u);  // seeds 1 and 2
+    for (const Json& r : runs.items()) {
+      const int seed = static_cast<int>(Get(r, "seed").as_number());
+      const Json& honest = Get(r, "honest");
+      const double h = Get(honest, "mean").as_number();
+      EXPECT_GT(h, 0);
+      EXPECT_EQ(Get(honest, "epoch").as_number(), budget);
+      ASSERT_EQ(Get(honest, "afd").items().size(), 6u);
+      // The honest figure is the run's state at the budget: the checkpoint scored afterwards
+      // equals the run's own test score at that epoch (same weights, same code).
+      const std::string dir = absl::StrFormat("%s/runs/full/fold1/seed%d", out, seed);
+      const double logged = LoggedMean(
+          dir + "/log.jsonl", trained ? "validation_afd_trained" : "validation_afd", budget);
+      EXPECT_NEAR(h, logged, 1e-8 * logged);  // JSON's 9 significant digits, twice
+      // Test-selected is the best scored epoch of the same run: never worse than any epoch,
+      // the budget's included.
+      const Json& sel = Get(r, "test_selected");
+      EXPECT_LE(Get(sel, "mean").as_number(), h * (1 + 1e-8));
+      const double at =
+          LoggedMean(dir + "/log.jsonl", trained ? "validation_afd_trained" : "validation_afd",
+                     static_cast<int>(Get(sel, "epoch").as_number()));
+      EXPECT_NEAR(Get(sel, "mean").as_number(), at, 1e-8 * at);
+      if (!trained) {
+        // Only the budget's checkpoint stays.
+        for (const auto& f : std::filesystem::directory_iterator(dir)) {
+          const std::string name = f.path().filename().string();
+          if (name.rfind("ckpt-", 0) == 0) {
+            EXPECT_EQ(name, absl::StrFormat("ckpt-%06d.safetensors", budget));
+          }
+        }
+      }
+    }
+    // Two seeds: a confidence interval per class and for the mean.
+    const Json& pooled = Get(Get(Get(variants, key), "pooled"), "honest");
+    EXPECT_EQ(Get(Get(pooled, "mean"), "n").as_number(), 2);
+    EXPECT_GE(Get(Get(pooled, "mean"), "ci95").as_number(), 0);
+  }
+  // The weight average and the trained weights differ (decay 0.9 over a few steps).
+  auto pooled_mean = [&](const char* key) {
+    return Get(Get(Get(Get(Get(variants, key), "pooled"), "honest"), "mean"), "mean").as_number();
+  };
+  const double avg = pooled_mean("full"), raw = pooled_mean("full-trained");
+  EXPECT_NE(avg, raw);
+  EXPECT_EQ(Get(*results, "flagged").items().size(), 2u);  // the two mirrored sequences
+  auto report = ReadFileToString(out + "/report.md");
+  ASSERT_TRUE(report.ok());
+  for (const char* s :
+       {"## Table 1", "paper OURS (its own selection)", "OURS (offline) [honest]",
+        "OURS (offline) [test-selected]", "OURS (offline), no weight average [honest]",
+        "nearest neighbour (ours)", "## Per fold", "## Without the flagged sequences",
+        "s02s03/04/001", "## The nearest-neighbour baseline", "## Targets", "Commit: test"}) {
+    EXPECT_NE(report->find(s), std::string::npos) << s;
+  }
+  // A rerun trains nothing and writes the same numbers.
+  std::ostringstream o2, e2;
+  ASSERT_EQ(RunProtocolCommand(SmallRun(out), o2, e2), 0) << e2.str();
+  EXPECT_EQ(o2.str().find("honest "), std::string::npos) << o2.str();  // no new evaluation
+  auto again = ReadFileToString(out + "/results.json");
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(*again, *text);
+}
+
+TEST(ProtocolCommand, UsageErrors) {
+  std::ostringstream o, e;
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x"}, o, e), 2);
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--variants", "no_d"}, o, e), 2);
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--ema-decay", "1"}, o, e), 2);
+  EXPECT_EQ(
+      RunProtocolCommand({"--sbu", "x", "--out", "y", "--grid", "20", "--epochs", "10"}, o, e), 2);
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--seeds", "1,1"}, o, e), 2);
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--inner", "7"}, o, e), 2);
+  EXPECT_NE(e.str().find("--inner"), std::string::npos);
+}
+
+TEST(ProtocolStats, MeanWithCiIsStudentT) {
+  const tools::MeanCi m = MeanWithCi({1, 2, 3, NAN});
+  EXPECT_EQ(m.n, 3);
+  EXPECT_DOUBLE_EQ(m.mean, 2);
+  // s = 1, t(0.975, 2) = 4.303 (table, 3 decimals).
+  EXPECT_NEAR(m.half_width, 4.303 / std::sqrt(3.0), 1e-12);
+  EXPECT_TRUE(std::isnan(MeanWithCi({5}).half_width));
+  EXPECT_EQ(MeanWithCi({5}).mean, 5);
+  EXPECT_TRUE(std::isnan(MeanWithCi({}).mean));
+}
+
+TEST(ProtocolStats, BudgetIsTheBestGridEpochOfTheMeanCurve) {
+  // Epoch 25 is best in the first curve but off the grid; 30 is missing from the second.
+  const std::vector<std::map<int, double>> curves = {
+      {{10, 1.0}, {20, 0.5}, {25, 0.1}, {30, 0.2}, {40, 0.6}},
+      {{10, 1.0}, {20, 0.7}, {25, 0.1}, {40, 0.5}}};
+  EXPECT_EQ(ChooseBudget(curves, 10), 40);  // means: 10 -> 1.0, 20 -> 0.6, 40 -> 0.55
+  EXPECT_EQ(ChooseBudget({{{10, 0.5}, {20, 0.5}}}, 10), 10);  // ties: the smaller
+  EXPECT_EQ(ChooseBudget({{{5, 0.5}}}, 10), 0);               // nothing on the grid
+  EXPECT_EQ(ChooseBudget({}, 10), 0);
+}
+
+}  // namespace
+}  // namespace mixmatch
