@@ -31,10 +31,11 @@ const Json& Get(const Json& j, const std::string& key) {
 }
 
 std::vector<std::string> SmallRun(const std::string& out) {
-  return {"--sbu",         SbuDir(), "--out",    out,    "--folds",     "1",
-          "--seeds",       "1,2",    "--epochs", "4",    "--inner",     "2",
-          "--inner-every", "1",      "--grid",   "2",    "--ema-decay", "0.9",
-          "--variants",    "full",   "--sizes",  "tiny", "--commit",    "test"};
+  return {"--sbu",   SbuDir(),      "--out",         out,          "--folds",
+          "1",       "--seeds",     "1,2",           "--epochs",   "4",
+          "--inner", "2",           "--inner-every", "1",          "--grid",
+          "2",       "--ema-decay", "0.9",           "--variants", "full",
+          "--sizes", "tiny",        "--commit",      "test",       "--studies"};
 }
 
 // The class mean of a log.jsonl record's key at `epoch`.
@@ -126,13 +127,32 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   const double avg = pooled_mean("full"), raw = pooled_mean("full-trained");
   EXPECT_NE(avg, raw);
   EXPECT_EQ(Get(*results, "flagged").items().size(), 2u);  // the two mirrored sequences
+  // The studies on the first seed's honest model: a feature network with a test accuracy,
+  // FID of the generated and of the real followers with CIs, and the 15 class pairs' mixes.
+  const Json& studies = Get(*results, "studies");
+  ASSERT_EQ(studies.items().size(), 1u);  // the reported model of "full"
+  const Json& study = studies.items()[0];
+  const double acc = Get(study, "recognizer_test_accuracy").as_number();
+  EXPECT_TRUE(acc >= 0 && acc <= 1) << acc;
+  EXPECT_GT(Get(study, "real_half_b").as_number(), 10);
+  for (const char* k : {"fid", "real_fid", "diversity", "real_diversity"}) {
+    EXPECT_GE(Get(Get(study, k), "mean").as_number(), 0) << k;
+    EXPECT_EQ(Get(Get(study, k), "n").as_number(), 3) << k;  // tiny: 3 repetitions
+  }
+  ASSERT_EQ(Get(study, "mix_pairs").items().size(), 15u);
+  for (const Json& p : Get(study, "mix_pairs").items()) {
+    const double share = Get(p, "top_two_share").as_number();
+    EXPECT_TRUE(share >= 0 && share <= 1);
+    EXPECT_GT(Get(p, "mix_samples").as_number(), 0);
+  }
   auto report = ReadFileToString(out + "/report.md");
   ASSERT_TRUE(report.ok());
   for (const char* s :
        {"## Table 1", "paper OURS (its own selection)", "OURS (offline) [honest]",
         "OURS (offline) [test-selected]", "OURS (offline), no weight average [honest]",
         "nearest neighbour (ours)", "## Per fold", "## Without the flagged sequences",
-        "s02s03/04/001", "## The nearest-neighbour baseline", "## Targets", "Commit: test"}) {
+        "s02s03/04/001", "## The nearest-neighbour baseline", "## Targets", "Commit: test",
+        "## FID, diversity and recognition", "## Interaction Mix, per sample"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
   // A rerun trains nothing and writes the same numbers.

@@ -27,6 +27,7 @@
 #include "model/util/json.h"
 #include "tools/train/command.h"
 #include "tools/train/geometry.h"
+#include "tools/train/protocol_studies.h"
 #include "tools/train/reproduce_command.h"
 #include "tools/train/train_command.h"
 #include "tools/train/train_runs.h"
@@ -43,7 +44,7 @@ constexpr char kUsage[] =
     "usage: mixmatch-train protocol --sbu DIR --out DIR [--variants full,online] [--folds 1,...]\n"
     "         [--seeds 1,2,3] [--epochs N] [--inner I] [--inner-every E] [--grid G]\n"
     "         [--ema-decay D] [--config FILE] [--sizes reference|tiny] [--commit TEXT]\n"
-    "         [--no-train]\n"
+    "         [--no-train] [--studies]\n"
     "defaults: both variants, folds 1-7, seeds 1,2,3, 100 epochs, 2 inner folds scored every 5\n"
     "          epochs, budgets on a grid of 10 epochs, the offline model in metres with the\n"
     "          robust heading and exact bones, generator weight average 0.99 (0 = off),\n"
@@ -558,6 +559,7 @@ struct ProtocolReport {
   Settings st;
   std::map<std::string, std::vector<FoldResult>> folds;      // variant -> per fold
   std::vector<std::pair<std::string, std::string>> flagged;  // id, why
+  std::vector<ProtocolStudy> studies;                        // --studies
   double wall_seconds = 0;
 };
 
@@ -690,6 +692,7 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                                                           : "no");
     }
   }
+  s += ProtocolStudyMarkdown(rp.studies, names);
   s += "\nPictures: `afd_per_class.svg` (Table 1), `budget.svg` (the inner cross-validation "
        "curves and the budgets).\n";
   return s;
@@ -776,6 +779,12 @@ absl::Status WriteReport(const ProtocolReport& rp) {
     }
     nn.set("folds", std::move(per));
     j.set("nearest_neighbour", std::move(nn));
+  }
+  if (!rp.studies.empty()) {
+    Json studies = Json::Array();
+    for (const ProtocolStudy& p : rp.studies)
+      studies.push_back(ProtocolStudyJson(p, st.class_names));
+    j.set("studies", std::move(studies));
   }
   if (auto s = WriteFileAtomic(st.out + "/results.json", j.Dump(2) + "\n"); !s.ok()) return s;
   if (auto s = WriteFileAtomic(st.out + "/report.md", ReportMarkdown(rp)); !s.ok()) return s;
@@ -881,7 +890,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   auto cl = ParseCommandLine(argv,
                              {"sbu", "out", "variants", "folds", "seeds", "epochs", "inner",
                               "inner-every", "grid", "ema-decay", "config", "sizes", "commit"},
-                             {"no-train", "help"}, kUsage, out, err);
+                             {"no-train", "studies", "help"}, kUsage, out, err);
   if (!cl.args) return cl.exit_code;
   auto& args = cl.args;
   if (!args->Has("sbu") || !args->Has("out")) {
@@ -968,6 +977,13 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
                         (st.inner + st.seeds.size()) * st.epochs,
                     &out == &std::cout && isatty(STDOUT_FILENO));
   std::set<std::string> flagged_ids;
+  StudyOptions study_options;
+  if (sizes == "tiny") {
+    study_options.repetitions = 3;
+    study_options.recognizer_epochs = 3;
+    study_options.recognizer_hidden = 4;
+    study_options.feature_dim = 4;
+  }
   for (const std::string& v : variants) {
     gan::TrainConfig config = *base;
     if (v == "online") {
@@ -1025,6 +1041,30 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
       }
       for (size_t k = 0; k < readings.size(); ++k) {
         rp.folds[v + readings[k].suffix].push_back(std::move(frs[k]));
+      }
+    }
+    // The studies: the honest models of the first seed, once every fold has one.
+    if (args->Has("studies")) {
+      std::map<int, std::string> checkpoints;
+      for (const FoldResult& fr : rp.folds[v]) {
+        for (const FinalRun& r : fr.runs) {
+          if (r.seed != st.seeds.front()) continue;
+          const std::string dir =
+              absl::StrFormat("%s/runs/%s/fold%d/seed%d", st.out, v, fr.fold, r.seed);
+          checkpoints[fr.fold] = CheckpointAt(dir, r.budget, r.epochs);
+        }
+      }
+      if (checkpoints.size() != st.folds.size()) {
+        progress.Line(v + ": studies need every fold's first seed; skipped");
+      } else {
+        progress.Line(v + ": studies (FID, diversity, recognition, mix labels)");
+        auto study = RunProtocolStudy(VariantLabel(v), config, *geo, checkpoints, study_options);
+        if (!study.ok()) return Fail(err, study.status());
+        progress.Line(absl::StrFormat(
+            "%s: recognizer test accuracy %.3f, FID %.3f (real %.3f), mix top-two %.0f%%", v,
+            study->recognizer_test_accuracy, study->fid.mean, study->real_fid.mean,
+            100 * study->mean_top_two_share));
+        rp.studies.push_back(*std::move(study));
       }
     }
   }

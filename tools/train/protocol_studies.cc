@@ -1,0 +1,331 @@
+#include "tools/train/protocol_studies.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "model/eval/diversity.h"
+#include "model/eval/fid.h"
+#include "model/eval/recognizer.h"
+#include "model/gan/trainer.h"
+#include "model/serving/generator_file.h"
+
+namespace mixmatch::tools {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+nn::MatD Rows(const nn::MatD& m, const std::vector<int>& rows) {
+  nn::MatD out(static_cast<int>(rows.size()), m.cols());
+  for (size_t i = 0; i < rows.size(); ++i) out.row(static_cast<int>(i)) = m.row(rows[i]);
+  return out;
+}
+
+// Generates the followers of seqs[indices] with `label` (nullptr: each one-hot), each through
+// the model of the fold that holds it (model_of[i]).
+absl::StatusOr<std::vector<Frames>> Generate(const ModelData& geo, const std::vector<int>& indices,
+                                             const std::vector<int>& model_of,
+                                             const std::map<int, serving::LoadedGenerator>& models,
+                                             const nn::Mat* label) {
+  std::vector<Frames> out(indices.size());
+  for (const auto& [fold, g] : models) {
+    std::vector<int> idx, at;
+    for (size_t i = 0; i < indices.size(); ++i) {
+      if (model_of[i] == fold) idx.push_back(indices[i]), at.push_back(static_cast<int>(i));
+    }
+    if (idx.empty()) continue;
+    auto f = gan::GenerateFollowers(g.config, g.params, geo.seqs, idx, label);
+    if (!f.ok()) return f.status();
+    for (size_t k = 0; k < idx.size(); ++k) out[at[k]] = std::move((*f)[k]);
+  }
+  return out;
+}
+
+}  // namespace
+
+absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
+                                               const gan::TrainConfig& config, const ModelData& geo,
+                                               const std::map<int, std::string>& checkpoints,
+                                               const StudyOptions& options) {
+  const int n = static_cast<int>(config.class_ids.size());
+  ProtocolStudy st;
+  st.variant = variant;
+  // Halves A and B: per class, alternating over the sequences sorted by id.
+  std::vector<int> order(geo.seqs.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(),
+            [&](int x, int y) { return geo.seqs[x].id < geo.seqs[y].id; });
+  std::vector<int> half_a, half_b, seen(n, 0);
+  for (int i : order) {
+    const int k = config.LabelIndex(geo.seqs[i].class_id);
+    if (k < 0) continue;
+    (seen[k]++ % 2 == 0 ? half_a : half_b).push_back(i);
+  }
+  // The models, and for each B sequence the fold that tests it (its first subject's, else its
+  // second's); sequences no given fold tests are left out.
+  std::map<int, serving::LoadedGenerator> models;
+  for (const auto& [fold, path] : checkpoints) {
+    auto g = serving::ReadGenerator(path);
+    if (!g.ok()) return g.status();
+    models.emplace(fold, *std::move(g));
+  }
+  std::vector<int> b, model_of, class_of, label_of;
+  for (int i : half_b) {
+    const MotionSequence& s = geo.seqs[i];
+    const int fold = models.count(s.subject_a)   ? s.subject_a
+                     : models.count(s.subject_b) ? s.subject_b
+                                                 : 0;
+    if (fold == 0) continue;
+    b.push_back(i);
+    model_of.push_back(fold);
+    class_of.push_back(s.class_id);
+    label_of.push_back(config.LabelIndex(s.class_id));
+  }
+  if (b.size() < 4) return absl::FailedPreconditionError("studies: too few test sequences");
+  st.train_real = static_cast<int>(half_a.size());
+  st.test_real = static_cast<int>(b.size());
+  // The feature network: trained on half A's real followers.
+  eval::RecognizerConfig rc;
+  rc.num_joints = static_cast<int>(geo.seqs[0].follower_frames().cols() / 3);
+  rc.class_ids = config.class_ids;
+  rc.epochs = options.recognizer_epochs;
+  rc.hidden = options.recognizer_hidden;
+  rc.feature_dim = options.feature_dim;
+  rc.seed = options.seed;
+  eval::RecognizerTrainStats ts;
+  auto rec = eval::Recognizer::Train(rc, geo.seqs, half_a, &ts);
+  if (!rec.ok()) return rec.status();
+  st.recognizer_train_accuracy = ts.train_accuracy;
+  std::vector<Frames> real;
+  for (int i : b) real.push_back(geo.seqs[i].follower_frames());
+  auto real_out = rec->Run(real);
+  if (!real_out.ok()) return real_out.status();
+  auto real_acc = eval::RecognitionAccuracy(*rec, real, class_of);
+  if (!real_acc.ok()) return real_acc.status();
+  st.recognizer_test_accuracy = real_acc->mean_all;
+  st.recognizer_test_accuracy_class = real_acc->mean;
+  // The generated followers of B with their own labels.
+  auto gen = Generate(geo, b, model_of, models, nullptr);
+  if (!gen.ok()) return gen.status();
+  auto gen_out = rec->Run(*gen);
+  if (!gen_out.ok()) return gen_out.status();
+  auto gen_acc = eval::RecognitionAccuracy(*rec, *gen, class_of);
+  if (!gen_acc.ok()) return gen_acc.status();
+  st.generated_accuracy = gen_acc->mean_all;
+  st.generated_accuracy_class = gen_acc->mean;
+  // FID and diversity, repeated over random halves of B.
+  st.repetitions = options.repetitions;
+  std::mt19937_64 rng(options.seed);
+  std::vector<double> fid, real_fid, div, real_div;
+  for (int r = 0; r < options.repetitions; ++r) {
+    std::vector<int> perm(b.size());
+    std::iota(perm.begin(), perm.end(), 0);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    const int h = static_cast<int>(perm.size() / 2);
+    st.half = h;
+    const std::vector<int> b1(perm.begin(), perm.begin() + h), b2(perm.begin() + h, perm.end());
+    const nn::MatD ref = Rows(real_out->features, b2);
+    auto f = eval::Fid(Rows(gen_out->features, b1), ref);
+    auto fr = eval::Fid(Rows(real_out->features, b1), ref);
+    if (!f.ok()) return f.status();
+    if (!fr.ok()) return fr.status();
+    fid.push_back(*f);
+    real_fid.push_back(*fr);
+    eval::DiversityOptions dopt;
+    dopt.seed = options.seed + static_cast<uint64_t>(r);
+    div.push_back(eval::Diversity(Rows(gen_out->features, b1), dopt));
+    real_div.push_back(eval::Diversity(Rows(real_out->features, b1), dopt));
+  }
+  st.fid = MeanWithCi(fid);
+  st.real_fid = MeanWithCi(real_fid);
+  st.diversity = MeanWithCi(div);
+  st.real_diversity = MeanWithCi(real_div);
+  // Interaction Mix, per sample.
+  std::vector<double> shares, drops;
+  for (int a = 0; a < n; ++a) {
+    for (int c = a + 1; c < n; ++c) {
+      MixPair p;
+      p.a = a;
+      p.b = c;
+      std::vector<int> idx, folds, own;
+      for (size_t i = 0; i < b.size(); ++i) {
+        if (label_of[i] == a || label_of[i] == c) {
+          idx.push_back(b[i]);
+          folds.push_back(model_of[i]);
+          own.push_back(static_cast<int>(i));
+        }
+      }
+      if (idx.empty()) continue;
+      nn::Mat mix = nn::Mat::Zero(1, n);
+      mix(0, a) = 1;
+      mix(0, c) = 1;
+      auto m = Generate(geo, idx, folds, models, &mix);
+      if (!m.ok()) return m.status();
+      auto mo = rec->Run(*m);
+      if (!mo.ok()) return mo.status();
+      int hits = 0;
+      for (int i = 0; i < mo->probs.rows(); ++i) {
+        std::vector<int> k(n);
+        std::iota(k.begin(), k.end(), 0);
+        std::partial_sort(k.begin(), k.begin() + 2, k.end(),
+                          [&](int x, int y) { return mo->probs(i, x) > mo->probs(i, y); });
+        hits += (k[0] == a && k[1] == c) || (k[0] == c && k[1] == a);
+      }
+      p.mix_samples = static_cast<int>(idx.size());
+      p.top_two_share = static_cast<double>(hits) / idx.size();
+      // Negatives: the leaders of a with e_a - e_b (avoid b), and of b with e_b - e_a.
+      double drop = 0;
+      int dropped = 0, count = 0;
+      for (const auto& [own_k, avoid] : {std::pair{a, c}, std::pair{c, a}}) {
+        std::vector<int> li, lf, lo;
+        for (size_t j = 0; j < idx.size(); ++j) {
+          if (label_of[own[j]] == own_k)
+            li.push_back(idx[j]), lf.push_back(folds[j]), lo.push_back(own[j]);
+        }
+        if (li.empty()) continue;
+        nn::Mat neg = nn::Mat::Zero(1, n);
+        neg(0, own_k) = 1;
+        neg(0, avoid) = -1;
+        auto g = Generate(geo, li, lf, models, &neg);
+        if (!g.ok()) return g.status();
+        auto go = rec->Run(*g);
+        if (!go.ok()) return go.status();
+        for (size_t j = 0; j < li.size(); ++j) {
+          const double d = gen_out->probs(lo[j], avoid) - go->probs(static_cast<int>(j), avoid);
+          drop += d;
+          dropped += d > 0;
+          ++count;
+        }
+      }
+      p.negative_samples = count;
+      p.avoided_drop = count > 0 ? drop / count : kNaN;
+      p.avoided_drop_share = count > 0 ? static_cast<double>(dropped) / count : kNaN;
+      shares.push_back(p.top_two_share);
+      if (count > 0) drops.push_back(p.avoided_drop);
+      st.pairs.push_back(p);
+    }
+  }
+  st.mean_top_two_share = MeanWithCi(shares).mean;
+  st.mean_avoided_drop = MeanWithCi(drops).mean;
+  return st;
+}
+
+Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& class_names) {
+  auto ci = [](const MeanCi& m) {
+    Json j = Json::Object();
+    j.set("mean", std::isfinite(m.mean) ? Json(m.mean) : Json());
+    j.set("ci95", std::isfinite(m.half_width) ? Json(m.half_width) : Json());
+    j.set("n", m.n);
+    return j;
+  };
+  auto vec = [](const std::vector<double>& v) {
+    Json a = Json::Array();
+    for (double x : v) a.push_back(std::isfinite(x) ? Json(x) : Json());
+    return a;
+  };
+  Json j = Json::Object();
+  j.set("variant", s.variant);
+  j.set("real_half_a", s.train_real);
+  j.set("real_half_b", s.test_real);
+  j.set("recognizer_train_accuracy", s.recognizer_train_accuracy);
+  j.set("recognizer_test_accuracy", s.recognizer_test_accuracy);
+  j.set("recognizer_test_accuracy_per_class", vec(s.recognizer_test_accuracy_class));
+  j.set("generated_accuracy", s.generated_accuracy);
+  j.set("generated_accuracy_per_class", vec(s.generated_accuracy_class));
+  j.set("repetitions", s.repetitions);
+  j.set("half", s.half);
+  j.set("fid", ci(s.fid));
+  j.set("real_fid", ci(s.real_fid));
+  j.set("diversity", ci(s.diversity));
+  j.set("real_diversity", ci(s.real_diversity));
+  Json pairs = Json::Array();
+  for (const MixPair& p : s.pairs) {
+    Json q = Json::Object();
+    q.set("a", class_names[p.a]);
+    q.set("b", class_names[p.b]);
+    q.set("mix_samples", p.mix_samples);
+    q.set("top_two_share", p.top_two_share);
+    q.set("negative_samples", p.negative_samples);
+    q.set("avoided_drop", std::isfinite(p.avoided_drop) ? Json(p.avoided_drop) : Json());
+    q.set("avoided_drop_share",
+          std::isfinite(p.avoided_drop_share) ? Json(p.avoided_drop_share) : Json());
+    pairs.push_back(std::move(q));
+  }
+  j.set("mix_pairs", std::move(pairs));
+  j.set("mean_top_two_share", s.mean_top_two_share);
+  j.set("mean_avoided_drop", s.mean_avoided_drop);
+  return j;
+}
+
+std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
+                                  const std::vector<std::string>& class_names) {
+  if (studies.empty()) return "";
+  auto cell = [](const MeanCi& m) {
+    if (!std::isfinite(m.mean)) return std::string("-");
+    if (!std::isfinite(m.half_width)) return absl::StrFormat("%.3f", m.mean);
+    return absl::StrFormat("%.3f ± %.3f", m.mean, m.half_width);
+  };
+  const ProtocolStudy& f = studies.front();
+  std::string s = "## FID, diversity and recognition (the honest models of the first seed)\n\n";
+  absl::StrAppendFormat(
+      &s,
+      "The feature network (a BiLSTM recognizer, the tanh feature layer) trains on the real "
+      "followers of half A (%d sequences: per class, alternate sequences by id); its test "
+      "accuracy on the %d real followers of half B is **%.3f** (train accuracy %.3f). Each B "
+      "follower is generated once, by the honest model of the fold that tests it. FID: %d "
+      "repetitions, each splitting B at random into halves of %d; FID(generated) compares the "
+      "generated followers of one half with the real followers of the other, FID(real) the real "
+      "followers of the two halves (the floor of this sample size). Pooled over the classes (a "
+      "class's half holds about 10 sequences, fewer than the feature dimension). Mean ± 95%% CI "
+      "over the repetitions. The generator is deterministic (one follower per leader and "
+      "label), so multimodality is not defined here.\n\n",
+      f.train_real, f.test_real, f.recognizer_test_accuracy, f.recognizer_train_accuracy,
+      f.repetitions, f.half);
+  s += "| model | FID | FID (real vs real) | diversity | diversity (real) | recognition "
+       "accuracy |\n|---|---|---|---|---|---|\n";
+  for (const ProtocolStudy& st : studies) {
+    absl::StrAppendFormat(&s, "| %s | %s | %s | %s | %s | %.3f |\n", st.variant, cell(st.fid),
+                          cell(st.real_fid), cell(st.diversity), cell(st.real_diversity),
+                          st.generated_accuracy);
+  }
+  s += "| real followers (half B) | - | - | - | - | " +
+       absl::StrFormat("%.3f", f.recognizer_test_accuracy) + " |\n\n";
+  s += "Recognition accuracy per class (generated / real):\n\n| model |";
+  for (const std::string& c : class_names) s += " " + c + " |";
+  s += "\n|---|";
+  for (size_t k = 0; k < class_names.size(); ++k) s += "---|";
+  s += "\n";
+  for (const ProtocolStudy& st : studies) {
+    s += "| " + st.variant + " |";
+    for (size_t k = 0; k < class_names.size(); ++k) {
+      absl::StrAppendFormat(&s, " %.2f / %.2f |", st.generated_accuracy_class[k],
+                            st.recognizer_test_accuracy_class[k]);
+    }
+    s += "\n";
+  }
+  s += "\n## Interaction Mix, per sample\n\n";
+  s += "Mix: the B leaders of both classes generated with e_a + e_b; the share whose two most "
+       "probable recognised classes are a and b (goal: at least 70%). Negative: the leaders of a "
+       "with e_a - e_b (and of b with e_b - e_a); the mean drop of the avoided class's "
+       "probability against the leader's own one-hot label, and the share where it drops.\n\n";
+  s += "| model | pair | mix samples | top two = {a, b} | negative samples | drop of P(avoided) "
+       "| share dropping |\n|---|---|---|---|---|---|---|\n";
+  for (const ProtocolStudy& st : studies) {
+    for (const MixPair& p : st.pairs) {
+      absl::StrAppendFormat(&s, "| %s | %s + %s | %d | %.0f%% | %d | %.3f | %.0f%% |\n", st.variant,
+                            class_names[p.a], class_names[p.b], p.mix_samples,
+                            100 * p.top_two_share, p.negative_samples, p.avoided_drop,
+                            100 * p.avoided_drop_share);
+    }
+    absl::StrAppendFormat(&s,
+                          "| %s | **mean over pairs** | | **%.0f%%** (goal 70%%) | | %.3f | |\n",
+                          st.variant, 100 * st.mean_top_two_share, st.mean_avoided_drop);
+  }
+  return s + "\n";
+}
+
+}  // namespace mixmatch::tools

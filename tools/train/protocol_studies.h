@@ -1,0 +1,85 @@
+// The studies of `mixmatch-train protocol --studies` beyond AFD, on the honest models of the
+// first seed (one per fold): FID, diversity and recognition accuracy as the field reports them
+// now (a feature network with a stated test accuracy on real data, repetitions, mean +- 95% CI,
+// the real data's own FID beside it), and the Interaction Mix labels measured per sample.
+//
+// Data: the metric, normalised sequences the models see (ModelData), so generated and real
+// followers are in one frame. Split: per class, the sequences sorted by id alternate between
+// half A and half B. The recognition network (eval::Recognizer) trains on the real followers of
+// half A only; its accuracy on half B is its test accuracy. Every figure below uses half B:
+// each B sequence's follower is generated once, by the model of the fold of its first subject
+// (whose test set holds it), from its own leader and one-hot label.
+//
+// FID, repeated R times (seeded): B is split at random into halves B1 and B2;
+//   FID(generated)  = FID(features of the generated followers of B1, real followers of B2),
+//   FID(real)       = FID(real followers of B1, real followers of B2),
+// so both compare equal-sized sets from different leaders with the same reference, and
+// FID(real) is the floor that sample size alone gives. Pooled over the six classes (per class,
+// a half holds about 10 sequences, fewer than the feature dimension). Diversity (Action2Motion,
+// 200 pairs) of the same B1 sets. Mean +- 95% CI over the repetitions.
+//
+// Interaction Mix: for every pair of classes (a, b), the B leaders of a and of b with the label
+// e_a + e_b: the share whose recognised top two classes are {a, b} (the goal: at least 70%); and
+// the leaders of a with e_a - e_b (and of b with e_b - e_a): how far the recognised probability
+// of the avoided class drops against the leader's own one-hot label, and the share where it
+// drops.
+#ifndef MIXMATCH_TOOLS_TRAIN_PROTOCOL_STUDIES_H_
+#define MIXMATCH_TOOLS_TRAIN_PROTOCOL_STUDIES_H_
+
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "model/gan/train_config.h"
+#include "model/util/json.h"
+#include "tools/train/geometry.h"
+#include "tools/train/protocol_command.h"
+
+namespace mixmatch::tools {
+
+struct StudyOptions {
+  int repetitions = 20;
+  int recognizer_epochs = 200;  // eval::RecognizerConfig's default
+  int recognizer_hidden = 64;
+  int feature_dim = 16;
+  uint64_t seed = 1;
+};
+
+struct MixPair {
+  int a = 0, b = 0;               // label indices
+  int mix_samples = 0;            // leaders of a and b with e_a + e_b
+  double top_two_share = 0;       // of them, recognised top two = {a, b}
+  int negative_samples = 0;       // leaders of a with e_a - e_b and of b with e_b - e_a
+  double avoided_drop = 0;        // mean P(avoided | one-hot) - P(avoided | negative)
+  double avoided_drop_share = 0;  // share where that difference is > 0
+};
+
+struct ProtocolStudy {
+  std::string variant;
+  int train_real = 0, test_real = 0;  // halves A and B
+  double recognizer_train_accuracy = 0, recognizer_test_accuracy = 0;
+  std::vector<double> recognizer_test_accuracy_class;  // per label index
+  double generated_accuracy = 0;                       // of the B followers generated
+  std::vector<double> generated_accuracy_class;
+  int repetitions = 0, half = 0;  // R, |B1|
+  MeanCi fid, real_fid, diversity, real_diversity;
+  std::vector<MixPair> pairs;
+  double mean_top_two_share = 0, mean_avoided_drop = 0;
+};
+
+// REQUIRES: checkpoints holds every fold 1..7 (fold -> honest checkpoint of the variant) and
+// geo is the data in those models' frame.
+absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
+                                               const gan::TrainConfig& config, const ModelData& geo,
+                                               const std::map<int, std::string>& checkpoints,
+                                               const StudyOptions& options);
+
+Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& class_names);
+// The report's section (Markdown).
+std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
+                                  const std::vector<std::string>& class_names);
+
+}  // namespace mixmatch::tools
+
+#endif  // MIXMATCH_TOOLS_TRAIN_PROTOCOL_STUDIES_H_
