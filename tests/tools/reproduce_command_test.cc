@@ -54,15 +54,17 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
     EXPECT_EQ(Get(var, "runs").items().size(), 2u) << v;  // both folds
     EXPECT_EQ(Get(var, "honest_afd").items().size(), 6u) << v;
   }
-  // Trained beats untrained; the paper protocol (min over checkpoints on the test fold) is
-  // never worse than the honest choice.
+  // Trained beats untrained; in every run the test-selected checkpoint (the lowest mean test
+  // AFD over the run's checkpoints, the honest one among them) is never worse on that mean.
   const double full = Get(Get(variants, "full"), "honest_mean").as_number();
   const double untrained = Get(Get(variants, "untrained"), "honest_mean").as_number();
   EXPECT_LT(full, untrained);
-  const Json& paper_afd = Get(Get(variants, "full"), "paper_protocol_afd");
-  const Json& honest_afd = Get(Get(variants, "full"), "honest_afd");
-  for (int k = 0; k < 6; ++k) {
-    EXPECT_LE(paper_afd.items()[k].as_number(), honest_afd.items()[k].as_number() + 1e-12) << k;
+  for (const Json& run : Get(Get(variants, "full"), "runs").items()) {
+    const Json& afd = Get(Get(run, "paper"), "afd");
+    ASSERT_EQ(afd.items().size(), 6u);
+    double mean = 0;
+    for (const Json& a : afd.items()) mean += a.as_number() / 6;
+    EXPECT_LE(mean, Get(Get(run, "honest"), "mean").as_number() * (1 + 1e-8));  // JSON digits
   }
   // The report: both tables with the paper's rows beside ours, both protocols labelled.
   auto report = ReadFileToString(out + "/report.md");
@@ -73,7 +75,7 @@ TEST(ReproduceCommand, SmallBudgetRunWritesASaneReportAndResumes) {
                         "paper [MSHL22]",
                         "paper NN",
                         "OURS (offline) [honest]",
-                        "[paper protocol]",
+                        "[test-selected]",
                         "NN baseline",
                         "[MSHL22] baseline [honest]",
                         "online (server) [honest]",

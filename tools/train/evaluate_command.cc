@@ -46,8 +46,8 @@ Json Num(double v) { return std::isnan(v) ? Json() : Json(v); }
 Json ByClass(const eval::ClassMeans& m, const std::vector<std::string>& names, double scale = 1) {
   Json j = Json::Object();
   for (size_t k = 0; k < m.mean.size(); ++k) j.set(names[k], Num(m.mean[k] * scale));
-  j.set("mean", m.mean_all * scale);
-  j.set("mean_of_classes", m.mean_of_classes * scale);
+  j.set("mean", m.mean_of_classes * scale);  // the one mean: of the classes
+  j.set("mean_over_sequences", m.mean_all * scale);
   return j;
 }
 
@@ -329,7 +329,7 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
                           acc_g[k], acc_r[k]);
   }
   absl::StrAppendFormat(&text, "%-16s %4d %8.4f %8s %9.5f %9.1f\n", "mean", idx.size(),
-                        afd.mean_all, "", afd_m.mean_all, mpjpe.mean_all);
+                        afd.mean_of_classes, "", afd_m.mean_of_classes, mpjpe.mean_of_classes);
   for (const auto& [who, p] :
        {std::pair<const char*, const eval::PhysicalSummary*>{"generated", &phys_gen},
         {"real", &phys_real}}) {

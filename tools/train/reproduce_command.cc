@@ -94,7 +94,8 @@ absl::StatusOr<RunResult> EvaluateRun(const std::string& variant, int fold, cons
   auto honest = TestAfdOf(dir + "/" + r.honest_checkpoint, data);
   if (!honest.ok()) return honest.status();
   SetHonest(*honest, &r);
-  // The paper's protocol: every checkpoint of the run against the test fold.
+  // Test-selected (the reference's rule): every checkpoint of the run against the test fold,
+  // the single one with the lowest mean of the class AFDs.
   std::vector<std::pair<int, std::string>> ckpts;
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
@@ -109,14 +110,14 @@ absl::StatusOr<RunResult> EvaluateRun(const std::string& variant, int fold, cons
   std::sort(ckpts.begin(), ckpts.end());
   r.paper_afd.assign(kNumClasses, std::numeric_limits<double>::infinity());
   r.paper_epoch.assign(kNumClasses, 0);
+  double lowest = std::numeric_limits<double>::infinity();
   for (const auto& [epoch, path] : ckpts) {
     auto ev = TestAfdOf(path, data);
     if (!ev.ok()) return ev.status();
-    for (int k = 0; k < kNumClasses; ++k) {
-      if (ev->afd[k] < r.paper_afd[k]) {
-        r.paper_afd[k] = ev->afd[k];
-        r.paper_epoch[k] = epoch;
-      }
+    if (ev->mean_afd < lowest) {
+      lowest = ev->mean_afd;
+      r.paper_afd = ev->afd;
+      r.paper_epoch.assign(kNumClasses, epoch);
     }
   }
   for (double& a : r.paper_afd) {

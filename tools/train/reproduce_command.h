@@ -21,8 +21,10 @@
 // stopped (rerun it with the same flags). Test AFD per class is computed under two protocols,
 // both labelled in every output:
 //   honest: the best-validation checkpoint (never looks at the test fold);
-//   paper:  per class the lowest test AFD over the run's checkpoints (the reference code's
-//           selection on the test fold; for comparison with the paper only).
+//   test-selected: the single checkpoint with the lowest mean test AFD, per class the values
+//           there (the reference code's rule, a selection on the test fold; for comparison with
+//           the paper only). `mixmatch-train protocol` has the honest protocol that loses no
+//           training data (protocol_command.h).
 // Intermediate checkpoints are deleted once result.json is written (best and last stay).
 //
 // Then, when the full model ran and unless --no-studies (reproduce_studies.h): a recognition

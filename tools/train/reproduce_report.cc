@@ -81,8 +81,8 @@ Json RunResult::ToJson() const {
   if (!paper_afd.empty()) {
     Json p = Json::Object();
     p.set("protocol",
-          "paper: per class the lowest test AFD over the checkpoints (selected on "
-          "the test fold)");
+          "test-selected: the single checkpoint with the lowest mean test AFD (selected on "
+          "the test fold, the reference's rule)");
     p.set("afd", Vec(paper_afd));
     p.set("epoch", Vec(paper_epoch));
     j.set("paper", std::move(p));
@@ -257,7 +257,7 @@ std::string VariantRow(const std::map<std::string, Pooled>& pooled, const std::s
   const Pooled& p = it->second;
   if (paper_protocol) {
     if (p.paper_afd.empty()) return "";
-    return Row(std::string(info->label) + " [paper protocol]", p.paper_afd, p.paper_mean,
+    return Row(std::string(info->label) + " [test-selected]", p.paper_afd, p.paper_mean,
                "selected on the test fold; " + FoldsNote(p));
   }
   return Row(std::string(info->label) + (info->trains ? " [honest]" : ""), p.afd, p.mean,
@@ -281,8 +281,11 @@ std::string ReportIntro(const ReportInput& in) {
        "then over the test sequences of a class, pooled over the leave-one-subject-out folds "
        "run. Two protocols, labelled in every row: **honest** = the checkpoint with the best "
        "mean validation AFD on held-out training subjects (the test fold is never looked at); "
-       "**paper** = per class the lowest test AFD over the run's checkpoints (the reference "
-       "code's selection on the test fold; only for comparison with the paper).\n\n";
+       "**test-selected** = the single checkpoint with the lowest mean test AFD, per class the "
+       "values there (the reference code's rule, a selection on the test fold; only for "
+       "comparison with the paper). `mixmatch-train protocol` reports the honest protocol "
+       "without a validation subject carved out of the training set, over seeds with "
+       "confidence intervals.\n\n";
   return s;
 }
 
@@ -316,7 +319,7 @@ std::string Table4Section(const ReportInput& in, const std::map<std::string, Poo
     same_folds_honest =
         Row("OURS (offline) [honest], the ablations' folds", p->afd, p->mean, FoldsNote(*p));
     if (!p->paper_afd.empty()) {
-      same_folds_paper = Row("OURS (offline) [paper protocol], the ablations' folds", p->paper_afd,
+      same_folds_paper = Row("OURS (offline) [test-selected], the ablations' folds", p->paper_afd,
                              p->paper_mean, "selected on the test fold; " + FoldsNote(*p));
     }
   }
@@ -680,7 +683,7 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     }
   }
   if (auto it = pooled.find("full"); it != pooled.end() && !it->second.paper_afd.empty()) {
-    bars.push_back({"OURS, paper protocol", it->second.paper_afd});
+    bars.push_back({"OURS, test-selected", it->second.paper_afd});
   }
   if (auto s = WriteFileAtomic(out_dir + "/afd_per_class.svg",
                                eval::GroupedBarChartSvg("AFD per class (SBU; lower is better)",

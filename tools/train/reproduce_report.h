@@ -46,7 +46,7 @@ struct RunResult {
   std::vector<double> honest_afd;  // per class (NaN without test sequences)
   std::vector<int> count;          // test sequences per class
   double honest_mean = 0;
-  std::vector<double> paper_afd;  // per class: min over checkpoints (test-fold selection)
+  std::vector<double> paper_afd;  // per class at the test-selected checkpoint
   std::vector<double> paper_epoch;
   std::vector<std::pair<int, double>> curve;  // (epoch, mean validation AFD)
 
