@@ -980,8 +980,8 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   StudyOptions study_options;
   if (sizes == "tiny") {
     study_options.repetitions = 3;
-    study_options.recognizer_epochs = 3;
-    study_options.recognizer_hidden = 4;
+    study_options.recognizer_epochs = {2, 3};
+    study_options.recognizer_hidden = {4};
     study_options.feature_dim = 4;
   }
   for (const std::string& v : variants) {

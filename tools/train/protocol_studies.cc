@@ -54,6 +54,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   const int n = static_cast<int>(config.class_ids.size());
   ProtocolStudy st;
   st.variant = variant;
+  st.feature_dim = options.feature_dim;
   // Halves A and B: per class, alternating over the sequences sorted by id.
   std::vector<int> order(geo.seqs.size());
   std::iota(order.begin(), order.end(), 0);
@@ -88,14 +89,44 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   if (b.size() < 4) return absl::FailedPreconditionError("studies: too few test sequences");
   st.train_real = static_cast<int>(half_a.size());
   st.test_real = static_cast<int>(b.size());
-  // The feature network: trained on half A's real followers.
+  // The feature network: its epochs and width chosen inside half A (trained on alternate
+  // sequences of A, scored on the others), then trained on all of A. B is not looked at.
   eval::RecognizerConfig rc;
   rc.num_joints = static_cast<int>(geo.seqs[0].follower_frames().cols() / 3);
   rc.class_ids = config.class_ids;
-  rc.epochs = options.recognizer_epochs;
-  rc.hidden = options.recognizer_hidden;
   rc.feature_dim = options.feature_dim;
   rc.seed = options.seed;
+  std::vector<int> a1, a2;
+  {
+    std::vector<int> seen_a(n, 0);
+    for (int i : half_a) {
+      (seen_a[config.LabelIndex(geo.seqs[i].class_id)]++ % 2 == 0 ? a1 : a2).push_back(i);
+    }
+  }
+  std::vector<Frames> a2_motion;
+  std::vector<int> a2_class;
+  for (int i : a2)
+    a2_motion.push_back(geo.seqs[i].follower_frames()), a2_class.push_back(geo.seqs[i].class_id);
+  double best_acc = -1;
+  for (int hidden : options.recognizer_hidden) {
+    for (int epochs : options.recognizer_epochs) {
+      eval::RecognizerConfig c = rc;
+      c.hidden = hidden;
+      c.epochs = epochs;
+      auto r = eval::Recognizer::Train(c, geo.seqs, a1);
+      if (!r.ok()) return r.status();
+      auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
+      if (!acc.ok()) return acc.status();
+      st.recognizer_grid.push_back({hidden, epochs, acc->mean_all});
+      if (acc->mean_all > best_acc) {
+        best_acc = acc->mean_all;
+        st.recognizer_hidden = hidden;
+        st.recognizer_epochs = epochs;
+      }
+    }
+  }
+  rc.hidden = st.recognizer_hidden;
+  rc.epochs = st.recognizer_epochs;
   eval::RecognizerTrainStats ts;
   auto rec = eval::Recognizer::Train(rc, geo.seqs, half_a, &ts);
   if (!rec.ok()) return rec.status();
@@ -231,6 +262,17 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
   j.set("variant", s.variant);
   j.set("real_half_a", s.train_real);
   j.set("real_half_b", s.test_real);
+  j.set("recognizer_hidden", s.recognizer_hidden);
+  j.set("recognizer_epochs", s.recognizer_epochs);
+  Json grid = Json::Array();
+  for (const auto& g : s.recognizer_grid) {
+    Json e = Json::Object();
+    e.set("hidden", g.hidden);
+    e.set("epochs", g.epochs);
+    e.set("inner_accuracy", g.accuracy);
+    grid.push_back(std::move(e));
+  }
+  j.set("recognizer_selection", std::move(grid));
   j.set("recognizer_train_accuracy", s.recognizer_train_accuracy);
   j.set("recognizer_test_accuracy", s.recognizer_test_accuracy);
   j.set("recognizer_test_accuracy_per_class", vec(s.recognizer_test_accuracy_class));
@@ -273,9 +315,11 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
   std::string s = "## FID, diversity and recognition (the honest models of the first seed)\n\n";
   absl::StrAppendFormat(
       &s,
-      "The feature network (a BiLSTM recognizer, the tanh feature layer) trains on the real "
-      "followers of half A (%d sequences: per class, alternate sequences by id); its test "
-      "accuracy on the %d real followers of half B is **%.3f** (train accuracy %.3f). Each B "
+      "The feature network (a BiLSTM recognizer, the tanh feature layer of %d dimensions) trains "
+      "on the real followers of half A (%d sequences: per class, alternate sequences by id), "
+      "its width and epochs (here BiLSTM(%d), %d epochs) chosen among %d settings by training "
+      "on alternate sequences of A and scoring the others; its test accuracy on the %d real "
+      "followers of half B is **%.3f** (train accuracy %.3f). Each B "
       "follower is generated once, by the honest model of the fold that tests it. FID: %d "
       "repetitions, each splitting B at random into halves of %d; FID(generated) compares the "
       "generated followers of one half with the real followers of the other, FID(real) the real "
@@ -283,8 +327,9 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
       "class's half holds about 10 sequences, fewer than the feature dimension). Mean ± 95%% CI "
       "over the repetitions. The generator is deterministic (one follower per leader and "
       "label), so multimodality is not defined here.\n\n",
-      f.train_real, f.test_real, f.recognizer_test_accuracy, f.recognizer_train_accuracy,
-      f.repetitions, f.half);
+      f.feature_dim, f.train_real, f.recognizer_hidden, f.recognizer_epochs,
+      static_cast<int>(f.recognizer_grid.size()), f.test_real, f.recognizer_test_accuracy,
+      f.recognizer_train_accuracy, f.repetitions, f.half);
   s += "| model | FID | FID (real vs real) | diversity | diversity (real) | recognition "
        "accuracy |\n|---|---|---|---|---|---|\n";
   for (const ProtocolStudy& st : studies) {

@@ -10,6 +10,9 @@
 // each B sequence's follower is generated once, by the model of the fold of its first subject
 // (whose test set holds it), from its own leader and one-hot label.
 //
+// The feature network's width and epochs are chosen inside half A (trained on its alternate
+// sequences, scored on the others) before it trains on all of A.
+//
 // FID, repeated R times (seeded): B is split at random into halves B1 and B2;
 //   FID(generated)  = FID(features of the generated followers of B1, real followers of B2),
 //   FID(real)       = FID(real followers of B1, real followers of B2),
@@ -40,8 +43,9 @@ namespace mixmatch::tools {
 
 struct StudyOptions {
   int repetitions = 20;
-  int recognizer_epochs = 200;  // eval::RecognizerConfig's default
-  int recognizer_hidden = 64;
+  // The feature network's candidate settings (chosen inside half A).
+  std::vector<int> recognizer_hidden = {32, 64, 128};
+  std::vector<int> recognizer_epochs = {25, 50, 100, 200};
   int feature_dim = 16;
   uint64_t seed = 1;
 };
@@ -58,6 +62,12 @@ struct MixPair {
 struct ProtocolStudy {
   std::string variant;
   int train_real = 0, test_real = 0;  // halves A and B
+  struct GridPoint {
+    int hidden = 0, epochs = 0;
+    double accuracy = 0;  // on the alternate sequences of A
+  };
+  std::vector<GridPoint> recognizer_grid;
+  int recognizer_hidden = 0, recognizer_epochs = 0, feature_dim = 0;  // chosen
   double recognizer_train_accuracy = 0, recognizer_test_accuracy = 0;
   std::vector<double> recognizer_test_accuracy_class;  // per label index
   double generated_accuracy = 0;                       // of the B followers generated
