@@ -2,7 +2,10 @@
 
 #include <utility>
 
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "tools/train/bench_command.h"
 #include "tools/train/data_command.h"
 #include "tools/train/evaluate_command.h"
@@ -20,6 +23,16 @@ namespace mixmatch::tools {
 int Fail(std::ostream& err, const absl::Status& s) {
   err << "error: " << s.message() << "\n";
   return kExitFailure;
+}
+
+absl::StatusOr<std::vector<int>> ParseIntList(const std::string& s) {
+  std::vector<int> v;
+  for (absl::string_view p : absl::StrSplit(s, ',', absl::SkipEmpty())) {
+    int x = 0;
+    if (!absl::SimpleAtoi(p, &x)) return absl::InvalidArgumentError(absl::StrCat("'", p, "'"));
+    v.push_back(x);
+  }
+  return v;
 }
 
 std::string Duration(double s) {

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "model/util/command_line.h"
 
 namespace mixmatch::tools {
@@ -25,6 +26,9 @@ inline constexpr int kExitUsage = 2;
 
 // "error: MESSAGE" on `err`; returns kExitFailure.
 int Fail(std::ostream& err, const absl::Status& s);
+
+// "1,2,3" -> {1, 2, 3} (empty entries skipped); InvalidArgument naming a non-integer entry.
+absl::StatusOr<std::vector<int>> ParseIntList(const std::string& s);
 
 // A wall time for progress lines: "1h05m" or "3m20s".
 std::string Duration(double seconds);

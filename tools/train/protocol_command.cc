@@ -225,16 +225,6 @@ struct Settings {
   std::vector<std::string> class_names;
 };
 
-absl::StatusOr<std::vector<int>> ParseList(const std::string& s) {
-  std::vector<int> v;
-  for (absl::string_view p : absl::StrSplit(s, ',', absl::SkipEmpty())) {
-    int x = 0;
-    if (!absl::SimpleAtoi(p, &x)) return absl::InvalidArgumentError(absl::StrCat("'", p, "'"));
-    v.push_back(x);
-  }
-  return v;
-}
-
 // Writes config (with the run's seed, validation cadence and checkpoints) and trains in dir.
 absl::Status TrainRun(const Settings& st, gan::TrainConfig config, int seed, int validate_every,
                       int checkpoint_every, const std::string& dir,
@@ -901,8 +891,8 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   st.sbu = args->Get("sbu");
   st.out = args->Get("out");
   st.train = !args->Has("no-train");
-  auto folds = ParseList(args->Get("folds", "1,2,3,4,5,6,7"));
-  auto seeds = ParseList(args->Get("seeds", "1,2,3"));
+  auto folds = ParseIntList(args->Get("folds", "1,2,3,4,5,6,7"));
+  auto seeds = ParseIntList(args->Get("seeds", "1,2,3"));
   if (!folds.ok() || folds->empty() ||
       std::any_of(folds->begin(), folds->end(), [](int f) { return f < 1 || f > kSbuSubjects; })) {
     err << "error: --folds: a comma-separated list of subjects 1..7\n";

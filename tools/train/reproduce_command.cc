@@ -162,16 +162,6 @@ absl::StatusOr<eval::Recognizer> StudyRecognizer(const std::string& out_dir,
   return r;
 }
 
-absl::StatusOr<std::vector<int>> ParseList(const std::string& s) {
-  std::vector<int> v;
-  for (absl::string_view p : absl::StrSplit(s, ',', absl::SkipEmpty())) {
-    int x = 0;
-    if (!absl::SimpleAtoi(p, &x)) return absl::InvalidArgumentError(absl::StrCat("'", p, "'"));
-    v.push_back(x);
-  }
-  return v;
-}
-
 }  // namespace
 
 const std::vector<std::string>& ReproduceVariants() {
@@ -425,7 +415,7 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
     err << "error: --sbu and --out are required\n" << kUsage;
     return 2;
   }
-  auto folds = ParseList(args->Get("folds", "1,2,3,4,5,6,7"));
+  auto folds = ParseIntList(args->Get("folds", "1,2,3,4,5,6,7"));
   if (!folds.ok() || folds->empty()) {
     err << "error: --folds: a comma-separated list of subjects 1..7\n";
     return 2;
