@@ -353,4 +353,12 @@ absl::StatusOr<Json> Json::Parse(absl::string_view text, int max_depth) {
   return JsonParser(text, max_depth).ParseDocument();
 }
 
+Json NumberOrNull(double v) { return std::isfinite(v) ? Json(v) : Json(); }
+
+Json NumberArray(const std::vector<double>& v) {
+  Json a = Json::Array();
+  for (double x : v) a.push_back(NumberOrNull(x));
+  return a;
+}
+
 }  // namespace mixmatch

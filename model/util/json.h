@@ -77,6 +77,11 @@ class Json {
   std::vector<std::pair<std::string, Json>> members_;
 };
 
+// A finite number, else null (JSON has no NaN or infinity).
+Json NumberOrNull(double v);
+// An array of NumberOrNull values.
+Json NumberArray(const std::vector<double>& v);
+
 }  // namespace mixmatch
 
 #endif  // MIXMATCH_MODEL_UTIL_JSON_H_

@@ -41,11 +41,9 @@ const std::map<int, double>& PaperAfd() {
   return *m;
 }
 
-Json Num(double v) { return std::isnan(v) ? Json() : Json(v); }
-
 Json ByClass(const eval::ClassMeans& m, const std::vector<std::string>& names, double scale = 1) {
   Json j = Json::Object();
-  for (size_t k = 0; k < m.mean.size(); ++k) j.set(names[k], Num(m.mean[k] * scale));
+  for (size_t k = 0; k < m.mean.size(); ++k) j.set(names[k], NumberOrNull(m.mean[k] * scale));
   j.set("mean", m.mean_of_classes * scale);  // the one mean: of the classes
   j.set("mean_over_sequences", m.mean_all * scale);
   return j;

@@ -50,12 +50,6 @@ constexpr char kUsage[] =
     "          robust heading and exact bones, generator weight average 0.99 (0 = off),\n"
     "          reference sizes\n";
 
-Json Num(double v) { return std::isfinite(v) ? Json(v) : Json(); }
-Json Vec(const std::vector<double>& v) {
-  Json a = Json::Array();
-  for (double x : v) a.push_back(Num(x));
-  return a;
-}
 Json IntVec(const std::vector<int>& v) {
   Json a = Json::Array();
   for (int x : v) a.push_back(x);
@@ -132,9 +126,9 @@ struct ClassAfd {
   double mean = kNaN;
   Json ToJson() const {
     Json j = Json::Object();
-    j.set("afd", Vec(afd));
+    j.set("afd", NumberArray(afd));
     j.set("count", IntVec(count));
-    j.set("mean", Num(mean));
+    j.set("mean", NumberOrNull(mean));
     return j;
   }
   static ClassAfd FromJson(const Json* j) {
@@ -177,8 +171,8 @@ struct FinalRun {
           "test-selected: the single epoch with the lowest mean test AFD (selected on the test "
           "data, the reference code's rule)");
     s.set("epoch", selected_epoch);
-    s.set("afd", Vec(selected));
-    s.set("mean", Num(selected_mean));
+    s.set("afd", NumberArray(selected));
+    s.set("mean", NumberOrNull(selected_mean));
     j.set("test_selected", std::move(s));
     return j;
   }
@@ -486,20 +480,12 @@ ClassAfd CombineNn(const std::vector<FoldResult>& folds, bool clean, bool pooled
   return c;
 }
 
-Json CiJson(const MeanCi& m) {
-  Json j = Json::Object();
-  j.set("mean", Num(m.mean));
-  j.set("ci95", Num(m.half_width));
-  j.set("n", m.n);
-  return j;
-}
-
 Json SummaryJson(const Summary& s) {
   Json j = Json::Object();
   Json a = Json::Array();
-  for (const MeanCi& m : s.afd) a.push_back(CiJson(m));
+  for (const MeanCi& m : s.afd) a.push_back(MeanCiJson(m));
   j.set("afd", std::move(a));
-  j.set("mean", CiJson(s.mean));
+  j.set("mean", MeanCiJson(s.mean));
   j.set("seeds", IntVec(s.seeds));
   return j;
 }
@@ -738,7 +724,7 @@ absl::Status WriteReport(const ProtocolReport& rp) {
         for (const auto& [e, a] : fr.inner_curves[i]) {
           Json pt = Json::Array();
           pt.push_back(e);
-          pt.push_back(Num(a));
+          pt.push_back(NumberOrNull(a));
           curve.push_back(std::move(pt));
         }
         in.set("curve", std::move(curve));
@@ -852,6 +838,14 @@ MeanCi MeanWithCi(const std::vector<double>& v) {
   return m;
 }
 
+Json MeanCiJson(const MeanCi& m) {
+  Json j = Json::Object();
+  j.set("mean", NumberOrNull(m.mean));
+  j.set("ci95", NumberOrNull(m.half_width));
+  j.set("n", m.n);
+  return j;
+}
+
 int ChooseBudget(const std::vector<std::map<int, double>>& curves, int grid) {
   if (curves.empty() || grid < 1) return 0;
   int best = 0;
@@ -928,22 +922,16 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
     return 2;
   }
   const std::string sizes = args->Get("sizes", "reference");
-  if (sizes != "reference" && sizes != "tiny") {
-    err << "error: --sizes: reference or tiny\n";
-    return 2;
-  }
   auto base = TrainConfigFromArgs(*args, /*synthetic=*/false);
   if (!base.ok()) return Fail(err, base.status());
+  if (auto s = ApplySizes(sizes, &*base); !s.ok()) {
+    err << "error: " << s.message() << "\n";
+    return 2;
+  }
   if (!args->Has("config")) {  // the geometry every shipped model uses
     base->units = "metres";
     base->heading = "robust";
     base->exact_bones = true;
-  }
-  if (sizes == "tiny") {
-    base->generator.stream_hidden = 4;
-    base->generator.stream_dense_extra = 4;
-    base->discriminator.hidden = 4;
-    base->discriminator.layers = 1;
   }
   base->threads = 1;
   if (args->Has("ema-decay") && (!absl::SimpleAtod(args->Get("ema-decay"), &st.ema_decay) ||

@@ -49,6 +49,8 @@
 #include <string>
 #include <vector>
 
+#include "model/util/json.h"
+
 namespace mixmatch::tools {
 
 // The mean of the finite values of v and the half-width of its two-sided 95% confidence
@@ -59,6 +61,8 @@ struct MeanCi {
   int n = 0;
 };
 MeanCi MeanWithCi(const std::vector<double>& v);
+// {"mean", "ci95" (null when undefined), "n"}.
+Json MeanCiJson(const MeanCi& m);
 
 // The epoch budget of the inner cross-validation: among the epochs that are multiples of `grid`
 // and have a value in every curve (epoch -> mean validation AFD), the one with the lowest mean

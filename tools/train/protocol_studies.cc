@@ -246,18 +246,6 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
 }
 
 Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& class_names) {
-  auto ci = [](const MeanCi& m) {
-    Json j = Json::Object();
-    j.set("mean", std::isfinite(m.mean) ? Json(m.mean) : Json());
-    j.set("ci95", std::isfinite(m.half_width) ? Json(m.half_width) : Json());
-    j.set("n", m.n);
-    return j;
-  };
-  auto vec = [](const std::vector<double>& v) {
-    Json a = Json::Array();
-    for (double x : v) a.push_back(std::isfinite(x) ? Json(x) : Json());
-    return a;
-  };
   Json j = Json::Object();
   j.set("variant", s.variant);
   j.set("real_half_a", s.train_real);
@@ -275,15 +263,15 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
   j.set("recognizer_selection", std::move(grid));
   j.set("recognizer_train_accuracy", s.recognizer_train_accuracy);
   j.set("recognizer_test_accuracy", s.recognizer_test_accuracy);
-  j.set("recognizer_test_accuracy_per_class", vec(s.recognizer_test_accuracy_class));
+  j.set("recognizer_test_accuracy_per_class", NumberArray(s.recognizer_test_accuracy_class));
   j.set("generated_accuracy", s.generated_accuracy);
-  j.set("generated_accuracy_per_class", vec(s.generated_accuracy_class));
+  j.set("generated_accuracy_per_class", NumberArray(s.generated_accuracy_class));
   j.set("repetitions", s.repetitions);
   j.set("half", s.half);
-  j.set("fid", ci(s.fid));
-  j.set("real_fid", ci(s.real_fid));
-  j.set("diversity", ci(s.diversity));
-  j.set("real_diversity", ci(s.real_diversity));
+  j.set("fid", MeanCiJson(s.fid));
+  j.set("real_fid", MeanCiJson(s.real_fid));
+  j.set("diversity", MeanCiJson(s.diversity));
+  j.set("real_diversity", MeanCiJson(s.real_diversity));
   Json pairs = Json::Array();
   for (const MixPair& p : s.pairs) {
     Json q = Json::Object();
@@ -292,9 +280,8 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
     q.set("mix_samples", p.mix_samples);
     q.set("top_two_share", p.top_two_share);
     q.set("negative_samples", p.negative_samples);
-    q.set("avoided_drop", std::isfinite(p.avoided_drop) ? Json(p.avoided_drop) : Json());
-    q.set("avoided_drop_share",
-          std::isfinite(p.avoided_drop_share) ? Json(p.avoided_drop_share) : Json());
+    q.set("avoided_drop", NumberOrNull(p.avoided_drop));
+    q.set("avoided_drop_share", NumberOrNull(p.avoided_drop_share));
     pairs.push_back(std::move(q));
   }
   j.set("mix_pairs", std::move(pairs));

@@ -173,6 +173,18 @@ const std::vector<std::string>& ReproduceVariants() {
   return *v;
 }
 
+absl::Status ApplySizes(const std::string& sizes, gan::TrainConfig* config) {
+  if (sizes == "tiny") {
+    config->generator.stream_hidden = 4;
+    config->generator.stream_dense_extra = 4;
+    config->discriminator.hidden = 4;
+    config->discriminator.layers = 1;
+  } else if (sizes != "reference") {
+    return absl::InvalidArgumentError("--sizes: reference or tiny, not '" + sizes + "'");
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<gan::TrainConfig> VariantConfig(const gan::TrainConfig& base,
                                                const std::string& variant, int window,
                                                int lookahead) {
@@ -456,17 +468,11 @@ int RunReproduceCommand(const std::vector<std::string>& argv, std::ostream& out,
     return 2;
   }
   const std::string sizes = args->Get("sizes", "reference");
-  if (sizes != "reference" && sizes != "tiny") {
-    err << "error: --sizes: reference or tiny\n";
-    return 2;
-  }
   auto base = TrainConfigFromArgs(*args, /*synthetic=*/false);
   if (!base.ok()) return Fail(err, base.status());
-  if (sizes == "tiny") {
-    base->generator.stream_hidden = 4;
-    base->generator.stream_dense_extra = 4;
-    base->discriminator.hidden = 4;
-    base->discriminator.layers = 1;
+  if (auto s = ApplySizes(sizes, &*base); !s.ok()) {
+    err << "error: " << s.message() << "\n";
+    return 2;
   }
   base->epochs = *epochs;
   base->validate_every = *every;

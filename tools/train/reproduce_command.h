@@ -54,6 +54,10 @@ namespace mixmatch::tools {
 // The variants in report order.
 const std::vector<std::string>& ReproduceVariants();
 
+// --sizes: "reference" keeps the config's network sizes, "tiny" shrinks every network (smoke
+// tests). InvalidArgument for anything else.
+absl::Status ApplySizes(const std::string& sizes, gan::TrainConfig* config);
+
 // The TrainConfig of `variant` from the base config (sizes as given). InvalidArgument for an
 // unknown variant or one that does not train (nn, untrained).
 absl::StatusOr<gan::TrainConfig> VariantConfig(const gan::TrainConfig& base,

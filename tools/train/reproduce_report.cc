@@ -17,13 +17,6 @@
 namespace mixmatch::tools {
 namespace {
 
-Json Num(double v) { return std::isfinite(v) ? Json(v) : Json(); }
-Json Vec(const std::vector<double>& v) {
-  Json a = Json::Array();
-  for (double x : v) a.push_back(Num(x));
-  return a;
-}
-
 std::vector<double> VecFrom(const Json* j) {
   std::vector<double> v;
   if (j == nullptr || !j->is_array()) return v;
@@ -73,9 +66,9 @@ Json RunResult::ToJson() const {
   h.set("protocol", "honest: best validation checkpoint (held-out training subjects)");
   h.set("checkpoint", honest_checkpoint);
   h.set("epoch", honest_epoch);
-  h.set("afd", Vec(honest_afd));
+  h.set("afd", NumberArray(honest_afd));
   std::vector<double> c(count.begin(), count.end());
-  h.set("count", Vec(c));
+  h.set("count", NumberArray(c));
   h.set("mean", honest_mean);
   j.set("honest", std::move(h));
   if (!paper_afd.empty()) {
@@ -83,15 +76,15 @@ Json RunResult::ToJson() const {
     p.set("protocol",
           "test-selected: the single checkpoint with the lowest mean test AFD (selected on "
           "the test fold, the reference's rule)");
-    p.set("afd", Vec(paper_afd));
-    p.set("epoch", Vec(paper_epoch));
+    p.set("afd", NumberArray(paper_afd));
+    p.set("epoch", NumberArray(paper_epoch));
     j.set("paper", std::move(p));
   }
   Json cv = Json::Array();
   for (const auto& [e, a] : curve) {
     Json pt = Json::Array();
     pt.push_back(e);
-    pt.push_back(Num(a));
+    pt.push_back(NumberOrNull(a));
     cv.push_back(std::move(pt));
   }
   j.set("validation_curve", std::move(cv));
@@ -624,11 +617,11 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
     const Pooled p = Pool(rs);
     pooled[variant] = p;
     Json v = Json::Object();
-    v.set("honest_afd", Vec(p.afd));
-    v.set("honest_mean", Num(p.mean));
+    v.set("honest_afd", NumberArray(p.afd));
+    v.set("honest_mean", NumberOrNull(p.mean));
     if (!p.paper_afd.empty()) {
-      v.set("paper_protocol_afd", Vec(p.paper_afd));
-      v.set("paper_protocol_mean", Num(p.paper_mean));
+      v.set("paper_protocol_afd", NumberArray(p.paper_afd));
+      v.set("paper_protocol_mean", NumberOrNull(p.paper_mean));
     }
     Json runs = Json::Array();
     for (const RunResult& r : rs) runs.push_back(r.ToJson());
@@ -642,7 +635,7 @@ absl::Status WriteOutputs(const std::string& out_dir, const ReportInput& in) {
         std::pair{"table4_ablations", &eval::paper::Table4Ablations()}}) {
     Json t = Json::Object();
     for (const eval::paper::Row& r : *table) {
-      t.set(r.method, Vec(std::vector<double>(r.values.begin(), r.values.end())));
+      t.set(r.method, NumberArray(std::vector<double>(r.values.begin(), r.values.end())));
     }
     paper.set(name, std::move(t));
   }

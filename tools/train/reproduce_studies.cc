@@ -47,12 +47,6 @@ void RealFollowers(const std::map<int, EvalData>& data, std::vector<Frames>* mot
   }
 }
 
-Json Vec(const std::vector<double>& v) {
-  Json a = Json::Array();
-  for (double x : v) a.push_back(std::isfinite(x) ? Json(x) : Json());
-  return a;
-}
-
 }  // namespace
 
 absl::StatusOr<FidResult> ComputeFid(const eval::Recognizer& recognizer,
@@ -427,23 +421,23 @@ Json AugmentationJson(const AugmentationStudy& a) {
   j.set("test_original", a.test_original);
   j.set("train_augmented", a.train_augmented);
   j.set("test_augmented", a.test_augmented);
-  j.set("original", Vec(a.original));
+  j.set("original", NumberArray(a.original));
   j.set("original_all", a.original_all);
-  j.set("augmented", Vec(a.augmented));
+  j.set("augmented", NumberArray(a.augmented));
   j.set("augmented_all", a.augmented_all);
-  j.set("augmented_train_real_test", Vec(a.augmented_on_real));
+  j.set("augmented_train_real_test", NumberArray(a.augmented_on_real));
   j.set("augmented_train_real_test_all", a.augmented_on_real_all);
   return j;
 }
 
 Json FidJson(const FidResult& f) {
   Json j = Json::Object();
-  j.set("fid", Vec(f.fid));
+  j.set("fid", NumberArray(f.fid));
   j.set("fid_all", std::isfinite(f.fid_all) ? Json(f.fid_all) : Json());
-  j.set("accuracy", Vec(f.accuracy));
+  j.set("accuracy", NumberArray(f.accuracy));
   j.set("accuracy_all", f.accuracy_all);
   j.set("generated_sequences", f.generated);
-  j.set("generated_per_class", Vec(std::vector<double>(f.count.begin(), f.count.end())));
+  j.set("generated_per_class", NumberArray(std::vector<double>(f.count.begin(), f.count.end())));
   j.set("mpjpe_mm", f.mpjpe_mm);
   j.set("afd_m2", f.afd_m2);
   j.set("physical", PhysicalJson(f.physical));
@@ -461,7 +455,7 @@ Json MixJson(const MixStudy& m, const std::vector<std::string>& class_names) {
   for (const MixRow& r : m.mixes) {
     Json row = Json::Object();
     row.set("label", absl::StrCat(class_names[r.a], r.sign > 0 ? "+" : "-", class_names[r.b]));
-    row.set("probabilities", Vec(r.probs));
+    row.set("probabilities", NumberArray(r.probs));
     row.set("sequences", r.sequences);
     mixes.push_back(std::move(row));
   }
