@@ -36,7 +36,9 @@ class FakeClient final : public StepClient {
   }
   bool StepDone(const absl::Status& status, const std::vector<const float*>& /*followers*/,
                 server::StepWork::Kind /*kind*/) override {
-    if (extra_ == 0) EXPECT_TRUE(status.ok()) << status;
+    if (extra_ == 0) {
+      EXPECT_TRUE(status.ok()) << status;
+    }
     status_ = status;
     policy_ = sched_getscheduler(0);  // the worker thread's
     done_.Notify();
