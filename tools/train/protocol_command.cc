@@ -553,8 +553,8 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
       &s,
       "Setting: leave-one-subject-out folds %s, seeds %s, %d epochs per run, the epoch budget "
       "chosen on a grid of %d epochs by %d-fold inner cross-validation inside the training "
-      "subjects (scored every %d epochs), generator weight average %s, training time %s over "
-      "every run.\n\n",
+      "subjects (scored every %d epochs), generator weight average %s; the epochs of the final "
+      "runs took %s of wall time in all (the inner runs and the test scoring not counted).\n\n",
       absl::StrJoin(st.folds, ","), absl::StrJoin(st.seeds, ","), st.epochs, st.grid, st.inner,
       st.inner_every,
       st.ema_decay > 0 ? absl::StrFormat("ema_decay %.4g (the reported model; the trained "

@@ -311,7 +311,8 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
       "repetitions, each splitting B at random into halves of %d; FID(generated) compares the "
       "generated followers of one half with the real followers of the other, FID(real) the real "
       "followers of the two halves (the floor of this sample size). Pooled over the classes (a "
-      "class's half holds about 10 sequences, fewer than the feature dimension). Mean ± 95%% CI "
+      "class's half holds about %d sequences, fewer than the %d feature dimensions). Mean ± 95%% "
+      "CI "
       "over the repetitions. The generator is deterministic (one follower per leader and "
       "label), so multimodality is not defined here.\n\n",
       f.feature_dim, f.train_real, f.recognizer_hidden, f.recognizer_epochs,
