@@ -429,7 +429,8 @@ std::vector<double> Combine(const std::vector<std::vector<double>>& afd,
 struct Summary {
   std::vector<MeanCi> afd;  // per class
   MeanCi mean;
-  std::vector<int> seeds;
+  std::vector<int> seeds;  // those with every fold
+  size_t asked = 0;        // seeds asked for
 };
 
 enum class Which { kHonest, kHonestClean, kSelected };
@@ -438,6 +439,7 @@ enum class Which { kHonest, kHonestClean, kSelected };
 Summary Summarize(const std::vector<FoldResult>& folds, const std::vector<int>& seeds, Which w,
                   bool pooled) {
   Summary s;
+  s.asked = seeds.size();
   std::vector<std::vector<double>> per_class(kClasses);
   std::vector<double> means;
   for (int seed : seeds) {
@@ -504,8 +506,12 @@ std::string Header(const std::vector<std::string>& names, const std::string& fir
   return s + "\n";
 }
 
+// A row of a protocol's figures; the label names the seeds when not every seed asked for has
+// all its folds (a run still going).
 std::string Row(const std::string& label, const Summary& s) {
-  std::string r = "| " + label + " |";
+  std::string r = "| " + label;
+  if (s.seeds.size() < s.asked) r += " (seeds " + absl::StrJoin(s.seeds, ",") + ")";
+  r += " |";
   for (const MeanCi& m : s.afd) r += " " + Cell(m) + " |";
   return r + " " + Cell(s.mean) + " |\n";
 }
