@@ -29,6 +29,7 @@
 #include "tools/train/geometry.h"
 #include "tools/train/protocol_studies.h"
 #include "tools/train/reproduce_command.h"
+#include "tools/train/reproduce_report.h"
 #include "tools/train/train_command.h"
 #include "tools/train/train_runs.h"
 
@@ -37,7 +38,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr int kClasses = 6;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 constexpr char kUsage[] =
@@ -54,22 +54,6 @@ Json IntVec(const std::vector<int>& v) {
   Json a = Json::Array();
   for (int x : v) a.push_back(x);
   return a;
-}
-std::vector<double> VecOf(const Json* j) {
-  std::vector<double> v;
-  if (j == nullptr || !j->is_array()) return v;
-  for (const Json& x : j->items()) v.push_back(x.is_number() ? x.as_number() : kNaN);
-  return v;
-}
-double NumOf(const Json* j) { return j != nullptr && j->is_number() ? j->as_number() : kNaN; }
-
-double ClassMean(const std::vector<double>& v) {
-  double sum = 0;
-  int n = 0;
-  for (double x : v) {
-    if (std::isfinite(x)) sum += x, ++n;
-  }
-  return n > 0 ? sum / n : kNaN;
 }
 
 // Which weights of a run are scored: the generator the training reports (the weight average
@@ -104,15 +88,15 @@ RunLog ReadRunLog(const std::string& path, const std::vector<std::string>& class
   for (absl::string_view line : absl::StrSplit(*text, '\n', absl::SkipEmpty())) {
     auto j = Json::Parse(line);
     if (!j.ok()) continue;
-    const int epoch = static_cast<int>(NumOf(j->find("epoch")));
+    const int epoch = static_cast<int>(NumOr(j->find("epoch"), 0));
     for (const char* key : {"validation_afd", "validation_afd_trained"}) {
       if (const Json* v = j->find(key); v != nullptr && v->is_object()) {
         std::vector<double> afd;
-        for (const std::string& c : class_names) afd.push_back(NumOf(v->find(c)));
+        for (const std::string& c : class_names) afd.push_back(NumOr(v->find(c), kNaN));
         log.scores[key][epoch] = std::move(afd);
       }
     }
-    if (j->find("d_loss") != nullptr) seconds[epoch] = NumOf(j->find("seconds"));
+    if (j->find("d_loss") != nullptr) seconds[epoch] = NumOr(j->find("seconds"), kNaN);
     if (j->find("wall_seconds") != nullptr) log.finished = true;  // a session's final record
   }
   for (const auto& [e, s] : seconds) log.wall_seconds += std::isfinite(s) ? s : 0;
@@ -134,12 +118,12 @@ struct ClassAfd {
   static ClassAfd FromJson(const Json* j) {
     ClassAfd c;
     if (j == nullptr) return c;
-    c.afd = VecOf(j->find("afd"));
-    for (double x : VecOf(j->find("count"))) c.count.push_back(std::isfinite(x) ? int(x) : 0);
-    c.mean = NumOf(j->find("mean"));
+    c.afd = VecFrom(j->find("afd"));
+    for (double x : VecFrom(j->find("count"))) c.count.push_back(std::isfinite(x) ? int(x) : 0);
+    c.mean = NumOr(j->find("mean"), kNaN);
     return c;
   }
-  bool valid() const { return afd.size() == kClasses && count.size() == kClasses; }
+  bool valid() const { return afd.size() == kNumClasses && count.size() == kNumClasses; }
 };
 
 ClassAfd FromEvaluation(const gan::Evaluation& e) { return {e.afd, e.count, e.mean_afd}; }
@@ -178,22 +162,22 @@ struct FinalRun {
   }
   static absl::StatusOr<FinalRun> FromJson(const Json& j) {
     FinalRun r;
-    r.fold = static_cast<int>(NumOf(j.find("fold")));
-    r.seed = static_cast<int>(NumOf(j.find("seed")));
-    r.epochs = static_cast<int>(NumOf(j.find("epochs")));
-    r.wall_seconds = NumOf(j.find("wall_seconds"));
+    r.fold = static_cast<int>(NumOr(j.find("fold"), 0));
+    r.seed = static_cast<int>(NumOr(j.find("seed"), 0));
+    r.epochs = static_cast<int>(NumOr(j.find("epochs"), 0));
+    r.wall_seconds = NumOr(j.find("wall_seconds"), 0);
     const Json* h = j.find("honest");
     const Json* s = j.find("test_selected");
     if (h == nullptr || s == nullptr) {
       return absl::InvalidArgumentError("result.json: missing honest or test_selected");
     }
     r.honest = ClassAfd::FromJson(h);
-    r.budget = static_cast<int>(NumOf(h->find("epoch")));
+    r.budget = static_cast<int>(NumOr(h->find("epoch"), 0));
     r.honest_clean = ClassAfd::FromJson(j.find("honest_without_flagged"));
-    r.selected_epoch = static_cast<int>(NumOf(s->find("epoch")));
-    r.selected = VecOf(s->find("afd"));
-    r.selected_mean = NumOf(s->find("mean"));
-    if (!r.honest.valid() || !r.honest_clean.valid() || r.selected.size() != kClasses) {
+    r.selected_epoch = static_cast<int>(NumOr(s->find("epoch"), 0));
+    r.selected = VecFrom(s->find("afd"));
+    r.selected_mean = NumOr(s->find("mean"), kNaN);
+    if (!r.honest.valid() || !r.honest_clean.valid() || r.selected.size() != kNumClasses) {
       return absl::InvalidArgumentError("result.json: every protocol needs six classes");
     }
     return r;
@@ -218,6 +202,12 @@ struct Settings {
   bool train = true;
   std::vector<std::string> class_names;
 };
+
+// A run's directory: OUT/runs/VARIANT/foldK/KIND (KIND: innerV or seedS).
+std::string RunDir(const Settings& st, const std::string& variant, int fold,
+                   const std::string& kind) {
+  return absl::StrFormat("%s/runs/%s/fold%d/%s", st.out, variant, fold, kind);
+}
 
 // Writes config (with the run's seed, validation cadence and checkpoints) and trains in dir.
 absl::Status TrainRun(const Settings& st, gan::TrainConfig config, int seed, int validate_every,
@@ -254,7 +244,7 @@ absl::Status InnerCrossValidation(const Settings& st, const std::string& variant
   for (int i = 1; i <= st.inner; ++i) {
     const int v = (fold + i - 1) % kSbuSubjects + 1;
     for (FoldResult& fr : *frs) fr.inner_subjects.push_back(v);
-    const std::string dir = absl::StrFormat("%s/runs/%s/fold%d/inner%d", st.out, variant, fold, v);
+    const std::string dir = RunDir(st, variant, fold, absl::StrCat("inner", v));
     const std::string name = absl::StrFormat("%s fold %d inner %d", variant, fold, v);
     RunLog log = ReadRunLog(dir + "/log.jsonl", st.class_names);
     if (!log.finished && st.train) {
@@ -275,7 +265,7 @@ absl::Status InnerCrossValidation(const Settings& st, const std::string& variant
     if (!log.finished) continue;
     for (size_t r = 0; r < readings.size(); ++r) {
       std::map<int, double> curve;
-      for (const auto& [e, afd] : log.scores[readings[r].log_key]) curve[e] = ClassMean(afd);
+      for (const auto& [e, afd] : log.scores[readings[r].log_key]) curve[e] = MeanOfClasses(afd);
       (*frs)[r].inner_curves.push_back(std::move(curve));
     }
   }
@@ -306,8 +296,7 @@ absl::StatusOr<std::optional<FinalRun>> FinalRunOf(
     const Settings& st, const std::string& variant, const gan::TrainConfig& config,
     const Reading& reading, const ModelData& geo, const Split& split,
     const std::vector<int>& test_clean, const FoldResult& fr, int seed, Progress* progress) {
-  const std::string dir =
-      absl::StrFormat("%s/runs/%s/fold%d/seed%d", st.out, variant, fr.fold, seed);
+  const std::string dir = RunDir(st, variant, fr.fold, absl::StrCat("seed", seed));
   const std::string name =
       absl::StrFormat("%s%s fold %d seed %d", variant, reading.suffix, fr.fold, seed);
   if (auto text = ReadFileToString(ResultPath(dir, reading)); text.ok()) {
@@ -367,23 +356,24 @@ absl::StatusOr<std::optional<FinalRun>> FinalRunOf(
           "%s/log.jsonl: no %s at epoch %d (the budget)", dir, reading.log_key, fr.budget));
     }
     r.honest.afd = it->second;
-    r.honest.count.assign(kClasses, 0);
+    r.honest.count.assign(kNumClasses, 0);
     for (int i : split.test) {
       if (const int k = config.LabelIndex(geo.seqs[i].class_id); k >= 0) ++r.honest.count[k];
     }
-    r.honest.mean = ClassMean(r.honest.afd);
-    r.honest_clean = {std::vector<double>(kClasses, kNaN), std::vector<int>(kClasses, 0), kNaN};
+    r.honest.mean = MeanOfClasses(r.honest.afd);
+    r.honest_clean = {std::vector<double>(kNumClasses, kNaN), std::vector<int>(kNumClasses, 0),
+                      kNaN};
   }
   r.selected_mean = std::numeric_limits<double>::infinity();
   for (const auto& [e, afd] : scores) {
-    const double m = ClassMean(afd);
+    const double m = MeanOfClasses(afd);
     if (m < r.selected_mean) {
       r.selected_mean = m;
       r.selected_epoch = e;
       r.selected = afd;
     }
   }
-  if (r.selected.size() != kClasses) {
+  if (r.selected.size() != kNumClasses) {
     return absl::FailedPreconditionError(dir + "/log.jsonl: no scored epoch");
   }
   const std::string text = r.ToJson().Dump(2) + "\n";
@@ -412,8 +402,8 @@ absl::StatusOr<std::optional<FinalRun>> FinalRunOf(
 // Per class: the folds' test sequences together (pooled) or the mean of the folds' class AFDs.
 std::vector<double> Combine(const std::vector<std::vector<double>>& afd,
                             const std::vector<std::vector<int>>& count, bool pooled) {
-  std::vector<double> out(kClasses, kNaN);
-  for (int k = 0; k < kClasses; ++k) {
+  std::vector<double> out(kNumClasses, kNaN);
+  for (int k = 0; k < kNumClasses; ++k) {
     double sum = 0, n = 0;
     for (size_t f = 0; f < afd.size(); ++f) {
       if (count[f][k] == 0 || !std::isfinite(afd[f][k])) continue;
@@ -440,7 +430,7 @@ Summary Summarize(const std::vector<FoldResult>& folds, const std::vector<int>& 
                   bool pooled) {
   Summary s;
   s.asked = seeds.size();
-  std::vector<std::vector<double>> per_class(kClasses);
+  std::vector<std::vector<double>> per_class(kNumClasses);
   std::vector<double> means;
   for (int seed : seeds) {
     std::vector<std::vector<double>> afd;
@@ -456,11 +446,11 @@ Summary Summarize(const std::vector<FoldResult>& folds, const std::vector<int>& 
     }
     if (afd.size() != folds.size() || afd.empty()) continue;
     const std::vector<double> c = Combine(afd, count, pooled);
-    for (int k = 0; k < kClasses; ++k) per_class[k].push_back(c[k]);
-    means.push_back(ClassMean(c));
+    for (int k = 0; k < kNumClasses; ++k) per_class[k].push_back(c[k]);
+    means.push_back(MeanOfClasses(c));
     s.seeds.push_back(seed);
   }
-  for (int k = 0; k < kClasses; ++k) s.afd.push_back(MeanWithCi(per_class[k]));
+  for (int k = 0; k < kNumClasses; ++k) s.afd.push_back(MeanWithCi(per_class[k]));
   s.mean = MeanWithCi(means);
   return s;
 }
@@ -474,11 +464,11 @@ ClassAfd CombineNn(const std::vector<FoldResult>& folds, bool clean, bool pooled
   }
   ClassAfd c;
   c.afd = Combine(afd, count, pooled);
-  c.count.assign(kClasses, 0);
+  c.count.assign(kNumClasses, 0);
   for (const auto& n : count) {
-    for (int k = 0; k < kClasses; ++k) c.count[k] += n[k];
+    for (int k = 0; k < kNumClasses; ++k) c.count[k] += n[k];
   }
-  c.mean = ClassMean(c.afd);
+  c.mean = MeanOfClasses(c.afd);
   return c;
 }
 
@@ -536,6 +526,7 @@ std::string VariantLabel(const std::string& key) {
   return std::string(v == "full" ? "OURS (offline)" : "online (server)") +
          (trained ? ", no weight average" : "");
 }
+
 struct ProtocolReport {
   std::string command, commit;
   Settings st;
@@ -591,7 +582,7 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
        "divided by frames, averaged per class) in raw SBU units after the reference "
        "normalisation; the metric models' followers are mapped there first.\n\n";
   s += "## Table 1: AFD per class, pooled over the folds\n\n" + Header(names, "method");
-  s += Row("paper OURS (its own selection)", paper, ClassMean(paper));
+  s += Row("paper OURS (its own selection)", paper, MeanOfClasses(paper));
   for (const auto& [v, folds] : rp.folds) {
     s += Row(VariantLabel(v) + " [honest]", Summarize(folds, st.seeds, Which::kHonest, true));
     s += Row(VariantLabel(v) + " [test-selected]",
@@ -661,12 +652,12 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
       "those figures (docs/reference.md), so it is not set beside ours as the same quantity.\n\n",
       absl::StrJoin(pnn, " ",
                     [](std::string* o, double x) { absl::StrAppendFormat(o, "%.2f", x); }),
-      ClassMean(pnn));
+      MeanOfClasses(pnn));
   s += "## Targets (honest, pooled, against the paper's OURS)\n\n";
   s += "| variant | class | honest | paper | met |\n|---|---|---|---|---|\n";
   for (const auto& [v, folds] : rp.folds) {
     const Summary h = Summarize(folds, st.seeds, Which::kHonest, true);
-    for (int k = 0; k < kClasses; ++k) {
+    for (int k = 0; k < kNumClasses; ++k) {
       absl::StrAppendFormat(&s, "| %s | %s | %s | %.3f | %s |\n", v, names[k], Cell(h.afd[k]),
                             paper[k],
                             !std::isfinite(h.afd[k].mean) ? "-"
@@ -949,7 +940,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   for (int id : base->class_ids) {
     st.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
   }
-  if (st.class_names.size() != kClasses) {
+  if (st.class_names.size() != kNumClasses) {
     return Fail(err, absl::InvalidArgumentError("protocol needs the paper's six SBU classes"));
   }
   ProtocolReport rp;
@@ -1033,9 +1024,8 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
       for (const FoldResult& fr : rp.folds[v]) {
         for (const FinalRun& r : fr.runs) {
           if (r.seed != st.seeds.front()) continue;
-          const std::string dir =
-              absl::StrFormat("%s/runs/%s/fold%d/seed%d", st.out, v, fr.fold, r.seed);
-          checkpoints[fr.fold] = CheckpointAt(dir, r.budget, r.epochs);
+          checkpoints[fr.fold] = CheckpointAt(RunDir(st, v, fr.fold, absl::StrCat("seed", r.seed)),
+                                              r.budget, r.epochs);
         }
       }
       if (checkpoints.size() != st.folds.size()) {

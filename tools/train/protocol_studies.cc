@@ -45,6 +45,20 @@ absl::StatusOr<std::vector<Frames>> Generate(const ModelData& geo, const std::ve
   return out;
 }
 
+// seqs[indices] of the config's classes split in two: per class, sorted by id, alternating.
+std::pair<std::vector<int>, std::vector<int>> AlternateByClass(const ModelData& geo,
+                                                               const gan::TrainConfig& config,
+                                                               std::vector<int> indices) {
+  std::sort(indices.begin(), indices.end(),
+            [&](int x, int y) { return geo.seqs[x].id < geo.seqs[y].id; });
+  std::vector<int> first, second, seen(config.class_ids.size(), 0);
+  for (int i : indices) {
+    const int k = config.LabelIndex(geo.seqs[i].class_id);
+    if (k >= 0) (seen[k]++ % 2 == 0 ? first : second).push_back(i);
+  }
+  return {first, second};
+}
+
 }  // namespace
 
 absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
@@ -56,16 +70,9 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   st.variant = variant;
   st.feature_dim = options.feature_dim;
   // Halves A and B: per class, alternating over the sequences sorted by id.
-  std::vector<int> order(geo.seqs.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(),
-            [&](int x, int y) { return geo.seqs[x].id < geo.seqs[y].id; });
-  std::vector<int> half_a, half_b, seen(n, 0);
-  for (int i : order) {
-    const int k = config.LabelIndex(geo.seqs[i].class_id);
-    if (k < 0) continue;
-    (seen[k]++ % 2 == 0 ? half_a : half_b).push_back(i);
-  }
+  std::vector<int> all(geo.seqs.size());
+  std::iota(all.begin(), all.end(), 0);
+  const auto [half_a, half_b] = AlternateByClass(geo, config, all);
   // The models, and for each B sequence the fold that tests it (its first subject's, else its
   // second's); sequences no given fold tests are left out.
   std::map<int, serving::LoadedGenerator> models;
@@ -96,13 +103,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   rc.class_ids = config.class_ids;
   rc.feature_dim = options.feature_dim;
   rc.seed = options.seed;
-  std::vector<int> a1, a2;
-  {
-    std::vector<int> seen_a(n, 0);
-    for (int i : half_a) {
-      (seen_a[config.LabelIndex(geo.seqs[i].class_id)]++ % 2 == 0 ? a1 : a2).push_back(i);
-    }
-  }
+  const auto [a1, a2] = AlternateByClass(geo, config, half_a);
   std::vector<Frames> a2_motion;
   std::vector<int> a2_class;
   for (int i : a2)

@@ -15,8 +15,6 @@
 #include "tools/train/command.h"
 
 namespace mixmatch::tools {
-namespace {
-
 std::vector<double> VecFrom(const Json* j) {
   std::vector<double> v;
   if (j == nullptr || !j->is_array()) return v;
@@ -25,8 +23,6 @@ std::vector<double> VecFrom(const Json* j) {
   }
   return v;
 }
-
-}  // namespace
 
 const std::vector<VariantInfo>& Infos() {
   static const auto* v = new std::vector<VariantInfo>{

@@ -34,6 +34,8 @@ const VariantInfo* FindInfo(const std::string& name);
 
 // The number at j, or `def` when j is absent or not a number.
 double NumOr(const Json* j, double def);
+// The numbers of the array at j (NaN for a non-number entry); empty when j is not an array.
+std::vector<double> VecFrom(const Json* j);
 
 struct RunResult {
   std::string variant;
