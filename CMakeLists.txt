@@ -36,6 +36,11 @@ if(MIXMATCH_NATIVE)
   # The machine's own vector units; Eigen's GEMM speed depends on them.
   add_compile_options(-march=native)
 endif()
+if(MIXMATCH_SANITIZE OR MIXMATCH_TSAN)
+  # Line tables only (-g1): sanitizer reports still name file and line, and the build is a
+  # fraction of full -g's size (build/asan took 5.7 GB with -g, and a CI disk ran out linking it).
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g1 -DNDEBUG")
+endif()
 if(MIXMATCH_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)

@@ -82,6 +82,13 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
     EXPECT_TRUE(budget == 2 || budget == 4) << budget;  // on the grid, within the epochs
     ASSERT_EQ(Get(fold, "inner").items().size(), 2u);   // subjects 2 and 3
     EXPECT_EQ(Get(Get(fold, "inner").items()[0], "subject").as_number(), 2);
+    for (int v : {2, 3}) {  // a finished inner run keeps its log and no checkpoint
+      const std::string dir = absl::StrFormat("%s/runs/full/fold1/inner%d", out, v);
+      EXPECT_TRUE(std::filesystem::exists(dir + "/log.jsonl")) << dir;
+      for (const auto& f : std::filesystem::directory_iterator(dir)) {
+        EXPECT_NE(f.path().extension(), ".safetensors") << f.path();
+      }
+    }
     const Json& runs = Get(fold, "runs");
     ASSERT_EQ(runs.items().size(), 2u);  // seeds 1 and 2
     for (const Json& r : runs.items()) {

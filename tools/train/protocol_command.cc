@@ -263,6 +263,12 @@ absl::Status InnerCrossValidation(const Settings& st, const std::string& variant
       progress->EndRun();
     }
     if (!log.finished) continue;
+    // A finished inner run is read from its log alone: its checkpoints (some 130 MB per run)
+    // go.
+    std::error_code ec;
+    for (const auto& e : fs::directory_iterator(dir, ec)) {
+      if (e.path().extension() == ".safetensors") fs::remove(e.path(), ec);
+    }
     for (size_t r = 0; r < readings.size(); ++r) {
       std::map<int, double> curve;
       for (const auto& [e, afd] : log.scores[readings[r].log_key]) curve[e] = MeanOfClasses(afd);
