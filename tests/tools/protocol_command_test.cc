@@ -142,10 +142,19 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   const double acc = Get(study, "recognizer_test_accuracy").as_number();
   EXPECT_TRUE(acc >= 0 && acc <= 1) << acc;
   EXPECT_GT(Get(study, "real_half_b").as_number(), 10);
-  for (const char* k : {"fid", "real_fid", "diversity", "real_diversity"}) {
-    EXPECT_GE(Get(Get(study, k), "mean").as_number(), 0) << k;
-    EXPECT_EQ(Get(Get(study, k), "n").as_number(), 3) << k;  // tiny: 3 repetitions
+  // Two feature networks (the follower alone at the top level, both people beside it), each
+  // with its test accuracy and its FID and diversity.
+  const Json& inter = Get(study, "interaction_network");
+  const double inter_acc = Get(inter, "recognizer_test_accuracy").as_number();
+  EXPECT_TRUE(inter_acc >= 0 && inter_acc <= 1) << inter_acc;
+  for (const Json* net : {&study, &inter}) {
+    for (const char* k : {"fid", "real_fid", "diversity", "real_diversity"}) {
+      EXPECT_GE(Get(Get(*net, k), "mean").as_number(), 0) << k;
+      EXPECT_EQ(Get(Get(*net, k), "n").as_number(), 3) << k;  // tiny: 3 repetitions
+    }
   }
+  // The same halves for both networks, but other features: other FIDs.
+  EXPECT_NE(Get(Get(study, "fid"), "mean").as_number(), Get(Get(inter, "fid"), "mean").as_number());
   ASSERT_EQ(Get(study, "mix_pairs").items().size(), 15u);
   for (const Json& p : Get(study, "mix_pairs").items()) {
     const double share = Get(p, "top_two_share").as_number();
@@ -159,7 +168,8 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
         "OURS (offline) [test-selected]", "OURS (offline), no weight average [honest]",
         "nearest neighbour (ours)", "## Per fold", "## Without the flagged sequences",
         "s02s03/04/001", "## The nearest-neighbour baseline", "## Targets", "Commit: test",
-        "## FID, diversity and recognition", "## Interaction Mix, per sample"}) {
+        "## FID, diversity and recognition", "The **interaction network** reads both people",
+        "| OURS (offline) | interaction |", "## Interaction Mix, per sample"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
   // A rerun trains nothing and writes the same numbers.

@@ -671,7 +671,7 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                                                           : "no");
     }
   }
-  s += ProtocolStudyMarkdown(rp.studies, names);
+  if (!rp.studies.empty()) s += "\n" + ProtocolStudyMarkdown(rp.studies, names);
   s += "\nPictures: `afd_per_class.svg` (Table 1), `budget.svg` (the inner cross-validation "
        "curves and the budgets).\n";
   return s;
@@ -1041,8 +1041,10 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
         auto study = RunProtocolStudy(VariantLabel(v), config, *geo, checkpoints, study_options);
         if (!study.ok()) return Fail(err, study.status());
         progress.Line(absl::StrFormat(
-            "%s: recognizer test accuracy %.3f, FID %.3f (real %.3f), mix top-two %.0f%%", v,
-            study->recognizer_test_accuracy, study->fid.mean, study->real_fid.mean,
+            "%s: test accuracy %.3f (interaction network) and %.3f (follower), FID %.3f (real "
+            "%.3f), mix top-two %.0f%%",
+            v, study->interaction.test_accuracy, study->follower.test_accuracy,
+            study->interaction.fid.mean, study->interaction.real_fid.mean,
             100 * study->mean_top_two_share));
         rp.studies.push_back(*std::move(study));
       }

@@ -59,6 +59,119 @@ std::pair<std::vector<int>, std::vector<int>> AlternateByClass(const ModelData& 
   return {first, second};
 }
 
+// Both people of a frame as one body of 2J joints, the leader's first.
+Frames PairBody(const Frames& leader, const Frames& follower) {
+  Frames out(leader.rows(), leader.cols() + follower.cols());
+  out << leader, follower;
+  return out;
+}
+
+// The sequences with their pair body in both person slots (what a recognizer trained on them
+// reads as the follower).
+std::vector<MotionSequence> PairBodies(const std::vector<MotionSequence>& seqs) {
+  std::vector<MotionSequence> out;
+  out.reserve(seqs.size());
+  for (const MotionSequence& s : seqs) {
+    MotionSequence p;
+    p.id = s.id;
+    p.class_id = s.class_id;
+    p.subject_a = s.subject_a;
+    p.subject_b = s.subject_b;
+    p.take = s.take;
+    p.fps = s.fps;
+    p.units = s.units;
+    p.persons[0] = PairBody(s.leader_frames(), s.follower_frames());
+    p.persons[1] = p.persons[0];
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+// A feature network on the followers of seqs: its width and epochs chosen inside half A
+// (trained on a1, scored on a2), then trained on all of A. B is not looked at.
+absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
+    const std::vector<MotionSequence>& seqs, eval::RecognizerConfig rc,
+    const std::vector<int>& half_a, const std::vector<int>& a1, const std::vector<int>& a2,
+    const StudyOptions& options, FeatureNetwork* net) {
+  rc.num_joints = seqs[0].num_joints();
+  std::vector<Frames> a2_motion;
+  std::vector<int> a2_class;
+  for (int i : a2)
+    a2_motion.push_back(seqs[i].follower_frames()), a2_class.push_back(seqs[i].class_id);
+  double best_acc = -1;
+  for (int hidden : options.recognizer_hidden) {
+    for (int epochs : options.recognizer_epochs) {
+      eval::RecognizerConfig c = rc;
+      c.hidden = hidden;
+      c.epochs = epochs;
+      auto r = eval::Recognizer::Train(c, seqs, a1);
+      if (!r.ok()) return r.status();
+      auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
+      if (!acc.ok()) return acc.status();
+      net->grid.push_back({hidden, epochs, acc->mean_all});
+      if (acc->mean_all > best_acc) {
+        best_acc = acc->mean_all;
+        net->hidden = hidden;
+        net->epochs = epochs;
+      }
+    }
+  }
+  rc.hidden = net->hidden;
+  rc.epochs = net->epochs;
+  eval::RecognizerTrainStats ts;
+  auto rec = eval::Recognizer::Train(rc, seqs, half_a, &ts);
+  if (!rec.ok()) return rec.status();
+  net->train_accuracy = ts.train_accuracy;
+  return rec;
+}
+
+// A feature network's figures on half B: test accuracy on the real motions, recognition
+// accuracy of the generated ones, and FID and diversity over options.repetitions random halves
+// (seeded by options.seed: every network sees the same halves). Returns the generated motions'
+// outputs.
+absl::StatusOr<eval::RecognizerOutput> Score(
+    const eval::Recognizer& rec, const std::vector<Frames>& real, const std::vector<Frames>& gen,
+    const std::vector<int>& class_of, const StudyOptions& options, FeatureNetwork* net, int* half) {
+  auto real_out = rec.Run(real);
+  if (!real_out.ok()) return real_out.status();
+  auto real_acc = eval::RecognitionAccuracy(rec, real, class_of);
+  if (!real_acc.ok()) return real_acc.status();
+  net->test_accuracy = real_acc->mean_all;
+  net->test_accuracy_class = real_acc->mean;
+  auto gen_out = rec.Run(gen);
+  if (!gen_out.ok()) return gen_out.status();
+  auto gen_acc = eval::RecognitionAccuracy(rec, gen, class_of);
+  if (!gen_acc.ok()) return gen_acc.status();
+  net->generated_accuracy = gen_acc->mean_all;
+  net->generated_accuracy_class = gen_acc->mean;
+  std::mt19937_64 rng(options.seed);
+  std::vector<double> fid, real_fid, div, real_div;
+  for (int r = 0; r < options.repetitions; ++r) {
+    std::vector<int> perm(real.size());
+    std::iota(perm.begin(), perm.end(), 0);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    const int h = static_cast<int>(perm.size() / 2);
+    *half = h;
+    const std::vector<int> b1(perm.begin(), perm.begin() + h), b2(perm.begin() + h, perm.end());
+    const nn::MatD ref = Rows(real_out->features, b2);
+    auto f = eval::Fid(Rows(gen_out->features, b1), ref);
+    auto fr = eval::Fid(Rows(real_out->features, b1), ref);
+    if (!f.ok()) return f.status();
+    if (!fr.ok()) return fr.status();
+    fid.push_back(*f);
+    real_fid.push_back(*fr);
+    eval::DiversityOptions dopt;
+    dopt.seed = options.seed + static_cast<uint64_t>(r);
+    div.push_back(eval::Diversity(Rows(gen_out->features, b1), dopt));
+    real_div.push_back(eval::Diversity(Rows(real_out->features, b1), dopt));
+  }
+  net->fid = MeanWithCi(fid);
+  net->real_fid = MeanWithCi(real_fid);
+  net->diversity = MeanWithCi(div);
+  net->real_diversity = MeanWithCi(real_div);
+  return gen_out;
+}
+
 }  // namespace
 
 absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
@@ -96,86 +209,35 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   if (b.size() < 4) return absl::FailedPreconditionError("studies: too few test sequences");
   st.train_real = static_cast<int>(half_a.size());
   st.test_real = static_cast<int>(b.size());
-  // The feature network: its epochs and width chosen inside half A (trained on alternate
-  // sequences of A, scored on the others), then trained on all of A. B is not looked at.
   eval::RecognizerConfig rc;
-  rc.num_joints = static_cast<int>(geo.seqs[0].follower_frames().cols() / 3);
   rc.class_ids = config.class_ids;
   rc.feature_dim = options.feature_dim;
   rc.seed = options.seed;
   const auto [a1, a2] = AlternateByClass(geo, config, half_a);
-  std::vector<Frames> a2_motion;
-  std::vector<int> a2_class;
-  for (int i : a2)
-    a2_motion.push_back(geo.seqs[i].follower_frames()), a2_class.push_back(geo.seqs[i].class_id);
-  double best_acc = -1;
-  for (int hidden : options.recognizer_hidden) {
-    for (int epochs : options.recognizer_epochs) {
-      eval::RecognizerConfig c = rc;
-      c.hidden = hidden;
-      c.epochs = epochs;
-      auto r = eval::Recognizer::Train(c, geo.seqs, a1);
-      if (!r.ok()) return r.status();
-      auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
-      if (!acc.ok()) return acc.status();
-      st.recognizer_grid.push_back({hidden, epochs, acc->mean_all});
-      if (acc->mean_all > best_acc) {
-        best_acc = acc->mean_all;
-        st.recognizer_hidden = hidden;
-        st.recognizer_epochs = epochs;
-      }
-    }
-  }
-  rc.hidden = st.recognizer_hidden;
-  rc.epochs = st.recognizer_epochs;
-  eval::RecognizerTrainStats ts;
-  auto rec = eval::Recognizer::Train(rc, geo.seqs, half_a, &ts);
-  if (!rec.ok()) return rec.status();
-  st.recognizer_train_accuracy = ts.train_accuracy;
-  std::vector<Frames> real;
-  for (int i : b) real.push_back(geo.seqs[i].follower_frames());
-  auto real_out = rec->Run(real);
-  if (!real_out.ok()) return real_out.status();
-  auto real_acc = eval::RecognitionAccuracy(*rec, real, class_of);
-  if (!real_acc.ok()) return real_acc.status();
-  st.recognizer_test_accuracy = real_acc->mean_all;
-  st.recognizer_test_accuracy_class = real_acc->mean;
   // The generated followers of B with their own labels.
   auto gen = Generate(geo, b, model_of, models, nullptr);
   if (!gen.ok()) return gen.status();
-  auto gen_out = rec->Run(*gen);
-  if (!gen_out.ok()) return gen_out.status();
-  auto gen_acc = eval::RecognitionAccuracy(*rec, *gen, class_of);
-  if (!gen_acc.ok()) return gen_acc.status();
-  st.generated_accuracy = gen_acc->mean_all;
-  st.generated_accuracy_class = gen_acc->mean;
-  // FID and diversity, repeated over random halves of B.
   st.repetitions = options.repetitions;
-  std::mt19937_64 rng(options.seed);
-  std::vector<double> fid, real_fid, div, real_div;
-  for (int r = 0; r < options.repetitions; ++r) {
-    std::vector<int> perm(b.size());
-    std::iota(perm.begin(), perm.end(), 0);
-    std::shuffle(perm.begin(), perm.end(), rng);
-    const int h = static_cast<int>(perm.size() / 2);
-    st.half = h;
-    const std::vector<int> b1(perm.begin(), perm.begin() + h), b2(perm.begin() + h, perm.end());
-    const nn::MatD ref = Rows(real_out->features, b2);
-    auto f = eval::Fid(Rows(gen_out->features, b1), ref);
-    auto fr = eval::Fid(Rows(real_out->features, b1), ref);
-    if (!f.ok()) return f.status();
-    if (!fr.ok()) return fr.status();
-    fid.push_back(*f);
-    real_fid.push_back(*fr);
-    eval::DiversityOptions dopt;
-    dopt.seed = options.seed + static_cast<uint64_t>(r);
-    div.push_back(eval::Diversity(Rows(gen_out->features, b1), dopt));
-    real_div.push_back(eval::Diversity(Rows(real_out->features, b1), dopt));
+  // The follower network.
+  std::vector<Frames> real;
+  for (int i : b) real.push_back(geo.seqs[i].follower_frames());
+  auto rec = TrainFeatureNetwork(geo.seqs, rc, half_a, a1, a2, options, &st.follower);
+  if (!rec.ok()) return rec.status();
+  auto gen_out = Score(*rec, real, *gen, class_of, options, &st.follower, &st.half);
+  if (!gen_out.ok()) return gen_out.status();
+  // The interaction network: the same, both people as one body.
+  const std::vector<MotionSequence> pairs = PairBodies(geo.seqs);
+  std::vector<Frames> real_pairs, gen_pairs;
+  for (size_t i = 0; i < b.size(); ++i) {
+    real_pairs.push_back(pairs[b[i]].follower_frames());
+    gen_pairs.push_back(PairBody(geo.seqs[b[i]].leader_frames(), (*gen)[i]));
   }
-  st.fid = MeanWithCi(fid);
-  st.real_fid = MeanWithCi(real_fid);
-  st.diversity = MeanWithCi(div);
-  st.real_diversity = MeanWithCi(real_div);
+  auto irec = TrainFeatureNetwork(pairs, rc, half_a, a1, a2, options, &st.interaction);
+  if (!irec.ok()) return irec.status();
+  if (auto s = Score(*irec, real_pairs, gen_pairs, class_of, options, &st.interaction, &st.half);
+      !s.ok()) {
+    return s.status();
+  }
   // Interaction Mix, per sample.
   std::vector<double> shares, drops;
   for (int a = 0; a < n; ++a) {
@@ -251,28 +313,37 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
   j.set("variant", s.variant);
   j.set("real_half_a", s.train_real);
   j.set("real_half_b", s.test_real);
-  j.set("recognizer_hidden", s.recognizer_hidden);
-  j.set("recognizer_epochs", s.recognizer_epochs);
-  Json grid = Json::Array();
-  for (const auto& g : s.recognizer_grid) {
-    Json e = Json::Object();
-    e.set("hidden", g.hidden);
-    e.set("epochs", g.epochs);
-    e.set("inner_accuracy", g.accuracy);
-    grid.push_back(std::move(e));
-  }
-  j.set("recognizer_selection", std::move(grid));
-  j.set("recognizer_train_accuracy", s.recognizer_train_accuracy);
-  j.set("recognizer_test_accuracy", s.recognizer_test_accuracy);
-  j.set("recognizer_test_accuracy_per_class", NumberArray(s.recognizer_test_accuracy_class));
-  j.set("generated_accuracy", s.generated_accuracy);
-  j.set("generated_accuracy_per_class", NumberArray(s.generated_accuracy_class));
+  // The follower network's figures at the top level (the recognizer the mix labels use), the
+  // interaction network's in "interaction_network".
+  auto network = [](const FeatureNetwork& f, Json* j) {
+    j->set("recognizer_hidden", f.hidden);
+    j->set("recognizer_epochs", f.epochs);
+    Json grid = Json::Array();
+    for (const auto& g : f.grid) {
+      Json e = Json::Object();
+      e.set("hidden", g.hidden);
+      e.set("epochs", g.epochs);
+      e.set("inner_accuracy", g.accuracy);
+      grid.push_back(std::move(e));
+    }
+    j->set("recognizer_selection", std::move(grid));
+    j->set("recognizer_train_accuracy", f.train_accuracy);
+    j->set("recognizer_test_accuracy", f.test_accuracy);
+    j->set("recognizer_test_accuracy_per_class", NumberArray(f.test_accuracy_class));
+    j->set("generated_accuracy", f.generated_accuracy);
+    j->set("generated_accuracy_per_class", NumberArray(f.generated_accuracy_class));
+    j->set("fid", MeanCiJson(f.fid));
+    j->set("real_fid", MeanCiJson(f.real_fid));
+    j->set("diversity", MeanCiJson(f.diversity));
+    j->set("real_diversity", MeanCiJson(f.real_diversity));
+  };
+  network(s.follower, &j);
+  Json inter = Json::Object();
+  inter.set("input", "leader and follower, one body of 2J joints");
+  network(s.interaction, &inter);
+  j.set("interaction_network", std::move(inter));
   j.set("repetitions", s.repetitions);
   j.set("half", s.half);
-  j.set("fid", MeanCiJson(s.fid));
-  j.set("real_fid", MeanCiJson(s.real_fid));
-  j.set("diversity", MeanCiJson(s.diversity));
-  j.set("real_diversity", MeanCiJson(s.real_diversity));
   Json pairs = Json::Array();
   for (const MixPair& p : s.pairs) {
     Json q = Json::Object();
@@ -303,32 +374,40 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
   std::string s = "## FID, diversity and recognition (the honest models of the first seed)\n\n";
   absl::StrAppendFormat(
       &s,
-      "The feature network (a BiLSTM recognizer, the tanh feature layer of %d dimensions) trains "
-      "on the real followers of half A (%d sequences: per class, alternate sequences by id), "
-      "its width and epochs (here BiLSTM(%d), %d epochs) chosen among %d settings by training "
-      "on alternate sequences of A and scoring the others; its test accuracy on the %d real "
-      "followers of half B is **%.3f** (train accuracy %.3f). Each B "
-      "follower is generated once, by the honest model of the fold that tests it. FID: %d "
-      "repetitions, each splitting B at random into halves of %d; FID(generated) compares the "
-      "generated followers of one half with the real followers of the other, FID(real) the real "
-      "followers of the two halves (the floor of this sample size). Pooled over the classes (a "
-      "class's half holds about %d sequences, fewer than the %d feature dimensions). Mean ± 95%% "
-      "CI "
-      "over the repetitions. The generator is deterministic (one follower per leader and "
-      "label), so multimodality is not defined here.\n\n",
-      f.feature_dim, f.train_real, f.recognizer_hidden, f.recognizer_epochs,
-      static_cast<int>(f.recognizer_grid.size()), f.test_real, f.recognizer_test_accuracy,
-      f.recognizer_train_accuracy, f.repetitions, f.half);
-  s += "| model | FID | FID (real vs real) | diversity | diversity (real) | recognition "
-       "accuracy |\n|---|---|---|---|---|---|\n";
+      "Two feature networks (BiLSTM recognizers; the tanh feature layer of %d dimensions) train "
+      "on the real sequences of half A (%d sequences: per class, alternate sequences by id), "
+      "each with its width and epochs chosen among %d settings by training on alternate "
+      "sequences of A and scoring the others. The **interaction network** reads both people "
+      "as one body (leader and follower), as interaction-generation papers' feature extractors "
+      "do: BiLSTM(%d), %d epochs, test accuracy on the %d real pairs of half B **%.3f** (train "
+      "%.3f); its features give the FID and diversity below. The **follower network** reads the "
+      "follower alone (what the label controls): BiLSTM(%d), %d epochs, test accuracy **%.3f** "
+      "(train %.3f); it gives the recognition accuracy and the mix labels. Each B follower is "
+      "generated once, by the honest model of the fold that tests it, and a generated pair "
+      "keeps its real leader. FID: %d repetitions, each splitting B at random into halves of "
+      "%d; FID(generated) compares the generated sequences of one half with the real ones of "
+      "the other, FID(real) the real sequences of the two halves (the floor of this sample "
+      "size). Pooled over the classes (a class's half holds about %d sequences, fewer than the "
+      "%d feature dimensions). Mean ± 95%% CI over the repetitions. The generator is "
+      "deterministic (one follower per leader and label), so multimodality is not defined "
+      "here.\n\n",
+      f.feature_dim, f.train_real, static_cast<int>(f.interaction.grid.size()),
+      f.interaction.hidden, f.interaction.epochs, f.test_real, f.interaction.test_accuracy,
+      f.interaction.train_accuracy, f.follower.hidden, f.follower.epochs, f.follower.test_accuracy,
+      f.follower.train_accuracy, f.repetitions, f.half,
+      f.half / static_cast<int>(class_names.size()), f.feature_dim);
+  s += "| model | feature network | FID | FID (real vs real) | diversity | diversity (real) | "
+       "recognition accuracy (generated / real) |\n|---|---|---|---|---|---|---|\n";
   for (const ProtocolStudy& st : studies) {
-    absl::StrAppendFormat(&s, "| %s | %s | %s | %s | %s | %.3f |\n", st.variant, cell(st.fid),
-                          cell(st.real_fid), cell(st.diversity), cell(st.real_diversity),
-                          st.generated_accuracy);
+    for (const auto& [name, net] :
+         {std::pair<const char*, const FeatureNetwork*>{"interaction", &st.interaction},
+          {"follower", &st.follower}}) {
+      absl::StrAppendFormat(&s, "| %s | %s | %s | %s | %s | %s | %.3f / %.3f |\n", st.variant, name,
+                            cell(net->fid), cell(net->real_fid), cell(net->diversity),
+                            cell(net->real_diversity), net->generated_accuracy, net->test_accuracy);
+    }
   }
-  s += "| real followers (half B) | - | - | - | - | " +
-       absl::StrFormat("%.3f", f.recognizer_test_accuracy) + " |\n\n";
-  s += "Recognition accuracy per class (generated / real):\n\n| model |";
+  s += "\nRecognition accuracy per class, follower network (generated / real):\n\n| model |";
   for (const std::string& c : class_names) s += " " + c + " |";
   s += "\n|---|";
   for (size_t k = 0; k < class_names.size(); ++k) s += "---|";
@@ -336,8 +415,8 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
   for (const ProtocolStudy& st : studies) {
     s += "| " + st.variant + " |";
     for (size_t k = 0; k < class_names.size(); ++k) {
-      absl::StrAppendFormat(&s, " %.2f / %.2f |", st.generated_accuracy_class[k],
-                            st.recognizer_test_accuracy_class[k]);
+      absl::StrAppendFormat(&s, " %.2f / %.2f |", st.follower.generated_accuracy_class[k],
+                            st.follower.test_accuracy_class[k]);
     }
     s += "\n";
   }

@@ -10,8 +10,15 @@
 // each B sequence's follower is generated once, by the model of the fold of its first subject
 // (whose test set holds it), from its own leader and one-hot label.
 //
-// The feature network's width and epochs are chosen inside half A (trained on its alternate
-// sequences, scored on the others) before it trains on all of A.
+// Two feature networks, each with its width and epochs chosen inside half A (trained on its
+// alternate sequences, scored on the others) before it trains on all of A:
+//   the follower network reads the follower alone (what the label controls): recognition
+//     accuracy and the mix labels;
+//   the interaction network reads both people as one body of 2J joints (leader first), as the
+//     interaction-generation papers' feature extractors do (ReGenNet): it tells the classes
+//     apart far better, so its features are the FID and diversity the report leads with. The
+//     generated and the real pairs of a half share their (real) leaders, so only the followers
+//     separate them.
 //
 // FID, repeated R times (seeded): B is split at random into halves B1 and B2;
 //   FID(generated)  = FID(features of the generated followers of B1, real followers of B2),
@@ -59,21 +66,28 @@ struct MixPair {
   double avoided_drop_share = 0;  // share where that difference is > 0
 };
 
-struct ProtocolStudy {
-  std::string variant;
-  int train_real = 0, test_real = 0;  // halves A and B
+// One feature network and the figures its features give.
+struct FeatureNetwork {
   struct GridPoint {
     int hidden = 0, epochs = 0;
     double accuracy = 0;  // on the alternate sequences of A
   };
-  std::vector<GridPoint> recognizer_grid;
-  int recognizer_hidden = 0, recognizer_epochs = 0, feature_dim = 0;  // chosen
-  double recognizer_train_accuracy = 0, recognizer_test_accuracy = 0;
-  std::vector<double> recognizer_test_accuracy_class;  // per label index
-  double generated_accuracy = 0;                       // of the B followers generated
+  std::vector<GridPoint> grid;
+  int hidden = 0, epochs = 0;  // chosen
+  double train_accuracy = 0, test_accuracy = 0;
+  std::vector<double> test_accuracy_class;  // per label index, real B
+  double generated_accuracy = 0;            // of the B followers generated
   std::vector<double> generated_accuracy_class;
-  int repetitions = 0, half = 0;  // R, |B1|
   MeanCi fid, real_fid, diversity, real_diversity;
+};
+
+struct ProtocolStudy {
+  std::string variant;
+  int train_real = 0, test_real = 0;  // halves A and B
+  int feature_dim = 0;
+  FeatureNetwork follower;        // the follower alone: recognition accuracy, the mix labels
+  FeatureNetwork interaction;     // leader and follower: FID, diversity
+  int repetitions = 0, half = 0;  // R, |B1|
   std::vector<MixPair> pairs;
   double mean_top_two_share = 0, mean_avoided_drop = 0;
 };
