@@ -72,16 +72,10 @@ std::vector<MotionSequence> PairBodies(const std::vector<MotionSequence>& seqs) 
   std::vector<MotionSequence> out;
   out.reserve(seqs.size());
   for (const MotionSequence& s : seqs) {
-    MotionSequence p;
-    p.id = s.id;
-    p.class_id = s.class_id;
-    p.subject_a = s.subject_a;
-    p.subject_b = s.subject_b;
-    p.take = s.take;
-    p.fps = s.fps;
-    p.units = s.units;
+    MotionSequence p = s;
     p.persons[0] = PairBody(s.leader_frames(), s.follower_frames());
     p.persons[1] = p.persons[0];
+    p.skeleton = nullptr;  // 2J joints: no skeleton of the data set's
     out.push_back(std::move(p));
   }
   return out;
