@@ -40,8 +40,9 @@ else
     fi
   done
   engine=buildah
-  build_cmd=(buildah --storage-driver vfs build --isolation chroot --pull-never --format docker
-             --layers)
+  # No --layers: vfs stores every layer as a full copy of the tree, so a cached build stage took
+  # some 5 GB per build (44 GB after eight); without it only the final image stays.
+  build_cmd=(buildah --storage-driver vfs build --isolation chroot --pull-never --format docker)
   run_cmd=(podman --storage-driver vfs)
   run_flags=(--pull never)
 fi
@@ -97,6 +98,10 @@ if [ "$mode" != --smoke ]; then
   if [ "$engine" = docker ]; then export DOCKER_BUILDKIT=1; fi
   "${build_cmd[@]}" "${secret[@]}" -t "$image" -f Dockerfile .
   echo "== built $image in $(($(date +%s) - start)) s"
+  if [ "$engine" = buildah ]; then
+    # The image this tag named before, now untagged, goes (and any other dangling one).
+    buildah --storage-driver vfs rmi --prune >/dev/null
+  fi
   size=$(image_size)
   echo "== image size: $size bytes ($(awk -v b="$size" 'BEGIN {printf "%.0f MB", b / 1e6}'))"
 fi
