@@ -263,7 +263,7 @@ absl::Status InnerCrossValidation(const Settings& st, const std::string& variant
       progress->EndRun();
     }
     if (!log.finished) continue;
-    // A finished inner run is read from its log alone: its checkpoints (some 130 MB per run)
+    // A finished inner run is read from its log alone: its checkpoints (some 120 MB per run)
     // go.
     std::error_code ec;
     for (const auto& e : fs::directory_iterator(dir, ec)) {
