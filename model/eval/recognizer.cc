@@ -63,6 +63,29 @@ void Backward(const RecognizerParams& p, const Cache& c, const Mat& d_logits, Re
                             nullptr);
 }
 
+// Turns each sequence k of a time-major batch (row t * B + k) about the vertical axis and
+// scales it, with one draw per sequence (RecognizerConfig::augment_*).
+void Augment(const RecognizerConfig& c, int batch_size, nn::Rng* rng, Mat* x) {
+  constexpr double kPi = 3.14159265358979323846;
+  const int joints = static_cast<int>(x->cols() / 3);
+  for (int k = 0; k < batch_size; ++k) {
+    const double yaw = rng->Uniform(-c.augment_yaw_degrees, c.augment_yaw_degrees) * kPi / 180;
+    const double scale = rng->Uniform(1 - c.augment_scale, 1 + c.augment_scale);
+    const float cs = static_cast<float>(scale * std::cos(yaw));
+    const float sn = static_cast<float>(scale * std::sin(yaw));
+    const float sc = static_cast<float>(scale);
+    for (int row = k; row < x->rows(); row += batch_size) {
+      for (int j = 0; j < joints; ++j) {
+        float* p = x->row(row).data() + 3 * j;
+        const float px = p[0], pz = p[2];
+        p[0] = cs * px + sn * pz;
+        p[1] = sc * p[1];
+        p[2] = -sn * px + cs * pz;
+      }
+    }
+  }
+}
+
 // Standardises the valid rows of a time-major batch in place; padded rows stay zero.
 void Standardise(const Mat& mean, const Mat& std, const std::vector<int>& lengths, Mat* x) {
   const int B = static_cast<int>(lengths.size());
@@ -112,6 +135,10 @@ absl::Status RecognizerConfig::Validate() const {
   if (batch_size < 1) return bad("batch_size must be positive");
   if (!(learning_rate > 0)) return bad("learning_rate must be positive");
   if (!(clip_norm >= 0)) return bad("clip_norm must be non-negative");
+  if (!(augment_yaw_degrees >= 0 && augment_yaw_degrees <= 180)) {
+    return bad("augment_yaw_degrees must be in [0, 180]");
+  }
+  if (!(augment_scale >= 0 && augment_scale < 1)) return bad("augment_scale must be in [0, 1)");
   return absl::OkStatus();
 }
 
@@ -128,6 +155,8 @@ void Fields(F& f, C& c) {
   f.Number("learning_rate", &c.learning_rate);
   f.Number("clip_norm", &c.clip_norm);
   f.Uint64("seed", &c.seed);
+  f.Number("augment_yaw_degrees", &c.augment_yaw_degrees);
+  f.Number("augment_scale", &c.augment_scale);
 }
 
 }  // namespace
@@ -221,8 +250,11 @@ absl::StatusOr<Recognizer> Recognizer::Train(const RecognizerConfig& config,
   for (int epoch = 0; epoch < config.epochs; ++epoch) {
     double loss_sum = 0;
     const auto batches = BucketByLength(seqs, use, config.batch_size, config.seed + epoch);
+    const bool augment = config.augment_yaw_degrees > 0 || config.augment_scale > 0;
+    nn::Rng aug_rng(config.seed + 1000003 * static_cast<uint64_t>(epoch + 1));
     for (const auto& idx : batches) {
       Batch batch = MakeBatch(seqs, idx);
+      if (augment) Augment(config, batch.batch_size, &aug_rng, &batch.follower);
       Standardise(r.input_mean_, r.input_std_, batch.lengths, &batch.follower);
       Cache cache;
       if (auto s = Forward(r.params_, std::move(batch.follower), batch.lengths, &cache); !s.ok()) {

@@ -49,6 +49,13 @@ struct RecognizerConfig {
   float learning_rate = 1e-3f;  // default 1e-3 (Adam)
   double clip_norm = 5.0;       // default 5 (global gradient norm; 0 = off)
   uint64_t seed = 1;            // default 1: initialisation and batch order
+  // Augmentation while training (default off): every sequence of a batch is turned about the
+  // vertical axis by an angle drawn uniformly from +-augment_yaw_degrees and scaled by a factor
+  // drawn uniformly from 1 +- augment_scale (about the frame's origin; one draw per sequence
+  // and batch, from nn::Rng(seed + 1000003 * (epoch + 1))). The yaw needs isotropic units with
+  // Y up (metres); Validate refuses a yaw above 180 and a scale outside [0, 1).
+  double augment_yaw_degrees = 0;
+  double augment_scale = 0;
 
   int num_classes() const { return static_cast<int>(class_ids.size()); }
   int LabelIndex(int class_id) const;  // -1 when not listed

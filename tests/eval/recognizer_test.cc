@@ -122,6 +122,46 @@ TEST(RecognizerTest, DeterministicAndCheckpointRoundTrip) {
   EXPECT_FALSE(Recognizer::FromCheckpoint(missing).ok());
 }
 
+TEST(RecognizerTest, AugmentationIsSeededAndStored) {
+  const std::vector<MotionSequence> train = Synthetic(6, 2);
+  std::vector<Frames> motions;
+  std::vector<int> classes;
+  Followers(train, &motions, &classes);
+  RecognizerConfig c = TinyConfig();
+  c.epochs = 3;
+  auto plain = Recognizer::Train(c, train, All(train));
+  c.augment_yaw_degrees = 30;
+  c.augment_scale = 0.1;
+  auto a = Recognizer::Train(c, train, All(train));
+  auto b = Recognizer::Train(c, train, All(train));
+  ASSERT_TRUE(plain.ok() && a.ok() && b.ok());
+  auto fp = plain->Run(motions), fa = a->Run(motions), fb = b->Run(motions);
+  ASSERT_TRUE(fp.ok() && fa.ok() && fb.ok());
+  EXPECT_EQ(fa->features, fb->features);  // the draws come from the seed
+  EXPECT_NE(fa->features, fp->features);  // and change what is learnt
+  // The scale alone changes it too (the yaw is not the only draw).
+  c.augment_yaw_degrees = 0;
+  auto s = Recognizer::Train(c, train, All(train));
+  ASSERT_TRUE(s.ok());
+  auto fs = s->Run(motions);
+  ASSERT_TRUE(fs.ok());
+  EXPECT_NE(fs->features, fp->features);
+  EXPECT_NE(fs->features, fa->features);
+  // Stored in the config (and so in the checkpoint); refused out of range.
+  c.augment_yaw_degrees = 30;
+  auto back = RecognizerConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->augment_yaw_degrees, 30);
+  EXPECT_FLOAT_EQ(back->augment_scale, 0.1);
+  EXPECT_EQ(a->config().ToJson().Dump(), c.ToJson().Dump());
+  for (auto [yaw, scale] : {std::pair{181.0, 0.0}, {-1.0, 0.0}, {0.0, 1.0}, {0.0, -0.1}}) {
+    RecognizerConfig bad = TinyConfig();
+    bad.augment_yaw_degrees = yaw;
+    bad.augment_scale = scale;
+    EXPECT_FALSE(bad.Validate().ok()) << yaw << " " << scale;
+  }
+}
+
 TEST(RecognizerTest, Errors) {
   const std::vector<MotionSequence> train = Synthetic(2, 3);
   RecognizerConfig c = TinyConfig();

@@ -153,6 +153,15 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
       EXPECT_EQ(Get(Get(*net, k), "n").as_number(), 3) << k;  // tiny: 3 repetitions
     }
   }
+  // In metres every setting is tried with and without the training augmentation, inside A.
+  for (const Json* net : {&study, &inter}) {
+    int augmented = 0, plain = 0;
+    for (const Json& g : Get(*net, "recognizer_selection").items()) {
+      (Get(g, "augmented").as_bool() ? augmented : plain) += 1;
+    }
+    EXPECT_EQ(augmented, plain);
+    EXPECT_GT(plain, 0);
+  }
   // The same halves for both networks, but other features: other FIDs.
   EXPECT_NE(Get(Get(study, "fid"), "mean").as_number(), Get(Get(inter, "fid"), "mean").as_number());
   ASSERT_EQ(Get(study, "mix_pairs").items().size(), 15u);

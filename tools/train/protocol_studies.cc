@@ -86,30 +86,43 @@ std::vector<MotionSequence> PairBodies(const std::vector<MotionSequence>& seqs) 
 absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
     const std::vector<MotionSequence>& seqs, eval::RecognizerConfig rc,
     const std::vector<int>& half_a, const std::vector<int>& a1, const std::vector<int>& a2,
-    const StudyOptions& options, FeatureNetwork* net) {
+    const StudyOptions& options, bool metres, FeatureNetwork* net) {
   rc.num_joints = seqs[0].num_joints();
   std::vector<Frames> a2_motion;
   std::vector<int> a2_class;
   for (int i : a2)
     a2_motion.push_back(seqs[i].follower_frames()), a2_class.push_back(seqs[i].class_id);
+  auto augmented = [&](eval::RecognizerConfig c, bool on) {
+    c.augment_yaw_degrees = on ? options.augment_yaw_degrees : 0;
+    c.augment_scale = on ? options.augment_scale : 0;
+    return c;
+  };
+  std::vector<bool> augment = {false};
+  if (metres && (options.augment_yaw_degrees > 0 || options.augment_scale > 0)) {
+    augment.push_back(true);
+  }
   double best_acc = -1;
-  for (int hidden : options.recognizer_hidden) {
-    for (int epochs : options.recognizer_epochs) {
-      eval::RecognizerConfig c = rc;
-      c.hidden = hidden;
-      c.epochs = epochs;
-      auto r = eval::Recognizer::Train(c, seqs, a1);
-      if (!r.ok()) return r.status();
-      auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
-      if (!acc.ok()) return acc.status();
-      net->grid.push_back({hidden, epochs, acc->mean_all});
-      if (acc->mean_all > best_acc) {
-        best_acc = acc->mean_all;
-        net->hidden = hidden;
-        net->epochs = epochs;
+  for (bool aug : augment) {
+    for (int hidden : options.recognizer_hidden) {
+      for (int epochs : options.recognizer_epochs) {
+        eval::RecognizerConfig c = augmented(rc, aug);
+        c.hidden = hidden;
+        c.epochs = epochs;
+        auto r = eval::Recognizer::Train(c, seqs, a1);
+        if (!r.ok()) return r.status();
+        auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
+        if (!acc.ok()) return acc.status();
+        net->grid.push_back({hidden, epochs, aug, acc->mean_all});
+        if (acc->mean_all > best_acc) {
+          best_acc = acc->mean_all;
+          net->hidden = hidden;
+          net->epochs = epochs;
+          net->augmented = aug;
+        }
       }
     }
   }
+  rc = augmented(rc, net->augmented);
   rc.hidden = net->hidden;
   rc.epochs = net->epochs;
   eval::RecognizerTrainStats ts;
@@ -176,6 +189,8 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   ProtocolStudy st;
   st.variant = variant;
   st.feature_dim = options.feature_dim;
+  st.augment_yaw_degrees = options.augment_yaw_degrees;
+  st.augment_scale = options.augment_scale;
   // Halves A and B: per class, alternating over the sequences sorted by id.
   std::vector<int> all(geo.seqs.size());
   std::iota(all.begin(), all.end(), 0);
@@ -215,7 +230,8 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   // The follower network.
   std::vector<Frames> real;
   for (int i : b) real.push_back(geo.seqs[i].follower_frames());
-  auto rec = TrainFeatureNetwork(geo.seqs, rc, half_a, a1, a2, options, &st.follower);
+  const bool metres = config.units == "metres";
+  auto rec = TrainFeatureNetwork(geo.seqs, rc, half_a, a1, a2, options, metres, &st.follower);
   if (!rec.ok()) return rec.status();
   auto gen_out = Score(*rec, real, *gen, class_of, options, &st.follower, &st.half);
   if (!gen_out.ok()) return gen_out.status();
@@ -226,7 +242,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
     real_pairs.push_back(pairs[b[i]].follower_frames());
     gen_pairs.push_back(PairBody(geo.seqs[b[i]].leader_frames(), (*gen)[i]));
   }
-  auto irec = TrainFeatureNetwork(pairs, rc, half_a, a1, a2, options, &st.interaction);
+  auto irec = TrainFeatureNetwork(pairs, rc, half_a, a1, a2, options, metres, &st.interaction);
   if (!irec.ok()) return irec.status();
   if (auto s = Score(*irec, real_pairs, gen_pairs, class_of, options, &st.interaction, &st.half);
       !s.ok()) {
@@ -312,11 +328,13 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
   auto network = [](const FeatureNetwork& f, Json* j) {
     j->set("recognizer_hidden", f.hidden);
     j->set("recognizer_epochs", f.epochs);
+    j->set("recognizer_augmented", f.augmented);
     Json grid = Json::Array();
     for (const auto& g : f.grid) {
       Json e = Json::Object();
       e.set("hidden", g.hidden);
       e.set("epochs", g.epochs);
+      e.set("augmented", g.augmented);
       e.set("inner_accuracy", g.accuracy);
       grid.push_back(std::move(e));
     }
@@ -366,17 +384,29 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
   };
   const ProtocolStudy& f = studies.front();
   std::string s = "## FID, diversity and recognition (the honest models of the first seed)\n\n";
+  auto aug = [](const FeatureNetwork& n) {
+    return std::string(n.augmented ? "augmented" : "not augmented");
+  };
+  bool any_augmented = false;
+  for (const auto& g : f.interaction.grid) any_augmented |= g.augmented;
+  const std::string augment_text =
+      any_augmented ? absl::StrFormat(
+                          "off, or a random yaw of up to %.0f degrees and a scale of "
+                          "1 +- %.2f per sequence and batch",
+                          f.augment_yaw_degrees, f.augment_scale)
+                    : "off: the yaw needs metres";
   absl::StrAppendFormat(
       &s,
       "Two feature networks (BiLSTM recognizers; the tanh feature layer of %d dimensions) train "
       "on the real sequences of half A (%d sequences: per class, alternate sequences by id), "
-      "each with its width and epochs chosen among %d settings by training on alternate "
-      "sequences of A and scoring the others. The **interaction network** reads both people "
-      "as one body (leader and follower), as interaction-generation papers' feature extractors "
-      "do: BiLSTM(%d), %d epochs, test accuracy on the %d real pairs of half B **%.3f** (train "
-      "%.3f); its features give the FID and diversity below. The **follower network** reads the "
-      "follower alone (what the label controls): BiLSTM(%d), %d epochs, test accuracy **%.3f** "
-      "(train %.3f); it gives the recognition accuracy and the mix labels. Each B follower is "
+      "each with its width, epochs and training augmentation (%s) chosen among %d settings by "
+      "training on alternate sequences of A and scoring the others. The **interaction "
+      "network** reads both people as one body (leader and follower), as interaction-generation "
+      "papers' feature extractors do: BiLSTM(%d), %d epochs, %s, test accuracy on the %d real "
+      "pairs of half B **%.3f** (train %.3f); its features give the FID and diversity below. The "
+      "**follower network** reads the follower alone (what the label controls): BiLSTM(%d), %d "
+      "epochs, %s, test accuracy **%.3f** (train %.3f); it gives the recognition accuracy and "
+      "the mix labels. Each B follower is "
       "generated once, by the honest model of the fold that tests it, and a generated pair "
       "keeps its real leader. FID: %d repetitions, each splitting B at random into halves of "
       "%d; FID(generated) compares the generated sequences of one half with the real ones of "
@@ -385,11 +415,11 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
       "%d feature dimensions). Mean ± 95%% CI over the repetitions. The generator is "
       "deterministic (one follower per leader and label), so multimodality is not defined "
       "here.\n\n",
-      f.feature_dim, f.train_real, static_cast<int>(f.interaction.grid.size()),
-      f.interaction.hidden, f.interaction.epochs, f.test_real, f.interaction.test_accuracy,
-      f.interaction.train_accuracy, f.follower.hidden, f.follower.epochs, f.follower.test_accuracy,
-      f.follower.train_accuracy, f.repetitions, f.half,
-      f.half / static_cast<int>(class_names.size()), f.feature_dim);
+      f.feature_dim, f.train_real, augment_text, static_cast<int>(f.interaction.grid.size()),
+      f.interaction.hidden, f.interaction.epochs, aug(f.interaction), f.test_real,
+      f.interaction.test_accuracy, f.interaction.train_accuracy, f.follower.hidden,
+      f.follower.epochs, aug(f.follower), f.follower.test_accuracy, f.follower.train_accuracy,
+      f.repetitions, f.half, f.half / static_cast<int>(class_names.size()), f.feature_dim);
   s += "| model | feature network | FID | FID (real vs real) | diversity | diversity (real) | "
        "recognition accuracy (generated / real) |\n|---|---|---|---|---|---|---|\n";
   for (const ProtocolStudy& st : studies) {

@@ -53,6 +53,10 @@ struct StudyOptions {
   // The feature network's candidate settings (chosen inside half A).
   std::vector<int> recognizer_hidden = {32, 64, 128};
   std::vector<int> recognizer_epochs = {25, 50, 100, 200};
+  // Each setting also with training augmentation (eval::RecognizerConfig::augment_*), in metres
+  // only (the yaw needs isotropic units): the grid doubles.
+  double augment_yaw_degrees = 20;
+  double augment_scale = 0.1;
   int feature_dim = 16;
   uint64_t seed = 1;
 };
@@ -70,10 +74,12 @@ struct MixPair {
 struct FeatureNetwork {
   struct GridPoint {
     int hidden = 0, epochs = 0;
+    bool augmented = false;
     double accuracy = 0;  // on the alternate sequences of A
   };
   std::vector<GridPoint> grid;
   int hidden = 0, epochs = 0;  // chosen
+  bool augmented = false;
   double train_accuracy = 0, test_accuracy = 0;
   std::vector<double> test_accuracy_class;  // per label index, real B
   double generated_accuracy = 0;            // of the B followers generated
@@ -85,6 +91,7 @@ struct ProtocolStudy {
   std::string variant;
   int train_real = 0, test_real = 0;  // halves A and B
   int feature_dim = 0;
+  double augment_yaw_degrees = 0, augment_scale = 0;  // the augmented settings' (options)
   FeatureNetwork follower;        // the follower alone: recognition accuracy, the mix labels
   FeatureNetwork interaction;     // leader and follower: FID, diversity
   int repetitions = 0, half = 0;  // R, |B1|
