@@ -247,10 +247,10 @@ absl::StatusOr<Recognizer> Recognizer::Train(const RecognizerConfig& config,
   nn::AdamOptions ao;
   ao.learning_rate = config.learning_rate;
   nn::Adam opt(ao);
+  const bool augment = config.augment_yaw_degrees > 0 || config.augment_scale > 0;
   for (int epoch = 0; epoch < config.epochs; ++epoch) {
     double loss_sum = 0;
     const auto batches = BucketByLength(seqs, use, config.batch_size, config.seed + epoch);
-    const bool augment = config.augment_yaw_degrees > 0 || config.augment_scale > 0;
     nn::Rng aug_rng(config.seed + 1000003 * static_cast<uint64_t>(epoch + 1));
     for (const auto& idx : batches) {
       Batch batch = MakeBatch(seqs, idx);
@@ -399,11 +399,16 @@ absl::StatusOr<ClassMeans> RecognitionAccuracy(const Recognizer& r,
                                                const std::vector<int>& class_of) {
   auto out = r.Run(motions);
   if (!out.ok()) return out.status();
-  std::vector<double> correct(motions.size());
-  for (size_t i = 0; i < motions.size(); ++i) {
-    correct[i] = out->predicted[i] == class_of[i] ? 1.0 : 0.0;
+  return RecognitionAccuracy(*out, class_of, r.config().class_ids);
+}
+
+ClassMeans RecognitionAccuracy(const RecognizerOutput& out, const std::vector<int>& class_of,
+                               const std::vector<int>& class_ids) {
+  std::vector<double> correct(out.predicted.size());
+  for (size_t i = 0; i < correct.size(); ++i) {
+    correct[i] = out.predicted[i] == class_of[i] ? 1.0 : 0.0;
   }
-  return MeanByClass(correct, class_of, r.config().class_ids);
+  return MeanByClass(correct, class_of, class_ids);
 }
 
 }  // namespace mixmatch::eval

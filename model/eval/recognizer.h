@@ -119,6 +119,10 @@ class Recognizer {
 absl::StatusOr<ClassMeans> RecognitionAccuracy(const Recognizer& r,
                                                const std::vector<Frames>& motions,
                                                const std::vector<int>& class_of);
+// The same from outputs Run already gave (out.predicted[i] against class_of[i]), per class in
+// class_ids' order.
+ClassMeans RecognitionAccuracy(const RecognizerOutput& out, const std::vector<int>& class_of,
+                               const std::vector<int>& class_ids);
 
 }  // namespace mixmatch::eval
 

@@ -134,23 +134,25 @@ absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
 
 // A feature network's figures on half B: test accuracy on the real motions, recognition
 // accuracy of the generated ones, and FID and diversity over options.repetitions random halves
-// (seeded by options.seed: every network sees the same halves). Returns the generated motions'
-// outputs.
-absl::StatusOr<eval::RecognizerOutput> Score(
-    const eval::Recognizer& rec, const std::vector<Frames>& real, const std::vector<Frames>& gen,
-    const std::vector<int>& class_of, const StudyOptions& options, FeatureNetwork* net, int* half) {
+// (seeded by options.seed: every network sees the same halves of size |B| / 2). Returns the
+// generated motions' outputs.
+absl::StatusOr<eval::RecognizerOutput> Score(const eval::Recognizer& rec,
+                                             const std::vector<Frames>& real,
+                                             const std::vector<Frames>& gen,
+                                             const std::vector<int>& class_of,
+                                             const StudyOptions& options, FeatureNetwork* net) {
   auto real_out = rec.Run(real);
   if (!real_out.ok()) return real_out.status();
-  auto real_acc = eval::RecognitionAccuracy(rec, real, class_of);
-  if (!real_acc.ok()) return real_acc.status();
-  net->test_accuracy = real_acc->mean_all;
-  net->test_accuracy_class = real_acc->mean;
+  const eval::ClassMeans real_acc =
+      eval::RecognitionAccuracy(*real_out, class_of, rec.config().class_ids);
+  net->test_accuracy = real_acc.mean_all;
+  net->test_accuracy_class = real_acc.mean;
   auto gen_out = rec.Run(gen);
   if (!gen_out.ok()) return gen_out.status();
-  auto gen_acc = eval::RecognitionAccuracy(rec, gen, class_of);
-  if (!gen_acc.ok()) return gen_acc.status();
-  net->generated_accuracy = gen_acc->mean_all;
-  net->generated_accuracy_class = gen_acc->mean;
+  const eval::ClassMeans gen_acc =
+      eval::RecognitionAccuracy(*gen_out, class_of, rec.config().class_ids);
+  net->generated_accuracy = gen_acc.mean_all;
+  net->generated_accuracy_class = gen_acc.mean;
   std::mt19937_64 rng(options.seed);
   std::vector<double> fid, real_fid, div, real_div;
   for (int r = 0; r < options.repetitions; ++r) {
@@ -158,7 +160,6 @@ absl::StatusOr<eval::RecognizerOutput> Score(
     std::iota(perm.begin(), perm.end(), 0);
     std::shuffle(perm.begin(), perm.end(), rng);
     const int h = static_cast<int>(perm.size() / 2);
-    *half = h;
     const std::vector<int> b1(perm.begin(), perm.begin() + h), b2(perm.begin() + h, perm.end());
     const nn::MatD ref = Rows(real_out->features, b2);
     auto f = eval::Fid(Rows(gen_out->features, b1), ref);
@@ -218,6 +219,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   if (b.size() < 4) return absl::FailedPreconditionError("studies: too few test sequences");
   st.train_real = static_cast<int>(half_a.size());
   st.test_real = static_cast<int>(b.size());
+  st.half = st.test_real / 2;
   eval::RecognizerConfig rc;
   rc.class_ids = config.class_ids;
   rc.feature_dim = options.feature_dim;
@@ -233,7 +235,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   const bool metres = config.units == "metres";
   auto rec = TrainFeatureNetwork(geo.seqs, rc, half_a, a1, a2, options, metres, &st.follower);
   if (!rec.ok()) return rec.status();
-  auto gen_out = Score(*rec, real, *gen, class_of, options, &st.follower, &st.half);
+  auto gen_out = Score(*rec, real, *gen, class_of, options, &st.follower);
   if (!gen_out.ok()) return gen_out.status();
   // The interaction network: the same, both people as one body.
   const std::vector<MotionSequence> pairs = PairBodies(geo.seqs);
@@ -244,8 +246,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   }
   auto irec = TrainFeatureNetwork(pairs, rc, half_a, a1, a2, options, metres, &st.interaction);
   if (!irec.ok()) return irec.status();
-  if (auto s = Score(*irec, real_pairs, gen_pairs, class_of, options, &st.interaction, &st.half);
-      !s.ok()) {
+  if (auto s = Score(*irec, real_pairs, gen_pairs, class_of, options, &st.interaction); !s.ok()) {
     return s.status();
   }
   // Interaction Mix, per sample.
