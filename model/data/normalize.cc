@@ -165,6 +165,25 @@ Frames Denormalize(const Frames& frames, const std::vector<FrameTransform>& tran
   return out;
 }
 
+MotionSequence MirrorNormalized(const MotionSequence& normalized) {
+  MotionSequence m = normalized;
+  m.id += "~mirror";
+  const std::vector<int> partner = MirrorPartners(*normalized.skeleton);
+  for (size_t p = 0; p < m.persons.size(); ++p) {
+    const Frames& in = normalized.persons[p];
+    Frames& out = m.persons[p];
+    for (Eigen::Index t = 0; t < in.rows(); ++t) {
+      for (size_t j = 0; j < partner.size(); ++j) {
+        const int k = partner[j];
+        out(t, 3 * j) = -in(t, 3 * k);
+        out(t, 3 * j + 1) = in(t, 3 * k + 1);
+        out(t, 3 * j + 2) = in(t, 3 * k + 2);
+      }
+    }
+  }
+  return m;
+}
+
 std::string CheckNormalized(const MotionSequence& normalized, const NormalizationSpec& spec) {
   if (normalized.num_frames() == 0) return "no frames";
   // Forward is -z in metres (Y up); raw SBU units have y pointing down, so there it is +z.

@@ -116,6 +116,12 @@ NormalizedSequence Normalize(const MotionSequence& seq, const NormalizationSpec&
 // REQUIRES: frames.rows() <= transforms.size().
 Frames Denormalize(const Frames& frames, const std::vector<FrameTransform>& transforms);
 
+// The mirror image of a normalised sequence (both persons) in the leader's sagittal plane: x -> -x
+// in the normalised frame (whose +x is the leader's right) and left and right joints exchanged
+// (MirrorPartners), so that the copy is again a normalised sequence (the leader's right on +x).
+// A training copy: a left-handed punch from a right-handed one. The id gets "~mirror".
+MotionSequence MirrorNormalized(const MotionSequence& normalized);
+
 // Checks a normalised sequence the way a person would: the two face each other, so the
 // follower's root at frame 0 should be in front of the leader (z < 0 in metres, z > 0 in raw
 // SBU units, whose y points down; MotionSequence::units says which). Returns "" when it is,

@@ -1,11 +1,13 @@
 #include "model/data/skeleton.h"
 
+#include <cstring>
 #include <utility>
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
 #include "absl/status/status.h"
 #include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -94,6 +96,24 @@ const Skeleton& Skeleton::Sbu15() {
     return new Skeleton(*Create("sbu15", std::move(names), std::move(parents), std::move(parts)));
   }();
   return *sbu;
+}
+
+std::vector<int> MirrorPartners(const Skeleton& skeleton) {
+  static const std::pair<const char*, const char*> kPrefixes[] = {
+      {"L_", "R_"}, {"l_", "r_"}, {"Left", "Right"}, {"left", "right"}};
+  std::vector<int> partner(skeleton.num_joints());
+  for (int j = 0; j < skeleton.num_joints(); ++j) {
+    partner[j] = j;
+    const std::string& name = skeleton.joint_names()[j];
+    for (const auto& [a, b] : kPrefixes) {
+      for (const auto& [from, to] : {std::pair{a, b}, std::pair{b, a}}) {
+        if (!absl::StartsWith(name, from)) continue;
+        const int k = skeleton.JointIndex(absl::StrCat(to, name.substr(strlen(from))));
+        if (k >= 0) partner[j] = k;
+      }
+    }
+  }
+  return partner;
 }
 
 int Skeleton::JointIndex(absl::string_view name) const {

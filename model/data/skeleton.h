@@ -67,6 +67,10 @@ class Skeleton {
   std::vector<BodyPart> parts_;
 };
 
+// Joint j's left/right counterpart by name (prefixes L_/R_, l_/r_, Left/Right, left/right:
+// SBU's L_HIP and R_HIP, a BVH rig's LeftUpLeg and RightUpLeg), j itself when it has none.
+std::vector<int> MirrorPartners(const Skeleton& skeleton);
+
 // Parses the text format above. Errors name `source` (a file name) and the line.
 absl::StatusOr<Skeleton> ParseSkeletonText(absl::string_view text, absl::string_view source);
 // Reads and parses a skeleton file.

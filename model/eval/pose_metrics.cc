@@ -52,6 +52,27 @@ Frames MetricNormalizedToReferenceRaw(const Frames& normalized_metres,
   return f;
 }
 
+Frames MetricToReferenceRawMaps(const std::vector<FrameTransform>& model_transforms,
+                                const std::vector<FrameTransform>& reference_transforms) {
+  const Eigen::Index T = static_cast<Eigen::Index>(model_transforms.size());
+  // The map is affine per frame: one joint at the origin and at each unit vector, per frame.
+  Frames probe = Frames::Zero(T, 12);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    for (int k = 0; k < 3; ++k) probe(t, 3 * (k + 1) + k) = 1;
+  }
+  const Frames mapped =
+      MetricNormalizedToReferenceRaw(probe, model_transforms, reference_transforms);
+  Frames maps(T, 9);
+  for (Eigen::Index t = 0; t < T; ++t) {
+    for (int k = 0; k < 3; ++k) {    // column k: the image of unit vector k
+      for (int i = 0; i < 3; ++i) {  // row i
+        maps(t, 3 * i + k) = mapped(t, 3 * (k + 1) + i) - mapped(t, i);
+      }
+    }
+  }
+  return maps;
+}
+
 ClassMeans MeanByClass(absl::Span<const double> values, absl::Span<const int> class_of,
                        const std::vector<int>& class_ids) {
   const int n = static_cast<int>(class_ids.size());

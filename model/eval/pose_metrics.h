@@ -54,6 +54,14 @@ Frames MetricNormalizedToReferenceRaw(const Frames& normalized_metres,
                                       const std::vector<FrameTransform>& model_transforms,
                                       const std::vector<FrameTransform>& reference_transforms);
 
+// The linear part of MetricNormalizedToReferenceRaw at every frame: (T, 9) with T =
+// model_transforms.size(), row t the 3x3 matrix M_t (row-major) that maps a joint's error in the
+// model's metric frame to the paper's frame, where the paper's AFD weighs it as |M_t e|^2 (raw
+// SBU units scale x, y and z differently, so M_t depends on how the sequence faces the camera).
+// REQUIRES: reference_transforms.size() >= model_transforms.size().
+Frames MetricToReferenceRawMaps(const std::vector<FrameTransform>& model_transforms,
+                                const std::vector<FrameTransform>& reference_transforms);
+
 // Means of per-sequence values grouped by class, in a given class order.
 struct ClassMeans {
   std::vector<int> class_ids;  // (N) data-set class ids, in report order

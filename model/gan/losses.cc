@@ -65,12 +65,15 @@ absl::StatusOr<LossConfig> LossConfig::FromJson(const Json& j) {
 template <typename S>
 LossTerms ReconstructionLoss(const LossConfig& c, const MatT<S>& pred, const MatT<S>& target,
                              const MatT<S>& mask, absl::Span<const std::pair<int, int>> bones,
-                             nn::NoDeduce<MatT<S>>* grad) {
+                             nn::NoDeduce<MatT<S>>* grad, const nn::NoDeduce<MatT<S>>* l1_maps) {
   LossTerms terms;
   MatT<S> g;
   MatT<S>* gp = grad != nullptr ? &g : nullptr;
   if (grad != nullptr) grad->setZero(pred.rows(), pred.cols());
-  terms.l1 = nn::L1Loss(pred, target, mask, nn::Reduction::kSumPerSequence, gp);
+  terms.l1 =
+      l1_maps != nullptr
+          ? nn::MappedL1Loss(pred, target, mask, *l1_maps, nn::Reduction::kSumPerSequence, gp)
+          : nn::L1Loss(pred, target, mask, nn::Reduction::kSumPerSequence, gp);
   terms.total += c.lambda_1 * terms.l1;
   if (grad != nullptr) *grad += S(c.lambda_1) * g;
   if (c.use_bone) {
@@ -172,7 +175,7 @@ absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConf
 #define MIXMATCH_INSTANTIATE(S)                                                                   \
   template LossTerms ReconstructionLoss<S>(const LossConfig&, const MatT<S>&, const MatT<S>&,     \
                                            const MatT<S>&, absl::Span<const std::pair<int, int>>, \
-                                           MatT<S>*);                                             \
+                                           MatT<S>*, const MatT<S>*);                             \
   template absl::StatusOr<double> GeneratorAdversarialLoss<S>(                                    \
       const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
       absl::Span<const int>, absl::Span<const int>, S, MatT<S>*);                                 \

@@ -48,10 +48,13 @@ struct LossTerms {
 
 // The reconstruction part of L_G (bone, continuity, L1; adv stays 0) of pred vs target.
 // *grad (when non-null) = d total / d pred, OVERWRITTEN, (T*B, 3J), zero on padded frames.
+// l1_maps (when non-null, (T*B, 9)): the L1 term is nn::MappedL1Loss with these per-row maps
+// (TrainConfig::loss_frame "paper").
 template <typename S>
 LossTerms ReconstructionLoss(const LossConfig& config, const MatT<S>& pred, const MatT<S>& target,
                              const MatT<S>& mask, absl::Span<const std::pair<int, int>> bones,
-                             nn::NoDeduce<MatT<S>>* grad);
+                             nn::NoDeduce<MatT<S>>* grad,
+                             const nn::NoDeduce<MatT<S>>* l1_maps = nullptr);
 
 // The generator's adversarial term for generated followers `fake` (T*B, 3J) of the given class
 // indices: CE(D(fake), onehot) (plus binary_weight * BCE(sigmoid(r), real) with binary_head).

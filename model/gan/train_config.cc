@@ -49,6 +49,10 @@ absl::Status TrainConfig::Validate() const {
   if (heading == "robust" && units != "metres") return bad("heading robust needs units metres");
   if (heading_frames < 1 || heading_frames > 64) return bad("heading_frames must be in [1, 64]");
   if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
+  if (loss_frame != "model" && loss_frame != "paper") {
+    return bad("loss_frame must be model or paper");
+  }
+  if (loss_frame == "paper" && units != "metres") return bad("loss_frame paper needs units metres");
   return absl::OkStatus();
 }
 
@@ -77,6 +81,8 @@ void Fields(F& f, C& c) {
   f.String("heading", &c.heading);
   f.Int("heading_frames", &c.heading_frames);
   f.Bool("exact_bones", &c.exact_bones);
+  f.String("loss_frame", &c.loss_frame, /*write=*/c.loss_frame != "model");
+  f.Bool("mirror_copies", &c.mirror_copies, /*write=*/c.mirror_copies);
 }
 
 }  // namespace

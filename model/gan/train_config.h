@@ -67,6 +67,18 @@ struct TrainConfig {
   // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
   // training sequence is generated with its true follower's bone lengths.
   bool exact_bones = false;
+  // loss_frame: the frame of the L1 term. "model" (default): the model's own normalised frame.
+  // "paper" (units metres, SBU data only): each joint's error is mapped into the paper's frame
+  // first (raw SBU units after the reference normalisation, eval::MetricToReferenceRawMaps), so
+  // the L1 term weighs the axes as the paper's AFD does (camera depth about 4x the image x in
+  // squared error) while the model keeps its metric, facing-independent input and output. The
+  // train command computes the per-frame maps (ModelData::paper_maps); bone and continuity terms
+  // stay in metres.
+  std::string loss_frame = "model";
+  // mirror_copies: default off. On, the train command adds the mirror image of every training
+  // sequence in the model's frame (MirrorNormalized: a left-handed punch from a right-handed
+  // one), so an epoch sees twice the sequences. Validation and test sequences are never copied.
+  bool mirror_copies = false;
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;

@@ -32,13 +32,28 @@ struct PreparedBatch {
   Mat labels;                // (B, N) one-hot
   std::vector<int> classes;  // (B) label indices
   Mat bones;                 // (B, J) the true followers' bone lengths (exact bones only)
+  Mat l1_maps;               // (T*B, 9) loss_frame "paper": the L1 term's maps (else empty)
 };
 
 absl::StatusOr<PreparedBatch> Prepare(const TrainConfig& c, const std::vector<MotionSequence>& seqs,
-                                      const std::vector<int>& idx) {
+                                      const std::vector<int>& idx,
+                                      const std::vector<Frames>* l1_maps) {
   PreparedBatch p;
   p.batch = MakeBatch(seqs, idx, c.pad_to);
   p.mask = p.batch.mask;
+  if (l1_maps != nullptr) {
+    const int B = p.batch.batch_size;
+    p.l1_maps = Mat::Zero(static_cast<Eigen::Index>(p.batch.max_len) * B, 9);
+    for (int b = 0; b < B; ++b) {
+      const Frames& m = (*l1_maps)[idx[b]];
+      if (m.cols() != 9 || m.rows() < p.batch.lengths[b]) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("sequence ", seqs[idx[b]].id, ": its L1 maps are (", m.rows(), ", ",
+                         m.cols(), "), need (", p.batch.lengths[b], ", 9)"));
+      }
+      for (int t = 0; t < p.batch.lengths[b]; ++t) p.l1_maps.row(t * B + b) = m.row(t);
+    }
+  }
   const int n = static_cast<int>(c.class_ids.size());
   p.labels = Mat::Zero(p.batch.batch_size, n);
   for (int b = 0; b < p.batch.batch_size; ++b) {
@@ -169,7 +184,7 @@ absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
   std::map<int, size_t> where;
   for (size_t i = 0; i < indices.size(); ++i) where[indices[i]] = i;
   for (const auto& idx : EvalBatches(seqs, indices, c.batch_size)) {
-    auto p = Prepare(c, seqs, idx);
+    auto p = Prepare(c, seqs, idx, nullptr);
     if (!p.ok()) return p.status();
     if (label != nullptr) p->labels = label->replicate(p->batch.batch_size, 1);
     Mat y;
@@ -306,17 +321,27 @@ void Trainer::UpdateAverage() {
 }
 
 absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>& seqs,
-                                               const std::vector<int>& indices) {
+                                               const std::vector<int>& indices,
+                                               const std::vector<Frames>* l1_maps) {
   const auto start = std::chrono::steady_clock::now();
   const std::clock_t cpu_start = std::clock();
   EpochStats st;
   if (indices.empty()) return absl::InvalidArgumentError("TrainEpoch: no training sequences");
+  if ((config_.loss_frame == "paper") != (l1_maps != nullptr)) {
+    return absl::InvalidArgumentError(
+        l1_maps == nullptr ? "TrainEpoch: loss_frame paper needs the L1 maps of the sequences"
+                           : "TrainEpoch: L1 maps given but loss_frame is model");
+  }
+  if (l1_maps != nullptr && l1_maps->size() != seqs.size()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("TrainEpoch: ", l1_maps->size(), " L1 maps for ", seqs.size(), " sequences"));
+  }
   const auto& bones = seqs[indices[0]].skeleton->bones();
   const bool use_d = config_.loss.use_discriminator;
   const auto batches =
       BucketByLength(seqs, indices, config_.batch_size, config_.seed + 1000003ULL * epoch_);
   for (const auto& idx : batches) {
-    auto p = Prepare(config_, seqs, idx);
+    auto p = Prepare(config_, seqs, idx, l1_maps);
     if (!p.ok()) return p.status();
     const Batch& b = p->batch;
     using Clock = std::chrono::steady_clock;
@@ -384,7 +409,8 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     g_reg_.ZeroGrad();
     Mat d_fake;
     LossTerms terms =
-        ReconstructionLoss<float>(config_.loss, fake, b.follower, p->mask, bones, &d_fake);
+        ReconstructionLoss<float>(config_.loss, fake, b.follower, p->mask, bones, &d_fake,
+                                  l1_maps != nullptr ? &p->l1_maps : nullptr);
     if (use_d) {
       Mat d_adv;
       auto adv =

@@ -125,9 +125,12 @@ class Trainer {
   static absl::StatusOr<std::unique_ptr<Trainer>> Create(const TrainConfig& config);
 
   // Trains one epoch on seqs[indices] (normalised sequences of the config's classes; the bone
-  // loss uses the first sequence's skeleton).
+  // loss uses the first sequence's skeleton). loss_frame "paper" needs l1_maps: per sequence of
+  // seqs its (T, 9) maps of the L1 term (eval::MetricToReferenceRawMaps); InvalidArgument
+  // without them, and with them under loss_frame "model".
   absl::StatusOr<EpochStats> TrainEpoch(const std::vector<MotionSequence>& seqs,
-                                        const std::vector<int>& indices);
+                                        const std::vector<int>& indices,
+                                        const std::vector<Frames>* l1_maps = nullptr);
 
   const TrainConfig& config() const { return config_; }
   int epoch() const { return epoch_; }  // epochs finished

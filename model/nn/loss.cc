@@ -81,6 +81,40 @@ S L1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, Reduct
 }
 
 template <typename S>
+S MappedL1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, const MatT<S>& maps,
+               Reduction reduction, NoDeduce<MatT<S>>* grad) {
+  const int64_t T = mask.rows(), B = mask.cols(), C = pred.cols();
+  const double norm = Normaliser(mask, C, reduction);
+  if (grad != nullptr) grad->setZero(pred.rows(), C);
+  if (norm <= 0) return S(0);
+  double total = 0;
+  for (int64_t t = 0; t < T; ++t) {
+    for (int64_t b = 0; b < B; ++b) {
+      if (mask(t, b) == S(0)) continue;
+      const int64_t r = t * B + b;
+      const double w = mask(t, b);
+      for (int64_t j = 0; j + 2 < C; j += 3) {
+        double e[3], sign[3];
+        for (int k = 0; k < 3; ++k) e[k] = static_cast<double>(pred(r, j + k)) - target(r, j + k);
+        for (int i = 0; i < 3; ++i) {
+          double m = 0;
+          for (int k = 0; k < 3; ++k) m += static_cast<double>(maps(r, 3 * i + k)) * e[k];
+          total += w * std::abs(m);
+          sign[i] = m > 0 ? 1.0 : (m < 0 ? -1.0 : 0.0);
+        }
+        if (grad == nullptr) continue;
+        for (int k = 0; k < 3; ++k) {
+          double g = 0;
+          for (int i = 0; i < 3; ++i) g += static_cast<double>(maps(r, 3 * i + k)) * sign[i];
+          (*grad)(r, j + k) = static_cast<S>(w * g / norm);
+        }
+      }
+    }
+  }
+  return static_cast<S>(total / norm);
+}
+
+template <typename S>
 S MseLoss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, Reduction reduction,
           NoDeduce<MatT<S>>* grad) {
   return MaskedElementwise<S>(
@@ -169,6 +203,8 @@ S ContinuityLoss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask
                                     MatT<S>*);                                                 \
   template S L1Loss<S>(const MatT<S>&, const MatT<S>&, const MatT<S>&, Reduction, MatT<S>*);   \
   template S MseLoss<S>(const MatT<S>&, const MatT<S>&, const MatT<S>&, Reduction, MatT<S>*);  \
+  template S MappedL1Loss<S>(const MatT<S>&, const MatT<S>&, const MatT<S>&, const MatT<S>&,   \
+                             Reduction, MatT<S>*);                                             \
   template S BoneLengthLoss<S>(const MatT<S>&, const MatT<S>&, const MatT<S>&,                 \
                                absl::Span<const std::pair<int, int>>, MatT<S>*);               \
   template S ContinuityLoss<S>(const MatT<S>&, const MatT<S>&, const MatT<S>&, ContinuityMode, \

@@ -35,6 +35,13 @@ enum class Reduction {
 template <typename S>
 S L1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, Reduction reduction,
          NoDeduce<MatT<S>>* grad);
+// L1 of each joint's error mapped by a 3x3 matrix per row (a loss frame other than the model's):
+// sum over valid frames and joints j of |M_r (pred_j - target_j)|_1, M_r = maps row r read
+// row-major (maps is (T*B, 9)), reduced as given (kMean divides by valid frames * C). Gradient
+// M_r^T sign(M_r e_j). Identity maps give L1Loss.
+template <typename S>
+S MappedL1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, const MatT<S>& maps,
+               Reduction reduction, NoDeduce<MatT<S>>* grad);
 // sum over valid frames of (pred - target)^2, reduced as given.
 template <typename S>
 S MseLoss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, Reduction reduction,

@@ -192,6 +192,43 @@ TEST(Normalize, RobustHeadingSurvivesSwappedLabelsAndANoisyFirstFrame) {
   EXPECT_LE(behind_robust, 3);
 }
 
+TEST(Normalize, MirroredCopyIsANormalisedSequenceWithSidesExchanged) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 2;
+  const NormalizationSpec spec;
+  const std::vector<int> partner = MirrorPartners(Skeleton::Sbu15());
+  EXPECT_EQ(partner[spec.left_hip], spec.right_hip);
+  EXPECT_EQ(partner[spec.right_hip], spec.left_hip);
+  EXPECT_EQ(partner[spec.root_joint], spec.root_joint);
+  for (const MotionSequence& s : GenerateSyntheticInteractions(opt)) {
+    const NormalizedSequence n = Normalize(s, spec);
+    const MotionSequence m = MirrorNormalized(n.motion);
+    EXPECT_EQ(m.id, s.id + "~mirror");
+    // Still normalised: the leader's root at the origin, its hip line along +x at frame 0, and
+    // the follower in front.
+    const Frames& lead = m.leader_frames();
+    EXPECT_NEAR(lead.row(0).segment<3>(3 * spec.root_joint).norm(), 0.0f, 1e-6f);
+    EXPECT_GE(lead(0, 3 * spec.right_hip) - lead(0, 3 * spec.left_hip), 0.0f);
+    EXPECT_EQ(CheckNormalized(m, spec), CheckNormalized(n.motion, spec));
+    // A reflection: the left hand of the copy is the right hand of the original, x negated.
+    const int lh = Skeleton::Sbu15().JointIndex("L_HAND");
+    const int rh = Skeleton::Sbu15().JointIndex("R_HAND");
+    const Frames& f = n.motion.follower_frames();
+    const Frames& g = m.follower_frames();
+    EXPECT_EQ(g(3, 3 * lh), -f(3, 3 * rh));
+    EXPECT_EQ(g(3, 3 * lh + 1), f(3, 3 * rh + 1));
+    EXPECT_EQ(g(3, 3 * lh + 2), f(3, 3 * rh + 2));
+    // Twice is the original.
+    const MotionSequence back = MirrorNormalized(m);
+    for (int p = 0; p < 2; ++p) EXPECT_EQ(back.persons[p], n.motion.persons[p]);
+  }
+  // BVH names pair too; a joint without a counterpart is its own.
+  auto rig =
+      Skeleton::Create("rig", {"Hips", "LeftUpLeg", "RightUpLeg", "Spine"}, {-1, 0, 0, 0}, {});
+  ASSERT_TRUE(rig.ok());
+  EXPECT_EQ(MirrorPartners(*rig), (std::vector<int>{0, 2, 1, 3}));
+}
+
 TEST(Normalize, SpecFromSkeletonNames) {
   absl::StatusOr<NormalizationSpec> spec = SpecForSkeleton(Skeleton::Sbu15());
   ASSERT_TRUE(spec.ok());

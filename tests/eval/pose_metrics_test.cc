@@ -3,6 +3,7 @@
 #include <cmath>
 #include <vector>
 
+#include "Eigen/SVD"
 #include "gtest/gtest.h"
 #include "model/data/normalize.h"
 #include "model/data/sbu_reader.h"
@@ -83,6 +84,49 @@ TEST(SbuNormalizedRawToMetresTest, UndoesTheRawNormalisation) {
     EXPECT_LT((back - s.follower_frames()).cwiseAbs().maxCoeff(), 1e-4f) << s.id;
     // MPJPE of the round trip in millimetres.
     EXPECT_LT(1000 * SequenceMpjpe(back, s.follower_frames()), 0.1);
+  }
+}
+
+TEST(MetricToReferenceRawMapsTest, IsTheLinearPartOfThePapersFrame) {
+  SyntheticOptions o;
+  o.sequences_per_class = 1;
+  const std::vector<MotionSequence> seqs = GenerateSyntheticInteractions(o);
+  auto spec = SpecForSkeleton(*seqs[0].skeleton, Heading::kRobust);
+  ASSERT_TRUE(spec.ok());
+  for (const MotionSequence& s : seqs) {
+    const NormalizedSequence model = Normalize(s, *spec);
+    MotionSequence raw = s;
+    ConvertSbuUnits(&raw, Units::kSbuRaw);
+    const NormalizedSequence ref = Normalize(raw, NormalizationSpec{});
+    const Frames maps = MetricToReferenceRawMaps(model.transforms, ref.transforms);
+    ASSERT_EQ(maps.rows(), s.num_frames());
+    const Frames& truth = model.motion.follower_frames();
+    Frames pred = truth;
+    for (Eigen::Index t = 0; t < pred.rows(); ++t) {
+      for (Eigen::Index c = 0; c < pred.cols(); ++c) pred(t, c) += 0.05f * std::sin(7.0f * t + c);
+    }
+    const Frames a = MetricNormalizedToReferenceRaw(pred, model.transforms, ref.transforms);
+    const Frames b = MetricNormalizedToReferenceRaw(truth, model.transforms, ref.transforms);
+    double weighted = 0;
+    for (Eigen::Index t = 0; t < pred.rows(); ++t) {
+      const Eigen::Matrix3f m =
+          Eigen::Map<const Eigen::Matrix<float, 3, 3, Eigen::RowMajor>>(maps.row(t).data());
+      // A rotation, the raw units' axis scales, a rotation: the singular values are the scales.
+      Eigen::JacobiSVD<Eigen::Matrix3f> svd(m);
+      EXPECT_NEAR(svd.singularValues()(0), 1 / 1.28, 1e-4);
+      EXPECT_NEAR(svd.singularValues()(1), 1 / 1.92, 1e-4);
+      EXPECT_NEAR(svd.singularValues()(2), 1 / 2.56, 1e-4);
+      for (Eigen::Index j = 0; j < pred.cols() / 3; ++j) {
+        const Eigen::Vector3f e =
+            (pred.row(t).segment<3>(3 * j) - truth.row(t).segment<3>(3 * j)).transpose();
+        const Eigen::Vector3f d =
+            (a.row(t).segment<3>(3 * j) - b.row(t).segment<3>(3 * j)).transpose();
+        // float rounding of coordinates of magnitude ~1
+        EXPECT_LT((m * e - d).cwiseAbs().maxCoeff(), 1e-5f) << s.id << " frame " << t;
+        weighted += (m * e).squaredNorm();
+      }
+    }
+    EXPECT_NEAR(SequenceAfd(a, b), weighted / pred.rows(), 1e-4 * weighted / pred.rows());
   }
 }
 

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "gtest/gtest.h"
+#include "model/nn/loss.h"
 #include "tests/nn/grad_check.h"
 
 namespace mixmatch::gan {
@@ -56,6 +57,20 @@ TEST(LossesTest, ReconstructionGradientAndSwitches) {
   EXPECT_EQ(l1.continuity, 0);
   // Tolerance: double: the total is computed from the same terms
   EXPECT_NEAR(l1.total, all.l1, 1e-12);
+  // The L1 term in another frame (loss_frame "paper"): the mapped L1, the others unchanged.
+  const MatD maps = RandomMat(kT * kB, 9, &rng);
+  MatD mgrad;
+  const LossTerms mapped = ReconstructionLoss<double>(c, pred, target, mask, kBones, &mgrad, &maps);
+  EXPECT_NEAR(
+      mapped.l1,
+      nn::MappedL1Loss<double>(pred, target, mask, maps, nn::Reduction::kSumPerSequence, nullptr),
+      1e-12);
+  EXPECT_NE(mapped.l1, all.l1);
+  EXPECT_EQ(mapped.bone, all.bone);
+  EXPECT_EQ(mapped.continuity, all.continuity);
+  ExpectGradMatches("recon mapped", &pred, mgrad, [&] {
+    return ReconstructionLoss<double>(c, pred, target, mask, kBones, nullptr, &maps).total;
+  });
 }
 
 TEST(LossesTest, AdversarialGradientReachesTheGeneratedMotion) {

@@ -103,6 +103,63 @@ TEST(TrainerTest, SeededTinyRunLowersTheLoss) {
   EXPECT_GT(last.d_loss, 0);
 }
 
+TEST(TrainerTest, PaperLossFrameUsesTheMapsOfEverySequence) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig model = TinyTrainConfig();
+  model.units = "metres";
+  TrainConfig paper = model;
+  paper.loss_frame = "paper";
+  // Stored only when not the default; metres only.
+  EXPECT_EQ(model.ToJson().find("loss_frame"), nullptr);
+  auto back = TrainConfig::FromJson(paper.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->loss_frame, "paper");
+  TrainConfig raw = paper;
+  raw.units = "sbu_raw";
+  EXPECT_FALSE(raw.Validate().ok());
+  TrainConfig bad = model;
+  bad.loss_frame = "camera";
+  EXPECT_FALSE(bad.Validate().ok());
+
+  std::vector<Frames> identity, scaled;
+  for (const MotionSequence& s : seqs) {
+    Frames id = Frames::Zero(s.num_frames(), 9);
+    id.col(0).setOnes();
+    id.col(4).setOnes();
+    id.col(8).setOnes();
+    identity.push_back(id);
+    Frames sc = id;
+    sc.col(8).setConstant(4);  // depth weighs 4x
+    scaled.push_back(sc);
+  }
+  auto a = Trainer::Create(model), b = Trainer::Create(paper), c = Trainer::Create(paper);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  EXPECT_FALSE((*b)->TrainEpoch(seqs, idx).ok());             // paper needs the maps
+  EXPECT_FALSE((*a)->TrainEpoch(seqs, idx, &identity).ok());  // model takes none
+  std::vector<Frames> short_list(identity.begin(), identity.end() - 1);
+  EXPECT_FALSE((*b)->TrainEpoch(seqs, idx, &short_list).ok());
+  auto sa = (*a)->TrainEpoch(seqs, idx);
+  auto sb = (*b)->TrainEpoch(seqs, idx, &identity);
+  auto sc = (*c)->TrainEpoch(seqs, idx, &scaled);
+  ASSERT_TRUE(sa.ok() && sb.ok() && sc.ok()) << sb.status() << sc.status();
+  // Identity maps train exactly as the model frame; other maps change the L1 term and the step.
+  EXPECT_EQ(sa->g_terms.l1, sb->g_terms.l1);
+  EXPECT_EQ(sa->g_loss, sb->g_loss);
+  EXPECT_GT(sc->g_terms.l1, sa->g_terms.l1);
+  auto fa = GenerateFollowers(model, (*a)->generator(), seqs, idx);
+  auto fb = GenerateFollowers(model, (*b)->generator(), seqs, idx);
+  auto fc = GenerateFollowers(model, (*c)->generator(), seqs, idx);
+  ASSERT_TRUE(fa.ok() && fb.ok() && fc.ok());
+  double same = 0, moved = 0;
+  for (size_t i = 0; i < fa->size(); ++i) {
+    same += ((*fa)[i] - (*fb)[i]).cwiseAbs().sum();
+    moved += ((*fa)[i] - (*fc)[i]).cwiseAbs().sum();
+  }
+  EXPECT_EQ(same, 0);
+  EXPECT_GT(moved, 0);
+}
+
 TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
   const auto seqs = SyntheticData(4);
   TrainConfig c = TinyTrainConfig();

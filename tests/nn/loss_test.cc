@@ -93,6 +93,45 @@ TEST(LossTest, L1AndMseGradientsAndValues) {
   }
 }
 
+TEST(LossTest, MappedL1ValueGradientAndIdentity) {
+  for (Reduction red : {Reduction::kSumPerSequence, Reduction::kMean}) {
+    SeqData d = RandomSeq(35);
+    Rng rng(36);
+    const MatD maps = RandomMat(kT * kB, 9, &rng, 2.0);
+    MatD g;
+    const double loss = MappedL1Loss<double>(d.pred, d.target, d.mask, maps, red, &g);
+    double expect = 0;
+    for (int t = 0; t < kT; ++t) {
+      for (int b = 0; b < kB; ++b) {
+        if (t >= kLengths[b]) continue;
+        const int r = t * kB + b;
+        const Eigen::Matrix3d m =
+            Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(maps.row(r).data());
+        for (int j = 0; j < kJ; ++j) {
+          const Eigen::Vector3d e =
+              (d.pred.row(r).segment(3 * j, 3) - d.target.row(r).segment(3 * j, 3)).transpose();
+          expect += (m * e).cwiseAbs().sum();
+        }
+      }
+    }
+    const double norm = red == Reduction::kMean ? (4 + 2 + 3) * 3 * kJ : kB;
+    EXPECT_NEAR(loss, expect / norm, 1e-12);  // the same sums in double
+    // |x| is not differentiable at 0; random mapped differences are never within 1e-6 of it.
+    ExpectGradMatches("mapped L1", &d.pred, g, [&] {
+      return MappedL1Loss<double>(d.pred, d.target, d.mask, maps, red, nullptr);
+    });
+    // Identity maps: the plain L1 loss and its gradient.
+    MatD id = MatD::Zero(kT * kB, 9);
+    id.col(0).setOnes();
+    id.col(4).setOnes();
+    id.col(8).setOnes();
+    MatD gi, g1;
+    EXPECT_NEAR(MappedL1Loss<double>(d.pred, d.target, d.mask, id, red, &gi),
+                L1Loss<double>(d.pred, d.target, d.mask, red, &g1), 1e-12);
+    EXPECT_LT((gi - g1).cwiseAbs().maxCoeff(), 1e-15);
+  }
+}
+
 TEST(LossTest, BoneLengthValueAndGradient) {
   SeqData d = RandomSeq(32);
   MatD g;
@@ -162,6 +201,10 @@ TEST(LossTest, PaddedFramesDoNotMatter) {
             L1Loss<double>(e.pred, e.target, e.mask, Reduction::kMean, nullptr));
   EXPECT_EQ(BoneLengthLoss<double>(d.pred, d.target, d.mask, kBones, nullptr),
             BoneLengthLoss<double>(e.pred, e.target, e.mask, kBones, nullptr));
+  Rng rng(37);
+  const MatD maps = RandomMat(kT * kB, 9, &rng);
+  EXPECT_EQ(MappedL1Loss<double>(d.pred, d.target, d.mask, maps, Reduction::kMean, nullptr),
+            MappedL1Loss<double>(e.pred, e.target, e.mask, maps, Reduction::kMean, nullptr));
   EXPECT_EQ(
       ContinuityLoss<double>(d.pred, d.target, d.mask, ContinuityMode::kVelocityMagnitude, nullptr),
       ContinuityLoss<double>(e.pred, e.target, e.mask, ContinuityMode::kVelocityMagnitude,

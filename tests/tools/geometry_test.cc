@@ -41,6 +41,46 @@ TEST(Geometry, PaperAfdOfTheTruthIsZeroInEitherGeometry) {
   }
 }
 
+// loss_frame "paper": a metric model on SBU has one map per frame of every sequence, and the
+// mirrored training copies carry the reflected maps; data without raw units is refused.
+TEST(Geometry, PaperLossMapsAndMirroredCopies) {
+  MIXMATCH_REQUIRE_SBU();
+  gan::TrainConfig c;
+  c.units = "metres";
+  c.heading = "robust";
+  c.loss_frame = "paper";
+  auto d = NormalizeForModel(PaperSequences(Units::kMetres), c);
+  ASSERT_TRUE(d.ok()) << d.status();
+  ASSERT_EQ(d->paper_maps.size(), d->seqs.size());
+  for (size_t i = 0; i < d->seqs.size(); ++i) {
+    ASSERT_EQ(d->paper_maps[i].rows(), d->seqs[i].num_frames());
+  }
+  auto maps = L1MapsFor(c, *d);
+  ASSERT_TRUE(maps.ok());
+  EXPECT_EQ(*maps, &d->paper_maps);
+  gan::TrainConfig model = c;
+  model.loss_frame = "model";
+  EXPECT_EQ(*L1MapsFor(model, *d), nullptr);
+  auto synthetic = NormalizeForModel(PaperSequences(Units::kMetres), c, /*sbu=*/false);
+  ASSERT_TRUE(synthetic.ok());
+  EXPECT_FALSE(L1MapsFor(c, *synthetic).ok());
+
+  const size_t n = d->seqs.size();
+  std::vector<int> train = {0, 5, 7};
+  ASSERT_TRUE(AddMirroredCopies(&*d, &train).ok());
+  EXPECT_EQ(train, (std::vector<int>{0, 5, 7, int(n), int(n) + 1, int(n) + 2}));
+  ASSERT_EQ(d->seqs.size(), n + 3);
+  ASSERT_EQ(d->transforms.size(), n + 3);
+  ASSERT_EQ(d->paper_maps.size(), n + 3);
+  EXPECT_EQ(d->seqs[n + 1].id, d->seqs[5].id + "~mirror");
+  // The copy's error e' is P e of the original's (x negated): its map is M P.
+  const Frames& m = d->paper_maps[5];
+  const Frames& mp = d->paper_maps[n + 1];
+  for (int k = 0; k < 9; ++k) {
+    EXPECT_EQ(mp(2, k), k % 3 == 0 ? -m(2, k) : m(2, k)) << k;
+  }
+}
+
 TEST(Geometry, RawModelDataEqualsTheRawReader) {
   MIXMATCH_REQUIRE_SBU();
   gan::TrainConfig c;  // the reference geometry (model version 1)

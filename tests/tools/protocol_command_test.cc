@@ -127,6 +127,29 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
     EXPECT_EQ(Get(Get(pooled, "mean"), "n").as_number(), 2);
     EXPECT_GE(Get(Get(pooled, "mean"), "ci95").as_number(), 0);
   }
+  // The ensemble of the two seeds' honest checkpoints (the reported weights only): averaging
+  // the poses cannot be worse than the seeds' mean per class (the squared distance is convex),
+  // and it is neither seed.
+  {
+    const Json& full = Get(variants, "full");
+    EXPECT_EQ(Get(variants, "full-trained").find("ensemble"), nullptr);
+    EXPECT_GT(Get(Get(Get(full, "ensemble"), "pooled"), "mean").as_number(), 0);
+    const Json& fold = Get(full, "folds").items()[0];
+    const Json& en = Get(Get(fold, "ensemble"), "afd");
+    ASSERT_EQ(en.items().size(), 6u);
+    const auto& runs = Get(fold, "runs").items();
+    for (int k = 0; k < 6; ++k) {
+      double seeds_mean = 0;
+      for (const Json& r : runs) {
+        seeds_mean += Get(Get(r, "honest"), "afd").items()[k].as_number() / runs.size();
+      }
+      EXPECT_LE(en.items()[k].as_number(), seeds_mean * (1 + 1e-6)) << k;
+    }
+    for (const Json& r : runs) {
+      EXPECT_NE(Get(Get(fold, "ensemble"), "mean").as_number(),
+                Get(Get(r, "honest"), "mean").as_number());
+    }
+  }
   // The weight average and the trained weights differ (decay 0.9 over a few steps).
   auto pooled_mean = [&](const char* key) {
     return Get(Get(Get(Get(Get(variants, key), "pooled"), "honest"), "mean"), "mean").as_number();
@@ -175,8 +198,9 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   for (const char* s :
        {"## Table 1", "paper OURS (its own selection)", "OURS (offline) [honest]",
         "OURS (offline) [test-selected]", "OURS (offline), no weight average [honest]",
-        "nearest neighbour (ours)", "## Per fold", "## Without the flagged sequences",
-        "s02s03/04/001", "## The nearest-neighbour baseline", "## Targets", "Commit: test",
+        "OURS (offline) [honest], ensemble of the 2 seeds", "nearest neighbour (ours)",
+        "## Per fold", "## Without the flagged sequences", "s02s03/04/001",
+        "## The nearest-neighbour baseline", "## Targets", "Commit: test",
         "## FID, diversity and recognition", "The **interaction network** reads both people",
         "| OURS (offline) | interaction |", "## Interaction Mix, per sample"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;

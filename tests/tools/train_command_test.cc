@@ -151,10 +151,55 @@ TEST(TrainCommandTest, PatienceStopsAtConvergenceAndResumes) {
             2);
 }
 
+// mirror_copies doubles the training sequences (never the validation ones); loss_frame paper
+// needs SBU's raw units and says so.
+TEST(TrainCommandTest, MirrorCopiesAndThePaperLossFrame) {
+  const std::string dir = TempDir("mirror");
+  auto base = Json::Parse(kTinyConfig);
+  ASSERT_TRUE(base.ok());
+  base->set("epochs", 1);
+  base->set("units", "metres");
+  std::string plain_log, mirror_log, paper_log;
+  ASSERT_TRUE(WriteFileAtomic(dir + "/plain.json", base->Dump()).ok());
+  ASSERT_EQ(
+      RunTool(RunTrainCommand,
+              {"--synthetic", "--config", dir + "/plain.json", "--out", dir + "/a", "--quiet"},
+              &plain_log),
+      0)
+      << plain_log;
+  base->set("mirror_copies", true);
+  ASSERT_TRUE(WriteFileAtomic(dir + "/mirror.json", base->Dump()).ok());
+  ASSERT_EQ(
+      RunTool(RunTrainCommand,
+              {"--synthetic", "--config", dir + "/mirror.json", "--out", dir + "/b", "--quiet"},
+              &mirror_log),
+      0)
+      << mirror_log;
+  EXPECT_NE(plain_log.find("data: synthetic, 18 train / 3 validation"), std::string::npos)
+      << plain_log;
+  EXPECT_NE(mirror_log.find("data: synthetic, 36 train / 3 validation"), std::string::npos)
+      << mirror_log;
+  base->set("mirror_copies", false);
+  base->set("loss_frame", "paper");
+  ASSERT_TRUE(WriteFileAtomic(dir + "/paper.json", base->Dump()).ok());
+  EXPECT_EQ(
+      RunTool(RunTrainCommand,
+              {"--synthetic", "--config", dir + "/paper.json", "--out", dir + "/c", "--quiet"},
+              &paper_log),
+      1);
+  EXPECT_NE(paper_log.find("loss_frame paper needs SBU data in metres"), std::string::npos)
+      << paper_log;
+}
+
 // The committed training configs parse and validate.
 TEST(TrainCommandTest, CommittedConfigsParse) {
   for (const char* f :
-       {"/tools/train/configs/sbu-online-fold.json", "/models/sbu-online/1/train_config.json"}) {
+       {"/tools/train/configs/sbu-online-fold.json", "/models/sbu-online/1/train_config.json",
+        "/tools/train/configs/protocol-raw-units.json",
+        "/tools/train/configs/protocol-metres-reference.json",
+        "/tools/train/configs/protocol-paper-loss.json",
+        "/tools/train/configs/protocol-mirror.json",
+        "/tools/train/configs/protocol-paper-mirror.json"}) {
     auto text = ReadFileToString(std::string(MIXMATCH_SOURCE_DIR) + f);
     ASSERT_TRUE(text.ok()) << f;
     auto j = Json::Parse(*text);

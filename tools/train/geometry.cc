@@ -36,6 +36,7 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
       MotionSequence raw = s;
       ConvertSbuUnits(&raw, Units::kSbuRaw);
       NormalizedSequence r = Normalize(raw, NormalizationSpec{});
+      d.paper_maps.push_back(eval::MetricToReferenceRawMaps(d.transforms.back(), r.transforms));
       d.reference.push_back(std::move(r.motion));
       d.reference_transforms.push_back(std::move(r.transforms));
     }
@@ -60,6 +61,44 @@ void SetDefaultBones(const ModelData& data, const std::vector<int>& train,
   config->generator.bone_parents = data.seqs[0].skeleton->parents();
   config->generator.rest_bones =
       gan::TypicalFollowerBones(data.seqs, train, config->generator.bone_parents);
+}
+
+absl::Status AddMirroredCopies(ModelData* data, std::vector<int>* train) {
+  if (train->empty()) return absl::OkStatus();
+  const std::vector<int> partner = MirrorPartners(*data->seqs[(*train)[0]].skeleton);
+  bool pairs = false;
+  for (size_t j = 0; j < partner.size(); ++j) pairs |= partner[j] != static_cast<int>(j);
+  if (!pairs) {
+    return absl::FailedPreconditionError(
+        "mirror_copies: the skeleton names no left/right joint pairs (L_/R_, Left/Right)");
+  }
+  const std::vector<int> originals = *train;
+  for (int i : originals) {
+    train->push_back(static_cast<int>(data->seqs.size()));
+    data->seqs.push_back(MirrorNormalized(data->seqs[i]));
+    data->transforms.push_back(data->transforms[i]);
+    if (!data->reference.empty()) {
+      data->reference.push_back(data->reference[i]);
+      data->reference_transforms.push_back(data->reference_transforms[i]);
+    }
+    if (!data->paper_maps.empty()) {
+      Frames m = data->paper_maps[i];  // M P with P = diag(-1, 1, 1): column x negated
+      for (int r = 0; r < 3; ++r) m.col(3 * r) *= -1;
+      data->paper_maps.push_back(std::move(m));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<const std::vector<Frames>*> L1MapsFor(const gan::TrainConfig& config,
+                                                     const ModelData& data) {
+  if (config.loss_frame != "paper") return nullptr;
+  if (data.paper_maps.size() != data.seqs.size()) {
+    return absl::InvalidArgumentError(
+        "loss_frame paper needs SBU data in metres (the paper's frame is defined by the SBU "
+        "camera's raw units)");
+  }
+  return &data.paper_maps;
 }
 
 gan::Evaluation PaperAfdOfFollowers(const gan::TrainConfig& config, const ModelData& data,

@@ -27,6 +27,10 @@ struct ModelData {
   // Metres models only: raw units, reference normalisation (the truth of the paper's AFD).
   std::vector<MotionSequence> reference;
   std::vector<std::vector<FrameTransform>> reference_transforms;
+  // Metres models only: per sequence (T, 9), the linear map of an error in the model's frame
+  // into the reference frame in raw units (eval::MetricToReferenceRawMaps; the L1 maps of
+  // TrainConfig::loss_frame "paper").
+  std::vector<Frames> paper_maps;
   // Sequences whose normalisation still puts the follower behind the leader ("id: reason").
   std::vector<std::string> unnormalised;
   // Robust heading: sequences whose left/right labels the facing check took as mirrored (ids).
@@ -47,6 +51,17 @@ absl::StatusOr<ModelData> LoadModelData(const std::string& sbu_dir, const gan::T
 // and rest_bones to the median follower bones of data.seqs[train].
 void SetDefaultBones(const ModelData& data, const std::vector<int>& train,
                      gan::TrainConfig* config);
+
+// TrainConfig::mirror_copies: appends the mirror image (MirrorNormalized) of every sequence of
+// *train to data->seqs and its index to *train. The copies keep their originals' transforms and
+// reference data (they are trained on, never scored); their L1 maps are the originals' composed
+// with the reflection. FailedPrecondition when the skeleton has no left/right joint pairs.
+absl::Status AddMirroredCopies(ModelData* data, std::vector<int>* train);
+
+// The L1 maps a trainer needs for config.loss_frame: &data.paper_maps for "paper" (the data
+// must be SBU in metres), nullptr for "model".
+absl::StatusOr<const std::vector<Frames>*> L1MapsFor(const gan::TrainConfig& config,
+                                                     const ModelData& data);
 
 // Paper-comparable AFD of followers generated in the model's frame for data.seqs[indices].
 gan::Evaluation PaperAfdOfFollowers(const gan::TrainConfig& config, const ModelData& data,

@@ -191,6 +191,9 @@ struct FoldResult {
   std::vector<std::map<int, double>> inner_curves;  // epoch -> mean validation AFD
   std::vector<FinalRun> runs;                       // by seed
   ClassAfd nn, nn_clean;
+  // The seeds' honest checkpoints as one model, their followers averaged frame by frame (only
+  // when every seed asked for has finished; afd empty otherwise).
+  ClassAfd ensemble, ensemble_clean;
   int test_sequences = 0;
 };
 
@@ -402,6 +405,43 @@ absl::StatusOr<std::optional<FinalRun>> FinalRunOf(
   return std::optional<FinalRun>(*std::move(back));
 }
 
+// The ensemble of a fold's final runs: each seed's honest checkpoint generates the test
+// followers, and the pose of every frame is the mean over the seeds. Nothing in it is chosen on
+// the test subject (the budget is the inner cross-validation's, the seeds are fixed in advance).
+absl::Status ScoreEnsemble(const Settings& st, const std::string& variant, const ModelData& geo,
+                           const Split& split, const std::vector<int>& test_clean, FoldResult* fr) {
+  if (fr->runs.size() != st.seeds.size() || st.seeds.size() < 2) return absl::OkStatus();
+  std::vector<Frames> mean;
+  gan::TrainConfig config;
+  for (const FinalRun& r : fr->runs) {
+    const std::string dir = RunDir(st, variant, fr->fold, absl::StrCat("seed", r.seed));
+    const std::string path = CheckpointAt(dir, r.budget, r.epochs);
+    if (path.empty()) {
+      return absl::FailedPreconditionError(absl::StrFormat(
+          "%s: no checkpoint of epoch %d (the budget) for the ensemble", dir, r.budget));
+    }
+    auto g = serving::ReadGenerator(path);
+    if (!g.ok()) return g.status();
+    auto followers = gan::GenerateFollowers(g->config, g->params, geo.seqs, split.test);
+    if (!followers.ok()) return followers.status();
+    config = g->config;
+    if (mean.empty()) {
+      mean = *std::move(followers);
+    } else {
+      for (size_t i = 0; i < mean.size(); ++i) mean[i] += (*followers)[i];
+    }
+  }
+  for (Frames& f : mean) f /= static_cast<float>(fr->runs.size());
+  fr->ensemble = FromEvaluation(PaperAfdOfFollowers(config, geo, split.test, mean));
+  std::vector<Frames> clean;
+  for (int i : test_clean) {
+    const auto at = std::find(split.test.begin(), split.test.end(), i) - split.test.begin();
+    clean.push_back(mean[at]);
+  }
+  fr->ensemble_clean = FromEvaluation(PaperAfdOfFollowers(config, geo, test_clean, clean));
+  return absl::OkStatus();
+}
+
 // ------------------------------------------------------------------------------------------
 // Aggregation over folds and seeds.
 
@@ -461,12 +501,16 @@ Summary Summarize(const std::vector<FoldResult>& folds, const std::vector<int>& 
   return s;
 }
 
-ClassAfd CombineNn(const std::vector<FoldResult>& folds, bool clean, bool pooled) {
+// A per-fold figure (the nearest neighbour, the ensemble) over the folds; afd empty unless every
+// fold has it.
+ClassAfd CombineFolds(const std::vector<FoldResult>& folds, ClassAfd FoldResult::*field,
+                      bool pooled) {
   std::vector<std::vector<double>> afd;
   std::vector<std::vector<int>> count;
   for (const FoldResult& fr : folds) {
-    afd.push_back(clean ? fr.nn_clean.afd : fr.nn.afd);
-    count.push_back(clean ? fr.nn_clean.count : fr.nn.count);
+    if (!(fr.*field).valid()) return {};
+    afd.push_back((fr.*field).afd);
+    count.push_back((fr.*field).count);
   }
   ClassAfd c;
   c.afd = Combine(afd, count, pooled);
@@ -476,6 +520,14 @@ ClassAfd CombineNn(const std::vector<FoldResult>& folds, bool clean, bool pooled
   }
   c.mean = MeanOfClasses(c.afd);
   return c;
+}
+
+ClassAfd CombineNn(const std::vector<FoldResult>& folds, bool clean, bool pooled) {
+  return CombineFolds(folds, clean ? &FoldResult::nn_clean : &FoldResult::nn, pooled);
+}
+
+ClassAfd CombineEnsemble(const std::vector<FoldResult>& folds, bool clean, bool pooled) {
+  return CombineFolds(folds, clean ? &FoldResult::ensemble_clean : &FoldResult::ensemble, pooled);
 }
 
 Json SummaryJson(const Summary& s) {
@@ -580,6 +632,9 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
       "AFD, per class the values at that epoch. The reference does this over 2000 epochs; here "
       "over the %d epochs of the run.\n",
       st.epochs);
+  s += "- **ensemble**: the honest checkpoints of a fold's seeds as one model, the pose of "
+       "every frame averaged over them (nothing chosen on the test subject; it costs one "
+       "generator per seed at inference).\n";
   s += "- **mean**: everywhere (tables, early stopping, results.json) the mean of the six "
        "class AFDs. **pooled**: a class's AFD over the test sequences of all folds together; "
        "**mean over folds**: the folds' class AFDs averaged. **95% CI**: over the seeds, "
@@ -589,10 +644,15 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
        "normalisation; the metric models' followers are mapped there first.\n\n";
   s += "## Table 1: AFD per class, pooled over the folds\n\n" + Header(names, "method");
   s += Row("paper OURS (its own selection)", paper, MeanOfClasses(paper));
+  const std::string ensemble_label =
+      absl::StrFormat(" [honest], ensemble of the %d seeds", static_cast<int>(st.seeds.size()));
   for (const auto& [v, folds] : rp.folds) {
     s += Row(VariantLabel(v) + " [honest]", Summarize(folds, st.seeds, Which::kHonest, true));
     s += Row(VariantLabel(v) + " [test-selected]",
              Summarize(folds, st.seeds, Which::kSelected, true));
+    if (const ClassAfd e = CombineEnsemble(folds, false, true); e.valid()) {
+      s += Row(VariantLabel(v) + ensemble_label, e.afd, e.mean);
+    }
   }
   if (!rp.folds.empty()) {
     const ClassAfd nn = CombineNn(rp.folds.begin()->second, false, true);
@@ -603,6 +663,9 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
     s += Row(VariantLabel(v) + " [honest]", Summarize(folds, st.seeds, Which::kHonest, false));
     s += Row(VariantLabel(v) + " [test-selected]",
              Summarize(folds, st.seeds, Which::kSelected, false));
+    if (const ClassAfd e = CombineEnsemble(folds, false, false); e.valid()) {
+      s += Row(VariantLabel(v) + ensemble_label, e.afd, e.mean);
+    }
   }
   if (!rp.folds.empty()) {
     const ClassAfd nn = CombineNn(rp.folds.begin()->second, false, false);
@@ -610,7 +673,8 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
   }
   s += "\n## Per fold (mean of the class AFDs; honest and test-selected: mean over seeds)\n\n";
   s += "| variant | fold | test sequences | inner subjects | budget | honest | test-selected | "
-       "selected epochs | nearest neighbour |\n|---|---|---|---|---|---|---|---|---|\n";
+       "selected epochs | ensemble | nearest neighbour |\n|---|---|---|---|---|---|---|---|---|---|"
+       "\n";
   for (const auto& [v, folds] : rp.folds) {
     for (const FoldResult& fr : folds) {
       std::vector<double> h, t;
@@ -620,10 +684,12 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
         t.push_back(r.selected_mean);
         epochs.push_back(r.selected_epoch);
       }
-      absl::StrAppendFormat(&s, "| %s | %d | %d | %s | %s | %s | %s | %s | %.3f |\n", v, fr.fold,
-                            fr.test_sequences, absl::StrJoin(fr.inner_subjects, ","),
+      absl::StrAppendFormat(&s, "| %s | %d | %d | %s | %s | %s | %s | %s | %s | %.3f |\n", v,
+                            fr.fold, fr.test_sequences, absl::StrJoin(fr.inner_subjects, ","),
                             fr.budget > 0 ? absl::StrCat(fr.budget) : "-", Cell(MeanWithCi(h)),
-                            Cell(MeanWithCi(t)), absl::StrJoin(epochs, ","), fr.nn.mean);
+                            Cell(MeanWithCi(t)), absl::StrJoin(epochs, ","),
+                            fr.ensemble.valid() ? absl::StrFormat("%.3f", fr.ensemble.mean) : "-",
+                            fr.nn.mean);
     }
   }
   s += "\n## Without the flagged sequences (honest, pooled)\n\n";
@@ -638,6 +704,9 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                Summarize(folds, st.seeds, Which::kHonest, true));
       s += Row(VariantLabel(v) + " [honest], without the flagged",
                Summarize(folds, st.seeds, Which::kHonestClean, true));
+      if (const ClassAfd e = CombineEnsemble(folds, true, true); e.valid()) {
+        s += Row(VariantLabel(v) + ensemble_label + ", without the flagged", e.afd, e.mean);
+      }
     }
     if (!rp.folds.empty()) {
       const ClassAfd nn = CombineNn(rp.folds.begin()->second, true, true);
@@ -714,11 +783,21 @@ absl::Status WriteReport(const ProtocolReport& rp) {
             SummaryJson(Summarize(folds, st.seeds, Which::kHonestClean, pooled)));
       var.set(key, std::move(p));
     }
+    if (const ClassAfd e = CombineEnsemble(folds, false, true); e.valid()) {
+      Json en = Json::Object();
+      en.set("definition",
+             "the honest checkpoints of the seeds, the followers' poses averaged over them");
+      en.set("pooled", e.ToJson());
+      en.set("mean_over_folds", CombineEnsemble(folds, false, false).ToJson());
+      en.set("pooled_without_flagged", CombineEnsemble(folds, true, true).ToJson());
+      var.set("ensemble", std::move(en));
+    }
     Json fa = Json::Array();
     for (const FoldResult& fr : folds) {
       Json f = Json::Object();
       f.set("fold", fr.fold);
       f.set("budget", fr.budget);
+      if (fr.ensemble.valid()) f.set("ensemble", fr.ensemble.ToJson());
       Json inner = Json::Array();
       for (size_t i = 0; i < fr.inner_curves.size(); ++i) {
         Json in = Json::Object();
@@ -1019,6 +1098,9 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
                 absl::StrFormat("%s fold %d seed %d: not finished, left out", v, fold, seed));
           }
         }
+      }
+      if (auto s = ScoreEnsemble(st, v, *geo, *split, clean, &frs[0]); !s.ok()) {
+        return Fail(err, s);
       }
       for (size_t k = 0; k < readings.size(); ++k) {
         rp.folds[v + readings[k].suffix].push_back(std::move(frs[k]));

@@ -30,6 +30,8 @@
 // trained weights ("validation_afd_trained" in their logs): that reading gets its own budget
 // from the same inner runs and appears as VARIANT-trained ("no weight average",
 // result-trained.json), a measurement of what the average buys at no extra training.
+// With every seed of a fold finished, the seeds' honest checkpoints are also scored as one model,
+// the followers' poses averaged over them frame by frame ("ensemble"; no seed CI: one figure).
 // "Mean" is everywhere the mean of the six class AFDs (gan::Evaluation::mean_afd). A class's
 // pooled AFD weighs every test sequence of the 7 folds alike; "mean over folds" averages the
 // folds' class AFDs. Per class, the 95% confidence interval is over the seeds (Student t).

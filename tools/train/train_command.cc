@@ -83,6 +83,9 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     if (!split.ok()) return split.status();
     d.split = *split;
   }
+  if (config.mirror_copies) {
+    if (auto s = AddMirroredCopies(&d.geo, &d.split.train); !s.ok()) return s;
+  }
   return d;
 }
 
@@ -155,8 +158,10 @@ absl::Status TrainEpochs(const gan::TrainConfig& config, const Data& data, const
                          std::ostream& out, TrainTimes* times) {
   const std::string best_path = dir + "/best.safetensors";
   double elapsed = 0;
+  auto l1_maps = L1MapsFor(config, data.geo);
+  if (!l1_maps.ok()) return l1_maps.status();
   while (t->epoch() < config.epochs && !es->Converged(config.patience)) {
-    auto st = t->TrainEpoch(data.geo.seqs, data.split.train);
+    auto st = t->TrainEpoch(data.geo.seqs, data.split.train, *l1_maps);
     if (!st.ok()) return st.status();
     elapsed += st->seconds;
     times->cpu_seconds += st->cpu_seconds;
