@@ -48,25 +48,32 @@ double Normaliser(const MatT<S>& mask, int64_t C, Reduction r) {
   return n > 0 ? n : 0;
 }
 
+// Calls f(r, w) for every valid row r = t * B + b of a (T*B, C) sequence, w = mask(t, b).
+template <typename S, typename F>
+void ForEachValidRow(const MatT<S>& mask, F f) {
+  const int64_t T = mask.rows(), B = mask.cols();
+  for (int64_t t = 0; t < T; ++t) {
+    for (int64_t b = 0; b < B; ++b) {
+      if (mask(t, b) != S(0)) f(t * B + b, static_cast<double>(mask(t, b)));
+    }
+  }
+}
+
 template <typename S, typename F, typename G>
 S MaskedElementwise(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask,
                     Reduction reduction, MatT<S>* grad, F value, G deriv) {
-  const int64_t T = mask.rows(), B = mask.cols(), C = pred.cols();
+  const int64_t C = pred.cols();
   const double norm = Normaliser(mask, C, reduction);
   if (grad != nullptr) grad->setZero(pred.rows(), C);
   if (norm <= 0) return S(0);
   double total = 0;
-  for (int64_t t = 0; t < T; ++t) {
-    for (int64_t b = 0; b < B; ++b) {
-      if (mask(t, b) == S(0)) continue;
-      const int64_t r = t * B + b;
-      for (int64_t c = 0; c < C; ++c) {
-        const double d = static_cast<double>(pred(r, c)) - target(r, c);
-        total += mask(t, b) * value(d);
-        if (grad != nullptr) (*grad)(r, c) = static_cast<S>(mask(t, b) * deriv(d) / norm);
-      }
+  ForEachValidRow<S>(mask, [&](int64_t r, double w) {
+    for (int64_t c = 0; c < C; ++c) {
+      const double d = static_cast<double>(pred(r, c)) - target(r, c);
+      total += w * value(d);
+      if (grad != nullptr) (*grad)(r, c) = static_cast<S>(w * deriv(d) / norm);
     }
-  }
+  });
   return static_cast<S>(total / norm);
 }
 
@@ -83,34 +90,29 @@ S L1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, Reduct
 template <typename S>
 S MappedL1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, const MatT<S>& maps,
                Reduction reduction, NoDeduce<MatT<S>>* grad) {
-  const int64_t T = mask.rows(), B = mask.cols(), C = pred.cols();
+  const int64_t C = pred.cols();
   const double norm = Normaliser(mask, C, reduction);
   if (grad != nullptr) grad->setZero(pred.rows(), C);
   if (norm <= 0) return S(0);
   double total = 0;
-  for (int64_t t = 0; t < T; ++t) {
-    for (int64_t b = 0; b < B; ++b) {
-      if (mask(t, b) == S(0)) continue;
-      const int64_t r = t * B + b;
-      const double w = mask(t, b);
-      for (int64_t j = 0; j + 2 < C; j += 3) {
-        double e[3], sign[3];
-        for (int k = 0; k < 3; ++k) e[k] = static_cast<double>(pred(r, j + k)) - target(r, j + k);
-        for (int i = 0; i < 3; ++i) {
-          double m = 0;
-          for (int k = 0; k < 3; ++k) m += static_cast<double>(maps(r, 3 * i + k)) * e[k];
-          total += w * std::abs(m);
-          sign[i] = m > 0 ? 1.0 : (m < 0 ? -1.0 : 0.0);
-        }
-        if (grad == nullptr) continue;
-        for (int k = 0; k < 3; ++k) {
-          double g = 0;
-          for (int i = 0; i < 3; ++i) g += static_cast<double>(maps(r, 3 * i + k)) * sign[i];
-          (*grad)(r, j + k) = static_cast<S>(w * g / norm);
-        }
+  ForEachValidRow<S>(mask, [&](int64_t r, double w) {
+    for (int64_t j = 0; j + 2 < C; j += 3) {
+      double e[3], sign[3];
+      for (int k = 0; k < 3; ++k) e[k] = static_cast<double>(pred(r, j + k)) - target(r, j + k);
+      for (int i = 0; i < 3; ++i) {
+        double m = 0;
+        for (int k = 0; k < 3; ++k) m += static_cast<double>(maps(r, 3 * i + k)) * e[k];
+        total += w * std::abs(m);
+        sign[i] = m > 0 ? 1.0 : (m < 0 ? -1.0 : 0.0);
+      }
+      if (grad == nullptr) continue;
+      for (int k = 0; k < 3; ++k) {
+        double g = 0;
+        for (int i = 0; i < 3; ++i) g += static_cast<double>(maps(r, 3 * i + k)) * sign[i];
+        (*grad)(r, j + k) = static_cast<S>(w * g / norm);
       }
     }
-  }
+  });
   return static_cast<S>(total / norm);
 }
 

@@ -155,38 +155,29 @@ TEST(TrainCommandTest, PatienceStopsAtConvergenceAndResumes) {
 // needs SBU's raw units and says so.
 TEST(TrainCommandTest, MirrorCopiesAndThePaperLossFrame) {
   const std::string dir = TempDir("mirror");
-  auto base = Json::Parse(kTinyConfig);
-  ASSERT_TRUE(base.ok());
-  base->set("epochs", 1);
-  base->set("units", "metres");
+  auto config = Json::Parse(kTinyConfig);
+  ASSERT_TRUE(config.ok());
+  config->set("epochs", 1);
+  config->set("units", "metres");
+  // Trains one epoch with *config as `name`; the exit code and the printed log.
+  auto train = [&](const std::string& name, std::string* log) {
+    EXPECT_TRUE(WriteFileAtomic(dir + "/" + name + ".json", config->Dump()).ok());
+    return RunTool(RunTrainCommand,
+                   {"--synthetic", "--config", dir + "/" + name + ".json", "--out",
+                    dir + "/" + name, "--quiet"},
+                   log);
+  };
   std::string plain_log, mirror_log, paper_log;
-  ASSERT_TRUE(WriteFileAtomic(dir + "/plain.json", base->Dump()).ok());
-  ASSERT_EQ(
-      RunTool(RunTrainCommand,
-              {"--synthetic", "--config", dir + "/plain.json", "--out", dir + "/a", "--quiet"},
-              &plain_log),
-      0)
-      << plain_log;
-  base->set("mirror_copies", true);
-  ASSERT_TRUE(WriteFileAtomic(dir + "/mirror.json", base->Dump()).ok());
-  ASSERT_EQ(
-      RunTool(RunTrainCommand,
-              {"--synthetic", "--config", dir + "/mirror.json", "--out", dir + "/b", "--quiet"},
-              &mirror_log),
-      0)
-      << mirror_log;
+  ASSERT_EQ(train("plain", &plain_log), 0) << plain_log;
+  config->set("mirror_copies", true);
+  ASSERT_EQ(train("mirror", &mirror_log), 0) << mirror_log;
   EXPECT_NE(plain_log.find("data: synthetic, 18 train / 3 validation"), std::string::npos)
       << plain_log;
   EXPECT_NE(mirror_log.find("data: synthetic, 36 train / 3 validation"), std::string::npos)
       << mirror_log;
-  base->set("mirror_copies", false);
-  base->set("loss_frame", "paper");
-  ASSERT_TRUE(WriteFileAtomic(dir + "/paper.json", base->Dump()).ok());
-  EXPECT_EQ(
-      RunTool(RunTrainCommand,
-              {"--synthetic", "--config", dir + "/paper.json", "--out", dir + "/c", "--quiet"},
-              &paper_log),
-      1);
+  config->set("mirror_copies", false);
+  config->set("loss_frame", "paper");
+  EXPECT_EQ(train("paper", &paper_log), 1);
   EXPECT_NE(paper_log.find("loss_frame paper needs SBU data in metres"), std::string::npos)
       << paper_log;
 }
