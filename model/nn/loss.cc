@@ -48,6 +48,14 @@ double Normaliser(const MatT<S>& mask, int64_t C, Reduction r) {
   return n > 0 ? n : 0;
 }
 
+// The normaliser of a masked loss over pred's channels; *grad (when non-null) zeroed to pred's
+// shape.
+template <typename S>
+double StartMaskedLoss(const MatT<S>& pred, const MatT<S>& mask, Reduction r, MatT<S>* grad) {
+  if (grad != nullptr) grad->setZero(pred.rows(), pred.cols());
+  return Normaliser(mask, pred.cols(), r);
+}
+
 // Calls f(r, w) for every valid row r = t * B + b of a (T*B, C) sequence, w = mask(t, b).
 template <typename S, typename F>
 void ForEachValidRow(const MatT<S>& mask, F f) {
@@ -63,8 +71,7 @@ template <typename S, typename F, typename G>
 S MaskedElementwise(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask,
                     Reduction reduction, MatT<S>* grad, F value, G deriv) {
   const int64_t C = pred.cols();
-  const double norm = Normaliser(mask, C, reduction);
-  if (grad != nullptr) grad->setZero(pred.rows(), C);
+  const double norm = StartMaskedLoss(pred, mask, reduction, grad);
   if (norm <= 0) return S(0);
   double total = 0;
   ForEachValidRow<S>(mask, [&](int64_t r, double w) {
@@ -91,8 +98,7 @@ template <typename S>
 S MappedL1Loss(const MatT<S>& pred, const MatT<S>& target, const MatT<S>& mask, const MatT<S>& maps,
                Reduction reduction, NoDeduce<MatT<S>>* grad) {
   const int64_t C = pred.cols();
-  const double norm = Normaliser(mask, C, reduction);
-  if (grad != nullptr) grad->setZero(pred.rows(), C);
+  const double norm = StartMaskedLoss(pred, mask, reduction, grad);
   if (norm <= 0) return S(0);
   double total = 0;
   ForEachValidRow<S>(mask, [&](int64_t r, double w) {
