@@ -350,7 +350,7 @@ int Generate(Invocation& inv) {
     if (auto s =
             WriteMotionPicture(inv.get("out"), result, real.ok() ? &*real : nullptr, label_text);
         !s.ok()) {
-      return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
+      return FailPicture(inv, s);
     }
   } else if (auto s = WriteMotionOut(inv.get("out"), result,
                                      inv.has("leader-rig") ? &as_leader : nullptr);
@@ -468,7 +468,7 @@ int Stream(Invocation& inv) {
     if (auto s = WriteMotionPicture(inv.get("out"), streamed, have_real ? &real : nullptr,
                                     inv.has("label") ? inv.get("label") : inv.get("label-vector"));
         !s.ok()) {
-      return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
+      return FailPicture(inv, s);
     }
   }
   const eval::Spread jump = eval::Summarize(eval::MaxJointSteps(follower));
@@ -727,6 +727,12 @@ std::string ProgressBar(int64_t done, int64_t total, const std::string& note) {
 int FailFile(const Invocation& inv, const absl::Status& s) {
   *inv.err << "error: " << s.message() << "\n";
   return kExitFile;
+}
+
+int FailPicture(const Invocation& inv, const absl::Status& s) {
+  if (s.code() != absl::StatusCode::kFailedPrecondition) return FailFile(inv, s);
+  *inv.err << "error: " << s.message() << "\n";
+  return kExitFailure;
 }
 
 bool ResampledFits(const Invocation& inv, int64_t rows, double from_fps, double to_fps, int* code) {

@@ -64,6 +64,9 @@ std::string ProgressBar(int64_t done, int64_t total, const std::string& note);
 
 // A file error keeps its message, classed as exit 4.
 int FailFile(const Invocation& inv, const absl::Status& s);
+// A picture that could not be written: FAILED_PRECONDITION (this build has no viewer script) is
+// a local failure, exit 1; anything else a file error, exit 4.
+int FailPicture(const Invocation& inv, const absl::Status& s);
 // The most frames a leader may have after resampling to another rate.
 inline constexpr int kMaxResampledFrames = 1000000;
 // False (and the error written, *code set) when `rows` frames at from_fps resampled to to_fps

@@ -159,7 +159,7 @@ int RunRender(Invocation& inv) {
   auto scene = viz::SceneFromClips(clips, inv.get("title"));
   if (!scene.ok()) return FailFile(inv, scene.status());
   if (auto s = viz::WritePicture(inv.get("out"), *scene, o); !s.ok()) {
-    return s.code() == absl::StatusCode::kFailedPrecondition ? Fail(inv, s) : FailFile(inv, s);
+    return FailPicture(inv, s);
   }
   if (inv.json) {
     Json j = Json::Object();
