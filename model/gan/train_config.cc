@@ -35,6 +35,7 @@ absl::Status TrainConfig::Validate() const {
     return bad("optimizer must be rmsprop or adam");
   if (!(learning_rate > 0)) return bad("learning_rate must be positive");
   if (clip_norm < 0) return bad("clip_norm must be >= 0");
+  if (!(lr_halflife_epochs >= 0)) return bad("lr_halflife_epochs must be >= 0");
   if (pad_to < 0 || validate_every < 0 || checkpoint_every < 0) {
     return bad("pad_to, validate_every and checkpoint_every must be >= 0");
   }
@@ -71,6 +72,7 @@ void Fields(F& f, C& c) {
   f.String("optimizer", &c.optimizer);
   f.Number("learning_rate", &c.learning_rate);
   f.Number("clip_norm", &c.clip_norm);
+  f.Number("lr_halflife_epochs", &c.lr_halflife_epochs, /*write=*/c.lr_halflife_epochs > 0);
   f.Number("ema_decay", &c.ema_decay, /*write=*/c.ema_decay > 0);
   f.Int("pad_to", &c.pad_to);
   f.Int("validate_every", &c.validate_every);

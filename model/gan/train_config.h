@@ -34,6 +34,11 @@ struct TrainConfig {
   std::string optimizer = "rmsprop";  // default "rmsprop" (the reference); or "adam"
   float learning_rate = 1e-3f;        // default 1e-3 (the reference code; the paper says 1e-2)
   double clip_norm = 0;               // default 0 = no gradient clipping
+  // Learning-rate schedule: default 0 = constant. H > 0: epoch e (0-based) trains with
+  // learning_rate * 0.5^(e / H), for G and D alike. A function of the epoch alone, so a run
+  // stopped at epoch e has trained exactly as the first e epochs of a longer one (the
+  // protocol's inner runs pick a budget that its final runs then train to).
+  double lr_halflife_epochs = 0;
   // Weight averaging of the generator: default 0 = off. In (0, 1): the trainer keeps the
   // exponential moving average of the generator's weights, ema = ema_decay ema + (1 - ema_decay)
   // w after every generator step (started at the initial weights), and reports it: validation,

@@ -133,6 +133,11 @@ absl::Status Register(nn::ParamRegistry* reg, std::vector<nn::NamedTensor<float>
 
 }  // namespace
 
+double LearningRateAt(const TrainConfig& c, int epoch) {
+  if (c.lr_halflife_epochs <= 0) return c.learning_rate;
+  return c.learning_rate * std::exp2(-epoch / c.lr_halflife_epochs);
+}
+
 std::vector<float> MeanBoneLengths(const Frames& person, const std::vector<int>& parents,
                                    int frames) {
   const int J = static_cast<int>(parents.size());
@@ -338,6 +343,9 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   }
   const auto& bones = seqs[indices[0]].skeleton->bones();
   const bool use_d = config_.loss.use_discriminator;
+  st.learning_rate = LearningRateAt(config_, epoch_);
+  g_opt_->set_learning_rate(static_cast<float>(st.learning_rate));
+  d_opt_->set_learning_rate(static_cast<float>(st.learning_rate));
   const auto batches =
       BucketByLength(seqs, indices, config_.batch_size, config_.seed + 1000003ULL * epoch_);
   for (const auto& idx : batches) {

@@ -47,11 +47,12 @@ namespace mixmatch::gan {
 struct EpochStats {
   int epoch = 0;  // 1-based number of the epoch just finished
   int sequences = 0;
-  double d_loss = 0;       // mean per batch
-  double g_loss = 0;       // mean per batch (weighted total)
-  LossTerms g_terms;       // mean per batch (unweighted terms)
-  double seconds = 0;      // wall time of the epoch
-  double cpu_seconds = 0;  // process CPU time of the epoch (robust to a busy machine)
+  double learning_rate = 0;  // the step size of the epoch (TrainConfig::lr_halflife_epochs)
+  double d_loss = 0;         // mean per batch
+  double g_loss = 0;         // mean per batch (weighted total)
+  LossTerms g_terms;         // mean per batch (unweighted terms)
+  double seconds = 0;        // wall time of the epoch
+  double cpu_seconds = 0;    // process CPU time of the epoch (robust to a busy machine)
   // Wall time of the phases of the epoch's steps (a profile; they sum to about `seconds`).
   double g_forward_seconds = 0;   // G(A) (with threads = 2 also the fake pass of the D step)
   double d_step_seconds = 0;      // the rest of the D step (passes, sum, optimiser)
@@ -70,6 +71,9 @@ struct Evaluation {
   // sequences counts as much as one with few.
   double mean_afd = 0;
 };
+
+// The learning rate of epoch `epoch` (0-based; epochs finished before it) under c's schedule.
+double LearningRateAt(const TrainConfig& c, int epoch);
 
 // Bone lengths of a person's frames (T, 3J): (J) the mean over the first `frames` frames (all
 // when < 0) of each bone parent(j) -> j; 0 at roots.

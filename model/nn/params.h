@@ -84,6 +84,10 @@ class Optimizer {
   // type or shape mismatch; NotFound when a registered parameter has no state.
   virtual absl::Status ImportState(const Checkpoint& ckpt, const ParamRegistry& params) = 0;
   virtual int64_t steps() const = 0;
+  // The step size of the next Step() calls (a schedule sets it between steps; not state: a
+  // resumed run sets it again from its epoch).
+  virtual float learning_rate() const = 0;
+  virtual void set_learning_rate(float lr) = 0;
 };
 
 struct RmsPropOptions {
@@ -102,6 +106,8 @@ class RmsProp : public Optimizer {
   void ExportState(Checkpoint* ckpt) const override;
   absl::Status ImportState(const Checkpoint& ckpt, const ParamRegistry& params) override;
   int64_t steps() const override { return steps_; }
+  float learning_rate() const override { return options_.learning_rate; }
+  void set_learning_rate(float lr) override { options_.learning_rate = lr; }
 
  private:
   RmsPropOptions options_;
@@ -126,6 +132,8 @@ class Adam : public Optimizer {
   void ExportState(Checkpoint* ckpt) const override;
   absl::Status ImportState(const Checkpoint& ckpt, const ParamRegistry& params) override;
   int64_t steps() const override { return steps_; }
+  float learning_rate() const override { return options_.learning_rate; }
+  void set_learning_rate(float lr) override { options_.learning_rate = lr; }
 
  private:
   AdamOptions options_;

@@ -160,6 +160,46 @@ TEST(TrainerTest, PaperLossFrameUsesTheMapsOfEverySequence) {
   EXPECT_GT(moved, 0);
 }
 
+TEST(TrainerTest, LearningRateHalvesEveryHalflife) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig constant = TinyTrainConfig();
+  TrainConfig decayed = constant;
+  decayed.lr_halflife_epochs = 2;
+  EXPECT_EQ(constant.ToJson().find("lr_halflife_epochs"), nullptr);  // stored only when on
+  auto back = TrainConfig::FromJson(decayed.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->lr_halflife_epochs, 2);
+  TrainConfig bad = constant;
+  bad.lr_halflife_epochs = -1;
+  EXPECT_FALSE(bad.Validate().ok());
+  EXPECT_EQ(LearningRateAt(constant, 7), constant.learning_rate);
+  EXPECT_NEAR(LearningRateAt(decayed, 4), decayed.learning_rate / 4, 1e-12);
+
+  auto a = Trainer::Create(constant), b = Trainer::Create(decayed);
+  ASSERT_TRUE(a.ok() && b.ok());
+  const double lr = constant.learning_rate;
+  const double want[3] = {lr, lr / std::sqrt(2.0), lr / 2};
+  std::vector<double> moved;
+  for (int e = 0; e < 3; ++e) {
+    auto sa = (*a)->TrainEpoch(seqs, idx);
+    auto sb = (*b)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(sa.ok() && sb.ok());
+    EXPECT_EQ(sa->learning_rate, lr);
+    EXPECT_NEAR(sb->learning_rate, want[e], 1e-9) << e;
+    auto fa = GenerateFollowers(constant, (*a)->generator(), seqs, idx);
+    auto fb = GenerateFollowers(decayed, (*b)->generator(), seqs, idx);
+    ASSERT_TRUE(fa.ok() && fb.ok());
+    double d = 0;
+    for (size_t i = 0; i < fa->size(); ++i) d += ((*fa)[i] - (*fb)[i]).cwiseAbs().sum();
+    moved.push_back(d);
+  }
+  // Epoch 1 trains at the same rate (bit-identical); from epoch 2 on the runs part.
+  EXPECT_EQ(moved[0], 0);
+  EXPECT_GT(moved[1], 0);
+  EXPECT_GT(moved[2], 0);
+}
+
 TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
   const auto seqs = SyntheticData(4);
   TrainConfig c = TinyTrainConfig();

@@ -57,6 +57,40 @@ TEST(RmsPropTest, MatchesHandComputedKerasUpdate) {
   EXPECT_EQ(opt.steps(), 2);
 }
 
+// A schedule sets the step size between steps; the optimiser's state is untouched by it.
+TEST(OptimizerTest, SetLearningRateScalesTheNextStep) {
+  for (const bool adam : {false, true}) {
+    Mat p(1, 2), q(1, 2), g, h;
+    p << 1.0f, -2.0f;
+    q = p;
+    ParamRegistry a, b;
+    ASSERT_TRUE(a.Add("p", &p, &g).ok());
+    ASSERT_TRUE(b.Add("p", &q, &h).ok());
+    std::unique_ptr<Optimizer> full, half;
+    if (adam) {
+      full = std::make_unique<Adam>();
+      half = std::make_unique<Adam>();
+    } else {
+      full = std::make_unique<RmsProp>();
+      half = std::make_unique<RmsProp>();
+    }
+    EXPECT_FLOAT_EQ(full->learning_rate(), 1e-3f);
+    half->set_learning_rate(5e-4f);
+    EXPECT_FLOAT_EQ(half->learning_rate(), 5e-4f);
+    g.resize(1, 2);
+    g << 0.5f, 0.1f;
+    h = g;
+    ASSERT_TRUE(full->Step(a).ok());
+    ASSERT_TRUE(half->Step(b).ok());
+    for (int i = 0; i < 2; ++i) {
+      const double moved_full = p(0, i) - (i == 0 ? 1.0 : -2.0);
+      const double moved_half = q(0, i) - (i == 0 ? 1.0 : -2.0);
+      EXPECT_NE(moved_full, 0) << adam;
+      EXPECT_NEAR(moved_half / moved_full, 0.5, 1e-3) << adam << " " << i;
+    }
+  }
+}
+
 TEST(AdamTest, MatchesHandComputedKerasUpdate) {
   Mat p(1, 1), g(1, 1);
   p << 0.5f;

@@ -190,7 +190,8 @@ TEST(TrainCommandTest, CommittedConfigsParse) {
         "/tools/train/configs/protocol-metres-reference.json",
         "/tools/train/configs/protocol-paper-loss.json",
         "/tools/train/configs/protocol-mirror.json",
-        "/tools/train/configs/protocol-paper-mirror.json"}) {
+        "/tools/train/configs/protocol-paper-mirror.json",
+        "/tools/train/configs/protocol-lr-halflife.json"}) {
     auto text = ReadFileToString(std::string(MIXMATCH_SOURCE_DIR) + f);
     ASSERT_TRUE(text.ok()) << f;
     auto j = Json::Parse(*text);

@@ -180,6 +180,7 @@ absl::Status TrainEpochs(const gan::TrainConfig& config, const Data& data, const
     rec.set("sequences_per_second", sps);
     rec.set("seconds", st->seconds);
     rec.set("cpu_seconds", st->cpu_seconds);
+    if (config.lr_halflife_epochs > 0) rec.set("learning_rate", st->learning_rate);
     std::string line = absl::StrFormat(
         "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s (%.1f per "
         "CPU s)  ETA %s",
