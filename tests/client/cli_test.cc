@@ -627,10 +627,27 @@ TEST_F(ServerFixture, StreamResumesOnAnotherServerWhenItsServerDrains) {
   co.lb_policy = "round_robin";
   auto both = client::Client::Connect("ipv4:" + a_addr + "," + b_addr, co);
   ASSERT_TRUE(both.ok());
-  so.realtime = true;  // 1.3 s, drained after 0.5 s
+  so.realtime = true;  // 1.3 s, drained once about 45 frames have gone out
   so.resume_every = 20;
+  // The frames both servers have answered (mixmatch_frames_out_total), so that the drain comes
+  // mid-stream however long the stream took to start on a busy machine.
+  auto frames_out = [&] {
+    double n = 0;
+    for (const std::string& text : {server_->MetricsText(), (*b)->MetricsText()}) {
+      for (absl::string_view line : absl::StrSplit(text, '\n')) {
+        if (!absl::StartsWith(line, "mixmatch_frames_out_total")) continue;
+        double v = 0;
+        if (absl::SimpleAtod(line.substr(line.rfind(' ') + 1), &v)) n += v;
+      }
+    }
+    return n;
+  };
+  const double before = frames_out();
   std::thread drain([&] {
-    absl::SleepFor(absl::Milliseconds(500));
+    const absl::Time deadline = absl::Now() + absl::Seconds(20);
+    while (frames_out() - before < 45 && absl::Now() < deadline) {
+      absl::SleepFor(absl::Milliseconds(2));
+    }
     (server_->active_sessions() > 0 ? server_.get() : b->get())->Drain(absl::Seconds(5));
   });
   auto got = (*both)->Stream(so, client::ToPoseFrames(leader));
