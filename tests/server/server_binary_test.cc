@@ -161,8 +161,13 @@ TEST(ServerBinary, RejectedHugeMessagesDoNotKeepTheirMemory) {
     EXPECT_EQ(s.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED) << s.error_message();
   }
   EXPECT_EQ(generate(45).error_code(), grpc::StatusCode::OK);
-  absl::SleepFor(absl::Milliseconds(2500));  // the server trims its free heap once a second
-  const int64_t after = RssBytes(pid);
+  // The server trims its free heap once a second: wait for a trim (up to 10 s on a busy
+  // machine; the bug kept 350 MB or more for good).
+  int64_t after = RssBytes(pid);
+  for (int i = 0; i < 40 && after - before >= (8 << 20); ++i) {
+    absl::SleepFor(absl::Milliseconds(250));
+    after = RssBytes(pid);
+  }
 
   ASSERT_GT(before, 0);
   EXPECT_LT(after - before, 8 << 20) << "RSS before " << before << " after " << after;
