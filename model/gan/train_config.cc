@@ -85,6 +85,7 @@ void Fields(F& f, C& c) {
   f.Bool("exact_bones", &c.exact_bones);
   f.String("loss_frame", &c.loss_frame, /*write=*/c.loss_frame != "model");
   f.Bool("mirror_copies", &c.mirror_copies, /*write=*/c.mirror_copies);
+  f.Bool("role_swap_copies", &c.role_swap_copies, /*write=*/c.role_swap_copies);
 }
 
 }  // namespace

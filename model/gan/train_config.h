@@ -84,6 +84,11 @@ struct TrainConfig {
   // sequence in the model's frame (MirrorNormalized: a left-handed punch from a right-handed
   // one), so an epoch sees twice the sequences. Validation and test sequences are never copied.
   bool mirror_copies = false;
+  // role_swap_copies: default off. On (SBU data only), the train command adds, for every
+  // training sequence of a symmetric interaction (shaking hands, hugging: SbuSymmetricClasses,
+  // fixed by the data layer), the copy with leader and follower exchanged, normalised in the new
+  // leader's frame. Validation and test sequences are never copied.
+  bool role_swap_copies = false;
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;

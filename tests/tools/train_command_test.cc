@@ -8,6 +8,8 @@
 
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
+#include "model/data/sbu_reader.h"
+#include "model/data/splits.h"
 #include "model/data/synthetic.h"
 #include "model/gan/trainer.h"
 #include "model/nn/checkpoint.h"
@@ -182,6 +184,79 @@ TEST(TrainCommandTest, MirrorCopiesAndThePaperLossFrame) {
       << paper_log;
 }
 
+// role_swap_copies adds the leader-follower exchange of every training sequence of a symmetric
+// class (shaking hands, hugging) and of nothing else: the validation and test parts keep their
+// recorded sequences only. Synthetic data has no symmetric classes and is refused.
+TEST(TrainCommandTest, RoleSwapCopiesOfTheSymmetricTrainingSequences) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string dir = TempDir("role_swap");
+  auto config = Json::Parse(R"({
+    "epochs": 1, "validate_every": 0, "units": "metres",
+    "generator": {"causal": true, "window": 4, "init_decoder_from_encoder": false,
+                  "stream_hidden": 3, "stream_dense_extra": 2, "attention_units": 4},
+    "discriminator": {"hidden": 4}
+  })");
+  ASSERT_TRUE(config.ok());
+  struct Counts {
+    int train = -1, validation = -1, test = -1;
+  };
+  auto train = [&](const std::string& name, Counts* counts) {
+    EXPECT_TRUE(WriteFileAtomic(dir + "/" + name + ".json", config->Dump()).ok());
+    std::string log;
+    const int code =
+        RunTool(RunTrainCommand,
+                {"--sbu", ::mixmatch::testing::SbuDir(), "--fold", "1", "--validation-subject", "2",
+                 "--config", dir + "/" + name + ".json", "--out", dir + "/" + name, "--quiet"},
+                &log);
+    const size_t at = log.find("data: ");
+    EXPECT_NE(at, std::string::npos) << log;
+    if (at != std::string::npos) {
+      const size_t comma = log.find(", ", at);
+      EXPECT_EQ(std::sscanf(log.c_str() + comma, ", %d train / %d validation / %d test",
+                            &counts->train, &counts->validation, &counts->test),
+                3)
+          << log;
+    }
+    return code;
+  };
+  Counts plain, swapped;
+  ASSERT_EQ(train("plain", &plain), 0);
+  config->set("role_swap_copies", true);
+  ASSERT_EQ(train("swapped", &swapped), 0);
+  // The symmetric classes' training sequences, from the same split of the recorded data.
+  SbuOptions o;
+  o.classes = {3, 4, 5, 6, 7, 8};
+  auto ds = ReadSbuDataset(::mixmatch::testing::SbuDir(), o);
+  ASSERT_TRUE(ds.ok()) << ds.status();
+  auto split = LeaveOneSubjectOut(ds->sequences, 1, 2);
+  ASSERT_TRUE(split.ok()) << split.status();
+  int symmetric = 0;
+  for (int i : split->train) {
+    const int c = ds->sequences[i].class_id;
+    symmetric += std::find(SbuSymmetricClasses().begin(), SbuSymmetricClasses().end(), c) !=
+                 SbuSymmetricClasses().end();
+  }
+  EXPECT_GT(symmetric, 10);
+  EXPECT_EQ(plain.train, static_cast<int>(split->train.size()));
+  EXPECT_EQ(swapped.train, plain.train + symmetric);
+  EXPECT_EQ(swapped.validation, plain.validation);
+  EXPECT_EQ(swapped.test, plain.test);
+  EXPECT_GT(plain.validation, 0);
+  EXPECT_GT(plain.test, 0);
+
+  auto synthetic = Json::Parse(kTinyConfig);
+  ASSERT_TRUE(synthetic.ok());
+  synthetic->set("role_swap_copies", true);
+  ASSERT_TRUE(WriteFileAtomic(dir + "/synthetic.json", synthetic->Dump()).ok());
+  std::string log;
+  EXPECT_EQ(RunTool(RunTrainCommand,
+                    {"--synthetic", "--config", dir + "/synthetic.json", "--out",
+                     dir + "/synthetic", "--quiet"},
+                    &log),
+            1);
+  EXPECT_NE(log.find("role_swap_copies needs SBU data"), std::string::npos) << log;
+}
+
 // The committed training configs parse and validate.
 TEST(TrainCommandTest, CommittedConfigsParse) {
   for (const char* f :
@@ -191,7 +266,8 @@ TEST(TrainCommandTest, CommittedConfigsParse) {
         "/tools/train/configs/protocol-paper-loss.json",
         "/tools/train/configs/protocol-mirror.json",
         "/tools/train/configs/protocol-paper-mirror.json",
-        "/tools/train/configs/protocol-lr-halflife.json"}) {
+        "/tools/train/configs/protocol-lr-halflife.json",
+        "/tools/train/configs/protocol-role-swap.json"}) {
     auto text = ReadFileToString(std::string(MIXMATCH_SOURCE_DIR) + f);
     ASSERT_TRUE(text.ok()) << f;
     auto j = Json::Parse(*text);

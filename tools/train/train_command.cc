@@ -1,5 +1,6 @@
 #include "tools/train/train_command.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -42,6 +43,10 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
   Data d;
   std::vector<MotionSequence> raw;
   if (args.Has("synthetic")) {
+    if (config.role_swap_copies) {
+      return absl::InvalidArgumentError(
+          "role_swap_copies needs SBU data (its symmetric classes); --synthetic has none");
+    }
     SyntheticOptions o;
     o.sequences_per_class = 12;
     raw = GenerateSyntheticInteractions(o);
@@ -53,6 +58,7 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     SbuOptions o;  // the model's units (raw: the paper's AFD units, as read)
     o.units = config.units == "metres" ? Units::kMetres : Units::kSbuRaw;
     o.classes = config.class_ids;
+    o.add_role_swapped = config.role_swap_copies;
     auto ds = ReadSbuDataset(args.Get("sbu"), o);
     if (!ds.ok()) return ds.status();
     raw = std::move(ds->sequences);
@@ -83,6 +89,15 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     if (!split.ok()) return split.status();
     d.split = *split;
   }
+  // A role-swapped copy shares its original's subjects, hence its part of the split: it trains
+  // with it and is never validated or tested on.
+  auto originals_only = [&](std::vector<int>* part) {
+    part->erase(std::remove_if(part->begin(), part->end(),
+                               [&](int i) { return d.geo.seqs[i].role_swapped; }),
+                part->end());
+  };
+  originals_only(&d.split.validation);
+  originals_only(&d.split.test);
   if (config.mirror_copies) {
     if (auto s = AddMirroredCopies(&d.geo, &d.split.train); !s.ok()) return s;
   }
