@@ -199,7 +199,8 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
        {"## Table 1", "paper OURS (its own selection)", "OURS (offline) [honest]",
         "OURS (offline) [test-selected]", "OURS (offline), no weight average [honest]",
         "OURS (offline) [honest], ensemble of the 2 seeds", "nearest neighbour (ours)",
-        "## Per fold", "## Without the flagged sequences", "s02s03/04/001",
+        "## Per fold", "## Without the flagged sequences",
+        "no early stopping, a constant learning rate", "s02s03/04/001",
         "## The nearest-neighbour baseline", "## Targets", "Commit: test",
         "## FID, diversity and recognition", "The **interaction network** reads both people",
         "| OURS (offline) | interaction |", "## Interaction Mix, per sample"}) {

@@ -202,6 +202,7 @@ struct Settings {
   std::vector<int> folds, seeds;
   int epochs = 100, inner = 2, inner_every = 5, grid = 10;
   double ema_decay = 0.99;
+  double lr_halflife_epochs = 0;  // the training config's learning-rate schedule (0: constant)
   bool train = true;
   std::vector<std::string> class_names;
 };
@@ -618,13 +619,18 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                        : std::string("off"),
       Duration(rp.wall_seconds));
   s += "## Protocols\n\n";
-  s += "- **honest**: for test subject K, the inner cross-validation trains on the sequences "
-       "without K and without one more training subject V, scores V, and repeats for the "
-       "inner subjects; the epoch budget is the grid epoch with the lowest mean over those "
-       "curves. The model is then trained on **every** sequence without K (nothing carved out) "
-       "and its checkpoint at the budget is scored on K once. The training run also scores K "
-       "after every epoch, but nothing in it depends on those scores (no early stopping, a "
-       "constant learning rate).\n";
+  absl::StrAppendFormat(
+      &s,
+      "- **honest**: for test subject K, the inner cross-validation trains on the sequences "
+      "without K and without one more training subject V, scores V, and repeats for the "
+      "inner subjects; the epoch budget is the grid epoch with the lowest mean over those "
+      "curves. The model is then trained on **every** sequence without K (nothing carved out) "
+      "and its checkpoint at the budget is scored on K once. The training run also scores K "
+      "after every epoch, but nothing in it depends on those scores (no early stopping, %s).\n",
+      st.lr_halflife_epochs > 0
+          ? absl::StrFormat("a learning rate fixed in advance: halved every %g epochs",
+                            st.lr_halflife_epochs)
+          : std::string("a constant learning rate"));
   absl::StrAppendFormat(
       &s,
       "- **test-selected** (the reference code's rule; it selects on the test data, for "
@@ -1022,6 +1028,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
     return 2;
   }
   base->ema_decay = st.ema_decay;
+  st.lr_halflife_epochs = base->lr_halflife_epochs;
   for (int id : base->class_ids) {
     st.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
   }
