@@ -17,6 +17,12 @@ std::string PairName(const MotionSequence& s) {
   return absl::StrFormat("s%02ds%02d", s.subject_a, s.subject_b);
 }
 
+// Adds sequence i to a validation or test part unless it is an added role-swapped copy: a copy
+// trains beside its original or is left out.
+void Place(const MotionSequence& s, int i, std::vector<int>* part) {
+  if (!s.role_swapped) part->push_back(i);
+}
+
 }  // namespace
 
 absl::StatusOr<Split> LeaveOneSubjectOut(const std::vector<MotionSequence>& seqs, int test_subject,
@@ -34,9 +40,9 @@ absl::StatusOr<Split> LeaveOneSubjectOut(const std::vector<MotionSequence>& seqs
   split.name = absl::StrCat("loso-", test_subject);
   for (int i = 0; i < static_cast<int>(seqs.size()); ++i) {
     if (Involves(seqs[i], test_subject)) {
-      split.test.push_back(i);
+      Place(seqs[i], i, &split.test);
     } else if (validation_subject > 0 && Involves(seqs[i], validation_subject)) {
-      split.validation.push_back(i);
+      Place(seqs[i], i, &split.validation);
     } else {
       split.train.push_back(i);
     }
@@ -65,9 +71,9 @@ absl::StatusOr<Split> SbuPairFold(const std::vector<MotionSequence>& seqs, int f
   for (int i = 0; i < static_cast<int>(seqs.size()); ++i) {
     const std::string pair = PairName(seqs[i]);
     if (std::find(test.begin(), test.end(), pair) != test.end()) {
-      split.test.push_back(i);
+      Place(seqs[i], i, &split.test);
     } else if (with_validation && std::find(val.begin(), val.end(), pair) != val.end()) {
-      split.validation.push_back(i);
+      Place(seqs[i], i, &split.validation);
     } else {
       split.train.push_back(i);
     }

@@ -4,7 +4,9 @@
 // k takes part; 7 folds for SBU's 7 subjects. The validation carve-out takes the sequences of one
 // training subject (by default the next subject, k mod 7 + 1) out of the training set, so model
 // selection never sees the test fold. Train, validation and test are disjoint, and no training
-// sequence involves the test or the validation subject.
+// sequence involves the test or the validation subject. Added role-swapped copies
+// (MotionSequence::role_swapped) only ever train: a copy whose original trains trains too, the
+// others are in no part, so a model is never validated or tested on them.
 //
 // SBU five-fold pair split (the data set's standard one): fold k tests on the pairs of set k;
 // validation uses the pairs of set (k mod 5) + 1.

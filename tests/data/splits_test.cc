@@ -87,6 +87,49 @@ TEST_F(SplitsTest, PairFoldsPartitionTheData) {
   EXPECT_FALSE(SbuPairFold(seqs_, 6).ok());
 }
 
+// Role-swapped copies (SbuOptions::add_role_swapped) train beside their originals and are never
+// validated or tested on: a copy of a validation or test sequence is in no part.
+TEST_F(SplitsTest, RoleSwappedCopiesOnlyTrain) {
+  SbuOptions opt;
+  opt.classes = SbuPaperClasses();
+  opt.add_role_swapped = true;
+  absl::StatusOr<SbuDataset> data = ReadSbuDataset(testing::SbuDir(), opt);
+  ASSERT_TRUE(data.ok()) << data.status();
+  const std::vector<MotionSequence>& seqs = data->sequences;
+  ASSERT_GT(seqs.size(), seqs_.size());
+  auto check = [&](const Split& split) {
+    std::set<std::string> training;
+    for (int i : split.train) {
+      if (!seqs[i].role_swapped) training.insert(seqs[i].id);
+    }
+    int copies = 0;
+    for (int i : split.train) {
+      if (!seqs[i].role_swapped) continue;
+      ++copies;
+      const std::string original = seqs[i].id.substr(0, seqs[i].id.size() - 8);  // "#swapped"
+      EXPECT_EQ(training.count(original), 1u) << split.name << ": " << seqs[i].id;
+    }
+    EXPECT_GT(copies, 0) << split.name;
+    for (const auto* part : {&split.validation, &split.test}) {
+      for (int i : *part) EXPECT_FALSE(seqs[i].role_swapped) << split.name << ": " << seqs[i].id;
+    }
+    // The recorded sequences are split as without the copies.
+    EXPECT_EQ(split.train.size() - copies + split.validation.size() + split.test.size(),
+              seqs_.size())
+        << split.name;
+  };
+  for (int k = 1; k <= kSbuSubjects; ++k) {
+    absl::StatusOr<Split> split = LeaveOneSubjectOut(seqs, k);
+    ASSERT_TRUE(split.ok());
+    check(*split);
+  }
+  for (int k = 1; k <= 5; ++k) {
+    absl::StatusOr<Split> split = SbuPairFold(seqs, k);
+    ASSERT_TRUE(split.ok());
+    check(*split);
+  }
+}
+
 TEST_F(SplitsTest, Deterministic) {
   for (int k = 1; k <= kSbuSubjects; ++k) {
     EXPECT_EQ(LeaveOneSubjectOut(seqs_, k)->train, LeaveOneSubjectOut(seqs_, k)->train);

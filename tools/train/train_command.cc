@@ -1,6 +1,5 @@
 #include "tools/train/train_command.h"
 
-#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -89,15 +88,6 @@ absl::StatusOr<Data> LoadData(const Args& args, const gan::TrainConfig& config, 
     if (!split.ok()) return split.status();
     d.split = *split;
   }
-  // A role-swapped copy shares its original's subjects, hence its part of the split: it trains
-  // with it and is never validated or tested on.
-  auto originals_only = [&](std::vector<int>* part) {
-    part->erase(std::remove_if(part->begin(), part->end(),
-                               [&](int i) { return d.geo.seqs[i].role_swapped; }),
-                part->end());
-  };
-  originals_only(&d.split.validation);
-  originals_only(&d.split.test);
   if (config.mirror_copies) {
     if (auto s = AddMirroredCopies(&d.geo, &d.split.train); !s.ok()) return s;
   }
