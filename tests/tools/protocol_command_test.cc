@@ -4,6 +4,7 @@
 // statistics it rests on.
 #include "tools/train/protocol_command.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <sstream>
@@ -215,6 +216,61 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   EXPECT_EQ(*again, *text);
 }
 
+// --inner-epochs: the inner runs stop there (the budget is at most it), the final runs train
+// --epochs, and the test-selected scan covers all of them.
+TEST(ProtocolCommand, InnerRunsCanBeShorterThanTheFinalRuns) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string out = TempDir("protocol-inner-epochs");
+  std::ostringstream o, e;
+  ASSERT_EQ(
+      RunProtocolCommand(
+          {"--sbu",    SbuDir(), "--out",          out,    "--folds", "1",   "--seeds",       "1",
+           "--epochs", "6",      "--inner-epochs", "4",    "--inner", "2",   "--inner-every", "1",
+           "--grid",   "2",      "--variants",     "full", "--sizes", "tiny"},
+          o, e),
+      0)
+      << e.str() << o.str();
+  auto last_epoch = [](const std::string& log_path) {
+    auto text = ReadFileToString(log_path);
+    EXPECT_TRUE(text.ok()) << log_path;
+    int last = 0;
+    std::istringstream in(text.ok() ? *text : "");
+    for (std::string line; std::getline(in, line);) {
+      auto j = Json::Parse(line);
+      if (j.ok() && j->find("validation_afd") != nullptr) {
+        last = std::max(last, static_cast<int>(j->find("epoch")->as_number()));
+      }
+    }
+    return last;
+  };
+  for (int v : {2, 3}) {
+    EXPECT_EQ(last_epoch(absl::StrFormat("%s/runs/full/fold1/inner%d/log.jsonl", out, v)), 4);
+  }
+  EXPECT_EQ(last_epoch(out + "/runs/full/fold1/seed1/log.jsonl"), 6);
+  auto text = ReadFileToString(out + "/results.json");
+  ASSERT_TRUE(text.ok());
+  auto results = Json::Parse(*text);
+  ASSERT_TRUE(results.ok()) << results.status();
+  EXPECT_EQ(Get(Get(*results, "setting"), "epochs").as_number(), 6);
+  EXPECT_EQ(Get(Get(*results, "setting"), "inner_epochs").as_number(), 4);
+  const Json& fold = Get(Get(Get(*results, "variants"), "full"), "folds").items()[0];
+  const int budget = static_cast<int>(Get(fold, "budget").as_number());
+  EXPECT_TRUE(budget == 2 || budget == 4) << budget;
+  // Test-selected is the best of all six scored epochs of the final run.
+  const Json& run = Get(fold, "runs").items()[0];
+  const std::string log = out + "/runs/full/fold1/seed1/log.jsonl";
+  double best = INFINITY;
+  for (int epoch = 1; epoch <= 6; ++epoch) {
+    best = std::min(best, LoggedMean(log, "validation_afd", epoch));
+  }
+  EXPECT_NEAR(Get(Get(run, "test_selected"), "mean").as_number(), best, 1e-8 * best);
+  auto report = ReadFileToString(out + "/report.md");
+  ASSERT_TRUE(report.ok());
+  EXPECT_NE(report->find("6 epochs per final run"), std::string::npos);
+  EXPECT_NE(report->find("4 epochs per inner run"), std::string::npos);
+  EXPECT_NE(report->find("here over the 6 epochs of the run"), std::string::npos);
+}
+
 TEST(ProtocolCommand, UsageErrors) {
   std::ostringstream o, e;
   EXPECT_EQ(RunProtocolCommand({"--sbu", "x"}, o, e), 2);
@@ -223,6 +279,13 @@ TEST(ProtocolCommand, UsageErrors) {
   EXPECT_EQ(
       RunProtocolCommand({"--sbu", "x", "--out", "y", "--grid", "20", "--epochs", "10"}, o, e), 2);
   EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--seeds", "1,1"}, o, e), 2);
+  EXPECT_EQ(RunProtocolCommand(
+                {"--sbu", "x", "--out", "y", "--epochs", "10", "--inner-epochs", "11"}, o, e),
+            2);
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--epochs", "10", "--inner-epochs", "4",
+                                "--grid", "5"},
+                               o, e),
+            2);
   EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--inner", "7"}, o, e), 2);
   EXPECT_NE(e.str().find("--inner"), std::string::npos);
 }

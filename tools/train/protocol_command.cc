@@ -42,13 +42,14 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 constexpr char kUsage[] =
     "usage: mixmatch-train protocol --sbu DIR --out DIR [--variants full,online] [--folds 1,...]\n"
-    "         [--seeds 1,2,3] [--epochs N] [--inner I] [--inner-every E] [--grid G]\n"
-    "         [--ema-decay D] [--config FILE] [--sizes reference|tiny] [--commit TEXT]\n"
-    "         [--no-train] [--studies]\n"
-    "defaults: both variants, folds 1-7, seeds 1,2,3, 100 epochs, 2 inner folds scored every 5\n"
-    "          epochs, budgets on a grid of 10 epochs, the offline model in metres with the\n"
-    "          robust heading and exact bones, generator weight average 0.99 (0 = off),\n"
-    "          reference sizes\n";
+    "         [--seeds 1,2,3] [--epochs N] [--inner-epochs N] [--inner I] [--inner-every E]\n"
+    "         [--grid G] [--ema-decay D] [--config FILE] [--sizes reference|tiny]\n"
+    "         [--commit TEXT] [--no-train] [--studies]\n"
+    "defaults: both variants, folds 1-7, seeds 1,2,3, 100 epochs per final run, 2 inner folds\n"
+    "          of --epochs epochs (--inner-epochs: fewer, which caps the budget) scored every\n"
+    "          5, budgets on a grid of 10 epochs, the offline model in metres with the robust\n"
+    "          heading and exact bones, generator weight average 0.99 (0 = off), reference\n"
+    "          sizes\n";
 
 Json IntVec(const std::vector<int>& v) {
   Json a = Json::Array();
@@ -200,7 +201,9 @@ struct FoldResult {
 struct Settings {
   std::string sbu, out;
   std::vector<int> folds, seeds;
-  int epochs = 100, inner = 2, inner_every = 5, grid = 10;
+  // epochs: of a final run (the test-selected protocol scans them all); inner_epochs: of an
+  // inner run, so the honest budget is at most inner_epochs (<= epochs).
+  int epochs = 100, inner_epochs = 100, inner = 2, inner_every = 5, grid = 10;
   double ema_decay = 0.99;
   double lr_halflife_epochs = 0;  // the training config's learning-rate schedule (0: constant)
   bool train = true;
@@ -214,11 +217,11 @@ std::string RunDir(const Settings& st, const std::string& variant, int fold,
 }
 
 // Writes config (with the run's seed, validation cadence and checkpoints) and trains in dir.
-absl::Status TrainRun(const Settings& st, gan::TrainConfig config, int seed, int validate_every,
-                      int checkpoint_every, const std::string& dir,
+absl::Status TrainRun(gan::TrainConfig config, int epochs, int seed, int validate_every,
+                      int checkpoint_every, const std::string& sbu, const std::string& dir,
                       std::vector<std::string> split_args, const std::string& name,
                       Progress* progress) {
-  config.epochs = st.epochs;
+  config.epochs = epochs;
   config.seed = seed;
   config.validate_every = validate_every;
   config.checkpoint_every = checkpoint_every;
@@ -226,9 +229,9 @@ absl::Status TrainRun(const Settings& st, gan::TrainConfig config, int seed, int
   if (auto s = WriteFileAtomic(dir + "/config.json", config.ToJson().Dump(2) + "\n"); !s.ok()) {
     return s;
   }
-  std::vector<std::string> argv = {"--sbu", st.sbu, "--out", dir, "--config", dir + "/config.json"};
+  std::vector<std::string> argv = {"--sbu", sbu, "--out", dir, "--config", dir + "/config.json"};
   argv.insert(argv.end(), split_args.begin(), split_args.end());
-  return TrainInDir(dir, std::move(argv), name, st.epochs, progress);
+  return TrainInDir(dir, std::move(argv), name, epochs, progress);
 }
 
 // The checkpoint of epoch `epoch` in a finished run directory.
@@ -255,7 +258,8 @@ absl::Status InnerCrossValidation(const Settings& st, const std::string& variant
       std::error_code ec;
       fs::create_directories(dir, ec);
       if (ec) return absl::InternalError("cannot create " + dir + ": " + ec.message());
-      if (auto s = TrainRun(st, config, st.seeds.front(), st.inner_every, st.epochs, dir,
+      if (auto s = TrainRun(config, st.inner_epochs, st.seeds.front(), st.inner_every,
+                            st.inner_epochs, st.sbu, dir,
                             {"--fold", absl::StrCat(fold), "--validation-subject", absl::StrCat(v)},
                             name, progress);
           !s.ok()) {
@@ -263,7 +267,7 @@ absl::Status InnerCrossValidation(const Settings& st, const std::string& variant
       }
       log = ReadRunLog(dir + "/log.jsonl", st.class_names);
     } else if (log.finished) {
-      progress->StartRun(name, st.epochs);
+      progress->StartRun(name, st.inner_epochs);
       progress->EndRun();
     }
     if (!log.finished) continue;
@@ -328,8 +332,8 @@ absl::StatusOr<std::optional<FinalRun>> FinalRunOf(
     std::error_code ec;
     fs::create_directories(dir, ec);
     if (ec) return absl::InternalError("cannot create " + dir + ": " + ec.message());
-    if (auto s = TrainRun(st, config, seed, 1, st.grid, dir, {"--holdout", absl::StrCat(fr.fold)},
-                          name, progress);
+    if (auto s = TrainRun(config, st.epochs, seed, 1, st.grid, st.sbu, dir,
+                          {"--holdout", absl::StrCat(fr.fold)}, name, progress);
         !s.ok()) {
       return s;
     }
@@ -607,12 +611,13 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                         rp.commit.empty() ? "(not given)" : rp.commit);
   absl::StrAppendFormat(
       &s,
-      "Setting: leave-one-subject-out folds %s, seeds %s, %d epochs per run, the epoch budget "
-      "chosen on a grid of %d epochs by %d-fold inner cross-validation inside the training "
-      "subjects (scored every %d epochs), generator weight average %s; the epochs of the final "
-      "runs took %s of wall time in all (the inner runs and the test scoring not counted).\n\n",
+      "Setting: leave-one-subject-out folds %s, seeds %s, %d epochs per final run, the epoch "
+      "budget chosen on a grid of %d epochs by %d-fold inner cross-validation inside the "
+      "training subjects (%d epochs per inner run, scored every %d epochs), generator weight "
+      "average %s; the epochs of the final runs took %s of wall time in all (the inner runs and "
+      "the test scoring not counted).\n\n",
       absl::StrJoin(st.folds, ","), absl::StrJoin(st.seeds, ","), st.epochs, st.grid, st.inner,
-      st.inner_every,
+      st.inner_epochs, st.inner_every,
       st.ema_decay > 0 ? absl::StrFormat("ema_decay %.4g (the reported model; the trained "
                                          "weights of the same runs are read beside it)",
                                          st.ema_decay)
@@ -761,6 +766,7 @@ absl::Status WriteReport(const ProtocolReport& rp) {
   setting.set("folds", IntVec(st.folds));
   setting.set("seeds", IntVec(st.seeds));
   setting.set("epochs", st.epochs);
+  setting.set("inner_epochs", st.inner_epochs);
   setting.set("inner_folds", st.inner);
   setting.set("inner_every", st.inner_every);
   setting.set("grid", st.grid);
@@ -959,10 +965,11 @@ int ChooseBudget(const std::vector<std::map<int, double>>& curves, int grid) {
 }
 
 int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto cl = ParseCommandLine(argv,
-                             {"sbu", "out", "variants", "folds", "seeds", "epochs", "inner",
-                              "inner-every", "grid", "ema-decay", "config", "sizes", "commit"},
-                             {"no-train", "studies", "help"}, kUsage, out, err);
+  auto cl =
+      ParseCommandLine(argv,
+                       {"sbu", "out", "variants", "folds", "seeds", "epochs", "inner-epochs",
+                        "inner", "inner-every", "grid", "ema-decay", "config", "sizes", "commit"},
+                       {"no-train", "studies", "help"}, kUsage, out, err);
   if (!cl.args) return cl.exit_code;
   auto& args = cl.args;
   if (!args->Has("sbu") || !args->Has("out")) {
@@ -1005,8 +1012,14 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
     }
     *field = *v;
   }
-  if (st.inner > kSbuSubjects - 1 || st.grid > st.epochs) {
-    err << "error: --inner is at most 6 and --grid at most --epochs\n";
+  auto inner_epochs = args->GetInt("inner-epochs", st.epochs);
+  if (!inner_epochs.ok() || *inner_epochs < 1 || *inner_epochs > st.epochs) {
+    err << "error: --inner-epochs must be a positive integer, at most --epochs\n";
+    return 2;
+  }
+  st.inner_epochs = *inner_epochs;
+  if (st.inner > kSbuSubjects - 1 || st.grid > st.inner_epochs) {
+    err << "error: --inner is at most 6 and --grid at most --inner-epochs\n";
     return 2;
   }
   const std::string sizes = args->Get("sizes", "reference");
@@ -1041,7 +1054,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   rp.commit = args->Get("commit");
   Progress progress(&out,
                     static_cast<int64_t>(variants.size()) * st.folds.size() *
-                        (st.inner + st.seeds.size()) * st.epochs,
+                        (st.inner * st.inner_epochs + st.seeds.size() * st.epochs),
                     &out == &std::cout && isatty(STDOUT_FILENO));
   std::set<std::string> flagged_ids;
   StudyOptions study_options;
