@@ -23,7 +23,7 @@ constexpr char kFeatureLayer[] =
 struct Cache {
   int T = 0, B = 0;
   std::vector<int> lengths;  // (B)
-  Mat x;                     // (T*B, 3J) standardised input
+  Mat x;                     // (T*B, C) standardised input
   nn::BiLstmCache<float> bi;
   Mat y;       // (T*B, 2H)
   Mat pooled;  // (B, 2H)
@@ -31,7 +31,7 @@ struct Cache {
   Mat logits;  // (B, N)
 };
 
-// x (T*B, 3J) standardised, zero on padding -> cache->logits (B, N).
+// x (T*B, C) standardised, zero on padding -> cache->logits (B, N).
 absl::Status Forward(const RecognizerParams& p, Mat x, const std::vector<int>& lengths, Cache* c) {
   c->B = static_cast<int>(lengths.size());
   c->T = c->B > 0 ? static_cast<int>(x.rows()) / c->B : 0;
@@ -84,6 +84,26 @@ void Augment(const RecognizerConfig& c, int batch_size, nn::Rng* rng, Mat* x) {
       }
     }
   }
+}
+
+// A time-major batch of poses (T*B, 3J) -> (T*B, 6J): each valid row followed by its step from
+// the row of the frame before (zero at frame 0); padded rows stay zero.
+Mat AppendVelocity(const Mat& x, const std::vector<int>& lengths) {
+  const int B = static_cast<int>(lengths.size());
+  const int C = static_cast<int>(x.cols());
+  Mat out = Mat::Zero(x.rows(), 2 * C);
+  for (int b = 0; b < B; ++b) {
+    for (int t = 0; t < lengths[b]; ++t) {
+      out.row(t * B + b).head(C) = x.row(t * B + b);
+      if (t > 0) out.row(t * B + b).tail(C) = x.row(t * B + b) - x.row((t - 1) * B + b);
+    }
+  }
+  return out;
+}
+
+// The network's input of a time-major batch of poses (before standardisation).
+Mat InputOf(const RecognizerConfig& c, Mat poses, const std::vector<int>& lengths) {
+  return c.velocity ? AppendVelocity(poses, lengths) : poses;
 }
 
 // Standardises the valid rows of a time-major batch in place; padded rows stay zero.
@@ -157,6 +177,7 @@ void Fields(F& f, C& c) {
   f.Uint64("seed", &c.seed);
   f.Number("augment_yaw_degrees", &c.augment_yaw_degrees);
   f.Number("augment_scale", &c.augment_scale);
+  f.Bool("velocity", &c.velocity);
 }
 
 }  // namespace
@@ -178,7 +199,7 @@ absl::StatusOr<RecognizerConfig> RecognizerConfig::FromJson(const Json& j) {
 
 RecognizerParams RecognizerParams::Zeros(const RecognizerConfig& c) {
   RecognizerParams p;
-  p.bilstm = nn::BiLstmParams<float>::Zeros(3 * c.num_joints, c.hidden);
+  p.bilstm = nn::BiLstmParams<float>::Zeros(c.input_channels(), c.hidden);
   p.feature = nn::DenseParams<float>::Zeros(2 * c.hidden, c.feature_dim);
   p.head = nn::DenseParams<float>::Zeros(c.feature_dim, c.num_classes());
   return p;
@@ -186,7 +207,7 @@ RecognizerParams RecognizerParams::Zeros(const RecognizerConfig& c) {
 
 RecognizerParams RecognizerParams::Init(const RecognizerConfig& c, nn::Rng* rng) {
   RecognizerParams p;
-  p.bilstm = nn::BiLstmParams<float>::Init(3 * c.num_joints, c.hidden, rng);
+  p.bilstm = nn::BiLstmParams<float>::Init(c.input_channels(), c.hidden, rng);
   p.feature = nn::DenseParams<float>::Init(2 * c.hidden, c.feature_dim, rng);
   p.head = nn::DenseParams<float>::Init(c.feature_dim, c.num_classes(), rng);
   return p;
@@ -206,7 +227,7 @@ absl::StatusOr<Recognizer> Recognizer::Train(const RecognizerConfig& config,
                                              RecognizerTrainStats* stats) {
   if (auto s = config.Validate(); !s.ok()) return s;
   const auto start = std::chrono::steady_clock::now();
-  const int C = 3 * config.num_joints;
+  const int C = config.input_channels();
   std::vector<int> use;
   for (int i : indices) {
     if (config.LabelIndex(seqs[i].class_id) < 0 || seqs[i].num_frames() == 0) continue;
@@ -225,7 +246,8 @@ absl::StatusOr<Recognizer> Recognizer::Train(const RecognizerConfig& config,
   Eigen::RowVectorXd sum = Eigen::RowVectorXd::Zero(C), sum2 = Eigen::RowVectorXd::Zero(C);
   int64_t frames = 0;
   for (int i : use) {
-    const Frames& f = seqs[i].follower_frames();
+    const Frames& poses = seqs[i].follower_frames();
+    const Mat f = InputOf(config, poses, {static_cast<int>(poses.rows())});
     for (int t = 0; t < f.rows(); ++t) {
       const Eigen::RowVectorXd row = f.row(t).cast<double>();
       sum += row;
@@ -255,9 +277,10 @@ absl::StatusOr<Recognizer> Recognizer::Train(const RecognizerConfig& config,
     for (const auto& idx : batches) {
       Batch batch = MakeBatch(seqs, idx);
       if (augment) Augment(config, batch.batch_size, &aug_rng, &batch.follower);
-      Standardise(r.input_mean_, r.input_std_, batch.lengths, &batch.follower);
+      Mat x = InputOf(config, std::move(batch.follower), batch.lengths);
+      Standardise(r.input_mean_, r.input_std_, batch.lengths, &x);
       Cache cache;
-      if (auto s = Forward(r.params_, std::move(batch.follower), batch.lengths, &cache); !s.ok()) {
+      if (auto s = Forward(r.params_, std::move(x), batch.lengths, &cache); !s.ok()) {
         return s;
       }
       Mat d_logits;
@@ -321,7 +344,7 @@ absl::StatusOr<Recognizer> Recognizer::FromCheckpoint(const nn::Checkpoint& ckpt
   Recognizer r;
   r.config_ = *config;
   r.params_ = RecognizerParams::Zeros(r.config_);
-  const int C = 3 * r.config_.num_joints;
+  const int C = r.config_.input_channels();
   for (auto& t : r.params_.Tensors()) {
     const Mat* m = ckpt.Find(t.name);
     if (m == nullptr) return absl::NotFoundError("recognizer checkpoint: no tensor " + t.name);
@@ -372,11 +395,12 @@ absl::StatusOr<RecognizerOutput> Recognizer::Run(const std::vector<Frames>& moti
       lengths[b] = static_cast<int>(motions[order[start + b]].rows());
       T = std::max(T, lengths[b]);
     }
-    Mat x = Mat::Zero(T * B, C);
+    Mat poses = Mat::Zero(T * B, C);
     for (int b = 0; b < B; ++b) {
       const Frames& m = motions[order[start + b]];
-      for (int t = 0; t < lengths[b]; ++t) x.row(t * B + b) = m.row(t);
+      for (int t = 0; t < lengths[b]; ++t) poses.row(t * B + b) = m.row(t);
     }
+    Mat x = InputOf(config_, std::move(poses), lengths);
     Standardise(input_mean_, input_std_, lengths, &x);
     Cache cache;
     if (auto s = Forward(params_, std::move(x), lengths, &cache); !s.ok()) return s;

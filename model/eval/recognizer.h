@@ -5,9 +5,11 @@
 // direction, F = feature dimensions, N = classes.
 //
 // Architecture (the follower's motion only, like the paper's discriminator):
-//   x    (T*B, 3J)  the follower's poses (the trainer's units: raw SBU after the reference
-//                   normalisation), standardised per channel with the training set's mean and
-//                   std (stored in the checkpoint: "input/mean", "input/std"); zero on padding
+//   x    (T*B, C)   the follower's poses (the trainer's units: raw SBU after the reference
+//                   normalisation), C = 3J; with `velocity` each frame's step from the frame
+//                   before is appended (x(t) - x(t-1), zero at t = 0), C = 6J. Standardised per
+//                   channel with the training set's mean and std (stored in the checkpoint:
+//                   "input/mean", "input/std"); zero on padding
 //   y    (T*B, 2H)  BiLSTM(H per direction) (nn/lstm.h)
 //   p    (B, 2H)    masked mean of y over the valid frames of each sequence
 //   f    (B, F)     tanh(Dense(F)) -- THE FEATURE LAYER (FID, diversity, multimodality)
@@ -56,16 +58,19 @@ struct RecognizerConfig {
   // Y up (metres); Validate refuses a yaw above 180 and a scale outside [0, 1).
   double augment_yaw_degrees = 0;
   double augment_scale = 0;
+  // Default false: the input is the poses alone; true appends each frame's step (see above).
+  bool velocity = false;
 
   int num_classes() const { return static_cast<int>(class_ids.size()); }
-  int LabelIndex(int class_id) const;  // -1 when not listed
+  int LabelIndex(int class_id) const;                                     // -1 when not listed
+  int input_channels() const { return (velocity ? 6 : 3) * num_joints; }  // C
   absl::Status Validate() const;
   Json ToJson() const;
   static absl::StatusOr<RecognizerConfig> FromJson(const Json& j);
 };
 
 struct RecognizerParams {
-  nn::BiLstmParams<float> bilstm;  // 3J -> 2H
+  nn::BiLstmParams<float> bilstm;  // C -> 2H
   nn::DenseParams<float> feature;  // (2H, F)
   nn::DenseParams<float> head;     // (F, N)
 

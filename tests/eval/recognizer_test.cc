@@ -162,6 +162,58 @@ TEST(RecognizerTest, AugmentationIsSeededAndStored) {
   }
 }
 
+// Velocity channels: each frame's step from the one before follows its pose (zero at frame 0).
+// The stored standardisation shows it: its second half is the mean of those steps, computed
+// here independently; the checkpoint round trip keeps the option and the outputs.
+TEST(RecognizerTest, VelocityChannelsFollowThePoses) {
+  const std::vector<MotionSequence> train = Synthetic(6, 2);
+  std::vector<Frames> motions;
+  std::vector<int> classes;
+  Followers(train, &motions, &classes);
+  RecognizerConfig c = TinyConfig();
+  c.epochs = 3;
+  auto plain = Recognizer::Train(c, train, All(train));
+  c.velocity = true;
+  auto v = Recognizer::Train(c, train, All(train));
+  ASSERT_TRUE(plain.ok() && v.ok()) << v.status();
+  const int C = static_cast<int>(motions[0].cols());
+  EXPECT_EQ(c.input_channels(), 2 * C);
+  const nn::Checkpoint ckpt = v->ToCheckpoint();
+  const nn::Mat* mean = ckpt.Find("input/mean");
+  ASSERT_NE(mean, nullptr);
+  ASSERT_EQ(mean->cols(), 2 * C);
+  Eigen::RowVectorXd pose_sum = Eigen::RowVectorXd::Zero(C), step_sum = pose_sum;
+  int64_t frames = 0;
+  for (const Frames& m : motions) {
+    for (int t = 0; t < m.rows(); ++t) {
+      pose_sum += m.row(t).cast<double>();
+      if (t > 0) step_sum += (m.row(t) - m.row(t - 1)).cast<double>();
+    }
+    frames += m.rows();
+  }
+  for (int k = 0; k < C; ++k) {
+    EXPECT_NEAR((*mean)(0, k), pose_sum(k) / frames, 1e-4) << k;
+    EXPECT_NEAR((*mean)(0, C + k), step_sum(k) / frames, 1e-5) << k;
+  }
+  auto fp = plain->Run(motions), fv = v->Run(motions);
+  ASSERT_TRUE(fp.ok() && fv.ok());
+  EXPECT_NE(fv->features, fp->features);
+  auto loaded = Recognizer::FromCheckpoint(ckpt);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_TRUE(loaded->config().velocity);
+  auto fl = loaded->Run(motions);
+  ASSERT_TRUE(fl.ok());
+  EXPECT_EQ(fl->features, fv->features);
+  // The same tensors under a config without velocity do not fit.
+  nn::Checkpoint wrong = ckpt;
+  RecognizerConfig off = c;
+  off.velocity = false;
+  wrong.metadata["config"] = off.ToJson().Dump();
+  EXPECT_FALSE(Recognizer::FromCheckpoint(wrong).ok());
+  // Poses of the pose width are what Run takes, with or without velocity.
+  EXPECT_FALSE(v->Run({Frames::Zero(3, 2 * C)}).ok());
+}
+
 TEST(RecognizerTest, Errors) {
   const std::vector<MotionSequence> train = Synthetic(2, 3);
   RecognizerConfig c = TinyConfig();

@@ -179,12 +179,15 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   }
   // In metres every setting is tried with and without the training augmentation, inside A.
   for (const Json* net : {&study, &inter}) {
-    int augmented = 0, plain = 0;
+    int augmented = 0, plain = 0, velocity = 0;
     for (const Json& g : Get(*net, "recognizer_selection").items()) {
       (Get(g, "augmented").as_bool() ? augmented : plain) += 1;
+      velocity += Get(g, "velocity").as_bool() ? 1 : 0;
     }
     EXPECT_EQ(augmented, plain);
     EXPECT_GT(plain, 0);
+    EXPECT_EQ(2 * velocity, augmented + plain);  // and with and without the velocity channels
+    EXPECT_TRUE(Get(*net, "recognizer_velocity").is_bool());
   }
   // The same halves for both networks, but other features: other FIDs.
   EXPECT_NE(Get(Get(study, "fid"), "mean").as_number(), Get(Get(inter, "fid"), "mean").as_number());

@@ -101,28 +101,35 @@ absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
   if (metres && (options.augment_yaw_degrees > 0 || options.augment_scale > 0)) {
     augment.push_back(true);
   }
-  double best_acc = -1;
-  for (bool aug : augment) {
-    for (int hidden : options.recognizer_hidden) {
-      for (int epochs : options.recognizer_epochs) {
-        eval::RecognizerConfig c = augmented(rc, aug);
-        c.hidden = hidden;
-        c.epochs = epochs;
-        auto r = eval::Recognizer::Train(c, seqs, a1);
-        if (!r.ok()) return r.status();
-        auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
-        if (!acc.ok()) return acc.status();
-        net->grid.push_back({hidden, epochs, aug, acc->mean_all});
-        if (acc->mean_all > best_acc) {
-          best_acc = acc->mean_all;
-          net->hidden = hidden;
-          net->epochs = epochs;
-          net->augmented = aug;
+  std::vector<bool> velocity = {false};
+  if (options.try_velocity) velocity.push_back(true);
+  double best_acc = -1;  // ties keep the earlier (simpler) setting
+  for (bool vel : velocity) {
+    for (bool aug : augment) {
+      for (int hidden : options.recognizer_hidden) {
+        for (int epochs : options.recognizer_epochs) {
+          eval::RecognizerConfig c = augmented(rc, aug);
+          c.velocity = vel;
+          c.hidden = hidden;
+          c.epochs = epochs;
+          auto r = eval::Recognizer::Train(c, seqs, a1);
+          if (!r.ok()) return r.status();
+          auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
+          if (!acc.ok()) return acc.status();
+          net->grid.push_back({hidden, epochs, aug, vel, acc->mean_all});
+          if (acc->mean_all > best_acc) {
+            best_acc = acc->mean_all;
+            net->hidden = hidden;
+            net->epochs = epochs;
+            net->augmented = aug;
+            net->velocity = vel;
+          }
         }
       }
     }
   }
   rc = augmented(rc, net->augmented);
+  rc.velocity = net->velocity;
   rc.hidden = net->hidden;
   rc.epochs = net->epochs;
   eval::RecognizerTrainStats ts;
@@ -330,12 +337,14 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
     j->set("recognizer_hidden", f.hidden);
     j->set("recognizer_epochs", f.epochs);
     j->set("recognizer_augmented", f.augmented);
+    j->set("recognizer_velocity", f.velocity);
     Json grid = Json::Array();
     for (const auto& g : f.grid) {
       Json e = Json::Object();
       e.set("hidden", g.hidden);
       e.set("epochs", g.epochs);
       e.set("augmented", g.augmented);
+      e.set("velocity", g.velocity);
       e.set("inner_accuracy", g.accuracy);
       grid.push_back(std::move(e));
     }
@@ -386,7 +395,8 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
   const ProtocolStudy& f = studies.front();
   std::string s = "## FID, diversity and recognition (the honest models of the first seed)\n\n";
   auto aug = [](const FeatureNetwork& n) {
-    return std::string(n.augmented ? "augmented" : "not augmented");
+    return absl::StrCat(n.augmented ? "augmented" : "not augmented",
+                        n.velocity ? ", with velocity" : "");
   };
   bool any_augmented = false;
   for (const auto& g : f.interaction.grid) any_augmented |= g.augmented;
@@ -396,11 +406,13 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
                           "1 +- %.2f per sequence and batch",
                           f.augment_yaw_degrees, f.augment_scale)
                     : "off: the yaw needs metres";
+  bool any_velocity = false;
+  for (const auto& g : f.interaction.grid) any_velocity |= g.velocity;
   absl::StrAppendFormat(
       &s,
       "Two feature networks (BiLSTM recognizers; the tanh feature layer of %d dimensions) train "
       "on the real sequences of half A (%d sequences: per class, alternate sequences by id), "
-      "each with its width, epochs and training augmentation (%s) chosen among %d settings by "
+      "each with its width, epochs, training augmentation (%s)%s chosen among %d settings by "
       "training on alternate sequences of A and scoring the others. The **interaction "
       "network** reads both people as one body (leader and follower), as interaction-generation "
       "papers' feature extractors do: BiLSTM(%d), %d epochs, %s, test accuracy on the %d real "
@@ -416,11 +428,15 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
       "%d feature dimensions). Mean ± 95%% CI over the repetitions. The generator is "
       "deterministic (one follower per leader and label), so multimodality is not defined "
       "here.\n\n",
-      f.feature_dim, f.train_real, augment_text, static_cast<int>(f.interaction.grid.size()),
-      f.interaction.hidden, f.interaction.epochs, aug(f.interaction), f.test_real,
-      f.interaction.test_accuracy, f.interaction.train_accuracy, f.follower.hidden,
-      f.follower.epochs, aug(f.follower), f.follower.test_accuracy, f.follower.train_accuracy,
-      f.repetitions, f.half, f.half / static_cast<int>(class_names.size()), f.feature_dim);
+      f.feature_dim, f.train_real, augment_text,
+      any_velocity ? " and input (the poses, or the poses and each frame's step from the one "
+                     "before: velocity)"
+                   : "",
+      static_cast<int>(f.interaction.grid.size()), f.interaction.hidden, f.interaction.epochs,
+      aug(f.interaction), f.test_real, f.interaction.test_accuracy, f.interaction.train_accuracy,
+      f.follower.hidden, f.follower.epochs, aug(f.follower), f.follower.test_accuracy,
+      f.follower.train_accuracy, f.repetitions, f.half,
+      f.half / static_cast<int>(class_names.size()), f.feature_dim);
   s += "| model | feature network | FID | FID (real vs real) | diversity | diversity (real) | "
        "recognition accuracy (generated / real) |\n|---|---|---|---|---|---|---|\n";
   for (const ProtocolStudy& st : studies) {

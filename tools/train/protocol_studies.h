@@ -57,6 +57,9 @@ struct StudyOptions {
   // only (the yaw needs isotropic units): the grid doubles.
   double augment_yaw_degrees = 20;
   double augment_scale = 0.1;
+  // Each setting also with the velocity channels (eval::RecognizerConfig::velocity): the grid
+  // doubles again.
+  bool try_velocity = true;
   int feature_dim = 16;
   uint64_t seed = 1;
 };
@@ -74,12 +77,12 @@ struct MixPair {
 struct FeatureNetwork {
   struct GridPoint {
     int hidden = 0, epochs = 0;
-    bool augmented = false;
+    bool augmented = false, velocity = false;
     double accuracy = 0;  // on the alternate sequences of A
   };
   std::vector<GridPoint> grid;
   int hidden = 0, epochs = 0;  // chosen
-  bool augmented = false;
+  bool augmented = false, velocity = false;
   double train_accuracy = 0, test_accuracy = 0;
   std::vector<double> test_accuracy_class;  // per label index, real B
   double generated_accuracy = 0;            // of the B followers generated
