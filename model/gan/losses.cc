@@ -139,6 +139,29 @@ absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
 }
 
 template <typename S>
+absl::StatusOr<double> GeneratorClassLoss(const DiscriminatorConfig& dc,
+                                          const DiscriminatorParams<S>& dp, const MatT<S>& fake,
+                                          absl::Span<const int> lengths, const MatT<S>& targets,
+                                          S scale, nn::NoDeduce<MatT<S>>* d_fake) {
+  const int N = dc.num_classes;
+  if (targets.rows() != static_cast<int>(lengths.size()) || targets.cols() != N) {
+    return absl::InvalidArgumentError("GeneratorClassLoss: targets must be (B, num_classes)");
+  }
+  MatT<S> logits;
+  DiscriminatorCache<S> cache;
+  if (auto s = DiscriminatorForward(dc, dp, fake, lengths, &logits, &cache); !s.ok()) return s;
+  const MatT<S> real_logits = logits.leftCols(N);
+  MatT<S> d_real;
+  const S loss = nn::SoftmaxCrossEntropy<S>(real_logits, targets, {}, d_fake ? &d_real : nullptr);
+  if (d_fake != nullptr) {
+    MatT<S> d_logits = MatT<S>::Zero(logits.rows(), logits.cols());
+    d_logits.leftCols(N) = scale * d_real;
+    DiscriminatorBackward<S>(dc, dp, cache, d_logits, nullptr, d_fake);
+  }
+  return static_cast<double>(loss);
+}
+
+template <typename S>
 absl::StatusOr<double> DiscriminatorPass(const DiscriminatorConfig& dc,
                                          const DiscriminatorParams<S>& dp, const MatT<S>& x,
                                          absl::Span<const int> lengths, const MatT<S>& targets,
@@ -179,6 +202,9 @@ absl::StatusOr<DiscriminatorLossTerms> DiscriminatorLoss(const DiscriminatorConf
   template absl::StatusOr<double> GeneratorAdversarialLoss<S>(                                    \
       const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
       absl::Span<const int>, absl::Span<const int>, S, MatT<S>*);                                 \
+  template absl::StatusOr<double> GeneratorClassLoss<S>(                                          \
+      const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
+      absl::Span<const int>, const MatT<S>&, S, MatT<S>*);                                        \
   template absl::StatusOr<double> DiscriminatorPass<S>(                                           \
       const DiscriminatorConfig&, const DiscriminatorParams<S>&, const MatT<S>&,                  \
       absl::Span<const int>, const MatT<S>&, const std::vector<S>&, bool,                         \

@@ -43,6 +43,7 @@ struct LossConfig {
 // Values of the unweighted terms and the weighted total of what was computed.
 struct LossTerms {
   double adv = 0, bone = 0, continuity = 0, l1 = 0;
+  double mix = 0;  // TrainConfig::mix_weight's term (the trainer's; 0 when off)
   double total = 0;
 };
 
@@ -66,6 +67,18 @@ absl::StatusOr<double> GeneratorAdversarialLoss(const DiscriminatorConfig& dc,
                                                 const MatT<S>& fake, absl::Span<const int> lengths,
                                                 absl::Span<const int> classes, S scale,
                                                 nn::NoDeduce<MatT<S>>* d_fake);
+
+// Which real classes D sees in generated followers, whether or not it takes them for fake: the
+// cross-entropy of the softmax over D's N real-class logits alone (the "fake" logit and the
+// binary head left out) against targets (B, N), averaged over the batch. The trainer's mix term
+// (TrainConfig::mix_weight) with targets (e_a + e_b) / 2; realism stays the adversarial term's
+// job. Returns the unweighted value; *d_fake (when non-null) = scale * d CE / d fake. D's
+// parameters are not touched.
+template <typename S>
+absl::StatusOr<double> GeneratorClassLoss(const DiscriminatorConfig& dc,
+                                          const DiscriminatorParams<S>& dp, const MatT<S>& fake,
+                                          absl::Span<const int> lengths, const MatT<S>& targets,
+                                          S scale, nn::NoDeduce<MatT<S>>* d_fake);
 
 // One term of L_D: CE(D(x), targets) (B, N + 1) with class weights w (ClassWeights), plus,
 // with dc.binary_head, binary_weight * BCE(sigmoid(r), is_real) averaged over the batch.

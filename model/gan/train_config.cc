@@ -36,6 +36,11 @@ absl::Status TrainConfig::Validate() const {
   if (!(learning_rate > 0)) return bad("learning_rate must be positive");
   if (clip_norm < 0) return bad("clip_norm must be >= 0");
   if (!(lr_halflife_epochs >= 0)) return bad("lr_halflife_epochs must be >= 0");
+  if (!(mix_weight >= 0)) return bad("mix_weight must be >= 0");
+  if (mix_weight > 0 &&
+      (!loss.use_discriminator || generator.label == LabelPlacement::kNone || n < 2)) {
+    return bad("mix_weight needs the discriminator, a label and at least 2 classes");
+  }
   if (pad_to < 0 || validate_every < 0 || checkpoint_every < 0) {
     return bad("pad_to, validate_every and checkpoint_every must be >= 0");
   }
@@ -73,6 +78,7 @@ void Fields(F& f, C& c) {
   f.Number("learning_rate", &c.learning_rate);
   f.Number("clip_norm", &c.clip_norm);
   f.Number("lr_halflife_epochs", &c.lr_halflife_epochs, /*write=*/c.lr_halflife_epochs > 0);
+  f.Number("mix_weight", &c.mix_weight, /*write=*/c.mix_weight > 0);
   f.Number("ema_decay", &c.ema_decay, /*write=*/c.ema_decay > 0);
   f.Int("pad_to", &c.pad_to);
   f.Int("validate_every", &c.validate_every);

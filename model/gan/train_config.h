@@ -89,6 +89,15 @@ struct TrainConfig {
   // fixed by the data layer), the copy with leader and follower exchanged, normalised in the new
   // leader's frame. Validation and test sequences are never copied.
   bool role_swap_copies = false;
+  // mix_weight: default 0 = off. w > 0: every batch also generates each leader once more with
+  // its own class and one other drawn at random (the multi-hot label e_a + e_b, the label of
+  // Interaction Mix) and adds w * lambda_adv * GeneratorClassLoss (losses.h: the cross-entropy
+  // of D's real-class softmax against (e_a + e_b) / 2) to the generator's loss: D should see
+  // both classes in the mix, whether or not it takes it for fake. A mix has no
+  // recorded follower, so it has no reconstruction terms; D does not train on mixes. The draws
+  // come from the seed and the epoch (a resumed run draws the same). Needs the discriminator
+  // and a label; costs about one more G forward, D pass and G backward per batch.
+  double mix_weight = 0;
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;

@@ -131,6 +131,21 @@ absl::Status Register(nn::ParamRegistry* reg, std::vector<nn::NamedTensor<float>
   return absl::OkStatus();
 }
 
+// TrainConfig::mix_weight: for each sequence of a batch, its own label index a and one other b
+// drawn from rng -> labels (B, N) = e_a + e_b and the class targets (B, N) = (e_a + e_b) / 2.
+void MixLabels(const std::vector<int>& classes, int n, nn::Rng* rng, Mat* labels, Mat* targets) {
+  const int B = static_cast<int>(classes.size());
+  *labels = Mat::Zero(B, n);
+  *targets = Mat::Zero(B, n);
+  for (int b = 0; b < B; ++b) {
+    const int a = classes[b];
+    int other = static_cast<int>(rng->Next() % static_cast<uint64_t>(n - 1));
+    if (other >= a) ++other;
+    (*labels)(b, a) = (*labels)(b, other) = 1;
+    (*targets)(b, a) = (*targets)(b, other) = 0.5f;
+  }
+}
+
 }  // namespace
 
 double LearningRateAt(const TrainConfig& c, int epoch) {
@@ -348,6 +363,8 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   d_opt_->set_learning_rate(static_cast<float>(st.learning_rate));
   const auto batches =
       BucketByLength(seqs, indices, config_.batch_size, config_.seed + 1000003ULL * epoch_);
+  const bool mix = use_d && config_.mix_weight > 0;
+  nn::Rng mix_rng(config_.seed ^ (0x9E3779B97F4A7C15ULL * (static_cast<uint64_t>(epoch_) + 1)));
   for (const auto& idx : batches) {
     auto p = Prepare(config_, seqs, idx, l1_maps);
     if (!p.ok()) return p.status();
@@ -429,6 +446,24 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
       terms.total += config_.loss.lambda_adv * *adv;
       d_fake += d_adv;
     }
+    if (mix) {  // the same leaders with a two-class label; only D's class head judges them
+      Mat mix_labels, mix_targets, mix_fake, d_mix;
+      MixLabels(p->classes, static_cast<int>(config_.class_ids.size()), &mix_rng, &mix_labels,
+                &mix_targets);
+      GeneratorCache<float> mix_cache;
+      if (auto s = GeneratorForward(config_.generator, g_, b.leader, mix_labels, b.lengths,
+                                    &mix_fake, &mix_cache, bones_ptr);
+          !s.ok()) {
+        return s;
+      }
+      const double w = config_.mix_weight * config_.loss.lambda_adv;
+      auto ml = GeneratorClassLoss<float>(config_.discriminator, d_, mix_fake, b.lengths,
+                                          mix_targets, static_cast<float>(w), &d_mix);
+      if (!ml.ok()) return ml.status();
+      terms.mix = *ml;
+      terms.total += w * *ml;
+      GeneratorBackward(config_.generator, g_, mix_cache, d_mix, &g_grad_);
+    }
     st.g_adv_seconds += seconds_since(t0);
     t0 = Clock::now();
     GeneratorBackward(config_.generator, g_, gcache, d_fake, &g_grad_);
@@ -441,6 +476,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     st.g_terms.bone += terms.bone;
     st.g_terms.continuity += terms.continuity;
     st.g_terms.l1 += terms.l1;
+    st.g_terms.mix += terms.mix;
     st.sequences += b.batch_size;
   }
   const double nb = static_cast<double>(batches.size());
@@ -450,6 +486,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   st.g_terms.bone /= nb;
   st.g_terms.continuity /= nb;
   st.g_terms.l1 /= nb;
+  st.g_terms.mix /= nb;
   st.g_terms.total = st.g_loss;
   ++epoch_;
   st.epoch = epoch_;

@@ -94,5 +94,48 @@ TEST(LossesTest, AdversarialGradientReachesTheGeneratedMotion) {
   });
 }
 
+// The mix term's loss: D's real classes alone (softmax over their logits), its gradient reaches
+// the generated motion, and the binary head's logit plays no part.
+TEST(LossesTest, ClassLossOverTheRealClassesAlone) {
+  for (bool binary : {false, true}) {
+    SCOPED_TRACE(binary);
+    DiscriminatorConfig dc;
+    dc.num_joints = kJ;
+    dc.num_classes = 3;
+    dc.hidden = 2;
+    dc.max_frames = 4;
+    dc.binary_head = binary;
+    Rng rng(11);
+    const DiscriminatorParams<double> dp = DiscriminatorParams<double>::Init(dc, &rng);
+    MatD fake = RandomMat(kT * kB, 3 * kJ, &rng);
+    for (int b = 0; b < kB; ++b) {
+      for (int t = kLengths[b]; t < kT; ++t) fake.row(t * kB + b).setZero();
+    }
+    MatD soft = MatD::Zero(kB, dc.num_classes);
+    soft(0, 0) = soft(0, 2) = 0.5;
+    soft(1, 1) = soft(1, 2) = 0.5;
+    MatD d_fake;
+    auto l = GeneratorClassLoss<double>(dc, dp, fake, kLengths, soft, 2.0, &d_fake);
+    ASSERT_TRUE(l.ok()) << l.status();
+    // By hand from D's logits: -sum t log softmax(first N logits), mean over the batch.
+    MatD logits;
+    DiscriminatorCache<double> cache;
+    ASSERT_TRUE(DiscriminatorForward(dc, dp, fake, kLengths, &logits, &cache).ok());
+    double want = 0;
+    for (int b = 0; b < kB; ++b) {
+      const Eigen::RowVectorXd z = logits.row(b).head(dc.num_classes);
+      const double lse = std::log((z.array() - z.maxCoeff()).exp().sum()) + z.maxCoeff();
+      for (int k = 0; k < dc.num_classes; ++k) want -= soft(b, k) * (z(k) - lse) / kB;
+    }
+    EXPECT_NEAR(*l, want, 1e-12);
+    ExpectGradMatches("class", &fake, d_fake, [&] {
+      return 2.0 * *GeneratorClassLoss<double>(dc, dp, fake, kLengths, soft, 2.0, nullptr);
+    });
+    EXPECT_FALSE(GeneratorClassLoss<double>(dc, dp, fake, kLengths,
+                                            MatD::Zero(kB, dc.num_classes + 1), 1.0, nullptr)
+                     .ok());
+  }
+}
+
 }  // namespace
 }  // namespace mixmatch::gan

@@ -9,9 +9,11 @@
 #include <vector>
 
 #include "gtest/gtest.h"
+#include "model/data/batch.h"
 #include "model/data/normalize.h"
 #include "model/data/synthetic.h"
 #include "model/gan/generator_stepper.h"
+#include "model/gan/losses.h"
 #include "tests/gan/tiny_config.h"
 
 namespace mixmatch::gan {
@@ -198,6 +200,65 @@ TEST(TrainerTest, LearningRateHalvesEveryHalflife) {
   EXPECT_EQ(moved[0], 0);
   EXPECT_GT(moved[1], 0);
   EXPECT_GT(moved[2], 0);
+}
+
+// mix_weight: the generator also learns two-class labels against the discriminator's class
+// head. Off, nothing changes (nothing stored, no term); on, the term is reported, drawn from the
+// seed, and optimised: judged by the strongly mixed run's own discriminator (which never trains
+// on mixes), its generator's mixes look more like both classes than a token weight's do.
+TEST(TrainerTest, MixTermTeachesTwoClassLabels) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig off = TinyTrainConfig();
+  EXPECT_EQ(off.ToJson().find("mix_weight"), nullptr);  // stored only when on
+  TrainConfig token = off, strong = off;
+  token.mix_weight = 1e-3;
+  strong.mix_weight = 20;
+  auto back = TrainConfig::FromJson(strong.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->mix_weight, 20);
+  for (auto change : {+[](TrainConfig* c) { c->mix_weight = -1; },
+                      +[](TrainConfig* c) { c->loss.use_discriminator = false; }}) {
+    TrainConfig bad = strong;
+    change(&bad);
+    EXPECT_FALSE(bad.Validate().ok());
+  }
+  auto a = Trainer::Create(off), t = Trainer::Create(token), s = Trainer::Create(strong),
+       s2 = Trainer::Create(strong);
+  ASSERT_TRUE(a.ok() && t.ok() && s.ok() && s2.ok());
+  for (int e = 0; e < 10; ++e) {
+    auto sa = (*a)->TrainEpoch(seqs, idx);
+    auto st = (*t)->TrainEpoch(seqs, idx);
+    auto ss = (*s)->TrainEpoch(seqs, idx);
+    auto ss2 = (*s2)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(sa.ok() && st.ok() && ss.ok() && ss2.ok());
+    EXPECT_EQ(sa->g_terms.mix, 0);
+    EXPECT_GT(st->g_terms.mix, 0);
+    EXPECT_EQ(ss->g_terms.mix, ss2->g_terms.mix);  // the draws come from the seed
+  }
+  // Every leader with the label of both classes, judged by the strong run's discriminator.
+  const Batch batch = MakeBatch(seqs, idx);
+  const Mat both = Mat::Ones(batch.batch_size, 2);
+  const Mat half = Mat::Constant(batch.batch_size, 2, 0.5f);
+  auto mix_loss = [&](const GeneratorParams<float>& g) {
+    Mat out;
+    GeneratorCache<float> cache;
+    EXPECT_TRUE(
+        GeneratorForward(strong.generator, g, batch.leader, both, batch.lengths, &out, &cache)
+            .ok());
+    auto l = GeneratorClassLoss<float>(strong.discriminator, (*s)->discriminator(), out,
+                                       batch.lengths, half, 1.0f, nullptr);
+    EXPECT_TRUE(l.ok());
+    return l.ok() ? *l : 0.0;
+  };
+  const double strong_loss = mix_loss((*s)->generator()), token_loss = mix_loss((*t)->generator());
+  EXPECT_LT(strong_loss, token_loss);
+  auto fa = GenerateFollowers(off, (*a)->generator(), seqs, idx);
+  auto fs = GenerateFollowers(strong, (*s)->generator(), seqs, idx);
+  auto fs2 = GenerateFollowers(strong, (*s2)->generator(), seqs, idx);
+  ASSERT_TRUE(fa.ok() && fs.ok() && fs2.ok());
+  EXPECT_NE((*fa)[0], (*fs)[0]);
+  EXPECT_EQ((*fs)[0], (*fs2)[0]);
 }
 
 TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
