@@ -65,7 +65,8 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   const std::string out = TempDir("protocol");
   std::ostringstream o, e;
   ASSERT_EQ(RunProtocolCommand(SmallRun(out), o, e), 0) << e.str() << o.str();
-  for (const char* f : {"report.md", "results.json", "afd_per_class.svg", "budget.svg"}) {
+  for (const char* f :
+       {"report.md", "results.json", "afd_per_class.svg", "budget.svg", "test_curves.svg"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
   }
   auto text = ReadFileToString(out + "/results.json");
@@ -272,6 +273,10 @@ TEST(ProtocolCommand, InnerRunsCanBeShorterThanTheFinalRuns) {
   EXPECT_NE(report->find("6 epochs per final run"), std::string::npos);
   EXPECT_NE(report->find("4 epochs per inner run"), std::string::npos);
   EXPECT_NE(report->find("here over the 6 epochs of the run"), std::string::npos);
+  // The picture of the scan: the final run's six epochs.
+  auto svg = ReadFileToString(out + "/test_curves.svg");
+  ASSERT_TRUE(svg.ok());
+  EXPECT_NE(svg->find("full fold 1 seed 1 (budget"), std::string::npos);
 }
 
 TEST(ProtocolCommand, UsageErrors) {

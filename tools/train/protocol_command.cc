@@ -753,7 +753,8 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
   }
   if (!rp.studies.empty()) s += "\n" + ProtocolStudyMarkdown(rp.studies, names);
   s += "\nPictures: `afd_per_class.svg` (Table 1), `budget.svg` (the inner cross-validation "
-       "curves and the budgets).\n";
+       "curves and the budgets), `test_curves.svg` (each fold's first seed: the test AFD after "
+       "every epoch, which only the test-selected protocol looks at).\n";
   return s;
 }
 
@@ -897,10 +898,39 @@ absl::Status WriteReport(const ProtocolReport& rp) {
       lines.push_back(std::move(l));
     }
   }
+  if (auto s = WriteFileAtomic(
+          st.out + "/budget.svg",
+          eval::LineChartSvg("Inner cross-validation: mean validation AFD (training subjects only)",
+                             "epoch", "mean AFD of the inner validation subjects", lines));
+      !s.ok()) {
+    return s;
+  }
+  // The scan the test-selected protocol makes: each fold's first seed, the reported weights.
+  std::vector<eval::LineSeries> test_lines;
+  for (const auto& [v, folds] : rp.folds) {
+    if (absl::EndsWith(v, "-trained")) continue;
+    for (const FoldResult& fr : folds) {
+      if (fr.runs.empty()) continue;
+      const FinalRun& r = fr.runs.front();
+      const RunLog log = ReadRunLog(
+          RunDir(st, v, fr.fold, absl::StrCat("seed", r.seed)) + "/log.jsonl", st.class_names);
+      auto it = log.scores.find("validation_afd");
+      if (it == log.scores.end()) continue;
+      eval::LineSeries l{absl::StrFormat("%s fold %d seed %d (budget %d, best %d)", v, fr.fold,
+                                         r.seed, fr.budget, r.selected_epoch),
+                         {},
+                         {}};
+      for (const auto& [e, afd] : it->second) {
+        l.x.push_back(e);
+        l.y.push_back(MeanOfClasses(afd));
+      }
+      test_lines.push_back(std::move(l));
+    }
+  }
   return WriteFileAtomic(
-      st.out + "/budget.svg",
-      eval::LineChartSvg("Inner cross-validation: mean validation AFD (training subjects only)",
-                         "epoch", "mean AFD of the inner validation subjects", lines));
+      st.out + "/test_curves.svg",
+      eval::LineChartSvg("Final runs: mean test AFD after every epoch (the test-selected scan)",
+                         "epoch", "mean test AFD of the six classes (raw SBU units)", test_lines));
 }
 
 }  // namespace
