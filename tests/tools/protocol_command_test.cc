@@ -276,7 +276,10 @@ TEST(ProtocolCommand, InnerRunsCanBeShorterThanTheFinalRuns) {
   // The picture of the scan: the final run's six epochs.
   auto svg = ReadFileToString(out + "/test_curves.svg");
   ASSERT_TRUE(svg.ok());
-  EXPECT_NE(svg->find("full fold 1 seed 1 (budget"), std::string::npos);
+  EXPECT_NE(svg->find(absl::StrFormat(
+                "full fold 1: best %d",
+                static_cast<int>(Get(Get(run, "test_selected"), "epoch").as_number()))),
+            std::string::npos);
 }
 
 TEST(ProtocolCommand, UsageErrors) {

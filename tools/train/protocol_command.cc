@@ -754,7 +754,7 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
   if (!rp.studies.empty()) s += "\n" + ProtocolStudyMarkdown(rp.studies, names);
   s += "\nPictures: `afd_per_class.svg` (Table 1), `budget.svg` (the inner cross-validation "
        "curves and the budgets), `test_curves.svg` (each fold's first seed: the test AFD after "
-       "every epoch, which only the test-selected protocol looks at).\n";
+       "every epoch, which only the test-selected protocol looks at, and its best epoch).\n";
   return s;
 }
 
@@ -916,10 +916,8 @@ absl::Status WriteReport(const ProtocolReport& rp) {
           RunDir(st, v, fr.fold, absl::StrCat("seed", r.seed)) + "/log.jsonl", st.class_names);
       auto it = log.scores.find("validation_afd");
       if (it == log.scores.end()) continue;
-      eval::LineSeries l{absl::StrFormat("%s fold %d seed %d (budget %d, best %d)", v, fr.fold,
-                                         r.seed, fr.budget, r.selected_epoch),
-                         {},
-                         {}};
+      eval::LineSeries l{
+          absl::StrFormat("%s fold %d: best %d", v, fr.fold, r.selected_epoch), {}, {}};
       for (const auto& [e, afd] : it->second) {
         l.x.push_back(e);
         l.y.push_back(MeanOfClasses(afd));
