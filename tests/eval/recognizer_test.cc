@@ -47,6 +47,14 @@ void Followers(const std::vector<MotionSequence>& seqs, std::vector<Frames>* mot
   }
 }
 
+// The small training set of the option tests, with its followers.
+struct SmallSet {
+  std::vector<MotionSequence> train = Synthetic(6, 2);
+  std::vector<Frames> motions;
+  std::vector<int> classes;
+  SmallSet() { Followers(train, &motions, &classes); }
+};
+
 TEST(RecognizerTest, LearnsTheSyntheticClassesAndGeneralises) {
   const std::vector<MotionSequence> train = Synthetic(12, 1);
   RecognizerTrainStats stats;
@@ -123,10 +131,9 @@ TEST(RecognizerTest, DeterministicAndCheckpointRoundTrip) {
 }
 
 TEST(RecognizerTest, AugmentationIsSeededAndStored) {
-  const std::vector<MotionSequence> train = Synthetic(6, 2);
-  std::vector<Frames> motions;
-  std::vector<int> classes;
-  Followers(train, &motions, &classes);
+  const SmallSet d;
+  const std::vector<MotionSequence>& train = d.train;
+  const std::vector<Frames>& motions = d.motions;
   RecognizerConfig c = TinyConfig();
   c.epochs = 3;
   auto plain = Recognizer::Train(c, train, All(train));
@@ -166,10 +173,9 @@ TEST(RecognizerTest, AugmentationIsSeededAndStored) {
 // The stored standardisation shows it: its second half is the mean of those steps, computed
 // here independently; the checkpoint round trip keeps the option and the outputs.
 TEST(RecognizerTest, VelocityChannelsFollowThePoses) {
-  const std::vector<MotionSequence> train = Synthetic(6, 2);
-  std::vector<Frames> motions;
-  std::vector<int> classes;
-  Followers(train, &motions, &classes);
+  const SmallSet d;
+  const std::vector<MotionSequence>& train = d.train;
+  const std::vector<Frames>& motions = d.motions;
   RecognizerConfig c = TinyConfig();
   c.epochs = 3;
   auto plain = Recognizer::Train(c, train, All(train));

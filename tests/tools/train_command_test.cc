@@ -267,8 +267,7 @@ TEST(TrainCommandTest, CommittedConfigsParse) {
         "/tools/train/configs/protocol-mirror.json",
         "/tools/train/configs/protocol-paper-mirror.json",
         "/tools/train/configs/protocol-lr-halflife.json",
-        "/tools/train/configs/protocol-role-swap.json",
-        "/tools/train/configs/protocol-mix-10.json",
+        "/tools/train/configs/protocol-role-swap.json", "/tools/train/configs/protocol-mix-10.json",
         "/tools/train/configs/protocol-mix-30.json"}) {
     auto text = ReadFileToString(std::string(MIXMATCH_SOURCE_DIR) + f);
     ASSERT_TRUE(text.ok()) << f;

@@ -92,48 +92,45 @@ absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
   std::vector<int> a2_class;
   for (int i : a2)
     a2_motion.push_back(seqs[i].follower_frames()), a2_class.push_back(seqs[i].class_id);
-  auto augmented = [&](eval::RecognizerConfig c, bool on) {
-    c.augment_yaw_degrees = on ? options.augment_yaw_degrees : 0;
-    c.augment_scale = on ? options.augment_scale : 0;
+  auto config_of = [&](const FeatureNetwork::GridPoint& p) {
+    eval::RecognizerConfig c = rc;
+    c.hidden = p.hidden;
+    c.epochs = p.epochs;
+    c.velocity = p.velocity;
+    c.augment_yaw_degrees = p.augmented ? options.augment_yaw_degrees : 0;
+    c.augment_scale = p.augmented ? options.augment_scale : 0;
     return c;
   };
-  std::vector<bool> augment = {false};
+  std::vector<bool> augment = {false}, velocity = {false};
   if (metres && (options.augment_yaw_degrees > 0 || options.augment_scale > 0)) {
     augment.push_back(true);
   }
-  std::vector<bool> velocity = {false};
   if (options.try_velocity) velocity.push_back(true);
-  double best_acc = -1;  // ties keep the earlier (simpler) setting
+  // The grid, simplest settings first: a tie keeps the earlier one.
   for (bool vel : velocity) {
     for (bool aug : augment) {
       for (int hidden : options.recognizer_hidden) {
         for (int epochs : options.recognizer_epochs) {
-          eval::RecognizerConfig c = augmented(rc, aug);
-          c.velocity = vel;
-          c.hidden = hidden;
-          c.epochs = epochs;
-          auto r = eval::Recognizer::Train(c, seqs, a1);
-          if (!r.ok()) return r.status();
-          auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
-          if (!acc.ok()) return acc.status();
-          net->grid.push_back({hidden, epochs, aug, vel, acc->mean_all});
-          if (acc->mean_all > best_acc) {
-            best_acc = acc->mean_all;
-            net->hidden = hidden;
-            net->epochs = epochs;
-            net->augmented = aug;
-            net->velocity = vel;
-          }
+          net->grid.push_back({hidden, epochs, aug, vel, 0.0});
         }
       }
     }
   }
-  rc = augmented(rc, net->augmented);
-  rc.velocity = net->velocity;
-  rc.hidden = net->hidden;
-  rc.epochs = net->epochs;
+  const FeatureNetwork::GridPoint* best = nullptr;
+  for (FeatureNetwork::GridPoint& p : net->grid) {
+    auto r = eval::Recognizer::Train(config_of(p), seqs, a1);
+    if (!r.ok()) return r.status();
+    auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
+    if (!acc.ok()) return acc.status();
+    p.accuracy = acc->mean_all;
+    if (best == nullptr || p.accuracy > best->accuracy) best = &p;
+  }
+  net->hidden = best->hidden;
+  net->epochs = best->epochs;
+  net->augmented = best->augmented;
+  net->velocity = best->velocity;
   eval::RecognizerTrainStats ts;
-  auto rec = eval::Recognizer::Train(rc, seqs, half_a, &ts);
+  auto rec = eval::Recognizer::Train(config_of(*best), seqs, half_a, &ts);
   if (!rec.ok()) return rec.status();
   net->train_accuracy = ts.train_accuracy;
   return rec;
