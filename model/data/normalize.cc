@@ -9,13 +9,24 @@
 
 namespace mixmatch {
 
-const char* HeadingName(Heading h) { return h == Heading::kRobust ? "robust" : "reference"; }
+const char* HeadingName(Heading h) {
+  switch (h) {
+    case Heading::kRobust:
+      return "robust";
+    case Heading::kAxis:
+      return "axis";
+    case Heading::kReference:
+      break;
+  }
+  return "reference";
+}
 
 absl::StatusOr<Heading> ParseHeading(const std::string& name) {
   if (name == "reference") return Heading::kReference;
   if (name == "robust") return Heading::kRobust;
+  if (name == "axis") return Heading::kAxis;
   return absl::InvalidArgumentError(
-      absl::StrCat("heading: \"", name, "\" (expected reference or robust)"));
+      absl::StrCat("heading: \"", name, "\" (expected reference, robust or axis)"));
 }
 
 absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton, Heading heading) {
@@ -49,27 +60,45 @@ absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton, Head
 
 void NormalizeFrame(const FrameTransform& tf, const float* in, float* out, int joints) {
   const float c = tf.cos_yaw, s = tf.sin_yaw;
+  const float* k = tf.scale;
   for (int j = 0; j < joints; ++j) {
     const float x = in[3 * j] - tf.origin[0];
     const float y = in[3 * j + 1] - tf.origin[1];
     const float z = in[3 * j + 2] - tf.origin[2];
-    out[3 * j] = c * x + s * z;
-    out[3 * j + 1] = y;
-    out[3 * j + 2] = -s * x + c * z;
+    out[3 * j] = k[0] * (c * x + s * z);
+    out[3 * j + 1] = k[1] * y;
+    out[3 * j + 2] = k[2] * (-s * x + c * z);
   }
 }
 
 void DenormalizeFrame(const FrameTransform& tf, const float* in, float* out, int joints) {
   const float c = tf.cos_yaw, s = tf.sin_yaw;
+  const float* k = tf.scale;
   for (int j = 0; j < joints; ++j) {
-    const float x = in[3 * j], y = in[3 * j + 1], z = in[3 * j + 2];
+    const float x = in[3 * j] / k[0], y = in[3 * j + 1] / k[1], z = in[3 * j + 2] / k[2];
     out[3 * j] = c * x - s * z + tf.origin[0];
     out[3 * j + 1] = y + tf.origin[1];
     out[3 * j + 2] = s * x + c * z + tf.origin[2];
   }
 }
 
+void StreamNormalizer::SetFollowerStart(const float* root_xyz) {
+  has_follower_start_ = true;
+  for (int k = 0; k < 3; ++k) follower_start_[k] = root_xyz[k];
+}
+
 void StreamNormalizer::UpdateYaw(const float* f) {
+  if (spec_.heading == Heading::kAxis) {
+    if (!has_follower_start_) return;
+    // Forward (towards the follower) = (s, -c) in (x, z), as for the other headings.
+    const double fx = static_cast<double>(follower_start_[0]) - f[3 * spec_.root_joint];
+    const double fz = static_cast<double>(follower_start_[2]) - f[3 * spec_.root_joint + 2];
+    const double len = std::hypot(fx, fz);
+    if (len <= 1e-12) return;
+    cos_yaw_ = static_cast<float>(-fz / len);
+    sin_yaw_ = static_cast<float>(fx / len);
+    return;
+  }
   const auto line = [f](int l, int r, double* out) {
     out[0] += static_cast<double>(f[3 * r]) - f[3 * l];
     out[1] += static_cast<double>(f[3 * r + 2]) - f[3 * l + 2];
@@ -114,6 +143,7 @@ FrameTransform StreamNormalizer::Next(const float* leader_frame) {
   for (int k = 0; k < 3; ++k) tf.origin[k] = leader_frame[3 * spec_.root_joint + k];
   tf.cos_yaw = cos_yaw_;
   tf.sin_yaw = sin_yaw_;
+  for (int k = 0; k < 3; ++k) tf.scale[k] = spec_.scale[k];
   return tf;
 }
 
@@ -144,6 +174,9 @@ NormalizedSequence Normalize(const MotionSequence& seq, const NormalizationSpec&
   out.motion = seq;
   const int joints = seq.num_joints();
   StreamNormalizer norm(spec);
+  if (spec.heading == Heading::kAxis && seq.num_frames() > 0) {
+    norm.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * spec.root_joint);
+  }
   out.transforms.reserve(seq.num_frames());
   for (int t = 0; t < seq.num_frames(); ++t) {
     const FrameTransform tf = norm.Next(seq.leader_frames().row(t).data());

@@ -15,6 +15,14 @@
 //                        `mirror_cue` behind the torso (against the facing that the labels imply),
 //                        the labels are taken as mirrored and the heading is turned by 180 degrees.
 //                        The threshold is in metres: use it on metric, isotropic coordinates.
+//   Heading::kAxis       the interaction axis: the leader faces the follower, that is forward is
+//                        the horizontal direction from the leader's root to the follower's root
+//                        at frame 0. It needs the follower's start position
+//                        (StreamNormalizer::SetFollowerStart), which the whole-sequence Normalize
+//                        takes from the follower. On SBU the follower stands where the recording
+//                        set put it (within 6 degrees of one camera axis), while its bearing from
+//                        the leader's body heading spreads by 28 degrees: this frame removes that
+//                        guess. Metric units.
 //
 // In the normalised frame the leader's right points along +x, up is +y and the leader faces -z
 // (forward = up x right).
@@ -24,8 +32,9 @@
 // after normalising in raw units; since raw units scale x and z differently, that is not the same
 // as normalising in metres, so callers normalise in the units they report in.
 //
-// Forward:  n = R (p - origin_t)          Inverse:  p = R^T n + origin_t
-// with R the rotation about y by -yaw:  x' = c x + s z,  z' = -s x + c z  (c = cos yaw, s = sin).
+// Forward:  n = K R (p - origin_t)        Inverse:  p = R^T K^-1 n + origin_t
+// with R the rotation about y by -yaw:  x' = c x + s z,  z' = -s x + c z  (c = cos yaw, s = sin),
+// and K = diag(spec.scale), per axis of the leader's frame (default 1: the input's units).
 #ifndef MIXMATCH_MODEL_DATA_NORMALIZE_H_
 #define MIXMATCH_MODEL_DATA_NORMALIZE_H_
 
@@ -40,9 +49,10 @@ namespace mixmatch {
 enum class Heading {
   kReference,  // frame 0's hip line (the authors' code; the paper-comparable AFD uses it)
   kRobust,     // hips + shoulders over the first frames, with the facing check (metric units)
+  kAxis,       // towards the follower's start position (metric units; needs that position)
 };
 const char* HeadingName(Heading h);
-absl::StatusOr<Heading> ParseHeading(const std::string& name);  // "reference" | "robust"
+absl::StatusOr<Heading> ParseHeading(const std::string& name);  // "reference"|"robust"|"axis"
 
 struct NormalizationSpec {
   int root_joint = 2;      // SBU TORSO
@@ -54,6 +64,10 @@ struct NormalizationSpec {
   Heading heading = Heading::kReference;       // default the reference's
   int heading_frames = 1;   // kRobust: frames averaged (default 1: a fixed frame from frame 0)
   double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
+  // The model's units per input unit along the leader's right, up and forward axes, applied
+  // after the rotation (TrainConfig::model_scale). Being fixed in the leader's frame, any scale
+  // keeps the frame independent of the world's facing. Default 1.
+  float scale[3] = {1, 1, 1};
 };
 
 // From the skeleton's joint names (TORSO/L_HIP/R_HIP or, for BVH rigs, Hips/LeftUpLeg/
@@ -65,6 +79,7 @@ absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton,
 struct FrameTransform {
   float origin[3] = {0, 0, 0};  // the leader's root joint at this frame
   float cos_yaw = 1, sin_yaw = 0;
+  float scale[3] = {1, 1, 1};  // NormalizationSpec::scale
 };
 
 // Normalises / denormalises one person's frame of J joints (3J floats). in and out may alias.
@@ -75,6 +90,9 @@ void DenormalizeFrame(const FrameTransform& tf, const float* in, float* out, int
 class StreamNormalizer {
  public:
   explicit StreamNormalizer(const NormalizationSpec& spec) : spec_(spec) {}
+  // kAxis: the follower's root (x, y, z) at frame 0; before the first Next. Without it (or with
+  // the follower straight above the leader) the yaw stays the identity.
+  void SetFollowerStart(const float* root_xyz);
   // `leader_frame` holds the leader's 3J coordinates at the next frame.
   FrameTransform Next(const float* leader_frame);
   bool started() const { return frames_ > 0; }
@@ -103,6 +121,8 @@ class StreamNormalizer {
   // the arm joints' horizontal offsets from the root (x, z pairs).
   double right_[2] = {0, 0};
   std::vector<float> arms_;
+  bool has_follower_start_ = false;  // kAxis
+  float follower_start_[3] = {0, 0, 0};
 };
 
 // Whole-sequence form: the normalised copy of `seq` (both persons) and the per-frame transforms.

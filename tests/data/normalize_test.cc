@@ -130,6 +130,78 @@ TEST(Normalize, RobustHeadingRoundTripsAndIsStreamingSafe) {
   }
 }
 
+// NormalizationSpec::scale: the scaled frame is the unscaled one times each axis's scale (same
+// heading, same mirror check, which reads the input in metres), and the inverse undoes it.
+TEST(Normalize, ScaleMultipliesTheFrameAndRoundTrips) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 2;
+  NormalizationSpec scaled = RobustSpec();
+  scaled.scale[0] = 0.25f;
+  scaled.scale[1] = 2.0f;
+  scaled.scale[2] = 0.5f;
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const NormalizedSequence one = Normalize(seq, RobustSpec());
+    const NormalizedSequence n = Normalize(seq, scaled);
+    EXPECT_EQ(n.mirrored, one.mirrored);
+    for (int p = 0; p < 2; ++p) {
+      Frames expect = one.motion.persons[p];
+      for (int c = 0; c < expect.cols(); ++c) expect.col(c) *= scaled.scale[c % 3];
+      ASSERT_LT((n.motion.persons[p] - expect).cwiseAbs().maxCoeff(), 1e-6f) << seq.id;
+      const Frames back = Denormalize(n.motion.persons[p], n.transforms);
+      ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
+    }
+    EXPECT_EQ(CheckNormalized(n.motion, scaled), CheckNormalized(one.motion, RobustSpec()));
+    StreamNormalizer stream(scaled);
+    EXPECT_EQ(stream.Next(seq.leader_frames().row(0).data()).scale[1], 2.0f);
+  }
+}
+
+// Heading::kAxis: the follower's root starts straight ahead of the leader (-z), whichever way
+// the world is turned; the frame round-trips, and without the start position the yaw stays the
+// identity.
+TEST(Normalize, AxisHeadingFacesTheFollowerInAnyWorldYaw) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 1;
+  NormalizationSpec spec;
+  spec.heading = Heading::kAxis;
+  const int r = spec.root_joint;
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const NormalizedSequence n = Normalize(seq, spec);
+    const Frames& f = n.motion.follower_frames();
+    const float dx = seq.follower_frames()(0, 3 * r) - seq.leader_frames()(0, 3 * r);
+    const float dz = seq.follower_frames()(0, 3 * r + 2) - seq.leader_frames()(0, 3 * r + 2);
+    EXPECT_NEAR(f(0, 3 * r), 0.0f, 1e-5f) << seq.id;
+    EXPECT_NEAR(f(0, 3 * r + 2), -std::hypot(dx, dz), 1e-5f) << seq.id;
+    EXPECT_TRUE(CheckNormalized(n.motion, spec).empty()) << seq.id;
+    for (int p = 0; p < 2; ++p) {
+      const Frames back = Denormalize(n.motion.persons[p], n.transforms);
+      ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
+    }
+    // The world turned by 70 degrees about the vertical and moved: the same normalised motion.
+    MotionSequence turned = seq;
+    const float c = std::cos(1.22f), s = std::sin(1.22f);
+    for (Frames& person : turned.persons) {
+      for (Eigen::Index t = 0; t < person.rows(); ++t) {
+        for (Eigen::Index j = 0; j < person.cols() / 3; ++j) {
+          const float x = person(t, 3 * j), z = person(t, 3 * j + 2);
+          person(t, 3 * j) = c * x - s * z + 3.0f;
+          person(t, 3 * j + 2) = s * x + c * z - 1.0f;
+        }
+      }
+    }
+    const NormalizedSequence m = Normalize(turned, spec);
+    for (int p = 0; p < 2; ++p) {
+      EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
+    }
+    StreamNormalizer bare(spec);  // no start position: the identity
+    const FrameTransform tf = bare.Next(seq.leader_frames().row(0).data());
+    EXPECT_EQ(tf.cos_yaw, 1.0f);
+    EXPECT_EQ(tf.sin_yaw, 0.0f);
+  }
+  EXPECT_EQ(*ParseHeading("axis"), Heading::kAxis);
+  EXPECT_STREQ(HeadingName(Heading::kAxis), "axis");
+}
+
 TEST(Normalize, RobustHeadingSurvivesSwappedLabelsAndANoisyFirstFrame) {
   MIXMATCH_REQUIRE_SBU();
   SbuOptions opt;

@@ -257,6 +257,7 @@ TEST(ProtocolCommand, InnerRunsCanBeShorterThanTheFinalRuns) {
   ASSERT_TRUE(results.ok()) << results.status();
   EXPECT_EQ(Get(Get(*results, "setting"), "epochs").as_number(), 6);
   EXPECT_EQ(Get(Get(*results, "setting"), "inner_epochs").as_number(), 4);
+  EXPECT_EQ(Get(Get(*results, "setting"), "heading").as_string(), "robust");
   const Json& fold = Get(Get(Get(*results, "variants"), "full"), "folds").items()[0];
   const int budget = static_cast<int>(Get(fold, "budget").as_number());
   EXPECT_TRUE(budget == 2 || budget == 4) << budget;
@@ -279,6 +280,38 @@ TEST(ProtocolCommand, InnerRunsCanBeShorterThanTheFinalRuns) {
   EXPECT_NE(svg->find(absl::StrFormat(
                 "full fold 1: best %d",
                 static_cast<int>(Get(Get(run, "test_selected"), "epoch").as_number()))),
+            std::string::npos);
+}
+
+// A config with the axis heading trains and scores in that frame, and the report says the
+// model is given the follower's start position.
+TEST(ProtocolCommand, AxisHeadingIsLabelledAsGivenTheFollowersStart) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string out = TempDir("protocol-axis");
+  ASSERT_TRUE(WriteFileAtomic(out + "/axis.json",
+                              R"({"units": "metres", "heading": "axis", "exact_bones": true})")
+                  .ok());
+  std::ostringstream o, e;
+  ASSERT_EQ(RunProtocolCommand({"--sbu",         SbuDir(),
+                                "--out",         out,
+                                "--folds",       "1",
+                                "--seeds",       "1",
+                                "--epochs",      "2",
+                                "--inner",       "2",
+                                "--inner-every", "1",
+                                "--grid",        "1",
+                                "--variants",    "full",
+                                "--sizes",       "tiny",
+                                "--config",      out + "/axis.json"},
+                               o, e),
+            0)
+      << e.str() << o.str();
+  auto config = ReadFileToString(out + "/runs/full/fold1/seed1/config.json");
+  ASSERT_TRUE(config.ok());
+  EXPECT_NE(config->find("\"axis\""), std::string::npos);
+  auto report = ReadFileToString(out + "/report.md");
+  ASSERT_TRUE(report.ok());
+  EXPECT_NE(report->find("Geometry: units metres, heading axis. **Given the follower's start"),
             std::string::npos);
 }
 

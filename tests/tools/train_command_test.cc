@@ -259,17 +259,22 @@ TEST(TrainCommandTest, RoleSwapCopiesOfTheSymmetricTrainingSequences) {
 
 // The committed training configs parse and validate.
 TEST(TrainCommandTest, CommittedConfigsParse) {
-  for (const char* f :
-       {"/tools/train/configs/sbu-online-fold.json", "/models/sbu-online/1/train_config.json",
-        "/tools/train/configs/protocol-raw-units.json",
-        "/tools/train/configs/protocol-metres-reference.json",
-        "/tools/train/configs/protocol-paper-loss.json",
-        "/tools/train/configs/protocol-mirror.json",
-        "/tools/train/configs/protocol-paper-mirror.json",
-        "/tools/train/configs/protocol-lr-halflife.json",
-        "/tools/train/configs/protocol-role-swap.json", "/tools/train/configs/protocol-mix-10.json",
-        "/tools/train/configs/protocol-mix-30.json"}) {
-    auto text = ReadFileToString(std::string(MIXMATCH_SOURCE_DIR) + f);
+  // Every committed training config: the tools' configs and each shipped model version's.
+  namespace fs = std::filesystem;
+  std::vector<std::string> files;
+  const std::string root = MIXMATCH_SOURCE_DIR;
+  for (const auto& e : fs::directory_iterator(root + "/tools/train/configs")) {
+    if (e.path().extension() == ".json") files.push_back(e.path().string());
+  }
+  for (const auto& model : fs::directory_iterator(root + "/models")) {
+    for (const auto& version : fs::directory_iterator(model.path())) {
+      const fs::path f = version.path() / "train_config.json";
+      if (fs::exists(f)) files.push_back(f.string());
+    }
+  }
+  ASSERT_GE(files.size(), 12u);
+  for (const std::string& f : files) {
+    auto text = ReadFileToString(f);
     ASSERT_TRUE(text.ok()) << f;
     auto j = Json::Parse(*text);
     ASSERT_TRUE(j.ok()) << f;

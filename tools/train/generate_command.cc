@@ -122,9 +122,18 @@ int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   auto spec = SpecForSkeleton(*seq.skeleton, *heading);
   if (!spec.ok()) return Fail(err, spec.status());
   spec->heading_frames = config.heading_frames;
+  for (int k = 0; k < 3; ++k) spec->scale[k] = config.model_scale[k];
   const Frames& leader = seq.leader_frames();
   const int T = leader.rows();
   StreamNormalizer norm(*spec);
+  if (*heading == Heading::kAxis) {  // the recorded follower's start position: SBU input only
+    if (!from_sbu || T == 0) {
+      return Fail(err, absl::InvalidArgumentError(
+                           "the model's heading \"axis\" needs the follower's start position: "
+                           "generate it from --sbu, whose sequences have it"));
+    }
+    norm.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * spec->root_joint);
+  }
   std::vector<FrameTransform> tfs;
   Mat x(T, 3 * J);
   for (int t = 0; t < T; ++t) {

@@ -24,7 +24,8 @@ constexpr char kUsage[] =
     "  once per pre-roll P (default: the model's own).\n"
     "  --headings: the nearest-neighbour baseline (no model) over the 7 leave-one-subject-out\n"
     "  folds under each normalisation, and how far the follower's bearing from the leader\n"
-    "  spreads: how much of the AFD a heading costs before any model.\n";
+    "  spreads: how much of the AFD a heading costs before any model; beside them the camera's\n"
+    "  own frame (not facing-independent) and the spread of the leader-follower line in it.\n";
 
 int Headings(const Args& args, std::ostream& out, std::ostream& err) {
   struct Variant {
@@ -37,7 +38,8 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
                               {"reference, metres", "metres", "reference", 1},
                               {"robust, 1 frame (model version 2)", "metres", "robust", 1},
                               {"robust, 3 frames", "metres", "robust", 3},
-                              {"robust, 8 frames", "metres", "robust", 8}};
+                              {"robust, 8 frames", "metres", "robust", 8},
+                              {"axis (given the follower's start)", "metres", "axis", 1}};
   out << "nearest-neighbour baseline, paper-comparable AFD, mean over the 7 folds; follower\n"
          "bearing = the angle of the follower's torso around the leader's at frame 0 in the\n"
          "normalised frame (its spread over the 197 sequences)\n";
@@ -72,6 +74,46 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
     out << absl::StrFormat("%-40s %10.3f %11.1f deg %8d\n", v.name, afd, sd,
                            geo->unnormalised.size());
   }
+  // The camera's own frame (the leader's root subtracted, no rotation): not independent of the
+  // world's facing, so no model uses it; it shows what the recording set's fixed layout is worth.
+  gan::TrainConfig c;
+  c.units = "metres";
+  auto geo = LoadModelData(args.Get("sbu"), c);
+  if (!geo.ok()) return Fail(err, geo.status());
+  SbuOptions o;
+  o.units = Units::kMetres;
+  o.classes = c.class_ids;
+  auto ds = ReadSbuDataset(args.Get("sbu"), o);
+  if (!ds.ok()) return Fail(err, ds.status());
+  auto spec = SpecForSkeleton(*ds->sequences[0].skeleton, Heading::kReference);
+  if (!spec.ok()) return Fail(err, spec.status());
+  spec->left_hip = spec->right_hip = spec->root_joint;  // a degenerate hip line: no rotation
+  double sum = 0, sum2 = 0;
+  for (size_t i = 0; i < geo->seqs.size(); ++i) {
+    NormalizedSequence n = Normalize(ds->sequences[i], *spec);
+    geo->seqs[i] = std::move(n.motion);
+    geo->transforms[i] = std::move(n.transforms);
+    const auto& f = geo->seqs[i].follower_frames();
+    const int r = spec->root_joint;
+    // The line from the leader to the follower, as an axis (either may stand on the left).
+    const double a = std::fmod(std::atan2(f(0, 3 * r), f(0, 3 * r + 2)) * 180 / M_PI + 360, 180);
+    sum += a;
+    sum2 += a * a;
+  }
+  double afd = 0;
+  for (int fold = 1; fold <= kSbuSubjects; ++fold) {
+    auto split = LeaveOneSubjectOut(geo->seqs, fold, /*validation_subject=*/-1);
+    if (!split.ok()) return Fail(err, split.status());
+    auto f = gan::NeighbourFollowers(geo->seqs, split->train, split->test);
+    if (!f.ok()) return Fail(err, f.status());
+    afd += PaperAfdOfFollowers(c, *geo, split->test, *f).mean_afd / kSbuSubjects;
+  }
+  const double n = static_cast<double>(geo->seqs.size());
+  out << absl::StrFormat("%-40s %10.3f\n", "camera frame (no rotation; not served)", afd);
+  out << absl::StrFormat(
+      "the line from the leader to the follower at frame 0 in the camera frame: %.1f +- %.1f deg "
+      "(sd) from the camera's depth axis (90: across the image)\n",
+      sum / n, std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n))));
   return 0;
 }
 

@@ -206,6 +206,7 @@ struct Settings {
   int epochs = 100, inner_epochs = 100, inner = 2, inner_every = 5, grid = 10;
   double ema_decay = 0.99;
   double lr_halflife_epochs = 0;  // the training config's learning-rate schedule (0: constant)
+  std::string units, heading;     // the training config's geometry
   bool train = true;
   std::vector<std::string> class_names;
 };
@@ -623,7 +624,14 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                                          st.ema_decay)
                        : std::string("off"),
       Duration(rp.wall_seconds));
-  s += "## Protocols\n\n";
+  absl::StrAppendFormat(&s, "Geometry: units %s, heading %s.", st.units, st.heading);
+  if (st.heading == "axis") {
+    s += " **Given the follower's start position**: the model's frame faces the follower's root "
+         "at frame 0, taken from the recorded test follower (its motion is not given). The "
+         "paper's model does not get this input, so its figures are not the same task's; nor "
+         "is it what the server streams (a stream does not carry that position).";
+  }
+  s += "\n\n## Protocols\n\n";
   absl::StrAppendFormat(
       &s,
       "- **honest**: for test subject K, the inner cross-validation trains on the sequences "
@@ -772,6 +780,8 @@ absl::Status WriteReport(const ProtocolReport& rp) {
   setting.set("inner_every", st.inner_every);
   setting.set("grid", st.grid);
   setting.set("mean", "the mean of the six class AFDs");
+  setting.set("units", st.units);
+  setting.set("heading", st.heading);
   j.set("setting", std::move(setting));
   Json cls = Json::Array();
   for (const std::string& c : st.class_names) cls.push_back(c);
@@ -1070,6 +1080,8 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   }
   base->ema_decay = st.ema_decay;
   st.lr_halflife_epochs = base->lr_halflife_epochs;
+  st.units = base->units;
+  st.heading = base->heading;
   for (int id : base->class_ids) {
     st.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
   }
