@@ -313,6 +313,7 @@ TEST(ProtocolCommand, AxisHeadingIsLabelledAsGivenTheFollowersStart) {
   ASSERT_TRUE(report.ok());
   EXPECT_NE(report->find("Geometry: units metres, heading axis. **Given the follower's start"),
             std::string::npos);
+  EXPECT_NE(report->find("a met target here is not the paper's task met"), std::string::npos);
 }
 
 TEST(ProtocolCommand, UsageErrors) {

@@ -748,6 +748,10 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                     [](std::string* o, double x) { absl::StrAppendFormat(o, "%.2f", x); }),
       MeanOfClasses(pnn));
   s += "## Targets (honest, pooled, against the paper's OURS)\n\n";
+  if (st.heading == "axis") {
+    s += "This model is given the follower's start position, which the paper's is not (see "
+         "Geometry above): a met target here is not the paper's task met.\n\n";
+  }
   s += "| variant | class | honest | paper | met |\n|---|---|---|---|---|\n";
   for (const auto& [v, folds] : rp.folds) {
     const Summary h = Summarize(folds, st.seeds, Which::kHonest, true);
