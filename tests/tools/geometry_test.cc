@@ -1,8 +1,12 @@
 #include "tools/train/geometry.h"
 
+#include <sstream>
+
+#include "absl/strings/numbers.h"
 #include "gtest/gtest.h"
 #include "model/data/sbu_reader.h"
 #include "tests/data/test_paths.h"
+#include "tools/train/motion_command.h"
 
 namespace mixmatch::tools {
 namespace {
@@ -96,6 +100,36 @@ TEST(Geometry, ModelScaleScalesTheFrameAndMapsBack) {
     c.model_scale = bad;
     EXPECT_FALSE(c.Validate().ok());
   }
+}
+
+// motion --headings on SBU: placing the neighbour's follower in the axis frame or the camera's
+// frame beats the leader's body heading, and the leader-follower line is nearly fixed in the
+// camera (the recording set), which is why.
+TEST(Geometry, HeadingsShowWhereTheFollowerStands) {
+  MIXMATCH_REQUIRE_SBU();
+  std::ostringstream out, err;
+  ASSERT_EQ(RunMotionCommand({"--headings", "--sbu", testing::SbuDir()}, out, err), 0) << err.str();
+  auto nn = [&](const std::string& row) {
+    const std::string text = out.str();
+    const size_t at = text.find(row);
+    EXPECT_NE(at, std::string::npos) << row << "\n" << text;
+    if (at == std::string::npos) return 0.0;
+    std::istringstream line(text.substr(at + row.size()));
+    double v = 0;
+    line >> v;
+    return v;
+  };
+  const double robust = nn("robust, 1 frame (model version 2)");
+  const double axis = nn("axis (given the follower's start)");
+  const double camera = nn("camera frame (no rotation; not served)");
+  EXPECT_GT(axis, 0);
+  EXPECT_LT(axis, 0.7 * robust);
+  EXPECT_LT(camera, 0.7 * robust);
+  const size_t at = out.str().find(" +- ");
+  ASSERT_NE(at, std::string::npos) << out.str();
+  double sd = 0;
+  ASSERT_TRUE(absl::SimpleAtod(out.str().substr(at + 4, 4), &sd)) << out.str();
+  EXPECT_LT(sd, 10);
 }
 
 // loss_frame "paper": a metric model on SBU has one map per frame of every sequence, and the

@@ -27,6 +27,20 @@ constexpr char kUsage[] =
     "  spreads: how much of the AFD a heading costs before any model; beside them the camera's\n"
     "  own frame (not facing-independent) and the spread of the leader-follower line in it.\n";
 
+// The nearest-neighbour baseline's paper-comparable AFD, mean over the 7 leave-one-subject-out
+// folds, placed in geo's frame.
+absl::StatusOr<double> MeanNeighbourAfd(const gan::TrainConfig& c, const ModelData& geo) {
+  double afd = 0;
+  for (int fold = 1; fold <= kSbuSubjects; ++fold) {
+    auto split = LeaveOneSubjectOut(geo.seqs, fold, /*validation_subject=*/-1);
+    if (!split.ok()) return split.status();
+    auto f = gan::NeighbourFollowers(geo.seqs, split->train, split->test);
+    if (!f.ok()) return f.status();
+    afd += PaperAfdOfFollowers(c, geo, split->test, *f).mean_afd / kSbuSubjects;
+  }
+  return afd;
+}
+
 int Headings(const Args& args, std::ostream& out, std::ostream& err) {
   struct Variant {
     const char* name;
@@ -52,14 +66,8 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
     c.heading_frames = v.frames;
     auto geo = LoadModelData(args.Get("sbu"), c);
     if (!geo.ok()) return Fail(err, geo.status());
-    double afd = 0;
-    for (int fold = 1; fold <= kSbuSubjects; ++fold) {
-      auto split = LeaveOneSubjectOut(geo->seqs, fold, /*validation_subject=*/-1);
-      if (!split.ok()) return Fail(err, split.status());
-      auto f = gan::NeighbourFollowers(geo->seqs, split->train, split->test);
-      if (!f.ok()) return Fail(err, f.status());
-      afd += PaperAfdOfFollowers(c, *geo, split->test, *f).mean_afd / kSbuSubjects;
-    }
+    auto afd = MeanNeighbourAfd(c, *geo);
+    if (!afd.ok()) return Fail(err, afd.status());
     // Bearing in the normalised frame; raw units have y down, so forward is +z there.
     double sum = 0, sum2 = 0;
     const double forward = c.units == "metres" ? -1 : 1;
@@ -71,7 +79,7 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
     }
     const double n = static_cast<double>(geo->seqs.size());
     const double sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
-    out << absl::StrFormat("%-40s %10.3f %11.1f deg %8d\n", v.name, afd, sd,
+    out << absl::StrFormat("%-40s %10.3f %11.1f deg %8d\n", v.name, *afd, sd,
                            geo->unnormalised.size());
   }
   // The camera's own frame (the leader's root subtracted, no rotation): not independent of the
@@ -100,16 +108,10 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
     sum += a;
     sum2 += a * a;
   }
-  double afd = 0;
-  for (int fold = 1; fold <= kSbuSubjects; ++fold) {
-    auto split = LeaveOneSubjectOut(geo->seqs, fold, /*validation_subject=*/-1);
-    if (!split.ok()) return Fail(err, split.status());
-    auto f = gan::NeighbourFollowers(geo->seqs, split->train, split->test);
-    if (!f.ok()) return Fail(err, f.status());
-    afd += PaperAfdOfFollowers(c, *geo, split->test, *f).mean_afd / kSbuSubjects;
-  }
+  auto afd = MeanNeighbourAfd(c, *geo);
+  if (!afd.ok()) return Fail(err, afd.status());
   const double n = static_cast<double>(geo->seqs.size());
-  out << absl::StrFormat("%-40s %10.3f\n", "camera frame (no rotation; not served)", afd);
+  out << absl::StrFormat("%-40s %10.3f\n", "camera frame (no rotation; not served)", *afd);
   out << absl::StrFormat(
       "the line from the leader to the follower at frame 0 in the camera frame: %.1f +- %.1f deg "
       "(sd) from the camera's depth axis (90: across the image)\n",
