@@ -9,7 +9,6 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
 #include "model/data/sbu_reader.h"
 #include "model/data/synthetic.h"
@@ -245,11 +244,6 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
   if (!spec.ok()) return spec.status();
   m->spec = *spec;
   m->spec.heading_frames = m->config.heading_frames;
-  // model_scale is a training experiment: a session's rig and rest bones are in metres.
-  if (const std::vector<float>& k = m->config.model_scale; k != std::vector<float>{1, 1, 1}) {
-    return absl::FailedPreconditionError(
-        absl::StrCat(dir, ": model_scale ", absl::StrJoin(k, ","), " is not served (only 1,1,1)"));
-  }
   if (auto s = nn::BoneFkOrder(m->skeleton->parents(), &m->fk_order); !s.ok()) return s;
   if (m->config.generator.exact_bones() &&
       m->config.generator.bone_parents != m->skeleton->parents()) {

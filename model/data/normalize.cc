@@ -60,22 +60,20 @@ absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton, Head
 
 void NormalizeFrame(const FrameTransform& tf, const float* in, float* out, int joints) {
   const float c = tf.cos_yaw, s = tf.sin_yaw;
-  const float* k = tf.scale;
   for (int j = 0; j < joints; ++j) {
     const float x = in[3 * j] - tf.origin[0];
     const float y = in[3 * j + 1] - tf.origin[1];
     const float z = in[3 * j + 2] - tf.origin[2];
-    out[3 * j] = k[0] * (c * x + s * z);
-    out[3 * j + 1] = k[1] * y;
-    out[3 * j + 2] = k[2] * (-s * x + c * z);
+    out[3 * j] = c * x + s * z;
+    out[3 * j + 1] = y;
+    out[3 * j + 2] = -s * x + c * z;
   }
 }
 
 void DenormalizeFrame(const FrameTransform& tf, const float* in, float* out, int joints) {
   const float c = tf.cos_yaw, s = tf.sin_yaw;
-  const float* k = tf.scale;
   for (int j = 0; j < joints; ++j) {
-    const float x = in[3 * j] / k[0], y = in[3 * j + 1] / k[1], z = in[3 * j + 2] / k[2];
+    const float x = in[3 * j], y = in[3 * j + 1], z = in[3 * j + 2];
     out[3 * j] = c * x - s * z + tf.origin[0];
     out[3 * j + 1] = y + tf.origin[1];
     out[3 * j + 2] = s * x + c * z + tf.origin[2];
@@ -143,7 +141,6 @@ FrameTransform StreamNormalizer::Next(const float* leader_frame) {
   for (int k = 0; k < 3; ++k) tf.origin[k] = leader_frame[3 * spec_.root_joint + k];
   tf.cos_yaw = cos_yaw_;
   tf.sin_yaw = sin_yaw_;
-  for (int k = 0; k < 3; ++k) tf.scale[k] = spec_.scale[k];
   return tf;
 }
 

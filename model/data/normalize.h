@@ -32,9 +32,8 @@
 // after normalising in raw units; since raw units scale x and z differently, that is not the same
 // as normalising in metres, so callers normalise in the units they report in.
 //
-// Forward:  n = K R (p - origin_t)        Inverse:  p = R^T K^-1 n + origin_t
-// with R the rotation about y by -yaw:  x' = c x + s z,  z' = -s x + c z  (c = cos yaw, s = sin),
-// and K = diag(spec.scale), per axis of the leader's frame (default 1: the input's units).
+// Forward:  n = R (p - origin_t)          Inverse:  p = R^T n + origin_t
+// with R the rotation about y by -yaw:  x' = c x + s z,  z' = -s x + c z  (c = cos yaw, s = sin).
 #ifndef MIXMATCH_MODEL_DATA_NORMALIZE_H_
 #define MIXMATCH_MODEL_DATA_NORMALIZE_H_
 
@@ -64,10 +63,6 @@ struct NormalizationSpec {
   Heading heading = Heading::kReference;       // default the reference's
   int heading_frames = 1;   // kRobust: frames averaged (default 1: a fixed frame from frame 0)
   double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
-  // The model's units per input unit along the leader's right, up and forward axes, applied
-  // after the rotation (TrainConfig::model_scale). Being fixed in the leader's frame, any scale
-  // keeps the frame independent of the world's facing. Default 1.
-  float scale[3] = {1, 1, 1};
 };
 
 // From the skeleton's joint names (TORSO/L_HIP/R_HIP or, for BVH rigs, Hips/LeftUpLeg/
@@ -79,7 +74,6 @@ absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton,
 struct FrameTransform {
   float origin[3] = {0, 0, 0};  // the leader's root joint at this frame
   float cos_yaw = 1, sin_yaw = 0;
-  float scale[3] = {1, 1, 1};  // NormalizationSpec::scale
 };
 
 // Normalises / denormalises one person's frame of J joints (3J floats). in and out may alias.

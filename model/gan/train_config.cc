@@ -56,16 +56,6 @@ absl::Status TrainConfig::Validate() const {
   if (heading == "robust" && units != "metres") return bad("heading robust needs units metres");
   if (heading_frames < 1 || heading_frames > 64) return bad("heading_frames must be in [1, 64]");
   if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
-  if (model_scale.size() != 3) return bad("model_scale needs 3 values (right, up, forward)");
-  for (float k : model_scale) {
-    if (!(k > 0 && k <= 100)) return bad("model_scale values must be in (0, 100]");
-  }
-  if (model_scale != std::vector<float>{1, 1, 1} && units != "metres") {
-    return bad("model_scale needs units metres");
-  }
-  if (exact_bones && (model_scale[1] != model_scale[0] || model_scale[2] != model_scale[0])) {
-    return bad("exact_bones needs one model_scale on every axis (bones keep their length)");
-  }
   if (loss_frame != "model" && loss_frame != "paper") {
     return bad("loss_frame must be model or paper");
   }
@@ -99,8 +89,6 @@ void Fields(F& f, C& c) {
   f.String("units", &c.units);
   f.String("heading", &c.heading);
   f.Int("heading_frames", &c.heading_frames);
-  f.Floats("model_scale", &c.model_scale,
-           /*write=*/c.model_scale != std::vector<float>{1, 1, 1});
   f.Bool("exact_bones", &c.exact_bones);
   f.String("loss_frame", &c.loss_frame, /*write=*/c.loss_frame != "model");
   f.Bool("mirror_copies", &c.mirror_copies, /*write=*/c.mirror_copies);

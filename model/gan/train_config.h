@@ -70,14 +70,6 @@ struct TrainConfig {
   // first frames, which the follower shows as a start jump (measured on SBU: 3 frames gave no
   // better nearest-neighbour AFD than 1 and a larger frame 0 -> 1 jump).
   int heading_frames = 1;
-  // model_scale: default {1, 1, 1}. The model's coordinates along the leader's right, up and
-  // forward axes are these multiples of the normalised frame's metres (NormalizationSpec::scale,
-  // units metres only). Fixed in the leader's frame, any scale keeps the frame independent of
-  // the world's facing; it changes the numbers the networks see and fit, and how the
-  // reconstruction, bone and continuity terms weigh each axis (raw SBU units, the reference's,
-  // are about 0.13 x metres along the camera's depth, mostly the leader's right in SBU, and
-  // 0.3-0.45 x along the image axes). exact_bones needs the same scale on every axis.
-  std::vector<float> model_scale = {1, 1, 1};
   // exact_bones: default off. On, the train command sets generator.bone_parents from the data's
   // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
   // training sequence is generated with its true follower's bone lengths.

@@ -130,32 +130,6 @@ TEST(Normalize, RobustHeadingRoundTripsAndIsStreamingSafe) {
   }
 }
 
-// NormalizationSpec::scale: the scaled frame is the unscaled one times each axis's scale (same
-// heading, same mirror check, which reads the input in metres), and the inverse undoes it.
-TEST(Normalize, ScaleMultipliesTheFrameAndRoundTrips) {
-  SyntheticOptions opt;
-  opt.sequences_per_class = 2;
-  NormalizationSpec scaled = RobustSpec();
-  scaled.scale[0] = 0.25f;
-  scaled.scale[1] = 2.0f;
-  scaled.scale[2] = 0.5f;
-  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
-    const NormalizedSequence one = Normalize(seq, RobustSpec());
-    const NormalizedSequence n = Normalize(seq, scaled);
-    EXPECT_EQ(n.mirrored, one.mirrored);
-    for (int p = 0; p < 2; ++p) {
-      Frames expect = one.motion.persons[p];
-      for (int c = 0; c < expect.cols(); ++c) expect.col(c) *= scaled.scale[c % 3];
-      ASSERT_LT((n.motion.persons[p] - expect).cwiseAbs().maxCoeff(), 1e-6f) << seq.id;
-      const Frames back = Denormalize(n.motion.persons[p], n.transforms);
-      ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
-    }
-    EXPECT_EQ(CheckNormalized(n.motion, scaled), CheckNormalized(one.motion, RobustSpec()));
-    StreamNormalizer stream(scaled);
-    EXPECT_EQ(stream.Next(seq.leader_frames().row(0).data()).scale[1], 2.0f);
-  }
-}
-
 // Heading::kAxis: the follower's root starts straight ahead of the leader (-z), whichever way
 // the world is turned; the frame round-trips, and without the start position the yaw stays the
 // identity.

@@ -109,33 +109,31 @@ TEST(ModelRegistry, HugeConfigIsRefusedAndThePreviousCopyStays) {
   std::filesystem::remove_all(root);
 }
 
-// Geometries the tools train but a stream cannot serve yet: the axis heading (it needs the
-// follower's start position) and a model_scale other than 1 (the rig's bones are metres).
-TEST(ModelRegistry, GeometriesAStreamCannotServeAreRefused) {
-  for (const char* change :
-       {"\"heading\":\"axis\"", "\"heading\":\"robust\",\"model_scale\":[0.5,0.5,0.5]"}) {
-    const std::string root = TempDir("registry_geometry");
-    const std::string path = testing::WriteTinyMetricModel(root, "tiny", "1", 1);
-    auto ckpt = nn::ReadCheckpoint(path);
-    ASSERT_TRUE(ckpt.ok());
-    std::string& c = ckpt->metadata["config"];
-    const size_t at = c.find("\"heading\":\"robust\"");
-    ASSERT_NE(at, std::string::npos) << c;
-    c.replace(at, std::string("\"heading\":\"robust\"").size(), change);
-    auto bytes = nn::EncodeSafetensors(*ckpt, nn::DType::kF32);
-    ASSERT_TRUE(bytes.ok());
-    ASSERT_TRUE(WriteFileAtomic(path, *bytes).ok());
-    ModelRegistry reg(root);
-    auto results = reg.Reload();
-    ASSERT_TRUE(results.ok());
-    ASSERT_EQ(results->size(), 1u);
-    EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kFailedPrecondition)
-        << change << ": " << (*results)[0].status;
-    EXPECT_NE((*results)[0].status.message().find("not served"), std::string::npos)
-        << (*results)[0].status;
-    EXPECT_EQ(reg.num_loaded(), 0);
-    std::filesystem::remove_all(root);
-  }
+// The axis heading needs the follower's start position, which a stream does not carry yet: the
+// registry refuses such a model.
+TEST(ModelRegistry, AxisHeadingIsNotServedYet) {
+  const std::string root = TempDir("registry_axis");
+  const std::string path = testing::WriteTinyMetricModel(root, "tiny", "1", 1);
+  auto ckpt = nn::ReadCheckpoint(path);
+  ASSERT_TRUE(ckpt.ok());
+  std::string& c = ckpt->metadata["config"];
+  const std::string robust = "\"heading\":\"robust\"";
+  const size_t at = c.find(robust);
+  ASSERT_NE(at, std::string::npos) << c;
+  c.replace(at, robust.size(), "\"heading\":\"axis\"");
+  auto bytes = nn::EncodeSafetensors(*ckpt, nn::DType::kF32);
+  ASSERT_TRUE(bytes.ok());
+  ASSERT_TRUE(WriteFileAtomic(path, *bytes).ok());
+  ModelRegistry reg(root);
+  auto results = reg.Reload();
+  ASSERT_TRUE(results.ok());
+  ASSERT_EQ(results->size(), 1u);
+  EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kFailedPrecondition)
+      << (*results)[0].status;
+  EXPECT_NE((*results)[0].status.message().find("not served yet"), std::string::npos)
+      << (*results)[0].status;
+  EXPECT_EQ(reg.num_loaded(), 0);
+  std::filesystem::remove_all(root);
 }
 
 // The shipped default model copied into a fresh root (its card records the checkpoint's hash).

@@ -45,63 +45,6 @@ TEST(Geometry, PaperAfdOfTheTruthIsZeroInEitherGeometry) {
   }
 }
 
-// TrainConfig::model_scale: the model's frame is the metric frame times the scale, and the
-// paper-comparable AFD maps it back (the truth still scores 0); the config refuses raw units.
-TEST(Geometry, ModelScaleScalesTheFrameAndMapsBack) {
-  MIXMATCH_REQUIRE_SBU();
-  const std::vector<MotionSequence> seqs = PaperSequences(Units::kMetres);
-  gan::TrainConfig c;
-  c.units = "metres";
-  c.heading = "robust";
-  auto one = NormalizeForModel(seqs, c);
-  c.model_scale = {0.25f, 0.25f, 0.25f};
-  ASSERT_TRUE(c.Validate().ok()) << c.Validate();
-  auto d = NormalizeForModel(seqs, c);
-  ASSERT_TRUE(one.ok() && d.ok());
-  std::vector<int> idx;
-  std::vector<Frames> truth;
-  for (int i = 0; i < static_cast<int>(d->seqs.size()); ++i) {
-    for (int p = 0; p < 2; ++p) {
-      const Frames expect = 0.25f * one->seqs[i].persons[p];
-      ASSERT_LT((d->seqs[i].persons[p] - expect).cwiseAbs().maxCoeff(), 1e-6f) << i;
-    }
-    idx.push_back(i);
-    truth.push_back(d->seqs[i].follower_frames());
-  }
-  EXPECT_LT(PaperAfdOfFollowers(c, *d, idx, truth).mean_afd, 1e-8);
-  // A follower 1 cm off in the model's frame is 4 cm off in metres.
-  Frames off = truth[0];
-  off.col(0).array() += 0.01f;
-  const Frames cam = ToCameraMetres(*d, 0, off) - ToCameraMetres(*d, 0, truth[0]);
-  EXPECT_NEAR(cam.row(0).head<3>().norm(), 0.04, 1e-4);
-  EXPECT_EQ(d->mirrored, one->mirrored);
-  // Another scale per axis (no exact bones): the truth still maps back exactly.
-  gan::TrainConfig a = c;
-  a.model_scale = {0.4f, 1.0f, 0.8f};
-  auto da = NormalizeForModel(seqs, a);
-  ASSERT_TRUE(da.ok());
-  std::vector<Frames> truth_a;
-  for (int i : idx) truth_a.push_back(da->seqs[i].follower_frames());
-  EXPECT_LT(PaperAfdOfFollowers(a, *da, idx, truth_a).mean_afd, 1e-8);
-  auto j = gan::TrainConfig::FromJson(c.ToJson());
-  ASSERT_TRUE(j.ok()) << j.status();
-  EXPECT_EQ(j->model_scale, c.model_scale);
-  c.exact_bones = true;
-  EXPECT_TRUE(c.Validate().ok());
-  c.model_scale = {0.4f, 1, 1};  // bones would change length along the right axis
-  EXPECT_FALSE(c.Validate().ok());
-  c.exact_bones = false;
-  EXPECT_TRUE(c.Validate().ok());
-  c.units = "sbu_raw";
-  c.heading = "reference";
-  EXPECT_FALSE(c.Validate().ok());
-  c.units = "metres";
-  for (const std::vector<float>& bad : {std::vector<float>{0, 1, 1}, std::vector<float>{1, 1}}) {
-    c.model_scale = bad;
-    EXPECT_FALSE(c.Validate().ok());
-  }
-}
-
 // motion --headings on SBU: placing the neighbour's follower in the axis frame or the camera's
 // frame beats the leader's body heading, and the leader-follower line is nearly fixed in the
 // camera (the recording set), which is why.

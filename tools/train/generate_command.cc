@@ -122,7 +122,6 @@ int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   auto spec = SpecForSkeleton(*seq.skeleton, *heading);
   if (!spec.ok()) return Fail(err, spec.status());
   spec->heading_frames = config.heading_frames;
-  for (int k = 0; k < 3; ++k) spec->scale[k] = config.model_scale[k];
   const Frames& leader = seq.leader_frames();
   const int T = leader.rows();
   StreamNormalizer norm(*spec);

@@ -21,7 +21,6 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
   auto spec = SpecForSkeleton(*metres[0].skeleton, *heading);
   if (!spec.ok()) return spec.status();
   spec->heading_frames = config.heading_frames;
-  for (int k = 0; k < 3; ++k) spec->scale[k] = config.model_scale[k];
   const bool raw_model = config.units == "sbu_raw";
   for (const MotionSequence& s : metres) {
     MotionSequence in = s;
@@ -161,10 +160,9 @@ absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
     q.bone_jitter += be.mean_std / indices.size();
     q.real_bone_error += re.mean_abs / indices.size();
     q.real_bone_jitter += re.mean_std / indices.size();
-    if (exact) {  // rest_bones are in the model's units (isotropic model_scale x metres)
-      std::vector<float> rest = config.generator.rest_bones;
-      for (float& b : rest) b /= config.model_scale[0];
-      q.max_rest_error = std::max(q.max_rest_error, eval::MaxBoneError(pred, bones, rest));
+    if (exact) {
+      q.max_rest_error =
+          std::max(q.max_rest_error, eval::MaxBoneError(pred, bones, config.generator.rest_bones));
     }
   }
   const eval::ClassMeans cm = eval::MeanByClass(afd, classes, config.class_ids);

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "absl/status/status.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -86,13 +87,14 @@ int Headings(const Args& args, std::ostream& out, std::ostream& err) {
   // world's facing, so no model uses it; it shows what the recording set's fixed layout is worth.
   gan::TrainConfig c;
   c.units = "metres";
-  auto geo = LoadModelData(args.Get("sbu"), c);
-  if (!geo.ok()) return Fail(err, geo.status());
   SbuOptions o;
   o.units = Units::kMetres;
   o.classes = c.class_ids;
   auto ds = ReadSbuDataset(args.Get("sbu"), o);
   if (!ds.ok()) return Fail(err, ds.status());
+  if (ds->sequences.empty()) return Fail(err, absl::NotFoundError("no sequences"));
+  auto geo = NormalizeForModel(ds->sequences, c);  // the paper's reference frame, then re-placed
+  if (!geo.ok()) return Fail(err, geo.status());
   auto spec = SpecForSkeleton(*ds->sequences[0].skeleton, Heading::kReference);
   if (!spec.ok()) return Fail(err, spec.status());
   spec->left_hip = spec->right_hip = spec->root_joint;  // a degenerate hip line: no rotation
