@@ -58,6 +58,17 @@ void CoordinateMap::ToClient(const float* in, float* out) const {
   }
 }
 
+absl::Status CheckFollowerStart(const float* start, const float* leader, int root,
+                                absl::string_view field) {
+  const double d = std::hypot(static_cast<double>(start[0]) - leader[3 * root],
+                              static_cast<double>(start[2]) - leader[3 * root + 2]);
+  if (d >= kMinFollowerDistance) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(field, ": ", absl::SixDigits(d),
+                                                 " m from the leader's root at the first frame, "
+                                                 "horizontally; the follower must stand at least ",
+                                                 kMinFollowerDistance, " m away"));
+}
+
 absl::Status ValidatePose(absl::Span<const float> pose, int joints, float max_abs,
                           absl::string_view field) {
   if (static_cast<int>(pose.size()) != 3 * joints) {

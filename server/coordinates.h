@@ -39,6 +39,17 @@ class CoordinateMap {
   int joints_;
 };
 
+// The follower's start position (the models of heading axis face it): horizontally at least
+// this far (metres) from the leader's root at the first frame, so that the direction to it is
+// defined.
+constexpr double kMinFollowerDistance = 0.1;
+
+// InvalidArgument naming `field` when `start` (the follower's root, x, y, z) lies horizontally
+// closer than kMinFollowerDistance to the root joint `root` of `leader` (3J); both in a metric
+// model's units (metres, Y up).
+absl::Status CheckFollowerStart(const float* start, const float* leader, int root,
+                                absl::string_view field);
+
 // InvalidArgument naming `field` when the pose does not have 3J values, holds a NaN or an
 // infinity, or a value with |v| > max_abs (client units).
 absl::Status ValidatePose(absl::Span<const float> pose, int joints, float max_abs,

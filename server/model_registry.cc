@@ -235,9 +235,8 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
   }
   auto heading = ParseHeading(m->config.heading);
   if (!heading.ok()) return heading.status();
-  if (*heading == Heading::kAxis) {  // a stream does not carry the follower's start position
-    return absl::FailedPreconditionError(
-        absl::StrCat(dir, ": heading axis needs the follower's start position; not served yet"));
+  if (*heading == Heading::kAxis && unit_name != "metres") {  // CheckFollowerStart's metres
+    return absl::FailedPreconditionError(absl::StrCat(dir, ": heading axis needs metric units"));
   }
   m->config.units = unit_name;  // the checkpoint's metadata is what the weights were fit in
   auto spec = SpecForSkeleton(*m->skeleton, *heading);

@@ -63,6 +63,8 @@ struct LoadedModel {
   int num_classes() const { return config.generator.num_classes; }
   bool streamable() const { return stepper != nullptr; }
   bool online() const { return config.generator.causal; }
+  // Heading axis: every request carries the follower's start position (SessionOptions).
+  bool needs_follower_start() const { return spec.heading == Heading::kAxis; }
   // Puts a client-space pose (3J) on the bones `lengths` (J, client units; RigFromProto).
   // Nothing when lengths is empty.
   void ApplyRig(const std::vector<float>& lengths, float* pose) const;

@@ -54,6 +54,12 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> SessionFromConfig(
   so.forecast_gain = defaults.forecast_gain;
   so.max_abs_coordinate = defaults.max_coordinate;
   so.tick_phase = defaults.tick_phase;
+  auto start = FollowerStartFromProto(
+      c.has_follower_start(), c.follower_start(), model->needs_follower_start(),
+      static_cast<float>(defaults.max_coordinate / conv->metres_per_unit),
+      absl::StrCat(model->name, "/", model->version), "config.follower_start");
+  if (!start.ok()) return start.status();
+  so.follower_start = *std::move(start);
   return ReactionSession::Create(std::move(model), *label, so);
 }
 
@@ -66,6 +72,7 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ResumeSession(const ModelRegist
                     : c.label_blend_frames() != 0 ? "label_blend_frames"
                     : c.resample() != 0           ? "resample"
                     : c.has_rig()                 ? "rig"
+                    : c.has_follower_start()      ? "follower_start"
                                                   : nullptr;
   if (set != nullptr) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -107,20 +114,36 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
   }
   auto rig = RigFromProto(req.rig(), m.skeleton->parents(), *conv, "rig");
   if (!rig.ok()) return rig.status();
+  const float limit = static_cast<float>(limits.max_coordinate / conv->metres_per_unit);
+  auto start = FollowerStartFromProto(req.has_follower_start(), req.follower_start(),
+                                      m.needs_follower_start(), limit,
+                                      absl::StrCat(m.name, "/", m.version), "follower_start");
+  if (!start.ok()) return start.status();
   const CoordinateMap map(*conv, m.units, J);
   StreamNormalizer norm(m.spec);
+  float start_model[3];
+  if (!start->empty()) {
+    CoordinateMap(*conv, m.units, 1).ToModel(start->data(), start_model);
+    norm.SetFollowerStart(start_model);
+  }
   std::vector<FrameTransform> tfs(T);
   nn::Mat x(T, 3 * J);
   std::vector<float> model_frame(3 * J);
   for (int t = 0; t < T; ++t) {
     const auto& pos = req.leader(t).positions();
-    if (auto s = ValidatePose(absl::MakeConstSpan(pos.data(), pos.size()), J,
-                              static_cast<float>(limits.max_coordinate / conv->metres_per_unit),
+    if (auto s = ValidatePose(absl::MakeConstSpan(pos.data(), pos.size()), J, limit,
                               absl::StrCat("leader[", t, "].positions"));
         !s.ok()) {
       return s;
     }
     map.ToModel(pos.data(), model_frame.data());
+    if (t == 0 && !start->empty()) {
+      if (auto s = CheckFollowerStart(start_model, model_frame.data(), m.spec.root_joint,
+                                      "follower_start");
+          !s.ok()) {
+        return s;
+      }
+    }
     tfs[t] = norm.Next(model_frame.data());
     NormalizeFrame(tfs[t], model_frame.data(), x.row(t).data(), J);
   }

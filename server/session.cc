@@ -58,6 +58,22 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
   s->J_ = s->model_->num_joints();
   s->map_ = std::make_unique<CoordinateMap>(options.convention, s->model_->units, s->J_);
   s->normalizer_ = std::make_unique<StreamNormalizer>(s->model_->spec);
+  if (s->model_->needs_follower_start()) {
+    if (options.follower_start.size() != 3) {
+      return absl::InvalidArgumentError(absl::StrCat("config.follower_start: required by model ",
+                                                     s->model_->name, "/", s->model_->version,
+                                                     " (heading axis: it faces the follower)"));
+    }
+    const float limit =
+        static_cast<float>(options.max_abs_coordinate / options.convention.metres_per_unit);
+    if (auto st = ValidatePose(options.follower_start, 1, limit, "config.follower_start");
+        !st.ok()) {
+      return st;
+    }
+    CoordinateMap(options.convention, s->model_->units, 1)
+        .ToModel(options.follower_start.data(), s->follower_start_);
+    s->normalizer_->SetFollowerStart(s->follower_start_);
+  }
   s->state_ = s->model_->stepper->InitialState(label);
   s->period_ = 1.0 / s->model_->native_fps;
   s->direct_ = options.client_fps > 0 && std::fabs(options.client_fps - s->model_->native_fps) <=
@@ -117,6 +133,15 @@ absl::Status ReactionSession::AddFrame(uint64_t seq, double timestamp, absl::Spa
     return absl::InvalidArgumentError(
         absl::StrCat("frame.label: needs ", label_to_.cols(), " values"));
   }
+  std::vector<float> cur(3 * J_);
+  map_->ToModel(pose.data(), cur.data());
+  if (frames_in_ == 0 && model_->needs_follower_start()) {
+    if (auto s = CheckFollowerStart(follower_start_, cur.data(), model_->spec.root_joint,
+                                    "config.follower_start");
+        !s.ok()) {
+      return s;
+    }
+  }
   // Accepted: from here on nothing fails.
   if (new_label != nullptr) {
     const double a = static_cast<double>(blend_step_) / blend_len_;
@@ -124,8 +149,6 @@ absl::Status ReactionSession::AddFrame(uint64_t seq, double timestamp, absl::Spa
     label_to_ = *new_label;
     blend_step_ = 0;
   }
-  std::vector<float> cur(3 * J_);
-  map_->ToModel(pose.data(), cur.data());
   if (direct_) {
     MakeTick(cur.data(), ticks);
   } else {

@@ -81,6 +81,10 @@ struct SessionOptions {
   // clients sending in lockstep do not all fall due for a model step in the same frame. Not
   // used when the client's rate is the model's ("direct").
   double tick_phase = 0;
+  // The follower's root at the first leader frame, client units (x, y, z; FollowerStartFromProto):
+  // required by models that face it (LoadedModel::needs_follower_start), ignored by the others.
+  // Default empty.
+  std::vector<float> follower_start;
 };
 
 // The tick phase of the k-th session under --tick-phase spread: frac(k * (sqrt(5) - 1) / 2),
@@ -103,8 +107,9 @@ struct Answer {
 
 class ReactionSession {
  public:
-  // InvalidArgument for a label of the wrong width or fps outside (0, 1000]; FailedPrecondition
-  // for a model that cannot stream.
+  // InvalidArgument for a label of the wrong width, fps outside (0, 1000] or a model that needs
+  // the follower's start without it ("config.follower_start"); FailedPrecondition for a model
+  // that cannot stream.
   static absl::StatusOr<std::unique_ptr<ReactionSession>> Create(
       std::shared_ptr<const LoadedModel> model, const nn::Mat& label,
       const SessionOptions& options);
@@ -116,7 +121,8 @@ class ReactionSession {
   gan::GeneratorState* state() { return &state_; }
 
   // Validates one leader frame (fields named "frame.seq", "frame.timestamp",
-  // "frame.pose.positions", "frame.label"; when resampling, a frame more than 60 s after the
+  // "frame.pose.positions", "frame.label"; "config.follower_start" for a first frame whose root
+  // is within kMinFollowerDistance of it; when resampling, a frame more than 60 s after the
   // previous one is refused too, naming "frame.timestamp", or "config.fps" at a fixed rate) and
   // appends the ticks it makes due, and the answers it completes at once (kExtrapolate only).
   // On error nothing changes. `new_label` may be null.
@@ -168,6 +174,7 @@ class ReactionSession {
   SessionOptions options_;
   std::unique_ptr<CoordinateMap> map_;
   std::unique_ptr<StreamNormalizer> normalizer_;
+  float follower_start_[3] = {0, 0, 0};  // options_.follower_start in model units, if set
   gan::GeneratorState state_;
   bool direct_ = true;
   double period_ = 0;  // 1 / native fps

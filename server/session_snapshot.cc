@@ -88,6 +88,7 @@ void ReactionSession::Snapshot(internal::SessionSnapshot* out) const {
   out->set_z_up(options_.convention.z_up);
   out->set_max_abs_coordinate(options_.max_abs_coordinate);
   out->set_tick_phase(options_.tick_phase);
+  PutVec(options_.follower_start, out->mutable_follower_start());
 
   const StreamNormalizer::State ns = normalizer_->state();
   out->set_norm_frames(ns.frames);
@@ -181,12 +182,13 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
     return Bad("coordinate limit");
   }
   o.tick_phase = snap.tick_phase();
+  o.follower_start.assign(snap.follower_start().begin(), snap.follower_start().end());
   const int N = model->num_classes();
   nn::Mat label_to;
   if (auto s = GetMat(snap.label_to(), nn::Mat::Zero(1, N), "label_to", &label_to); !s.ok()) {
     return s;
   }
-  // Create checks the settings (fps, gain, phase, rig) and builds the fixed parts.
+  // Create checks the settings (fps, gain, phase, rig, follower start) and builds the fixed parts.
   auto created = Create(model, label_to, o);
   if (!created.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("config.resume: ", created.status().message()));

@@ -191,6 +191,10 @@ absl::StatusOr<std::shared_ptr<const LeaderPool>> SbuLeaders(const pb::SbuSource
     // A class the model does not have (SBU's approaching, departing for the paper's models):
     // known, but in no class's pool.
     pool->classes.push_back(c < 0 ? kNotAModelClass : c);
+    if (model.needs_follower_start()) {  // where the recorded follower stands
+      const float* root = s.follower_frames().row(0).data() + 3 * model.spec.root_joint;
+      pool->follower_starts.push_back({root[0], root[1], root[2]});
+    }
   }
   if (pool->motions.empty()) return absl::InvalidArgumentError("spec.sbu: no usable sequences");
   return std::shared_ptr<const LeaderPool>(std::move(pool));
@@ -232,6 +236,21 @@ absl::StatusOr<std::shared_ptr<const LeaderPool>> UploadedLeaders(const pb::Uplo
         return s;
       }
       to_metres.ToModel(pos.data(), f.row(t).data());
+    }
+    const float limit = static_cast<float>(limits.max_coordinate / conv->metres_per_unit);
+    auto start = FollowerStartFromProto(
+        m.has_follower_start(), m.follower_start(), model.needs_follower_start(), limit,
+        absl::StrCat(model.name, "/", model.version), absl::StrCat(field, ".follower_start"));
+    if (!start.ok()) return start.status();
+    if (!start->empty()) {
+      std::array<float, 3> metres;
+      CoordinateMap(*conv, Units::kMetres, 1).ToModel(start->data(), metres.data());
+      if (auto s = CheckFollowerStart(metres.data(), f.row(0).data(), model.spec.root_joint,
+                                      absl::StrCat(field, ".follower_start"));
+          !s.ok()) {
+        return s;
+      }
+      pool->follower_starts.push_back(metres);
     }
     pool->motions.push_back(std::move(f));
     pool->names.push_back(m.name().empty() ? absl::StrCat("upload/", i) : m.name());
@@ -496,6 +515,14 @@ SamplePlan PlanSample(const ResolvedSpec& r, int64_t index) {
   return plan;
 }
 
+std::array<float, 3> PerturbedFollowerStart(const ResolvedSpec& r, const SamplePlan& plan) {
+  std::array<float, 3> p = r.leaders->follower_starts[plan.leader];
+  if (plan.mirrored) {  // as PerturbedLeader: x -> 2 cx - x about the leader's first root
+    p[0] = 2 * r.leaders->motions[plan.leader](0, 3 * r.model->spec.root_joint) - p[0];
+  }
+  return p;
+}
+
 Frames PerturbedLeader(const ResolvedSpec& r, const SamplePlan& plan) {
   const Frames& src = r.leaders->motions[plan.leader];
   const int T = static_cast<int>(src.rows());
@@ -564,6 +591,12 @@ absl::StatusOr<std::vector<pb::AugmentedSample>> GenerateSamples(const ResolvedS
   std::vector<float> frame(3 * J);
   for (int b = 0; b < B; ++b) {
     StreamNormalizer norm(m.spec);
+    if (m.needs_follower_start()) {
+      const std::array<float, 3> start = PerturbedFollowerStart(r, plans[b]);
+      float start_model[3];
+      CoordinateMap(ClientConvention{}, m.units, 1).ToModel(start.data(), start_model);
+      norm.SetFollowerStart(start_model);
+    }
     for (int t = 0; t < lengths[b]; ++t) {
       map.ToModel(leaders[b].row(t).data(), frame.data());
       tfs[b].push_back(norm.Next(frame.data()));

@@ -13,6 +13,7 @@
 #ifndef MIXMATCH_SERVER_JOBS_JOB_SPEC_H_
 #define MIXMATCH_SERVER_JOBS_JOB_SPEC_H_
 
+#include <array>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -65,6 +66,9 @@ struct LeaderPool {
   std::vector<Frames> motions;     // (T_i, 3J)
   std::vector<std::string> names;  // SBU ids or upload names
   std::vector<int> classes;  // model class per motion; -1 unknown, -2 not a class of the model
+  // Per motion, the follower's root at frame 0 (x, y, z): for models that face the follower
+  // (LoadedModel::needs_follower_start), else empty.
+  std::vector<std::array<float, 3>> follower_starts;
 };
 
 // A validated spec, ready to generate.
@@ -104,6 +108,9 @@ SamplePlan PlanSample(const ResolvedSpec& r, int64_t index);
 
 // The leader of a plan after its perturbations (metres, Y up).
 Frames PerturbedLeader(const ResolvedSpec& r, const SamplePlan& plan);
+// Its follower's start position (metres, Y up; mirrored with the leader). REQUIRES: the pool
+// has follower_starts.
+std::array<float, 3> PerturbedFollowerStart(const ResolvedSpec& r, const SamplePlan& plan);
 
 // Generates samples [first, first + count) with one batched GeneratorForward.
 // REQUIRES: 0 <= first, first + count <= r.total.

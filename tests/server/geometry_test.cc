@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -101,40 +102,68 @@ class GeometryTest : public ServerFixture {
     // StreamAll writes every frame before it reads: room for all answers, so none is dropped.
     options_.streams.stream_queue = 4096;
   }
-  Frames Generate(const std::string& model, const Frames& leader, const pb::Convention& conv,
-                  const pb::Rig& rig = pb::Rig()) {
+  // The follower's start (1 x 3, in the request's convention), sent when not empty.
+  static void SetStart(const Frames& start, pb::Point* p) {
+    p->set_x(start(0, 0));
+    p->set_y(start(0, 1));
+    p->set_z(start(0, 2));
+  }
+  grpc::Status TryGenerate(const std::string& model, const Frames& leader,
+                           const pb::Convention& conv, const pb::Rig& rig, const Frames& start,
+                           Frames* out) {
     pb::GenerateRequest req;
     req.mutable_model()->set_name(model);
     req.mutable_label()->add_class_names("hugging");
     *req.mutable_convention() = conv;
     *req.mutable_rig() = rig;
+    if (start.size() > 0) SetStart(start, req.mutable_follower_start());
     for (int t = 0; t < leader.rows(); ++t) *req.add_leader() = ToPose(leader, t);
     grpc::ClientContext ctx;
     pb::GenerateResponse resp;
     const grpc::Status s = stub_->Generate(&ctx, req, &resp);
-    EXPECT_TRUE(s.ok()) << s.error_message();
-    return FromPoses(resp.follower(), static_cast<int>(leader.cols()));
+    *out = FromPoses(resp.follower(), static_cast<int>(leader.cols()));
+    return s;
   }
-  Frames Stream(const std::string& model, const Frames& leader, const pb::Convention& conv,
-                double fps, const pb::Rig& rig = pb::Rig()) {
+  Frames Generate(const std::string& model, const Frames& leader, const pb::Convention& conv,
+                  const pb::Rig& rig = pb::Rig(), const Frames& start = Frames()) {
+    Frames out;
+    const grpc::Status s = TryGenerate(model, leader, conv, rig, start, &out);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return out;
+  }
+  grpc::Status TryStream(const std::string& model, const Frames& leader, const pb::Convention& conv,
+                         double fps, const pb::Rig& rig, const Frames& start, Frames* out) {
     pb::SessionConfig c = Config(model, OneHot(6, 3), fps);
     *c.mutable_convention() = conv;
     *c.mutable_rig() = rig;
+    if (start.size() > 0) SetStart(start, c.mutable_follower_start());
     StreamResult r = StreamAll(stub_.get(), c, leader);
-    EXPECT_TRUE(r.status.ok()) << r.status.error_message();
-    Frames f(r.frames.size(), leader.cols());
+    out->resize(static_cast<Eigen::Index>(r.frames.size()), leader.cols());
     for (size_t t = 0; t < r.frames.size(); ++t) {
-      for (int i = 0; i < leader.cols(); ++i) f(t, i) = r.frames[t].pose().positions(i);
+      for (int i = 0; i < leader.cols(); ++i) (*out)(t, i) = r.frames[t].pose().positions(i);
     }
-    return f;
+    return r.status;
   }
-  // The follower of `leader` moved by `m` (in Y up or Z up coordinates), moved back.
+  Frames Stream(const std::string& model, const Frames& leader, const pb::Convention& conv,
+                double fps, const pb::Rig& rig = pb::Rig(), const Frames& start = Frames()) {
+    Frames out;
+    const grpc::Status s = TryStream(model, leader, conv, fps, rig, start, &out);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    return out;
+  }
+  // The follower of `leader` moved by `m` (in Y up or Z up coordinates), moved back. `start`:
+  // the follower's start position (1 x 3, Y up), moved with the leader; empty: none sent.
   Frames Moved(const std::string& model, const Frames& leader, const Rigid& m, bool z_up,
-               bool stream, double fps) {
-    Frames in = leader;
+               bool stream, double fps, const Frames& start = Frames()) {
+    Frames in = leader, st = start;
     ApplyRigid(m, false, &in);
-    if (z_up) in = YupToZup(in);
-    Frames out = stream ? Stream(model, in, Conv(z_up), fps) : Generate(model, in, Conv(z_up));
+    if (st.size() > 0) ApplyRigid(m, false, &st);
+    if (z_up) {
+      in = YupToZup(in);
+      if (st.size() > 0) st = YupToZup(st);
+    }
+    Frames out = stream ? Stream(model, in, Conv(z_up), fps, pb::Rig(), st)
+                        : Generate(model, in, Conv(z_up), pb::Rig(), st);
     if (z_up) out = ZupToYup(out);
     ApplyRigid(m, true, &out);
     return out;
@@ -264,6 +293,97 @@ TEST_F(GeometryTest, BonesAreExactWithTheModelsOrTheClientsRig) {
   EXPECT_EQ(r.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(r.status.error_message().find("config.rig.bone_lengths"), std::string::npos)
       << r.status.error_message();
+}
+
+// The leader's root at frame 0 plus (dx, 0, dz): a follower start position (1 x 3, Y up).
+Frames StartBeside(const Frames& leader, float dx, float dz) {
+  Frames s(1, 3);
+  const int root = 2;  // SBU TORSO
+  s << leader(0, 3 * root) + dx, leader(0, 3 * root + 1), leader(0, 3 * root + 2) + dz;
+  return s;
+}
+
+// Heading axis: the model faces the follower's start position. A rigid motion of the world
+// that moves the leader and that position moves the follower by exactly that motion, through
+// Generate and streams at 15 and 90 fps, Y up and Z up; the position is used (turning it alone
+// about the leader turns the answer); Generate and the 15 fps stream agree.
+TEST_F(GeometryTest, AxisModelFollowsTheWorldWithTheFollowersStart) {
+  WriteTinyMetricModel(root_, "axis", "1", 7, "axis");
+  StartServer();
+  const Frames leader = Leader();
+  const Frames start = StartBeside(leader, 0.4f, -0.9f);
+  const Frames leader_90 = ResampleForTest(leader, 15, 90);
+  const Frames base_gen = Generate("axis", leader, Conv(false), pb::Rig(), start);
+  const Frames base_15 = Stream("axis", leader, Conv(false), 15, pb::Rig(), start);
+  const Frames base_90 = Stream("axis", leader_90, Conv(false), 90, pb::Rig(), start);
+  ASSERT_EQ(base_gen.rows(), leader.rows());
+  EXPECT_LT(MaxDiff(base_gen, base_15), kRigidTol);
+  for (const Rigid& m : kMotions) {
+    for (bool z_up : {false, true}) {
+      const std::string what = absl::StrCat(m.deg, " deg, ", z_up ? "Z" : "Y", " up");
+      EXPECT_LT(MaxDiff(Moved("axis", leader, m, z_up, false, 15, start), base_gen), kRigidTol)
+          << "Generate " << what;
+      EXPECT_LT(MaxDiff(Moved("axis", leader, m, z_up, true, 15, start), base_15), kRigidTol)
+          << "stream 15 fps " << what;
+      EXPECT_LT(MaxDiff(Moved("axis", leader_90, m, z_up, true, 90, start), base_90), kRigidTol)
+          << "stream 90 fps " << what;
+    }
+  }
+  // The same direction farther away: the same answer (only the direction is used).
+  EXPECT_LT(
+      MaxDiff(Generate("axis", leader, Conv(false), pb::Rig(), StartBeside(leader, 0.8f, -1.8f)),
+              base_gen),
+      kRigidTol);
+  // The follower on the leader's other side: another answer.
+  EXPECT_GT(
+      MaxDiff(Generate("axis", leader, Conv(false), pb::Rig(), StartBeside(leader, -0.9f, -0.4f)),
+              base_gen),
+      100 * kRigidTol);
+}
+
+TEST_F(GeometryTest, TheFollowersStartIsRequiredCheckedOrIgnored) {
+  WriteTinyMetricModel(root_, "axis", "1", 7, "axis");
+  WriteTinyMetricModel(root_, "metric", "1", 7);
+  StartServer();
+  for (const auto& [name, heading, needs] :
+       {std::tuple<std::string, std::string, bool>{"axis", "axis", true},
+        {"metric", "robust", false}}) {
+    grpc::ClientContext ctx;
+    pb::DescribeModelRequest req;
+    req.mutable_model()->set_name(name);
+    pb::ModelDescription d;
+    ASSERT_TRUE(stub_->DescribeModel(&ctx, req, &d).ok());
+    EXPECT_EQ(d.heading(), heading);
+    EXPECT_EQ(d.needs_follower_start(), needs) << name;
+  }
+  const Frames leader = Leader();
+  const Frames near = StartBeside(leader, 0.05f, 0.05f);  // 7 cm: under the 10 cm minimum
+  Frames nan = StartBeside(leader, 0.4f, -0.9f);
+  nan(0, 2) = std::nanf("");
+  struct Case {
+    const char* what;
+    Frames start;
+    const char* generate_says;
+    const char* stream_says;
+  };
+  for (const Case& k :
+       {Case{"unset", Frames(), "follower_start: required by model axis/1",
+             "config.follower_start: required by model axis/1"},
+        Case{"too near", near, "follower_start: 0.0707", "config.follower_start: 0.0707"},
+        Case{"not finite", nan, "follower_start.z = nan", "config.follower_start.z = nan"}}) {
+    Frames out;
+    grpc::Status s = TryGenerate("axis", leader, Conv(false), pb::Rig(), k.start, &out);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << k.what;
+    EXPECT_NE(s.error_message().find(k.generate_says), std::string::npos) << s.error_message();
+    s = TryStream("axis", leader, Conv(false), 15, pb::Rig(), k.start, &out);
+    EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << k.what;
+    EXPECT_NE(s.error_message().find(k.stream_says), std::string::npos) << s.error_message();
+    EXPECT_EQ(out.rows(), 0) << k.what;
+  }
+  // A model that does not face the follower ignores the field.
+  EXPECT_EQ(MaxDiff(Generate("metric", leader, Conv(false), pb::Rig(), near),
+                    Generate("metric", leader, Conv(false))),
+            0.0);
 }
 
 }  // namespace

@@ -109,30 +109,22 @@ TEST(ModelRegistry, HugeConfigIsRefusedAndThePreviousCopyStays) {
   std::filesystem::remove_all(root);
 }
 
-// The axis heading needs the follower's start position, which a stream does not carry yet: the
-// registry refuses such a model.
-TEST(ModelRegistry, AxisHeadingIsNotServedYet) {
+// A model of heading axis loads and says that it needs the follower's start position.
+TEST(ModelRegistry, AxisHeadingModelsNeedTheFollowersStart) {
   const std::string root = TempDir("registry_axis");
-  const std::string path = testing::WriteTinyMetricModel(root, "tiny", "1", 1);
-  auto ckpt = nn::ReadCheckpoint(path);
-  ASSERT_TRUE(ckpt.ok());
-  std::string& c = ckpt->metadata["config"];
-  const std::string robust = "\"heading\":\"robust\"";
-  const size_t at = c.find(robust);
-  ASSERT_NE(at, std::string::npos) << c;
-  c.replace(at, robust.size(), "\"heading\":\"axis\"");
-  auto bytes = nn::EncodeSafetensors(*ckpt, nn::DType::kF32);
-  ASSERT_TRUE(bytes.ok());
-  ASSERT_TRUE(WriteFileAtomic(path, *bytes).ok());
+  testing::WriteTinyMetricModel(root, "axis", "1", 1, "axis");
+  testing::WriteTinyMetricModel(root, "robust", "1", 1);
   ModelRegistry reg(root);
   auto results = reg.Reload();
   ASSERT_TRUE(results.ok());
-  ASSERT_EQ(results->size(), 1u);
-  EXPECT_EQ((*results)[0].status.code(), absl::StatusCode::kFailedPrecondition)
-      << (*results)[0].status;
-  EXPECT_NE((*results)[0].status.message().find("not served yet"), std::string::npos)
-      << (*results)[0].status;
-  EXPECT_EQ(reg.num_loaded(), 0);
+  ASSERT_EQ(results->size(), 2u);
+  for (const auto& r : *results) EXPECT_TRUE(r.status.ok()) << r.status;
+  auto axis = reg.Find("axis", "");
+  ASSERT_TRUE(axis.ok()) << axis.status();
+  EXPECT_TRUE((*axis)->needs_follower_start());
+  auto robust = reg.Find("robust", "");
+  ASSERT_TRUE(robust.ok()) << robust.status();
+  EXPECT_FALSE((*robust)->needs_follower_start());
   std::filesystem::remove_all(root);
 }
 

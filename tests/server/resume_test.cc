@@ -31,6 +31,7 @@ class ResumeFixture : public ServerFixture {
     ServerFixture::SetUp();
     options_.streams.stream_queue = 4096;  // these clients write every frame before they read
     WriteTinyModel(root_, "tiny", "1", 5, /*online=*/true, /*lookahead=*/1);
+    WriteTinyMetricModel(root_, "axis", "1", 5, "axis");
     StartServer();  // server A (server_)
     auto b = server::ReactionServer::Start(options_);
     ASSERT_TRUE(b.ok()) << b.status();
@@ -55,9 +56,21 @@ class ResumeFixture : public ServerFixture {
     return r;
   }
 
+  // The stream's config: model_, and for the axis model the follower's start (1 m ahead of the
+  // synthetic leader's root, 0.3 m to the side).
+  pb::SessionConfig StreamConfig() const {
+    pb::SessionConfig c = Config(model_, OneHot(6, 3), kFps);
+    if (model_ == "axis") {
+      c.mutable_follower_start()->set_x(leader_(0, 6) + 0.3f);
+      c.mutable_follower_start()->set_y(leader_(0, 7));
+      c.mutable_follower_start()->set_z(leader_(0, 8) - 1.0f);
+    }
+    return c;
+  }
+
   // What one stream of every frame answers, on server B.
   std::map<uint64_t, pb::FollowerFrame> Reference() {
-    const StreamResult ref = StreamAll(b_stub_.get(), Config("tiny", OneHot(6, 3), kFps), leader_);
+    const StreamResult ref = StreamAll(b_stub_.get(), StreamConfig(), leader_);
     EXPECT_TRUE(ref.status.ok()) << ref.status.error_message();
     std::map<uint64_t, pb::FollowerFrame> by_seq;
     for (const auto& f : ref.frames) by_seq[f.seq()] = f;
@@ -74,7 +87,7 @@ class ResumeFixture : public ServerFixture {
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
     auto rw = stub_->StreamReaction(&ctx);
     pb::StreamRequest first;
-    *first.mutable_config() = Config("tiny", OneHot(6, 3), kFps);
+    *first.mutable_config() = StreamConfig();
     first.mutable_config()->set_resume_every(kResumeEvery);
     ASSERT_TRUE(rw->Write(first));
     pb::StreamResponse resp;
@@ -104,7 +117,7 @@ class ResumeFixture : public ServerFixture {
     ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
     auto rw = b_stub_->StreamReaction(&ctx);
     pb::StreamRequest first;
-    first.mutable_config()->mutable_model()->set_name("tiny");
+    first.mutable_config()->mutable_model()->set_name(model_);
     first.mutable_config()->set_resume(point.token());
     first.mutable_config()->set_resume_every(kResumeEvery);
     ASSERT_TRUE(rw->Write(first));
@@ -145,6 +158,7 @@ class ResumeFixture : public ServerFixture {
   std::shared_ptr<grpc::Channel> b_channel_;
   std::unique_ptr<pb::Reaction::Stub> b_stub_;
   Frames leader_;
+  std::string model_ = "tiny";
 };
 
 TEST_F(ResumeFixture, DrainedStreamContinuesOnAnotherServerExactly) {
@@ -168,6 +182,24 @@ TEST_F(ResumeFixture, DrainedStreamContinuesOnAnotherServerExactly) {
   ExpectSameAs(want, got);
   EXPECT_TRUE(absl::StrContains(b_->MetricsText(), "mixmatch_sessions_resumed_total 1"))
       << b_->MetricsText();
+}
+
+// A model that faces the follower: its token carries the follower's start position (the
+// resumed config may not set it).
+TEST_F(ResumeFixture, AxisModelStreamContinuesExactly) {
+  model_ = "axis";
+  const auto want = Reference();
+  std::map<uint64_t, pb::FollowerFrame> got;
+  pb::ResumePoint last;
+  grpc::Status end;
+  std::thread drain;
+  RunOnA(
+      40, [&] { drain = std::thread([this] { server_->Drain(absl::Seconds(10)); }); }, &got, &last,
+      &end);
+  drain.join();
+  EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
+  ResumeOnB(last, &got);
+  ExpectSameAs(want, got);
 }
 
 TEST_F(ResumeFixture, StreamOfAServerThatVanishedContinuesFromItsLastPeriodicPoint) {
@@ -262,6 +294,8 @@ TEST_F(ResumeFixture, BadResumeConfigsAreRefusedPrecisely) {
                 grpc::StatusCode::INVALID_ARGUMENT, "config.label: must be unset"},
            Case{[](pb::SessionConfig* c) { c->set_fps(30); }, grpc::StatusCode::INVALID_ARGUMENT,
                 "config.fps: must be unset"},
+           Case{[](pb::SessionConfig* c) { c->mutable_follower_start()->set_x(1); },
+                grpc::StatusCode::INVALID_ARGUMENT, "config.follower_start: must be unset"},
            Case{[](pb::SessionConfig* c) { c->set_resume("not a token"); },
                 grpc::StatusCode::INVALID_ARGUMENT, "config.resume: not a resume token"},
            Case{[](pb::SessionConfig* c) { c->mutable_model()->set_name("other"); },

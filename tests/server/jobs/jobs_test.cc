@@ -4,6 +4,7 @@
 // (submit, watch, read, resume, cancel) on an in-process gRPC server with a tiny model.
 #include <sqlite3.h>
 
+#include <array>
 #include <atomic>
 #include <cctype>
 #include <cstring>
@@ -693,6 +694,67 @@ TEST_F(JobsTest, SbuLeadersOfTheLabelsClass) {
   spec.mutable_sbu()->set_fold(9);
   EXPECT_EQ(jobs::ResolveSpec(spec, *registry_, {}, &sbu).status().code(),
             absl::StatusCode::kInvalidArgument);
+}
+
+// A model that faces the follower: uploads carry each motion's follower start (mirrored with
+// its leader), SBU leaders take their recorded follower's, and the start changes the answer.
+TEST_F(JobsTest, AxisModelsTakeTheFollowersStart) {
+  WriteTinyMetricModel(root_ + "/models", "axis", "1", 7, "axis");
+  ASSERT_TRUE(registry_->Reload().ok());
+  jobs::SbuCache sbu;
+  pb::AugmentationSpec spec = UploadSpec(2, 5);
+  spec.mutable_model()->set_name("axis");
+  absl::Status st = jobs::ResolveSpec(spec, *registry_, {}, &sbu).status();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << st;
+  EXPECT_TRUE(absl::StrContains(st.message(), "spec.uploaded.motions[0].follower_start: required"))
+      << st;
+  auto set_starts = [&](float dx, float dz) {
+    for (int i = 0; i < 2; ++i) {
+      const Frames f = SyntheticLeader(12 + 5 * i);
+      pb::Point* p = spec.mutable_uploaded()->mutable_motions(i)->mutable_follower_start();
+      p->set_x(f(0, 6) + dx);
+      p->set_y(f(0, 7));
+      p->set_z(f(0, 8) + dz);
+    }
+  };
+  set_starts(0.02f, 0.02f);
+  st = jobs::ResolveSpec(spec, *registry_, {}, &sbu).status();
+  EXPECT_TRUE(absl::StrContains(st.message(), "spec.uploaded.motions[0].follower_start: 0.028"))
+      << st;
+  set_starts(0.3f, -1.0f);
+  auto r = jobs::ResolveSpec(spec, *registry_, {}, &sbu);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->leaders->follower_starts.size(), 2u);
+  bool saw_mirror = false;
+  for (int i = 0; i < r->total; ++i) {
+    const jobs::SamplePlan p = jobs::PlanSample(*r, i);
+    const std::array<float, 3> got = jobs::PerturbedFollowerStart(*r, p);
+    const Frames& src = r->leaders->motions[p.leader];
+    const std::array<float, 3>& raw = r->leaders->follower_starts[p.leader];
+    EXPECT_FLOAT_EQ(got[0], p.mirrored ? 2 * src(0, 6) - raw[0] : raw[0]);
+    EXPECT_FLOAT_EQ(got[2], raw[2]);
+    saw_mirror |= p.mirrored;
+  }
+  EXPECT_TRUE(saw_mirror);
+  auto a = jobs::GenerateSamples(*r, 0, static_cast<int>(r->total));
+  ASSERT_TRUE(a.ok()) << a.status();
+  set_starts(-1.0f, 0.3f);  // the follower on the leader's other side
+  auto r2 = jobs::ResolveSpec(spec, *registry_, {}, &sbu);
+  ASSERT_TRUE(r2.ok()) << r2.status();
+  auto b = jobs::GenerateSamples(*r2, 0, static_cast<int>(r2->total));
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_NE((*a)[0].data(), (*b)[0].data());
+  if (!HaveSbu()) return;
+  pb::AugmentationSpec from_sbu;
+  from_sbu.mutable_model()->set_name("axis");
+  from_sbu.set_sequences_per_class(1);
+  from_sbu.mutable_sbu()->set_path(SbuDir());
+  jobs::JobLimits limits;
+  limits.default_sbu_dir = SbuDir();
+  auto rs = jobs::ResolveSpec(from_sbu, *registry_, limits, &sbu);
+  ASSERT_TRUE(rs.ok()) << rs.status();
+  ASSERT_EQ(rs->leaders->follower_starts.size(), rs->leaders->motions.size());
+  EXPECT_TRUE(jobs::GenerateSamples(*rs, 0, static_cast<int>(rs->total)).ok());
 }
 
 // ---------------------------------------------------------------------------------------------
