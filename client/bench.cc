@@ -438,6 +438,7 @@ void FillConfig(const BenchOptions& o, int stream, pb::StreamRequest* config) {
   c->set_resample(o.resample);
   c->set_client_id(absl::StrCat("mixmatch-bench-", stream));
   c->set_resume_every(static_cast<uint32_t>(std::max(0, o.resume_every)));
+  if (o.follower_start) *c->mutable_follower_start() = *o.follower_start;
 }
 
 void FillFrame(const BenchOptions& o, int64_t k, pb::StreamRequest* frame) {

@@ -23,6 +23,7 @@
 #define MIXMATCH_CLIENT_BENCH_H_
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -82,7 +83,9 @@ struct BenchOptions {
   // model tick. RESAMPLE_INTERPOLATE holds each answer until the next model tick (up to
   // 1 / native_fps, 67 ms at 15 fps).
   pb::ResampleMode resample = pb::RESAMPLE_DEFAULT;
-  Frames leader;                                     // (T, 3J) in metres, looped; required
+  Frames leader;  // (T, 3J) in metres, looped; required
+  // The follower's root at the leader's first frame (models with needs_follower_start).
+  std::optional<pb::Point> follower_start;
   absl::Duration setup_timeout = absl::Seconds(20);  // for every stream's SessionStarted
   // Each worker's timer wakes it at most once per pace_tick to write every frame due by then
   // (default 0: a wake-up per due frame). Latency is still measured from each frame's due time,

@@ -1,5 +1,6 @@
 #include "client/cli.h"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 
@@ -14,7 +15,9 @@
 #include "client/cli_internal.h"
 #include "google/protobuf/util/json_util.h"
 #include "model/data/motion_io.h"
+#include "model/data/normalize.h"
 #include "model/data/scene_reader.h"
+#include "model/data/skeleton.h"
 #include "model/data/synthetic.h"
 #include "model/eval/motion_quality.h"
 #include "model/util/command_line.h"
@@ -32,14 +35,15 @@ constexpr char kUsage[] =
     "  models                         every model version the server hosts\n"
     "  model NAME [--version V]       one model: skeleton, classes, rates, card\n"
     "  generate --model M [--version V] (--label L | --label-vector V) --in FILE --out FILE\n"
-    "           [--leader-rig]        (the follower in the leader's proportions and, in .bvh /\n"
-    "                                 .glb, its rig's joint names and unit)\n"
+    "           [--leader-rig] [--follower-start X,Y,Z]\n"
+    "                                 (--leader-rig: the follower in the leader's proportions\n"
+    "                                 and, in .bvh / .glb, its rig's joint names and unit)\n"
     "                                 the follower of a whole leader motion (unary Generate);\n"
     "                                 the leader is resampled to the model's rate and the\n"
     "                                 follower back to the file's\n"
     "  stream --model M [--version V] (--label L | --label-vector V) --in FILE [--out FILE]\n"
     "         [--fps F] [--realtime] [--resample forecast|interpolate|extrapolate]\n"
-    "         [--rig LENGTHS] [--deadline D] [--resume-every N]\n"
+    "         [--rig LENGTHS] [--deadline D] [--resume-every N] [--follower-start X,Y,Z]\n"
     "                                 replays the leader through StreamReaction at F frames/s\n"
     "                                 (default: the file's rate; the file is resampled to F),\n"
     "                                 paced in real time with --realtime; prints frames,\n"
@@ -49,7 +53,7 @@ constexpr char kUsage[] =
     "  bench --streams N --fps F --duration D [--warmup D] [--model M] [--label L]\n"
     "        [--in FILE] [--connections C] [--resample forecast|interpolate|extrapolate]\n"
     "        [--pace-tick D] [--threads T] [--engine grpc|http2] [--stagger D] [--trace F]\n"
-    "        [--resume-every N]\n"
+    "        [--resume-every N] [--follower-start X,Y,Z]\n"
     "                                 N concurrent streams paced in real time: end-to-end\n"
     "                                 latency, frames sent/received/dropped, achieved rate;\n"
     "                                 --stagger: the streams start over D (default 1s, cut\n"
@@ -96,6 +100,10 @@ constexpr char kUsage[] =
     "  NAME|FILE (lines TARGET = SOURCE..., client/README.md).\n"
     "rigs: --rig L0,L1,... (generate, stream) gives the follower's J bone lengths in metres\n"
     "  (entry j: joint j's parent to joint j; 0 for the root); default the model's bones.\n"
+    "follower start: a model that faces the follower (`model` shows \"needs the follower's\n"
+    "  start\") is told where the follower's root stands at the first frame: --follower-start\n"
+    "  X,Y,Z (metres, the input's coordinates; generate, stream, bench, augment --upload),\n"
+    "  else the input's own follower, else 1 m in front of the leader's first frame.\n"
     "\n"
     "exit codes:\n"
     "  0 ok                     1 other failure            2 usage (flags, label names)\n"
@@ -122,19 +130,22 @@ const std::map<std::string, std::set<std::string>>& CommandFlags() {
       {"model", {"version"}},
       {"generate",
        {"model", "version", "label", "label-vector", "in", "out", "bvh-scale", "sbu-leader",
-        "in-fps", "rig", "joint-map", "leader-rig"}},
+        "in-fps", "rig", "joint-map", "leader-rig", "follower-start"}},
       {"stream",
        {"model", "version", "label", "label-vector", "in", "out", "fps", "realtime", "resample",
-        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map", "resume-every"}},
-      {"bench", {"model",      "version",   "label",       "label-vector", "in",       "streams",
-                 "fps",        "duration",  "warmup",      "connections",  "resample", "bvh-scale",
-                 "sbu-leader", "in-fps",    "pace-tick",   "threads",      "stagger",  "trace",
-                 "engine",     "joint-map", "resume-every"}},
-      {"augment", {"model",    "version",   "label",      "label-vector", "count",     "per-class",
-                   "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
-                   "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
-                   "noise",    "watch",     "out",        "offset",       "limit",     "state",
-                   "deadline", "bvh-scale", "sbu-leader", "in-fps",       "joint-map"}},
+        "deadline", "bvh-scale", "sbu-leader", "in-fps", "rig", "joint-map", "resume-every",
+        "follower-start"}},
+      {"bench",
+       {"model",      "version",   "label",        "label-vector",  "in",       "streams",
+        "fps",        "duration",  "warmup",       "connections",   "resample", "bvh-scale",
+        "sbu-leader", "in-fps",    "pace-tick",    "threads",       "stagger",  "trace",
+        "engine",     "joint-map", "resume-every", "follower-start"}},
+      {"augment",
+       {"model",    "version",   "label",      "label-vector", "count",     "per-class",
+        "sbu-path", "split",     "fold",       "part",         "any-class", "upload",
+        "seed",     "format",    "request-id", "label-jitter", "mirror",    "time-warp",
+        "noise",    "watch",     "out",        "offset",       "limit",     "state",
+        "deadline", "bvh-scale", "sbu-leader", "in-fps",       "joint-map", "follower-start"}},
   };
   return k;
 }
@@ -275,6 +286,8 @@ int Model(Invocation& inv) {
                        m->variant() == pb::VARIANT_ONLINE ? "online" : "offline",
                        m->streamable() ? " (streams)" : "", m->native_fps(), m->window(),
                        m->lookahead(), m->units());
+  o << absl::StrFormat("heading %s%s\n", m->heading(),
+                       m->needs_follower_start() ? " (needs the follower's start position)" : "");
   o << "classes: " << absl::StrJoin(m->class_names(), ", ") << "\n";
   o << absl::StrFormat("skeleton %s, %d joints: %s\n", m->skeleton().name(),
                        m->skeleton().joint_names_size(),
@@ -285,6 +298,17 @@ int Model(Invocation& inv) {
   o << "checkpoint: " << m->checkpoint() << "\n";
   if (!m->card().empty()) o << "\n" << m->card() << (m->card().back() == '\n' ? "" : "\n");
   return kExitOk;
+}
+
+// The follower start a command sent (FollowerStartFor), for its summary.
+std::string StartLine(const pb::Point& p, const std::string& how) {
+  return absl::StrFormat("follower start (%.3f, %.3f, %.3f) m: %s\n", p.x(), p.y(), p.z(), how);
+}
+Json StartJson(const pb::Point& p, const std::string& how) {
+  Json j = Json::Object();
+  j.set("metres", NumberArray({p.x(), p.y(), p.z()}));
+  j.set("from", how);
+  return j;
 }
 
 int Generate(Invocation& inv) {
@@ -331,7 +355,11 @@ int Generate(Invocation& inv) {
     }
     as_leader = LeaderSkeleton(inv, clip, Names(m->skeleton().joint_names()));
   }
-  auto g = inv.client->Generate(ref, label, ToPoseFrames(at_native), rig);
+  std::optional<pb::Point> start;
+  std::string start_how;
+  if (!FollowerStartFor(inv, *m, clip, inv.get("in"), *leader, &start, &start_how, &code))
+    return code;
+  auto g = inv.client->Generate(ref, label, ToPoseFrames(at_native), rig, start);
   if (!g.ok()) return Fail(inv, g.status());
   MotionClip result;
   result.joint_names = Names(m->skeleton().joint_names());
@@ -366,6 +394,7 @@ int Generate(Invocation& inv) {
     j.set("fps", in_fps);
     j.set("server_seconds", g->server_seconds);
     j.set("out", inv.get("out"));
+    if (start) j.set("follower_start", StartJson(*start, start_how));
     *inv.out << j.Dump() << "\n";
   } else {
     *inv.out << absl::StrFormat(
@@ -373,6 +402,7 @@ int Generate(Invocation& inv) {
         "wrote %s\n",
         m->name(), g->model_version, result.leader.rows(), in_fps, at_native.rows(), native,
         g->server_seconds, inv.get("out"));
+    if (start) *inv.out << StartLine(*start, start_how);
   }
   return kExitOk;
 }
@@ -419,6 +449,11 @@ int Stream(Invocation& inv) {
   o.version = inv.get("version");
   o.realtime = inv.has("realtime");
   o.client_id = "mixmatch-cli";
+  std::string start_how;
+  if (!FollowerStartFor(inv, *m, clip, inv.get("in"), *leader, &o.follower_start, &start_how,
+                        &code)) {
+    return code;
+  }
   auto result = inv.client->Stream(o, ToPoseFrames(frames));
   if (!result.ok()) return Fail(inv, result.status());
   // The follower aligned with the leader frames by seq; an unanswered frame holds the last pose.
@@ -516,6 +551,7 @@ int Stream(Invocation& inv) {
     sm.set("real_bone_change_max_m", real_bone.max);
     j.set("smoothness", std::move(sm));
     if (inv.has("out")) j.set("out", inv.get("out"));
+    if (o.follower_start) j.set("follower_start", StartJson(*o.follower_start, start_how));
     *inv.out << j.Dump() << "\n";
   } else {
     std::ostream& out = *inv.out;
@@ -523,6 +559,7 @@ int Stream(Invocation& inv) {
         "model %s/%s (native %g fps, lookahead %d); streamed %d frames at %g fps%s\n",
         result->started.model_name(), result->started.model_version(), result->started.native_fps(),
         result->started.lookahead(), result->sent, o.fps, o.realtime ? " (real time)" : "");
+    if (o.follower_start) out << StartLine(*o.follower_start, start_how);
     out << absl::StrFormat("received %d follower frames, dropped %d, unanswered %d%s\n",
                            result->frames.size(), result->dropped, unanswered,
                            inv.has("out") ? "; wrote " + inv.get("out") : "");
@@ -643,6 +680,14 @@ int Bench(Invocation& inv) {
     so.min_frames = so.max_frames = 30;
     const MotionSequence seq = GenerateSyntheticInteractions(so)[0];
     o.leader = ResampleFrames(seq.leader_frames(), seq.fps, o.fps);
+    clip.joint_names = joints;
+    clip.leader = seq.leader_frames();
+    clip.follower = seq.follower_frames();
+  }
+  std::string start_how;
+  if (!FollowerStartFor(inv, model, clip, inv.get("in"), o.leader, &o.follower_start, &start_how,
+                        &code)) {
+    return code;
   }
   if (!inv.json) {
     *inv.err << absl::StrFormat("bench: %d streams of %s at %g fps for %s (+%s warm-up)...\n",
@@ -665,6 +710,66 @@ int Bench(Invocation& inv) {
 }
 
 }  // namespace
+
+bool FollowerStartFor(const Invocation& inv, const pb::ModelDescription& model,
+                      const MotionClip& clip, const std::string& path, const Frames& leader,
+                      std::optional<pb::Point>* out, std::string* how, int* code) {
+  out->reset();
+  how->clear();
+  if (!model.needs_follower_start()) return true;
+  std::vector<float> xyz;
+  if (inv.has("follower-start")) {
+    for (absl::string_view part : absl::StrSplit(inv.get("follower-start"), ',')) {
+      float v = 0;
+      if (!absl::SimpleAtof(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v)) {
+        *code = Usage(inv, absl::StrCat("--follower-start: \"", part, "\" is not a number"));
+        return false;
+      }
+      xyz.push_back(v);
+    }
+    if (xyz.size() != 3) {
+      *code = Usage(inv, "--follower-start needs three numbers X,Y,Z (metres)");
+      return false;
+    }
+    *how = "--follower-start";
+  }
+  const std::vector<int> parents(model.skeleton().parents().begin(),
+                                 model.skeleton().parents().end());
+  const int root =
+      static_cast<int>(std::find(parents.begin(), parents.end(), -1) - parents.begin());
+  if (xyz.empty() && clip.has_follower() && root < static_cast<int>(parents.size())) {
+    auto f = MatchJoints(clip.follower, clip.joint_names, Names(model.skeleton().joint_names()),
+                         path, inv.map());
+    if (f.ok() && f->rows() > 0) {
+      xyz = {(*f)(0, 3 * root), (*f)(0, 3 * root + 1), (*f)(0, 3 * root + 2)};
+      *how = "the input's follower";
+    }
+  }
+  if (xyz.empty() && leader.rows() > 0) {
+    auto sk = Skeleton::Create(model.skeleton().name(), Names(model.skeleton().joint_names()),
+                               parents, {});
+    absl::StatusOr<NormalizationSpec> spec = sk.ok()
+                                                 ? SpecForSkeleton(*sk, Heading::kRobust)
+                                                 : absl::StatusOr<NormalizationSpec>(sk.status());
+    if (spec.ok()) {
+      xyz.resize(3);
+      PointInFront(*spec, leader.row(0).data(), 1.0, xyz.data());
+      *how = "1 m in front of the leader";
+    }
+  }
+  if (xyz.empty()) {
+    *code = Usage(inv, absl::StrCat("model ", model.name(), "/", model.version(),
+                                    " faces the follower: give --follower-start X,Y,Z (metres, "
+                                    "where the follower's root stands at the first frame)"));
+    return false;
+  }
+  pb::Point p;
+  p.set_x(xyz[0]);
+  p.set_y(xyz[1]);
+  p.set_z(xyz[2]);
+  *out = p;
+  return true;
+}
 
 int ExitCodeFor(const absl::Status& s) {
   switch (s.code()) {

@@ -23,10 +23,12 @@ const char kAugmentUsage[] =
     "         [--upload FILE[,FILE...] | --sbu-path DIR [--split loso|pair] [--fold K]\n"
     "          [--part all|train|validation|test]] [--any-class]\n"
     "         [--label-jitter X] [--mirror P] [--time-warp W] [--noise METRES] [--seed S]\n"
-    "         [--format sbu|json|glb] [--request-id ID] [--watch]\n"
+    "         [--format sbu|json|glb] [--request-id ID] [--watch] [--follower-start X,Y,Z]\n"
     "      queues a GenerateAugmentedSet job and prints its id. Leaders come from the SBU data\n"
     "      set on the server (default) or from local motion files (--upload, resampled to the\n"
-    "      model's rate). The request id (default: a random one) makes retries idempotent.\n"
+    "      model's rate; a model that faces the follower gets each file's follower start as\n"
+    "      `mixmatch --help` says, --follower-start X,Y,Z for all). The request id (default: a\n"
+    "      random one) makes retries idempotent.\n"
     "      --watch: then watch it as `augment watch` does.\n"
     "  status [JOB] [--state queued|running|succeeded|failed|cancelled] [--limit K]\n"
     "      one job, or the newest jobs\n"
@@ -175,6 +177,10 @@ int Submit(Invocation& inv) {
       const Frames f = ResampleFrames(*leader, from, native);
       pb::LeaderMotion* lm = up->add_motions();
       lm->set_name(std::filesystem::path(path).filename().string());
+      std::optional<pb::Point> start;
+      std::string how;
+      if (!FollowerStartFor(inv, *m, *clip, path, *leader, &start, &how, &code)) return code;
+      if (start) *lm->mutable_follower_start() = *start;
       for (Eigen::Index t = 0; t < f.rows(); ++t) {
         lm->add_frames()->mutable_positions()->Add(f.row(t).data(), f.row(t).data() + f.cols());
       }

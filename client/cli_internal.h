@@ -76,6 +76,16 @@ bool ResampledFits(const Invocation& inv, int64_t rows, double from_fps, double 
 // writes the error and sets *code.
 bool ReadInput(const Invocation& inv, const std::string& path, MotionClip* clip, int* code);
 
+// The follower's start position for a model that faces the follower
+// (ModelDescription.needs_follower_start; left unset for the others): --follower-start X,Y,Z
+// (metres, in the input's coordinates), else the root of the input file's own follower at the
+// first frame, else 1 m in front of the leader's first frame (its hips and shoulders). `clip`
+// was read from `path`; `leader`: its leader matched to the model's joints; *how says which, for
+// the summary line. On a bad flag writes the error, sets *code and returns false.
+bool FollowerStartFor(const Invocation& inv, const pb::ModelDescription& model,
+                      const MotionClip& clip, const std::string& path, const Frames& leader,
+                      std::optional<pb::Point>* out, std::string* how, int* code);
+
 int RunAugment(Invocation& inv);
 extern const char kAugmentUsage[];
 

@@ -234,11 +234,13 @@ absl::StatusOr<pb::ModelDescription> Client::Describe(const std::string& name,
 }
 
 absl::StatusOr<GenerateResult> Client::Generate(const pb::ModelRef& model, const pb::Label& label,
-                                                const PoseFrames& leader, const pb::Rig& rig) {
+                                                const PoseFrames& leader, const pb::Rig& rig,
+                                                const std::optional<pb::Point>& follower_start) {
   pb::GenerateRequest req;
   *req.mutable_model() = model;
   *req.mutable_label() = label;
   *req.mutable_rig() = rig;
+  if (follower_start) *req.mutable_follower_start() = *follower_start;
   for (int t = 0; t < leader.frames(); ++t) {
     req.add_leader()->mutable_positions()->Add(leader.frame(t), leader.frame(t) + leader.width);
   }
@@ -298,6 +300,7 @@ absl::StatusOr<StreamResult> Client::Stream(const StreamOptions& options,
   c->set_resample(options.resample);
   c->set_client_id(options.client_id);
   *c->mutable_rig() = options.rig;
+  if (options.follower_start) *c->mutable_follower_start() = *options.follower_start;
   c->set_resume_every(static_cast<uint32_t>(std::max(0, options.resume_every)));
   StreamResult result;
   const int T = leader.frames();

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -118,6 +119,9 @@ struct StreamOptions {
   absl::Duration deadline = absl::Seconds(120);      // for the whole stream
   std::string client_id;                             // echoed in the server's logs
   pb::Rig rig;                                       // default empty: the model's bones
+  // The follower's root at the first frame, in the leader's coordinates: sent when set
+  // (required by models with needs_follower_start; FollowerStartFor picks one).
+  std::optional<pb::Point> follower_start;
   // Resuming (reaction.proto ResumePoint). Default 0: a broken stream fails with its status.
   // N > 0: the server sends a resume point every N leader frames, and a stream that ends with
   // a Resumable code (its server drained, died or was unreachable) is opened again, continuing from
@@ -162,9 +166,11 @@ class Client {
   absl::StatusOr<pb::ModelDescription> Describe(const std::string& name,
                                                 const std::string& version);
   // Unary Generate of the whole leader, at the model's native rate.
-  // `rig`: the follower's bone lengths (empty: the model's).
-  absl::StatusOr<GenerateResult> Generate(const pb::ModelRef& model, const pb::Label& label,
-                                          const PoseFrames& leader, const pb::Rig& rig = pb::Rig());
+  // `rig`: the follower's bone lengths (empty: the model's); `follower_start`: sent when set.
+  absl::StatusOr<GenerateResult> Generate(
+      const pb::ModelRef& model, const pb::Label& label, const PoseFrames& leader,
+      const pb::Rig& rig = pb::Rig(),
+      const std::optional<pb::Point>& follower_start = std::nullopt);
   // Streams every frame of `leader` (seq = frame index, timestamp = index / fps) through
   // StreamReaction, reading answers concurrently. The stream's final status on failure.
   absl::StatusOr<StreamResult> Stream(const StreamOptions& options, const PoseFrames& leader);

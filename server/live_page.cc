@@ -19,6 +19,7 @@
 #include "mixmatch/v1/reaction.grpc.pb.h"
 #include "model/data/joint_map.h"
 #include "model/data/motion_io.h"
+#include "model/data/normalize.h"
 #include "model/data/sbu_reader.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
@@ -202,6 +203,19 @@ absl::Status LivePage::Impl::LoadLeaders() {
   return leaders_status;
 }
 
+namespace {
+
+// A motion's JSON text with "follower_start": [x, y, z] added (the page sends it with the
+// stream's config; models that do not face the follower ignore it).
+absl::StatusOr<std::string> WithFollowerStart(const std::string& motion_json, const float* xyz) {
+  auto j = Json::Parse(motion_json);
+  if (!j.ok()) return j.status();
+  j->set("follower_start", NumberArray({xyz[0], xyz[1], xyz[2]}));
+  return j->Dump();
+}
+
+}  // namespace
+
 int LivePage::Impl::HandleLeaders(mg_connection* c, const mg_request_info* ri) {
   if (auto s = LoadLeaders(); !s.ok()) return SendText(c, 404, std::string(s.message()));
   absl::MutexLock lock(&leaders_mu);
@@ -227,6 +241,14 @@ int LivePage::Impl::HandleLeaders(mg_connection* c, const mg_request_info* ri) {
     clip.follower = s.follower_frames();
     auto text = FormatMotion(clip, MotionFormat::kJson);
     if (!text.ok()) return SendText(c, 500, std::string(text.status().message()));
+    // Where the recorded follower stands (its root at the first frame).
+    const auto& parents = s.skeleton->parents();
+    const int root =
+        static_cast<int>(std::find(parents.begin(), parents.end(), -1) - parents.begin());
+    if (root < static_cast<int>(parents.size()) && s.num_frames() > 0) {
+      text = WithFollowerStart(*text, s.follower_frames().row(0).data() + 3 * root);
+      if (!text.ok()) return SendText(c, 500, std::string(text.status().message()));
+    }
     return SendJson(c, *text);
   }
   return SendText(c, 404, "no SBU sequence \"" + id + "\" (ids as in /api/leaders)");
@@ -280,6 +302,13 @@ int LivePage::Impl::HandleUpload(mg_connection* c, const mg_request_info* ri) {
       out.leader *= static_cast<float>(mapped->metres_per_unit);
     }
     text = FormatMotion(out, MotionFormat::kJson);
+    // No follower in an upload: it stands 1 m in front of the leader's first frame.
+    auto spec = SpecForSkeleton(*lm.skeleton, Heading::kRobust);
+    if (text.ok() && spec.ok() && out.leader.rows() > 0) {
+      float start[3];
+      PointInFront(*spec, out.leader.row(0).data(), 1.0, start);
+      text = WithFollowerStart(*text, start);
+    }
   }).join();
   if (!text.ok()) return SendText(c, 400, std::string(text.status().message()));
   return SendJson(c, *text);

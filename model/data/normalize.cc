@@ -166,6 +166,16 @@ void StreamNormalizer::set_state(const State& s) {
   arms_ = s.arms;
 }
 
+void PointInFront(const NormalizationSpec& spec, const float* frame, double distance, float* out) {
+  NormalizationSpec robust = spec;
+  robust.heading = Heading::kRobust;
+  robust.heading_frames = 1;
+  StreamNormalizer norm(robust);
+  const FrameTransform tf = norm.Next(frame);
+  const float ahead[3] = {0, 0, static_cast<float>(-distance)};  // forward is -z
+  DenormalizeFrame(tf, ahead, out, 1);
+}
+
 NormalizedSequence Normalize(const MotionSequence& seq, const NormalizationSpec& spec) {
   NormalizedSequence out;
   out.motion = seq;

@@ -119,6 +119,12 @@ class StreamNormalizer {
   float follower_start_[3] = {0, 0, 0};
 };
 
+// The point `distance` in front of a person's root at one frame (3J), facing as Heading::kRobust
+// reads it from that frame alone (hips and shoulders, the facing check): where a follower would
+// stand, for a client that has none of its own (a follower start for Heading::kAxis). Metric
+// units, Y up. out: x, y, z (y the root's).
+void PointInFront(const NormalizationSpec& spec, const float* frame, double distance, float* out);
+
 // Whole-sequence form: the normalised copy of `seq` (both persons) and the per-frame transforms.
 struct NormalizedSequence {
   MotionSequence motion;

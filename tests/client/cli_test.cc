@@ -17,6 +17,7 @@
 #include "client/frames.h"
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
+#include "model/data/normalize.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "prometheus/registry.h"
@@ -141,6 +142,78 @@ TEST_F(CliServer, GenerateEveryFormatAndLabelForms) {
   EXPECT_EQ(j.find("frames")->as_number(), 55);
   EXPECT_EQ(j.find("model_frames")->as_number(), 10);
   EXPECT_EQ(j.find("version")->as_string(), "1");
+}
+
+// A model that faces the follower: the CLI sends the follower's start from --follower-start,
+// else the file's own follower, else 1 m in front of the leader; other models get none.
+TEST_F(CliServer, FollowerStartForModelsThatFaceTheFollower) {
+  WriteTinyMetricModel(root_, "axis", "1", 4, "axis");
+  server_->Shutdown();
+  StartServer();
+  server_flag_ = "--server=127.0.0.1:" + std::to_string(server_->port());
+  CliRun r = Cli({server_flag_, "model", "axis"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out, "heading axis (needs the follower's start position)"));
+  const std::string lone = WriteLeader(root_, "lone.json", 10, 15);
+  MotionClip pair;
+  pair.joint_names = Skeleton::Sbu15().joint_names();
+  pair.parents = Skeleton::Sbu15().parents();
+  pair.fps = 15;
+  pair.leader = SyntheticLeader(10);
+  pair.follower = pair.leader;
+  for (int j = 0; j < 15; ++j) pair.follower.col(3 * j + 2).array() -= 1.2f;  // 1.2 m along -z
+  const std::string two = root_ + "/pair.json";
+  ASSERT_TRUE(WriteMotionFile(two, pair).ok());
+  auto start_of = [&](const std::vector<std::string>& args, std::vector<double>* xyz) {
+    CliRun run = Cli(args);
+    EXPECT_EQ(run.code, 0) << run.err;
+    const Json j = ParseJson(run.out);
+    const Json* fs = j.find("follower_start");
+    if (fs == nullptr) return std::string("none");
+    xyz->clear();
+    for (const Json& v : fs->find("metres")->items()) xyz->push_back(v.as_number());
+    return fs->find("from")->as_string();
+  };
+  std::vector<double> xyz;
+  // The file's follower: its root (TORSO, joint 2) at the first frame.
+  EXPECT_EQ(start_of({server_flag_, "--json", "stream", "--model", "axis", "--label", "push",
+                      "--in", two},
+                     &xyz),
+            "the input's follower");
+  ASSERT_EQ(xyz.size(), 3u);
+  EXPECT_NEAR(xyz[0], pair.follower(0, 6), 1e-5);
+  EXPECT_NEAR(xyz[2], pair.follower(0, 8), 1e-5);
+  // No follower: 1 m in front of the leader, as PointInFront places it.
+  EXPECT_EQ(start_of({server_flag_, "--json", "generate", "--model", "axis", "--label", "push",
+                      "--in", lone, "--out", root_ + "/f.json"},
+                     &xyz),
+            "1 m in front of the leader");
+  float want[3];
+  PointInFront(*SpecForSkeleton(Skeleton::Sbu15(), Heading::kRobust), pair.leader.row(0).data(),
+               1.0, want);
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(xyz[a], want[a], 1e-5) << a;
+  // The flag wins.
+  EXPECT_EQ(start_of({server_flag_, "--json", "generate", "--model", "axis", "--label", "push",
+                      "--in", two, "--out", root_ + "/f.json", "--follower-start", "1.5,0,0.5"},
+                     &xyz),
+            "--follower-start");
+  EXPECT_EQ(xyz, (std::vector<double>{1.5, 0, 0.5}));
+  r = Cli({server_flag_, "generate", "--model", "axis", "--label", "push", "--in", lone, "--out",
+           root_ + "/f.json", "--follower-start", "1,2"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_TRUE(Has(r.err, "--follower-start needs three numbers"));
+  // On the leader's root: the server refuses it.
+  const std::string at_root =
+      absl::StrCat(pair.leader(0, 6), ",", pair.leader(0, 7), ",", pair.leader(0, 8));
+  r = Cli({server_flag_, "stream", "--model", "axis", "--label", "push", "--in", lone,
+           "--follower-start", at_root});
+  EXPECT_EQ(r.code, 6) << r.err;
+  EXPECT_TRUE(Has(r.err, "config.follower_start"));
+  // A model that does not face the follower gets none.
+  EXPECT_EQ(start_of({server_flag_, "--json", "generate", "--model", "tiny", "--label", "push",
+                      "--in", two, "--out", root_ + "/f.json"},
+                     &xyz),
+            "none");
 }
 
 TEST_F(CliServer, GenerateErrorsAndExitCodes) {

@@ -176,6 +176,36 @@ TEST(Normalize, AxisHeadingFacesTheFollowerInAnyWorldYaw) {
   EXPECT_STREQ(HeadingName(Heading::kAxis), "axis");
 }
 
+// PointInFront: 1 m straight ahead of the leader in its robust frame (0, 0, -1), whichever way the
+// world is turned.
+TEST(Normalize, PointInFrontIsAheadOfTheLeadersFacing) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 1;
+  const NormalizationSpec spec = RobustSpec();
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const float* f0 = seq.leader_frames().row(0).data();
+    float p[3], n[3];
+    PointInFront(spec, f0, 1.0, p);
+    StreamNormalizer norm(spec);
+    NormalizeFrame(norm.Next(f0), p, n, 1);
+    EXPECT_NEAR(n[0], 0.0f, 1e-5f) << seq.id;
+    EXPECT_NEAR(n[1], 0.0f, 1e-5f) << seq.id;
+    EXPECT_NEAR(n[2], -1.0f, 1e-5f) << seq.id;
+    // The world turned by 70 degrees and moved: the point turns and moves with it.
+    Frames turned = seq.leader_frames().topRows(1);
+    const float c = std::cos(1.22f), s = std::sin(1.22f);
+    for (Eigen::Index j = 0; j < turned.cols() / 3; ++j) {
+      const float x = turned(0, 3 * j), z = turned(0, 3 * j + 2);
+      turned(0, 3 * j) = c * x - s * z + 3.0f;
+      turned(0, 3 * j + 2) = s * x + c * z - 1.0f;
+    }
+    float q[3];
+    PointInFront(spec, turned.row(0).data(), 1.0, q);
+    EXPECT_NEAR(q[0], c * p[0] - s * p[2] + 3.0f, 1e-4f) << seq.id;
+    EXPECT_NEAR(q[2], s * p[0] + c * p[2] - 1.0f, 1e-4f) << seq.id;
+  }
+}
+
 TEST(Normalize, RobustHeadingSurvivesSwappedLabelsAndANoisyFirstFrame) {
   MIXMATCH_REQUIRE_SBU();
   SbuOptions opt;

@@ -44,8 +44,9 @@ Frames Resample90(const Frames& f) {
 
 TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
   MIXMATCH_REQUIRE_SBU();
-  const std::string dir = std::string(MIXMATCH_SERVER_TESTDATA) + "/../../../models/sbu-online/2";
-  auto model = LoadModelVersion(dir, "sbu-online", "2");
+  // The default model (it faces the follower: the first sequence's follower start).
+  const std::string dir = std::string(MIXMATCH_SERVER_TESTDATA) + "/../../../models/sbu-online/3";
+  auto model = LoadModelVersion(dir, "sbu-online", "3");
   ASSERT_TRUE(model.ok()) << model.status();
   const LoadedModel& m = **model;
   double seconds = 20;
@@ -69,6 +70,7 @@ TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
   // floor so that its first torso is where the previous one's last torso was.
   const int frames = static_cast<int>(seconds * kFps);
   Frames leader(0, 45);
+  const float* start = ds->sequences[0].follower_frames().row(0).data() + 3 * kTorso;
   for (size_t k = 0; leader.rows() < frames; k = (k + 37) % ds->sequences.size()) {
     Frames next = Resample90(ds->sequences[k].leader_frames());
     if (leader.rows() > 0) {
@@ -85,6 +87,7 @@ TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
 
   SessionOptions so;
   so.client_fps = kFps;
+  so.follower_start.assign(start, start + 3);
   nn::Mat label = nn::Mat::Zero(1, m.num_classes());
   label(0, 0) = 1;
   auto session = ReactionSession::Create(*model, label, so);

@@ -1,4 +1,5 @@
-// The shipped models (models/sbu-online/1, raw units; /2, the default: metres, robust heading,
+// The shipped models (models/sbu-online/1, raw units; /2: metres, robust heading; /3, the
+// default: metres, heading axis (facing the follower), both with
 // exact bones, pre-roll): each loads as the server loads it, reproduces the validation AFD of
 // its card, streams, and answers mix and negative labels differently from one-hot ones.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
@@ -183,7 +184,7 @@ TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
 }
 
-INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2"));
+INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2", "3"));
 
 }  // namespace
 }  // namespace mixmatch::gan

@@ -28,8 +28,23 @@ constexpr char kUsage[] =
     "usage: mixmatch-train export --checkpoint TRAIN.safetensors --sbu DIR --holdout K --out DIR\n"
     "                             [--name NAME] [--version V] [--recreate \"COMMAND\"]\n"
     "                             [--compare CHECKPOINT [--compare-name NAME]]\n"
+    "                             [--epochs-why TEXT]\n"
     "  --compare: another model (e.g. the previous version) measured on the same validation\n"
-    "  subject, in its own geometry, beside this one in the card.\n";
+    "  subject, in its own geometry, beside this one in the card.\n"
+    "  --epochs-why: how the epoch budget was chosen, for the card (default: to fit a 40-minute\n"
+    "  budget on a shared 2-core machine).\n";
+
+// The card's words for the normalisation of `heading` (TrainConfig::heading).
+std::string HeadingWords(const std::string& heading) {
+  if (heading == "axis") {
+    return "normalised to face the follower (heading axis: forward is the horizontal direction "
+           "from the leader's root to the follower's root at the first frame, a position every "
+           "request must send as follower_start)";
+  }
+  if (heading == "robust")
+    return "normalised with the robust heading (hips and shoulders, facing check)";
+  return "normalised with the reference heading (the hip line of the first frame)";
+}
 using nn::Mat;
 constexpr int kTorso = 2;  // SBU joint TORSO (0-based); the leader's is the origin after Normalize
 
@@ -233,7 +248,7 @@ absl::StatusOr<MixExamples> ShakeAndHugExamples(const gan::TrainConfig& config,
 int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
   auto cl = ParseCommandLine(argv,
                              {"checkpoint", "sbu", "holdout", "out", "name", "version", "recreate",
-                              "compare", "compare-name"},
+                              "compare", "compare-name", "epochs-why"},
                              {"help"}, kUsage, out, err);
   if (!cl.args) return cl.exit_code;
   auto& args = cl.args;
@@ -352,11 +367,12 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   card.set("config", config.ToJson());
   Json data = Json::Object();
   data.set("dataset", "SBU Kinect Interaction (clean skeletons), classes 3..8");
-  data.set("units", config.units == "metres"
-                        ? "metres (the SBU camera frame), normalised with the robust heading; "
-                          "AFD mapped to the reference frame in sbu_raw"
-                        : "sbu_raw, normalised as in the reference (leader torso origin, hip "
-                          "line +x)");
+  data.set("units",
+           config.units == "metres"
+               ? absl::StrCat("metres (the SBU camera frame), ", HeadingWords(config.heading),
+                              "; AFD mapped to the reference frame in sbu_raw")
+               : "sbu_raw, normalised as in the reference (leader torso origin, hip "
+                 "line +x)");
   data.set("split", absl::StrCat("holdout-", *holdout));
   data.set("validation_subject", *holdout);
   data.set("train_sequences", static_cast<int>(train.size()));
@@ -384,9 +400,8 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       "label (%s), local attention over the last %d encoder steps, lookahead %d frames, decoder "
       "%d units. %lld parameters, stored as float16 in `model.safetensors` (the training config "
       "is in its metadata and in `card.json`).\n\n"
-      "**Training is shorter than the paper's**: %s epochs (the paper trains 1600-2000), chosen "
-      "to fit a 40-minute budget on a shared 2-core machine. The checkpoint is the last epoch, "
-      "not selected on validation data.\n\n"
+      "**Training is shorter than the paper's**: %s epochs (the paper trains 1600-2000), %s. "
+      "The checkpoint is the last epoch, not selected on validation data.\n\n"
       "## Data\n\nSBU Kinect Interaction, six classes (%s), %d training sequences: every "
       "sequence without subject %d. Validation: the %d sequences with subject %d (listed in "
       "`card.json` under data.validation_sequences). Geometry: %s.\n\n"
@@ -394,11 +409,12 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       name, version, config.generator.stream_hidden,
       gan::LabelPlacementName(config.generator.label), config.generator.window,
       config.generator.lookahead, config.generator.decoder_dim(),
-      static_cast<long long>(num_params), epoch, absl::StrJoin(names, ", "),
-      static_cast<int>(train.size()), *holdout, static_cast<int>(val.size()), *holdout,
+      static_cast<long long>(num_params), epoch,
+      args->Get("epochs-why", "chosen to fit a 40-minute budget on a shared 2-core machine"),
+      absl::StrJoin(names, ", "), static_cast<int>(train.size()), *holdout,
+      static_cast<int>(val.size()), *holdout,
       config.units == "metres"
-          ? absl::StrCat("the SBU camera frame in metres, normalised with the robust heading "
-                         "(hips and shoulders, facing check)",
+          ? absl::StrCat("the SBU camera frame in metres, ", HeadingWords(config.heading),
                          config.generator.exact_bones()
                              ? "; exact bones (the follower's bone directions through forward "
                                "kinematics with the training followers' median skeleton)"

@@ -113,7 +113,11 @@ function useLeader(motion, name) {
   if (motion.leader[0].length !== 3 * model.joint_names.length) {
     throw new Error(`${name}: ${motion.leader[0].length / 3} joints, the model has ${model.joint_names.length}`);
   }
-  live.leader = { fps: motion.fps || model.native_fps, frames: motion.leader };
+  // Where the follower stands at the first frame (the recorded follower's root, or 1 m in front
+  // of an uploaded leader): models that face the follower need it, the others ignore it.
+  const fs = motion.follower_start;
+  live.leader = { fps: motion.fps || model.native_fps, frames: motion.leader,
+    followerStart: fs ? { x: fs[0], y: fs[1], z: fs[2] } : undefined };
   live.leaderName = name;
   leaderFig.pose(motion.leader[0]);
   followerFig.group.visible = false;
@@ -165,7 +169,8 @@ function start() {
   const frames = live.leader.frames, fps = live.leader.fps;
   ws.onopen = () => {
     ws.send(JSON.stringify({ config: { model: { name: live.model.name, version: live.model.version },
-      label: { values: live.labels.slice() }, fps, clientId: 'live-page' } }));
+      label: { values: live.labels.slice() }, fps, clientId: 'live-page',
+      followerStart: live.leader.followerStart } }));
     labelDirty = false;
     timer = setInterval(() => {
       if (ws.readyState !== WebSocket.OPEN) return;
