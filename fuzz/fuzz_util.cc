@@ -63,10 +63,11 @@ nn::Checkpoint TinyCheckpoint(TinyKind kind) {
   c.discriminator.layers = 1;
   c.seed = 7;
   c.epochs = 1;
-  if (kind == TinyKind::kMetric) {
+  const bool metric = kind == TinyKind::kMetric || kind == TinyKind::kAxis;
+  if (metric) {
     // Rest bones of a typical adult, metres, SBU joint order (as tests/server's metric model).
     c.units = "metres";
-    c.heading = "robust";
+    c.heading = kind == TinyKind::kAxis ? "axis" : "robust";
     c.exact_bones = true;
     c.generator.bone_parents = Skeleton::Sbu15().parents();
     c.generator.rest_bones = {0.21f, 0.22f, 0.0f,  0.15f, 0.29f, 0.28f, 0.15f, 0.30f,
@@ -75,7 +76,7 @@ nn::Checkpoint TinyCheckpoint(TinyKind kind) {
   auto trainer = gan::Trainer::Create(c);
   Require(trainer.ok(), trainer.status().ToString());
   nn::Checkpoint ckpt = (*trainer)->ToCheckpoint();
-  ckpt.metadata["units"] = kind == TinyKind::kMetric ? "metres" : "sbu_raw";
+  ckpt.metadata["units"] = metric ? "metres" : "sbu_raw";
   return ckpt;
 }
 
@@ -99,6 +100,7 @@ std::shared_ptr<const server::LoadedModel> TinyModel(TinyKind kind) {
   if (m == nullptr) {
     const std::string name = kind == TinyKind::kMetric ? "metric"
                              : kind == TinyKind::kRaw  ? "raw"
+                             : kind == TinyKind::kAxis ? "axis"
                                                        : "offline";
     const std::string dir = WriteTinyModel(TempDir("model_" + name), name, "1", kind);
     auto loaded = server::LoadModelVersion(dir, name, "1");
@@ -144,7 +146,7 @@ void ExerciseGenerator(const nn::Checkpoint& ckpt) {
   }
 }
 
-std::string ShippedModelDir() { return MIXMATCH_SOURCE_DIR "/models/sbu-online/2"; }
+std::string ShippedModelDir() { return MIXMATCH_SOURCE_DIR "/models/sbu-online/3"; }
 
 std::vector<absl::string_view> SplitMessages(const uint8_t* data, size_t size,
                                              size_t max_messages) {

@@ -26,7 +26,8 @@ std::string TempDir(const std::string& name);
 //   kMetric: online, metres, robust heading, exact bones (model version 2's geometry).
 //   kRaw: online with lookahead 1, SBU raw units, the reference heading (version 1's).
 //   kOffline: offline (bidirectional), raw units: Generate only, not streamable.
-enum class TinyKind { kMetric, kRaw, kOffline };
+//   kAxis: kMetric facing the follower (heading axis, version 3's): needs follower_start.
+enum class TinyKind { kMetric, kRaw, kOffline, kAxis };
 nn::Checkpoint TinyCheckpoint(TinyKind kind);
 // Writes the checkpoint as <root>/<name>/<version>/model.safetensors (+ card.md); returns the
 // version folder. Aborts on failure (a broken fuzz set-up, not a finding).
@@ -40,7 +41,7 @@ std::shared_ptr<const server::LoadedModel> TinyModel(TinyKind kind);
 // return quietly; memory errors, undefined behaviour and hangs are the findings.
 void ExerciseGenerator(const nn::Checkpoint& ckpt);
 
-// The shipped default model's folder (models/sbu-online/2 of the source tree).
+// The shipped default model's folder (models/sbu-online/3 of the source tree).
 std::string ShippedModelDir();
 
 // Splits a fuzz input into messages: each is a 2-byte little-endian length and that many

@@ -55,6 +55,11 @@ bool WriteSpecSeeds(const std::string& dir) {
   s.set_format(pb::OUTPUT_FORMAT_JSON);
   s.set_seed(3);
   ok = ok && mixmatch::fuzz::WriteSeed(dir, "uploaded", s.SerializeAsString());
+  s.mutable_model()->set_name("axis");  // faces the follower: the motion says where it stands
+  m->mutable_follower_start()->set_x(30.f);
+  m->mutable_follower_start()->set_z(150.f);
+  ok = ok && mixmatch::fuzz::WriteSeed(dir, "uploaded-axis", s.SerializeAsString());
+  m->clear_follower_start();
   s.mutable_model()->set_name("offline");
   s.set_format(pb::OUTPUT_FORMAT_GLB);
   for (int j = 0; j < 15; ++j) s.mutable_rig()->add_bone_lengths(j == 2 ? 0.f : 0.3f);
@@ -71,9 +76,10 @@ extern "C" int LLVMFuzzerInitialize(int* argc, char*** argv) {
   mixmatch::fuzz::WriteTinyModel(root, "metric", "1", TinyKind::kMetric);
   mixmatch::fuzz::WriteTinyModel(root, "raw", "1", TinyKind::kRaw);
   mixmatch::fuzz::WriteTinyModel(root, "offline", "1", TinyKind::kOffline);
+  mixmatch::fuzz::WriteTinyModel(root, "axis", "1", TinyKind::kAxis);
   registry = new mixmatch::server::ModelRegistry(root);
   auto loaded = registry->Reload();
-  mixmatch::fuzz::Require(loaded.ok() && registry->num_loaded() == 3, "tiny models");
+  mixmatch::fuzz::Require(loaded.ok() && registry->num_loaded() == 4, "tiny models");
   sbu = new mixmatch::server::jobs::SbuCache;
   limits = new JobLimits;
   const char* env = std::getenv("MIXMATCH_SBU_DIR");
@@ -90,6 +96,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (r->total <= 0) __builtin_trap();  // a valid spec makes at least one sample
   const mixmatch::server::jobs::SamplePlan plan = mixmatch::server::jobs::PlanSample(*r, 0);
   (void)mixmatch::server::jobs::PerturbedLeader(*r, plan);
+  if (!r->leaders->follower_starts.empty()) {
+    (void)mixmatch::server::jobs::PerturbedFollowerStart(*r, plan);
+  }
   auto samples = mixmatch::server::jobs::GenerateSamples(*r, 0, 1);
   if (!samples.ok()) {  // validation must catch what generation cannot do
     std::fprintf(stderr, "GenerateSamples: %s\n", samples.status().ToString().c_str());

@@ -28,6 +28,7 @@ using mixmatch::fuzz::TinyKind;
 std::string TokenAfter(TinyKind kind, int frames) {
   SessionOptions o;
   o.client_fps = 90;
+  if (kind == TinyKind::kAxis) o.follower_start = {0.5f, 0.f, 1.5f};
   nn::Mat label = nn::Mat::Zero(1, 6);
   label(0, 2) = 1;
   auto s = ReactionSession::Create(mixmatch::fuzz::TinyModel(kind), label, o);
@@ -57,7 +58,8 @@ std::string TokenAfter(TinyKind kind, int frames) {
 
 void Resume(const uint8_t* data, size_t size) {
   if (size < 1) return;
-  const TinyKind kind = data[0] % 2 == 0 ? TinyKind::kMetric : TinyKind::kRaw;
+  const TinyKind kinds[] = {TinyKind::kMetric, TinyKind::kRaw, TinyKind::kAxis};
+  const TinyKind kind = kinds[data[0] % 3];
   std::shared_ptr<const LoadedModel> model = mixmatch::fuzz::TinyModel(kind);
   ipb::SessionSnapshot snap;
   if (!snap.ParseFromArray(data + 1, static_cast<int>(size - 1))) return;
@@ -97,9 +99,10 @@ extern "C" int LLVMFuzzerInitialize(int* argc, char*** argv) {
   mixmatch::fuzz::QuietProtobufLogs();
   mixmatch::fuzz::MaybeWriteSeeds([](const std::string& dir) {
     bool ok = true;
-    for (int k = 0; k < 2; ++k) {
+    const TinyKind kinds[] = {TinyKind::kMetric, TinyKind::kRaw, TinyKind::kAxis};
+    for (int k = 0; k < 3; ++k) {
       for (int frames : {1, 17, 40}) {
-        const std::string token = TokenAfter(k == 0 ? TinyKind::kMetric : TinyKind::kRaw, frames);
+        const std::string token = TokenAfter(kinds[k], frames);
         ok = ok && !token.empty() &&
              mixmatch::fuzz::WriteSeed(dir,
                                        "token-" + std::to_string(k) + "-" + std::to_string(frames),
@@ -110,6 +113,7 @@ extern "C" int LLVMFuzzerInitialize(int* argc, char*** argv) {
   });
   mixmatch::fuzz::TinyModel(TinyKind::kMetric);
   mixmatch::fuzz::TinyModel(TinyKind::kRaw);
+  mixmatch::fuzz::TinyModel(TinyKind::kAxis);
   return 0;
 }
 

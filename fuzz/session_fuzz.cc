@@ -37,6 +37,8 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> Configure(const pb::SessionConf
     model = mixmatch::fuzz::TinyModel(TinyKind::kRaw);
   } else if (c.model().name() == "offline") {
     model = mixmatch::fuzz::TinyModel(TinyKind::kOffline);
+  } else if (c.model().name() == "axis") {
+    model = mixmatch::fuzz::TinyModel(TinyKind::kAxis);
   } else {
     return absl::NotFoundError("config.model");
   }
@@ -99,12 +101,17 @@ void Stream(const std::vector<absl::string_view>& messages) {
 bool WriteStreamSeeds(const std::string& dir) {
   bool ok = true;
   // A client at 90 fps (resampled), one at the model's 15 fps (direct) and one sending
-  // timestamps, in centimetres Z up with a rig; each with a label change.
-  for (int variant = 0; variant < 3; ++variant) {
+  // timestamps, in centimetres Z up with a rig; each with a label change; and one to the model
+  // facing the follower, with its start position.
+  for (int variant = 0; variant < 4; ++variant) {
     std::vector<std::string> msgs;
     pb::StreamRequest cfg;
     pb::SessionConfig* c = cfg.mutable_config();
-    c->mutable_model()->set_name(variant == 1 ? "raw" : "metric");
+    c->mutable_model()->set_name(variant == 1 ? "raw" : variant == 3 ? "axis" : "metric");
+    if (variant == 3) {
+      c->mutable_follower_start()->set_x(0.5f);
+      c->mutable_follower_start()->set_z(1.5f);
+    }
     c->mutable_label()->add_class_names("pushing");
     c->set_fps(variant == 0 ? 90 : variant == 1 ? 15 : 0);
     c->set_resample(variant == 2 ? pb::RESAMPLE_INTERPOLATE : pb::RESAMPLE_DEFAULT);
@@ -141,7 +148,7 @@ extern "C" int LLVMFuzzerInitialize(int* argc, char*** argv) {
   mixmatch::fuzz::QuietProtobufLogs();
   mixmatch::fuzz::MaybeWriteSeeds(WriteStreamSeeds);
   using mixmatch::fuzz::TinyKind;
-  for (TinyKind k : {TinyKind::kMetric, TinyKind::kRaw, TinyKind::kOffline}) {
+  for (TinyKind k : {TinyKind::kMetric, TinyKind::kRaw, TinyKind::kOffline, TinyKind::kAxis}) {
     mixmatch::fuzz::TinyModel(k);
   }
   return 0;

@@ -14,6 +14,7 @@
 #include "absl/synchronization/mutex.h"
 #include "gtest/gtest.h"
 #include "model/data/motion_io.h"
+#include "model/data/normalize.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tests/server/server_test_util.h"
@@ -150,6 +151,17 @@ TEST_F(LivePage, ServesThePageAndItsApiWithNamedErrors) {
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->num_frames(), 6);
   EXPECT_EQ(back->fps, 30);
+  {  // No follower in an upload: the page's follower start is 1 m in front of the leader.
+    auto j = Json::Parse(r.body);
+    ASSERT_TRUE(j.ok());
+    const Json* fs = j->find("follower_start");
+    ASSERT_NE(fs, nullptr) << r.body.substr(0, 300);
+    ASSERT_EQ(fs->items().size(), 3u);
+    float want[3];
+    PointInFront(*SpecForSkeleton(Skeleton::Sbu15(), Heading::kRobust), clip.leader.row(0).data(),
+                 1.0, want);
+    for (int a = 0; a < 3; ++a) EXPECT_NEAR(fs->items()[a].as_number(), want[a], 1e-5) << a;
+  }
   r = Http(port, "POST", "/api/upload?name=bad.bvh&model=tiny",
            "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n");
   EXPECT_EQ(r.status, 400);

@@ -111,6 +111,16 @@ class ResumeFixture : public ServerFixture {
     *end = rw->Finish();
   }
 
+  // RunOnA up to frame `cut`, broken by a drain of server A (its drain timeout 10 s).
+  void DrainAAfter(int cut, std::map<uint64_t, pb::FollowerFrame>* got, pb::ResumePoint* last,
+                   grpc::Status* end) {
+    std::thread drain;
+    RunOnA(
+        cut, [&] { drain = std::thread([this] { server_->Drain(absl::Seconds(10)); }); }, got, last,
+        end);
+    drain.join();
+  }
+
   // Continues from `point` on B: sends every frame after point.seq, then ends the stream.
   void ResumeOnB(const pb::ResumePoint& point, std::map<uint64_t, pb::FollowerFrame>* got) {
     grpc::ClientContext ctx;
@@ -166,11 +176,7 @@ TEST_F(ResumeFixture, DrainedStreamContinuesOnAnotherServerExactly) {
   std::map<uint64_t, pb::FollowerFrame> got;
   pb::ResumePoint last;
   grpc::Status end;
-  std::thread drain;
-  RunOnA(
-      67, [&] { drain = std::thread([this] { server_->Drain(absl::Seconds(10)); }); }, &got, &last,
-      &end);
-  drain.join();  // long before the 10 s: resumable streams end at once
+  DrainAAfter(67, &got, &last, &end);  // long before the 10 s: resumable streams end at once
   EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
   EXPECT_TRUE(absl::StrContains(end.error_message(), "ResumePoint")) << end.error_message();
   EXPECT_TRUE(last.final());
@@ -192,11 +198,7 @@ TEST_F(ResumeFixture, AxisModelStreamContinuesExactly) {
   std::map<uint64_t, pb::FollowerFrame> got;
   pb::ResumePoint last;
   grpc::Status end;
-  std::thread drain;
-  RunOnA(
-      40, [&] { drain = std::thread([this] { server_->Drain(absl::Seconds(10)); }); }, &got, &last,
-      &end);
-  drain.join();
+  DrainAAfter(40, &got, &last, &end);
   EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
   ResumeOnB(last, &got);
   ExpectSameAs(want, got);
@@ -259,11 +261,7 @@ TEST_F(ResumeFixture, BadResumeConfigsAreRefusedPrecisely) {
   std::map<uint64_t, pb::FollowerFrame> got;
   pb::ResumePoint last;
   grpc::Status end;
-  std::thread drain;
-  RunOnA(
-      30, [&] { drain = std::thread([this] { server_->Drain(absl::Seconds(10)); }); }, &got, &last,
-      &end);
-  drain.join();
+  DrainAAfter(30, &got, &last, &end);
   ASSERT_FALSE(last.token().empty());
   auto open = [&](const pb::SessionConfig& c) {
     grpc::ClientContext ctx;
