@@ -628,8 +628,9 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
   if (st.heading == "axis") {
     s += " **Given the follower's start position**: the model's frame faces the follower's root "
          "at frame 0, taken from the recorded test follower (its motion is not given). The "
-         "paper's model does not get this input, so its figures are not the same task's; nor "
-         "is it what the server streams (a stream does not carry that position).";
+         "paper's model does not get this input, so its figures are not the same task's. The "
+         "server streams such a model when the client sends that position "
+         "(SessionConfig.follower_start; models/sbu-online/3).";
   }
   s += "\n\n## Protocols\n\n";
   absl::StrAppendFormat(
