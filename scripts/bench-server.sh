@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Server load benchmark: mixmatch-server with the models of models/ (the shipped
-# models/sbu-online/1) on a free loopback port, then `mixmatch bench` at a sweep of concurrent
+# models/sbu-online, its newest version the default) on a free loopback port, then `mixmatch bench` at a sweep of concurrent
 # stream counts, each stream pacing leader frames in real time (like a fleet of VR clients that
 # connected at different times: `mixmatch bench` starts the streams over one second, its
 # default --stagger 1s; MIXMATCH_BENCH_ARGS="--engine http2 --pace-tick 250us --stagger 0" runs
