@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Server load benchmark: mixmatch-server with the models of models/ (the shipped
-# models/sbu-online, its newest version the default) on a free loopback port, then `mixmatch bench` at a sweep of concurrent
-# stream counts, each stream pacing leader frames in real time (like a fleet of VR clients that
-# connected at different times: `mixmatch bench` starts the streams over one second, its
-# default --stagger 1s; MIXMATCH_BENCH_ARGS="--engine http2 --pace-tick 250us --stagger 0" runs
-# them in lockstep, every session's model step due in the same frame).
+# models/sbu-online, its newest version the default) on a free loopback port, then
+# `mixmatch bench` at a sweep of concurrent stream counts, each stream pacing leader frames in
+# real time (like a fleet of VR clients that connected at different times: `mixmatch bench`
+# starts the streams over one second, its default --stagger 1s;
+# MIXMATCH_BENCH_ARGS="--engine http2 --pace-tick 250us --stagger 0" runs them in lockstep,
+# every session's model step due in the same frame).
 # Prints one row per stream count: end-to-end latency p50/p95/p99/max (frame due -> answer
 # read), the p99s inside the server and of the load generator's pacing lag, frames
 # sent/received/dropped (dropped = dropped by the server + never answered),
