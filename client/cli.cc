@@ -357,8 +357,9 @@ int Generate(Invocation& inv) {
   }
   std::optional<pb::Point> start;
   std::string start_how;
-  if (!FollowerStartFor(inv, *m, clip, inv.get("in"), *leader, &start, &start_how, &code))
+  if (!FollowerStartFor(inv, *m, clip, inv.get("in"), *leader, &start, &start_how, &code)) {
     return code;
+  }
   auto g = inv.client->Generate(ref, label, ToPoseFrames(at_native), rig, start);
   if (!g.ok()) return Fail(inv, g.status());
   MotionClip result;
@@ -748,9 +749,8 @@ bool FollowerStartFor(const Invocation& inv, const pb::ModelDescription& model,
   if (xyz.empty() && leader.rows() > 0) {
     auto sk = Skeleton::Create(model.skeleton().name(), Names(model.skeleton().joint_names()),
                                parents, {});
-    absl::StatusOr<NormalizationSpec> spec = sk.ok()
-                                                 ? SpecForSkeleton(*sk, Heading::kRobust)
-                                                 : absl::StatusOr<NormalizationSpec>(sk.status());
+    absl::StatusOr<NormalizationSpec> spec = sk.status();
+    if (sk.ok()) spec = SpecForSkeleton(*sk, Heading::kRobust);
     if (spec.ok()) {
       xyz.resize(3);
       PointInFront(*spec, leader.row(0).data(), 1.0, xyz.data());
