@@ -749,8 +749,7 @@ bool FollowerStartFor(const Invocation& inv, const pb::ModelDescription& model,
   if (xyz.empty() && leader.rows() > 0) {
     auto sk = Skeleton::Create(model.skeleton().name(), Names(model.skeleton().joint_names()),
                                parents, {});
-    absl::StatusOr<NormalizationSpec> spec = sk.status();
-    if (sk.ok()) spec = SpecForSkeleton(*sk, Heading::kRobust);
+    auto spec = sk.ok() ? SpecForSkeleton(*sk, Heading::kRobust) : sk.status();
     if (spec.ok()) {
       xyz.resize(3);
       PointInFront(*spec, leader.row(0).data(), 1.0, xyz.data());
