@@ -734,27 +734,24 @@ bool FollowerStartFor(const Invocation& inv, const pb::ModelDescription& model,
     }
     *how = "--follower-start";
   }
-  const std::vector<int> parents(model.skeleton().parents().begin(),
-                                 model.skeleton().parents().end());
-  const int root =
-      static_cast<int>(std::find(parents.begin(), parents.end(), -1) - parents.begin());
-  if (xyz.empty() && clip.has_follower() && root < static_cast<int>(parents.size())) {
+  // The root and facing as the server's normaliser reads them (a model it serves has a spec).
+  auto sk =
+      Skeleton::Create(model.skeleton().name(), Names(model.skeleton().joint_names()),
+                       {model.skeleton().parents().begin(), model.skeleton().parents().end()}, {});
+  auto spec = sk.ok() ? SpecForSkeleton(*sk, Heading::kRobust) : sk.status();
+  if (xyz.empty() && clip.has_follower() && spec.ok()) {
     auto f = MatchJoints(clip.follower, clip.joint_names, Names(model.skeleton().joint_names()),
                          path, inv.map());
     if (f.ok() && f->rows() > 0) {
+      const int root = spec->root_joint;
       xyz = {(*f)(0, 3 * root), (*f)(0, 3 * root + 1), (*f)(0, 3 * root + 2)};
       *how = "the input's follower";
     }
   }
-  if (xyz.empty() && leader.rows() > 0) {
-    auto sk = Skeleton::Create(model.skeleton().name(), Names(model.skeleton().joint_names()),
-                               parents, {});
-    auto spec = sk.ok() ? SpecForSkeleton(*sk, Heading::kRobust) : sk.status();
-    if (spec.ok()) {
-      xyz.resize(3);
-      PointInFront(*spec, leader.row(0).data(), 1.0, xyz.data());
-      *how = "1 m in front of the leader";
-    }
+  if (xyz.empty() && leader.rows() > 0 && spec.ok()) {
+    xyz.resize(3);
+    PointInFront(*spec, leader.row(0).data(), 1.0, xyz.data());
+    *how = "1 m in front of the leader";
   }
   if (xyz.empty()) {
     *code = Usage(inv, absl::StrCat("model ", model.name(), "/", model.version(),

@@ -65,24 +65,9 @@ absl::StatusOr<std::vector<float>> RigFromProto(const pb::Rig& rig, const std::v
   return out;
 }
 
-absl::StatusOr<std::vector<float>> FollowerStartFromProto(bool has, const pb::Point& p, bool needed,
-                                                          float max_abs, absl::string_view model,
-                                                          absl::string_view field) {
-  if (!needed) return std::vector<float>();
-  if (!has) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        field, ": required by model ", model,
-        " (heading axis: it faces the follower), the follower's root at the first leader frame"));
-  }
-  const std::vector<float> v = {p.x(), p.y(), p.z()};
-  constexpr const char* kAxes[] = {"x", "y", "z"};
-  for (int a = 0; a < 3; ++a) {
-    if (!std::isfinite(v[a]) || std::fabs(v[a]) > max_abs) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(field, ".", kAxes[a], " = ", v[a], ": must be finite and within ", max_abs));
-    }
-  }
-  return v;
+std::vector<float> FollowerStartFromProto(bool has, const pb::Point& p) {
+  if (!has) return {};
+  return {p.x(), p.y(), p.z()};
 }
 
 }  // namespace mixmatch::server

@@ -25,14 +25,9 @@ absl::StatusOr<std::vector<float>> RigFromProto(const mixmatch::v1::Rig& rig,
                                                 const ClientConvention& convention,
                                                 absl::string_view field);
 
-// The follower's start position in client units (x, y, z), or empty when `needed` is false
-// (models that do not face the follower ignore the field). InvalidArgument naming `field`
-// when it is needed and unset, or a coordinate is not finite or beyond `max_abs` (client
-// units). `model` names the model in the message.
-absl::StatusOr<std::vector<float>> FollowerStartFromProto(bool has, const mixmatch::v1::Point& p,
-                                                          bool needed, float max_abs,
-                                                          absl::string_view model,
-                                                          absl::string_view field);
+// A follower start position as (x, y, z), client units; empty when unset. ValidateFollowerStart
+// checks it.
+std::vector<float> FollowerStartFromProto(bool has, const mixmatch::v1::Point& p);
 
 }  // namespace mixmatch::server
 

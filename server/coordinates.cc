@@ -58,6 +58,16 @@ void CoordinateMap::ToClient(const float* in, float* out) const {
   }
 }
 
+absl::Status ValidateFollowerStart(absl::Span<const float> start, bool needed, float max_abs,
+                                   absl::string_view model, absl::string_view field) {
+  if (!needed) return absl::OkStatus();
+  if (start.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(field, ": required by model ", model,
+                                                   " (heading axis: it faces the follower)"));
+  }
+  return ValidatePose(start, 1, max_abs, field);
+}
+
 absl::Status CheckFollowerStart(const float* start, const float* leader, int root,
                                 absl::string_view field) {
   const double d = std::hypot(static_cast<double>(start[0]) - leader[3 * root],

@@ -44,6 +44,13 @@ class CoordinateMap {
 // defined.
 constexpr double kMinFollowerDistance = 0.1;
 
+// For a model that faces the follower (`needed`; for other models nothing is checked): the
+// follower's start position `start` (x, y, z, client units) is set and finite within
+// `max_abs` (ValidatePose). InvalidArgument naming `field` otherwise ("required by model
+// `model`" when it is empty).
+absl::Status ValidateFollowerStart(absl::Span<const float> start, bool needed, float max_abs,
+                                   absl::string_view model, absl::string_view field);
+
 // InvalidArgument naming `field` when `start` (the follower's root, x, y, z) lies horizontally
 // closer than kMinFollowerDistance to the root joint `root` of `leader` (3J); both in a metric
 // model's units (metres, Y up).

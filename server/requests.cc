@@ -54,12 +54,10 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> SessionFromConfig(
   so.forecast_gain = defaults.forecast_gain;
   so.max_abs_coordinate = defaults.max_coordinate;
   so.tick_phase = defaults.tick_phase;
-  auto start = FollowerStartFromProto(
-      c.has_follower_start(), c.follower_start(), model->needs_follower_start(),
-      static_cast<float>(defaults.max_coordinate / conv->metres_per_unit),
-      absl::StrCat(model->name, "/", model->version), "config.follower_start");
-  if (!start.ok()) return start.status();
-  so.follower_start = *std::move(start);
+  // Checked by Create (for restored sessions too); kept only where used.
+  if (model->needs_follower_start()) {
+    so.follower_start = FollowerStartFromProto(c.has_follower_start(), c.follower_start());
+  }
   return ReactionSession::Create(std::move(model), *label, so);
 }
 
@@ -115,15 +113,18 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
   auto rig = RigFromProto(req.rig(), m.skeleton->parents(), *conv, "rig");
   if (!rig.ok()) return rig.status();
   const float limit = static_cast<float>(limits.max_coordinate / conv->metres_per_unit);
-  auto start = FollowerStartFromProto(req.has_follower_start(), req.follower_start(),
-                                      m.needs_follower_start(), limit,
-                                      absl::StrCat(m.name, "/", m.version), "follower_start");
-  if (!start.ok()) return start.status();
+  const std::vector<float> start =
+      FollowerStartFromProto(req.has_follower_start(), req.follower_start());
+  if (auto s = ValidateFollowerStart(start, m.needs_follower_start(), limit,
+                                     absl::StrCat(m.name, "/", m.version), "follower_start");
+      !s.ok()) {
+    return s;
+  }
   const CoordinateMap map(*conv, m.units, J);
   StreamNormalizer norm(m.spec);
   float start_model[3];
-  if (!start->empty()) {
-    CoordinateMap(*conv, m.units, 1).ToModel(start->data(), start_model);
+  if (m.needs_follower_start()) {
+    CoordinateMap(*conv, m.units, 1).ToModel(start.data(), start_model);
     norm.SetFollowerStart(start_model);
   }
   std::vector<FrameTransform> tfs(T);
@@ -137,7 +138,7 @@ absl::Status RunGenerate(const LoadedModel& m, const pb::GenerateRequest& req,
       return s;
     }
     map.ToModel(pos.data(), model_frame.data());
-    if (t == 0 && !start->empty()) {
+    if (t == 0 && m.needs_follower_start()) {
       if (auto s = CheckFollowerStart(start_model, model_frame.data(), m.spec.root_joint,
                                       "follower_start");
           !s.ok()) {

@@ -58,18 +58,14 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Create(
   s->J_ = s->model_->num_joints();
   s->map_ = std::make_unique<CoordinateMap>(options.convention, s->model_->units, s->J_);
   s->normalizer_ = std::make_unique<StreamNormalizer>(s->model_->spec);
+  if (auto st = ValidateFollowerStart(
+          options.follower_start, s->model_->needs_follower_start(),
+          static_cast<float>(options.max_abs_coordinate / options.convention.metres_per_unit),
+          absl::StrCat(s->model_->name, "/", s->model_->version), "config.follower_start");
+      !st.ok()) {
+    return st;
+  }
   if (s->model_->needs_follower_start()) {
-    if (options.follower_start.size() != 3) {
-      return absl::InvalidArgumentError(absl::StrCat("config.follower_start: required by model ",
-                                                     s->model_->name, "/", s->model_->version,
-                                                     " (heading axis: it faces the follower)"));
-    }
-    const float limit =
-        static_cast<float>(options.max_abs_coordinate / options.convention.metres_per_unit);
-    if (auto st = ValidatePose(options.follower_start, 1, limit, "config.follower_start");
-        !st.ok()) {
-      return st;
-    }
     CoordinateMap(options.convention, s->model_->units, 1)
         .ToModel(options.follower_start.data(), s->follower_start_);
     s->normalizer_->SetFollowerStart(s->follower_start_);

@@ -82,8 +82,8 @@ struct SessionOptions {
   // used when the client's rate is the model's ("direct").
   double tick_phase = 0;
   // The follower's root at the first leader frame, client units (x, y, z; FollowerStartFromProto):
-  // required by models that face it (LoadedModel::needs_follower_start), ignored by the others.
-  // Default empty.
+  // required by models that face it (LoadedModel::needs_follower_start; Create checks it with
+  // ValidateFollowerStart), ignored by the others. Default empty.
   std::vector<float> follower_start;
 };
 

@@ -238,13 +238,17 @@ absl::StatusOr<std::shared_ptr<const LeaderPool>> UploadedLeaders(const pb::Uplo
       to_metres.ToModel(pos.data(), f.row(t).data());
     }
     const float limit = static_cast<float>(limits.max_coordinate / conv->metres_per_unit);
-    auto start = FollowerStartFromProto(
-        m.has_follower_start(), m.follower_start(), model.needs_follower_start(), limit,
-        absl::StrCat(model.name, "/", model.version), absl::StrCat(field, ".follower_start"));
-    if (!start.ok()) return start.status();
-    if (!start->empty()) {
+    const std::vector<float> start =
+        FollowerStartFromProto(m.has_follower_start(), m.follower_start());
+    if (auto s = ValidateFollowerStart(start, model.needs_follower_start(), limit,
+                                       absl::StrCat(model.name, "/", model.version),
+                                       absl::StrCat(field, ".follower_start"));
+        !s.ok()) {
+      return s;
+    }
+    if (model.needs_follower_start()) {
       std::array<float, 3> metres;
-      CoordinateMap(*conv, Units::kMetres, 1).ToModel(start->data(), metres.data());
+      CoordinateMap(*conv, Units::kMetres, 1).ToModel(start.data(), metres.data());
       if (auto s = CheckFollowerStart(metres.data(), f.row(0).data(), model.spec.root_joint,
                                       absl::StrCat(field, ".follower_start"));
           !s.ok()) {

@@ -370,7 +370,8 @@ TEST_F(GeometryTest, TheFollowersStartIsRequiredCheckedOrIgnored) {
        {Case{"unset", Frames(), "follower_start: required by model axis/1",
              "config.follower_start: required by model axis/1"},
         Case{"too near", near, "follower_start: 0.0707", "config.follower_start: 0.0707"},
-        Case{"not finite", nan, "follower_start.z = nan", "config.follower_start.z = nan"}}) {
+        Case{"not finite", nan, "follower_start[2] is not finite",
+             "config.follower_start[2] is not finite"}}) {
     Frames out;
     grpc::Status s = TryGenerate("axis", leader, Conv(false), pb::Rig(), k.start, &out);
     EXPECT_EQ(s.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << k.what;
