@@ -167,6 +167,7 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   const double acc = Get(study, "recognizer_test_accuracy").as_number();
   EXPECT_TRUE(acc >= 0 && acc <= 1) << acc;
   EXPECT_GT(Get(study, "real_half_b").as_number(), 10);
+  EXPECT_TRUE(Get(study, "cross_fitted").as_bool());
   // Two feature networks (the follower alone at the top level, both people beside it), each
   // with its test accuracy and its FID and diversity.
   const Json& inter = Get(study, "interaction_network");
@@ -178,17 +179,41 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
       EXPECT_EQ(Get(Get(*net, k), "n").as_number(), 3) << k;  // tiny: 3 repetitions
     }
   }
-  // In metres every setting is tried with and without the training augmentation, inside A.
+  // Cross-fitted: each network is trained on A and scored on B, and trained on B and scored on
+  // A. Every tested sequence is scored by exactly one fit, so the accuracy over all of them is
+  // the fits' accuracies weighted by their held-out sizes.
+  const double tested = Get(study, "tested").as_number();
   for (const Json* net : {&study, &inter}) {
-    int augmented = 0, plain = 0, velocity = 0;
-    for (const Json& g : Get(*net, "recognizer_selection").items()) {
-      (Get(g, "augmented").as_bool() ? augmented : plain) += 1;
-      velocity += Get(g, "velocity").as_bool() ? 1 : 0;
+    const auto& fits = Get(*net, "fits").items();
+    ASSERT_EQ(fits.size(), 2u);
+    EXPECT_EQ(Get(fits[0], "trained_on").as_string(), "A");
+    EXPECT_EQ(Get(fits[0], "scored_on").as_string(), "B");
+    EXPECT_EQ(Get(fits[1], "trained_on").as_string(), "B");
+    EXPECT_EQ(Get(fits[0], "train_size").as_number(), Get(study, "real_half_a").as_number());
+    EXPECT_EQ(Get(fits[1], "train_size").as_number(), Get(study, "real_half_b").as_number());
+    const double n0 = Get(fits[0], "test_size").as_number();
+    const double n1 = Get(fits[1], "test_size").as_number();
+    EXPECT_GT(n0, 3);
+    EXPECT_GT(n1, 3);
+    EXPECT_EQ(n0 + n1, tested);
+    EXPECT_NEAR(Get(*net, "recognizer_test_accuracy").as_number(),
+                (n0 * Get(fits[0], "test_accuracy").as_number() +
+                 n1 * Get(fits[1], "test_accuracy").as_number()) /
+                    tested,
+                1e-9);
+    // In metres every setting is tried with and without the training augmentation, inside
+    // the fit's own half.
+    for (const Json& fit : fits) {
+      int augmented = 0, plain = 0, velocity = 0;
+      for (const Json& g : Get(fit, "recognizer_selection").items()) {
+        (Get(g, "augmented").as_bool() ? augmented : plain) += 1;
+        velocity += Get(g, "velocity").as_bool() ? 1 : 0;
+      }
+      EXPECT_EQ(augmented, plain);
+      EXPECT_GT(plain, 0);
+      EXPECT_EQ(2 * velocity, augmented + plain);  // and with and without the velocity channels
+      EXPECT_TRUE(Get(fit, "recognizer_velocity").is_bool());
     }
-    EXPECT_EQ(augmented, plain);
-    EXPECT_GT(plain, 0);
-    EXPECT_EQ(2 * velocity, augmented + plain);  // and with and without the velocity channels
-    EXPECT_TRUE(Get(*net, "recognizer_velocity").is_bool());
   }
   // The same halves for both networks, but other features: other FIDs.
   EXPECT_NE(Get(Get(study, "fid"), "mean").as_number(), Get(Get(inter, "fid"), "mean").as_number());
@@ -208,7 +233,7 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
         "no early stopping, a constant learning rate", "s02s03/04/001",
         "## The nearest-neighbour baseline", "## Targets", "Commit: test",
         "## FID, diversity and recognition", "The **interaction network** reads both people",
-        "| OURS (offline) | interaction |", "## Interaction Mix, per sample"}) {
+        "**cross-fitted**", "| OURS (offline) | interaction |", "## Interaction Mix, per sample"}) {
     EXPECT_NE(report->find(s), std::string::npos) << s;
   }
   // A rerun trains nothing and writes the same numbers.

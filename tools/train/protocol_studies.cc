@@ -5,6 +5,7 @@
 #include <limits>
 #include <numeric>
 #include <random>
+#include <tuple>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -81,18 +82,22 @@ std::vector<MotionSequence> PairBodies(const std::vector<MotionSequence>& seqs) 
   return out;
 }
 
-// A feature network on the followers of seqs: its width and epochs chosen inside half A
-// (trained on a1, scored on a2), then trained on all of A. B is not looked at.
-absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
-    const std::vector<MotionSequence>& seqs, eval::RecognizerConfig rc,
-    const std::vector<int>& half_a, const std::vector<int>& a1, const std::vector<int>& a2,
-    const StudyOptions& options, bool metres, FeatureNetwork* net) {
+// One fit of a feature network on the followers of seqs: its width, epochs, augmentation and
+// input chosen inside the training half (trained on t1, scored on t2), then trained on all of
+// it. The held-out half is not looked at.
+absl::StatusOr<eval::Recognizer> TrainFit(const std::vector<MotionSequence>& seqs,
+                                          eval::RecognizerConfig rc, const std::vector<int>& half,
+                                          const std::vector<int>& t1, const std::vector<int>& t2,
+                                          const StudyOptions& options, bool metres,
+                                          FeatureFit* fit) {
   rc.num_joints = seqs[0].num_joints();
-  std::vector<Frames> a2_motion;
-  std::vector<int> a2_class;
-  for (int i : a2)
-    a2_motion.push_back(seqs[i].follower_frames()), a2_class.push_back(seqs[i].class_id);
-  auto config_of = [&](const FeatureNetwork::GridPoint& p) {
+  std::vector<Frames> t2_motion;
+  std::vector<int> t2_class;
+  for (int i : t2) {
+    t2_motion.push_back(seqs[i].follower_frames());
+    t2_class.push_back(seqs[i].class_id);
+  }
+  auto config_of = [&](const FeatureFit::GridPoint& p) {
     eval::RecognizerConfig c = rc;
     c.hidden = p.hidden;
     c.epochs = p.epochs;
@@ -111,77 +116,168 @@ absl::StatusOr<eval::Recognizer> TrainFeatureNetwork(
     for (bool aug : augment) {
       for (int hidden : options.recognizer_hidden) {
         for (int epochs : options.recognizer_epochs) {
-          net->grid.push_back({hidden, epochs, aug, vel, 0.0});
+          fit->grid.push_back({hidden, epochs, aug, vel, 0.0});
         }
       }
     }
   }
-  const FeatureNetwork::GridPoint* best = nullptr;
-  for (FeatureNetwork::GridPoint& p : net->grid) {
-    auto r = eval::Recognizer::Train(config_of(p), seqs, a1);
+  const FeatureFit::GridPoint* best = nullptr;
+  for (FeatureFit::GridPoint& p : fit->grid) {
+    auto r = eval::Recognizer::Train(config_of(p), seqs, t1);
     if (!r.ok()) return r.status();
-    auto acc = eval::RecognitionAccuracy(*r, a2_motion, a2_class);
+    auto acc = eval::RecognitionAccuracy(*r, t2_motion, t2_class);
     if (!acc.ok()) return acc.status();
     p.accuracy = acc->mean_all;
     if (best == nullptr || p.accuracy > best->accuracy) best = &p;
   }
-  net->hidden = best->hidden;
-  net->epochs = best->epochs;
-  net->augmented = best->augmented;
-  net->velocity = best->velocity;
+  fit->hidden = best->hidden;
+  fit->epochs = best->epochs;
+  fit->augmented = best->augmented;
+  fit->velocity = best->velocity;
+  fit->train_size = static_cast<int>(half.size());
   eval::RecognizerTrainStats ts;
-  auto rec = eval::Recognizer::Train(config_of(*best), seqs, half_a, &ts);
+  auto rec = eval::Recognizer::Train(config_of(*best), seqs, half, &ts);
   if (!rec.ok()) return rec.status();
-  net->train_accuracy = ts.train_accuracy;
+  fit->train_accuracy = ts.train_accuracy;
   return rec;
 }
 
-// A feature network's figures on half B: test accuracy on the real motions, recognition
-// accuracy of the generated ones, and FID and diversity over options.repetitions random halves
-// (seeded by options.seed: every network sees the same halves of size |B| / 2). Returns the
-// generated motions' outputs.
-absl::StatusOr<eval::RecognizerOutput> Score(const eval::Recognizer& rec,
+// The halves of the tested sequences: fit d trains on half d (A, B) and reads held[d], the
+// positions (in the tested list) of the other half's sequences.
+struct Halves {
+  std::vector<int> seqs[2];       // all real sequences of A and of B (indices into geo.seqs)
+  std::vector<int> t1[2], t2[2];  // each half split again, for the fits' own choices
+  std::vector<int> held[2];
+  std::vector<int> fit_of;  // per tested position, the fit that did not train on it
+};
+
+// Writes a fit's rows (probabilities and predictions) into a merged output at `at`; the fits'
+// features are in different spaces and are not merged.
+void Place(const eval::RecognizerOutput& from, const std::vector<int>& at,
+           eval::RecognizerOutput* to) {
+  for (size_t k = 0; k < at.size(); ++k) {
+    to->probs.row(at[k]) = from.probs.row(static_cast<int>(k));
+    to->predicted[at[k]] = from.predicted[k];
+  }
+}
+
+eval::RecognizerOutput Merged(int rows, int classes) {
+  eval::RecognizerOutput out;
+  out.probs = nn::MatD::Zero(rows, classes);
+  out.predicted.assign(rows, 0);
+  return out;
+}
+
+template <typename T>
+std::vector<T> Pick(const std::vector<T>& v, const std::vector<int>& at) {
+  std::vector<T> out;
+  out.reserve(at.size());
+  for (int i : at) out.push_back(v[i]);
+  return out;
+}
+
+// motions[i] read by nets[fit_of[i]]: probabilities and predictions in motions' order.
+absl::StatusOr<eval::RecognizerOutput> RunByFit(const std::vector<eval::Recognizer>& nets,
+                                                const std::vector<Frames>& motions,
+                                                const std::vector<int>& fit_of, int classes) {
+  eval::RecognizerOutput out = Merged(static_cast<int>(motions.size()), classes);
+  for (int d = 0; d < 2; ++d) {
+    std::vector<int> at;
+    for (size_t i = 0; i < motions.size(); ++i) {
+      if (fit_of[i] == d) at.push_back(static_cast<int>(i));
+    }
+    if (at.empty()) continue;
+    auto o = nets[d].Run(Pick(motions, at));
+    if (!o.ok()) return o.status();
+    Place(*o, at, &out);
+  }
+  return out;
+}
+
+// A cross-fitted network's figures: test accuracy on the real motions and recognition accuracy
+// of the generated ones (each read by the fit that did not train on it, per fit and over all),
+// and FID and diversity over options.repetitions random splits of each fit's held-out half
+// (seeded by options.seed: every network sees the same splits). Returns the generated motions'
+// merged outputs (probabilities and predictions).
+absl::StatusOr<eval::RecognizerOutput> Score(const std::vector<eval::Recognizer>& nets,
                                              const std::vector<Frames>& real,
                                              const std::vector<Frames>& gen,
-                                             const std::vector<int>& class_of,
+                                             const std::vector<int>& class_of, const Halves& h,
+                                             const std::vector<int>& class_ids,
                                              const StudyOptions& options, FeatureNetwork* net) {
-  auto real_out = rec.Run(real);
-  if (!real_out.ok()) return real_out.status();
-  const eval::ClassMeans real_acc =
-      eval::RecognitionAccuracy(*real_out, class_of, rec.config().class_ids);
+  const int classes = static_cast<int>(class_ids.size());
+  const int m = static_cast<int>(real.size());
+  eval::RecognizerOutput real_all = Merged(m, classes), gen_all = Merged(m, classes);
+  eval::RecognizerOutput real_out[2], gen_out[2];
+  for (int d = 0; d < 2; ++d) {
+    auto r = nets[d].Run(Pick(real, h.held[d]));
+    if (!r.ok()) return r.status();
+    auto g = nets[d].Run(Pick(gen, h.held[d]));
+    if (!g.ok()) return g.status();
+    real_out[d] = *std::move(r);
+    gen_out[d] = *std::move(g);
+    Place(real_out[d], h.held[d], &real_all);
+    Place(gen_out[d], h.held[d], &gen_all);
+    FeatureFit& fit = net->fits[d];
+    fit.test_size = static_cast<int>(h.held[d].size());
+    fit.test_accuracy =
+        eval::RecognitionAccuracy(real_out[d], Pick(class_of, h.held[d]), class_ids).mean_all;
+    fit.fid_set = fit.test_size / 2;
+  }
+  const eval::ClassMeans real_acc = eval::RecognitionAccuracy(real_all, class_of, class_ids);
   net->test_accuracy = real_acc.mean_all;
   net->test_accuracy_class = real_acc.mean;
-  auto gen_out = rec.Run(gen);
-  if (!gen_out.ok()) return gen_out.status();
-  const eval::ClassMeans gen_acc =
-      eval::RecognitionAccuracy(*gen_out, class_of, rec.config().class_ids);
+  const eval::ClassMeans gen_acc = eval::RecognitionAccuracy(gen_all, class_of, class_ids);
   net->generated_accuracy = gen_acc.mean_all;
   net->generated_accuracy_class = gen_acc.mean;
   std::mt19937_64 rng(options.seed);
   std::vector<double> fid, real_fid, div, real_div;
   for (int r = 0; r < options.repetitions; ++r) {
-    std::vector<int> perm(real.size());
-    std::iota(perm.begin(), perm.end(), 0);
-    std::shuffle(perm.begin(), perm.end(), rng);
-    const int h = static_cast<int>(perm.size() / 2);
-    const std::vector<int> b1(perm.begin(), perm.begin() + h), b2(perm.begin() + h, perm.end());
-    const nn::MatD ref = Rows(real_out->features, b2);
-    auto f = eval::Fid(Rows(gen_out->features, b1), ref);
-    auto fr = eval::Fid(Rows(real_out->features, b1), ref);
-    if (!f.ok()) return f.status();
-    if (!fr.ok()) return fr.status();
-    fid.push_back(*f);
-    real_fid.push_back(*fr);
-    eval::DiversityOptions dopt;
-    dopt.seed = options.seed + static_cast<uint64_t>(r);
-    div.push_back(eval::Diversity(Rows(gen_out->features, b1), dopt));
-    real_div.push_back(eval::Diversity(Rows(real_out->features, b1), dopt));
+    double f_sum = 0, fr_sum = 0, d_sum = 0, dr_sum = 0;
+    for (int d = 0; d < 2; ++d) {
+      std::vector<int> perm(h.held[d].size());
+      std::iota(perm.begin(), perm.end(), 0);
+      std::shuffle(perm.begin(), perm.end(), rng);
+      const int half = static_cast<int>(perm.size() / 2);
+      const std::vector<int> h1(perm.begin(), perm.begin() + half),
+          h2(perm.begin() + half, perm.end());
+      const nn::MatD ref = Rows(real_out[d].features, h2);
+      auto f = eval::Fid(Rows(gen_out[d].features, h1), ref);
+      auto fr = eval::Fid(Rows(real_out[d].features, h1), ref);
+      if (!f.ok()) return f.status();
+      if (!fr.ok()) return fr.status();
+      f_sum += *f;
+      fr_sum += *fr;
+      eval::DiversityOptions dopt;
+      dopt.seed = options.seed + static_cast<uint64_t>(r);
+      d_sum += eval::Diversity(Rows(gen_out[d].features, h1), dopt);
+      dr_sum += eval::Diversity(Rows(real_out[d].features, h1), dopt);
+    }
+    fid.push_back(f_sum / 2);
+    real_fid.push_back(fr_sum / 2);
+    div.push_back(d_sum / 2);
+    real_div.push_back(dr_sum / 2);
   }
   net->fid = MeanWithCi(fid);
   net->real_fid = MeanWithCi(real_fid);
   net->diversity = MeanWithCi(div);
   net->real_diversity = MeanWithCi(real_div);
-  return gen_out;
+  return gen_all;
+}
+
+// Trains both fits of a network on seqs (the followers, or the pair bodies).
+absl::StatusOr<std::vector<eval::Recognizer>> TrainCrossFitted(
+    const std::vector<MotionSequence>& seqs, const eval::RecognizerConfig& rc, const Halves& h,
+    const StudyOptions& options, bool metres, FeatureNetwork* net) {
+  std::vector<eval::Recognizer> nets;
+  for (int d = 0; d < 2; ++d) {
+    net->fits[d].trained_on = d == 0 ? 'A' : 'B';
+    net->fits[d].scored_on = d == 0 ? 'B' : 'A';
+    auto r = TrainFit(seqs, rc, h.seqs[d], h.t1[d], h.t2[d], options, metres, &net->fits[d]);
+    if (!r.ok()) return r.status();
+    nets.push_back(*std::move(r));
+  }
+  return nets;
 }
 
 }  // namespace
@@ -199,8 +295,10 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   // Halves A and B: per class, alternating over the sequences sorted by id.
   std::vector<int> all(geo.seqs.size());
   std::iota(all.begin(), all.end(), 0);
-  const auto [half_a, half_b] = AlternateByClass(geo, config, all);
-  // The models, and for each B sequence the fold that tests it (its first subject's, else its
+  Halves h;
+  std::tie(h.seqs[0], h.seqs[1]) = AlternateByClass(geo, config, all);
+  for (int d = 0; d < 2; ++d) std::tie(h.t1[d], h.t2[d]) = AlternateByClass(geo, config, h.seqs[d]);
+  // The models, and for each sequence the fold that tests it (its first subject's, else its
   // second's); sequences no given fold tests are left out.
   std::map<int, serving::LoadedGenerator> models;
   for (const auto& [fold, path] : checkpoints) {
@@ -208,73 +306,77 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
     if (!g.ok()) return g.status();
     models.emplace(fold, *std::move(g));
   }
-  std::vector<int> b, model_of, class_of, label_of;
-  for (int i : half_b) {
-    const MotionSequence& s = geo.seqs[i];
-    const int fold = models.count(s.subject_a)   ? s.subject_a
-                     : models.count(s.subject_b) ? s.subject_b
-                                                 : 0;
-    if (fold == 0) continue;
-    b.push_back(i);
-    model_of.push_back(fold);
-    class_of.push_back(s.class_id);
-    label_of.push_back(config.LabelIndex(s.class_id));
+  std::vector<int> tested, model_of, class_of, label_of;
+  for (int d = 0; d < 2; ++d) {
+    for (int i : h.seqs[d]) {
+      const MotionSequence& s = geo.seqs[i];
+      const int fold = models.count(s.subject_a)   ? s.subject_a
+                       : models.count(s.subject_b) ? s.subject_b
+                                                   : 0;
+      if (fold == 0) continue;
+      h.held[1 - d].push_back(static_cast<int>(tested.size()));
+      h.fit_of.push_back(1 - d);
+      tested.push_back(i);
+      model_of.push_back(fold);
+      class_of.push_back(s.class_id);
+      label_of.push_back(config.LabelIndex(s.class_id));
+    }
   }
-  if (b.size() < 4) return absl::FailedPreconditionError("studies: too few test sequences");
-  st.train_real = static_cast<int>(half_a.size());
-  st.test_real = static_cast<int>(b.size());
-  st.half = st.test_real / 2;
+  if (h.held[0].size() < 4 || h.held[1].size() < 4) {
+    return absl::FailedPreconditionError("studies: too few test sequences in a half");
+  }
+  st.half_a = static_cast<int>(h.seqs[0].size());
+  st.half_b = static_cast<int>(h.seqs[1].size());
+  st.tested = static_cast<int>(tested.size());
+  st.repetitions = options.repetitions;
   eval::RecognizerConfig rc;
   rc.class_ids = config.class_ids;
   rc.feature_dim = options.feature_dim;
   rc.seed = options.seed;
-  const auto [a1, a2] = AlternateByClass(geo, config, half_a);
-  // The generated followers of B with their own labels.
-  auto gen = Generate(geo, b, model_of, models, nullptr);
+  // The generated followers with their own labels.
+  auto gen = Generate(geo, tested, model_of, models, nullptr);
   if (!gen.ok()) return gen.status();
-  st.repetitions = options.repetitions;
   // The follower network.
   std::vector<Frames> real;
-  for (int i : b) real.push_back(geo.seqs[i].follower_frames());
+  for (int i : tested) real.push_back(geo.seqs[i].follower_frames());
   const bool metres = config.units == "metres";
-  auto rec = TrainFeatureNetwork(geo.seqs, rc, half_a, a1, a2, options, metres, &st.follower);
+  auto rec = TrainCrossFitted(geo.seqs, rc, h, options, metres, &st.follower);
   if (!rec.ok()) return rec.status();
-  auto gen_out = Score(*rec, real, *gen, class_of, options, &st.follower);
+  auto gen_out = Score(*rec, real, *gen, class_of, h, config.class_ids, options, &st.follower);
   if (!gen_out.ok()) return gen_out.status();
   // The interaction network: the same, both people as one body.
   const std::vector<MotionSequence> pairs = PairBodies(geo.seqs);
   std::vector<Frames> real_pairs, gen_pairs;
-  for (size_t i = 0; i < b.size(); ++i) {
-    real_pairs.push_back(pairs[b[i]].follower_frames());
-    gen_pairs.push_back(PairBody(geo.seqs[b[i]].leader_frames(), (*gen)[i]));
+  for (size_t i = 0; i < tested.size(); ++i) {
+    real_pairs.push_back(pairs[tested[i]].follower_frames());
+    gen_pairs.push_back(PairBody(geo.seqs[tested[i]].leader_frames(), (*gen)[i]));
   }
-  auto irec = TrainFeatureNetwork(pairs, rc, half_a, a1, a2, options, metres, &st.interaction);
+  auto irec = TrainCrossFitted(pairs, rc, h, options, metres, &st.interaction);
   if (!irec.ok()) return irec.status();
-  if (auto s = Score(*irec, real_pairs, gen_pairs, class_of, options, &st.interaction); !s.ok()) {
+  if (auto s = Score(*irec, real_pairs, gen_pairs, class_of, h, config.class_ids, options,
+                     &st.interaction);
+      !s.ok()) {
     return s.status();
   }
-  // Interaction Mix, per sample.
+  // Interaction Mix, per sample, each read by the follower network's fit that did not train on
+  // it.
   std::vector<double> shares, drops;
   for (int a = 0; a < n; ++a) {
     for (int c = a + 1; c < n; ++c) {
       MixPair p;
       p.a = a;
       p.b = c;
-      std::vector<int> idx, folds, own;
-      for (size_t i = 0; i < b.size(); ++i) {
-        if (label_of[i] == a || label_of[i] == c) {
-          idx.push_back(b[i]);
-          folds.push_back(model_of[i]);
-          own.push_back(static_cast<int>(i));
-        }
+      std::vector<int> own;  // tested positions of the pair's classes
+      for (size_t i = 0; i < tested.size(); ++i) {
+        if (label_of[i] == a || label_of[i] == c) own.push_back(static_cast<int>(i));
       }
-      if (idx.empty()) continue;
+      if (own.empty()) continue;
       nn::Mat mix = nn::Mat::Zero(1, n);
       mix(0, a) = 1;
       mix(0, c) = 1;
-      auto m = Generate(geo, idx, folds, models, &mix);
+      auto m = Generate(geo, Pick(tested, own), Pick(model_of, own), models, &mix);
       if (!m.ok()) return m.status();
-      auto mo = rec->Run(*m);
+      auto mo = RunByFit(*rec, *m, Pick(h.fit_of, own), n);
       if (!mo.ok()) return mo.status();
       int hits = 0;
       for (int i = 0; i < mo->probs.rows(); ++i) {
@@ -284,26 +386,25 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
                           [&](int x, int y) { return mo->probs(i, x) > mo->probs(i, y); });
         hits += (k[0] == a && k[1] == c) || (k[0] == c && k[1] == a);
       }
-      p.mix_samples = static_cast<int>(idx.size());
-      p.top_two_share = static_cast<double>(hits) / idx.size();
+      p.mix_samples = static_cast<int>(own.size());
+      p.top_two_share = static_cast<double>(hits) / own.size();
       // Negatives: the leaders of a with e_a - e_b (avoid b), and of b with e_b - e_a.
       double drop = 0;
       int dropped = 0, count = 0;
       for (const auto& [own_k, avoid] : {std::pair{a, c}, std::pair{c, a}}) {
-        std::vector<int> li, lf, lo;
-        for (size_t j = 0; j < idx.size(); ++j) {
-          if (label_of[own[j]] == own_k)
-            li.push_back(idx[j]), lf.push_back(folds[j]), lo.push_back(own[j]);
+        std::vector<int> lo;
+        for (int j : own) {
+          if (label_of[j] == own_k) lo.push_back(j);
         }
-        if (li.empty()) continue;
+        if (lo.empty()) continue;
         nn::Mat neg = nn::Mat::Zero(1, n);
         neg(0, own_k) = 1;
         neg(0, avoid) = -1;
-        auto g = Generate(geo, li, lf, models, &neg);
+        auto g = Generate(geo, Pick(tested, lo), Pick(model_of, lo), models, &neg);
         if (!g.ok()) return g.status();
-        auto go = rec->Run(*g);
+        auto go = RunByFit(*rec, *g, Pick(h.fit_of, lo), n);
         if (!go.ok()) return go.status();
-        for (size_t j = 0; j < li.size(); ++j) {
+        for (size_t j = 0; j < lo.size(); ++j) {
           const double d = gen_out->probs(lo[j], avoid) - go->probs(static_cast<int>(j), avoid);
           drop += d;
           dropped += d > 0;
@@ -326,27 +427,41 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
 Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& class_names) {
   Json j = Json::Object();
   j.set("variant", s.variant);
-  j.set("real_half_a", s.train_real);
-  j.set("real_half_b", s.test_real);
+  j.set("real_half_a", s.half_a);
+  j.set("real_half_b", s.half_b);
+  j.set("tested", s.tested);
+  j.set("cross_fitted", true);
   // The follower network's figures at the top level (the recognizer the mix labels use), the
-  // interaction network's in "interaction_network".
+  // interaction network's in "interaction_network"; each with its two fits in "fits".
   auto network = [](const FeatureNetwork& f, Json* j) {
-    j->set("recognizer_hidden", f.hidden);
-    j->set("recognizer_epochs", f.epochs);
-    j->set("recognizer_augmented", f.augmented);
-    j->set("recognizer_velocity", f.velocity);
-    Json grid = Json::Array();
-    for (const auto& g : f.grid) {
+    Json fits = Json::Array();
+    for (const FeatureFit& fit : f.fits) {
       Json e = Json::Object();
-      e.set("hidden", g.hidden);
-      e.set("epochs", g.epochs);
-      e.set("augmented", g.augmented);
-      e.set("velocity", g.velocity);
-      e.set("inner_accuracy", g.accuracy);
-      grid.push_back(std::move(e));
+      e.set("trained_on", std::string(1, fit.trained_on));
+      e.set("scored_on", std::string(1, fit.scored_on));
+      e.set("train_size", fit.train_size);
+      e.set("test_size", fit.test_size);
+      e.set("recognizer_hidden", fit.hidden);
+      e.set("recognizer_epochs", fit.epochs);
+      e.set("recognizer_augmented", fit.augmented);
+      e.set("recognizer_velocity", fit.velocity);
+      Json grid = Json::Array();
+      for (const auto& g : fit.grid) {
+        Json p = Json::Object();
+        p.set("hidden", g.hidden);
+        p.set("epochs", g.epochs);
+        p.set("augmented", g.augmented);
+        p.set("velocity", g.velocity);
+        p.set("inner_accuracy", g.accuracy);
+        grid.push_back(std::move(p));
+      }
+      e.set("recognizer_selection", std::move(grid));
+      e.set("train_accuracy", fit.train_accuracy);
+      e.set("test_accuracy", fit.test_accuracy);
+      e.set("fid_set", fit.fid_set);
+      fits.push_back(std::move(e));
     }
-    j->set("recognizer_selection", std::move(grid));
-    j->set("recognizer_train_accuracy", f.train_accuracy);
+    j->set("fits", std::move(fits));
     j->set("recognizer_test_accuracy", f.test_accuracy);
     j->set("recognizer_test_accuracy_per_class", NumberArray(f.test_accuracy_class));
     j->set("generated_accuracy", f.generated_accuracy);
@@ -362,7 +477,6 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
   network(s.interaction, &inter);
   j.set("interaction_network", std::move(inter));
   j.set("repetitions", s.repetitions);
-  j.set("half", s.half);
   Json pairs = Json::Array();
   for (const MixPair& p : s.pairs) {
     Json q = Json::Object();
@@ -391,49 +505,58 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
   };
   const ProtocolStudy& f = studies.front();
   std::string s = "## FID, diversity and recognition (the honest models of the first seed)\n\n";
-  auto aug = [](const FeatureNetwork& n) {
-    return absl::StrCat(n.augmented ? "augmented" : "not augmented",
+  auto setting = [](const FeatureFit& n) {
+    return absl::StrCat("BiLSTM(", n.hidden, "), ", n.epochs, " epochs, ",
+                        n.augmented ? "augmented" : "not augmented",
                         n.velocity ? ", with velocity" : "");
   };
-  bool any_augmented = false;
-  for (const auto& g : f.interaction.grid) any_augmented |= g.augmented;
+  bool any_augmented = false, any_velocity = false;
+  for (const auto& g : f.interaction.fits[0].grid) {
+    any_augmented |= g.augmented;
+    any_velocity |= g.velocity;
+  }
   const std::string augment_text =
       any_augmented ? absl::StrFormat(
                           "off, or a random yaw of up to %.0f degrees and a scale of "
                           "1 +- %.2f per sequence and batch",
                           f.augment_yaw_degrees, f.augment_scale)
                     : "off: the yaw needs metres";
-  bool any_velocity = false;
-  for (const auto& g : f.interaction.grid) any_velocity |= g.velocity;
+  auto describe = [&](const FeatureNetwork& n) {
+    return absl::StrFormat(
+        "trained on A: %s, test accuracy on B %.3f (train %.3f); trained on B: %s, test "
+        "accuracy on A %.3f (train %.3f); **%.3f** over all %d real sequences",
+        setting(n.fits[0]), n.fits[0].test_accuracy, n.fits[0].train_accuracy, setting(n.fits[1]),
+        n.fits[1].test_accuracy, n.fits[1].train_accuracy, n.test_accuracy, f.tested);
+  };
   absl::StrAppendFormat(
       &s,
-      "Two feature networks (BiLSTM recognizers; the tanh feature layer of %d dimensions) train "
-      "on the real sequences of half A (%d sequences: per class, alternate sequences by id), "
-      "each with its width, epochs, training augmentation (%s)%s chosen among %d settings by "
-      "training on alternate sequences of A and scoring the others. The **interaction "
-      "network** reads both people as one body (leader and follower), as interaction-generation "
-      "papers' feature extractors do: BiLSTM(%d), %d epochs, %s, test accuracy on the %d real "
-      "pairs of half B **%.3f** (train %.3f); its features give the FID and diversity below. The "
-      "**follower network** reads the follower alone (what the label controls): BiLSTM(%d), %d "
-      "epochs, %s, test accuracy **%.3f** (train %.3f); it gives the recognition accuracy and "
-      "the mix labels. Each B follower is "
-      "generated once, by the honest model of the fold that tests it, and a generated pair "
-      "keeps its real leader. FID: %d repetitions, each splitting B at random into halves of "
-      "%d; FID(generated) compares the generated sequences of one half with the real ones of "
-      "the other, FID(real) the real sequences of the two halves (the floor of this sample "
-      "size). Pooled over the classes (a class's half holds about %d sequences, fewer than the "
-      "%d feature dimensions). Mean ± 95%% CI over the repetitions. The generator is "
+      "Two feature networks (BiLSTM recognizers; the tanh feature layer of %d dimensions), each "
+      "**cross-fitted**: trained once on the real sequences of half A (%d sequences: per class, "
+      "alternate sequences by id) and once on those of half B (%d), so that every real and "
+      "generated sequence is read by the fit that never saw its real follower. Each fit chooses "
+      "its width, epochs, training augmentation (%s)%s among %d settings by training on "
+      "alternate sequences of its own half and scoring the others. The **interaction network** "
+      "reads both people as one body (leader and follower), as interaction-generation papers' "
+      "feature extractors do: %s; its features give the FID and diversity below. The **follower "
+      "network** reads the follower alone (what the label controls): %s; it gives the "
+      "recognition accuracy and the mix labels. Each follower is generated once, by the honest "
+      "model of the fold that tests it (%d sequences), and a generated pair keeps its real "
+      "leader. FID: %d repetitions; in each, each fit's held-out half is split at random into "
+      "two sets (%d and %d sequences), FID(generated) compares the generated sequences of one "
+      "set with the real ones of the other in that fit's features, FID(real) the real sequences "
+      "of the two sets (the floor of this sample size), and the repetition's figure is the mean "
+      "of the two fits'. Pooled over the classes (a class's set holds about %d sequences, fewer "
+      "than the %d feature dimensions). Mean ± 95%% CI over the repetitions. The generator is "
       "deterministic (one follower per leader and label), so multimodality is not defined "
       "here.\n\n",
-      f.feature_dim, f.train_real, augment_text,
+      f.feature_dim, f.half_a, f.half_b, augment_text,
       any_velocity ? " and input (the poses, or the poses and each frame's step from the one "
                      "before: velocity)"
                    : "",
-      static_cast<int>(f.interaction.grid.size()), f.interaction.hidden, f.interaction.epochs,
-      aug(f.interaction), f.test_real, f.interaction.test_accuracy, f.interaction.train_accuracy,
-      f.follower.hidden, f.follower.epochs, aug(f.follower), f.follower.test_accuracy,
-      f.follower.train_accuracy, f.repetitions, f.half,
-      f.half / static_cast<int>(class_names.size()), f.feature_dim);
+      static_cast<int>(f.interaction.fits[0].grid.size()), describe(f.interaction),
+      describe(f.follower), f.tested, f.repetitions, f.interaction.fits[0].fid_set,
+      f.interaction.fits[1].fid_set,
+      f.interaction.fits[0].fid_set / static_cast<int>(class_names.size()), f.feature_dim);
   s += "| model | feature network | FID | FID (real vs real) | diversity | diversity (real) | "
        "recognition accuracy (generated / real) |\n|---|---|---|---|---|---|---|\n";
   for (const ProtocolStudy& st : studies) {
@@ -459,7 +582,8 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
     s += "\n";
   }
   s += "\n## Interaction Mix, per sample\n\n";
-  s += "Mix: the B leaders of both classes generated with e_a + e_b; the share whose two most "
+  s += "Mix: the leaders of both classes generated with e_a + e_b, each read by the follower "
+       "network's fit that did not train on it; the share whose two most "
        "probable recognised classes are a and b (goal: at least 70%). Negative: the leaders of a "
        "with e_a - e_b (and of b with e_b - e_a); the mean drop of the avoided class's "
        "probability against the leader's own one-hot label, and the share where it drops.\n\n";
