@@ -30,7 +30,7 @@
 // in that fit's features (the two fits' feature spaces differ, so they are not pooled into one
 // set); a repetition's figure is the mean of the two fits'. Both compare equal-sized sets from
 // different leaders with the same reference, and FID(real) is the floor that sample size alone
-// gives. Pooled over the six classes (per class, a set holds about 10 sequences, fewer than the
+// gives. Pooled over the six classes (per class, a set holds under 10 sequences, fewer than the
 // feature dimension). Diversity (Action2Motion, 200 pairs) of the same H1 sets. Mean +- 95% CI
 // over the repetitions.
 //
