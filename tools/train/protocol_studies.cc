@@ -142,14 +142,21 @@ absl::StatusOr<eval::Recognizer> TrainFit(const std::vector<MotionSequence>& seq
   return rec;
 }
 
-// The halves of the tested sequences: fit d trains on half d (A, B) and reads held[d], the
-// positions (in the tested list) of the other half's sequences.
+// The halves: fit d trains on half d (A, B) and reads the tested sequences of the other half.
 struct Halves {
   std::vector<int> seqs[2];       // all real sequences of A and of B (indices into geo.seqs)
   std::vector<int> t1[2], t2[2];  // each half split again, for the fits' own choices
-  std::vector<int> held[2];
-  std::vector<int> fit_of;  // per tested position, the fit that did not train on it
+  std::vector<int> fit_of;        // per tested position, the fit that did not train on it
 };
+
+// The positions that fit d reads.
+std::vector<int> PositionsOf(const std::vector<int>& fit_of, int d) {
+  std::vector<int> at;
+  for (size_t i = 0; i < fit_of.size(); ++i) {
+    if (fit_of[i] == d) at.push_back(static_cast<int>(i));
+  }
+  return at;
+}
 
 // Writes a fit's rows (probabilities and predictions) into a merged output at `at`; the fits'
 // features are in different spaces and are not merged.
@@ -182,10 +189,7 @@ absl::StatusOr<eval::RecognizerOutput> RunByFit(const std::vector<eval::Recogniz
                                                 const std::vector<int>& fit_of, int classes) {
   eval::RecognizerOutput out = Merged(static_cast<int>(motions.size()), classes);
   for (int d = 0; d < 2; ++d) {
-    std::vector<int> at;
-    for (size_t i = 0; i < motions.size(); ++i) {
-      if (fit_of[i] == d) at.push_back(static_cast<int>(i));
-    }
+    const std::vector<int> at = PositionsOf(fit_of, d);
     if (at.empty()) continue;
     auto o = nets[d].Run(Pick(motions, at));
     if (!o.ok()) return o.status();
@@ -209,19 +213,20 @@ absl::StatusOr<eval::RecognizerOutput> Score(const std::vector<eval::Recognizer>
   const int m = static_cast<int>(real.size());
   eval::RecognizerOutput real_all = Merged(m, classes), gen_all = Merged(m, classes);
   eval::RecognizerOutput real_out[2], gen_out[2];
+  const std::vector<int> held[2] = {PositionsOf(h.fit_of, 0), PositionsOf(h.fit_of, 1)};
   for (int d = 0; d < 2; ++d) {
-    auto r = nets[d].Run(Pick(real, h.held[d]));
+    auto r = nets[d].Run(Pick(real, held[d]));
     if (!r.ok()) return r.status();
-    auto g = nets[d].Run(Pick(gen, h.held[d]));
+    auto g = nets[d].Run(Pick(gen, held[d]));
     if (!g.ok()) return g.status();
     real_out[d] = *std::move(r);
     gen_out[d] = *std::move(g);
-    Place(real_out[d], h.held[d], &real_all);
-    Place(gen_out[d], h.held[d], &gen_all);
+    Place(real_out[d], held[d], &real_all);
+    Place(gen_out[d], held[d], &gen_all);
     FeatureFit& fit = net->fits[d];
-    fit.test_size = static_cast<int>(h.held[d].size());
+    fit.test_size = static_cast<int>(held[d].size());
     fit.test_accuracy =
-        eval::RecognitionAccuracy(real_out[d], Pick(class_of, h.held[d]), class_ids).mean_all;
+        eval::RecognitionAccuracy(real_out[d], Pick(class_of, held[d]), class_ids).mean_all;
     fit.fid_set = fit.test_size / 2;
   }
   const eval::ClassMeans real_acc = eval::RecognitionAccuracy(real_all, class_of, class_ids);
@@ -235,7 +240,7 @@ absl::StatusOr<eval::RecognizerOutput> Score(const std::vector<eval::Recognizer>
   for (int r = 0; r < options.repetitions; ++r) {
     double f_sum = 0, fr_sum = 0, d_sum = 0, dr_sum = 0;
     for (int d = 0; d < 2; ++d) {
-      std::vector<int> perm(h.held[d].size());
+      std::vector<int> perm(held[d].size());
       std::iota(perm.begin(), perm.end(), 0);
       std::shuffle(perm.begin(), perm.end(), rng);
       const int half = static_cast<int>(perm.size() / 2);
@@ -314,7 +319,6 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
                        : models.count(s.subject_b) ? s.subject_b
                                                    : 0;
       if (fold == 0) continue;
-      h.held[1 - d].push_back(static_cast<int>(tested.size()));
       h.fit_of.push_back(1 - d);
       tested.push_back(i);
       model_of.push_back(fold);
@@ -322,7 +326,7 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
       label_of.push_back(config.LabelIndex(s.class_id));
     }
   }
-  if (h.held[0].size() < 4 || h.held[1].size() < 4) {
+  if (PositionsOf(h.fit_of, 0).size() < 4 || PositionsOf(h.fit_of, 1).size() < 4) {
     return absl::FailedPreconditionError("studies: too few test sequences in a half");
   }
   st.half_a = static_cast<int>(h.seqs[0].size());
