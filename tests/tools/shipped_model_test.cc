@@ -1,7 +1,8 @@
-// The shipped models (models/sbu-online/1, raw units; /2: metres, robust heading; /3, the
-// default: metres, heading axis (facing the follower), both with
-// exact bones, pre-roll): each loads as the server loads it, reproduces the validation AFD of
-// its card, streams, and answers mix and negative labels differently from one-hot ones.
+// The shipped models (models/sbu-online/1, raw units; /2: metres, robust heading; /3: metres,
+// heading axis (facing the follower); /4, the default: /3's geometry trained with the mix term;
+// /2 on with exact bones and pre-roll): each loads as the server loads it, reproduces the
+// validation AFD of its card, streams, and answers mix and negative labels differently from one-hot
+// ones.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include <cmath>
@@ -184,7 +185,7 @@ TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
 }
 
-INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2", "3"));
+INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2", "3", "4"));
 
 }  // namespace
 }  // namespace mixmatch::gan

@@ -401,7 +401,7 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       "%d units. %lld parameters, stored as float16 in `model.safetensors` (the training config "
       "is in its metadata and in `card.json`).\n\n"
       "**Training is shorter than the paper's**: %s epochs (the paper trains 1600-2000), %s. "
-      "The checkpoint is the last epoch, not selected on validation data.\n\n"
+      "The checkpoint is the last epoch, not selected on validation data.%s\n\n"
       "## Data\n\nSBU Kinect Interaction, six classes (%s), %d training sequences: every "
       "sequence without subject %d. Validation: the %d sequences with subject %d (listed in "
       "`card.json` under data.validation_sequences). Geometry: %s.\n\n"
@@ -411,6 +411,13 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       config.generator.lookahead, config.generator.decoder_dim(),
       static_cast<long long>(num_params), epoch,
       args->Get("epochs-why", "chosen to fit a 40-minute budget on a shared 2-core machine"),
+      config.mix_weight > 0
+          ? absl::StrFormat(
+                " Training adds the mix term (weight %g): every batch also generates each "
+                "leader with its own class and one other at 1 (a two-class mix), and the "
+                "discriminator's class head should read half of each in it.",
+                config.mix_weight)
+          : "",
       absl::StrJoin(names, ", "), static_cast<int>(train.size()), *holdout,
       static_cast<int>(val.size()), *holdout,
       config.units == "metres"

@@ -630,7 +630,7 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
          "at frame 0, taken from the recorded test follower (its motion is not given). The "
          "paper's model does not get this input, so its figures are not the same task's. The "
          "server streams such a model when the client sends that position "
-         "(SessionConfig.follower_start; models/sbu-online/3).";
+         "(SessionConfig.follower_start; models/sbu-online/3 on).";
   }
   s += "\n\n## Protocols\n\n";
   absl::StrAppendFormat(
