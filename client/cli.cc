@@ -287,7 +287,10 @@ int Model(Invocation& inv) {
                        m->streamable() ? " (streams)" : "", m->native_fps(), m->window(),
                        m->lookahead(), m->units());
   o << absl::StrFormat("heading %s%s\n", m->heading(),
-                       m->needs_follower_start() ? " (needs the follower's start position)" : "");
+                       !m->needs_follower_start()      ? ""
+                       : m->starts_at_follower_start() ? " (needs the follower's start position; "
+                                                         "the follower starts there)"
+                                                       : " (needs the follower's start position)");
   o << "classes: " << absl::StrJoin(m->class_names(), ", ") << "\n";
   o << absl::StrFormat("skeleton %s, %d joints: %s\n", m->skeleton().name(),
                        m->skeleton().joint_names_size(),

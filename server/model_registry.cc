@@ -233,16 +233,13 @@ absl::StatusOr<std::shared_ptr<const LoadedModel>> LoadModelVersion(const std::s
         absl::StrCat(dir, ": the model has ", m->num_joints(), " joints, its skeleton ",
                      m->skeleton->num_joints(), " (set \"skeleton\" in card.json)"));
   }
-  auto heading = ParseHeading(m->config.heading);
-  if (!heading.ok()) return heading.status();
-  if (*heading == Heading::kAxis && unit_name != "metres") {  // CheckFollowerStart's metres
+  auto spec = gan::NormalizationFor(m->config, *m->skeleton);
+  if (!spec.ok()) return spec.status();
+  if (spec->heading == Heading::kAxis && unit_name != "metres") {  // CheckFollowerStart's metres
     return absl::FailedPreconditionError(absl::StrCat(dir, ": heading axis needs metric units"));
   }
   m->config.units = unit_name;  // the checkpoint's metadata is what the weights were fit in
-  auto spec = SpecForSkeleton(*m->skeleton, *heading);
-  if (!spec.ok()) return spec.status();
   m->spec = *spec;
-  m->spec.heading_frames = m->config.heading_frames;
   if (auto s = nn::BoneFkOrder(m->skeleton->parents(), &m->fk_order); !s.ok()) return s;
   if (m->config.generator.exact_bones() &&
       m->config.generator.bone_parents != m->skeleton->parents()) {

@@ -48,6 +48,7 @@ void FillDescription(const LoadedModel& m, const VersionMap& versions,
   d->set_streamable(m.streamable());
   d->set_heading(HeadingName(m.spec.heading));
   d->set_needs_follower_start(m.needs_follower_start());
+  d->set_starts_at_follower_start(m.spec.origin_at_follower_start);
   // Exact bones need metric units (TrainConfig::Validate), so rest_bones are metres.
   for (float v : m.config.generator.rest_bones) d->add_rest_bone_lengths(v);
 }

@@ -98,6 +98,8 @@ void ReactionSession::Snapshot(internal::SessionSnapshot* out) const {
   out->add_norm_right(ns.right[0]);
   out->add_norm_right(ns.right[1]);
   PutVec(ns.arms, out->mutable_norm_arms());
+  out->add_norm_offset(ns.offset[0]);
+  out->add_norm_offset(ns.offset[1]);
 
   for (const nn::LstmState& l : state_.lstm) {
     PutMat(l.h, out->add_lstm_h());
@@ -209,11 +211,18 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
   ns.right[0] = snap.norm_right(0);
   ns.right[1] = snap.norm_right(1);
   ns.arms.assign(snap.norm_arms().begin(), snap.norm_arms().end());
+  if (snap.norm_offset_size() == 2) {
+    ns.offset[0] = snap.norm_offset(0);
+    ns.offset[1] = snap.norm_offset(1);
+  } else if (snap.norm_offset_size() != 0) {
+    return Bad("normaliser start offset");
+  }
   const int64_t arm_values = 2 * static_cast<int64_t>(model->spec.arm_joints.size());
   if (ns.frames < 0 || !std::isfinite(ns.cos_yaw) || !std::isfinite(ns.sin_yaw) ||
       static_cast<int64_t>(ns.arms.size()) % 2 != 0 ||
       static_cast<int64_t>(ns.arms.size()) > arm_values * std::max(1, ns.frames) ||
-      !AllFinite(ns.arms.data(), static_cast<int64_t>(ns.arms.size()))) {
+      !AllFinite(ns.arms.data(), static_cast<int64_t>(ns.arms.size())) ||
+      !AllFinite(ns.offset, 2)) {
     return Bad("normaliser state");
   }
   s->normalizer_->set_state(ns);

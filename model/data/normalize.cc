@@ -136,9 +136,17 @@ void StreamNormalizer::UpdateYaw(const float* f) {
 FrameTransform StreamNormalizer::Next(const float* leader_frame) {
   const int frames = spec_.heading == Heading::kRobust ? std::max(1, spec_.heading_frames) : 1;
   if (frames_ < frames) UpdateYaw(leader_frame);
+  const float* root = leader_frame + 3 * spec_.root_joint;
+  if (frames_ == 0 && spec_.origin_at_follower_start && spec_.heading == Heading::kAxis &&
+      has_follower_start_) {
+    offset_[0] = follower_start_[0] - root[0];
+    offset_[1] = follower_start_[2] - root[2];
+  }
   ++frames_;
   FrameTransform tf;
-  for (int k = 0; k < 3; ++k) tf.origin[k] = leader_frame[3 * spec_.root_joint + k];
+  for (int k = 0; k < 3; ++k) tf.origin[k] = root[k];
+  tf.origin[0] += offset_[0];
+  tf.origin[2] += offset_[1];
   tf.cos_yaw = cos_yaw_;
   tf.sin_yaw = sin_yaw_;
   return tf;
@@ -153,6 +161,8 @@ StreamNormalizer::State StreamNormalizer::state() const {
   s.right[0] = right_[0];
   s.right[1] = right_[1];
   s.arms = arms_;
+  s.offset[0] = offset_[0];
+  s.offset[1] = offset_[1];
   return s;
 }
 
@@ -164,6 +174,8 @@ void StreamNormalizer::set_state(const State& s) {
   right_[0] = s.right[0];
   right_[1] = s.right[1];
   arms_ = s.arms;
+  offset_[0] = s.offset[0];
+  offset_[1] = s.offset[1];
 }
 
 void PointInFront(const NormalizationSpec& spec, const float* frame, double distance, float* out) {
@@ -227,7 +239,9 @@ MotionSequence MirrorNormalized(const MotionSequence& normalized) {
 std::string CheckNormalized(const MotionSequence& normalized, const NormalizationSpec& spec) {
   if (normalized.num_frames() == 0) return "no frames";
   // Forward is -z in metres (Y up); raw SBU units have y pointing down, so there it is +z.
-  const float z = normalized.follower_frames()(0, 3 * spec.root_joint + 2);
+  // Relative to the leader's root: the origin may be moved (origin_at_follower_start).
+  const float z = normalized.follower_frames()(0, 3 * spec.root_joint + 2) -
+                  normalized.leader_frames()(0, 3 * spec.root_joint + 2);
   const float ahead = normalized.units == Units::kSbuRaw ? z : -z;
   if (ahead > 0) return "";
   return absl::StrFormat("follower behind the leader at frame 0 (z = %.2f)", z);

@@ -24,6 +24,13 @@
 //                        the leader's body heading spreads by 28 degrees: this frame removes that
 //                        guess. Metric units.
 //
+// The origin of frame t is the leader's root at frame t. With origin_at_follower_start (kAxis
+// only) it is that root moved by the follower's start offset: the horizontal vector from the
+// leader's root to the follower's root at frame 0, fixed for the sequence. The follower then
+// starts at the origin (horizontally) and the leader's root sits at (0, y, d) for a follower
+// standing d ahead, so the model reads how far away the follower stands from the leader's input,
+// and a follower it generates starts where the client's follower stands.
+//
 // In the normalised frame the leader's right points along +x, up is +y and the leader faces -z
 // (forward = up x right).
 //
@@ -63,6 +70,7 @@ struct NormalizationSpec {
   Heading heading = Heading::kReference;       // default the reference's
   int heading_frames = 1;   // kRobust: frames averaged (default 1: a fixed frame from frame 0)
   double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
+  bool origin_at_follower_start = false;  // kAxis: the origin moved by the start offset (above)
 };
 
 // From the skeleton's joint names (TORSO/L_HIP/R_HIP or, for BVH rigs, Hips/LeftUpLeg/
@@ -72,7 +80,7 @@ absl::StatusOr<NormalizationSpec> SpecForSkeleton(const Skeleton& skeleton,
 
 // The rigid map of one frame.
 struct FrameTransform {
-  float origin[3] = {0, 0, 0};  // the leader's root joint at this frame
+  float origin[3] = {0, 0, 0};  // the leader's root joint at this frame (+ the start offset)
   float cos_yaw = 1, sin_yaw = 0;
 };
 
@@ -101,6 +109,7 @@ class StreamNormalizer {
     bool mirrored = false;
     double right[2] = {0, 0};
     std::vector<float> arms;
+    float offset[2] = {0, 0};  // origin_at_follower_start: the start offset (x, z)
   };
   State state() const;
   void set_state(const State& s);
@@ -117,6 +126,7 @@ class StreamNormalizer {
   std::vector<float> arms_;
   bool has_follower_start_ = false;  // kAxis
   float follower_start_[3] = {0, 0, 0};
+  float offset_[2] = {0, 0};  // origin_at_follower_start: set at frame 0
 };
 
 // The point `distance` in front of a person's root at one frame (3J), facing as Heading::kRobust

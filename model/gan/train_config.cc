@@ -54,6 +54,12 @@ absl::Status TrainConfig::Validate() const {
   }
   if (heading == "axis" && units != "metres") return bad("heading axis needs units metres");
   if (heading == "robust" && units != "metres") return bad("heading robust needs units metres");
+  if (origin != "leader" && origin != "follower_start") {
+    return bad("origin must be leader or follower_start");
+  }
+  if (origin == "follower_start" && heading != "axis") {
+    return bad("origin follower_start needs heading axis");
+  }
   if (heading_frames < 1 || heading_frames > 64) return bad("heading_frames must be in [1, 64]");
   if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
   if (loss_frame != "model" && loss_frame != "paper") {
@@ -89,6 +95,7 @@ void Fields(F& f, C& c) {
   f.String("units", &c.units);
   f.String("heading", &c.heading);
   f.Int("heading_frames", &c.heading_frames);
+  f.String("origin", &c.origin, /*write=*/c.origin != "leader");
   f.Bool("exact_bones", &c.exact_bones);
   f.String("loss_frame", &c.loss_frame, /*write=*/c.loss_frame != "model");
   f.Bool("mirror_copies", &c.mirror_copies, /*write=*/c.mirror_copies);
@@ -118,6 +125,17 @@ absl::StatusOr<TrainConfig> TrainConfig::FromJson(const Json& j) {
   }
   if (auto s = c.Validate(); !s.ok()) return s;
   return c;
+}
+
+absl::StatusOr<NormalizationSpec> NormalizationFor(const TrainConfig& config,
+                                                   const Skeleton& skeleton) {
+  auto heading = ParseHeading(config.heading);
+  if (!heading.ok()) return heading.status();
+  auto spec = SpecForSkeleton(skeleton, *heading);
+  if (!spec.ok()) return spec.status();
+  spec->heading_frames = config.heading_frames;
+  spec->origin_at_follower_start = config.origin == "follower_start";
+  return spec;
 }
 
 absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt) {

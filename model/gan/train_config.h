@@ -11,6 +11,8 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "model/data/motion.h"
+#include "model/data/normalize.h"
 #include "model/gan/discriminator.h"
 #include "model/gan/generator.h"
 #include "model/gan/losses.h"
@@ -70,6 +72,11 @@ struct TrainConfig {
   // first frames, which the follower shows as a start jump (measured on SBU: 3 frames gave no
   // better nearest-neighbour AFD than 1 and a larger frame 0 -> 1 jump).
   int heading_frames = 1;
+  // origin: "leader" (default: every frame's origin is the leader's root) or "follower_start"
+  // (heading axis only): that root moved by the follower's start offset at frame 0
+  // (NormalizationSpec::origin_at_follower_start), so the model reads from the leader's input
+  // how far away the follower stands, and the follower it generates starts there.
+  std::string origin = "leader";
   // exact_bones: default off. On, the train command sets generator.bone_parents from the data's
   // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
   // training sequence is generated with its true follower's bone lengths.
@@ -108,6 +115,11 @@ struct TrainConfig {
   // Missing fields keep their defaults; unknown fields are an error.
   static absl::StatusOr<TrainConfig> FromJson(const Json& j);
 };
+
+// The normalisation of the model's data (units aside): the skeleton's joints with the config's
+// heading, heading frames and origin. InvalidArgument for a skeleton without root and hips.
+absl::StatusOr<NormalizationSpec> NormalizationFor(const TrainConfig& config,
+                                                   const Skeleton& skeleton);
 
 // The config stored in a checkpoint's metadata.
 absl::StatusOr<TrainConfig> ConfigFromCheckpoint(const nn::Checkpoint& ckpt);

@@ -148,12 +148,19 @@ TEST_F(CliServer, GenerateEveryFormatAndLabelForms) {
 // else the file's own follower, else 1 m in front of the leader; other models get none.
 TEST_F(CliServer, FollowerStartForModelsThatFaceTheFollower) {
   WriteTinyMetricModel(root_, "axis", "1", 4, "axis");
+  WriteTinyMetricModel(root_, "start", "1", 4, "axis", "follower_start");
   server_->Shutdown();
   StartServer();
   server_flag_ = "--server=127.0.0.1:" + std::to_string(server_->port());
   CliRun r = Cli({server_flag_, "model", "axis"});
   EXPECT_EQ(r.code, 0) << r.err;
-  EXPECT_TRUE(Has(r.out, "heading axis (needs the follower's start position)"));
+  EXPECT_TRUE(Has(r.out, "heading axis (needs the follower's start position)\n"));
+  r = Cli({server_flag_, "model", "start"});
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(Has(r.out,
+                  "heading axis (needs the follower's start position; the follower "
+                  "starts there)"))
+      << r.out;
   const std::string lone = WriteLeader(root_, "lone.json", 10, 15);
   MotionClip pair;
   pair.joint_names = Skeleton::Sbu15().joint_names();

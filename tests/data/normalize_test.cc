@@ -176,6 +176,77 @@ TEST(Normalize, AxisHeadingFacesTheFollowerInAnyWorldYaw) {
   EXPECT_STREQ(HeadingName(Heading::kAxis), "axis");
 }
 
+// origin_at_follower_start: the follower starts at the origin (horizontally), the leader's root
+// sits d behind it in every frame, the frame round-trips and does not depend on the world's yaw,
+// and a stream saved at frame 3 and continued elsewhere gives the same transforms (the offset is
+// in the state). Without it the same sequence keeps the leader at the origin.
+TEST(Normalize, OriginAtTheFollowersStartPutsTheLeaderAtItsDistance) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 1;
+  NormalizationSpec spec;
+  spec.heading = Heading::kAxis;
+  spec.origin_at_follower_start = true;
+  NormalizationSpec at_leader = spec;
+  at_leader.origin_at_follower_start = false;
+  const int r = spec.root_joint;
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const NormalizedSequence n = Normalize(seq, spec);
+    const NormalizedSequence l = Normalize(seq, at_leader);
+    const float dx = seq.follower_frames()(0, 3 * r) - seq.leader_frames()(0, 3 * r);
+    const float dz = seq.follower_frames()(0, 3 * r + 2) - seq.leader_frames()(0, 3 * r + 2);
+    const float d = std::hypot(dx, dz);
+    ASSERT_GT(d, 0.1f) << seq.id;
+    const Frames& f = n.motion.follower_frames();
+    EXPECT_NEAR(f(0, 3 * r), 0.0f, 1e-5f) << seq.id;
+    EXPECT_NEAR(f(0, 3 * r + 2), 0.0f, 1e-5f) << seq.id;
+    for (int t = 0; t < seq.num_frames(); ++t) {
+      EXPECT_NEAR(n.motion.leader_frames()(t, 3 * r), 0.0f, 1e-5f) << seq.id << " t " << t;
+      EXPECT_NEAR(n.motion.leader_frames()(t, 3 * r + 2), d, 1e-5f) << seq.id << " t " << t;
+    }
+    // The same scene as the leader-origin frame, moved by d along +z (away from the follower).
+    for (int p = 0; p < 2; ++p) {
+      for (Eigen::Index j = 0; j < f.cols() / 3; ++j) {
+        const auto a = n.motion.persons[p].col(3 * j + 2), b = l.motion.persons[p].col(3 * j + 2);
+        EXPECT_LT(((a.array() - b.array()) - d).abs().maxCoeff(), 1e-5f) << seq.id;
+        EXPECT_LT(
+            (n.motion.persons[p].col(3 * j) - l.motion.persons[p].col(3 * j)).cwiseAbs().maxCoeff(),
+            1e-5f);
+      }
+      const Frames back = Denormalize(n.motion.persons[p], n.transforms);
+      ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
+    }
+    EXPECT_TRUE(CheckNormalized(n.motion, spec).empty()) << seq.id;
+    // The world turned by 70 degrees and moved: the same normalised motion.
+    MotionSequence turned = seq;
+    const float c = std::cos(1.22f), s = std::sin(1.22f);
+    for (Frames& person : turned.persons) {
+      for (Eigen::Index t = 0; t < person.rows(); ++t) {
+        for (Eigen::Index j = 0; j < person.cols() / 3; ++j) {
+          const float x = person(t, 3 * j), z = person(t, 3 * j + 2);
+          person(t, 3 * j) = c * x - s * z + 3.0f;
+          person(t, 3 * j + 2) = s * x + c * z - 1.0f;
+        }
+      }
+    }
+    const NormalizedSequence m = Normalize(turned, spec);
+    for (int p = 0; p < 2; ++p) {
+      EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
+    }
+    // Streamed, saved after frame 3 and continued in a fresh normaliser: the same transforms.
+    StreamNormalizer first(spec);
+    first.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
+    for (int t = 0; t < 3; ++t) first.Next(seq.leader_frames().row(t).data());
+    StreamNormalizer second(spec);
+    second.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
+    second.set_state(first.state());
+    for (int t = 3; t < seq.num_frames(); ++t) {
+      const FrameTransform tf = second.Next(seq.leader_frames().row(t).data());
+      for (int k = 0; k < 3; ++k) ASSERT_EQ(tf.origin[k], n.transforms[t].origin[k]) << t;
+      ASSERT_EQ(tf.cos_yaw, n.transforms[t].cos_yaw);
+    }
+  }
+}
+
 // PointInFront: 1 m straight ahead of the leader in its robust frame (0, 0, -1), whichever way the
 // world is turned.
 TEST(Normalize, PointInFrontIsAheadOfTheLeadersFacing) {

@@ -202,6 +202,35 @@ TEST(TrainerTest, LearningRateHalvesEveryHalflife) {
   EXPECT_GT(moved[2], 0);
 }
 
+// origin: stored only when not the leader's root, read back, and only with the axis heading
+// (the offset is the follower's start); the normalisation it selects carries it.
+TEST(TrainerTest, OriginAtTheFollowersStartIsStoredAndChecked) {
+  TrainConfig c = TinyTrainConfig();
+  EXPECT_EQ(c.ToJson().find("origin"), nullptr);
+  c.units = "metres";
+  c.heading = "axis";
+  c.origin = "follower_start";
+  ASSERT_TRUE(c.Validate().ok()) << c.Validate();
+  auto back = TrainConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->origin, "follower_start");
+  auto spec = NormalizationFor(*back, Skeleton::Sbu15());
+  ASSERT_TRUE(spec.ok()) << spec.status();
+  EXPECT_TRUE(spec->origin_at_follower_start);
+  EXPECT_EQ(spec->heading, Heading::kAxis);
+  TrainConfig robust = c;
+  robust.heading = "robust";
+  EXPECT_NE(robust.Validate().message().find("origin follower_start needs heading axis"),
+            std::string::npos)
+      << robust.Validate();
+  TrainConfig other = c;
+  other.origin = "hips";
+  EXPECT_FALSE(other.Validate().ok());
+  auto leader = NormalizationFor(TinyTrainConfig(), Skeleton::Sbu15());
+  ASSERT_TRUE(leader.ok());
+  EXPECT_FALSE(leader->origin_at_follower_start);
+}
+
 // mix_weight: the generator also learns two-class labels against the discriminator's class
 // head. Off, nothing changes (nothing stored, no term); on, the term is reported, drawn from the
 // seed, and optimised: judged by the strongly mixed run's own discriminator (which never trains

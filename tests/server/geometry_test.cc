@@ -341,13 +341,42 @@ TEST_F(GeometryTest, AxisModelFollowsTheWorldWithTheFollowersStart) {
       100 * kRigidTol);
 }
 
+// Origin at the follower's start (TrainConfig::origin): still exact under a rigid motion of the
+// world with that position, and now the distance is used too (the same direction farther away
+// gives another answer).
+TEST_F(GeometryTest, StartOriginModelFollowsTheWorldAndUsesTheDistance) {
+  WriteTinyMetricModel(root_, "start", "1", 7, "axis", "follower_start");
+  StartServer();
+  const Frames leader = Leader();
+  const Frames start = StartBeside(leader, 0.4f, -0.9f);
+  const Frames base_gen = Generate("start", leader, Conv(false), pb::Rig(), start);
+  const Frames base_15 = Stream("start", leader, Conv(false), 15, pb::Rig(), start);
+  ASSERT_EQ(base_gen.rows(), leader.rows());
+  EXPECT_LT(MaxDiff(base_gen, base_15), kRigidTol);
+  for (const Rigid& m : kMotions) {
+    for (bool z_up : {false, true}) {
+      const std::string what = absl::StrCat(m.deg, " deg, ", z_up ? "Z" : "Y", " up");
+      EXPECT_LT(MaxDiff(Moved("start", leader, m, z_up, false, 15, start), base_gen), kRigidTol)
+          << "Generate " << what;
+      EXPECT_LT(MaxDiff(Moved("start", leader, m, z_up, true, 15, start), base_15), kRigidTol)
+          << "stream 15 fps " << what;
+    }
+  }
+  EXPECT_GT(
+      MaxDiff(Generate("start", leader, Conv(false), pb::Rig(), StartBeside(leader, 0.8f, -1.8f)),
+              base_gen),
+      100 * kRigidTol);
+}
+
 TEST_F(GeometryTest, TheFollowersStartIsRequiredCheckedOrIgnored) {
   WriteTinyMetricModel(root_, "axis", "1", 7, "axis");
+  WriteTinyMetricModel(root_, "start", "1", 7, "axis", "follower_start");
   WriteTinyMetricModel(root_, "metric", "1", 7);
   StartServer();
-  for (const auto& [name, heading, needs] :
-       {std::tuple<std::string, std::string, bool>{"axis", "axis", true},
-        {"metric", "robust", false}}) {
+  for (const auto& [name, heading, needs, starts] :
+       {std::tuple<std::string, std::string, bool, bool>{"axis", "axis", true, false},
+        {"start", "axis", true, true},
+        {"metric", "robust", false, false}}) {
     grpc::ClientContext ctx;
     pb::DescribeModelRequest req;
     req.mutable_model()->set_name(name);
@@ -355,6 +384,7 @@ TEST_F(GeometryTest, TheFollowersStartIsRequiredCheckedOrIgnored) {
     ASSERT_TRUE(stub_->DescribeModel(&ctx, req, &d).ok());
     EXPECT_EQ(d.heading(), heading);
     EXPECT_EQ(d.needs_follower_start(), needs) << name;
+    EXPECT_EQ(d.starts_at_follower_start(), starts) << name;
   }
   const Frames leader = Leader();
   const Frames near = StartBeside(leader, 0.05f, 0.05f);  // 7 cm: under the 10 cm minimum

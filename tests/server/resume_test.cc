@@ -32,6 +32,7 @@ class ResumeFixture : public ServerFixture {
     options_.streams.stream_queue = 4096;  // these clients write every frame before they read
     WriteTinyModel(root_, "tiny", "1", 5, /*online=*/true, /*lookahead=*/1);
     WriteTinyMetricModel(root_, "axis", "1", 5, "axis");
+    WriteTinyMetricModel(root_, "start", "1", 5, "axis", "follower_start");
     StartServer();  // server A (server_)
     auto b = server::ReactionServer::Start(options_);
     ASSERT_TRUE(b.ok()) << b.status();
@@ -56,11 +57,11 @@ class ResumeFixture : public ServerFixture {
     return r;
   }
 
-  // The stream's config: model_, and for the axis model the follower's start (1 m ahead of the
+  // The stream's config: model_, and for the axis models the follower's start (1 m ahead of the
   // synthetic leader's root, 0.3 m to the side).
   pb::SessionConfig StreamConfig() const {
     pb::SessionConfig c = Config(model_, OneHot(6, 3), kFps);
-    if (model_ == "axis") {
+    if (model_ == "axis" || model_ == "start") {
       c.mutable_follower_start()->set_x(leader_(0, 6) + 0.3f);
       c.mutable_follower_start()->set_y(leader_(0, 7));
       c.mutable_follower_start()->set_z(leader_(0, 8) - 1.0f);
@@ -194,6 +195,20 @@ TEST_F(ResumeFixture, DrainedStreamContinuesOnAnotherServerExactly) {
 // resumed config may not set it).
 TEST_F(ResumeFixture, AxisModelStreamContinuesExactly) {
   model_ = "axis";
+  const auto want = Reference();
+  std::map<uint64_t, pb::FollowerFrame> got;
+  pb::ResumePoint last;
+  grpc::Status end;
+  DrainAAfter(40, &got, &last, &end);
+  EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
+  ResumeOnB(last, &got);
+  ExpectSameAs(want, got);
+}
+
+// Its origin at the follower's start (moved from the leader's root by the start offset of
+// frame 0): the token carries that offset, which a resumed stream cannot recompute.
+TEST_F(ResumeFixture, StartOriginModelStreamContinuesExactly) {
+  model_ = "start";
   const auto want = Reference();
   std::map<uint64_t, pb::FollowerFrame> got;
   pb::ResumePoint last;

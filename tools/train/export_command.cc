@@ -34,8 +34,16 @@ constexpr char kUsage[] =
     "  --epochs-why: how the epoch budget was chosen, for the card (default: to fit a 40-minute\n"
     "  budget on a shared 2-core machine).\n";
 
-// The card's words for the normalisation of `heading` (TrainConfig::heading).
-std::string HeadingWords(const std::string& heading) {
+// The card's words for the normalisation of the config's heading and origin.
+std::string HeadingWords(const gan::TrainConfig& config) {
+  const std::string& heading = config.heading;
+  if (heading == "axis" && config.origin == "follower_start") {
+    return "normalised to face the follower (heading axis: forward is the horizontal direction "
+           "from the leader's root to the follower's root at the first frame, a position every "
+           "request must send as follower_start), with the origin at the follower's start (the "
+           "leader's root moved by that horizontal offset: the model reads the distance from "
+           "the leader's input, and its follower starts where the request says)";
+  }
   if (heading == "axis") {
     return "normalised to face the follower (heading axis: forward is the horizontal direction "
            "from the leader's root to the follower's root at the first frame, a position every "
@@ -367,12 +375,11 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
   card.set("config", config.ToJson());
   Json data = Json::Object();
   data.set("dataset", "SBU Kinect Interaction (clean skeletons), classes 3..8");
-  data.set("units",
-           config.units == "metres"
-               ? absl::StrCat("metres (the SBU camera frame), ", HeadingWords(config.heading),
-                              "; AFD mapped to the reference frame in sbu_raw")
-               : "sbu_raw, normalised as in the reference (leader torso origin, hip "
-                 "line +x)");
+  data.set("units", config.units == "metres"
+                        ? absl::StrCat("metres (the SBU camera frame), ", HeadingWords(config),
+                                       "; AFD mapped to the reference frame in sbu_raw")
+                        : "sbu_raw, normalised as in the reference (leader torso origin, hip "
+                          "line +x)");
   data.set("split", absl::StrCat("holdout-", *holdout));
   data.set("validation_subject", *holdout);
   data.set("train_sequences", static_cast<int>(train.size()));
@@ -421,7 +428,7 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       absl::StrJoin(names, ", "), static_cast<int>(train.size()), *holdout,
       static_cast<int>(val.size()), *holdout,
       config.units == "metres"
-          ? absl::StrCat("the SBU camera frame in metres, ", HeadingWords(config.heading),
+          ? absl::StrCat("the SBU camera frame in metres, ", HeadingWords(config),
                          config.generator.exact_bones()
                              ? "; exact bones (the follower's bone directions through forward "
                                "kinematics with the training followers' median skeleton)"

@@ -117,15 +117,12 @@ int RunGenerateCommand(const std::vector<std::string>& argv, std::ostream& out, 
     err << "error: --label is required with --in\n";
     return 2;
   }
-  auto heading = ParseHeading(config.heading);
-  if (!heading.ok()) return Fail(err, heading.status());
-  auto spec = SpecForSkeleton(*seq.skeleton, *heading);
+  auto spec = gan::NormalizationFor(config, *seq.skeleton);
   if (!spec.ok()) return Fail(err, spec.status());
-  spec->heading_frames = config.heading_frames;
   const Frames& leader = seq.leader_frames();
   const int T = leader.rows();
   StreamNormalizer norm(*spec);
-  if (*heading == Heading::kAxis) {  // the recorded follower's start position: SBU input only
+  if (spec->heading == Heading::kAxis) {  // the recorded follower's start position: SBU input only
     if (!from_sbu || T == 0) {
       return Fail(err, absl::InvalidArgumentError(
                            "the model's heading \"axis\" needs the follower's start position: "

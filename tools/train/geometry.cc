@@ -16,11 +16,8 @@ absl::StatusOr<ModelData> NormalizeForModel(const std::vector<MotionSequence>& m
   ModelData d;
   d.units = config.units;
   if (metres.empty()) return d;
-  auto heading = ParseHeading(config.heading);
-  if (!heading.ok()) return heading.status();
-  auto spec = SpecForSkeleton(*metres[0].skeleton, *heading);
+  auto spec = gan::NormalizationFor(config, *metres[0].skeleton);
   if (!spec.ok()) return spec.status();
-  spec->heading_frames = config.heading_frames;
   const bool raw_model = config.units == "sbu_raw";
   for (const MotionSequence& s : metres) {
     MotionSequence in = s;

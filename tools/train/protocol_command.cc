@@ -205,8 +205,8 @@ struct Settings {
   // inner run, so the honest budget is at most inner_epochs (<= epochs).
   int epochs = 100, inner_epochs = 100, inner = 2, inner_every = 5, grid = 10;
   double ema_decay = 0.99;
-  double lr_halflife_epochs = 0;  // the training config's learning-rate schedule (0: constant)
-  std::string units, heading;     // the training config's geometry
+  double lr_halflife_epochs = 0;       // the training config's learning-rate schedule (0: constant)
+  std::string units, heading, origin;  // the training config's geometry
   bool train = true;
   std::vector<std::string> class_names;
 };
@@ -624,7 +624,11 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                                          st.ema_decay)
                        : std::string("off"),
       Duration(rp.wall_seconds));
-  absl::StrAppendFormat(&s, "Geometry: units %s, heading %s.", st.units, st.heading);
+  absl::StrAppendFormat(&s, "Geometry: units %s, heading %s%s.", st.units, st.heading,
+                        st.origin == "follower_start"
+                            ? ", origin at the follower's start (the leader's root moved by the "
+                              "follower's start offset: the model is given the distance too)"
+                            : "");
   if (st.heading == "axis") {
     s += " **Given the follower's start position**: the model's frame faces the follower's root "
          "at frame 0, taken from the recorded test follower (its motion is not given). The "
@@ -787,6 +791,7 @@ absl::Status WriteReport(const ProtocolReport& rp) {
   setting.set("mean", "the mean of the six class AFDs");
   setting.set("units", st.units);
   setting.set("heading", st.heading);
+  if (st.origin != "leader") setting.set("origin", st.origin);
   j.set("setting", std::move(setting));
   Json cls = Json::Array();
   for (const std::string& c : st.class_names) cls.push_back(c);
@@ -1087,6 +1092,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   st.lr_halflife_epochs = base->lr_halflife_epochs;
   st.units = base->units;
   st.heading = base->heading;
+  st.origin = base->origin;
   for (int id : base->class_ids) {
     st.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
   }
