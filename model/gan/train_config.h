@@ -64,8 +64,8 @@ struct TrainConfig {
   // (isotropic: a rigid motion of the world moves the follower by exactly that motion).
   std::string units = "sbu_raw";
   // heading: "reference" (default: frame 0's hip line), "robust" (normalize.h; metres only) or
-  // "axis" (towards the follower's start position: the tools take it from the data; metres only;
-  // not served yet, since a stream does not carry that position).
+  // "axis" (towards the follower's start position: the tools take it from the recorded
+  // follower, the server from the request's follower_start; metres only).
   std::string heading = "reference";
   // heading "robust": frames averaged for the heading (NormalizationSpec::heading_frames).
   // Default 1: frame 0 alone fixes the frame; more frames rotate the model's frame over the

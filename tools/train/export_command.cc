@@ -118,6 +118,7 @@ Json QualityJson(const MotionQuality& q) {
   j.set("afd_metres_mean_of_classes", q.afd_metres_mean);
   j.set("start_jump", SpreadJson(q.start_jump));
   j.set("real_start_jump", SpreadJson(q.real_start));
+  j.set("start_position_error", SpreadJson(q.start_error));
   j.set("steps", SpreadJson(q.steps));
   j.set("real_steps", SpreadJson(q.real_steps));
   j.set("bone_change_per_step", SpreadJson(q.bone_change));
@@ -137,14 +138,18 @@ struct QualityRow {
 // The motion-quality table of the card (centimetres / millimetres).
 std::string QualityTable(const std::vector<QualityRow>& rows) {
   std::string s =
-      "| model | frame 0 -> 1 jump, all 197 (median / p90 / max, cm) | later steps (median / "
-      "p90, cm) | bone error vs the real follower (mm) | bone jitter (mm) | largest bone change "
-      "per step (p90 / max, cm) | bones vs the lengths used (max, mm) |\n"
-      "|---|---|---|---|---|---|---|\n";
+      "| model | start position error, all 197 (median / p90 / max, cm) | frame 0 -> 1 jump, all "
+      "197 (median / p90 / max, cm) | later steps (median / p90, cm) | bone error vs the real "
+      "follower (mm) | bone jitter (mm) | largest bone change per step (p90 / max, cm) | bones "
+      "vs the lengths used (max, mm) |\n"
+      "|---|---|---|---|---|---|---|---|\n";
   for (const QualityRow& r : rows) {
     const MotionQuality& a = r.all;
     absl::StrAppendFormat(
-        &s, "| %s | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | %.1f / %.1f | %s |\n", r.name,
+        &s,
+        "| %s | %.1f / %.1f / %.1f | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | %.1f / %.1f "
+        "| %s |\n",
+        r.name, 100 * a.start_error.median, 100 * a.start_error.p90, 100 * a.start_error.max,
         100 * a.start_jump.median, 100 * a.start_jump.p90, 100 * a.start_jump.max,
         100 * a.steps.median, 100 * a.steps.p90, 1000 * r.val.bone_error, 1000 * r.val.bone_jitter,
         100 * a.bone_change.p90, 100 * a.bone_change.max,
@@ -154,7 +159,7 @@ std::string QualityTable(const std::vector<QualityRow>& rows) {
   if (!rows.empty()) {
     const MotionQuality& a = rows[0].all;
     absl::StrAppendFormat(
-        &s, "| real followers | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | | |\n",
+        &s, "| real followers | 0 | %.1f / %.1f / %.1f | %.1f / %.1f | %.1f | %.1f | | |\n",
         100 * a.real_start.median, 100 * a.real_start.p90, 100 * a.real_start.max,
         100 * a.real_steps.median, 100 * a.real_steps.p90, 1000 * rows[0].val.real_bone_error,
         1000 * rows[0].val.real_bone_jitter);
@@ -454,8 +459,10 @@ int RunExportCommand(const std::vector<std::string>& argv, std::ostream& out, st
       "directly: the paper reports the offline model, 1600+ epochs, on leave-one-subject-out "
       "test folds (with per-class best-epoch selection on the test fold).\n\n"
       "## Motion quality\n\nFollowers generated with their own one-hot labels, in metres. "
-      "Jumps and steps: the mean joint displacement between consecutive frames at 15 fps, over "
-      "all 197 sequences; bone figures over the validation sequences (error: mean |L - the real "
+      "Start position error: the horizontal distance of the follower's root at frame 0 from the "
+      "recorded follower's (the position a request sends as follower_start). Jumps and steps: "
+      "the mean joint displacement between consecutive frames at 15 fps, over all 197 sequences; "
+      "bone figures over the validation sequences (error: mean |L - the real "
       "follower's mean L|; jitter: mean std of a bone's length within a sequence).\n\n";
   md += QualityTable(card_quality_rows);
   md += "\n## Mix and negative labels\n\n";

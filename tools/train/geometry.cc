@@ -136,7 +136,10 @@ absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
   q.sequences = static_cast<int>(indices.size());
   if (indices.empty()) return q;
   const auto& bones = data.seqs[indices[0]].skeleton->bones();
-  std::vector<double> start, real_start, steps, real_steps, change;
+  std::vector<double> start, real_start, steps, real_steps, change, start_error;
+  auto spec = gan::NormalizationFor(config, *data.seqs[indices[0]].skeleton);
+  if (!spec.ok()) return spec.status();
+  const int r = spec->root_joint;
   const bool exact = config.generator.exact_bones() && data.units == "metres";
   std::vector<double> afd;
   std::vector<int> classes;
@@ -146,6 +149,10 @@ absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
     const Frames pred = ToCameraMetres(data, k, (*followers)[i]);
     const Frames real = ToCameraMetres(data, k, data.seqs[k].follower_frames());
     afd.push_back(eval::SequenceAfd(pred, real));
+    if (pred.rows() > 0) {
+      start_error.push_back(
+          std::hypot(pred(0, 3 * r) - real(0, 3 * r), pred(0, 3 * r + 2) - real(0, 3 * r + 2)));
+    }
     classes.push_back(data.seqs[k].class_id);
     const std::vector<double> sp = eval::FrameSteps(pred), sr = eval::FrameSteps(real);
     for (size_t t = 0; t < sp.size(); ++t) (t == 0 ? start : steps).push_back(sp[t]);
@@ -174,6 +181,7 @@ absl::StatusOr<MotionQuality> MeasureMotion(const gan::TrainConfig& config,
   }
   if (n > 0) q.afd_metres_mean /= n;
   q.start_jump = eval::Summarize(start);
+  q.start_error = eval::Summarize(start_error);
   q.real_start = eval::Summarize(real_start);
   q.steps = eval::Summarize(steps);
   q.real_steps = eval::Summarize(real_steps);

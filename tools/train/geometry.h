@@ -76,7 +76,10 @@ absl::StatusOr<gan::Evaluation> PaperAfd(const gan::TrainConfig& config,
 // camera frame), beside the real followers of the same sequences.
 struct MotionQuality {
   int sequences = 0;
-  eval::Spread start_jump, real_start;         // frame 0 -> 1 step per sequence (metres)
+  eval::Spread start_jump, real_start;  // frame 0 -> 1 step per sequence (metres)
+  // Frame 0: the horizontal distance of the follower's root from the real follower's, the
+  // position a request sends as follower_start (metres; the real followers' is 0).
+  eval::Spread start_error;
   eval::Spread steps, real_steps;              // every later step t -> t+1 (metres)
   eval::Spread bone_change;                    // per step, the largest bone-length change (metres)
   double bone_error = 0, real_bone_error = 0;  // mean |L - L_real mean| (metres)

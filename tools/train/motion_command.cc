@@ -178,10 +178,11 @@ int RunMotionCommand(const std::vector<std::string>& argv, std::ostream& out, st
     auto qv = MeasureMotion(c, g, *geo, split->test);
     if (!qv.ok()) return Fail(err, qv.status());
     out << absl::StrFormat(
-        "preroll %d: validation AFD %.3f (paper-comparable), %.3f in metres; frame 0 -> 1 jump "
-        "%s (real %s); later steps %s; bone error %.1f mm, jitter %.1f mm (real %.1f, %.1f)\n",
-        p, ev->mean_afd, qv->afd_metres_mean, SpreadCm(q->start_jump), SpreadCm(q->real_start),
-        SpreadCm(q->steps), 1000 * qv->bone_error, 1000 * qv->bone_jitter,
+        "preroll %d: validation AFD %.3f (paper-comparable), %.3f in metres; start position "
+        "error %s; frame 0 -> 1 jump %s (real %s); later steps %s; bone error %.1f mm, jitter "
+        "%.1f mm (real %.1f, %.1f)\n",
+        p, ev->mean_afd, qv->afd_metres_mean, SpreadCm(q->start_error), SpreadCm(q->start_jump),
+        SpreadCm(q->real_start), SpreadCm(q->steps), 1000 * qv->bone_error, 1000 * qv->bone_jitter,
         1000 * qv->real_bone_error, 1000 * qv->real_bone_jitter);
   }
   return 0;
