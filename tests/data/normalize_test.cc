@@ -130,6 +130,22 @@ TEST(Normalize, RobustHeadingRoundTripsAndIsStreamingSafe) {
   }
 }
 
+// Both persons in a world turned by 70 degrees about the vertical and moved by (3, 0, -1).
+MotionSequence TurnedAndMoved(const MotionSequence& seq) {
+  MotionSequence turned = seq;
+  const float c = std::cos(1.22f), s = std::sin(1.22f);
+  for (Frames& person : turned.persons) {
+    for (Eigen::Index t = 0; t < person.rows(); ++t) {
+      for (Eigen::Index j = 0; j < person.cols() / 3; ++j) {
+        const float x = person(t, 3 * j), z = person(t, 3 * j + 2);
+        person(t, 3 * j) = c * x - s * z + 3.0f;
+        person(t, 3 * j + 2) = s * x + c * z - 1.0f;
+      }
+    }
+  }
+  return turned;
+}
+
 // Heading::kAxis: the follower's root starts straight ahead of the leader (-z), whichever way
 // the world is turned; the frame round-trips, and without the start position the yaw stays the
 // identity.
@@ -152,18 +168,7 @@ TEST(Normalize, AxisHeadingFacesTheFollowerInAnyWorldYaw) {
       ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
     }
     // The world turned by 70 degrees about the vertical and moved: the same normalised motion.
-    MotionSequence turned = seq;
-    const float c = std::cos(1.22f), s = std::sin(1.22f);
-    for (Frames& person : turned.persons) {
-      for (Eigen::Index t = 0; t < person.rows(); ++t) {
-        for (Eigen::Index j = 0; j < person.cols() / 3; ++j) {
-          const float x = person(t, 3 * j), z = person(t, 3 * j + 2);
-          person(t, 3 * j) = c * x - s * z + 3.0f;
-          person(t, 3 * j + 2) = s * x + c * z - 1.0f;
-        }
-      }
-    }
-    const NormalizedSequence m = Normalize(turned, spec);
+    const NormalizedSequence m = Normalize(TurnedAndMoved(seq), spec);
     for (int p = 0; p < 2; ++p) {
       EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
     }
@@ -217,18 +222,7 @@ TEST(Normalize, OriginAtTheFollowersStartPutsTheLeaderAtItsDistance) {
     }
     EXPECT_TRUE(CheckNormalized(n.motion, spec).empty()) << seq.id;
     // The world turned by 70 degrees and moved: the same normalised motion.
-    MotionSequence turned = seq;
-    const float c = std::cos(1.22f), s = std::sin(1.22f);
-    for (Frames& person : turned.persons) {
-      for (Eigen::Index t = 0; t < person.rows(); ++t) {
-        for (Eigen::Index j = 0; j < person.cols() / 3; ++j) {
-          const float x = person(t, 3 * j), z = person(t, 3 * j + 2);
-          person(t, 3 * j) = c * x - s * z + 3.0f;
-          person(t, 3 * j + 2) = s * x + c * z - 1.0f;
-        }
-      }
-    }
-    const NormalizedSequence m = Normalize(turned, spec);
+    const NormalizedSequence m = Normalize(TurnedAndMoved(seq), spec);
     for (int p = 0; p < 2; ++p) {
       EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
     }

@@ -168,6 +168,8 @@ class GeometryTest : public ServerFixture {
     ApplyRigid(m, true, &out);
     return out;
   }
+  // Below, beside the tests of the heading axis.
+  Frames ExpectFollowsTheWorld(const std::string& name, const Frames& leader, const Frames& start);
 };
 
 double MaxDiff(const Frames& a, const Frames& b) {
@@ -303,6 +305,32 @@ Frames StartBeside(const Frames& leader, float dx, float dz) {
   return s;
 }
 
+// Model `name` (heading axis) with the follower's start `start`: a rigid motion of the world
+// that moves the leader and that position moves the follower by exactly that motion, through
+// Generate and streams at 15 and 90 fps, Y up and Z up, and Generate and the 15 fps stream
+// agree. Returns what Generate answers in the unmoved world.
+Frames GeometryTest::ExpectFollowsTheWorld(const std::string& name, const Frames& leader,
+                                           const Frames& start) {
+  const Frames leader_90 = ResampleForTest(leader, 15, 90);
+  const Frames base_gen = Generate(name, leader, Conv(false), pb::Rig(), start);
+  const Frames base_15 = Stream(name, leader, Conv(false), 15, pb::Rig(), start);
+  const Frames base_90 = Stream(name, leader_90, Conv(false), 90, pb::Rig(), start);
+  EXPECT_EQ(base_gen.rows(), leader.rows());
+  EXPECT_LT(MaxDiff(base_gen, base_15), kRigidTol);
+  for (const Rigid& m : kMotions) {
+    for (bool z_up : {false, true}) {
+      const std::string what = absl::StrCat(name, ", ", m.deg, " deg, ", z_up ? "Z" : "Y", " up");
+      EXPECT_LT(MaxDiff(Moved(name, leader, m, z_up, false, 15, start), base_gen), kRigidTol)
+          << "Generate " << what;
+      EXPECT_LT(MaxDiff(Moved(name, leader, m, z_up, true, 15, start), base_15), kRigidTol)
+          << "stream 15 fps " << what;
+      EXPECT_LT(MaxDiff(Moved(name, leader_90, m, z_up, true, 90, start), base_90), kRigidTol)
+          << "stream 90 fps " << what;
+    }
+  }
+  return base_gen;
+}
+
 // Heading axis: the model faces the follower's start position. A rigid motion of the world
 // that moves the leader and that position moves the follower by exactly that motion, through
 // Generate and streams at 15 and 90 fps, Y up and Z up; the position is used (turning it alone
@@ -311,24 +339,7 @@ TEST_F(GeometryTest, AxisModelFollowsTheWorldWithTheFollowersStart) {
   WriteTinyMetricModel(root_, "axis", "1", 7, "axis");
   StartServer();
   const Frames leader = Leader();
-  const Frames start = StartBeside(leader, 0.4f, -0.9f);
-  const Frames leader_90 = ResampleForTest(leader, 15, 90);
-  const Frames base_gen = Generate("axis", leader, Conv(false), pb::Rig(), start);
-  const Frames base_15 = Stream("axis", leader, Conv(false), 15, pb::Rig(), start);
-  const Frames base_90 = Stream("axis", leader_90, Conv(false), 90, pb::Rig(), start);
-  ASSERT_EQ(base_gen.rows(), leader.rows());
-  EXPECT_LT(MaxDiff(base_gen, base_15), kRigidTol);
-  for (const Rigid& m : kMotions) {
-    for (bool z_up : {false, true}) {
-      const std::string what = absl::StrCat(m.deg, " deg, ", z_up ? "Z" : "Y", " up");
-      EXPECT_LT(MaxDiff(Moved("axis", leader, m, z_up, false, 15, start), base_gen), kRigidTol)
-          << "Generate " << what;
-      EXPECT_LT(MaxDiff(Moved("axis", leader, m, z_up, true, 15, start), base_15), kRigidTol)
-          << "stream 15 fps " << what;
-      EXPECT_LT(MaxDiff(Moved("axis", leader_90, m, z_up, true, 90, start), base_90), kRigidTol)
-          << "stream 90 fps " << what;
-    }
-  }
+  const Frames base_gen = ExpectFollowsTheWorld("axis", leader, StartBeside(leader, 0.4f, -0.9f));
   // The same direction farther away: the same answer (only the direction is used).
   EXPECT_LT(
       MaxDiff(Generate("axis", leader, Conv(false), pb::Rig(), StartBeside(leader, 0.8f, -1.8f)),
@@ -348,20 +359,7 @@ TEST_F(GeometryTest, StartOriginModelFollowsTheWorldAndUsesTheDistance) {
   WriteTinyMetricModel(root_, "start", "1", 7, "axis", "follower_start");
   StartServer();
   const Frames leader = Leader();
-  const Frames start = StartBeside(leader, 0.4f, -0.9f);
-  const Frames base_gen = Generate("start", leader, Conv(false), pb::Rig(), start);
-  const Frames base_15 = Stream("start", leader, Conv(false), 15, pb::Rig(), start);
-  ASSERT_EQ(base_gen.rows(), leader.rows());
-  EXPECT_LT(MaxDiff(base_gen, base_15), kRigidTol);
-  for (const Rigid& m : kMotions) {
-    for (bool z_up : {false, true}) {
-      const std::string what = absl::StrCat(m.deg, " deg, ", z_up ? "Z" : "Y", " up");
-      EXPECT_LT(MaxDiff(Moved("start", leader, m, z_up, false, 15, start), base_gen), kRigidTol)
-          << "Generate " << what;
-      EXPECT_LT(MaxDiff(Moved("start", leader, m, z_up, true, 15, start), base_15), kRigidTol)
-          << "stream 15 fps " << what;
-    }
-  }
+  const Frames base_gen = ExpectFollowsTheWorld("start", leader, StartBeside(leader, 0.4f, -0.9f));
   EXPECT_GT(
       MaxDiff(Generate("start", leader, Conv(false), pb::Rig(), StartBeside(leader, 0.8f, -1.8f)),
               base_gen),

@@ -165,6 +165,19 @@ class ResumeFixture : public ServerFixture {
     }
   }
 
+  // model_'s stream on A, drained after frame 40 and resumed on B: the frames of one
+  // uninterrupted stream, bit for bit.
+  void DrainedAtFrame40ContinuesExactlyOnB() {
+    const auto want = Reference();
+    std::map<uint64_t, pb::FollowerFrame> got;
+    pb::ResumePoint last;
+    grpc::Status end;
+    DrainAAfter(40, &got, &last, &end);
+    EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
+    ResumeOnB(last, &got);
+    ExpectSameAs(want, got);
+  }
+
   std::unique_ptr<server::ReactionServer> b_;
   std::shared_ptr<grpc::Channel> b_channel_;
   std::unique_ptr<pb::Reaction::Stub> b_stub_;
@@ -195,28 +208,14 @@ TEST_F(ResumeFixture, DrainedStreamContinuesOnAnotherServerExactly) {
 // resumed config may not set it).
 TEST_F(ResumeFixture, AxisModelStreamContinuesExactly) {
   model_ = "axis";
-  const auto want = Reference();
-  std::map<uint64_t, pb::FollowerFrame> got;
-  pb::ResumePoint last;
-  grpc::Status end;
-  DrainAAfter(40, &got, &last, &end);
-  EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
-  ResumeOnB(last, &got);
-  ExpectSameAs(want, got);
+  DrainedAtFrame40ContinuesExactlyOnB();
 }
 
 // Its origin at the follower's start (moved from the leader's root by the start offset of
 // frame 0): the token carries that offset, which a resumed stream cannot recompute.
 TEST_F(ResumeFixture, StartOriginModelStreamContinuesExactly) {
   model_ = "start";
-  const auto want = Reference();
-  std::map<uint64_t, pb::FollowerFrame> got;
-  pb::ResumePoint last;
-  grpc::Status end;
-  DrainAAfter(40, &got, &last, &end);
-  EXPECT_EQ(end.error_code(), grpc::StatusCode::UNAVAILABLE) << end.error_message();
-  ResumeOnB(last, &got);
-  ExpectSameAs(want, got);
+  DrainedAtFrame40ContinuesExactlyOnB();
 }
 
 TEST_F(ResumeFixture, StreamOfAServerThatVanishedContinuesFromItsLastPeriodicPoint) {

@@ -1,8 +1,8 @@
 // The shipped models (models/sbu-online/1, raw units; /2: metres, robust heading; /3: metres,
-// heading axis (facing the follower); /4, the default: /3's geometry trained with the mix term;
-// /2 on with exact bones and pre-roll): each loads as the server loads it, reproduces the
-// validation AFD of its card, streams, and answers mix and negative labels differently from one-hot
-// ones.
+// heading axis (facing the follower); /4: /3's geometry trained with the mix term; /5, the
+// default: /4 with the origin at the follower's start; /2 on with exact bones and pre-roll): each
+// loads as the server loads it, reproduces the validation AFD of its card, streams, and answers mix
+// and negative labels differently from one-hot ones.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
 #pragma GCC diagnostic ignored "-Wuninitialized"
 #include <cmath>
@@ -185,7 +185,36 @@ TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
 }
 
-INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2", "3", "4"));
+INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2", "3", "4", "5"));
+
+// Version 5 has its origin at the follower's start: its followers begin where the recorded
+// follower stood (the position a request sends), within 10 cm for 9 in 10 sequences and much
+// closer than version 4's, which only knows the direction; the card's figures are what the
+// model gives.
+TEST(ShippedModel, OriginAtTheFollowersStartBeginsThere) {
+  MIXMATCH_REQUIRE_SBU();
+  double p90[2] = {0, 0};
+  const char* versions[2] = {"4", "5"};
+  for (int v = 0; v < 2; ++v) {
+    Shipped s = Load(versions[v]);
+    const tools::ModelData geo = SbuSequences(s.config);
+    std::vector<int> all(geo.seqs.size());
+    for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+    auto q = tools::MeasureMotion(s.config, s.g, geo, all);
+    ASSERT_TRUE(q.ok()) << q.status();
+    ASSERT_EQ(q->start_error.n, 197);
+    p90[v] = q->start_error.p90;
+    const Json* motion = s.card.find("motion_all");
+    const Json* want = motion != nullptr ? motion->find("start_position_error") : nullptr;
+    if (want != nullptr) {  // cards exported before the figure existed have none
+      // Tolerance: kRelTol, see its definition
+      EXPECT_NEAR(q->start_error.median, Num(*want, "median_m"), kRelTol * Num(*want, "median_m"));
+    }
+  }
+  EXPECT_EQ(Load("5").config.origin, "follower_start");
+  EXPECT_LT(p90[1], 0.10) << "version 5, metres";
+  EXPECT_LT(p90[1], 0.5 * p90[0]) << "version 5 against version 4";
+}
 
 }  // namespace
 }  // namespace mixmatch::gan

@@ -37,17 +37,16 @@ constexpr char kUsage[] =
 // The card's words for the normalisation of the config's heading and origin.
 std::string HeadingWords(const gan::TrainConfig& config) {
   const std::string& heading = config.heading;
-  if (heading == "axis" && config.origin == "follower_start") {
-    return "normalised to face the follower (heading axis: forward is the horizontal direction "
-           "from the leader's root to the follower's root at the first frame, a position every "
-           "request must send as follower_start), with the origin at the follower's start (the "
-           "leader's root moved by that horizontal offset: the model reads the distance from "
-           "the leader's input, and its follower starts where the request says)";
-  }
   if (heading == "axis") {
-    return "normalised to face the follower (heading axis: forward is the horizontal direction "
-           "from the leader's root to the follower's root at the first frame, a position every "
-           "request must send as follower_start)";
+    return absl::StrCat(
+        "normalised to face the follower (heading axis: forward is the horizontal direction "
+        "from the leader's root to the follower's root at the first frame, a position every "
+        "request must send as follower_start)",
+        config.origin == "follower_start"
+            ? ", with the origin at the follower's start (the leader's root moved by that "
+              "horizontal offset: the model reads the distance from the leader's input, and its "
+              "follower starts where the request says)"
+            : "");
   }
   if (heading == "robust")
     return "normalised with the robust heading (hips and shoulders, facing check)";
