@@ -11,9 +11,12 @@
 
 #include "absl/strings/str_format.h"
 #include "gtest/gtest.h"
+#include "model/data/normalize.h"
+#include "model/data/synthetic.h"
 #include "model/util/file.h"
 #include "model/util/json.h"
 #include "tests/data/test_paths.h"
+#include "tools/train/protocol_studies.h"
 
 namespace mixmatch {
 namespace {
@@ -21,6 +24,7 @@ namespace {
 using testing::SbuDir;
 using testing::TempDir;
 using tools::ChooseBudget;
+using tools::FollowerFromLeaderRoot;
 using tools::MeanWithCi;
 using tools::RunProtocolCommand;
 
@@ -168,6 +172,7 @@ TEST(ProtocolCommand, BothProtocolsFromTheSameRunsAndResumes) {
   EXPECT_TRUE(acc >= 0 && acc <= 1) << acc;
   EXPECT_GT(Get(study, "real_half_b").as_number(), 10);
   EXPECT_TRUE(Get(study, "cross_fitted").as_bool());
+  EXPECT_EQ(Get(study, "follower_network_frame").as_string(), "leader_root");
   // Two feature networks (the follower alone at the top level, both people beside it), each
   // with its test accuracy and its FID and diversity.
   const Json& inter = Get(study, "interaction_network");
@@ -380,6 +385,29 @@ TEST(ProtocolStats, BudgetIsTheBestGridEpochOfTheMeanCurve) {
   EXPECT_EQ(ChooseBudget({{{10, 0.5}, {20, 0.5}}}, 10), 10);  // ties: the smaller
   EXPECT_EQ(ChooseBudget({{{5, 0.5}}}, 10), 0);               // nothing on the grid
   EXPECT_EQ(ChooseBudget({}, 10), 0);
+}
+
+// The follower network's input does not depend on the model's origin: with the origin at the
+// follower's start the model's follower is the leader-origin one moved by the start distance,
+// and in the leader's root frame both are the same (and the leader-origin one is unchanged).
+TEST(ProtocolStudies, FollowerNetworkReadsTheSameFollowerWhateverTheOrigin) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 1;
+  NormalizationSpec at_start;
+  at_start.heading = Heading::kAxis;
+  at_start.origin_at_follower_start = true;
+  NormalizationSpec at_leader = at_start;
+  at_leader.origin_at_follower_start = false;
+  const int r = at_start.root_joint;
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const MotionSequence s = Normalize(seq, at_start).motion;
+    const MotionSequence l = Normalize(seq, at_leader).motion;
+    ASSERT_GT((s.follower_frames() - l.follower_frames()).cwiseAbs().maxCoeff(), 0.1f) << seq.id;
+    const Frames from_s = FollowerFromLeaderRoot(s.leader_frames(), s.follower_frames(), r);
+    const Frames from_l = FollowerFromLeaderRoot(l.leader_frames(), l.follower_frames(), r);
+    EXPECT_LT((from_l - l.follower_frames()).cwiseAbs().maxCoeff(), 1e-6f) << seq.id;
+    EXPECT_LT((from_s - from_l).cwiseAbs().maxCoeff(), 1e-5f) << seq.id;
+  }
 }
 
 }  // namespace

@@ -270,6 +270,27 @@ absl::StatusOr<eval::RecognizerOutput> Score(const std::vector<eval::Recognizer>
   return gen_all;
 }
 
+// The sequences with their follower in the leader's root frame (FollowerFromLeaderRoot).
+std::vector<MotionSequence> FollowersFromLeaderRoot(const std::vector<MotionSequence>& seqs,
+                                                    int root_joint) {
+  std::vector<MotionSequence> out = seqs;
+  for (MotionSequence& s : out) {
+    s.persons[1 - s.leader] =
+        FollowerFromLeaderRoot(s.leader_frames(), s.follower_frames(), root_joint);
+  }
+  return out;
+}
+
+// Generated followers (of geo.seqs[indices]) in their leaders' root frame.
+std::vector<Frames> FromLeaderRoot(const ModelData& geo, const std::vector<int>& indices,
+                                   std::vector<Frames> followers, int root_joint) {
+  for (size_t i = 0; i < indices.size(); ++i) {
+    followers[i] =
+        FollowerFromLeaderRoot(geo.seqs[indices[i]].leader_frames(), followers[i], root_joint);
+  }
+  return followers;
+}
+
 // Trains both fits of a network on seqs (the followers, or the pair bodies).
 absl::StatusOr<std::vector<eval::Recognizer>> TrainCrossFitted(
     const std::vector<MotionSequence>& seqs, const eval::RecognizerConfig& rc, const Halves& h,
@@ -286,6 +307,17 @@ absl::StatusOr<std::vector<eval::Recognizer>> TrainCrossFitted(
 }
 
 }  // namespace
+
+Frames FollowerFromLeaderRoot(const Frames& leader, const Frames& follower, int root_joint) {
+  Frames out = follower;
+  const int joints = static_cast<int>(follower.cols() / 3);
+  for (int t = 0; t < out.rows(); ++t) {
+    for (int j = 0; j < joints; ++j) {
+      for (int c = 0; c < 3; ++c) out(t, 3 * j + c) -= leader(t, 3 * root_joint + c);
+    }
+  }
+  return out;
+}
 
 absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
                                                const gan::TrainConfig& config, const ModelData& geo,
@@ -340,13 +372,19 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   // The generated followers with their own labels.
   auto gen = Generate(geo, tested, model_of, models, nullptr);
   if (!gen.ok()) return gen.status();
-  // The follower network.
+  // The follower network, in the leader's root frame.
+  auto spec = gan::NormalizationFor(config, *geo.seqs[0].skeleton);
+  if (!spec.ok()) return spec.status();
+  const int root = spec->root_joint;
+  const std::vector<MotionSequence> followers = FollowersFromLeaderRoot(geo.seqs, root);
   std::vector<Frames> real;
-  for (int i : tested) real.push_back(geo.seqs[i].follower_frames());
+  for (int i : tested) real.push_back(followers[i].follower_frames());
+  const std::vector<Frames> gen_followers = FromLeaderRoot(geo, tested, *gen, root);
   const bool metres = config.units == "metres";
-  auto rec = TrainCrossFitted(geo.seqs, rc, h, options, metres, &st.follower);
+  auto rec = TrainCrossFitted(followers, rc, h, options, metres, &st.follower);
   if (!rec.ok()) return rec.status();
-  auto gen_out = Score(*rec, real, *gen, class_of, h, config.class_ids, options, &st.follower);
+  auto gen_out =
+      Score(*rec, real, gen_followers, class_of, h, config.class_ids, options, &st.follower);
   if (!gen_out.ok()) return gen_out.status();
   // The interaction network: the same, both people as one body.
   const std::vector<MotionSequence> pairs = PairBodies(geo.seqs);
@@ -380,7 +418,8 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
       mix(0, c) = 1;
       auto m = Generate(geo, Pick(tested, own), Pick(model_of, own), models, &mix);
       if (!m.ok()) return m.status();
-      auto mo = RunByFit(*rec, *m, Pick(h.fit_of, own), n);
+      auto mo = RunByFit(*rec, FromLeaderRoot(geo, Pick(tested, own), *std::move(m), root),
+                         Pick(h.fit_of, own), n);
       if (!mo.ok()) return mo.status();
       int hits = 0;
       for (int i = 0; i < mo->probs.rows(); ++i) {
@@ -406,7 +445,8 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
         neg(0, avoid) = -1;
         auto g = Generate(geo, Pick(tested, lo), Pick(model_of, lo), models, &neg);
         if (!g.ok()) return g.status();
-        auto go = RunByFit(*rec, *g, Pick(h.fit_of, lo), n);
+        auto go = RunByFit(*rec, FromLeaderRoot(geo, Pick(tested, lo), *std::move(g), root),
+                           Pick(h.fit_of, lo), n);
         if (!go.ok()) return go.status();
         for (size_t j = 0; j < lo.size(); ++j) {
           const double d = gen_out->probs(lo[j], avoid) - go->probs(static_cast<int>(j), avoid);
@@ -435,6 +475,7 @@ Json ProtocolStudyJson(const ProtocolStudy& s, const std::vector<std::string>& c
   j.set("real_half_b", s.half_b);
   j.set("tested", s.tested);
   j.set("cross_fitted", true);
+  j.set("follower_network_frame", "leader_root");
   // The follower network's figures at the top level (the recognizer the mix labels use), the
   // interaction network's in "interaction_network"; each with its two fits in "fits".
   auto network = [](const FeatureNetwork& f, Json* j) {
@@ -542,7 +583,9 @@ std::string ProtocolStudyMarkdown(const std::vector<ProtocolStudy>& studies,
       "alternate sequences of its own half and scoring the others. The **interaction network** "
       "reads both people as one body (leader and follower), as interaction-generation papers' "
       "feature extractors do: %s; its features give the FID and diversity below. The **follower "
-      "network** reads the follower alone (what the label controls): %s; it gives the "
+      "network** reads the follower alone (what the label controls), each frame relative to the "
+      "leader's root, so it sees where the follower stands whatever the model's origin: %s; it "
+      "gives the "
       "recognition accuracy and the mix labels. Each follower is generated once, by the honest "
       "model of the fold that tests it (%d sequences), and a generated pair keeps its real "
       "leader. FID: %d repetitions; in each, each fit's held-out half is split at random into "

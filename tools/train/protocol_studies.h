@@ -14,8 +14,11 @@
 // figure uses all the sequences, not one half. Each fit chooses its width, epochs, augmentation
 // and input inside its own training half (trained on alternate sequences, scored on the others)
 // before it trains on the whole half. Two networks:
-//   the follower network reads the follower alone (what the label controls): recognition
-//     accuracy and the mix labels;
+//   the follower network reads the follower alone (what the label controls), in the leader's
+//     root frame (FollowerFromLeaderRoot: the model's frame with the leader's root of each
+//     frame subtracted), so it sees where the follower stands relative to the leader whatever
+//     the model's origin, and its figures compare across geometries: recognition accuracy and
+//     the mix labels;
 //   the interaction network reads both people as one body of 2J joints (leader first), as the
 //     interaction-generation papers' feature extractors do (ReGenNet): it tells the classes
 //     apart far better, so its features are the FID and diversity the report leads with. The
@@ -118,6 +121,12 @@ struct ProtocolStudy {
   std::vector<MixPair> pairs;
   double mean_top_two_share = 0, mean_avoided_drop = 0;
 };
+
+// The follower as the follower network reads it: per frame, the leader's root joint (x, y, z)
+// subtracted from every follower joint, in the model's frame (its rotation kept). The identity
+// for a model whose origin is the leader's root; for the origin at the follower's start it
+// undoes the start offset, so both geometries give the network the same input.
+Frames FollowerFromLeaderRoot(const Frames& leader, const Frames& follower, int root_joint);
 
 // REQUIRES: checkpoints holds every fold 1..7 (fold -> honest checkpoint of the variant) and
 // geo is the data in those models' frame.
