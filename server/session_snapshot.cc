@@ -100,6 +100,8 @@ void ReactionSession::Snapshot(internal::SessionSnapshot* out) const {
   PutVec(ns.arms, out->mutable_norm_arms());
   out->add_norm_offset(ns.offset[0]);
   out->add_norm_offset(ns.offset[1]);
+  out->add_norm_lagged(ns.lagged[0]);
+  out->add_norm_lagged(ns.lagged[1]);
 
   for (const nn::LstmState& l : state_.lstm) {
     PutMat(l.h, out->add_lstm_h());
@@ -211,11 +213,19 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
   ns.right[0] = snap.norm_right(0);
   ns.right[1] = snap.norm_right(1);
   ns.arms.assign(snap.norm_arms().begin(), snap.norm_arms().end());
-  if (snap.norm_offset_size() == 2) {
+  if (snap.norm_offset_size() == 2 && std::isfinite(snap.norm_offset(0)) &&
+      std::isfinite(snap.norm_offset(1))) {
     ns.offset[0] = snap.norm_offset(0);
     ns.offset[1] = snap.norm_offset(1);
   } else if (snap.norm_offset_size() != 0) {
     return Bad("normaliser start offset");
+  }
+  if (snap.norm_lagged_size() == 2 && std::isfinite(snap.norm_lagged(0)) &&
+      std::isfinite(snap.norm_lagged(1))) {
+    ns.lagged[0] = snap.norm_lagged(0);
+    ns.lagged[1] = snap.norm_lagged(1);
+  } else if (snap.norm_lagged_size() != 0) {
+    return Bad("normaliser lagged origin");
   }
   const int64_t arm_values = 2 * static_cast<int64_t>(model->spec.arm_joints.size());
   if (ns.frames < 0 || !std::isfinite(ns.cos_yaw) || !std::isfinite(ns.sin_yaw) ||

@@ -142,11 +142,20 @@ FrameTransform StreamNormalizer::Next(const float* leader_frame) {
     offset_[0] = follower_start_[0] - root[0];
     offset_[1] = follower_start_[2] - root[2];
   }
-  ++frames_;
   FrameTransform tf;
   for (int k = 0; k < 3; ++k) tf.origin[k] = root[k];
   tf.origin[0] += offset_[0];
   tf.origin[2] += offset_[1];
+  if (spec_.origin_lag_frames > 0) {
+    if (frames_ > 0) {
+      const float a = static_cast<float>(-std::expm1(-1.0 / spec_.origin_lag_frames));
+      tf.origin[0] = lagged_[0] + a * (tf.origin[0] - lagged_[0]);
+      tf.origin[2] = lagged_[1] + a * (tf.origin[2] - lagged_[1]);
+    }
+    lagged_[0] = tf.origin[0];
+    lagged_[1] = tf.origin[2];
+  }
+  ++frames_;
   tf.cos_yaw = cos_yaw_;
   tf.sin_yaw = sin_yaw_;
   return tf;
@@ -163,6 +172,8 @@ StreamNormalizer::State StreamNormalizer::state() const {
   s.arms = arms_;
   s.offset[0] = offset_[0];
   s.offset[1] = offset_[1];
+  s.lagged[0] = lagged_[0];
+  s.lagged[1] = lagged_[1];
   return s;
 }
 
@@ -176,6 +187,8 @@ void StreamNormalizer::set_state(const State& s) {
   arms_ = s.arms;
   offset_[0] = s.offset[0];
   offset_[1] = s.offset[1];
+  lagged_[0] = s.lagged[0];
+  lagged_[1] = s.lagged[1];
 }
 
 void PointInFront(const NormalizationSpec& spec, const float* frame, double distance, float* out) {

@@ -71,6 +71,12 @@ struct NormalizationSpec {
   int heading_frames = 1;   // kRobust: frames averaged (default 1: a fixed frame from frame 0)
   double mirror_cue = 0.2;  // kRobust: metres behind the torso (mean over arm_joints)
   bool origin_at_follower_start = false;  // kAxis: the origin moved by the start offset (above)
+  // Default 0: the origin's horizontal position is that of frame t (above). L > 0: it follows
+  // that point with a lag, as its exponential moving average with a time constant of L frames
+  // (started at frame 0's), so the model sees the leader's own steps (a punch's approach) and
+  // gives the follower's steps over ground, while over a long stream the frame still follows
+  // the leader. Linear in the positions: a rigid motion of the world moves it alike.
+  double origin_lag_frames = 0;
 };
 
 // From the skeleton's joint names (TORSO/L_HIP/R_HIP or, for BVH rigs, Hips/LeftUpLeg/
@@ -110,6 +116,7 @@ class StreamNormalizer {
     double right[2] = {0, 0};
     std::vector<float> arms;
     float offset[2] = {0, 0};  // origin_at_follower_start: the start offset (x, z)
+    float lagged[2] = {0, 0};  // origin_lag_frames: the last frame's origin (x, z)
   };
   State state() const;
   void set_state(const State& s);
@@ -127,6 +134,7 @@ class StreamNormalizer {
   bool has_follower_start_ = false;  // kAxis
   float follower_start_[3] = {0, 0, 0};
   float offset_[2] = {0, 0};  // origin_at_follower_start: set at frame 0
+  float lagged_[2] = {0, 0};  // origin_lag_frames: the last frame's origin (x, z)
 };
 
 // The point `distance` in front of a person's root at one frame (3J), facing as Heading::kRobust

@@ -14,7 +14,7 @@
 namespace mixmatch::gan {
 
 absl::Status LossConfig::Validate() const {
-  if (lambda_adv < 0 || lambda_b < 0 || lambda_c < 0 || lambda_1 < 0) {
+  if (lambda_adv < 0 || lambda_b < 0 || lambda_c < 0 || lambda_1 < 0 || lambda_2 < 0) {
     return absl::InvalidArgumentError("loss: weights must be >= 0");
   }
   return absl::OkStatus();
@@ -39,6 +39,7 @@ void Fields(F& f, C& c) {
   f.Number("lambda_b", &c.lambda_b);
   f.Number("lambda_c", &c.lambda_c);
   f.Number("lambda_1", &c.lambda_1);
+  f.Number("lambda_2", &c.lambda_2, /*write=*/c.lambda_2 > 0);
   f.Bool("use_discriminator", &c.use_discriminator);
   f.Bool("use_bone", &c.use_bone);
   f.Bool("use_continuity", &c.use_continuity);
@@ -76,6 +77,11 @@ LossTerms ReconstructionLoss(const LossConfig& c, const MatT<S>& pred, const Mat
           : nn::L1Loss(pred, target, mask, nn::Reduction::kSumPerSequence, gp);
   terms.total += c.lambda_1 * terms.l1;
   if (grad != nullptr) *grad += S(c.lambda_1) * g;
+  if (c.lambda_2 > 0) {
+    terms.l2 = nn::MseLoss(pred, target, mask, nn::Reduction::kSumPerSequence, gp);
+    terms.total += c.lambda_2 * terms.l2;
+    if (grad != nullptr) *grad += S(c.lambda_2) * g;
+  }
   if (c.use_bone) {
     terms.bone = nn::BoneLengthLoss(pred, target, mask, bones, gp);
     terms.total += c.lambda_b * terms.bone;

@@ -28,6 +28,11 @@ struct LossConfig {
   double lambda_b = 0.01;   // default 0.01: bone loss
   double lambda_c = 1.0;    // default 1: continuity loss (the paper's choice over 0.01)
   double lambda_1 = 1.0;    // default 1: L1 loss
+  // Default 0 = off. w > 0: adds w * the squared error (the sum over valid frames and channels
+  // of (pred - target)^2, per sequence, as the L1 term): the AFD's own form. A deterministic
+  // generator trained on L1 tends to the median of the followers it cannot tell apart, on the
+  // squared error to their mean, which is what the AFD rewards.
+  double lambda_2 = 0;
   // Ablations (paper section 5): each switch removes one term.
   bool use_discriminator = true;  // default on; off = "without D" (no adversarial term)
   bool use_bone = true;           // default on; off = "without bone loss"
@@ -43,6 +48,7 @@ struct LossConfig {
 // Values of the unweighted terms and the weighted total of what was computed.
 struct LossTerms {
   double adv = 0, bone = 0, continuity = 0, l1 = 0;
+  double l2 = 0;   // LossConfig::lambda_2's term (0 when off)
   double mix = 0;  // TrainConfig::mix_weight's term (the trainer's; 0 when off)
   double total = 0;
 };

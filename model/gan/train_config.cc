@@ -60,6 +60,9 @@ absl::Status TrainConfig::Validate() const {
   if (origin == "follower_start" && heading != "axis") {
     return bad("origin follower_start needs heading axis");
   }
+  if (!(origin_lag_frames >= 0 && origin_lag_frames <= 1e6)) {
+    return bad("origin_lag_frames must be in [0, 1e6]");
+  }
   if (heading_frames < 1 || heading_frames > 64) return bad("heading_frames must be in [1, 64]");
   if (exact_bones && units != "metres") return bad("exact_bones needs units metres");
   if (loss_frame != "model" && loss_frame != "paper") {
@@ -96,6 +99,7 @@ void Fields(F& f, C& c) {
   f.String("heading", &c.heading);
   f.Int("heading_frames", &c.heading_frames);
   f.String("origin", &c.origin, /*write=*/c.origin != "leader");
+  f.Number("origin_lag_frames", &c.origin_lag_frames, /*write=*/c.origin_lag_frames > 0);
   f.Bool("exact_bones", &c.exact_bones);
   f.String("loss_frame", &c.loss_frame, /*write=*/c.loss_frame != "model");
   f.Bool("mirror_copies", &c.mirror_copies, /*write=*/c.mirror_copies);
@@ -135,6 +139,7 @@ absl::StatusOr<NormalizationSpec> NormalizationFor(const TrainConfig& config,
   if (!spec.ok()) return spec.status();
   spec->heading_frames = config.heading_frames;
   spec->origin_at_follower_start = config.origin == "follower_start";
+  spec->origin_lag_frames = config.origin_lag_frames;
   return spec;
 }
 

@@ -77,6 +77,10 @@ struct TrainConfig {
   // (NormalizationSpec::origin_at_follower_start), so the model reads from the leader's input
   // how far away the follower stands, and the follower it generates starts there.
   std::string origin = "leader";
+  // origin_lag_frames: default 0 (the origin at each frame's point). L > 0: the origin's
+  // horizontal position follows that point with a time constant of L frames at the model's rate
+  // (NormalizationSpec::origin_lag_frames), so the leader's steps show in its input.
+  double origin_lag_frames = 0;
   // exact_bones: default off. On, the train command sets generator.bone_parents from the data's
   // skeleton and generator.rest_bones to the training followers' median bone lengths, and each
   // training sequence is generated with its true follower's bone lengths.

@@ -476,6 +476,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
     st.g_terms.bone += terms.bone;
     st.g_terms.continuity += terms.continuity;
     st.g_terms.l1 += terms.l1;
+    st.g_terms.l2 += terms.l2;
     st.g_terms.mix += terms.mix;
     st.sequences += b.batch_size;
   }
@@ -486,6 +487,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   st.g_terms.bone /= nb;
   st.g_terms.continuity /= nb;
   st.g_terms.l1 /= nb;
+  st.g_terms.l2 /= nb;
   st.g_terms.mix /= nb;
   st.g_terms.total = st.g_loss;
   ++epoch_;

@@ -241,6 +241,60 @@ TEST(Normalize, OriginAtTheFollowersStartPutsTheLeaderAtItsDistance) {
   }
 }
 
+// origin_lag_frames: frame 0's origin is the unlagged one; after it the origin's horizontal
+// position is the exponential moving average of the unlagged origins (time constant L frames),
+// its height the leader's root's at that frame; the frame round-trips, does not depend on the
+// world's yaw and position, and a stream saved at frame 3 continues exactly elsewhere.
+TEST(Normalize, LaggedOriginFollowsTheLeaderSlowly) {
+  SyntheticOptions opt;
+  opt.sequences_per_class = 1;
+  NormalizationSpec unlagged;
+  unlagged.heading = Heading::kAxis;
+  unlagged.origin_at_follower_start = true;
+  NormalizationSpec spec = unlagged;
+  spec.origin_lag_frames = 10;
+  const double a = 1 - std::exp(-1.0 / 10);
+  for (const MotionSequence& seq : GenerateSyntheticInteractions(opt)) {
+    const NormalizedSequence n = Normalize(seq, spec);
+    const NormalizedSequence u = Normalize(seq, unlagged);
+    double x = u.transforms[0].origin[0], z = u.transforms[0].origin[2];
+    double moved = 0;
+    for (int t = 0; t < seq.num_frames(); ++t) {
+      if (t > 0) {
+        x += a * (u.transforms[t].origin[0] - x);
+        z += a * (u.transforms[t].origin[2] - z);
+      }
+      EXPECT_NEAR(n.transforms[t].origin[0], x, 1e-4) << seq.id << " t " << t;
+      EXPECT_NEAR(n.transforms[t].origin[2], z, 1e-4) << seq.id << " t " << t;
+      EXPECT_EQ(n.transforms[t].origin[1], u.transforms[t].origin[1]);
+      EXPECT_EQ(n.transforms[t].cos_yaw, u.transforms[t].cos_yaw);
+      moved = std::max<double>(moved,
+                               std::hypot(n.transforms[t].origin[0] - u.transforms[t].origin[0],
+                                          n.transforms[t].origin[2] - u.transforms[t].origin[2]));
+    }
+    EXPECT_GT(moved, 0.01) << seq.id;  // the leader moves: the lag shows
+    for (int p = 0; p < 2; ++p) {
+      const Frames back = Denormalize(n.motion.persons[p], n.transforms);
+      ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
+    }
+    const NormalizedSequence m = Normalize(TurnedAndMoved(seq), spec);
+    for (int p = 0; p < 2; ++p) {
+      EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
+    }
+    const int r = spec.root_joint;
+    StreamNormalizer first(spec);
+    first.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
+    for (int t = 0; t < 3; ++t) first.Next(seq.leader_frames().row(t).data());
+    StreamNormalizer second(spec);
+    second.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
+    second.set_state(first.state());
+    for (int t = 3; t < seq.num_frames(); ++t) {
+      const FrameTransform tf = second.Next(seq.leader_frames().row(t).data());
+      for (int k = 0; k < 3; ++k) ASSERT_EQ(tf.origin[k], n.transforms[t].origin[k]) << t;
+    }
+  }
+}
+
 // PointInFront: 1 m straight ahead of the leader in its robust frame (0, 0, -1), whichever way the
 // world is turned.
 TEST(Normalize, PointInFrontIsAheadOfTheLeadersFacing) {

@@ -26,6 +26,7 @@ TEST(LossesTest, DefaultWeightsAreThePapers) {
   EXPECT_EQ(c.lambda_b, 0.01);
   EXPECT_EQ(c.lambda_c, 1.0);
   EXPECT_EQ(c.lambda_1, 1.0);
+  EXPECT_EQ(c.lambda_2, 0.0);  // not the paper's: off
   auto back = LossConfig::FromJson(c.ToJson());
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->ToJson().Dump(), c.ToJson().Dump());
@@ -39,10 +40,15 @@ TEST(LossesTest, ReconstructionGradientAndSwitches) {
   LossConfig c;
   c.lambda_b = 0.3;  // larger than the default so the bone term matters in the check
   c.continuity = nn::ContinuityMode::kVelocityDifference;
+  c.lambda_2 = 0.7;  // the squared-error term on
   MatD grad;
   const LossTerms all = ReconstructionLoss(c, pred, target, mask, kBones, &grad);
   // Tolerance: double: the total is computed from the same terms
-  EXPECT_NEAR(all.total, all.l1 + 0.3 * all.bone + all.continuity, 1e-12);
+  EXPECT_NEAR(all.total, all.l1 + 0.7 * all.l2 + 0.3 * all.bone + all.continuity, 1e-12);
+  EXPECT_NEAR(all.l2,
+              nn::MseLoss<double>(pred, target, mask, nn::Reduction::kSumPerSequence, nullptr),
+              1e-12);
+  EXPECT_GT(all.l2, 0);
   EXPECT_GT(all.bone, 0);
   EXPECT_GT(all.continuity, 0);
   // L1 has kinks only at pred == target, far from these random values.
@@ -52,9 +58,11 @@ TEST(LossesTest, ReconstructionGradientAndSwitches) {
   LossConfig ablated = c;
   ablated.use_bone = false;
   ablated.use_continuity = false;
+  ablated.lambda_2 = 0;
   const LossTerms l1 = ReconstructionLoss<double>(ablated, pred, target, mask, kBones, nullptr);
   EXPECT_EQ(l1.bone, 0);
   EXPECT_EQ(l1.continuity, 0);
+  EXPECT_EQ(l1.l2, 0);
   // Tolerance: double: the total is computed from the same terms
   EXPECT_NEAR(l1.total, all.l1, 1e-12);
   // The L1 term in another frame (loss_frame "paper"): the mapped L1, the others unchanged.

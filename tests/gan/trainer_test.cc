@@ -229,6 +229,19 @@ TEST(TrainerTest, OriginAtTheFollowersStartIsStoredAndChecked) {
   auto leader = NormalizationFor(TinyTrainConfig(), Skeleton::Sbu15());
   ASSERT_TRUE(leader.ok());
   EXPECT_FALSE(leader->origin_at_follower_start);
+  EXPECT_EQ(leader->origin_lag_frames, 0);
+  // origin_lag_frames: stored only when on, read back, carried by the normalisation, >= 0.
+  EXPECT_EQ(c.ToJson().find("origin_lag_frames"), nullptr);
+  TrainConfig lagged = c;
+  lagged.origin_lag_frames = 30;
+  auto lagged_back = TrainConfig::FromJson(lagged.ToJson());
+  ASSERT_TRUE(lagged_back.ok()) << lagged_back.status();
+  EXPECT_EQ(lagged_back->origin_lag_frames, 30);
+  auto lagged_spec = NormalizationFor(*lagged_back, Skeleton::Sbu15());
+  ASSERT_TRUE(lagged_spec.ok());
+  EXPECT_EQ(lagged_spec->origin_lag_frames, 30);
+  lagged.origin_lag_frames = -1;
+  EXPECT_NE(lagged.Validate().message().find("origin_lag_frames"), std::string::npos);
 }
 
 // mix_weight: the generator also learns two-class labels against the discriminator's class

@@ -366,6 +366,20 @@ TEST_F(GeometryTest, StartOriginModelFollowsTheWorldAndUsesTheDistance) {
       100 * kRigidTol);
 }
 
+// The origin lagging behind the leader (TrainConfig::origin_lag_frames): a rigid motion of the
+// world still moves the follower by exactly that motion, and the lag changes the answer (the
+// same weights with the origin at each frame's leader give another follower).
+TEST_F(GeometryTest, LaggedOriginModelFollowsTheWorld) {
+  WriteTinyMetricModel(root_, "lagged", "1", 7, "axis", "follower_start", 10);
+  WriteTinyMetricModel(root_, "start", "1", 7, "axis", "follower_start");
+  StartServer();
+  const Frames leader = Leader();
+  const Frames start = StartBeside(leader, 0.4f, -0.9f);
+  const Frames lagged = ExpectFollowsTheWorld("lagged", leader, start);
+  EXPECT_GT(MaxDiff(Generate("start", leader, Conv(false), pb::Rig(), start), lagged),
+            100 * kRigidTol);
+}
+
 TEST_F(GeometryTest, TheFollowersStartIsRequiredCheckedOrIgnored) {
   WriteTinyMetricModel(root_, "axis", "1", 7, "axis");
   WriteTinyMetricModel(root_, "start", "1", 7, "axis", "follower_start");

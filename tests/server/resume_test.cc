@@ -33,6 +33,7 @@ class ResumeFixture : public ServerFixture {
     WriteTinyModel(root_, "tiny", "1", 5, /*online=*/true, /*lookahead=*/1);
     WriteTinyMetricModel(root_, "axis", "1", 5, "axis");
     WriteTinyMetricModel(root_, "start", "1", 5, "axis", "follower_start");
+    WriteTinyMetricModel(root_, "lagged", "1", 5, "axis", "follower_start", 10);
     StartServer();  // server A (server_)
     auto b = server::ReactionServer::Start(options_);
     ASSERT_TRUE(b.ok()) << b.status();
@@ -61,7 +62,7 @@ class ResumeFixture : public ServerFixture {
   // synthetic leader's root, 0.3 m to the side).
   pb::SessionConfig StreamConfig() const {
     pb::SessionConfig c = Config(model_, OneHot(6, 3), kFps);
-    if (model_ == "axis" || model_ == "start") {
+    if (model_ == "axis" || model_ == "start" || model_ == "lagged") {
       c.mutable_follower_start()->set_x(leader_(0, 6) + 0.3f);
       c.mutable_follower_start()->set_y(leader_(0, 7));
       c.mutable_follower_start()->set_z(leader_(0, 8) - 1.0f);
@@ -215,6 +216,13 @@ TEST_F(ResumeFixture, AxisModelStreamContinuesExactly) {
 // frame 0): the token carries that offset, which a resumed stream cannot recompute.
 TEST_F(ResumeFixture, StartOriginModelStreamContinuesExactly) {
   model_ = "start";
+  DrainedAtFrame40ContinuesExactlyOnB();
+}
+
+// Its origin lagging behind the leader (TrainConfig::origin_lag_frames): the token carries the
+// last frame's origin, which the leader's frames after the point cannot recompute.
+TEST_F(ResumeFixture, LaggedOriginModelStreamContinuesExactly) {
+  model_ = "lagged";
   DrainedAtFrame40ContinuesExactlyOnB();
 }
 

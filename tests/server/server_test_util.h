@@ -58,18 +58,20 @@ inline std::string WriteTinyModel(const std::string& root, const std::string& na
 }
 
 // A tiny online model in the metric geometry of model version 2: units metres, the robust
-// heading and exact bones (rest bones of a typical adult, metres, SBU joint order). `heading` and
-// `origin` as in gan::TrainConfig.
+// heading and exact bones (rest bones of a typical adult, metres, SBU joint order). `heading`,
+// `origin` and `origin_lag_frames` as in gan::TrainConfig.
 inline std::string WriteTinyMetricModel(const std::string& root, const std::string& name,
                                         const std::string& version, uint64_t seed,
                                         const std::string& heading = "robust",
-                                        const std::string& origin = "leader") {
+                                        const std::string& origin = "leader",
+                                        double origin_lag_frames = 0) {
   const std::string dir = root + "/" + name + "/" + version;
   std::filesystem::create_directories(dir);
   gan::TrainConfig c = TinyConfig(/*online=*/true, /*lookahead=*/0, seed);
   c.units = "metres";
   c.heading = heading;
   c.origin = origin;
+  c.origin_lag_frames = origin_lag_frames;
   c.exact_bones = true;
   c.generator.bone_parents = Skeleton::Sbu15().parents();
   c.generator.rest_bones = {0.21f, 0.22f, 0.0f,  0.15f, 0.29f, 0.28f, 0.15f, 0.30f,
