@@ -146,7 +146,7 @@ void ExerciseGenerator(const nn::Checkpoint& ckpt) {
   }
 }
 
-std::string ShippedModelDir() { return MIXMATCH_SOURCE_DIR "/models/sbu-online/5"; }
+std::string ShippedModelDir() { return MIXMATCH_SOURCE_DIR "/models/sbu-online/6"; }
 
 std::vector<absl::string_view> SplitMessages(const uint8_t* data, size_t size,
                                              size_t max_messages) {

@@ -41,7 +41,7 @@ std::shared_ptr<const server::LoadedModel> TinyModel(TinyKind kind);
 // return quietly; memory errors, undefined behaviour and hangs are the findings.
 void ExerciseGenerator(const nn::Checkpoint& ckpt);
 
-// The shipped default model's folder (models/sbu-online/5 of the source tree).
+// The shipped default model's folder (models/sbu-online/6 of the source tree).
 std::string ShippedModelDir();
 
 // Splits a fuzz input into messages: each is a 2-byte little-endian length and that many

@@ -38,7 +38,7 @@ ninja -C "$dir" -j"$(nproc)" "${targets[@]}"
 
 sbu=${MIXMATCH_SBU_DIR:-../shared/data/sbu}
 bvh_dir=/usr/share/assimp/models/BVH
-ship=models/sbu-online/5
+ship=models/sbu-online/6
 
 # A BVH file cut to its hierarchy and first 5 frames (the real files are megabytes, which would
 # make every execution slow).

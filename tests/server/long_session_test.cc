@@ -45,8 +45,8 @@ Frames Resample90(const Frames& f) {
 TEST(LongSession, ChainedLeadersAndLabelChangesStayPlausible) {
   MIXMATCH_REQUIRE_SBU();
   // The default model (it faces the follower: the first sequence's follower start).
-  const std::string dir = std::string(MIXMATCH_SERVER_TESTDATA) + "/../../../models/sbu-online/5";
-  auto model = LoadModelVersion(dir, "sbu-online", "5");
+  const std::string dir = std::string(MIXMATCH_SERVER_TESTDATA) + "/../../../models/sbu-online/6";
+  auto model = LoadModelVersion(dir, "sbu-online", "6");
   ASSERT_TRUE(model.ok()) << model.status();
   const LoadedModel& m = **model;
   double seconds = 20;

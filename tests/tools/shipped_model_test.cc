@@ -1,6 +1,7 @@
 // The shipped models (models/sbu-online/1, raw units; /2: metres, robust heading; /3: metres,
-// heading axis (facing the follower); /4: /3's geometry trained with the mix term; /5, the
-// default: /4 with the origin at the follower's start; /2 on with exact bones and pre-roll): each
+// heading axis (facing the follower); /4: /3's geometry trained with the mix term; /5: /4 with
+// the origin at the follower's start; /6, the default: /5 with that origin lagging behind the
+// leader; /2 on with exact bones and pre-roll): each
 // loads as the server loads it, reproduces the validation AFD of its card, streams, and answers mix
 // and negative labels differently from one-hot ones.
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"  // GCC 12 + Eigen AVX-512, see dense.cc
@@ -185,7 +186,8 @@ TEST_P(ShippedModelTest, MixAndNegativeLabelsDifferFromOneHot) {
   EXPECT_NEAR(dist(neg, hug1), want_neg, kRelTol * want_neg + 1e-6);
 }
 
-INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest, ::testing::Values("1", "2", "3", "4", "5"));
+INSTANTIATE_TEST_SUITE_P(Versions, ShippedModelTest,
+                         ::testing::Values("1", "2", "3", "4", "5", "6"));
 
 // Version 5 has its origin at the follower's start: its followers begin where the recorded
 // follower stood (the position a request sends), within 10 cm for 9 in 10 sequences and much
@@ -214,6 +216,37 @@ TEST(ShippedModel, OriginAtTheFollowersStartBeginsThere) {
   EXPECT_EQ(Load("5").config.origin, "follower_start");
   EXPECT_LT(p90[1], 0.10) << "version 5, metres";
   EXPECT_LT(p90[1], 0.5 * p90[0]) << "version 5 against version 4";
+}
+
+// Version 6's origin follows the leader with a lag (30 frames), so the leader's own steps are in
+// its input: on the same validation subject it beats version 5, whose origin moves with the
+// leader's root in every frame, and it still starts where the follower stands.
+TEST(ShippedModel, LaggedOriginBeatsTheOriginAtEachFrame) {
+  MIXMATCH_REQUIRE_SBU();
+  double mean[2] = {0, 0};
+  const char* versions[2] = {"5", "6"};
+  for (int v = 0; v < 2; ++v) {
+    Shipped s = Load(versions[v]);
+    const tools::ModelData geo = SbuSequences(s.config);
+    std::vector<int> val;
+    for (size_t i = 0; i < geo.seqs.size(); ++i) {
+      if (geo.seqs[i].subject_a == 1 || geo.seqs[i].subject_b == 1)
+        val.push_back(static_cast<int>(i));
+    }
+    ASSERT_EQ(val.size(), 50u);
+    auto ev = tools::PaperAfd(s.config, s.g, geo, val);
+    ASSERT_TRUE(ev.ok()) << ev.status();
+    mean[v] = ev->mean_afd;
+    if (v == 1) {
+      EXPECT_EQ(s.config.origin_lag_frames, 30);
+      std::vector<int> all(geo.seqs.size());
+      for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+      auto q = tools::MeasureMotion(s.config, s.g, geo, all);
+      ASSERT_TRUE(q.ok()) << q.status();
+      EXPECT_LT(q->start_error.p90, 0.10) << "version 6, metres";
+    }
+  }
+  EXPECT_LT(mean[1], 0.95 * mean[0]) << "version 6 against version 5";
 }
 
 }  // namespace

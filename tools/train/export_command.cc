@@ -46,6 +46,12 @@ std::string HeadingWords(const gan::TrainConfig& config) {
             ? ", with the origin at the follower's start (the leader's root moved by that "
               "horizontal offset: the model reads the distance from the leader's input, and its "
               "follower starts where the request says)"
+            : "",
+        config.origin_lag_frames > 0
+            ? absl::StrFormat(
+                  ", the origin following the leader with a lag (time constant %g frames: the "
+                  "model sees the leader's steps and places the follower's over ground)",
+                  config.origin_lag_frames)
             : "");
   }
   if (heading == "robust")
