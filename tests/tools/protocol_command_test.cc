@@ -319,7 +319,8 @@ TEST(ProtocolCommand, AxisHeadingIsLabelledAsGivenTheFollowersStart) {
   MIXMATCH_REQUIRE_SBU();
   const std::string out = TempDir("protocol-axis");
   ASSERT_TRUE(WriteFileAtomic(out + "/axis.json",
-                              R"({"units": "metres", "heading": "axis", "exact_bones": true})")
+                              R"({"units": "metres", "heading": "axis", "exact_bones": true,
+                                  "origin": "follower_start", "origin_lag_frames": 30})")
                   .ok());
   std::ostringstream o, e;
   ASSERT_EQ(RunProtocolCommand({"--sbu",         SbuDir(),
@@ -341,8 +342,13 @@ TEST(ProtocolCommand, AxisHeadingIsLabelledAsGivenTheFollowersStart) {
   EXPECT_NE(config->find("\"axis\""), std::string::npos);
   auto report = ReadFileToString(out + "/report.md");
   ASSERT_TRUE(report.ok());
-  EXPECT_NE(report->find("Geometry: units metres, heading axis. **Given the follower's start"),
+  EXPECT_NE(report->find("Geometry: units metres, heading axis, origin at the follower's start"),
             std::string::npos);
+  EXPECT_NE(report->find("lagging behind the leader (time constant 30 frames"), std::string::npos);
+  EXPECT_NE(report->find(". **Given the follower's start"), std::string::npos);
+  auto results = ReadFileToString(out + "/results.json");
+  ASSERT_TRUE(results.ok());
+  EXPECT_NE(results->find("\"origin_lag_frames\": 30"), std::string::npos) << *results;
   EXPECT_NE(report->find("a met target here is not the paper's task met"), std::string::npos);
 }
 

@@ -207,6 +207,7 @@ struct Settings {
   double ema_decay = 0.99;
   double lr_halflife_epochs = 0;       // the training config's learning-rate schedule (0: constant)
   std::string units, heading, origin;  // the training config's geometry
+  double origin_lag_frames = 0;
   bool train = true;
   std::vector<std::string> class_names;
 };
@@ -624,11 +625,17 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                                          st.ema_decay)
                        : std::string("off"),
       Duration(rp.wall_seconds));
-  absl::StrAppendFormat(&s, "Geometry: units %s, heading %s%s.", st.units, st.heading,
-                        st.origin == "follower_start"
-                            ? ", origin at the follower's start (the leader's root moved by the "
-                              "follower's start offset: the model is given the distance too)"
-                            : "");
+  absl::StrAppendFormat(
+      &s, "Geometry: units %s, heading %s%s%s.", st.units, st.heading,
+      st.origin == "follower_start"
+          ? ", origin at the follower's start (the leader's root moved by the follower's start "
+            "offset: the model is given the distance too)"
+          : "",
+      st.origin_lag_frames > 0
+          ? absl::StrFormat(", the origin lagging behind the leader (time constant %g frames: "
+                            "the model sees the leader's steps)",
+                            st.origin_lag_frames)
+          : "");
   if (st.heading == "axis") {
     s += " **Given the follower's start position**: the model's frame faces the follower's root "
          "at frame 0, taken from the recorded test follower (its motion is not given). The "
@@ -792,6 +799,7 @@ absl::Status WriteReport(const ProtocolReport& rp) {
   setting.set("units", st.units);
   setting.set("heading", st.heading);
   if (st.origin != "leader") setting.set("origin", st.origin);
+  if (st.origin_lag_frames > 0) setting.set("origin_lag_frames", st.origin_lag_frames);
   j.set("setting", std::move(setting));
   Json cls = Json::Array();
   for (const std::string& c : st.class_names) cls.push_back(c);
@@ -1093,6 +1101,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   st.units = base->units;
   st.heading = base->heading;
   st.origin = base->origin;
+  st.origin_lag_frames = base->origin_lag_frames;
   for (int id : base->class_ids) {
     st.class_names.push_back(id >= 1 && id <= 8 ? SbuClassNames()[id - 1] : absl::StrCat(id));
   }
