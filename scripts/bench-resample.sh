@@ -8,7 +8,8 @@
 # same way. Concurrent streams: scripts/bench-server.sh (MIXMATCH_BENCH_STREAMS="1 64 256").
 #
 # Environment: MIXMATCH_BUILD_DIR (default build/release), MIXMATCH_SBU_DIR (default
-# ../shared/data/sbu), MIXMATCH_BENCH_MODEL (default sbu-online, its default version),
+# ../shared/data/sbu), MIXMATCH_BENCH_MODEL (default sbu-online), MIXMATCH_BENCH_VERSION
+# (default: the model's default version),
 # MIXMATCH_BENCH_SEQUENCES (default: six sequences, one per class, validation subject 1),
 # MIXMATCH_BENCH_MODES (default "forecast interpolate extrapolate"), MIXMATCH_SERVER_ARGS
 # (extra mixmatch-server flags, e.g. "--forecast-gain 0").
@@ -18,6 +19,8 @@ cd "$(dirname "$0")/.."
 build=${MIXMATCH_BUILD_DIR:-build/release}
 sbu=${MIXMATCH_SBU_DIR:-$(cd .. && pwd)/shared/data/sbu}
 model=${MIXMATCH_BENCH_MODEL:-sbu-online}
+version_args=()
+[ -n "${MIXMATCH_BENCH_VERSION:-}" ] && version_args=(--version "$MIXMATCH_BENCH_VERSION")
 sequences=${MIXMATCH_BENCH_SEQUENCES:-s01s02/03/001 s01s02/04/001 s01s02/05/001 s01s02/06/001 s01s02/07/001 s01s02/08/001}
 server_bin=$build/server/mixmatch-server
 client_bin=$build/client/mixmatch
@@ -34,7 +37,7 @@ for s in $sequences; do
 done
 # shellcheck disable=SC2086
 mm_start_server "$client_bin" "$server_bin" --metrics-port -1 --models models ${MIXMATCH_SERVER_ARGS:-}
-echo "== mixmatch-server on 127.0.0.1:$port (extra flags: ${MIXMATCH_SERVER_ARGS:-none}); model $model;" \
+echo "== mixmatch-server on 127.0.0.1:$port (extra flags: ${MIXMATCH_SERVER_ARGS:-none}); model $model ${MIXMATCH_BENCH_VERSION:-(default version)};" \
   "$(nproc) CPUs, load $(cut -d' ' -f1-3 /proc/loadavg)"
 echo "== per mode: stream --fps 90 --realtime of: $sequences"
 printf "%-12s %8s %8s %8s %10s %10s %10s %10s %12s %12s\n" mode p50_ms p99_ms max_ms \
@@ -44,7 +47,7 @@ for mode in ${MIXMATCH_BENCH_MODES:-forecast interpolate extrapolate}; do
   : >"$work/$mode.sm"
   for s in $sequences; do
     f=$work/$(echo "$s" | tr / _).json
-    "$client_bin" --server "127.0.0.1:$port" --json stream --in "$f" --model "$model" \
+    "$client_bin" --server "127.0.0.1:$port" --json stream --in "$f" --model "$model" "${version_args[@]}" \
       --label-vector "$(case "$s" in */03/*) echo 1,0,0,0,0,0;; */04/*) echo 0,1,0,0,0,0;;
         */05/*) echo 0,0,1,0,0,0;; */06/*) echo 0,0,0,1,0,0;; */07/*) echo 0,0,0,0,1,0;;
         *) echo 0,0,0,0,0,1;; esac)" --fps 90 --realtime --resample "$mode" >"$work/out.json"
