@@ -146,6 +146,28 @@ MotionSequence TurnedAndMoved(const MotionSequence& seq) {
   return turned;
 }
 
+// Heading axis: the world turned by 70 degrees and moved gives the same normalised motion n, and
+// a stream saved after frame 3 and continued in a fresh normaliser gives the same transforms.
+void ExpectWorldFreeAndResumable(const MotionSequence& seq, const NormalizationSpec& spec,
+                                 const NormalizedSequence& n) {
+  const NormalizedSequence m = Normalize(TurnedAndMoved(seq), spec);
+  for (int p = 0; p < 2; ++p) {
+    EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
+  }
+  const int r = spec.root_joint;
+  StreamNormalizer first(spec);
+  first.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
+  for (int t = 0; t < 3; ++t) first.Next(seq.leader_frames().row(t).data());
+  StreamNormalizer second(spec);
+  second.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
+  second.set_state(first.state());
+  for (int t = 3; t < seq.num_frames(); ++t) {
+    const FrameTransform tf = second.Next(seq.leader_frames().row(t).data());
+    for (int k = 0; k < 3; ++k) ASSERT_EQ(tf.origin[k], n.transforms[t].origin[k]) << t;
+    ASSERT_EQ(tf.cos_yaw, n.transforms[t].cos_yaw);
+  }
+}
+
 // Heading::kAxis: the follower's root starts straight ahead of the leader (-z), whichever way
 // the world is turned; the frame round-trips, and without the start position the yaw stays the
 // identity.
@@ -221,23 +243,7 @@ TEST(Normalize, OriginAtTheFollowersStartPutsTheLeaderAtItsDistance) {
       ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
     }
     EXPECT_TRUE(CheckNormalized(n.motion, spec).empty()) << seq.id;
-    // The world turned by 70 degrees and moved: the same normalised motion.
-    const NormalizedSequence m = Normalize(TurnedAndMoved(seq), spec);
-    for (int p = 0; p < 2; ++p) {
-      EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
-    }
-    // Streamed, saved after frame 3 and continued in a fresh normaliser: the same transforms.
-    StreamNormalizer first(spec);
-    first.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
-    for (int t = 0; t < 3; ++t) first.Next(seq.leader_frames().row(t).data());
-    StreamNormalizer second(spec);
-    second.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
-    second.set_state(first.state());
-    for (int t = 3; t < seq.num_frames(); ++t) {
-      const FrameTransform tf = second.Next(seq.leader_frames().row(t).data());
-      for (int k = 0; k < 3; ++k) ASSERT_EQ(tf.origin[k], n.transforms[t].origin[k]) << t;
-      ASSERT_EQ(tf.cos_yaw, n.transforms[t].cos_yaw);
-    }
+    ExpectWorldFreeAndResumable(seq, spec, n);
   }
 }
 
@@ -277,21 +283,7 @@ TEST(Normalize, LaggedOriginFollowsTheLeaderSlowly) {
       const Frames back = Denormalize(n.motion.persons[p], n.transforms);
       ASSERT_LT((back - seq.persons[p]).cwiseAbs().maxCoeff(), kRoundTrip) << seq.id;
     }
-    const NormalizedSequence m = Normalize(TurnedAndMoved(seq), spec);
-    for (int p = 0; p < 2; ++p) {
-      EXPECT_LT((m.motion.persons[p] - n.motion.persons[p]).cwiseAbs().maxCoeff(), 1e-4f) << seq.id;
-    }
-    const int r = spec.root_joint;
-    StreamNormalizer first(spec);
-    first.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
-    for (int t = 0; t < 3; ++t) first.Next(seq.leader_frames().row(t).data());
-    StreamNormalizer second(spec);
-    second.SetFollowerStart(seq.follower_frames().row(0).data() + 3 * r);
-    second.set_state(first.state());
-    for (int t = 3; t < seq.num_frames(); ++t) {
-      const FrameTransform tf = second.Next(seq.leader_frames().row(t).data());
-      for (int k = 0; k < 3; ++k) ASSERT_EQ(tf.origin[k], n.transforms[t].origin[k]) << t;
-    }
+    ExpectWorldFreeAndResumable(seq, spec, n);
   }
 }
 
