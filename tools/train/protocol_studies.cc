@@ -373,6 +373,9 @@ absl::StatusOr<ProtocolStudy> RunProtocolStudy(const std::string& variant,
   auto gen = Generate(geo, tested, model_of, models, nullptr);
   if (!gen.ok()) return gen.status();
   // The follower network, in the leader's root frame.
+  if (geo.seqs[0].skeleton == nullptr) {
+    return absl::FailedPreconditionError("studies: the sequences have no skeleton");
+  }
   auto spec = gan::NormalizationFor(config, *geo.seqs[0].skeleton);
   if (!spec.ok()) return spec.status();
   const int root = spec->root_joint;
