@@ -33,6 +33,16 @@ void PutVec(const std::vector<float>& v, Field* out) {
   out->Add(v.begin(), v.end());
 }
 
+// A repeated field of two values, or none (older tokens, which mean 0): false for another count.
+template <typename Field>
+bool ReadPair(const Field& field, float out[2]) {
+  if (field.empty()) return true;
+  if (field.size() != 2) return false;
+  out[0] = field.Get(0);
+  out[1] = field.Get(1);
+  return true;
+}
+
 absl::Status Bad(absl::string_view what) {
   return absl::InvalidArgumentError(
       absl::StrCat("config.resume: ", what, " (the token does not fit this model)"));
@@ -213,26 +223,14 @@ absl::StatusOr<std::unique_ptr<ReactionSession>> ReactionSession::Restore(
   ns.right[0] = snap.norm_right(0);
   ns.right[1] = snap.norm_right(1);
   ns.arms.assign(snap.norm_arms().begin(), snap.norm_arms().end());
-  if (snap.norm_offset_size() == 2 && std::isfinite(snap.norm_offset(0)) &&
-      std::isfinite(snap.norm_offset(1))) {
-    ns.offset[0] = snap.norm_offset(0);
-    ns.offset[1] = snap.norm_offset(1);
-  } else if (snap.norm_offset_size() != 0) {
-    return Bad("normaliser start offset");
-  }
-  if (snap.norm_lagged_size() == 2 && std::isfinite(snap.norm_lagged(0)) &&
-      std::isfinite(snap.norm_lagged(1))) {
-    ns.lagged[0] = snap.norm_lagged(0);
-    ns.lagged[1] = snap.norm_lagged(1);
-  } else if (snap.norm_lagged_size() != 0) {
-    return Bad("normaliser lagged origin");
-  }
+  if (!ReadPair(snap.norm_offset(), ns.offset)) return Bad("normaliser start offset");
+  if (!ReadPair(snap.norm_lagged(), ns.lagged)) return Bad("normaliser lagged origin");
   const int64_t arm_values = 2 * static_cast<int64_t>(model->spec.arm_joints.size());
   if (ns.frames < 0 || !std::isfinite(ns.cos_yaw) || !std::isfinite(ns.sin_yaw) ||
       static_cast<int64_t>(ns.arms.size()) % 2 != 0 ||
       static_cast<int64_t>(ns.arms.size()) > arm_values * std::max(1, ns.frames) ||
       !AllFinite(ns.arms.data(), static_cast<int64_t>(ns.arms.size())) ||
-      !AllFinite(ns.offset, 2)) {
+      !AllFinite(ns.offset, 2) || !AllFinite(ns.lagged, 2)) {
     return Bad("normaliser state");
   }
   s->normalizer_->set_state(ns);

@@ -133,6 +133,12 @@ void StreamNormalizer::UpdateYaw(const float* f) {
   sin_yaw_ = static_cast<float>(s);
 }
 
+StreamNormalizer::StreamNormalizer(const NormalizationSpec& spec)
+    : spec_(spec),
+      lag_step_(spec.origin_lag_frames > 0
+                    ? static_cast<float>(-std::expm1(-1.0 / spec.origin_lag_frames))
+                    : 0.0f) {}
+
 FrameTransform StreamNormalizer::Next(const float* leader_frame) {
   const int frames = spec_.heading == Heading::kRobust ? std::max(1, spec_.heading_frames) : 1;
   if (frames_ < frames) UpdateYaw(leader_frame);
@@ -148,9 +154,8 @@ FrameTransform StreamNormalizer::Next(const float* leader_frame) {
   tf.origin[2] += offset_[1];
   if (spec_.origin_lag_frames > 0) {
     if (frames_ > 0) {
-      const float a = static_cast<float>(-std::expm1(-1.0 / spec_.origin_lag_frames));
-      tf.origin[0] = lagged_[0] + a * (tf.origin[0] - lagged_[0]);
-      tf.origin[2] = lagged_[1] + a * (tf.origin[2] - lagged_[1]);
+      tf.origin[0] = lagged_[0] + lag_step_ * (tf.origin[0] - lagged_[0]);
+      tf.origin[2] = lagged_[1] + lag_step_ * (tf.origin[2] - lagged_[1]);
     }
     lagged_[0] = tf.origin[0];
     lagged_[1] = tf.origin[2];

@@ -97,7 +97,7 @@ void DenormalizeFrame(const FrameTransform& tf, const float* in, float* out, int
 // Streams frames of the leader; each call returns the transform for that frame.
 class StreamNormalizer {
  public:
-  explicit StreamNormalizer(const NormalizationSpec& spec) : spec_(spec) {}
+  explicit StreamNormalizer(const NormalizationSpec& spec);
   // kAxis: the follower's root (x, y, z) at frame 0; before the first Next. Without it (or with
   // the follower straight above the leader) the yaw stays the identity.
   void SetFollowerStart(const float* root_xyz);
@@ -135,6 +135,7 @@ class StreamNormalizer {
   float follower_start_[3] = {0, 0, 0};
   float offset_[2] = {0, 0};  // origin_at_follower_start: set at frame 0
   float lagged_[2] = {0, 0};  // origin_lag_frames: the last frame's origin (x, z)
+  float lag_step_ = 0;        // origin_lag_frames: the moving average's weight of a new frame
 };
 
 // The point `distance` in front of a person's root at one frame (3J), facing as Heading::kRobust
