@@ -194,7 +194,7 @@ absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
                                                       const GeneratorParams<float>& g,
                                                       const std::vector<MotionSequence>& seqs,
                                                       const std::vector<int>& indices,
-                                                      const Mat* label) {
+                                                      const Mat* label, FollowerBones bones) {
   if (label != nullptr && (label->rows() != 1 || label->cols() != c.generator.num_classes)) {
     return absl::InvalidArgumentError(absl::StrCat("label: expected (1, ", c.generator.num_classes,
                                                    "), got (", label->rows(), ", ", label->cols(),
@@ -209,8 +209,10 @@ absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& c,
     if (label != nullptr) p->labels = label->replicate(p->batch.batch_size, 1);
     Mat y;
     GeneratorCache<float> cache;
+    const Mat* recorded =
+        bones == FollowerBones::kRecorded && c.generator.exact_bones() ? &p->bones : nullptr;
     if (auto s = GeneratorForward(c.generator, g, p->batch.leader, p->labels, p->batch.lengths, &y,
-                                  &cache);
+                                  &cache, recorded);
         !s.ok()) {
       return s;
     }

@@ -84,15 +84,24 @@ std::vector<float> TypicalFollowerBones(const std::vector<MotionSequence>& seqs,
                                         const std::vector<int>& indices,
                                         const std::vector<int>& parents);
 
+// The bone lengths an exact-bones generator gives the followers it generates.
+enum class FollowerBones {
+  kRest,      // the model's typical skeleton (GeneratorConfig::rest_bones): what a client gets
+              // without a Rig, and the default of every evaluation
+  kRecorded,  // each sequence's recorded follower's mean bone lengths (MeanBoneLengths), as in
+              // training: a client that sends its character's Rig.bone_lengths
+};
+
 // Generates followers for sequences with one-hot labels of their classes (batched by length),
 // or, when `label` is given, with that (1, N) label for every sequence (Interaction Mix:
-// multi-hot, negative or scaled labels).
+// multi-hot, negative or scaled labels). `bones` matters only for exact-bones generators.
 // REQUIRES: the sequences' classes are in config.class_ids.
 absl::StatusOr<std::vector<Frames>> GenerateFollowers(const TrainConfig& config,
                                                       const GeneratorParams<float>& g,
                                                       const std::vector<MotionSequence>& seqs,
                                                       const std::vector<int>& indices,
-                                                      const Mat* label = nullptr);
+                                                      const Mat* label = nullptr,
+                                                      FollowerBones bones = FollowerBones::kRest);
 
 // AFD of followers[i] (frames of seqs[indices[i]]) against the true followers.
 // REQUIRES: followers.size() == indices.size(), each with the sequence's frames.

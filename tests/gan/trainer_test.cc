@@ -393,6 +393,39 @@ TEST(TrainerTest, OnlineVariantTrainsAndStreams) {
   }
 }
 
+// FollowerBones: an exact-bones generator gives every follower the model's typical skeleton by
+// default, and with kRecorded each sequence's own follower's mean bone lengths (as in training).
+TEST(TrainerTest, GeneratedFollowersTakeTheRestOrTheRecordedBones) {
+  const auto seqs = SyntheticData(3);
+  const auto idx = All(seqs);
+  TrainConfig c = TinyTrainConfig();
+  const std::vector<int>& parents = seqs[0].skeleton->parents();
+  c.generator.bone_parents = parents;
+  c.generator.rest_bones = TypicalFollowerBones(seqs, idx, parents);
+  for (float& b : c.generator.rest_bones) b *= 1.25f;  // unlike every recorded follower
+  auto trainer = Trainer::Create(c);
+  ASSERT_TRUE(trainer.ok()) << trainer.status();
+  auto rest = GenerateFollowers(c, (*trainer)->generator(), seqs, idx);
+  auto recorded =
+      GenerateFollowers(c, (*trainer)->generator(), seqs, idx, nullptr, FollowerBones::kRecorded);
+  ASSERT_TRUE(rest.ok()) << rest.status();
+  ASSERT_TRUE(recorded.ok()) << recorded.status();
+  int checked = 0;
+  for (size_t i = 0; i < idx.size(); ++i) {
+    const std::vector<float> own = MeanBoneLengths(seqs[idx[i]].follower_frames(), parents);
+    const std::vector<float> got_rest = MeanBoneLengths((*rest)[i], parents);
+    const std::vector<float> got_own = MeanBoneLengths((*recorded)[i], parents);
+    for (size_t j = 0; j < parents.size(); ++j) {
+      if (parents[j] < 0) continue;
+      EXPECT_NEAR(got_rest[j], c.generator.rest_bones[j], 1e-4) << i << " " << j;
+      EXPECT_NEAR(got_own[j], own[j], 1e-4) << i << " " << j;
+      EXPECT_GT(std::abs(got_own[j] - got_rest[j]), 1e-3) << i << " " << j;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 0);
+}
+
 TEST(TrainerTest, ResumeIsBitIdentical) {
   const auto seqs = SyntheticData(4);
   const auto idx = All(seqs);

@@ -44,6 +44,7 @@ TEST(EvaluateCommandTest, SyntheticEndToEndJson) {
   auto j = Json::Parse(json.str());
   ASSERT_TRUE(j.ok()) << json.str();
   EXPECT_EQ(j->find("split")->as_string(), "test");
+  EXPECT_EQ(j->find("follower_bones")->as_string(), "rest");
   EXPECT_GT(j->find("sequences")->as_number(), 0);
   EXPECT_GT(j->find("afd")->find("mean")->as_number(), 0);
   EXPECT_GT(j->find("mpjpe_mm")->find("mean")->as_number(), 0);
@@ -65,6 +66,20 @@ TEST(EvaluateCommandTest, SyntheticEndToEndJson) {
   EXPECT_EQ(RunEvaluateCommand(
                 {"--checkpoint", dir + "/last.safetensors", "--synthetic", "--split", "train"},
                 text, err),
+            2);
+  // --follower-bones: rest or recorded (TrainerTest covers what it changes), nothing else.
+  std::ostringstream recorded;
+  ASSERT_EQ(RunEvaluateCommand({"--checkpoint", dir + "/last.safetensors", "--synthetic",
+                                "--follower-bones", "recorded", "--json"},
+                               recorded, err),
+            0)
+      << err.str();
+  auto jr = Json::Parse(recorded.str());
+  ASSERT_TRUE(jr.ok()) << recorded.str();
+  EXPECT_EQ(jr->find("follower_bones")->as_string(), "recorded");
+  EXPECT_EQ(RunEvaluateCommand({"--checkpoint", dir + "/last.safetensors", "--synthetic",
+                                "--follower-bones", "client"},
+                               text, err),
             2);
   std::filesystem::remove_all(dir);
 }

@@ -26,7 +26,10 @@ namespace {
 constexpr char kUsage[] =
     "usage: mixmatch-train evaluate --checkpoint FILE (--sbu DIR --fold K | --synthetic)\n"
     "                               [--split validation|test] [--recognizer FILE] [--json]\n"
-    "                               [--pictures DIR]\n";
+    "                               [--pictures DIR] [--follower-bones rest|recorded]\n"
+    "  --follower-bones (exact-bones models): rest (default) gives every follower the model's\n"
+    "  typical skeleton; recorded gives each the recorded follower's bone lengths, as a client\n"
+    "  that sends its character's Rig.bone_lengths (and as in training).\n";
 
 // The paper's AFD (Table 1, "OURS") for SBU classes 3..8.
 const std::map<int, double>& PaperAfd() {
@@ -114,14 +117,17 @@ absl::StatusOr<EvalData> LoadEvalData(const std::string& sbu_dir, bool synthetic
 }
 
 int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto cl = ParseCommandLine(argv, {"checkpoint", "sbu", "fold", "split", "recognizer", "pictures"},
-                             {"synthetic", "json", "help"}, kUsage, out, err);
+  auto cl = ParseCommandLine(
+      argv, {"checkpoint", "sbu", "fold", "split", "recognizer", "pictures", "follower-bones"},
+      {"synthetic", "json", "help"}, kUsage, out, err);
   if (!cl.args) return cl.exit_code;
   auto& args = cl.args;
   const bool synthetic = args->Has("synthetic");
   const std::string split_name = args->Get("split", "test");
   if (args->Get("checkpoint").empty() || (!synthetic && args->Get("sbu").empty()) ||
-      (split_name != "test" && split_name != "validation")) {
+      (split_name != "test" && split_name != "validation") ||
+      (args->Get("follower-bones", "rest") != "rest" &&
+       args->Get("follower-bones", "rest") != "recorded")) {
     err << kUsage;
     return 2;
   }
@@ -164,7 +170,10 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   const std::vector<int>& idx = split_name == "test" ? data->split.test : data->split.validation;
   if (idx.empty()) return Fail(err, absl::NotFoundError("the " + split_name + " split is empty"));
 
-  auto gen = gan::GenerateFollowers(config, g, data->seqs, idx);
+  const gan::FollowerBones bones = args->Get("follower-bones", "rest") == "recorded"
+                                       ? gan::FollowerBones::kRecorded
+                                       : gan::FollowerBones::kRest;
+  auto gen = gan::GenerateFollowers(config, g, data->seqs, idx, nullptr, bones);
   if (!gen.ok()) return Fail(err, gen.status());
   // Evaluation units (normalised) and metric poses in the camera frame.
   std::vector<Frames> truth, pred_m, truth_m, leader_m;
@@ -210,6 +219,7 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   Json report = Json::Object();
   report.set("checkpoint", args->Get("checkpoint"));
   report.set("split", split_name);
+  report.set("follower_bones", args->Get("follower-bones", "rest"));
   report.set("fold", data->split.name);
   report.set("sequences", static_cast<int>(idx.size()));
   report.set("units", units);
