@@ -3,6 +3,8 @@
 //
 //   node scripts/lib/screenshot.mjs PAGE.html OUT.png [WIDTHxHEIGHT] [FRAME]
 // Exit 0 written, 1 failed, 77 no chromium or no playwright-core.
+import { resolve } from 'node:path';
+
 import { chromiumOrSkip } from '../../tests/web/harness.mjs';
 
 const [page, out, size = '1100x420', frameArg] = process.argv.slice(2);
@@ -13,7 +15,7 @@ try {
   const tab = await browser.newPage({ viewport: { width, height } });
   const errors = [];
   tab.on('pageerror', (e) => errors.push(String(e)));
-  await tab.goto('file://' + page);
+  await tab.goto('file://' + resolve(page));
   await tab.waitForFunction(() => window.mixmatchViewer && window.mixmatchViewer.drawn > 2, null,
     { timeout: 20000 });
   const frames = await tab.evaluate(() => mixmatchViewer.frames);

@@ -81,6 +81,8 @@ TEST(EvaluateCommandTest, SyntheticEndToEndJson) {
                                 "--follower-bones", "client"},
                                text, err),
             2);
+  EXPECT_NE(err.str().find("--follower-bones must be rest or recorded"), std::string::npos)
+      << err.str();
   std::filesystem::remove_all(dir);
 }
 

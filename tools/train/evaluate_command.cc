@@ -125,10 +125,14 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   const bool synthetic = args->Has("synthetic");
   const std::string split_name = args->Get("split", "test");
   if (args->Get("checkpoint").empty() || (!synthetic && args->Get("sbu").empty()) ||
-      (split_name != "test" && split_name != "validation") ||
-      (args->Get("follower-bones", "rest") != "rest" &&
-       args->Get("follower-bones", "rest") != "recorded")) {
+      (split_name != "test" && split_name != "validation")) {
     err << kUsage;
+    return 2;
+  }
+  const std::string bones_name = args->Get("follower-bones", "rest");
+  if (bones_name != "rest" && bones_name != "recorded") {
+    err << "error: --follower-bones must be rest or recorded, not \"" << bones_name << "\"\n"
+        << kUsage;
     return 2;
   }
   auto fold = args->GetInt("fold", synthetic ? 1 : 0);
@@ -170,9 +174,8 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   const std::vector<int>& idx = split_name == "test" ? data->split.test : data->split.validation;
   if (idx.empty()) return Fail(err, absl::NotFoundError("the " + split_name + " split is empty"));
 
-  const gan::FollowerBones bones = args->Get("follower-bones", "rest") == "recorded"
-                                       ? gan::FollowerBones::kRecorded
-                                       : gan::FollowerBones::kRest;
+  const gan::FollowerBones bones =
+      bones_name == "recorded" ? gan::FollowerBones::kRecorded : gan::FollowerBones::kRest;
   auto gen = gan::GenerateFollowers(config, g, data->seqs, idx, nullptr, bones);
   if (!gen.ok()) return Fail(err, gen.status());
   // Evaluation units (normalised) and metric poses in the camera frame.
@@ -219,7 +222,7 @@ int RunEvaluateCommand(const std::vector<std::string>& argv, std::ostream& out, 
   Json report = Json::Object();
   report.set("checkpoint", args->Get("checkpoint"));
   report.set("split", split_name);
-  report.set("follower_bones", args->Get("follower-bones", "rest"));
+  report.set("follower_bones", bones_name);
   report.set("fold", data->split.name);
   report.set("sequences", static_cast<int>(idx.size()));
   report.set("units", units);
