@@ -352,6 +352,31 @@ TEST(ProtocolCommand, AxisHeadingIsLabelledAsGivenTheFollowersStart) {
   EXPECT_NE(report->find("a met target here is not the paper's task met"), std::string::npos);
 }
 
+// --window: the online variant's attention window reaches its runs and is named in the report.
+TEST(ProtocolCommand, OnlineWindowReachesTheRunsAndTheReport) {
+  MIXMATCH_REQUIRE_SBU();
+  const std::string out = TempDir("protocol-window");
+  std::ostringstream o, e;
+  ASSERT_EQ(RunProtocolCommand(
+                {"--sbu",      SbuDir(), "--out",   out,    "--folds",       "1", "--seeds", "1",
+                 "--epochs",   "2",      "--inner", "2",    "--inner-every", "1", "--grid",  "1",
+                 "--variants", "online", "--sizes", "tiny", "--window",      "4"},
+                o, e),
+            0)
+      << e.str() << o.str();
+  auto config = ReadFileToString(out + "/runs/online/fold1/seed1/config.json");
+  ASSERT_TRUE(config.ok());
+  auto parsed = Json::Parse(*config);
+  ASSERT_TRUE(parsed.ok()) << *config;
+  EXPECT_EQ(Get(Get(*parsed, "generator"), "window").as_number(), 4) << *config;
+  auto report = ReadFileToString(out + "/report.md");
+  ASSERT_TRUE(report.ok());
+  EXPECT_NE(report->find("attends over the last 4 encoder steps"), std::string::npos);
+  auto results = ReadFileToString(out + "/results.json");
+  ASSERT_TRUE(results.ok());
+  EXPECT_NE(results->find("\"online_window\": 4"), std::string::npos) << *results;
+}
+
 TEST(ProtocolCommand, UsageErrors) {
   std::ostringstream o, e;
   EXPECT_EQ(RunProtocolCommand({"--sbu", "x"}, o, e), 2);
@@ -367,6 +392,8 @@ TEST(ProtocolCommand, UsageErrors) {
                                 "--grid", "5"},
                                o, e),
             2);
+  EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--window", "0"}, o, e), 2);
+  EXPECT_NE(e.str().find("--window must be a positive integer"), std::string::npos) << e.str();
   EXPECT_EQ(RunProtocolCommand({"--sbu", "x", "--out", "y", "--inner", "7"}, o, e), 2);
   EXPECT_NE(e.str().find("--inner"), std::string::npos);
 }

@@ -43,13 +43,13 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr char kUsage[] =
     "usage: mixmatch-train protocol --sbu DIR --out DIR [--variants full,online] [--folds 1,...]\n"
     "         [--seeds 1,2,3] [--epochs N] [--inner-epochs N] [--inner I] [--inner-every E]\n"
-    "         [--grid G] [--ema-decay D] [--config FILE] [--sizes reference|tiny]\n"
+    "         [--grid G] [--ema-decay D] [--window W] [--config FILE] [--sizes reference|tiny]\n"
     "         [--commit TEXT] [--no-train] [--studies]\n"
     "defaults: both variants, folds 1-7, seeds 1,2,3, 100 epochs per final run, 2 inner folds\n"
     "          of --epochs epochs (--inner-epochs: fewer, which caps the budget) scored every\n"
     "          5, budgets on a grid of 10 epochs, the offline model in metres with the robust\n"
-    "          heading and exact bones, generator weight average 0.99 (0 = off), reference\n"
-    "          sizes\n";
+    "          heading and exact bones, generator weight average 0.99 (0 = off), the online\n"
+    "          variant's attention window 8 encoder steps (--window), reference sizes\n";
 
 Json IntVec(const std::vector<int>& v) {
   Json a = Json::Array();
@@ -208,6 +208,7 @@ struct Settings {
   double lr_halflife_epochs = 0;       // the training config's learning-rate schedule (0: constant)
   std::string units, heading, origin;  // the training config's geometry
   double origin_lag_frames = 0;
+  int window = 8;  // the online variant's local attention window (the shipped models': 8)
   bool train = true;
   std::vector<std::string> class_names;
 };
@@ -636,6 +637,12 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                             "the model sees the leader's steps)",
                             st.origin_lag_frames)
           : "");
+  if (st.window != 8) {
+    absl::StrAppendFormat(&s,
+                          " The online variant attends over the last %d encoder steps (the "
+                          "shipped models: 8).",
+                          st.window);
+  }
   if (st.heading == "axis") {
     s += " **Given the follower's start position**: the model's frame faces the follower's root "
          "at frame 0, taken from the recorded test follower (its motion is not given). The "
@@ -800,6 +807,7 @@ absl::Status WriteReport(const ProtocolReport& rp) {
   setting.set("heading", st.heading);
   if (st.origin != "leader") setting.set("origin", st.origin);
   if (st.origin_lag_frames > 0) setting.set("origin_lag_frames", st.origin_lag_frames);
+  setting.set("online_window", st.window);
   j.set("setting", std::move(setting));
   Json cls = Json::Array();
   for (const std::string& c : st.class_names) cls.push_back(c);
@@ -1021,11 +1029,11 @@ int ChooseBudget(const std::vector<std::map<int, double>>& curves, int grid) {
 }
 
 int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, std::ostream& err) {
-  auto cl =
-      ParseCommandLine(argv,
-                       {"sbu", "out", "variants", "folds", "seeds", "epochs", "inner-epochs",
-                        "inner", "inner-every", "grid", "ema-decay", "config", "sizes", "commit"},
-                       {"no-train", "studies", "help"}, kUsage, out, err);
+  auto cl = ParseCommandLine(
+      argv,
+      {"sbu", "out", "variants", "folds", "seeds", "epochs", "inner-epochs", "inner", "inner-every",
+       "grid", "ema-decay", "window", "config", "sizes", "commit"},
+      {"no-train", "studies", "help"}, kUsage, out, err);
   if (!cl.args) return cl.exit_code;
   auto& args = cl.args;
   if (!args->Has("sbu") || !args->Has("out")) {
@@ -1060,7 +1068,8 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   }
   for (const auto& [name, def, field] :
        {std::tuple{"epochs", 100, &st.epochs}, std::tuple{"inner", 2, &st.inner},
-        std::tuple{"inner-every", 5, &st.inner_every}, std::tuple{"grid", 10, &st.grid}}) {
+        std::tuple{"inner-every", 5, &st.inner_every}, std::tuple{"grid", 10, &st.grid},
+        std::tuple{"window", 8, &st.window}}) {
     auto v = args->GetInt(name, def);
     if (!v.ok() || *v < 1) {
       err << "error: --" << name << " must be a positive integer\n";
@@ -1127,7 +1136,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   for (const std::string& v : variants) {
     gan::TrainConfig config = *base;
     if (v == "online") {
-      auto c = VariantConfig(*base, "online", /*window=*/8, /*lookahead=*/0);
+      auto c = VariantConfig(*base, "online", st.window, /*lookahead=*/0);
       if (!c.ok()) return Fail(err, c.status());
       config = *c;
       config.generator.preroll = 2;  // as the shipped sbu-online/2

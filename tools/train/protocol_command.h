@@ -4,7 +4,7 @@
 //
 //   mixmatch-train protocol --sbu DIR --out DIR [--variants full,online] [--folds 1,...]
 //                           [--seeds 1,2,3] [--epochs N] [--inner I] [--inner-every E]
-//                           [--grid G] [--ema-decay D] [--config FILE]
+//                           [--grid G] [--ema-decay D] [--window W] [--config FILE]
 //                           [--sizes reference|tiny] [--commit TEXT] [--no-train]
 //
 // For every variant (full: the offline model; online: the causal, local-attention model the
