@@ -21,6 +21,7 @@
 #include "model/data/splits.h"
 #include "model/eval/paper_tables.h"
 #include "model/eval/svg_chart.h"
+#include "model/gan/generator_config.h"
 #include "model/gan/nearest_neighbour.h"
 #include "model/serving/generator_file.h"
 #include "model/util/file.h"
@@ -208,7 +209,8 @@ struct Settings {
   double lr_halflife_epochs = 0;       // the training config's learning-rate schedule (0: constant)
   std::string units, heading, origin;  // the training config's geometry
   double origin_lag_frames = 0;
-  int window = 8;  // the online variant's local attention window (the shipped models': 8)
+  // The online variant's local attention window; default the shipped models'.
+  int window = gan::GeneratorConfig::Online().window;
   bool train = true;
   std::vector<std::string> class_names;
 };
@@ -637,11 +639,11 @@ std::string ReportMarkdown(const ProtocolReport& rp) {
                             "the model sees the leader's steps)",
                             st.origin_lag_frames)
           : "");
-  if (st.window != 8) {
+  if (const int shipped = gan::GeneratorConfig::Online().window; st.window != shipped) {
     absl::StrAppendFormat(&s,
                           " The online variant attends over the last %d encoder steps (the "
-                          "shipped models: 8).",
-                          st.window);
+                          "shipped models: %d).",
+                          st.window, shipped);
   }
   if (st.heading == "axis") {
     s += " **Given the follower's start position**: the model's frame faces the follower's root "
@@ -1069,7 +1071,7 @@ int RunProtocolCommand(const std::vector<std::string>& argv, std::ostream& out, 
   for (const auto& [name, def, field] :
        {std::tuple{"epochs", 100, &st.epochs}, std::tuple{"inner", 2, &st.inner},
         std::tuple{"inner-every", 5, &st.inner_every}, std::tuple{"grid", 10, &st.grid},
-        std::tuple{"window", 8, &st.window}}) {
+        std::tuple{"window", st.window, &st.window}}) {
     auto v = args->GetInt(name, def);
     if (!v.ok() || *v < 1) {
       err << "error: --" << name << " must be a positive integer\n";
