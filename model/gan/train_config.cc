@@ -41,6 +41,12 @@ absl::Status TrainConfig::Validate() const {
       (!loss.use_discriminator || generator.label == LabelPlacement::kNone || n < 2)) {
     return bad("mix_weight needs the discriminator, a label and at least 2 classes");
   }
+  if (mix_teacher != "discriminator" && mix_teacher != "classifier") {
+    return bad("mix_teacher must be discriminator or classifier");
+  }
+  if (mix_teacher == "classifier" && !(mix_weight > 0)) {
+    return bad("mix_teacher classifier needs mix_weight > 0");
+  }
   if (pad_to < 0 || validate_every < 0 || checkpoint_every < 0) {
     return bad("pad_to, validate_every and checkpoint_every must be >= 0");
   }
@@ -89,6 +95,7 @@ void Fields(F& f, C& c) {
   f.Number("clip_norm", &c.clip_norm);
   f.Number("lr_halflife_epochs", &c.lr_halflife_epochs, /*write=*/c.lr_halflife_epochs > 0);
   f.Number("mix_weight", &c.mix_weight, /*write=*/c.mix_weight > 0);
+  f.String("mix_teacher", &c.mix_teacher, /*write=*/c.mix_teacher != "discriminator");
   f.Number("ema_decay", &c.ema_decay, /*write=*/c.ema_decay > 0);
   f.Int("pad_to", &c.pad_to);
   f.Int("validate_every", &c.validate_every);

@@ -111,6 +111,14 @@ struct TrainConfig {
   // come from the seed and the epoch (a resumed run draws the same). Needs the discriminator
   // and a label; costs about one more G forward, D pass and G backward per batch.
   double mix_weight = 0;
+  // mix_teacher: whose class softmax the mix term asks to see both classes. "discriminator"
+  // (default): D's real-class logits, as above. "classifier": a second network with D's
+  // architecture (DiscriminatorConfig) trained alongside, on each batch's real followers
+  // alone (D's real pass: cross-entropy against their one-hot classes, D's class weights, its
+  // own optimiser), so it never sees generated motion and is a recogniser of real followers,
+  // like the evaluation's; it costs one more D pass and backward per batch and is stored in
+  // checkpoints ("teacher/..."). Needs mix_weight > 0.
+  std::string mix_teacher = "discriminator";
 
   // The label index of a data-set class id, or -1.
   int LabelIndex(int class_id) const;

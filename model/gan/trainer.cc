@@ -329,6 +329,14 @@ absl::Status Trainer::Setup() {
   }
   g_opt_ = MakeOptimizer(config_);
   d_opt_ = MakeOptimizer(config_);
+  if (teacher_on()) {
+    // Its own stream, so that G and D start as without it.
+    nn::Rng teacher_rng(config_.seed ^ 0xC1A55F1E5ULL);
+    c_ = DiscriminatorParams<float>::Init(config_.discriminator, &teacher_rng);
+    c_grad_ = DiscriminatorParams<float>::Zeros(config_.discriminator);
+    if (auto s = c_reg_.AddLayer("teacher", &c_, &c_grad_); !s.ok()) return s;
+    c_opt_ = MakeOptimizer(config_);
+  }
   if (ema_on()) g_ema_ = g_;
   return absl::OkStatus();
 }
@@ -363,6 +371,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   st.learning_rate = LearningRateAt(config_, epoch_);
   g_opt_->set_learning_rate(static_cast<float>(st.learning_rate));
   d_opt_->set_learning_rate(static_cast<float>(st.learning_rate));
+  if (teacher_on()) c_opt_->set_learning_rate(static_cast<float>(st.learning_rate));
   const auto batches =
       BucketByLength(seqs, indices, config_.batch_size, config_.seed + 1000003ULL * epoch_);
   const bool mix = use_d && config_.mix_weight > 0;
@@ -428,6 +437,18 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
         st.d_loss += dl->total;
       }
     }
+    if (teacher_on()) {  // the mix term's classifier learns the real followers' classes
+      const DiscriminatorConfig& dc = config_.discriminator;
+      c_reg_.ZeroGrad();
+      auto cl = DiscriminatorPass<float>(dc, c_, b.follower, b.lengths,
+                                         RealTargets<float>(dc, p->classes),
+                                         ClassWeights<float>(dc, p->classes),
+                                         /*is_real=*/true, &c_grad_);
+      if (!cl.ok()) return cl.status();
+      if (config_.clip_norm > 0) c_reg_.ClipGradNorm(config_.clip_norm);
+      if (auto s = c_opt_->Step(c_reg_); !s.ok()) return s;
+      st.teacher_loss += *cl;
+    }
     st.d_step_seconds += seconds_since(t0);
     t0 = Clock::now();
     // Generator step. threads = 2: D's two directions (adversarial pass) and G's stream
@@ -448,7 +469,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
       terms.total += config_.loss.lambda_adv * *adv;
       d_fake += d_adv;
     }
-    if (mix) {  // the same leaders with a two-class label; only D's class head judges them
+    if (mix) {  // the same leaders with a two-class label; only the teacher's class head judges
       Mat mix_labels, mix_targets, mix_fake, d_mix;
       MixLabels(p->classes, static_cast<int>(config_.class_ids.size()), &mix_rng, &mix_labels,
                 &mix_targets);
@@ -459,7 +480,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
         return s;
       }
       const double w = config_.mix_weight * config_.loss.lambda_adv;
-      auto ml = GeneratorClassLoss<float>(config_.discriminator, d_, mix_fake, b.lengths,
+      auto ml = GeneratorClassLoss<float>(config_.discriminator, mix_teacher(), mix_fake, b.lengths,
                                           mix_targets, static_cast<float>(w), &d_mix);
       if (!ml.ok()) return ml.status();
       terms.mix = *ml;
@@ -484,6 +505,7 @@ absl::StatusOr<EpochStats> Trainer::TrainEpoch(const std::vector<MotionSequence>
   }
   const double nb = static_cast<double>(batches.size());
   st.d_loss /= nb;
+  st.teacher_loss /= nb;
   st.g_loss /= nb;
   st.g_terms.adv /= nb;
   st.g_terms.bone /= nb;
@@ -513,6 +535,11 @@ nn::Checkpoint Trainer::ToCheckpoint() const {
   for (auto& [name, m] : d.tensors) ckpt.Add(name, m);
   ExportOptimizer(*g_opt_, "g", &ckpt);
   ExportOptimizer(*d_opt_, "d", &ckpt);
+  if (teacher_on()) {
+    nn::Checkpoint c = c_reg_.ToCheckpoint();
+    for (auto& [name, m] : c.tensors) ckpt.Add(name, m);
+    ExportOptimizer(*c_opt_, "teacher", &ckpt);
+  }
   ckpt.metadata["config"] = config_.ToJson().Dump();
   ckpt.metadata["epoch"] = absl::StrCat(epoch_);
   return ckpt;
@@ -554,6 +581,10 @@ absl::Status Trainer::Restore(const nn::Checkpoint& ckpt) {
   if (auto s = d_reg_.LoadFrom(ckpt); !s.ok()) return s;
   if (auto s = ImportOptimizer(ckpt, "g", g_reg_, g_opt_.get()); !s.ok()) return s;
   if (auto s = ImportOptimizer(ckpt, "d", d_reg_, d_opt_.get()); !s.ok()) return s;
+  if (teacher_on()) {
+    if (auto s = c_reg_.LoadFrom(ckpt); !s.ok()) return s;
+    if (auto s = ImportOptimizer(ckpt, "teacher", c_reg_, c_opt_.get()); !s.ok()) return s;
+  }
   epoch_ = epoch;
   return absl::OkStatus();
 }

@@ -50,12 +50,14 @@ struct EpochStats {
   double learning_rate = 0;  // the step size of the epoch (TrainConfig::lr_halflife_epochs)
   double d_loss = 0;         // mean per batch
   double g_loss = 0;         // mean per batch (weighted total)
+  double teacher_loss = 0;   // mix_teacher "classifier": its cross-entropy on the real followers
   LossTerms g_terms;         // mean per batch (unweighted terms)
   double seconds = 0;        // wall time of the epoch
   double cpu_seconds = 0;    // process CPU time of the epoch (robust to a busy machine)
   // Wall time of the phases of the epoch's steps (a profile; they sum to about `seconds`).
   double g_forward_seconds = 0;   // G(A) (with threads = 2 also the fake pass of the D step)
-  double d_step_seconds = 0;      // the rest of the D step (passes, sum, optimiser)
+  double d_step_seconds = 0;      // the rest of the D step (passes, sum, optimiser; and the
+                                  // mix teacher's step with mix_teacher "classifier")
   double g_adv_seconds = 0;       // reconstruction loss and D(fake) forward + backward to fake
   double g_backward_seconds = 0;  // G backward and optimiser
 };
@@ -154,11 +156,16 @@ class Trainer {
   const GeneratorParams<float>& trained_generator() const { return g_; }
   bool ema_on() const { return config_.ema_decay > 0; }
   const DiscriminatorParams<float>& discriminator() const { return d_; }
+  // The network whose class softmax the mix term reads (TrainConfig::mix_teacher): the
+  // classifier with "classifier", else the discriminator.
+  const DiscriminatorParams<float>& mix_teacher() const { return teacher_on() ? c_ : d_; }
+  bool teacher_on() const { return config_.mix_teacher == "classifier"; }
 
   // Everything needed to resume: parameters of G and D, both optimisers' state, the epoch
   // and the config (metadata "config", JSON), format version kTrainConfigVersion. With
   // ema_decay > 0 the generator's tensors hold the average and "train/<name>" the trained
-  // weights.
+  // weights; with mix_teacher "classifier" the classifier is "teacher/<D's name>" and its
+  // optimiser's state "teacher." metadata.
   nn::Checkpoint ToCheckpoint() const;
   // Restores a checkpoint written by ToCheckpoint with the same architecture.
   absl::Status Restore(const nn::Checkpoint& ckpt);
@@ -174,8 +181,9 @@ class Trainer {
   GeneratorParams<float> g_ema_;  // ema_decay > 0: the weight average
   DiscriminatorParams<float> d_, d_grad_;
   DiscriminatorParams<float> d_grad_real_;  // threads = 2: the real pass's gradients
-  nn::ParamRegistry g_reg_, d_reg_;
-  std::unique_ptr<nn::Optimizer> g_opt_, d_opt_;
+  DiscriminatorParams<float> c_, c_grad_;   // mix_teacher "classifier"
+  nn::ParamRegistry g_reg_, d_reg_, c_reg_;
+  std::unique_ptr<nn::Optimizer> g_opt_, d_opt_, c_opt_;
 };
 
 }  // namespace mixmatch::gan

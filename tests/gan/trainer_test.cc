@@ -303,6 +303,75 @@ TEST(TrainerTest, MixTermTeachesTwoClassLabels) {
   EXPECT_EQ((*fs)[0], (*fs2)[0]);
 }
 
+// mix_teacher "classifier": the mix term reads a second network trained on the real followers
+// alone. Stored only when set and checked; it learns the real classes (its loss falls), it is
+// not the discriminator, the mix term's value changes with the teacher, and a checkpoint
+// carries it so that a resumed run continues bit for bit.
+TEST(TrainerTest, ClassifierTeacherLearnsTheRealClassesAndResumes) {
+  const auto seqs = SyntheticData(4);
+  const auto idx = All(seqs);
+  TrainConfig d = TinyTrainConfig();
+  d.mix_weight = 20;
+  EXPECT_EQ(d.ToJson().find("mix_teacher"), nullptr);
+  TrainConfig c = d;
+  c.mix_teacher = "classifier";
+  auto back = TrainConfig::FromJson(c.ToJson());
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->mix_teacher, "classifier");
+  TrainConfig unknown = c, no_mix = c;
+  unknown.mix_teacher = "recognizer";
+  no_mix.mix_weight = 0;
+  EXPECT_NE(unknown.Validate().message().find("mix_teacher must be"), std::string::npos);
+  EXPECT_NE(no_mix.Validate().message().find("needs mix_weight"), std::string::npos);
+
+  auto td = Trainer::Create(d), tc = Trainer::Create(c);
+  ASSERT_TRUE(td.ok() && tc.ok());
+  EXPECT_FALSE((*td)->teacher_on());
+  EXPECT_TRUE((*tc)->teacher_on());
+  EXPECT_EQ(&(*td)->mix_teacher(), &(*td)->discriminator());
+  EXPECT_NE(&(*tc)->mix_teacher(), &(*tc)->discriminator());
+  std::vector<double> teacher_loss;
+  for (int e = 0; e < 8; ++e) {
+    auto sd = (*td)->TrainEpoch(seqs, idx);
+    auto sc = (*tc)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(sd.ok() && sc.ok());
+    EXPECT_EQ(sd->teacher_loss, 0);
+    EXPECT_GT(sc->teacher_loss, 0);
+    if (e == 0) EXPECT_EQ(sd->d_loss, sc->d_loss);  // G and D start as without the teacher
+    if (e == 0) EXPECT_NE(sd->g_terms.mix, sc->g_terms.mix);
+    teacher_loss.push_back(sc->teacher_loss);
+  }
+  EXPECT_LT(teacher_loss.back(), 0.5 * teacher_loss.front());
+
+  // The teacher through a checkpoint (F32, as the tool writes it), then two more epochs.
+  const nn::Checkpoint plain = (*td)->ToCheckpoint();
+  for (const auto& [name, m] : plain.tensors) EXPECT_NE(name.rfind("teacher/", 0), 0u) << name;
+  auto bytes = nn::EncodeSafetensors((*tc)->ToCheckpoint(), nn::DType::kF32);
+  ASSERT_TRUE(bytes.ok()) << bytes.status();
+  auto ckpt = nn::DecodeSafetensors(*bytes);
+  ASSERT_TRUE(ckpt.ok()) << ckpt.status();
+  EXPECT_NE(ckpt->Find("teacher/d/head/w"), nullptr);
+  auto r = Trainer::Create(c);
+  ASSERT_TRUE(r.ok());
+  ASSERT_TRUE((*r)->Restore(*ckpt).ok()) << (*r)->Restore(*ckpt);
+  auto wrong = Trainer::Create(c);
+  ASSERT_TRUE(wrong.ok());
+  EXPECT_FALSE((*wrong)->Restore(plain).ok());  // a checkpoint without the teacher
+  for (int e = 0; e < 2; ++e) {
+    auto sc = (*tc)->TrainEpoch(seqs, idx);
+    auto sr = (*r)->TrainEpoch(seqs, idx);
+    ASSERT_TRUE(sc.ok() && sr.ok());
+    EXPECT_EQ(sc->teacher_loss, sr->teacher_loss);
+    EXPECT_EQ(sc->g_loss, sr->g_loss);
+  }
+  const nn::Checkpoint ca = (*tc)->ToCheckpoint(), cb = (*r)->ToCheckpoint();
+  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
+  for (size_t i = 0; i < ca.tensors.size(); ++i) {
+    EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
+    EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
+  }
+}
+
 TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
   const auto seqs = SyntheticData(4);
   TrainConfig c = TinyTrainConfig();

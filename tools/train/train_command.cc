@@ -187,6 +187,7 @@ absl::Status TrainEpochs(const gan::TrainConfig& config, const Data& data, const
     rec.set("cpu_seconds", st->cpu_seconds);
     if (config.lr_halflife_epochs > 0) rec.set("learning_rate", st->learning_rate);
     if (config.mix_weight > 0) rec.set("mix", st->g_terms.mix);
+    if (t->teacher_on()) rec.set("teacher_loss", st->teacher_loss);
     if (config.loss.lambda_2 > 0) rec.set("l2", st->g_terms.l2);
     std::string line = absl::StrFormat(
         "epoch %d/%d  D %.4f  G %.4f (adv %.3f l1 %.3f bone %.3f cont %.3f)  %.1f seq/s (%.1f per "
