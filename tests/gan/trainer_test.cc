@@ -34,6 +34,15 @@ std::vector<MotionSequence> SyntheticData(int per_class) {
 
 using testing::TinyTrainConfig;
 
+// Two trainers' checkpoints hold the same tensors, bit for bit, in the same order.
+void ExpectSameTensors(const nn::Checkpoint& a, const nn::Checkpoint& b) {
+  ASSERT_EQ(a.tensors.size(), b.tensors.size());
+  for (size_t i = 0; i < a.tensors.size(); ++i) {
+    EXPECT_EQ(a.tensors[i].first, b.tensors[i].first);
+    EXPECT_TRUE(a.tensors[i].second == b.tensors[i].second) << a.tensors[i].first;
+  }
+}
+
 std::vector<int> All(const std::vector<MotionSequence>& seqs) {
   std::vector<int> idx(seqs.size());
   std::iota(idx.begin(), idx.end(), 0);
@@ -364,12 +373,7 @@ TEST(TrainerTest, ClassifierTeacherLearnsTheRealClassesAndResumes) {
     EXPECT_EQ(sc->teacher_loss, sr->teacher_loss);
     EXPECT_EQ(sc->g_loss, sr->g_loss);
   }
-  const nn::Checkpoint ca = (*tc)->ToCheckpoint(), cb = (*r)->ToCheckpoint();
-  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
-  for (size_t i = 0; i < ca.tensors.size(); ++i) {
-    EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
-    EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
-  }
+  ExpectSameTensors((*tc)->ToCheckpoint(), (*r)->ToCheckpoint());
 }
 
 TEST(TrainerTest, AblationsWithoutDiscriminatorTrain) {
@@ -516,12 +520,7 @@ TEST(TrainerTest, ResumeIsBitIdentical) {
   ASSERT_TRUE(sa.ok() && sb.ok());
   EXPECT_EQ(sa->g_loss, sb->g_loss);
   EXPECT_EQ(sa->d_loss, sb->d_loss);
-  const nn::Checkpoint ca = (*a)->ToCheckpoint(), cb = (*b)->ToCheckpoint();
-  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
-  for (size_t i = 0; i < ca.tensors.size(); ++i) {
-    EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
-    EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
-  }
+  ExpectSameTensors((*a)->ToCheckpoint(), (*b)->ToCheckpoint());
 }
 
 // The weight average: the trained weights are the same with and without it (it only reads
@@ -573,12 +572,7 @@ TEST(TrainerTest, WeightAverageFollowsTheTrainedWeightsAndResumes) {
   ASSERT_TRUE((*b)->Restore(*decoded).ok());
   ASSERT_TRUE((*a)->TrainEpoch(seqs, idx).ok());
   ASSERT_TRUE((*b)->TrainEpoch(seqs, idx).ok());
-  const nn::Checkpoint ca = (*a)->ToCheckpoint(), cb = (*b)->ToCheckpoint();
-  ASSERT_EQ(ca.tensors.size(), cb.tensors.size());
-  for (size_t i = 0; i < ca.tensors.size(); ++i) {
-    EXPECT_EQ(ca.tensors[i].first, cb.tensors[i].first);
-    EXPECT_TRUE(ca.tensors[i].second == cb.tensors[i].second) << ca.tensors[i].first;
-  }
+  ExpectSameTensors((*a)->ToCheckpoint(), (*b)->ToCheckpoint());
   // ema_decay outside [0, 1) is rejected.
   c.ema_decay = 1;
   EXPECT_FALSE(c.Validate().ok());
